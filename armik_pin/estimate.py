@@ -1,0 +1,99 @@
+"""One entry point for every estimator: :func:`estimate`.
+
+Each method lives in its own module under :mod:`armik_pin.solvers` and
+exposes ``estimate(arm, recording, initial=None, **options) -> Estimate``.
+Methods are listed in :data:`METHODS` (name → module) and imported lazily,
+so heavy backends (CasADi) load only when used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from .exceptions import MethodNotFound
+from .model import ArmModel
+from .recording import Recording
+
+#: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
+METHODS: dict[str, str] = {}
+
+#: Per-sample status strings shared by every estimator.
+STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing")
+
+
+@dataclass
+class Estimate:
+    """Joint angles estimated from a recording.
+
+    Attributes:
+        t: Sample times [s], shape (N,).
+        q: Joint angles [rad], shape (N, 7), in the order of ``joint_names``
+            (NaN only where ``status`` is ``"missing"`` and the method has no
+            prediction).
+        status: One status string per sample (see :data:`STATUSES`; a
+            method may add its own, documented in its module).
+        joint_names: The model's joint names.
+        method: Name of the method that produced it.
+        std: Standard deviation of each angle [rad], shape (N, 7), for
+            methods that have one (filters), else ``None``.
+        elbow_height: Measured elbow height above the shoulder along "up"
+            [m], shape (N,), where the method computes it.
+        timing: Wall-clock diagnostics [s] (e.g. ``{"total": ..., "per_sample": ...}``).
+        extra: Method-specific per-sample arrays (documented by the method).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    status: np.ndarray
+    joint_names: tuple[str, ...]
+    method: str
+    std: np.ndarray | None = None
+    elbow_height: np.ndarray | None = None
+    timing: dict[str, float] = field(default_factory=dict)
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def status_counts(self) -> dict[str, int]:
+        """How many samples have each status."""
+        names, counts = np.unique(self.status, return_counts=True)
+        return {str(k): int(c) for k, c in zip(names, counts)}
+
+
+def available_methods() -> list[str]:
+    """Names of the estimation methods, sorted."""
+    return sorted(METHODS)
+
+
+def estimate(
+    arm: ArmModel,
+    recording: Recording,
+    method: str = "analytic",
+    initial: npt.ArrayLike | None = None,
+    **options,
+) -> Estimate:
+    """Estimate the seven joint angles of a recording.
+
+    Args:
+        arm: The arm model.
+        recording: Hand poses (base frame) and accelerometer readings (sensor frames).
+        method: One of :func:`available_methods`.
+        initial: Optional configuration hint [rad], shape (7,), used to pick
+            the elbow branch (and to initialise filters).
+        **options: Method-specific options (see each solver module).
+
+    Returns:
+        The estimate.
+
+    Raises:
+        MethodNotFound: Unknown method (the message lists the valid ones).
+    """
+    if method not in METHODS:
+        raise MethodNotFound(method, METHODS)
+    module = importlib.import_module(METHODS[method])
+    return module.estimate(arm, recording, initial=initial, **options)

@@ -1,0 +1,154 @@
+"""Exceptions raised by armik-pin.
+
+Every error the library raises on bad input derives from :class:`ArmikError`
+and names what is at fault (file, row, column, frame or joint) and, where it
+applies, the valid choices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+def _choices(valid: Iterable[str]) -> str:
+    return "[" + ", ".join(repr(v) for v in valid) + "]"
+
+
+class ArmikError(Exception):
+    """Base class of every armik-pin error."""
+
+
+class ModelError(ArmikError):
+    """The arm model (URDF, joint list, frames) cannot be used."""
+
+
+class FrameNotFound(ModelError):
+    """A frame name does not exist in the model.
+
+    Attributes:
+        frame: The name that was asked for.
+        valid: The frame names that exist.
+    """
+
+    def __init__(self, frame: str, valid: Iterable[str], where: str = "") -> None:
+        self.frame = frame
+        self.valid = sorted(valid)
+        loc = f" in {where}" if where else ""
+        super().__init__(f"frame {frame!r} not in {_choices(self.valid)}{loc}")
+
+
+class JointNotFound(ModelError):
+    """A joint name does not exist in the model.
+
+    Attributes:
+        joint: The name that was asked for.
+        valid: The joint names that exist.
+    """
+
+    def __init__(self, joint: str, valid: Iterable[str], where: str = "") -> None:
+        self.joint = joint
+        self.valid = list(valid)
+        loc = f" in {where}" if where else ""
+        super().__init__(f"joint {joint!r} not in {_choices(self.valid)}{loc}")
+
+
+class NotSRSError(ModelError):
+    """The 7-joint chain is not shoulder(3)-elbow(1)-wrist(3).
+
+    Attributes:
+        joints: The joints whose axes are at fault.
+        distance: How far the axes miss a common point [m].
+    """
+
+    def __init__(self, message: str, joints: Iterable[str], distance: float) -> None:
+        self.joints = list(joints)
+        self.distance = float(distance)
+        super().__init__(message)
+
+
+class RecordingError(ArmikError):
+    """A recording (CSV, NPZ, C3D) is malformed.
+
+    Attributes:
+        path: The file at fault, if any.
+        row: 1-based data row (CSV: the line number in the file), if any.
+        column: The column at fault, if any.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        path: str | None = None,
+        row: int | None = None,
+        column: str | None = None,
+    ) -> None:
+        self.path = None if path is None else str(path)
+        self.row = row
+        self.column = column
+        parts = []
+        if self.path is not None:
+            parts.append(f"{self.path}")
+        if row is not None:
+            parts.append(f"row {row}")
+        if column is not None:
+            parts.append(f"column {column!r}")
+        prefix = ", ".join(parts)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class SetupError(ArmikError):
+    """A setup TOML file is malformed.
+
+    Attributes:
+        path: The setup file.
+        key: The TOML key at fault, if any.
+    """
+
+    def __init__(self, message: str, path: str | None = None, key: str | None = None) -> None:
+        self.path = None if path is None else str(path)
+        self.key = key
+        parts = [p for p in (self.path, f"key {key!r}" if key else None) if p]
+        prefix = ", ".join(parts)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class MethodNotFound(ArmikError):
+    """An estimation method name is not known.
+
+    Attributes:
+        method: The name that was asked for.
+        valid: The available methods.
+    """
+
+    def __init__(self, method: str, valid: Iterable[str]) -> None:
+        self.method = method
+        self.valid = sorted(valid)
+        super().__init__(f"method {method!r} not in {_choices(self.valid)}")
+
+
+class SensorGeometryError(ModelError):
+    """The accelerometer placement makes the method impossible (e.g. both at the
+    same distance from the shoulder)."""
+
+
+class SolverError(ArmikError):
+    """A numerical backend (CasADi, IPOPT, qrqp) failed.
+
+    Attributes:
+        solver: The backend's name.
+        backend_message: The backend's own message, kept verbatim.
+    """
+
+    def __init__(self, message: str, solver: str = "", backend_message: str = "") -> None:
+        self.solver = solver
+        self.backend_message = backend_message
+        text = message
+        if solver:
+            text = f"{solver}: {text}"
+        if backend_message:
+            text = f"{text} (backend said: {backend_message})"
+        super().__init__(text)
+
+
+class InputError(ArmikError):
+    """An argument has the wrong shape, type or value (names the argument)."""

@@ -1,0 +1,555 @@
+"""The arm model: a 7-joint S-R-S human arm loaded into Pinocchio.
+
+:class:`ArmModel` wraps a reduced Pinocchio model of the seven arm joints
+(every other joint of the URDF is locked at its neutral value) and derives,
+from the model alone, everything the estimators need: shoulder centre,
+segment lengths, wrist centre in the hand frame, the "up" direction and the
+accelerometer geometry. Nothing assumes the paper's frame, a z-up world, a
+shoulder at the origin or a hand frame at the wrist centre.
+
+All positions are in the model's base frame (the URDF root link) in metres,
+angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from .anthropometry import JOINT_NAMES, generate_urdf
+from .exceptions import FrameNotFound, InputError, JointNotFound, ModelError, NotSRSError
+
+#: Largest distance [m] by which three joint axes may miss a common point and
+#: still count as a spherical joint (URDF files print about 6 digits).
+SRS_TOLERANCE = 1e-5
+
+_REVOLUTE_SHORTNAMES = (
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+)
+
+
+@dataclass(frozen=True)
+class AccelerometerPlacement:
+    """An accelerometer added to the model by placement.
+
+    Attributes:
+        name: Frame name to create.
+        parent: Name of the link (URDF link / Pinocchio body frame) it is fixed to.
+        xyz: Position in the parent link frame [m].
+        rpy: Orientation in the parent link frame, URDF roll-pitch-yaw [rad].
+    """
+
+    name: str
+    parent: str
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Accelerometer:
+    """An accelerometer of the model (derived geometry, read-only).
+
+    Attributes:
+        name: Pinocchio frame name.
+        frame_id: Pinocchio frame index in :attr:`ArmModel.model`.
+        distance: Distance from the shoulder centre along the upper-arm axis,
+            towards the elbow [m].
+        axis: Unit vector from the elbow towards the shoulder, in the sensor
+            frame (constant: the sensor is fixed to the upper arm).
+        offset: Position of the sensor origin relative to the shoulder-elbow
+            line, perpendicular to it, in the sensor frame [m] (zero for a
+            sensor on the axis).
+        position_upper_arm: Sensor origin in the upper-arm joint frame [m].
+    """
+
+    name: str
+    frame_id: int
+    distance: float
+    axis: np.ndarray
+    offset: np.ndarray
+    position_upper_arm: np.ndarray
+
+
+def _rpy_se3(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)), np.asarray(xyz, dtype=float))
+
+
+def _intersect_lines(points: list[np.ndarray], dirs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares point nearest to lines, and each line's distance to it [m]."""
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for p, d in zip(points, dirs):
+        proj = np.eye(3) - np.outer(d, d)
+        a += proj
+        b += proj @ p
+    x = np.linalg.lstsq(a, b, rcond=None)[0]
+    dist = np.array([np.linalg.norm((np.eye(3) - np.outer(d, d)) @ (x - p)) for p, d in zip(points, dirs)])
+    return x, dist
+
+
+class ArmModel:
+    """A 7-DoF S-R-S arm in Pinocchio with its derived geometry.
+
+    Use :meth:`default`, :meth:`from_urdf` or :meth:`from_setup` to build one.
+
+    Attributes:
+        model: Reduced Pinocchio model of the seven arm joints.
+        data: Pinocchio data for :attr:`model` (used by the methods here;
+            not thread-safe).
+        joint_names: The seven joint names, shoulder to wrist.
+        lower: Lower joint limits [rad], shape (7,).
+        upper: Upper joint limits [rad], shape (7,).
+        gravity: Gravity in the base frame [m/s²], shape (3,).
+        up: Unit vector against gravity, in the base frame.
+        shoulder_position: Shoulder centre in the base frame [m] (fixed).
+        upper_arm_length: Shoulder centre to elbow point [m].
+        forearm_length: Elbow point to wrist centre [m].
+        elbow_axial_offset: Offset of the wrist centre along the elbow axis
+            from the elbow point [m] (0 for a planar elbow).
+        wrist_in_hand: Wrist centre in the hand frame [m].
+        hand_frame: Name of the hand frame.
+        accelerometers: The two accelerometers (A nearer the shoulder
+            first as given, B second).
+        urdf_xml: The URDF text the model was built from.
+        urdf_path: The URDF file, or ``None`` for the built-in arm.
+    """
+
+    def __init__(
+        self,
+        full_model: pin.Model,
+        urdf_xml: str,
+        urdf_path: Path | None,
+        joints: list[str] | None,
+        hand_frame: str,
+        gravity: npt.ArrayLike,
+        accelerometers: list | None,
+        srs_tolerance: float = SRS_TOLERANCE,
+    ) -> None:
+        self.urdf_xml = urdf_xml
+        self.urdf_path = urdf_path
+        self._full_model = full_model
+        where = str(urdf_path) if urdf_path is not None else "the built-in arm"
+        self._where = where
+
+        gravity = np.asarray(gravity, dtype=float).reshape(-1)
+        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)) or np.linalg.norm(gravity) < 1e-6:
+            raise InputError(f"gravity must be a finite non-zero 3-vector in the base frame [m/s²], got {gravity!r}")
+        self.gravity = gravity
+        self.up = -gravity / np.linalg.norm(gravity)
+
+        # --- pick the seven joints and lock the rest -------------------------
+        all_joints = [full_model.names[i] for i in range(1, full_model.njoints)]
+        if joints is None:
+            if len(all_joints) == 7:
+                joints = all_joints
+            elif all(j in all_joints for j in JOINT_NAMES):
+                joints = list(JOINT_NAMES)
+            else:
+                raise ModelError(
+                    f"{where} has {len(all_joints)} moving joints; name the 7 arm joints "
+                    f"(shoulder to wrist) with joints=[...]; available: {all_joints}"
+                )
+        joints = list(joints)
+        if len(joints) != 7:
+            raise ModelError(f"joints must name exactly 7 joints (shoulder to wrist), got {len(joints)}: {joints}")
+        for j in joints:
+            if j not in all_joints:
+                raise JointNotFound(j, all_joints, where)
+        if len(set(joints)) != 7:
+            raise ModelError(f"joints {joints} name a joint twice")
+        for j in joints:
+            jm = full_model.joints[full_model.getJointId(j)]
+            if jm.shortname() not in _REVOLUTE_SHORTNAMES:
+                kind = "continuous (unbounded revolute)" if jm.shortname().startswith("JointModelRUB") else jm.shortname()
+                raise ModelError(
+                    f"joint {j!r} in {where} is {kind}; the 7 arm joints must be revolute joints with limits"
+                )
+        lock = [full_model.getJointId(j) for j in all_joints if j not in joints]
+        q_ref = pin.neutral(full_model)
+        self._lock_ids = lock
+        self._q_ref = q_ref
+        model = pin.buildReducedModel(full_model, lock, q_ref) if lock else pin.Model(full_model)
+        model.gravity = pin.Motion(gravity, np.zeros(3))
+        self.joint_names = tuple(joints)
+        ids = [model.getJointId(j) for j in joints]
+        for k in range(1, 7):
+            if model.parents[ids[k]] != ids[k - 1]:
+                parent = model.names[model.parents[ids[k]]]
+                raise ModelError(
+                    f"joints must form a serial chain shoulder to wrist: the parent of {joints[k]!r} "
+                    f"is {parent!r}, not {joints[k - 1]!r} (in {where})"
+                )
+        if model.nq != 7:
+            raise ModelError(f"reduced model has nq={model.nq}, expected 7")
+        # Joint order in the reduced model equals chain order, so q is indexed
+        # like joint_names.
+        self._joint_ids = ids
+        self.model = model
+        self.data = model.createData()
+        self.nq = 7
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        for k, j in enumerate(joints):
+            lo, hi = self.lower[k], self.upper[k]
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ModelError(f"joint {j!r} in {where} has no usable limits (lower={lo}, upper={hi})")
+
+        # --- frames ------------------------------------------------------------
+        self._frame_names = [f.name for f in model.frames]
+        self.hand_frame = hand_frame
+        self.hand_frame_id = self.frame_id(hand_frame)
+        if model.frames[self.hand_frame_id].parentJoint != ids[6]:
+            raise ModelError(
+                f"hand frame {hand_frame!r} is moved by joint "
+                f"{model.names[model.frames[self.hand_frame_id].parentJoint]!r}, not by the last arm "
+                f"joint {joints[6]!r} (in {where})"
+            )
+
+        # --- S-R-S geometry at the neutral configuration ----------------------
+        q0 = pin.neutral(model)
+        pin.forwardKinematics(model, self.data, q0)
+        pts, dirs = [], []
+        for jid in ids:
+            m = self.data.oMi[jid]
+            pts.append(m.translation.copy())
+            dirs.append(m.rotation @ self._axis_local(jid))
+        self._axes_local = [self._axis_local(j) for j in ids]
+        for group, label in (((0, 1, 2), "shoulder"), ((4, 5, 6), "wrist")):
+            x, dist = _intersect_lines([pts[i] for i in group], [dirs[i] for i in group])
+            names = [joints[i] for i in group]
+            d3 = np.array([dirs[i] for i in group])
+            if abs(np.linalg.det(d3)) < 1e-6:
+                raise NotSRSError(
+                    f"the {label} axes of joints {names} in {where} are coplanar or parallel; a spherical "
+                    f"{label} needs three independent axes",
+                    names,
+                    0.0,
+                )
+            if dist.max() > srs_tolerance:
+                worst = names[int(np.argmax(dist))]
+                raise NotSRSError(
+                    f"not an S-R-S arm: the {label} axes of joints {names} in {where} do not meet in a "
+                    f"point (joint {worst!r} misses it by {dist.max() * 1000:.3f} mm; tolerance "
+                    f"{srs_tolerance * 1000:.3f} mm)",
+                    names,
+                    float(dist.max()),
+                )
+            if label == "shoulder":
+                shoulder = x
+            else:
+                wrist = x
+        self.shoulder_position = shoulder
+        # Elbow point: foot of the shoulder centre on the elbow axis.
+        p4, d4 = pts[3], dirs[3]
+        elbow = p4 + d4 * float(d4 @ (shoulder - p4))
+        self.upper_arm_length = float(np.linalg.norm(elbow - shoulder))
+        self.forearm_length = float(np.linalg.norm(wrist - elbow))
+        self.elbow_axial_offset = float(d4 @ (wrist - elbow))
+        if self.upper_arm_length < 1e-4:
+            raise NotSRSError(
+                f"the elbow axis of joint {joints[3]!r} passes through the shoulder centre in {where}",
+                [joints[3]],
+                self.upper_arm_length,
+            )
+        if np.linalg.norm((np.eye(3) - np.outer(d4, d4)) @ (wrist - elbow)) < 1e-4:
+            raise NotSRSError(
+                f"the elbow axis of joint {joints[3]!r} passes through the wrist centre in {where}",
+                [joints[3]],
+                0.0,
+            )
+        o3 = self.data.oMi[ids[2]]
+        o6 = self.data.oMi[ids[6]]
+        self.elbow_in_upper_arm = o3.actInv(elbow)
+        self.wrist_in_last = o6.actInv(wrist)
+        pin.updateFramePlacements(model, self.data)
+        self.wrist_in_hand = self.data.oMf[self.hand_frame_id].actInv(wrist)
+        self._axes_neutral = np.array(dirs)
+        self._points_neutral = np.array(pts)
+
+        # --- accelerometers -----------------------------------------------------
+        if accelerometers is None:
+            accelerometers = ["acc_a", "acc_b"]
+        accelerometers = list(accelerometers)
+        if len(accelerometers) != 2:
+            raise ModelError(f"the method needs exactly two accelerometers, got {len(accelerometers)}")
+        sensor_ids = []
+        for acc in accelerometers:
+            if isinstance(acc, str):
+                sensor_ids.append(self.frame_id(acc))
+            else:
+                if isinstance(acc, dict):
+                    acc = AccelerometerPlacement(**acc)
+                sensor_ids.append(self._add_frame(acc))
+        self.data = self.model.createData()
+        self._frame_names = [f.name for f in self.model.frames]
+        sensors = []
+        pin.framesForwardKinematics(self.model, self.data, q0)
+        axis_world = (shoulder - elbow) / self.upper_arm_length
+        for fid in sensor_ids:
+            frame = self.model.frames[fid]
+            if frame.parentJoint != ids[2]:
+                raise ModelError(
+                    f"accelerometer {frame.name!r} is moved by joint {self.model.names[frame.parentJoint]!r}; "
+                    f"it must be on the upper arm, moved by {joints[2]!r} (in {where})"
+                )
+            om = self.data.oMf[fid]
+            p = om.translation
+            dist = float((p - shoulder) @ (-axis_world))
+            perp = (p - shoulder) - (-axis_world) * dist
+            sensors.append(
+                Accelerometer(
+                    name=frame.name,
+                    frame_id=fid,
+                    distance=dist,
+                    axis=om.rotation.T @ axis_world,
+                    offset=om.rotation.T @ perp,
+                    position_upper_arm=o3.actInv(p),
+                )
+            )
+        self.accelerometers = tuple(sensors)
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def default(cls) -> ArmModel:
+        """The shipped right arm (``urdf/human_arm.urdf``, z up, gravity -z).
+
+        The text is produced by :func:`armik_pin.anthropometry.generate_urdf`,
+        which also wrote the shipped file (a test checks they are identical).
+        """
+        xml = generate_urdf()
+        return cls(pin.buildModelFromXML(xml), xml, None, None, "hand", (0.0, 0.0, -9.81), None)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        joints: list[str] | None = None,
+        hand_frame: str = "hand",
+        gravity: npt.ArrayLike = (0.0, 0.0, -9.81),
+        accelerometers: list | None = None,
+        srs_tolerance: float = SRS_TOLERANCE,
+    ) -> ArmModel:
+        """Load an arm from a URDF file.
+
+        Args:
+            path: URDF file.
+            joints: The 7 arm joints, shoulder to wrist; every other joint is
+                locked at its neutral value. ``None``: the URDF's joints when
+                it has exactly seven, else the default joint names.
+            hand_frame: Frame whose pose is measured (URDF link name).
+            gravity: Gravity in the base frame [m/s²].
+            accelerometers: Two items, each a frame name or an
+                :class:`AccelerometerPlacement` (or a dict with its fields);
+                ``None`` means the frames ``acc_a`` and ``acc_b``.
+            srs_tolerance: Largest distance [m] by which the shoulder (wrist)
+                axes may miss a common point.
+
+        Returns:
+            The arm model.
+
+        Raises:
+            ModelError: The file cannot be parsed or is not an S-R-S arm.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"URDF file {str(path)!r} does not exist")
+        xml = path.read_text()
+        try:
+            full = pin.buildModelFromXML(xml)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}") from None
+        return cls(full, xml, path.resolve(), joints, hand_frame, gravity, accelerometers, srs_tolerance)
+
+    @classmethod
+    def from_setup(cls, toml_path: str | Path) -> ArmModel:
+        """Load an arm from a setup TOML file (see the README).
+
+        Args:
+            toml_path: Setup file with a ``[model]`` table and two
+                ``[[accelerometer]]`` tables.
+
+        Returns:
+            The arm model.
+        """
+        from .setup import load_setup
+
+        setup = load_setup(toml_path)
+        return setup.build_model()
+
+    # ------------------------------------------------------------------ helpers
+    def _axis_local(self, jid: int) -> np.ndarray:
+        jm = self.model.joints[jid] if hasattr(self, "model") else None
+        name = jm.shortname() if jm is not None else None
+        if name is None:
+            raise ModelError("internal: model not built")
+        if name == "JointModelRX":
+            return np.array([1.0, 0.0, 0.0])
+        if name == "JointModelRY":
+            return np.array([0.0, 1.0, 0.0])
+        if name == "JointModelRZ":
+            return np.array([0.0, 0.0, 1.0])
+        axis = np.asarray(jm.extract().axis, dtype=float)
+        return axis / np.linalg.norm(axis)
+
+    def _add_frame(self, acc: AccelerometerPlacement) -> int:
+        bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
+        if acc.parent not in bodies:
+            raise FrameNotFound(acc.parent, bodies, f"{self._where} (parent link of accelerometer {acc.name!r})")
+        if acc.name in self._frame_names:
+            raise ModelError(f"accelerometer frame {acc.name!r} already exists in {self._where}")
+        pid = self.model.getFrameId(acc.parent, pin.FrameType.BODY)
+        parent = self.model.frames[pid]
+        placement = parent.placement * _rpy_se3(acc.xyz, acc.rpy)
+        fid = self.model.addFrame(pin.Frame(acc.name, parent.parentJoint, pid, placement, pin.FrameType.OP_FRAME))
+        self._frame_names.append(acc.name)
+        return fid
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of all frames of the reduced model."""
+        return list(self._frame_names)
+
+    def frame_id(self, name: str) -> int:
+        """Index of a frame by name.
+
+        Raises:
+            FrameNotFound: The frame does not exist (the message lists those that do).
+        """
+        if name not in self._frame_names:
+            raise FrameNotFound(name, self._frame_names, self._where)
+        return self.model.getFrameId(name)
+
+    def check_q(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
+        """Validate one configuration.
+
+        Args:
+            q: Joint angles [rad], shape (7,).
+            name: Argument name for the error message.
+
+        Returns:
+            ``q`` as a float array of shape (7,).
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (7,):
+            raise InputError(f"{name} must have shape (7,) (one angle per joint {list(self.joint_names)}), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]
+            raise InputError(f"{name} is not finite at joints {bad}")
+        return q
+
+    def within_limits(self, q: npt.ArrayLike, tol: float = 0.0) -> np.ndarray:
+        """Whether configurations are inside the joint limits.
+
+        Args:
+            q: Joint angles [rad], shape (7,) or (N, 7).
+            tol: Margin [rad] allowed outside the limits.
+
+        Returns:
+            Boolean array, shape () or (N,).
+        """
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=-1)
+
+    def random_configurations(self, n: int, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
+        """Uniform random configurations inside the limits.
+
+        Args:
+            n: Number of configurations.
+            rng: Seeded random generator.
+            margin: Distance [rad] kept from each limit.
+
+        Returns:
+            Joint angles [rad], shape (n, 7).
+        """
+        return rng.uniform(self.lower + margin, self.upper - margin, size=(n, 7))
+
+    # ------------------------------------------------------------ kinematics
+    def forward(self, q: npt.ArrayLike) -> pin.Data:
+        """Run ``framesForwardKinematics`` at ``q`` and return :attr:`data`."""
+        pin.framesForwardKinematics(self.model, self.data, self.check_q(q))
+        return self.data
+
+    def frame_placement(self, q: npt.ArrayLike, frame: str) -> pin.SE3:
+        """Pose of a frame in the base frame (translation in m)."""
+        fid = self.frame_id(frame)
+        return self.forward(q).oMf[fid].copy()
+
+    def hand_pose(self, q: npt.ArrayLike) -> pin.SE3:
+        """Pose of the hand frame in the base frame (translation in m)."""
+        return self.forward(q).oMf[self.hand_frame_id].copy()
+
+    def elbow_position(self, q: npt.ArrayLike) -> np.ndarray:
+        """Elbow point (on the elbow axis, nearest the shoulder centre) in the base frame [m]."""
+        return self.forward(q).oMi[self._joint_ids[2]].act(self.elbow_in_upper_arm)
+
+    def wrist_position(self, q: npt.ArrayLike) -> np.ndarray:
+        """Wrist centre (where the three distal axes meet) in the base frame [m]."""
+        return self.forward(q).oMi[self._joint_ids[6]].act(self.wrist_in_last)
+
+    def joint_axes(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Joint axes at ``q``.
+
+        Returns:
+            (points, directions): a point on each axis [m] and its unit
+            direction, both in the base frame, shape (7, 3).
+        """
+        data = self.forward(q)
+        pts = np.array([data.oMi[j].translation for j in self._joint_ids])
+        dirs = np.array([data.oMi[j].rotation @ a for j, a in zip(self._joint_ids, self._axes_local)])
+        return pts, dirs
+
+    @property
+    def joint_axes_local(self) -> np.ndarray:
+        """Each joint's axis in its own joint frame (unit vectors), shape (7, 3)."""
+        return np.array(self._axes_local)
+
+    @property
+    def joint_ids(self) -> tuple[int, ...]:
+        """Pinocchio joint indices of the seven joints in :attr:`model`."""
+        return tuple(self._joint_ids)
+
+    def frame_jacobian(
+        self, q: npt.ArrayLike, frame: str, reference: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED
+    ) -> np.ndarray:
+        """Frame Jacobian (6, 7): linear [m/rad] then angular [1] rows.
+
+        Args:
+            q: Joint angles [rad].
+            frame: Frame name.
+            reference: Pinocchio reference frame of the result (default:
+                at the frame origin, axes of the base frame).
+        """
+        q = self.check_q(q)
+        fid = self.frame_id(frame)
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, reference).copy()
+
+    def build_visual_model(self) -> pin.GeometryModel:
+        """Visual geometry of the reduced model from the URDF (for viewers)."""
+        package_dirs = [str(self.urdf_path.parent)] if self.urdf_path is not None else []
+        geom = pin.buildGeomFromUrdfString(
+            self._full_model, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=package_dirs
+        )
+        if self._lock_ids:
+            _, geom = pin.buildReducedModel(self._full_model, geom, self._lock_ids, self._q_ref)
+        return geom
+
+    def __repr__(self) -> str:
+        return (
+            f"ArmModel({self._where}, joints={list(self.joint_names)}, l_u={self.upper_arm_length:.4f} m, "
+            f"l_f={self.forearm_length:.4f} m, hand={self.hand_frame!r}, "
+            f"accelerometers={[a.name for a in self.accelerometers]})"
+        )
+
+
+def angle_wrap(x: npt.ArrayLike, center: npt.ArrayLike = 0.0) -> np.ndarray:
+    """Wrap angles [rad] into ``[center - pi, center + pi)``."""
+    x = np.asarray(x, dtype=float)
+    return (x - center + math.pi) % (2.0 * math.pi) - math.pi + center

@@ -1,0 +1,1 @@
+"""Estimators: each module implements one method of :func:`armik_pin.estimate`."""
