@@ -318,14 +318,18 @@ class ArmModel:
 
     # ------------------------------------------------------------------ builders
     @classmethod
-    def default(cls) -> ArmModel:
+    def default(cls, accelerometers: list | None = None) -> ArmModel:
         """The shipped right arm (``urdf/human_arm.urdf``, z up, gravity -z).
 
         The text is produced by :func:`armik_pin.anthropometry.generate_urdf`,
         which also wrote the shipped file (a test checks they are identical).
+
+        Args:
+            accelerometers: As in :meth:`from_urdf`; ``None`` means the
+                shipped on-axis frames ``acc_a`` and ``acc_b``.
         """
         xml = generate_urdf()
-        return cls(pin.buildModelFromXML(xml), xml, None, None, "hand", (0.0, 0.0, -9.81), None)
+        return cls(pin.buildModelFromXML(xml), xml, None, None, "hand", (0.0, 0.0, -9.81), accelerometers)
 
     @classmethod
     def from_urdf(
