@@ -1,0 +1,10 @@
+"""pytest configuration: make the test helper modules (``urdf_variants``) importable."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)
