@@ -11,6 +11,7 @@ from .exceptions import (
     InputError,
     JointNotFound,
     MethodNotFound,
+    MissingSamplesWarning,
     ModelError,
     NotSRSError,
     RecordingError,
@@ -18,8 +19,10 @@ from .exceptions import (
     SetupError,
     SolverError,
 )
+from .io import read_recording, validate_recording, write_recording
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .recording import Recording
+from .setup import Setup, load_setup
 from .simulate import Measurements, measure, recording_from_trajectory
 
 __version__ = "0.1.0"
@@ -36,16 +39,22 @@ __all__ = [
     "JointNotFound",
     "Measurements",
     "MethodNotFound",
+    "MissingSamplesWarning",
     "ModelError",
     "NotSRSError",
     "Recording",
     "RecordingError",
     "SensorGeometryError",
+    "Setup",
     "SetupError",
     "SolverError",
     "available_methods",
     "estimate",
     "generate_urdf",
+    "load_setup",
     "measure",
+    "read_recording",
     "recording_from_trajectory",
+    "validate_recording",
+    "write_recording",
 ]

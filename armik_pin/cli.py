@@ -81,10 +81,11 @@ def _parse_initial(text: str | None):
 
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, write_estimate
+    from .io import read_recording, validate_recording, write_estimate
 
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
+    validate_recording(rec, arm)
     est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial))
     write_estimate(est, args.output, with_std=args.with_std)
     counts = est.status_counts()

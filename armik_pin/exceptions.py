@@ -152,3 +152,21 @@ class SolverError(ArmikError):
 
 class InputError(ArmikError):
     """An argument has the wrong shape, type or value (names the argument)."""
+
+
+class MissingSamplesWarning(UserWarning):
+    """A recording has missing samples (NaN or empty cells, e.g. occluded
+    markers); they are kept as NaN and flagged in ``Recording.missing``.
+
+    Attributes:
+        path: The file, if any.
+        count: Number of missing samples.
+        rows: Rows of the first missing samples (CSV: line numbers in the
+            file; NPZ: 1-based sample numbers).
+    """
+
+    def __init__(self, message: str, path: str | None = None, count: int = 0, rows: Iterable[int] = ()) -> None:
+        self.path = None if path is None else str(path)
+        self.count = int(count)
+        self.rows = list(rows)
+        super().__init__(message)

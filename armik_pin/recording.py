@@ -8,6 +8,7 @@ and flagged in :attr:`Recording.missing`, never dropped or interpolated.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -122,6 +123,32 @@ class Recording:
                 path=self.source,
             )
         return np.column_stack([self.reference[j] for j in joint_names])
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> Recording:
+        """Read a recording CSV (see :func:`armik_pin.io.read_csv`)."""
+        from .io import read_csv
+
+        return read_csv(path)
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write the recording as CSV, bit-exact (see :func:`armik_pin.io.write_csv`)."""
+        from .io import write_csv
+
+        write_csv(self, path)
+
+    @classmethod
+    def from_npz(cls, path: str | Path) -> Recording:
+        """Read a recording NPZ (see :func:`armik_pin.io.read_npz`)."""
+        from .io import read_npz
+
+        return read_npz(path)
+
+    def to_npz(self, path: str | Path) -> None:
+        """Write the recording as NPZ (see :func:`armik_pin.io.write_npz`)."""
+        from .io import write_npz
+
+        write_npz(self, path)
 
     def slice(self, start: int, stop: int) -> Recording:
         """Samples ``start:stop`` as a new recording."""

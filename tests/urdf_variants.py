@@ -300,7 +300,7 @@ def unaligned(tmp_path: Path) -> Variant:
 
 
 def whole_body(tmp_path: Path, arm: str = "right") -> Variant:
-    """Both arms on a torso joint plus a robot with a handle: 7 arm joints among 17.
+    """Both arms on a torso joint plus a robot with a handle: 7 arm joints among 16.
 
     Root ``pelvis``; revolute ``torso_yaw`` (neutral 0) carries ``thorax``
     :data:`TORSO_HEIGHT` above; the default right arm and a left arm (names
@@ -342,7 +342,7 @@ def whole_body(tmp_path: Path, arm: str = "right") -> Variant:
     if arm == "right":
         kwargs = {"joints": list(JOINT_NAMES)}
         return Variant(
-            "whole_body", path, kwargs, "right arm of a two-arm torso + robot URDF (17 joints)", base=base
+            "whole_body", path, kwargs, "right arm of a two-arm torso + robot URDF (16 joints)", base=base
         )
     if arm != "left":
         raise ValueError(f"arm {arm!r} not in ['left', 'right']")
@@ -356,7 +356,7 @@ def whole_body(tmp_path: Path, arm: str = "right") -> Variant:
         "whole_body_left",
         path,
         kwargs,
-        "left arm of a two-arm torso + robot URDF (17 joints)",
+        "left arm of a two-arm torso + robot URDF (16 joints)",
         base=base,
         mirrored=True,
         link_names=names,

@@ -1,0 +1,469 @@
+"""Reading and writing recordings (CSV, NPZ) and estimates (CSV).
+
+Recording CSV: one header row, then one row per sample, SI units::
+
+    t, hand_x, hand_y, hand_z, hand_qx, hand_qy, hand_qz, hand_qw,
+    acc_a_x, acc_a_y, acc_a_z, acc_b_x, acc_b_y, acc_b_z[, ref_<joint>...]
+
+``t`` [s] strictly increasing; ``hand_x..z`` [m] hand-frame origin in the
+base frame; ``hand_qx..qw`` unit quaternion base←hand (x, y, z, w order);
+``acc_a_*``, ``acc_b_*`` [m/s²] specific force in each sensor's own frame;
+optional ``ref_<joint name>`` [rad] reference angles. An empty cell or
+``nan`` in a measurement column is a missing sample: kept as NaN, flagged in
+:attr:`Recording.missing` and reported with a :class:`MissingSamplesWarning`.
+NPZ holds the same names as keys, each a 1-D float array of length N.
+
+Floats are written with ``repr`` (shortest round-trip form), so
+write-then-read is bit-exact.
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import math
+import sys
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import InputError, JointNotFound, MissingSamplesWarning, RecordingError
+from .recording import Recording
+
+#: Time column [s].
+TIME_COLUMN = "t"
+#: Hand-frame origin in the base frame [m].
+HAND_POSITION_COLUMNS = ("hand_x", "hand_y", "hand_z")
+#: Unit quaternion base←hand, (x, y, z, w) order.
+HAND_QUATERNION_COLUMNS = ("hand_qx", "hand_qy", "hand_qz", "hand_qw")
+#: Specific force of accelerometer A in its frame [m/s²].
+ACC_A_COLUMNS = ("acc_a_x", "acc_a_y", "acc_a_z")
+#: Specific force of accelerometer B in its frame [m/s²].
+ACC_B_COLUMNS = ("acc_b_x", "acc_b_y", "acc_b_z")
+#: Measurement columns (a NaN in any of them makes the sample missing).
+MEASUREMENT_COLUMNS = HAND_POSITION_COLUMNS + HAND_QUATERNION_COLUMNS + ACC_A_COLUMNS + ACC_B_COLUMNS
+#: Every column a recording must have, in file order.
+REQUIRED_COLUMNS = (TIME_COLUMN,) + MEASUREMENT_COLUMNS
+#: Prefix of the optional reference-angle columns [rad].
+REFERENCE_PREFIX = "ref_"
+#: Largest allowed deviation of a hand quaternion's norm from 1.
+QUATERNION_TOLERANCE = 1e-6
+#: How many rows a missing-sample warning lists.
+_LIST_ROWS = 10
+
+_QUAT_LABEL = "hand_qx..hand_qw"
+
+
+def _valid_columns_text() -> str:
+    return "[" + ", ".join(REQUIRED_COLUMNS) + ", ref_<joint name>...]"
+
+
+def _check_columns(names: list[str], path: str, what: str = "column") -> list[str]:
+    """Validate header names; returns the reference joint names in order."""
+    seen: set[str] = set()
+    refs: list[str] = []
+    for name in names:
+        if name in seen:
+            raise RecordingError(f"duplicate {what} {name!r}", path=path, row=1 if what == "column" else None, column=name)
+        seen.add(name)
+        if name in REQUIRED_COLUMNS:
+            continue
+        if name.startswith(REFERENCE_PREFIX) and len(name) > len(REFERENCE_PREFIX):
+            refs.append(name[len(REFERENCE_PREFIX) :])
+            continue
+        raise RecordingError(
+            f"unknown {what} {name!r}; valid {what}s are {_valid_columns_text()}",
+            path=path,
+            row=1 if what == "column" else None,
+            column=name,
+        )
+    missing = [c for c in REQUIRED_COLUMNS if c not in seen]
+    if missing:
+        raise RecordingError(
+            f"missing {what}s {missing}; a recording needs {_valid_columns_text()}",
+            path=path,
+            row=1 if what == "column" else None,
+            column=missing[0],
+        )
+    return refs
+
+
+def _validate_values(
+    columns: dict[str, np.ndarray], rows: np.ndarray, path: str, sample_word: str
+) -> np.ndarray:
+    """Checks shared by CSV and NPZ: time, finiteness, quaternion norms.
+
+    Args:
+        columns: Name -> values, shape (N,).
+        rows: Row label of each sample (CSV line numbers or sample numbers).
+        path: File name for messages.
+        sample_word: ``"row"`` or ``"sample"`` for the warning text.
+
+    Returns:
+        Missing-sample mask, shape (N,).
+    """
+    t = columns[TIME_COLUMN]
+    bad = ~np.isfinite(t)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise RecordingError(
+            f"time is {'missing' if math.isnan(t[k]) else 'not finite'} ({t[k]!r}); every sample needs a time [s]",
+            path=path,
+            row=int(rows[k]),
+            column=TIME_COLUMN,
+        )
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.flatnonzero(dt <= 0)[0]) + 1
+        raise RecordingError(
+            f"time does not increase: {t[k]!r} s after {t[k - 1]!r} s ({sample_word} {int(rows[k - 1])})",
+            path=path,
+            row=int(rows[k]),
+            column=TIME_COLUMN,
+        )
+    for name, values in columns.items():
+        inf = np.isinf(values)
+        if inf.any():
+            k = int(np.flatnonzero(inf)[0])
+            raise RecordingError(
+                f"value {values[k]!r} is infinite (use an empty cell or nan for a missing sample)",
+                path=path,
+                row=int(rows[k]),
+                column=name,
+            )
+    quat = np.column_stack([columns[c] for c in HAND_QUATERNION_COLUMNS])
+    known = np.all(np.isfinite(quat), axis=1)
+    norm = np.linalg.norm(quat, axis=1)
+    off = known & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)
+    if off.any():
+        k = int(np.flatnonzero(off)[0])
+        raise RecordingError(
+            f"hand quaternion {quat[k].tolist()} has norm {norm[k]!r}, not 1 within {QUATERNION_TOLERANCE:g} "
+            "(it must be a unit quaternion base←hand in x, y, z, w order)",
+            path=path,
+            row=int(rows[k]),
+            column=_QUAT_LABEL,
+        )
+    meas = np.column_stack([columns[c] for c in MEASUREMENT_COLUMNS])
+    return ~np.all(np.isfinite(meas), axis=1)
+
+
+def _warn_missing(missing: np.ndarray, rows: np.ndarray, path: str, sample_word: str) -> None:
+    count = int(missing.sum())
+    if count == 0:
+        return
+    first = [int(r) for r in rows[missing][:_LIST_ROWS]]
+    more = ", ..." if count > _LIST_ROWS else ""
+    msg = (
+        f"{path}: {count} of {missing.size} samples have missing measurements ({sample_word}s "
+        f"{', '.join(map(str, first))}{more}); kept as NaN and flagged in Recording.missing"
+    )
+    warnings.warn(MissingSamplesWarning(msg, path=path, count=count, rows=first), stacklevel=3)
+
+
+def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str) -> Recording:
+    return Recording(
+        t=columns[TIME_COLUMN],
+        hand_position=np.column_stack([columns[c] for c in HAND_POSITION_COLUMNS]),
+        hand_quaternion=np.column_stack([columns[c] for c in HAND_QUATERNION_COLUMNS]),
+        acc_a=np.column_stack([columns[c] for c in ACC_A_COLUMNS]),
+        acc_b=np.column_stack([columns[c] for c in ACC_B_COLUMNS]),
+        reference={j: columns[REFERENCE_PREFIX + j] for j in refs},
+        source=path,
+    )
+
+
+# ------------------------------------------------------------------------ CSV
+def _parse_cell(text: str, path: str, line: int, column: str) -> float:
+    s = text.strip()
+    if s == "":
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        raise RecordingError(f"cell {text!r} is not a number", path=path, row=line, column=column) from None
+
+
+def read_csv(path: str | Path) -> Recording:
+    """Read a recording CSV (format in the module docstring and the README).
+
+    Args:
+        path: The CSV file.
+
+    Returns:
+        The recording; missing samples are NaN and flagged in
+        :attr:`Recording.missing` (and reported with a
+        :class:`MissingSamplesWarning`).
+
+    Raises:
+        RecordingError: The file is empty or malformed (the message names
+            the file, the row — its line number — and the column).
+    """
+    p = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise RecordingError("file does not exist", path=p) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
+    if text.strip() == "":
+        raise RecordingError(f"the file is empty; it needs a header row {_valid_columns_text()} and samples", path=p)
+    reader = csv.reader(_io.StringIO(text))
+    header = next(reader)
+    header_line = reader.line_num
+    names = [h.strip() for h in header]
+    for k, name in enumerate(names):
+        if name == "":
+            raise RecordingError(
+                f"header cell {k + 1} is empty; valid columns are {_valid_columns_text()}", path=p, row=header_line
+            )
+    refs = _check_columns(names, p)
+    width = len(names)
+    values: list[list[float]] = []
+    lines: list[int] = []
+    blank_at: int | None = None
+    for row in reader:
+        line = reader.line_num
+        if not row or (len(row) == 1 and row[0].strip() == ""):
+            if blank_at is None:
+                blank_at = line
+            continue
+        if blank_at is not None:
+            raise RecordingError("blank line inside the data (every row must be a sample)", path=p, row=blank_at)
+        if len(row) != width:
+            raise RecordingError(f"row has {len(row)} cells, the header has {width}", path=p, row=line)
+        try:
+            vals = [float(c) if c.strip() else math.nan for c in row]
+        except ValueError:
+            vals = [_parse_cell(c, p, line, names[k]) for k, c in enumerate(row)]
+        values.append(vals)
+        lines.append(line)
+    if not values:
+        raise RecordingError("the file has a header but no samples", path=p, row=header_line + 1)
+    data = np.array(values, dtype=float)
+    rows = np.array(lines)
+    columns = {name: data[:, k].copy() for k, name in enumerate(names)}
+    missing = _validate_values(columns, rows, p, "row")
+    rec = _make_recording(columns, refs, p)
+    _warn_missing(missing, rows, p, "row")
+    return rec
+
+
+def _format_float(x: float) -> str:
+    return repr(float(x))
+
+
+def _write_rows(out, header: list[str], columns: list[np.ndarray]) -> None:
+    out.write(",".join(header) + "\n")
+    for row in np.column_stack(columns).tolist():
+        out.write(",".join(map(_format_float, row)) + "\n")
+
+
+def _recording_columns(rec: Recording) -> tuple[list[str], list[np.ndarray]]:
+    names = list(REQUIRED_COLUMNS)
+    cols = [rec.t]
+    cols += [rec.hand_position[:, i] for i in range(3)]
+    cols += [rec.hand_quaternion[:, i] for i in range(4)]
+    cols += [rec.acc_a[:, i] for i in range(3)]
+    cols += [rec.acc_b[:, i] for i in range(3)]
+    for j, v in rec.reference.items():
+        names.append(REFERENCE_PREFIX + j)
+        cols.append(v)
+    return names, cols
+
+
+def _open_out(path: str | Path):
+    if str(path) == "-":
+        return sys.stdout, False
+    try:
+        return open(path, "w", newline="", encoding="utf-8"), True
+    except OSError as exc:
+        raise RecordingError(f"cannot write the file: {exc}", path=str(path)) from None
+
+
+def write_csv(rec: Recording, path: str | Path) -> None:
+    """Write a recording as CSV (bit-exact floats; NaN as ``nan``).
+
+    Args:
+        rec: The recording.
+        path: Output file, or ``"-"`` for standard output.
+    """
+    names, cols = _recording_columns(rec)
+    out, close = _open_out(path)
+    try:
+        _write_rows(out, names, cols)
+    finally:
+        if close:
+            out.close()
+
+
+# ------------------------------------------------------------------------ NPZ
+def read_npz(path: str | Path) -> Recording:
+    """Read a recording NPZ: the CSV column names as keys, each a 1-D float array.
+
+    Args:
+        path: The NPZ file.
+
+    Returns:
+        The recording (missing samples flagged and warned as for CSV; rows
+        in messages are 1-based sample numbers).
+
+    Raises:
+        RecordingError: Not an NPZ file, missing/unknown keys, wrong shapes
+            or types, or bad values.
+    """
+    p = str(path)
+    if not Path(path).is_file():
+        raise RecordingError("file does not exist", path=p)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            keys = list(npz.files)
+            _check_columns(keys, p, what="key")
+            arrays = {}
+            for k in keys:
+                try:
+                    arrays[k] = npz[k]
+                except ValueError as exc:
+                    raise RecordingError(f"array cannot be read without pickle ({exc})", path=p, column=k) from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
+    except ValueError as exc:
+        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
+    n = None
+    columns: dict[str, np.ndarray] = {}
+    for k in [TIME_COLUMN] + [k for k in keys if k != TIME_COLUMN]:
+        a = arrays[k]
+        if a.ndim != 1:
+            raise RecordingError(f"must be a 1-D array (one value per sample), got shape {a.shape}", path=p, column=k)
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise RecordingError(f"must hold numbers, got dtype {a.dtype}", path=p, column=k)
+        if n is None:
+            n = a.shape[0]
+        elif a.shape[0] != n:
+            raise RecordingError(f"has {a.shape[0]} samples, 't' has {n}", path=p, column=k)
+        columns[k] = a.astype(float)
+    if n == 0:
+        raise RecordingError("the recording has no samples", path=p, column=TIME_COLUMN)
+    rows = np.arange(1, n + 1)
+    missing = _validate_values(columns, rows, p, "sample")
+    refs = [k[len(REFERENCE_PREFIX) :] for k in keys if k.startswith(REFERENCE_PREFIX)]
+    rec = _make_recording(columns, refs, p)
+    _warn_missing(missing, rows, p, "sample")
+    return rec
+
+
+def write_npz(rec: Recording, path: str | Path) -> None:
+    """Write a recording as NPZ (uncompressed; keys are the CSV column names).
+
+    Args:
+        rec: The recording.
+        path: Output file (``.npz``).
+    """
+    names, cols = _recording_columns(rec)
+    try:
+        with open(path, "wb") as f:
+            np.savez(f, **{n: np.asarray(c, dtype=float) for n, c in zip(names, cols)})
+    except OSError as exc:
+        raise RecordingError(f"cannot write the file: {exc}", path=str(path)) from None
+
+
+# ----------------------------------------------------------------- dispatch
+_READERS = {".csv": read_csv, ".npz": read_npz}
+_WRITERS = {".csv": write_csv, ".npz": write_npz}
+
+
+def _suffix(path: str | Path, table: dict) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix not in table:
+        raise RecordingError(
+            f"unknown recording format {suffix or '(no extension)'!r}; valid extensions are {sorted(table)}",
+            path=str(path),
+        )
+    return suffix
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Read a recording, CSV or NPZ by the file extension.
+
+    Args:
+        path: A ``.csv`` or ``.npz`` file (formats in the README).
+
+    Returns:
+        The recording (missing samples kept as NaN, flagged and warned).
+
+    Raises:
+        RecordingError: Unknown extension or malformed file.
+    """
+    return _READERS[_suffix(path, _READERS)](path)
+
+
+def write_recording(rec: Recording, path: str | Path) -> None:
+    """Write a recording, CSV or NPZ by the file extension (``"-"``: CSV to stdout).
+
+    Args:
+        rec: The recording.
+        path: A ``.csv`` or ``.npz`` file, or ``"-"``.
+    """
+    if str(path) == "-":
+        write_csv(rec, path)
+        return
+    _WRITERS[_suffix(path, _WRITERS)](rec, path)
+
+
+def validate_recording(rec: Recording, arm) -> None:
+    """Check a recording's reference columns against an arm's joint names.
+
+    Args:
+        rec: The recording.
+        arm: The :class:`~armik_pin.model.ArmModel` it will be used with.
+
+    Raises:
+        JointNotFound: A ``ref_<joint>`` column names no joint of the arm
+            (the message lists the arm's joints and the file).
+    """
+    names = list(arm.joint_names)
+    for j in rec.reference:
+        if j not in names:
+            where = f"{rec.source}, column {REFERENCE_PREFIX + j!r}" if rec.source else f"column {REFERENCE_PREFIX + j!r}"
+            raise JointNotFound(j, names, where)
+
+
+# ------------------------------------------------------------------ estimates
+def write_estimate(est, path: str | Path, with_std: bool = False) -> None:
+    """Write an estimate as CSV: ``t``, one column per joint [rad], ``status``.
+
+    Args:
+        est: The :class:`~armik_pin.estimate.Estimate`.
+        path: Output file, or ``"-"`` for standard output.
+        with_std: Also write ``std_<joint>`` columns [rad] (one standard
+            deviation); only for methods that provide it.
+
+    Raises:
+        InputError: ``with_std`` but the method has no standard deviation.
+    """
+    names = [TIME_COLUMN] + list(est.joint_names)
+    cols = [np.asarray(est.t, dtype=float)] + [np.asarray(est.q, dtype=float)[:, i] for i in range(len(est.joint_names))]
+    if with_std:
+        if est.std is None:
+            raise InputError(
+                f"method {est.method!r} gives no standard deviation; std_<joint> columns need a method that has one"
+            )
+        std = np.asarray(est.std, dtype=float)
+        std_names = ["std_" + j for j in est.joint_names]
+    out, close = _open_out(path)
+    try:
+        header = names + ["status"] + (std_names if with_std else [])
+        out.write(",".join(header) + "\n")
+        q_rows = np.column_stack(cols).tolist()
+        std_rows = std.tolist() if with_std else None
+        status = [str(s) for s in np.asarray(est.status).tolist()]
+        for i, row in enumerate(q_rows):
+            cells = [_format_float(v) for v in row] + [status[i]]
+            if std_rows is not None:
+                cells += [_format_float(v) for v in std_rows[i]]
+            out.write(",".join(cells) + "\n")
+    finally:
+        if close:
+            out.close()

@@ -1,0 +1,251 @@
+"""The setup file (TOML): which arm model and where the accelerometers are.
+
+Example::
+
+    [model]
+    urdf = "subject.urdf"          # relative to this file; omit for the shipped arm
+    joints = ["shoulder_flexion", "shoulder_abduction", "shoulder_rotation",
+              "elbow_flexion", "forearm_pronation", "wrist_flexion", "wrist_deviation"]
+    hand_frame = "hand"
+    gravity = [0.0, 0.0, -9.81]    # [m/s²] in the URDF base frame
+
+    [[accelerometer]]              # the first table is A
+    name = "acc_a"
+    parent = "upper_arm"           # a link of the URDF
+    xyz = [0.0, 0.0, -0.08]        # [m] in the parent link frame
+    rpy = [1.5707963267948966, 0.0, 0.0]   # [rad] URDF roll-pitch-yaw
+
+    [[accelerometer]]              # the second is B
+    frame = "acc_b"                # or: an existing URDF frame
+
+Every key is optional; no ``[[accelerometer]]`` table means the URDF frames
+``acc_a`` and ``acc_b``; otherwise there must be exactly two.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from .exceptions import SetupError
+from .model import AccelerometerPlacement, ArmModel
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+_TOP_KEYS = ("model", "accelerometer")
+_MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity")
+_PLACEMENT_KEYS = ("name", "parent", "xyz", "rpy")
+_FRAME_KEYS = ("frame",)
+
+#: Gravity [m/s²] in the base frame when the setup does not give one.
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """A parsed setup file.
+
+    Attributes:
+        path: The setup file (``None`` when built in code).
+        urdf: The URDF file (resolved), or ``None`` for the shipped arm.
+        joints: The 7 arm joints, shoulder to wrist, or ``None`` (the URDF's own).
+        hand_frame: Frame whose pose is measured.
+        gravity: Gravity in the base frame [m/s²].
+        accelerometers: Two entries (A, B): a URDF frame name or an
+            :class:`AccelerometerPlacement`; ``None`` means ``acc_a``, ``acc_b``.
+    """
+
+    path: Path | None = None
+    urdf: Path | None = None
+    joints: tuple[str, ...] | None = None
+    hand_frame: str = "hand"
+    gravity: tuple[float, float, float] = DEFAULT_GRAVITY
+    accelerometers: tuple[str | AccelerometerPlacement, ...] | None = None
+
+    def build_model(self) -> ArmModel:
+        """The arm model this setup describes.
+
+        Returns:
+            The :class:`ArmModel` (the shipped arm when :attr:`urdf` is ``None``).
+
+        Raises:
+            ModelError: The URDF, joints, frames or links do not fit (the
+                message lists what exists).
+        """
+        accs = list(self.accelerometers) if self.accelerometers is not None else None
+        joints = list(self.joints) if self.joints is not None else None
+        if self.urdf is None:
+            import pinocchio as pin
+
+            from .anthropometry import generate_urdf
+
+            if joints is None and self.hand_frame == "hand" and tuple(self.gravity) == DEFAULT_GRAVITY:
+                return ArmModel.default(accelerometers=accs)
+            xml = generate_urdf()
+            return ArmModel(pin.buildModelFromXML(xml), xml, None, joints, self.hand_frame, self.gravity, accs)
+        return ArmModel.from_urdf(
+            self.urdf, joints=joints, hand_frame=self.hand_frame, gravity=self.gravity, accelerometers=accs
+        )
+
+
+def _choices(valid) -> str:
+    return "[" + ", ".join(repr(v) for v in valid) + "]"
+
+
+def _type_name(value) -> str:
+    return type(value).__name__
+
+
+def _string(value, path: str, key: str) -> str:
+    if not isinstance(value, str) or value == "":
+        raise SetupError(f"must be a non-empty string, got {_type_name(value)} {value!r}", path=path, key=key)
+    return value
+
+
+def _vector3(value, path: str, key: str, unit: str) -> tuple[float, float, float]:
+    ok = (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+    if not ok:
+        raise SetupError(f"must be a list of 3 numbers {unit}, got {value!r}", path=path, key=key)
+    out = tuple(float(v) for v in value)
+    if not all(math.isfinite(v) for v in out):
+        raise SetupError(f"must be finite, got {value!r}", path=path, key=key)
+    return out  # type: ignore[return-value]
+
+
+def _check_keys(table: dict, valid: tuple[str, ...], path: str, prefix: str) -> None:
+    for k in table:
+        if k not in valid:
+            raise SetupError(f"unknown key; valid keys here are {_choices(valid)}", path=path, key=f"{prefix}{k}")
+
+
+def _accelerometer(entry, index: int, path: str):
+    prefix = f"accelerometer[{index}]."
+    if not isinstance(entry, dict):
+        raise SetupError("must be a table", path=path, key=f"accelerometer[{index}]")
+    if "frame" in entry:
+        others = [k for k in entry if k != "frame"]
+        if others:
+            raise SetupError(
+                f"give either frame = \"...\" (an existing URDF frame) or {_choices(_PLACEMENT_KEYS)}, not both "
+                f"(also found {_choices(others)})",
+                path=path,
+                key=f"{prefix}frame",
+            )
+        return _string(entry["frame"], path, f"{prefix}frame")
+    _check_keys(entry, _PLACEMENT_KEYS + _FRAME_KEYS, path, prefix)
+    for k in ("name", "parent"):
+        if k not in entry:
+            raise SetupError(
+                "missing; an accelerometer needs name and parent (and optionally xyz, rpy), or frame",
+                path=path,
+                key=f"{prefix}{k}",
+            )
+    return AccelerometerPlacement(
+        name=_string(entry["name"], path, f"{prefix}name"),
+        parent=_string(entry["parent"], path, f"{prefix}parent"),
+        xyz=_vector3(entry.get("xyz", [0.0, 0.0, 0.0]), path, f"{prefix}xyz", "[m]"),
+        rpy=_vector3(entry.get("rpy", [0.0, 0.0, 0.0]), path, f"{prefix}rpy", "[rad]"),
+    )
+
+
+def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
+    """Validate a setup already parsed from TOML.
+
+    Args:
+        data: The TOML document as a dict.
+        path: The setup file (relative URDF paths are resolved against its
+            folder; the current folder when ``None``).
+
+    Returns:
+        The setup.
+
+    Raises:
+        SetupError: Unknown keys, wrong types, a missing URDF file or not
+            exactly two accelerometers (names the file and the key).
+    """
+    p = None if path is None else str(path)
+    folder = Path(path).resolve().parent if path is not None else Path.cwd()
+    _check_keys(data, _TOP_KEYS, p, "")
+    model = data.get("model", {})
+    if not isinstance(model, dict):
+        raise SetupError("must be a table [model]", path=p, key="model")
+    _check_keys(model, _MODEL_KEYS, p, "model.")
+    urdf = None
+    if "urdf" in model:
+        text = _string(model["urdf"], p, "model.urdf")
+        urdf = Path(text).expanduser()
+        if not urdf.is_absolute():
+            urdf = folder / urdf
+        if not urdf.is_file():
+            raise SetupError(f"URDF file {str(urdf)!r} does not exist", path=p, key="model.urdf")
+    joints = None
+    if "joints" in model:
+        j = model["joints"]
+        if not (isinstance(j, list) and len(j) == 7 and all(isinstance(x, str) and x for x in j)):
+            raise SetupError(
+                f"must be a list of the 7 arm joint names (shoulder to wrist), got {j!r}", path=p, key="model.joints"
+            )
+        joints = tuple(j)
+    hand = _string(model["hand_frame"], p, "model.hand_frame") if "hand_frame" in model else "hand"
+    gravity = _vector3(model["gravity"], p, "model.gravity", "[m/s²]") if "gravity" in model else DEFAULT_GRAVITY
+    if math.sqrt(sum(g * g for g in gravity)) < 1e-6:
+        raise SetupError("gravity must not be zero", path=p, key="model.gravity")
+    accs = None
+    if "accelerometer" in data:
+        tables = data["accelerometer"]
+        if not isinstance(tables, list):
+            raise SetupError("must be [[accelerometer]] tables (an array of tables)", path=p, key="accelerometer")
+        if len(tables) != 2:
+            raise SetupError(
+                f"found {len(tables)} [[accelerometer]] tables; the method needs exactly two (the first is A, "
+                "the second B)",
+                path=p,
+                key="accelerometer",
+            )
+        accs = tuple(_accelerometer(e, i + 1, p) for i, e in enumerate(tables))
+    return Setup(
+        path=None if path is None else Path(path).resolve(),
+        urdf=None if urdf is None else urdf.resolve(),
+        joints=joints,
+        hand_frame=hand,
+        gravity=gravity,
+        accelerometers=accs,
+    )
+
+
+def load_setup(path: str | Path) -> Setup:
+    """Read a setup TOML file (format in the module docstring and the README).
+
+    Args:
+        path: The setup file.
+
+    Returns:
+        The setup; call :meth:`Setup.build_model` for the arm.
+
+    Raises:
+        SetupError: The file is missing, is not valid TOML (keeps the
+            parser's message with the line) or is malformed.
+    """
+    p = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise SetupError("setup file does not exist", path=p) from None
+    except OSError as exc:
+        raise SetupError(f"cannot read the setup file: {exc}", path=p) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SetupError(f"not UTF-8 text: {exc}", path=p) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SetupError(f"invalid TOML: {exc}", path=p) from None
+    return parse_setup(data, path)
