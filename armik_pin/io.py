@@ -160,7 +160,18 @@ def _warn_missing(missing: np.ndarray, rows: np.ndarray, path: str, sample_word:
         f"{path}: {count} of {missing.size} samples have missing measurements ({sample_word}s "
         f"{', '.join(map(str, first))}{more}); kept as NaN and flagged in Recording.missing"
     )
-    warnings.warn(MissingSamplesWarning(msg, path=path, count=count, rows=first), stacklevel=3)
+    warnings.warn(MissingSamplesWarning(msg, path=path, count=count, rows=first), stacklevel=_caller_level())
+
+
+def _caller_level() -> int:
+    """``stacklevel`` that points the warning at the first caller outside armik_pin."""
+    package = str(Path(__file__).resolve().parent)
+    frame = sys._getframe(1)
+    level = 1
+    while frame is not None and str(Path(frame.f_code.co_filename).resolve()).startswith(package):
+        frame = frame.f_back
+        level += 1
+    return level
 
 
 def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str) -> Recording:
