@@ -21,14 +21,40 @@ from .exceptions import (
 )
 from .io import read_recording, validate_recording, write_recording
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
+from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
+from .noise import (
+    ACCELEROMETER_NOISE,
+    ADXL202,
+    ADXL202_WHITE,
+    NOISELESS_ACC,
+    NOISELESS_POSE,
+    OPTICAL_TRACKER,
+    POSE_NOISE,
+    ROBOT_ENCODERS,
+    AccelerometerNoise,
+    PoseNoise,
+)
 from .recording import Recording
 from .setup import Setup, load_setup
-from .simulate import Measurements, measure, recording_from_trajectory
+from .simulate import (
+    Measurements,
+    add_noise,
+    apply_accelerometer_noise,
+    measure,
+    off_axis_placements,
+    recording_from_trajectory,
+    simulate_motion,
+    simulate_session,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ACCELEROMETER_NOISE",
+    "ADXL202",
+    "ADXL202_WHITE",
     "Accelerometer",
+    "AccelerometerNoise",
     "AccelerometerPlacement",
     "ArmModel",
     "ArmParameters",
@@ -41,20 +67,37 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "ModelError",
+    "Motion",
+    "NOISELESS_ACC",
+    "NOISELESS_POSE",
     "NotSRSError",
+    "OPTICAL_TRACKER",
+    "POSE_NOISE",
+    "PoseNoise",
+    "ROBOT_ENCODERS",
     "Recording",
     "RecordingError",
     "SensorGeometryError",
     "Setup",
     "SetupError",
     "SolverError",
+    "TASKS",
+    "Trajectory",
+    "add_noise",
+    "apply_accelerometer_noise",
     "available_methods",
     "estimate",
     "generate_urdf",
     "load_setup",
     "measure",
+    "minimum_jerk",
+    "off_axis_placements",
     "read_recording",
     "recording_from_trajectory",
+    "simulate_motion",
+    "simulate_session",
+    "task_motion",
+    "task_trajectory",
     "validate_recording",
     "write_recording",
 ]

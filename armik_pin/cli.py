@@ -96,8 +96,55 @@ def _cmd_estimate(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------- simulate
+def _add_simulate(sub) -> None:
+    from .motions import TASKS
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p = sub.add_parser("simulate", help="write a simulated recording of a rehabilitation task (CSV or NPZ)")
+    p.add_argument("--task", choices=list(TASKS), default="reach_forward")
+    p.add_argument("--duration", type=float, default=None, help="duration [s] (default: the task's nominal length)")
+    p.add_argument("--rate", type=float, default=100.0, help="sampling rate [Hz] (default 100)")
+    p.add_argument(
+        "--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise model (default adxl202)"
+    )
+    p.add_argument(
+        "--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise model (default encoders)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the motion's variation and of the noise (default 0)")
+    p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
+    p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
+
+
+def _cmd_simulate(args) -> int:
+    from .io import write_recording
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .simulate import simulate_session
+
+    if args.seed < 0:
+        raise ArmikError(f"--seed {args.seed}: must be a non-negative integer")
+    arm = _load_arm(args.setup)
+    rec = simulate_session(
+        arm,
+        task=args.task,
+        duration=args.duration,
+        rate=args.rate,
+        accel_noise=ACCELEROMETER_NOISE[args.noise],
+        pose_noise=POSE_NOISE[args.pose_noise],
+        seed=args.seed,
+    )
+    write_recording(rec, args.output)
+    if args.output != "-":
+        print(
+            f"wrote {args.output}: task {args.task}, {len(rec)} samples at {args.rate:g} Hz "
+            f"({rec.t[-1]:.2f} s), accelerometer noise {args.noise}, pose noise {args.pose_noise}, seed {args.seed}"
+        )
+    return 0
+
+
 _COMMANDS = [
     ("urdf", _add_urdf, _cmd_urdf),
+    ("simulate", _add_simulate, _cmd_simulate),
     ("estimate", _add_estimate, _cmd_estimate),
 ]
 
