@@ -4,6 +4,7 @@ accelerometers (Mihelj & Munih), on any S-R-S URDF arm, with Pinocchio."""
 from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
+from .c3d import MarkerData, read_c3d
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
@@ -19,7 +20,10 @@ from .exceptions import (
     SetupError,
     SolverError,
 )
+from .functional import SphereFit, fit_sphere
 from .io import read_recording, validate_recording, write_recording
+from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
+from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
 from .noise import (
@@ -63,9 +67,13 @@ __all__ = [
     "FrameNotFound",
     "InputError",
     "JointNotFound",
+    "Landmarks",
+    "MarkerData",
+    "MarkerMap",
     "Measurements",
     "MethodNotFound",
     "MissingSamplesWarning",
+    "MocapImport",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
@@ -81,17 +89,24 @@ __all__ = [
     "Setup",
     "SetupError",
     "SolverError",
+    "SphereFit",
+    "SubjectScaling",
     "TASKS",
     "Trajectory",
     "add_noise",
     "apply_accelerometer_noise",
     "available_methods",
+    "compute_landmarks",
     "estimate",
+    "fit_sphere",
     "generate_urdf",
+    "import_c3d",
+    "load_marker_map",
     "load_setup",
     "measure",
     "minimum_jerk",
     "off_axis_placements",
+    "read_c3d",
     "read_recording",
     "recording_from_trajectory",
     "simulate_motion",

@@ -142,10 +142,132 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------- import-c3d
+def _add_import_c3d(sub) -> None:
+    p = sub.add_parser(
+        "import-c3d",
+        help="optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers",
+    )
+    p.add_argument("c3d", help="C3D file (markers; units from POINT:UNITS)")
+    p.add_argument("--markers", required=True, help="marker map TOML (e.g. markers/pyomeca_right_arm.toml)")
+    p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
+    p.add_argument("--urdf-out", default=None, help="write the subject URDF here")
+    p.add_argument(
+        "--setup-out", default=None, help="write a setup TOML for the subject here (URDF next to it unless --urdf-out)"
+    )
+    p.add_argument("--fill-gaps", type=int, default=0, metavar="N", help="fill marker gaps <= N samples (cubic spline; reported)")
+    p.add_argument("--moving-shoulder", action="store_true", help="add the real trunk motion and shoulder translation to the accelerometers")
+    p.add_argument(
+        "--noise", choices=["adxl202", "adxl202-white", "none"], default="adxl202",
+        help="accelerometer noise model (armik_pin.noise presets; default adxl202)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the accelerometer noise")
+    p.add_argument("--cutoff", type=float, default=None, help="low-pass cut-off of the synthesis [Hz] (default 6)")
+    p.add_argument("--report", default=None, help="also write the import report (text) to this file")
+
+
+def _cmd_import_c3d(args) -> int:
+    from .io import write_recording
+    from .mocap import CUTOFF_HZ, import_c3d, setup_text
+
+    if args.fill_gaps < 0:
+        raise ArmikError(f"--fill-gaps {args.fill_gaps}: must be a non-negative number of samples")
+    from .noise import ACCELEROMETER_NOISE
+
+    noise = None if args.noise == "none" else ACCELEROMETER_NOISE[args.noise]
+    result = import_c3d(
+        args.c3d,
+        args.markers,
+        fill_gap=args.fill_gaps,
+        moving_shoulder=args.moving_shoulder,
+        noise=noise,
+        seed=args.seed,
+        cutoff=CUTOFF_HZ if args.cutoff is None else args.cutoff,
+    )
+    write_recording(result.recording, args.output)
+    urdf_out = args.urdf_out
+    if args.setup_out and not urdf_out:
+        urdf_out = str(Path(args.setup_out).with_suffix(".urdf"))
+    if urdf_out:
+        Path(urdf_out).write_text(result.urdf_xml)
+    if args.setup_out:
+        setup_dir = Path(args.setup_out).resolve().parent
+        urdf_path = Path(urdf_out).resolve()
+        try:
+            rel = urdf_path.relative_to(setup_dir).as_posix()
+        except ValueError:
+            rel = urdf_path.as_posix()
+        Path(args.setup_out).write_text(setup_text(result, rel))
+    out = sys.stderr if args.output == "-" else sys.stdout
+    lines = list(result.report)
+    lines.append(f"wrote {args.output}" + (f", {urdf_out}" if urdf_out else "") + (f", {args.setup_out}" if args.setup_out else ""))
+    print("\n".join(lines), file=out)
+    if args.report:
+        Path(args.report).write_text("\n".join(result.report) + "\n")
+    return 0
+
+
+# ------------------------------------------------------------------- validate
+#: Published comparison figures quoted by ``validate`` (one-accelerometer
+#: method with an end-effector robot; see issue 7 and the README).
+PUBLISHED_ELBOW_RMS_CM = 2.0
+PUBLISHED_MEAN_JOINT_RMS_DEG = 3.5
+
+
+def _add_validate(sub) -> None:
+    p = sub.add_parser("validate", help="per-joint RMS [deg] and elbow RMS [cm] of each method against ref_ columns")
+    p.add_argument("recording", help="recording with ref_<joint> columns (.csv or .npz)")
+    p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
+    p.add_argument("--setup", default=None, help="setup TOML (the subject model); default: the shipped arm")
+
+
+def _cmd_validate(args) -> int:
+    import time
+
+    from .estimate import available_methods, estimate
+    from .exceptions import MethodNotFound, RecordingError
+    from .io import read_recording, validate_recording
+    from .metrics import error_report
+
+    methods = available_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in available_methods():
+            raise MethodNotFound(m, available_methods())
+    if not methods:
+        raise ArmikError("--methods: no method given")
+    arm = _load_arm(args.setup)
+    rec = read_recording(args.recording)
+    validate_recording(rec, arm)
+    q_ref = rec.reference_array(arm.joint_names)
+    if q_ref is None:
+        raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
+    short = [j.replace("shoulder_", "sh_").replace("forearm_", "fa_").replace("_flexion", "_flex") for j in arm.joint_names]
+    header = f"{'method':<12}" + "".join(f"{s:>12}" for s in short) + f"{'mean deg':>10}{'elbow cm':>10}{'samples':>9}{'time s':>8}"
+    print(f"{rec.source}: {len(rec)} samples; RMS errors against the ref_ columns")
+    print(header)
+    for m in methods:
+        t0 = time.perf_counter()
+        est = estimate(arm, rec, method=m)
+        dt = time.perf_counter() - t0
+        rep = error_report(est.q, q_ref, arm)
+        print(
+            f"{m:<12}"
+            + "".join(f"{x:12.2f}" for x in rep.rms_deg)
+            + f"{rep.mean_rms_deg:10.2f}{rep.elbow_rms_cm:10.2f}{rep.n_used:9d}{dt:8.2f}"
+        )
+    print(
+        f"published (one accelerometer, end-effector robot): about {PUBLISHED_MEAN_JOINT_RMS_DEG} deg mean joint RMS, "
+        f"about {PUBLISHED_ELBOW_RMS_CM} cm elbow RMS"
+    )
+    return 0
+
+
 _COMMANDS = [
     ("urdf", _add_urdf, _cmd_urdf),
     ("simulate", _add_simulate, _cmd_simulate),
     ("estimate", _add_estimate, _cmd_estimate),
+    ("import-c3d", _add_import_c3d, _cmd_import_c3d),
+    ("validate", _add_validate, _cmd_validate),
 ]
 
 
