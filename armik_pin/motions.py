@@ -398,12 +398,12 @@ TASK_POSES = {
     # Lateral raise: start with the arm at the side (abducted 20°), raise to 65°
     # abduction, short of the shoulder-Euler singularity at 90°.
     "raise_low": _deg(10, 20, 0, 15, 0, 0, 0),
-    "raise_high": _deg(15, 65, 0, 10, 0, 0, 0),
-    # Centre and amplitudes of the drawing loop: the hand draws a circle of
-    # about 13 cm radius in front of the chest.
+    "raise_high": _deg(15, 65, 0, 15, 0, 0, 0),
+    # Centre and amplitudes of the drawing loop: the hand draws a nearly
+    # round loop (radius 11-14 cm) in a frontal plane in front of the chest.
     "circle_center": _deg(55, 22, 10, 60, 0, 0, 0),
-    "circle_cos": _deg(15, 0, 0, 0, 0, 0, 0),
-    "circle_sin": _deg(0, 12, 0, 8, 0, 0, 0),
+    "circle_cos": _deg(14, 0, 0, 0, 0, 0, 0),
+    "circle_sin": _deg(0, 14, 0, 0, 0, 0, 0),
 }
 
 #: Comfortable box of random via-points [deg], intersected with the limits.
@@ -425,9 +425,9 @@ MIN_SWIVEL_TILT = math.radians(25.0)
 # cycle starts and ends at the rest pose.
 _CYCLES = {
     "reach_forward": (("rest", 0.5), ("reach_target", 1.2), ("reach_target", 0.6), ("rest", 1.2), ("rest", 0.5)),
-    "hand_to_mouth": (("rest", 0.5), ("mouth", 1.0), ("mouth", 0.8), ("rest", 1.0), ("rest", 0.5)),
-    "lateral_raise": (("raise_low", 1.0), ("raise_low", 0.5), ("raise_high", 2.0), ("raise_high", 1.0),
-                      ("raise_low", 2.0), ("raise_low", 0.5), ("rest", 1.0)),
+    "hand_to_mouth": (("rest", 0.5), ("mouth", 1.2), ("mouth", 0.8), ("rest", 1.2), ("rest", 0.5)),
+    "lateral_raise": (("rest", 0.5), ("raise_low", 1.0), ("raise_low", 0.5), ("raise_high", 2.0), ("raise_high", 1.0),
+                      ("raise_low", 2.0), ("raise_low", 0.5), ("rest", 1.0), ("rest", 0.5)),
 }
 
 #: Default number of repetitions / loops per task.
@@ -450,7 +450,9 @@ def _limits(arm) -> tuple[np.ndarray, np.ndarray]:
     hi = np.asarray(arm.upper, dtype=float) - LIMIT_MARGIN
     bad = [arm.joint_names[i] for i in np.flatnonzero(lo > hi)]
     if bad:
-        raise InputError(f"joints {bad} have a range smaller than twice the task margin {math.degrees(LIMIT_MARGIN):.0f}°")
+        raise InputError(
+            f"joints {bad} have a range smaller than twice the task margin {math.degrees(LIMIT_MARGIN):.0f}°"
+        )
     return lo, hi
 
 
@@ -561,26 +563,29 @@ def task_motion(arm, task: str = "reach_forward", duration: float | None = None,
     """A named rehabilitation task as a :class:`Motion` (evaluable at any time).
 
     Tasks (nominal timing; speeds as in healthy adults, peak hand speed
-    about 0.5–0.8 m/s):
+    about 0.6–1.2 m/s on the shipped arm):
 
     * ``reach_forward``: from the rest pose (hand on a table) reach forward
       to shoulder height with the elbow nearly straight in 1.2 s, hold
       0.6 s, return in 1.2 s; 2 repetitions (about 8 s).
-    * ``hand_to_mouth``: hand from the table to the mouth in 1.0 s (elbow
-      flexed to 135°, forearm supinated), hold 0.8 s, back in 1.0 s;
-      2 repetitions (about 7.6 s).
-    * ``lateral_raise``: arm at the side (abducted 20°, elbow nearly
-      straight), raise to 65° abduction in 2.0 s, hold 1.0 s, lower in
-      2.0 s, then back to the rest pose (about 8 s).
-    * ``circle_drawing``: approach, then 3 hand circles of about 13 cm
-      radius in front of the chest, 2.5 s per circle, then return (about
-      10.5 s).
+    * ``hand_to_mouth``: hand from the table to the mouth in 1.2 s (elbow
+      flexed to 135°, forearm supinated), hold 0.8 s, back in 1.2 s;
+      2 repetitions (about 8.4 s).
+    * ``lateral_raise``: from the rest pose to the arm at the side
+      (abducted 20°, elbow nearly straight) in 1.0 s, raise to 65°
+      abduction in 2.0 s, hold 1.0 s, lower in 2.0 s, then back to the
+      rest pose (about 9 s).
+    * ``circle_drawing``: approach in 1.0 s, then 3 hand circles (radius
+      11–14 cm, frontal plane, in front of the chest; shoulder flexion and
+      abduction ±14° in quadrature), 2.5 s per circle, then return in
+      1.0 s (about 10.5 s).
     * ``random_reaches``: minimum-jerk reaches between random via-points in
       a comfortable workspace (:data:`RANDOM_BOX_DEG`) with the
       shoulder-wrist line at least 25° from vertical, each lasting
       0.7–2.5 s depending on the distance, with 0.2–0.6 s holds, the
       timing scaled so the last hold ends at the duration (10 s).
 
+    Every task starts and ends with a hold at the rest pose (0.5 s).
     Every pose is varied by up to ±4° per joint and every phase duration by
     ±10% under ``seed``. With ``duration`` the task is repeated the number
     of times closest to fitting and its timing scaled to last exactly
