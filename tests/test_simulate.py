@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from urdf_variants import left, y_up
+from urdf_variants import all_variants, left, y_up
 
 from armik_pin import ArmModel
 from armik_pin.cli import main
@@ -562,6 +562,24 @@ def test_session_on_y_up_arm(y_up_arm):
     # First sample at rest: -Rᵀ g in the y-up world.
     rots = _sensor_rotations(y_up_arm, q[:1])
     np.testing.assert_allclose(rec.acc_a[0], -rots[0][0].T @ y_up_arm.gravity, atol=1e-12)
+
+
+def test_sessions_on_every_variant(tmp_path):
+    """Tasks stay within the limits of every S-R-S variant URDF, sensors read -Rᵀ g at
+    the first (rest) sample, and off-axis placements can be built on each."""
+    for v in all_variants(tmp_path):
+        model = ArmModel.from_urdf(v.path, **v.kwargs)
+        for task in TASKS:
+            rec = simulate_session(model, task, duration=1.0, rate=20.0, accel_noise=NOISELESS_ACC,
+                                   pose_noise=NOISELESS_POSE, seed=1)
+            q = rec.reference_array(model.joint_names)
+            assert np.all(model.within_limits(q)), (v.name, task)
+            rots = _sensor_rotations(model, q[:1])
+            np.testing.assert_allclose(rec.acc_b[0], -rots[0][1].T @ model.gravity, atol=1e-12)
+        off = ArmModel.from_urdf(v.path, **{**v.kwargs, "accelerometers": off_axis_placements(model)})
+        for s, so in zip(model.accelerometers, off.accelerometers):
+            assert abs(so.distance - s.distance) < 1e-9, v.name
+            assert abs(np.linalg.norm(so.offset - s.offset) - 0.01) < 1e-9, v.name
 
 
 # ------------------------------------------------------------------------ CLI
