@@ -1,0 +1,376 @@
+"""The meshcat scene of a session: reference arm, estimated arm and what the
+estimator measured, animated at the recording's real time base.
+
+Scene layout (meshcat paths; every path is under ``/meshcat``):
+
+- ``armik/reference``: the reference arm (the recording's ``ref_`` angles),
+  opaque, in the URDF's own colours; absent without reference columns.
+- ``armik/estimate``: the estimated arm, translucent, in :data:`ESTIMATE_COLOR`.
+  Both are built from the URDF visual geometry by
+  :class:`pinocchio.visualize.MeshcatVisualizer`.
+- ``armik/measured/hand``: the measured hand frame (triad; x red, y green, z blue).
+- ``armik/measured/<sensor name>``: each accelerometer as a small box at its
+  frame on the reference arm (the estimated arm without reference), with a
+  child ``force`` arrow along the measured specific force
+  (:data:`FORCE_SCALE` m per m/s²).
+- ``armik/geometry/shoulder_wrist``: the line from the shoulder centre to the
+  wrist centre derived from the measured hand pose.
+- ``armik/geometry/swivel_circle``: the circle of possible elbow positions and
+  ``armik/geometry/elbow_candidate_0`` / ``_1``: the two elbow solutions of
+  the closed-form estimator (both in the base frame).
+
+All positions are in the model's base frame [m]. The animation holds one
+keyframe per shown sample; samples are decimated to at most ``max_fps`` per
+second and keyframe times are the recording's own times, so playback runs
+at real speed even for irregular sampling.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..estimate import Estimate
+from ..exceptions import InputError
+from ..model import ArmModel
+from ..recording import Recording
+
+#: Root of every armik-pin node in the meshcat tree (under ``/meshcat``).
+ROOT = "armik"
+#: Path of the reference arm (under ``/meshcat``).
+REFERENCE_PATH = f"{ROOT}/reference"
+#: Path of the estimated arm (under ``/meshcat``).
+ESTIMATE_PATH = f"{ROOT}/estimate"
+#: Path of the measured quantities (hand frame, accelerometers).
+MEASURED_PATH = f"{ROOT}/measured"
+#: Path of the derived geometry (shoulder-wrist line, swivel circle, elbow candidates).
+GEOMETRY_PATH = f"{ROOT}/geometry"
+
+#: RGBA of the estimated arm (translucent blue).
+ESTIMATE_COLOR = (0.15, 0.45, 1.0, 0.45)
+#: Length of the specific-force arrow per unit specific force [m per m/s²].
+FORCE_SCALE = 0.01
+#: Edge length of an accelerometer box [m].
+SENSOR_BOX = 0.03
+#: Colours (0xRRGGBB) of the two elbow candidates.
+CANDIDATE_COLORS = (0x22CC44, 0xDD22CC)
+#: Background gradient (top, bottom) RGB.
+BACKGROUND = ((0.97, 0.97, 0.97), (0.82, 0.84, 0.86))
+#: Scale used to hide a node whose quantity is undefined at a sample.
+_HIDDEN = 1e-6
+
+
+def arm_visualizer(arm: ArmModel, vis, root: str, color: tuple[float, float, float, float] | None = None):
+    """Load one arm into a meshcat visualizer from the URDF's visual geometry.
+
+    Args:
+        arm: The arm model.
+        vis: A ``meshcat.Visualizer`` (connected or static, see
+            :func:`armik_pin.viz.static.static_visualizer`).
+        root: Node path under ``/meshcat`` (e.g. :data:`REFERENCE_PATH`).
+        color: RGBA override for every part (alpha < 1 is translucent);
+            ``None`` keeps the URDF colours.
+
+    Returns:
+        The :class:`pinocchio.visualize.MeshcatVisualizer` of the arm.
+    """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    visual = arm.build_visual_model()
+    viz = MeshcatVisualizer(arm.model, None, visual)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName=root, visual_color=None if color is None else list(color))
+    return viz
+
+
+def display_arm(viz, target, q: npt.ArrayLike) -> None:
+    """Place an arm loaded by :func:`arm_visualizer` at ``q`` [rad].
+
+    Args:
+        viz: The arm's :class:`pinocchio.visualize.MeshcatVisualizer`.
+        target: Where the transforms go: its own visualizer, or a frame of a
+            ``meshcat.animation.Animation`` (``animation.at_frame(vis, k)``).
+        q: Joint angles [rad], shape (7,).
+    """
+    own = viz.viewer
+    viz.viewer = target
+    try:
+        viz.display(np.asarray(q, dtype=float))
+    finally:
+        viz.viewer = own
+
+
+def _aligned(axis: npt.ArrayLike, direction: npt.ArrayLike) -> np.ndarray:
+    """Rotation taking the unit vector ``axis`` to the direction of ``direction``."""
+    d = np.asarray(direction, dtype=float)
+    n = np.linalg.norm(d)
+    if not np.isfinite(n) or n < 1e-12:
+        return np.eye(3)
+    return pin.Quaternion.FromTwoVectors(np.asarray(axis, dtype=float), d / n).toRotationMatrix()
+
+
+def _homogeneous(rotation: npt.ArrayLike, translation: npt.ArrayLike) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rotation
+    m[:3, 3] = translation
+    return m
+
+
+def _set_scale(node, scale, animated: bool) -> None:
+    value = [float(s) for s in scale]
+    if animated:
+        node.set_property("scale", "vector3", value)
+    else:
+        node.set_property("scale", value)
+
+
+@dataclass
+class SceneFrames:
+    """Which samples become animation keyframes.
+
+    Attributes:
+        indices: Sample indices shown, shape (K,).
+        fps: Keyframes per second of the animation clip (recording rate
+            divided by the decimation stride).
+        times: Keyframe times in clip frames, ``(t[k] - t[0]) * fps``, so
+            the clip plays at the recording's real time base.
+        duration: Recording duration [s].
+    """
+
+    indices: np.ndarray
+    fps: float
+    times: np.ndarray
+    duration: float
+
+
+def scene_frames(t: npt.ArrayLike, max_fps: float = 30.0) -> SceneFrames:
+    """Decimate sample times [s] to at most ``max_fps`` keyframes per second.
+
+    The stride is the smallest integer that brings the median rate to
+    ``max_fps`` or below; the last sample is always kept.
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if t.size == 0:
+        raise InputError("the recording has no samples to show")
+    if not (np.isfinite(max_fps) and max_fps > 0):
+        raise InputError(f"max_fps must be a positive frame rate [1/s], got {max_fps!r}")
+    if t.size == 1:
+        return SceneFrames(np.array([0]), float(max_fps), np.array([0.0]), 0.0)
+    rate = 1.0 / float(np.median(np.diff(t)))
+    stride = max(1, int(np.ceil(rate / max_fps - 1e-9)))
+    idx = np.arange(0, t.size, stride)
+    if idx[-1] != t.size - 1:
+        idx = np.append(idx, t.size - 1)
+    fps = rate / stride
+    return SceneFrames(idx, fps, (t[idx] - t[0]) * fps, float(t[-1] - t[0]))
+
+
+@dataclass
+class SceneInfo:
+    """What :func:`build_scene` put into the scene.
+
+    Attributes:
+        paths: Concept → meshcat path (under ``/meshcat``) of every node group.
+        frames: The animation keyframes.
+        has_reference: Whether the reference arm is shown.
+        n_arm_objects: Geometry objects per arm (URDF visuals).
+    """
+
+    paths: dict[str, str]
+    frames: SceneFrames
+    has_reference: bool
+    n_arm_objects: int
+    timing: dict[str, float] = field(default_factory=dict)
+
+
+def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
+    """Wrist centres, swivel circles and both elbow candidates of every sample (base frame).
+
+    The wrist comes from the measured hand pose; the elbow height from the
+    estimate when it has one (closed form and its filters), else from the
+    closed form run on the recording.
+    """
+    from ..solvers import analytic, swivel
+
+    wrist = analytic.wrist_from_hand(arm, recording.hand_position, recording.hand_rotation())
+    circle = swivel.swivel_circle(arm, wrist)
+    height = estimate.elbow_height
+    if height is None:
+        height = analytic.estimate(arm, recording).elbow_height
+    candidates, _ = swivel.elbow_candidates(arm, wrist, height)
+    return wrist, circle, candidates
+
+
+def _load_static_objects(vis, arm: ArmModel) -> dict[str, str]:
+    import meshcat.geometry as g
+
+    paths = {}
+    hand = f"{MEASURED_PATH}/hand"
+    vis[hand].set_object(g.triad(0.08))
+    paths["hand"] = hand
+    for acc in arm.accelerometers:
+        p = f"{MEASURED_PATH}/{acc.name}"
+        vis[f"{p}/box"].set_object(g.Box([SENSOR_BOX, SENSOR_BOX * 0.4, SENSOR_BOX]), g.MeshLambertMaterial(color=0xFFAA00))
+        # Arrow of unit length along +y of the "force" node (meshcat cylinders are along y).
+        shaft = f"{p}/force/shaft"
+        vis[shaft].set_object(g.Cylinder(0.8, 0.003), g.MeshLambertMaterial(color=0xFF3300))
+        vis[shaft].set_transform(_homogeneous(np.eye(3), [0.0, 0.4, 0.0]))
+        head = f"{p}/force/head"
+        vis[head].set_object(g.Cylinder(0.2, radiusTop=0.0, radiusBottom=0.008), g.MeshLambertMaterial(color=0xFF3300))
+        vis[head].set_transform(_homogeneous(np.eye(3), [0.0, 0.9, 0.0]))
+        paths[acc.name] = p
+    line = f"{GEOMETRY_PATH}/shoulder_wrist"
+    vis[f"{line}/rod"].set_object(g.Cylinder(1.0, 0.002), g.MeshBasicMaterial(color=0x333333))
+    vis[f"{line}/rod"].set_transform(_homogeneous(np.eye(3), [0.0, 0.5, 0.0]))
+    paths["shoulder_wrist"] = line
+    circle = f"{GEOMETRY_PATH}/swivel_circle"
+    phi = np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False)
+    ring = np.vstack([np.cos(phi), np.sin(phi), np.zeros_like(phi)]).astype(np.float32)
+    vis[f"{circle}/ring"].set_object(g.LineLoop(g.PointsGeometry(ring), g.LineBasicMaterial(color=0x7722AA)))
+    paths["swivel_circle"] = circle
+    for i, color in enumerate(CANDIDATE_COLORS):
+        c = f"{GEOMETRY_PATH}/elbow_candidate_{i}"
+        vis[c].set_object(g.Sphere(0.012), g.MeshLambertMaterial(color=color))
+        paths[f"elbow_candidate_{i}"] = c
+    return paths
+
+
+def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Recording, q_sensor, geometry) -> None:
+    """Transforms of the measured and derived nodes at sample ``k``."""
+    wrist, circle, candidates, rotations = geometry
+    rot = rotations[k]
+    pos = recording.hand_position[k]
+    if np.all(np.isfinite(pos)) and np.all(np.isfinite(rot)):
+        target[f"{MEASURED_PATH}/hand"].set_transform(_homogeneous(rot, pos))
+    if q_sensor is not None and np.all(np.isfinite(q_sensor)):
+        data = arm.forward(q_sensor)
+        for acc, f in zip(arm.accelerometers, (recording.acc_a[k], recording.acc_b[k])):
+            node = target[f"{MEASURED_PATH}/{acc.name}"]
+            node.set_transform(data.oMf[acc.frame_id].homogeneous)
+            if np.all(np.isfinite(f)):
+                arrow = target[f"{MEASURED_PATH}/{acc.name}/force"]
+                arrow.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], f), np.zeros(3)))
+                length = max(FORCE_SCALE * float(np.linalg.norm(f)), _HIDDEN)
+                _set_scale(arrow, (1.0, length, 1.0), animated)
+    s = arm.shoulder_position
+    w = wrist[k]
+    if np.all(np.isfinite(w)):
+        node = target[f"{GEOMETRY_PATH}/shoulder_wrist"]
+        node.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], w - s), s))
+        _set_scale(node, (1.0, max(float(np.linalg.norm(w - s)), _HIDDEN), 1.0), animated)
+    c, n, r = circle.centre[k], circle.normal[k], float(circle.radius[k])
+    node = target[f"{GEOMETRY_PATH}/swivel_circle"]
+    if np.all(np.isfinite(c)) and np.all(np.isfinite(n)) and np.isfinite(r):
+        node.set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], n), c))
+        _set_scale(node, (max(r, _HIDDEN), max(r, _HIDDEN), 1.0), animated)
+    else:
+        _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
+    for i in range(2):
+        e = candidates[k, i]
+        node = target[f"{GEOMETRY_PATH}/elbow_candidate_{i}"]
+        if np.all(np.isfinite(e)):
+            node.set_transform(_homogeneous(np.eye(3), e))
+            _set_scale(node, (1.0, 1.0, 1.0), animated)
+        else:
+            _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
+
+
+def set_camera(vis, arm: ArmModel) -> None:
+    """Look at the arm from the front, its side and a little above (meshcat's
+    world is z up, x forward as in the shipped arm's base frame), on a light
+    background so the translucent blue estimate stands out; the ground grid
+    goes below the hand's lowest reach along ``arm.up``."""
+    vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
+    vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
+    reach = arm.upper_arm_length + arm.forearm_length
+    # The camera orbits the base-frame origin. Its position is in three.js
+    # axes (y up); the "rotated" node turns them into meshcat's z-up world:
+    # world (x, y, z) = three (x, -z, y). View from the front, the arm's side
+    # and a little above.
+    side = np.sign(arm.shoulder_position[1]) if abs(arm.shoulder_position[1]) > 1e-9 else -1.0
+    world = np.array([1.9, 1.4 * side, 0.8]) * reach
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [world[0], world[2], -world[1]])
+    # The ground grid below the lowest reach of the hand.
+    vis["/Grid"].set_transform(_homogeneous(np.eye(3), arm.shoulder_position - arm.up * 1.25 * reach))
+
+
+def build_scene(
+    vis,
+    arm: ArmModel,
+    recording: Recording,
+    estimate: Estimate,
+    max_fps: float = 30.0,
+    play: bool = True,
+) -> SceneInfo:
+    """Fill a meshcat visualizer with the session and its animation.
+
+    Args:
+        vis: A ``meshcat.Visualizer`` (a server's, or a static one from
+            :func:`armik_pin.viz.static.static_visualizer`).
+        arm: The arm model.
+        recording: The recording (hand pose in the base frame, specific
+            forces in the sensor frames, optional reference angles [rad]).
+        estimate: Estimated angles [rad] of the same samples.
+        max_fps: Largest keyframe rate [1/s] of the animation.
+        play: Start playing when the page opens (it can be paused and
+            scrubbed in the "Animations" panel either way).
+
+    Returns:
+        What was put where.
+
+    Raises:
+        InputError: The estimate does not have the recording's samples.
+    """
+    import time
+
+    from meshcat.animation import Animation
+
+    t0 = time.perf_counter()
+    if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
+        raise InputError(
+            f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
+            f"recording's {len(recording)} sample times"
+        )
+    q_ref = recording.reference_array(arm.joint_names)
+    frames = scene_frames(recording.t, max_fps)
+    vis[ROOT].delete()
+    arms = {}
+    if q_ref is not None:
+        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH), q_ref)
+    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR), estimate.q)
+    paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
+    paths.update(_load_static_objects(vis, arm))
+    wrist, circle, candidates = _swivel(arm, recording, estimate)
+    geometry = (wrist, circle, candidates, recording.hand_rotation())
+    q_sensor = q_ref if q_ref is not None else estimate.q
+    t1 = time.perf_counter()
+
+    anim = Animation(default_framerate=frames.fps)
+    for k, key in zip(frames.indices, frames.times):
+        frame = anim.at_frame(vis, float(key))
+        for viz, q in arms.values():
+            if np.all(np.isfinite(q[k])):
+                display_arm(viz, frame, q[k])
+        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
+    # The scene as of the first sample, for viewers that do not animate.
+    k0 = int(frames.indices[0])
+    for viz, q in arms.values():
+        if np.all(np.isfinite(q[k0])):
+            display_arm(viz, vis, q[k0])
+    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
+    set_camera(vis, arm)
+    t2 = time.perf_counter()
+    vis.set_animation(anim, play=play, repetitions=1)
+    t3 = time.perf_counter()
+    n_objects = len(next(iter(arms.values()))[0].visual_model.geometryObjects)
+    return SceneInfo(
+        paths=paths,
+        frames=frames,
+        has_reference=q_ref is not None,
+        n_arm_objects=n_objects,
+        timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
+    )
+
