@@ -262,12 +262,147 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------- view
+def _add_view(sub) -> None:
+    p = sub.add_parser("view", help="3-D viewer of a recording and its estimate (meshcat, 127.0.0.1 only)")
+    p.add_argument("recording", help="recording file (.csv or .npz)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--estimate", default=None, help="estimate CSV (from 'armik-pin estimate') to show")
+    src.add_argument("--method", default=None, help="estimate with this method (default: analytic)")
+    p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
+    p.add_argument("--host", default="127.0.0.1", help="loopback address to bind (only loopback is accepted)")
+    p.add_argument("--port", type=int, default=None, help="web port (default: the first free one from 7000)")
+    p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--html", default=None, help="write the scene as one static HTML file instead of serving it")
+    p.add_argument("--fps", type=float, default=30.0, help="largest animation frame rate [1/s] (default 30)")
+
+
+def _view_inputs(args):
+    """Arm, recording and estimate of ``view``."""
+    import numpy as np
+
+    from .estimate import available_methods, estimate
+    from .exceptions import InputError, MethodNotFound
+    from .io import read_recording, validate_recording
+
+    arm = _load_arm(args.setup)
+    rec = read_recording(args.recording)
+    validate_recording(rec, arm)
+    if args.estimate is not None:
+        from .estimate_csv import read_estimate
+
+        est = read_estimate(args.estimate, arm.joint_names)
+        if len(est) != len(rec) or not np.allclose(est.t, rec.t, rtol=0.0, atol=1e-9):
+            raise InputError(f"{args.estimate}: its times do not match the {len(rec)} samples of {args.recording}")
+        return arm, rec, est
+    method = args.method or "analytic"
+    if method not in available_methods():
+        raise MethodNotFound(method, available_methods())
+    return arm, rec, estimate(arm, rec, method=method)
+
+
+def _cmd_view(args) -> int:
+    import time
+    import webbrowser
+
+    from .viz.scene import build_scene
+    from .viz.server import ViewerServer, check_loopback
+
+    check_loopback(args.host)
+    arm, rec, est = _view_inputs(args)
+    if args.html is not None:
+        from .viz.static import static_visualizer, write_static_html
+
+        vis = static_visualizer()
+        info = build_scene(vis, arm, rec, est, max_fps=args.fps)
+        write_static_html(vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}")
+        what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
+        print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
+        return 0
+    with ViewerServer(host=args.host, port=args.port) as server:
+        info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps)
+        what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
+        print(f"armik-pin view: {what} ({est.method}), {info.frames.duration:.2f} s; open {server.web_url}")
+        print("press Ctrl-C to stop", flush=True)
+        if args.open:
+            webbrowser.open(server.web_url, new=2)
+        try:
+            while server.running:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            print("stopped")
+            return 0
+    raise ArmikError("the viewer server stopped unexpectedly")
+
+
+# ----------------------------------------------------------------------- plot
+def _add_plot(sub) -> None:
+    p = sub.add_parser("plot", help="Fig. 3-style angle, error and RMS plots of several methods (PNG, SVG, PDF)")
+    p.add_argument("recording", help="recording file (.csv or .npz)")
+    p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
+    p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
+    p.add_argument("-o", "--output", required=True, help="figure file (.png, .svg or .pdf)")
+
+
+def _cmd_plot(args) -> int:
+    from .estimate import available_methods, estimate
+    from .exceptions import MethodNotFound
+    from .io import read_recording, validate_recording
+    from .viz.plots import FORMATS, save_figure, session_figure
+
+    if Path(args.output).suffix.lower() not in FORMATS:
+        raise ArmikError(f"-o {args.output}: the extension must be one of {list(FORMATS)}")
+    methods = available_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise ArmikError("--methods: no method given")
+    for m in methods:
+        if m not in available_methods():
+            raise MethodNotFound(m, available_methods())
+    arm = _load_arm(args.setup)
+    rec = read_recording(args.recording)
+    validate_recording(rec, arm)
+    estimates = [estimate(arm, rec, method=m) for m in methods]
+    q_ref = rec.reference_array(arm.joint_names)
+    fig = session_figure(rec.t, estimates, q_ref, arm.joint_names)
+    save_figure(fig, args.output)
+    print(f"wrote {args.output}: {len(fig.axes)} panels, methods {', '.join(methods)}" + ("" if q_ref is not None else " (no reference)"))
+    return 0
+
+
+# ----------------------------------------------------------------------- demo
+def _add_demo(sub) -> None:
+    from .report import DEFAULT_DEMO_DIR
+
+    p = sub.add_parser("demo", help="simulate a session, run every method, write RMS table, plots and a 3-D viewer")
+    p.add_argument("--out", default=DEFAULT_DEMO_DIR, help=f"output folder (default {DEFAULT_DEMO_DIR}/)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated motion and noise (default 0)")
+
+
+def _cmd_demo(args) -> int:
+    from .report import run_demo
+
+    if args.seed < 0:
+        raise ArmikError(f"--seed {args.seed}: must be a non-negative integer")
+    res = run_demo(args.out, seed=args.seed)
+    print(f"armik-pin demo: {len(res.reports)} methods in {res.timing['total']:.1f} s; files in {res.out_dir}/")
+    for name, path in res.files.items():
+        print(f"  {name:<20} {path}")
+    print()
+    print("RMS errors against the true angles:")
+    print(res.table)
+    print(f"open {res.files['viewer']} in a browser to see the reference (opaque) and {res.viewer_method} (blue) arms move")
+    return 0
+
+
 _COMMANDS = [
     ("urdf", _add_urdf, _cmd_urdf),
     ("simulate", _add_simulate, _cmd_simulate),
     ("estimate", _add_estimate, _cmd_estimate),
     ("import-c3d", _add_import_c3d, _cmd_import_c3d),
     ("validate", _add_validate, _cmd_validate),
+    ("view", _add_view, _cmd_view),
+    ("plot", _add_plot, _cmd_plot),
+    ("demo", _add_demo, _cmd_demo),
 ]
 
 
