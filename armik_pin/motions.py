@@ -554,7 +554,8 @@ def _random_motion(arm, duration: float | None, rng: np.random.Generator) -> Mot
         durations += [d, hold]
         t += d + hold
         q = target
-    # Scale the timing (by at most about 25 %) so the motion ends exactly at ``total``.
+    # Scale the timing so the motion ends exactly at ``total`` (a small speed-up
+    # unless the duration is only a few seconds).
     durations = np.array(durations) * (total / t)
     return via_point_motion(np.array(waypoints), durations)
 

@@ -310,17 +310,21 @@ class PoseNoise:
 
 #: The paper's sensor, Analog Devices ADXL202E (Analog Devices, "ADXL202E:
 #: Low-Cost ±2 g Dual-Axis Accelerometer with Duty Cycle Output", data
-#: sheet Rev. A): noise density 200 µg/√Hz (typ.); output filter set to
-#: 50 Hz (C = 0.10 µF), noise bandwidth 1.6 × 50 Hz = 80 Hz, so σ ≈ 1.8 mg
-#: = 0.0175 m/s² per sample; measurement range ±2 g (saturation). The
-#: uncalibrated zero-g offset (0 g duty cycle tolerance, about ±1 g) and
-#: sensitivity tolerance (about ±12 %) are far larger, but every use
-#: calibrates them away statically; what remains in a session is modelled:
-#: the 0 g drift of 2 mg/°C over a few °C (bias σ = 5 mg per axis), the
-#: sensitivity drift and calibration error (scale σ = 0.5 %), the alignment
-#: error of the package (±1°, σ = 0.5° per axis), and a strap placement
-#: error on the arm (σ = 2 mm per axis). The ADXL202E has two axes; the
-#: simulator gives the third the same model. Rate: the recording's.
+#: sheet Rev. A). White noise: density 200 µg/√Hz (typ.); the output filter
+#: is the internal 32 kΩ with an external capacitor, f_−3dB = 1/(2π·32 kΩ·C),
+#: here 50 Hz (C = 0.1 µF); the datasheet's rms noise is
+#: density × sqrt(1.6 × BW) (its "2 mg resolution at 60 Hz" is
+#: 200 µg × sqrt(96 Hz)), so the noise bandwidth is 1.6 × 50 Hz = 80 Hz and
+#: σ ≈ 1.8 mg = 0.0175 m/s² per sample. Range ±2 g (saturation). The
+#: datasheet's initial zero-g offset and sensitivity tolerances (min–max
+#: ranges of the 0 g duty cycle and of the duty cycle per g) are far larger
+#: than what is left after the static calibration every user performs; what
+#: remains during a session is modelled, per sensor and run: the 0 g offset
+#: drift with temperature (of the order of 2 mg/°C) over a few °C, bias
+#: σ = 5 mg per axis; sensitivity drift and calibration error, scale σ =
+#: 0.5 %; the package alignment error (±1°), σ = 0.5° per axis; and the
+#: strap placement error on the arm, σ = 2 mm per axis. The ADXL202E has two
+#: axes; the simulator gives the third the same model. Rate: the recording's.
 ADXL202 = AccelerometerNoise(
     density=200e-6 * STANDARD_GRAVITY,
     bandwidth=1.6 * 50.0,
