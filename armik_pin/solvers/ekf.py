@@ -1,0 +1,478 @@
+"""Extended Kalman filter on the full Pinocchio model (method ``ekf``).
+
+State: ``x = (q, q̇, q̈)`` of the seven joints (21 values: [rad], [rad/s],
+[rad/s²]) with a white-jerk motion model per joint (the same motion prior as
+:mod:`armik_pin.solvers.kalman`, see :func:`~armik_pin.solvers.kalman.motion_psd`).
+
+Measurement (12 values per sample), predicted by the Pinocchio model itself:
+
+* the hand pose on SE(3) as a log-map residual: position error
+  ``p_meas - p(q)`` in the base frame [m] and rotation error
+  ``log3(R(q)ᵀ R_meas)`` in the hand frame [rad];
+* all three axes of both accelerometers [m/s²]: the classical acceleration
+  of each sensor origin minus gravity, in the sensor frame, at the sensor's
+  true placement (off-axis offsets included), so gravity, centripetal,
+  tangential and Coriolis terms are all modelled — the terms the paper
+  neglects.
+
+Jacobians are analytic, from Pinocchio's kinematic derivatives
+(:func:`pinocchio.computeForwardKinematicsDerivatives`,
+:func:`pinocchio.getFrameAccelerationDerivatives`) plus the correction from
+spatial to classical acceleration (``ω × v``) and the derivative of the
+gravity term; :func:`measurement_residual` returns them, and a test checks
+them against central finite differences.
+
+Why an EKF (and not an error-state filter or a UKF):
+    The state lives in a vector space (seven bounded revolute angles, no
+    rotation in the state), so an error-state formulation would add nothing:
+    the only manifold is the hand pose *measurement*, handled by the SE(3)
+    log-map residual with its exact Jacobian (``Jlog3``). The measurement
+    function is smooth and, at 100 Hz, nearly linear over the one-sample
+    uncertainty (about a milliradian), so the linearisation error is far
+    below the sensor noise. A UKF would need 43 sigma points, each a full
+    forward-kinematics pass with velocities and accelerations (about 10 µs
+    each from Python, i.e. > 400 µs per sample), beyond the 300 µs budget;
+    the EKF needs one derivative pass.
+
+Initialisation: from the closed-form solution
+(:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
+complete sample, zero velocity and acceleration, with the covariance
+``diag(r_q, σ_v0², σ_a0²)`` (``r_q``: the propagated variance of the closed
+form, :func:`~armik_pin.solvers.kalman.measurement_variance`), unless an
+explicit ``initial_state`` is given.
+
+Per-sample status (``Estimate.status``):
+
+* ``"ok"``: full update.
+* ``"missing"``: some measurement is not finite; prediction only (the
+  estimate stays finite and its ``std`` grows).
+* ``"gated"`` (added by this module): the hand-pose block or the
+  accelerometer block failed the innovation gate and was not used for this
+  sample (the other block was). The gate is a chi-square test of the
+  block's normalised innovation squared ``yᵀ S⁻¹ y`` with 6 degrees of
+  freedom at ``gate_probability`` (default 0.9999, threshold 27.86: a
+  correct measurement is rejected once in 10,000 samples). After
+  ``max_gated`` consecutive rejections of a block the next one is accepted
+  unconditionally, so a real jump cannot lock the filter out.
+  ``Estimate.extra["gated_pose"]`` and ``["gated_accel"]`` tell which block.
+
+Joint limits: after each update a state outside the limits is projected
+back (angle clipped to the limit, velocity and acceleration components
+pointing further out set to zero).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.linalg.lapack import dposv as _dposv
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dtrtrs as _dtrtrs
+from scipy.stats import chi2
+
+from ..estimate import Estimate
+from ..exceptions import InputError
+from ..model import ArmModel
+from ..recording import Recording
+from .kalman import (
+    INITIAL_ACCELERATION_STD,
+    INITIAL_VELOCITY_STD,
+    MOVEMENT_AMPLITUDE,
+    MOVEMENT_DURATION,
+    SensorNoise,
+    measurement_variance,
+    motion_psd,
+    parse_hand_pose,
+    white_jerk_matrices,
+)
+
+#: Status of a sample where a measurement block was rejected by the innovation gate.
+GATED = "gated"
+
+_DIAG12 = np.diag_indices(12)
+_ALL12 = np.ones(12, dtype=bool)
+_BLOCKS = (slice(0, 6), slice(6, 12))
+_BLOCK_MASKS = (np.arange(12) < 6, np.arange(12) >= 6)
+
+
+
+@dataclass
+class MeasurementPrediction:
+    """Predicted measurements and their Jacobians at one state.
+
+    Attributes:
+        hand: Predicted hand pose in the base frame (translation [m]).
+        acc: Predicted specific forces of sensors A and B, each in its own
+            frame [m/s²], shape (6,).
+        jac_hand_local: Hand frame Jacobian in the hand (LOCAL) frame, (6, 7).
+        jac_acc: Jacobian of ``acc`` with respect to the state
+            ``(q, q̇, q̈)``, shape (6, 21).
+    """
+
+    hand: pin.SE3
+    acc: np.ndarray
+    jac_hand_local: np.ndarray
+    jac_acc: np.ndarray
+
+
+def predict_measurements(arm: ArmModel, x: npt.ArrayLike, data: pin.Data | None = None) -> MeasurementPrediction:
+    """Hand pose and accelerometer readings the model predicts at a state.
+
+    Args:
+        arm: The arm model (sensor placements from its frames).
+        x: State ``(q, q̇, q̈)`` [rad, rad/s, rad/s²], shape (21,).
+        data: Pinocchio data to use (default: ``arm.data``).
+
+    Returns:
+        The prediction with analytic Jacobians.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.shape != (21,):
+        raise InputError(f"state must have shape (21,) (q, q̇, q̈), got {x.shape}")
+    hand, acc, jh, jac = _predict(arm, arm.data if data is None else data, x)
+    return MeasurementPrediction(hand=hand.copy(), acc=acc, jac_hand_local=jh, jac_acc=jac)
+
+
+def _predict(arm: ArmModel, data: pin.Data, x: np.ndarray) -> tuple[pin.SE3, np.ndarray, np.ndarray, np.ndarray]:
+    """Unchecked core of :func:`predict_measurements` (hot path of the filter)."""
+    model = arm.model
+    q, v, a = x[:7], x[7:14], x[14:]
+    pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
+    pin.updateFramePlacements(model, data)
+    hand = data.oMf[arm.hand_frame_id]
+    jh = pin.getFrameJacobian(model, data, arm.hand_frame_id, pin.LOCAL)
+    acc = np.empty(6)
+    jac = np.empty((6, 21))
+    g = arm.gravity
+    for i, sensor in enumerate(arm.accelerometers):
+        fid = sensor.frame_id
+        v_dq, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(model, data, fid, pin.LOCAL)
+        vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL)
+        lin = pin.getFrameAcceleration(model, data, fid, pin.LOCAL).linear
+        sw = pin.skew(vel.angular)
+        sv = pin.skew(vel.linear)
+        rg = data.oMf[fid].rotation.T @ g
+        r3 = slice(3 * i, 3 * i + 3)
+        # Classical acceleration = spatial linear part + ω × v (frame origin).
+        acc[r3] = lin + sw @ vel.linear - rg
+        # d(ω × v) = ω × dv - v × dω;  d(-Rᵀg)/dq = -[Rᵀg]× J_ω, because a
+        # rotation δθ of the sensor frame turns Rᵀg into Rᵀg + (Rᵀg) × δθ.
+        jac[r3, :7] = a_dq[:3] + sw @ v_dq[:3] - sv @ v_dq[3:] - pin.skew(rg) @ a_da[3:]
+        jac[r3, 7:14] = a_dv[:3] + sw @ a_da[:3] - sv @ a_da[3:]
+        jac[r3, 14:] = a_da[:3]
+    return hand, acc, jh, jac
+
+
+def measurement_residual(
+    arm: ArmModel,
+    x: npt.ArrayLike,
+    hand_position: npt.ArrayLike,
+    hand_rotation: npt.ArrayLike,
+    acc: npt.ArrayLike,
+    data: pin.Data | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Measurement residual (measured minus predicted) and its Jacobian.
+
+    Args:
+        arm: The arm model.
+        x: State ``(q, q̇, q̈)``, shape (21,).
+        hand_position: Measured hand position in the base frame [m], (3,).
+        hand_rotation: Measured hand orientation base←hand, (3, 3).
+        acc: Measured specific forces of A then B in their frames [m/s²], (6,).
+        data: Pinocchio data to use (default: ``arm.data``).
+
+    Returns:
+        ``(r, H)``: the residual (12,) — position [m] in the base frame,
+        rotation ``log3(R(q)ᵀ R_meas)`` [rad] in the hand frame, then the six
+        accelerometer axes [m/s²] — and ``H = -∂r/∂x`` (12, 21), the
+        measurement Jacobian of the filter.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.shape != (21,):
+        raise InputError(f"state must have shape (21,) (q, q̇, q̈), got {x.shape}")
+    return _residual(
+        arm,
+        arm.data if data is None else data,
+        x,
+        np.asarray(hand_position, dtype=float),
+        np.asarray(hand_rotation, dtype=float),
+        np.asarray(acc, dtype=float),
+    )
+
+
+def _residual(
+    arm: ArmModel, data: pin.Data, x: np.ndarray, pos: np.ndarray, rot: np.ndarray, acc: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unchecked core of :func:`measurement_residual` (hot path of the filter)."""
+    hand, acc_pred, jh, jac = _predict(arm, data, x)
+    r_hand = hand.rotation
+    err = r_hand.T @ rot
+    res = np.empty(12)
+    res[:3] = pos - hand.translation
+    res[3:6] = pin.log3(err)
+    res[6:] = acc - acc_pred
+    h = np.zeros((12, 21))
+    h[:3, :7] = r_hand @ jh[:3]
+    # R(q + δq) = R exp(J_ω δq): log3(exp(-J_ω δq) E) = log3(E exp(-Eᵀ J_ω δq))
+    # ≈ log3(E) - Jlog3(E) Eᵀ J_ω δq.
+    h[3:6, :7] = pin.Jlog3(err) @ err.T @ jh[3:]
+    h[6:] = jac
+    return res, h
+
+
+def _as_vector(x: npt.ArrayLike, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise InputError(f"{name} must have shape ({n},), got {np.shape(x)}")
+    return arr
+
+
+class EKFEstimator:
+    """Streaming EKF on the Pinocchio model, one sample at a time.
+
+    Args:
+        arm: The arm model (its accelerometer frames are the true placements).
+        initial: Configuration hint [rad] for the closed-form initialisation.
+        rate: Sampling rate [Hz] (time step of :meth:`step` when ``dt`` is not given).
+        movement_amplitude: Amplitude [rad] of the minimum-jerk movement of
+            the white-jerk prior (:func:`~armik_pin.solvers.kalman.motion_psd`).
+        movement_duration: Its duration [s].
+        noise: Sensor noise (:class:`~armik_pin.solvers.kalman.SensorNoise`;
+            default from the ADXL202 and robot-encoder presets at ``rate``).
+        jerk_density: Per-joint white-jerk density [rad²/s⁵] (overrides the movement).
+        gate_probability: Chi-square gate of each 6-dim measurement block
+            (``None`` disables gating).
+        max_gated: Consecutive rejections of a block after which the next
+            one is accepted unconditionally.
+        initial_state: Start at this state instead of the closed form:
+            angles (7,) [rad] at rest, or the full (21,) state.
+        initial_std: Std [rad] of the initial angles when ``initial_state``
+            is given (default: the closed-form std).
+        initial_velocity_std: Prior std of the initial velocity [rad/s].
+        initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        initial: npt.ArrayLike | None = None,
+        rate: float = 100.0,
+        movement_amplitude: float = MOVEMENT_AMPLITUDE,
+        movement_duration: float = MOVEMENT_DURATION,
+        noise: SensorNoise | None = None,
+        jerk_density: npt.ArrayLike | None = None,
+        gate_probability: float | None = 0.9999,
+        max_gated: int = 10,
+        initial_state: npt.ArrayLike | None = None,
+        initial_std: float | None = None,
+        initial_velocity_std: float = INITIAL_VELOCITY_STD,
+        initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
+    ) -> None:
+        from .analytic import AnalyticEstimator
+        from .kalman import _check_rate
+
+        self.arm = arm
+        self.rate = _check_rate(rate)
+        self.noise = SensorNoise.from_models() if noise is None else noise
+        self.q_variance = measurement_variance(arm, self.noise)
+        if jerk_density is None:
+            self.jerk_density = np.full(7, motion_psd(movement_amplitude, movement_duration, 3))
+        else:
+            self.jerk_density = np.broadcast_to(np.asarray(jerk_density, dtype=float), (7,)).copy()
+            if not np.all(np.isfinite(self.jerk_density) & (self.jerk_density > 0)):
+                raise InputError(f"jerk_density must be positive and finite, got {jerk_density!r}")
+        n = self.noise
+        self.r_diag = np.array([n.position_std**2] * 3 + [n.orientation_std**2] * 3 + [n.accel_std**2] * 6)
+        if gate_probability is None:
+            self.gate = math.inf
+        else:
+            if not (0.0 < gate_probability < 1.0):
+                raise InputError(f"gate_probability must be in (0, 1) or None, got {gate_probability!r}")
+            self.gate = float(chi2.ppf(gate_probability, 6))
+        self.max_gated = int(max_gated)
+        self._analytic = AnalyticEstimator(arm, initial=initial)
+        self._data = arm.model.createData()
+        self._prior = np.concatenate(
+            [self.q_variance, np.full(7, initial_velocity_std**2), np.full(7, initial_acceleration_std**2)]
+        )
+        self._initial_state = None
+        if initial_state is not None:
+            s = np.asarray(initial_state, dtype=float).reshape(-1)
+            if s.shape == (7,):
+                s = np.concatenate([s, np.zeros(14)])
+            s = _as_vector(s, 21, "initial_state")
+            if not np.all(np.isfinite(s)):
+                raise InputError("initial_state is not finite")
+            self._initial_state = s
+        self._initial_std = initial_std
+        self._dt = None
+        self.reset()
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget the state (the next complete sample re-initialises)."""
+        self._analytic.reset()
+        self.x = None
+        self.P = None
+        self._gated_run = [0, 0]
+        self.last_gated = (False, False)
+        if self._initial_state is not None:
+            p = self._prior.copy()
+            if self._initial_std is not None:
+                p[:7] = float(self._initial_std) ** 2
+            self.x = self._initial_state.copy()
+            self.P = np.diag(p)
+
+    def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        if dt != self._dt:
+            f1, q1 = white_jerk_matrices(dt, 3)
+            self._F = np.kron(f1, np.eye(7))
+            self._FT = self._F.T.copy()
+            self._Q = np.kron(q1, np.diag(self.jerk_density))
+            self._dt = dt
+        return self._F, self._Q
+
+    def _project(self) -> None:
+        x = self.x
+        lo = x[:7] < self.arm.lower
+        hi = x[:7] > self.arm.upper
+        if lo.any() or hi.any():
+            x[:7] = np.clip(x[:7], self.arm.lower, self.arm.upper)
+            for off in (7, 14):
+                seg = x[off : off + 7]
+                seg[lo & (seg < 0.0)] = 0.0
+                seg[hi & (seg > 0.0)] = 0.0
+
+    @property
+    def q(self) -> np.ndarray:
+        """Current angles [rad], (7,) (NaN before initialisation)."""
+        return np.full(7, np.nan) if self.x is None else self.x[:7].copy()
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the current angles [rad], (7,)."""
+        return np.full(7, np.nan) if self.P is None else np.sqrt(np.diag(self.P)[:7])
+
+    # ------------------------------------------------------------------ step
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
+        """One sample: predict, then update with the hand pose and both accelerometers.
+
+        Args:
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or 4×4 array).
+            acc_a: Specific force of sensor A in its frame [m/s²], (3,).
+            acc_b: Specific force of sensor B in its frame [m/s²], (3,).
+            dt: Time since the previous sample [s] (default ``1 / rate``).
+
+        Returns:
+            ``(q, status)``: angles [rad] and ``"ok"``, ``"missing"`` or ``"gated"``
+            (or the closed-form status of the initialising sample).
+        """
+        pos, rot = parse_hand_pose(hand_pose)
+        acc = np.concatenate([_as_vector(acc_a, 3, "acc_a"), _as_vector(acc_b, 3, "acc_b")])
+        complete = bool(np.isfinite(pos).all() and np.isfinite(rot).all() and np.isfinite(acc).all())
+        self.last_gated = (False, False)
+        if self.x is None:
+            if not complete:
+                return np.full(7, np.nan), "missing"
+            q0, status = self._analytic.step(hand_pose, acc_a, acc_b)
+            p = self._prior.copy()
+            self.x = np.concatenate([q0, np.zeros(14)])
+            self.P = np.diag(p)
+            self._project()
+            return self.x[:7].copy(), status
+        f, qn = self._matrices(1.0 / self.rate if dt is None else float(dt))
+        self.x = f @ self.x
+        self.P = f @ self.P @ self._FT + qn
+        if not complete:
+            self._project()
+            return self.x[:7].copy(), "missing"
+        res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
+        ph = self.P @ h.T
+        s = h @ ph
+        s[_DIAG12] += self.r_diag
+        use = _ALL12
+        gated = [False, False]
+        for b, sl in enumerate(_BLOCKS):
+            # Normalised innovation squared of the block: |L⁻¹ y|² with S_bb = L Lᵀ.
+            chol, info = _dpotrf(s[sl, sl], lower=1)
+            z, info2 = _dtrtrs(chol, res[sl], lower=1)
+            d2 = float(z @ z) if info == 0 and info2 == 0 else math.inf
+            if d2 > self.gate and self._gated_run[b] < self.max_gated:
+                gated[b] = True
+                use = use & ~_BLOCK_MASKS[b]
+                self._gated_run[b] += 1
+            else:
+                self._gated_run[b] = 0
+        if not (gated[0] or gated[1]):
+            su, phu, ru = s, ph, res
+        elif use.any():
+            su, phu, ru = s[np.ix_(use, use)], ph[:, use], res[use]
+        else:
+            su = None
+        if su is not None:
+            # Kᵀ = S⁻¹ (P Hᵀ)ᵀ by Cholesky (S is symmetric positive definite).
+            _, kt, info = _dposv(su, phu.T)
+            if info != 0:
+                kt = np.linalg.solve(su, phu.T)
+            self.x = self.x + kt.T @ ru
+            self.P = self.P - kt.T @ phu.T
+        self.P = 0.5 * (self.P + self.P.T)
+        self._project()
+        self.last_gated = (gated[0], gated[1])
+        return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
+
+
+def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
+    """EKF over a recording (method ``ekf``); the same code as :meth:`EKFEstimator.step`.
+
+    Args:
+        arm: The arm model.
+        recording: The recording (hand pose in the base frame, specific
+            forces in the sensor frames).
+        initial: Configuration hint [rad] for the closed-form initialisation.
+        **options: Keyword arguments of :class:`EKFEstimator` (the rate is
+            the recording's median rate; each step uses the actual time step).
+
+    Returns:
+        The estimate with ``std`` [rad]; ``extra`` holds ``"gated_pose"``,
+        ``"gated_accel"`` (bool, (N,)) and ``"velocity"`` [rad/s] (N, 7).
+    """
+    n = len(recording)
+    rate = recording.rate if n > 1 else 100.0
+    t0 = time.perf_counter()
+    ekf = EKFEstimator(arm, initial=initial, rate=rate, **options)
+    setup = time.perf_counter() - t0
+    rot = recording.hand_rotation()
+    q = np.empty((n, 7))
+    std = np.full((n, 7), np.nan)
+    vel = np.full((n, 7), np.nan)
+    status = np.empty(n, dtype=object)
+    gp = np.zeros(n, dtype=bool)
+    ga = np.zeros(n, dtype=bool)
+    t = recording.t
+    t1 = time.perf_counter()
+    for k in range(n):
+        pose = np.eye(4)
+        pose[:3, :3] = rot[k]
+        pose[:3, 3] = recording.hand_position[k]
+        q[k], status[k] = ekf.step(pose, recording.acc_a[k], recording.acc_b[k], None if k == 0 else t[k] - t[k - 1])
+        if ekf.P is not None:
+            std[k] = ekf.std
+            vel[k] = ekf.x[7:14]
+        gp[k], ga[k] = ekf.last_gated
+    loop = time.perf_counter() - t1
+    return Estimate(
+        t=t.copy(),
+        q=q,
+        status=np.asarray(status, dtype=str),
+        joint_names=arm.joint_names,
+        method="ekf",
+        std=std,
+        timing={"total": setup + loop, "setup": setup, "per_sample": loop / n},
+        extra={"gated_pose": gp, "gated_accel": ga, "velocity": vel},
+    )

@@ -1,0 +1,743 @@
+"""Kalman filter on the closed-form angles (method ``kalman``) — the paper's filter.
+
+The closed-form estimator (:mod:`armik_pin.solvers.analytic`) gives noisy
+angles, sample by sample. This module filters them with one linear Kalman
+filter per joint (the seven filters run vectorised), with either motion model
+
+* ``"white_jerk"`` (default): state (q, q̇, q̈) per joint, the jerk is white
+  noise of spectral density ``s`` [rad²/s⁵];
+* ``"constant_velocity"``: state (q, q̇), the acceleration is white noise of
+  density ``s`` [rad²/s³].
+
+The measurement is the closed-form angle; the innovation is wrapped to
+(-π, π] and the output angle to the joint's limit range (centre ± π), so
+there are no 2π jumps. A sample whose closed-form status is not ``"ok"``
+(missing or degenerate: ``height_clamped``, ``reach_clamped``,
+``swivel_unobservable``, ``euler_singular``) is a prediction step only, and
+keeps its closed-form status; the filtered angle stays finite and ``std``
+grows. The output status is the closed-form status.
+
+Default noise levels (derived, not tuned; every one can be set by the user):
+
+1. **Sensor noise per sample** (:class:`SensorNoise`): accelerometer
+   error ``σ_f`` per axis [m/s²] (white noise plus the per-run bias, scale
+   and misalignment errors, see :meth:`SensorNoise.from_models`), hand
+   position ``σ_p`` [m] and orientation ``σ_r`` [rad] per axis, from the
+   sensor error models of :mod:`armik_pin.noise` (defaults: the ``ADXL202``
+   and ``ROBOT_ENCODERS`` presets).
+2. **Elbow height noise**: the closed form uses
+   ``G = (r_b f_a - r_a f_b) / (r_b - r_a)`` and ``h = l_u G / |g|``, with
+   ``f`` the reading along the upper-arm axis and ``r`` the sensor distances
+   from the shoulder, so ``σ_h = (l_u / |g|) σ_f √(r_a² + r_b²) / |r_b - r_a|``
+   (:func:`height_std`).
+3. **Angle noise of the closed form** (:func:`closed_form_covariance`): the
+   closed form inverts the map ``q → (hand pose, elbow height)``, whose
+   Jacobian is ``A = [J_hand (6×7, hand frame); upᵀ J_elbow (1×7)]``; to first
+   order ``Cov(q) = A⁻¹ diag(σ_p² I₃, σ_r² I₃, σ_h²) A⁻ᵀ``. Each sample's
+   per-joint measurement variance ``r_j`` is the diagonal at that sample's
+   closed-form angles, so a sample near a swivel singularity (elbow near the
+   top or bottom of its circle, where the height hardly changes with the
+   swivel angle) counts little (capped at :data:`MAX_VARIANCE`). The median
+   of the diagonal over seeded random configurations inside the limits
+   (:func:`measurement_variance`) is the initial variance and the nominal
+   value (:attr:`FilterSettings.variance`). A user-given ``measurement_std``
+   replaces both by constants.
+4. **Motion prior** (:func:`motion_psd`): the white process that drives
+   the motion model gets the energy of a minimum-jerk movement (Flash &
+   Hogan, "The coordination of arm movements", J. Neurosci. 5, 1985: human
+   point-to-point arm movements minimise the integrated squared jerk). A
+   minimum-jerk movement of amplitude ``A`` in time ``T`` has
+   ``∫ jerk² dt = 720 A²/T⁵`` and ``∫ acc² dt = (120/7) A²/T³``; spread over
+   its bandwidth ``~1/T`` that is a white-jerk density ``s = 720 A²/T⁵``
+   [rad²/s⁵] (white-acceleration density ``(120/7) A²/T³`` [rad²/s³] for the
+   constant-velocity model). Defaults ``A = 1 rad`` (≈ 57°), ``T = 1 s``: a
+   brisk reaching movement (shoulder and elbow travel 50–60° in about a
+   second in forward reaching). The filter's bandwidth then follows from the
+   ratio to the measurement noise: the steady-state filter of an ``n``-fold
+   integrator has Butterworth poles at ``ω_c = (s f_s / r)^(1/(2n))``, i.e.
+   each joint is smoothed as much as its own noise warrants (a few Hz for
+   the swivel-driven joints, much more for the elbow, which the hand pose
+   fixes).
+
+The same motion prior (``s`` per joint) is used by the EKF
+(:mod:`armik_pin.solvers.ekf`); the RTS smoother
+(:mod:`armik_pin.solvers.smoother`) runs backwards over this filter.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..estimate import Estimate
+from ..exceptions import InputError
+from ..model import ArmModel, angle_wrap
+from ..recording import Recording
+
+#: Motion models: name → number of states per joint.
+MOTION_MODELS = {"constant_velocity": 2, "white_jerk": 3}
+
+#: Amplitude [rad] and duration [s] of the minimum-jerk movement that sets
+#: the default motion prior (see the module docstring).
+MOVEMENT_AMPLITUDE = 1.0
+MOVEMENT_DURATION = 1.0
+
+#: Closed-form statuses that are a measurement update; every other status is predict-only.
+UPDATE_STATUSES = ("ok",)
+
+#: Prior standard deviation of the initial joint velocity [rad/s] and
+#: acceleration [rad/s²] (the filters start at rest with this uncertainty;
+#: voluntary arm movements stay within a few rad/s and tens of rad/s²).
+INITIAL_VELOCITY_STD = 2.0
+INITIAL_ACCELERATION_STD = 20.0
+
+#: Cap of a closed-form angle variance [rad²] (a 1 rad std: the sample then
+#: carries practically no information about that joint).
+MAX_VARIANCE = 1.0
+
+#: Number of seeded random configurations for :func:`measurement_variance`.
+VARIANCE_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """White measurement noise per sample, per axis.
+
+    Attributes:
+        accel_std: Accelerometer noise standard deviation per axis [m/s²].
+        position_std: Hand position noise per axis, base frame [m].
+        orientation_std: Hand orientation noise per axis (rotation vector) [rad].
+    """
+
+    accel_std: float
+    position_std: float
+    orientation_std: float
+
+    def __post_init__(self) -> None:
+        for name in ("accel_std", "position_std", "orientation_std"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise InputError(f"SensorNoise.{name} must be a positive finite number, got {value!r}")
+
+    @classmethod
+    def from_models(cls, accel_noise=None, pose_noise=None) -> SensorNoise:
+        """Per-sample noise from the sensor error models of :mod:`armik_pin.noise`.
+
+        The accelerometer variance per axis adds, as if they were white, the
+        per-run constant errors the filter does not estimate (they are
+        unknown and differ between sensors and sessions)::
+
+            σ_f² = σ_white² + σ_bias² + |b|²/3
+                   + (g²/3) (σ_scale² + |s|²/3)          scale error on ~g/√3 per axis
+                   + (2 g²/3) (σ_mis² + |m|²/3)          axis tilt δ: δ × f, two terms per axis
+
+        with ``g`` standard gravity (the specific force is about ``g`` in
+        magnitude, spread over three axes). The placement error (mm; it only
+        scales the small dynamic terms) is neglected. The hand pose noise is
+        taken as it is.
+
+        Args:
+            accel_noise: An :class:`armik_pin.noise.AccelerometerNoise`
+                (default: the ``ADXL202`` preset).
+            pose_noise: An :class:`armik_pin.noise.PoseNoise` (default: the
+                ``ROBOT_ENCODERS`` preset).
+
+        Returns:
+            The per-sample standard deviations.
+        """
+        from ..noise import ADXL202, ROBOT_ENCODERS, STANDARD_GRAVITY
+
+        a = ADXL202 if accel_noise is None else accel_noise
+        p = ROBOT_ENCODERS if pose_noise is None else pose_noise
+        g2 = STANDARD_GRAVITY**2
+        var = (
+            a.white_std**2
+            + a.bias_std**2
+            + float(np.mean(np.square(a.bias)))
+            + g2 / 3.0 * (a.scale_error_std**2 + float(np.mean(np.square(a.scale_error))))
+            + 2.0 * g2 / 3.0 * (a.misalignment_std**2 + float(np.mean(np.square(a.misalignment))))
+        )
+        tiny = 1e-12  # a noiseless preset still needs a positive variance
+        return cls(
+            accel_std=max(math.sqrt(var), tiny),
+            position_std=max(float(p.position_std), tiny),
+            orientation_std=max(float(p.orientation_std), tiny),
+        )
+
+
+def height_std(arm: ArmModel, accel_std: float) -> float:
+    """Standard deviation of the closed-form elbow height [m].
+
+    Args:
+        arm: The arm model (sensor distances from the shoulder).
+        accel_std: Accelerometer noise per axis [m/s²].
+
+    Returns:
+        ``σ_h = (l_u / |g|) σ_f √(r_a² + r_b²) / |r_b - r_a|``.
+    """
+    ra, rb = (s.distance for s in arm.accelerometers)
+    g = float(np.linalg.norm(arm.gravity))
+    return arm.upper_arm_length / g * accel_std * math.hypot(ra, rb) / abs(rb - ra)
+
+
+def closed_form_covariance(
+    arm: ArmModel, q: npt.ArrayLike, noise: SensorNoise, data: pin.Data | None = None
+) -> np.ndarray:
+    """First-order covariance of the closed-form angles at a configuration.
+
+    Args:
+        arm: The arm model.
+        q: Configuration [rad], shape (7,).
+        noise: Per-sample sensor noise.
+        data: Pinocchio data to use (default: ``arm.data``).
+
+    Returns:
+        ``A⁻¹ diag(σ_p² I₃, σ_r² I₃, σ_h²) A⁻ᵀ`` [rad²], shape (7, 7), with
+        ``A`` the Jacobian of (hand pose in the hand frame, elbow height along
+        "up") with respect to ``q``. Where ``A`` is singular (swivel angle
+        unobservable: elbow at the top or bottom of its circle, arm straight)
+        the diagonal is capped at :data:`MAX_VARIANCE`.
+    """
+    q = arm.check_q(q)
+    return _closed_form_covariance(arm, arm.data if data is None else data, q, _noise_sigmas(arm, noise))
+
+
+def _noise_sigmas(arm: ArmModel, noise: SensorNoise) -> np.ndarray:
+    return np.array([noise.position_std] * 3 + [noise.orientation_std] * 3 + [height_std(arm, noise.accel_std)])
+
+
+def _closed_form_covariance(arm: ArmModel, data: pin.Data, q: np.ndarray, sig: np.ndarray) -> np.ndarray:
+    model = arm.model
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    a = np.empty((7, 7))
+    a[:6] = pin.getFrameJacobian(model, data, arm.hand_frame_id, pin.LOCAL)
+    elbow = pin.SE3(np.eye(3), np.asarray(arm.elbow_in_upper_arm, dtype=float))
+    j_elbow = pin.getFrameJacobian(model, data, arm.joint_ids[2], elbow, pin.LOCAL_WORLD_ALIGNED)
+    a[6] = arm.up @ j_elbow[:3]
+    try:
+        ainv = np.linalg.inv(a) * sig
+    except np.linalg.LinAlgError:
+        return np.diag(np.full(7, MAX_VARIANCE))
+    cov = ainv @ ainv.T
+    d = np.diagonal(cov)
+    if not np.all(d <= MAX_VARIANCE):
+        return np.diag(np.minimum(np.nan_to_num(d, nan=MAX_VARIANCE), MAX_VARIANCE))
+    return cov
+
+
+def measurement_variance(arm: ArmModel, noise: SensorNoise, n: int = VARIANCE_SAMPLES, seed: int = 0) -> np.ndarray:
+    """Per-joint variance of the closed-form angles, typical over the workspace.
+
+    Args:
+        arm: The arm model.
+        noise: Per-sample sensor noise.
+        n: Number of seeded random configurations inside the limits.
+        seed: Seed of those configurations.
+
+    Returns:
+        Median over the configurations of the diagonal of
+        :func:`closed_form_covariance` [rad²], shape (7,).
+    """
+    qs = arm.random_configurations(n, np.random.default_rng(seed), margin=0.05)
+    sig = _noise_sigmas(arm, noise)
+    data = arm.model.createData()
+    diag = np.array([np.diagonal(_closed_form_covariance(arm, data, q, sig)) for q in qs])
+    return np.median(diag, axis=0)
+
+
+def motion_psd(
+    amplitude: float = MOVEMENT_AMPLITUDE, duration: float = MOVEMENT_DURATION, order: int = 3
+) -> float:
+    """White-noise density of the motion prior, from a minimum-jerk movement.
+
+    Args:
+        amplitude: Joint excursion of a typical movement [rad].
+        duration: Its duration [s].
+        order: 3 (white jerk, density in rad²/s⁵) or 2 (white acceleration,
+            rad²/s³).
+
+    Returns:
+        ``720 A²/T⁵`` (order 3) or ``(120/7) A²/T³`` (order 2): the integrated
+        squared jerk (acceleration) of the minimum-jerk movement.
+    """
+    a, t = float(amplitude), float(duration)
+    if not (math.isfinite(a) and a > 0.0 and math.isfinite(t) and t > 0.0):
+        raise InputError(f"amplitude [rad] and duration [s] must be positive, got {amplitude!r}, {duration!r}")
+    if order == 3:
+        return 720.0 * a * a / t**5
+    if order == 2:
+        return 120.0 / 7.0 * a * a / t**3
+    raise InputError(f"order must be 2 or 3, got {order!r}")
+
+
+def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Transition and unit-density process covariance of an integrator chain.
+
+    Args:
+        dt: Time step [s].
+        order: 3 (q, q̇, q̈ with white jerk) or 2 (q, q̇ with white acceleration).
+
+    Returns:
+        ``(F, Q1)``, each (order, order); the process covariance of a joint is
+        ``s * Q1``.
+    """
+    t = float(dt)
+    if order == 3:
+        f = np.array([[1.0, t, 0.5 * t * t], [0.0, 1.0, t], [0.0, 0.0, 1.0]])
+        q1 = np.array(
+            [
+                [t**5 / 20.0, t**4 / 8.0, t**3 / 6.0],
+                [t**4 / 8.0, t**3 / 3.0, t**2 / 2.0],
+                [t**3 / 6.0, t**2 / 2.0, t],
+            ]
+        )
+    elif order == 2:
+        f = np.array([[1.0, t], [0.0, 1.0]])
+        q1 = np.array([[t**3 / 3.0, t**2 / 2.0], [t**2 / 2.0, t]])
+    else:
+        raise InputError(f"order must be 2 or 3, got {order!r}")
+    return f, q1
+
+
+def parse_hand_pose(hand_pose) -> tuple[np.ndarray, np.ndarray]:
+    """Position [m] and rotation base←hand of a hand pose (``pin.SE3`` or 4×4 array)."""
+    if isinstance(hand_pose, pin.SE3):
+        return np.asarray(hand_pose.translation, dtype=float), np.asarray(hand_pose.rotation, dtype=float)
+    m = np.asarray(hand_pose, dtype=float)
+    if m.shape != (4, 4):
+        raise InputError(f"hand_pose must be a pinocchio.SE3 or a 4x4 homogeneous matrix, got shape {m.shape}")
+    return m[:3, 3], m[:3, :3]
+
+
+def _check_rate(rate: float) -> float:
+    rate = float(rate)
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise InputError(f"rate must be a positive sampling rate [Hz], got {rate!r}")
+    return rate
+
+
+class JointKalmanFilter:
+    """Seven independent linear Kalman filters on joint angles (vectorised).
+
+    Args:
+        variance: Measurement variance per joint [rad²], shape (7,).
+        psd: Process noise density per joint (see :func:`motion_psd`), shape (7,).
+        order: 3 (white jerk) or 2 (constant velocity).
+        center: Centre of each joint's output range [rad], shape (7,).
+        initial_velocity_std: Prior std of the initial velocity [rad/s].
+        initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
+
+    Attributes:
+        mean: State mean (7, order): angle [rad], velocity [rad/s] (and
+            acceleration [rad/s²]); ``None`` before the first measurement.
+        cov: State covariance per joint (7, order, order).
+    """
+
+    def __init__(
+        self,
+        variance: npt.ArrayLike,
+        psd: npt.ArrayLike,
+        order: int = 3,
+        center: npt.ArrayLike = 0.0,
+        initial_velocity_std: float = INITIAL_VELOCITY_STD,
+        initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
+    ) -> None:
+        self.variance = np.broadcast_to(np.asarray(variance, dtype=float), (7,)).copy()
+        self.psd = np.broadcast_to(np.asarray(psd, dtype=float), (7,)).copy()
+        for name, arr in (("variance", self.variance), ("psd", self.psd)):
+            if not np.all(np.isfinite(arr) & (arr > 0.0)):
+                raise InputError(f"{name} must be positive and finite for every joint, got {arr}")
+        if order not in (2, 3):
+            raise InputError(f"order must be 2 or 3, got {order!r}")
+        self.order = order
+        self.center = np.broadcast_to(np.asarray(center, dtype=float), (7,)).copy()
+        prior = [1.0, initial_velocity_std**2, initial_acceleration_std**2][:order]
+        self._prior = np.array(prior)
+        self._dt = None
+        self._f = None
+        self._q = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state (the next measurement initialises the filter)."""
+        self.mean = None
+        self.cov = None
+
+    def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
+        """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
+        q = np.asarray(q, dtype=float)
+        self.mean = np.zeros((7, self.order))
+        self.mean[:, 0] = q
+        var = self.variance if variance is None else np.broadcast_to(np.asarray(variance, dtype=float), (7,))
+        diag = np.tile(self._prior, (7, 1))
+        diag[:, 0] = var
+        self.cov = np.zeros((7, self.order, self.order))
+        idx = np.arange(self.order)
+        self.cov[:, idx, idx] = diag
+
+    def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        if dt != self._dt:
+            f, q1 = white_jerk_matrices(dt, self.order)
+            self._f, self._ft = f, f.T.copy()
+            self._q = self.psd[:, None, None] * q1
+            self._dt = dt
+        return self._f, self._q
+
+    def predict(self, dt: float) -> None:
+        """Propagate the state by ``dt`` [s]."""
+        f, q = self._matrices(dt)
+        self.mean = self.mean @ self._ft
+        self.cov = f @ self.cov @ self._ft + q
+
+    def update(self, z: np.ndarray, variance: np.ndarray | None = None) -> None:
+        """Measurement update with closed-form angles ``z`` [rad], shape (7,).
+
+        Args:
+            z: Measured angles [rad], (7,).
+            variance: Their variance [rad²], (7,) (default: :attr:`variance`).
+        """
+        y = angle_wrap(z - self.mean[:, 0])
+        p = self.cov
+        pc = p[:, :, 0]
+        s = pc[:, 0] + (self.variance if variance is None else variance)
+        k = pc / s[:, None]
+        self.mean = self.mean + k * y[:, None]
+        self.cov = p - k[:, :, None] * pc[:, None, :]
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Filtered angles [rad], wrapped to the joints' ranges, shape (7,)."""
+        return angle_wrap(self.mean[:, 0], self.center)
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the filtered angles [rad], shape (7,)."""
+        return np.sqrt(self.cov[:, 0, 0])
+
+
+@dataclass
+class FilterSettings:
+    """Resolved noise levels of the joint filter (see the module docstring).
+
+    Attributes:
+        variance: Nominal (initial) measurement variance per joint [rad²], (7,).
+        psd: Process noise density per joint, (7,).
+        order: 3 (white jerk) or 2 (constant velocity).
+        rate: Sampling rate [Hz].
+        noise: The sensor noise used.
+        per_sample: Whether each sample's variance is propagated from the
+            sensor noise at its own closed-form angles (else ``variance``).
+    """
+
+    variance: np.ndarray
+    psd: np.ndarray
+    order: int
+    rate: float
+    noise: SensorNoise
+    per_sample: bool = True
+
+    def sample_variance(self, arm: ArmModel, data: pin.Data, q: np.ndarray) -> np.ndarray | None:
+        """Measurement variance [rad²] (7,) of closed-form angles ``q`` (``None``: use :attr:`variance`)."""
+        if not self.per_sample:
+            return None
+        return np.diagonal(_closed_form_covariance(arm, data, q, _noise_sigmas(arm, self.noise))).copy()
+
+    @property
+    def bandwidth(self) -> np.ndarray:
+        """Steady-state bandwidth of each joint's filter [Hz]: ``(s f_s / r)^(1/(2n)) / 2π``."""
+        return (self.psd * self.rate / self.variance) ** (1.0 / (2 * self.order)) / (2.0 * math.pi)
+
+
+def filter_settings(
+    arm: ArmModel,
+    rate: float,
+    motion: str = "white_jerk",
+    movement_amplitude: float = MOVEMENT_AMPLITUDE,
+    movement_duration: float = MOVEMENT_DURATION,
+    noise: SensorNoise | None = None,
+    measurement_std: npt.ArrayLike | None = None,
+    process_psd: npt.ArrayLike | None = None,
+) -> FilterSettings:
+    """Derive (or take from the user) the joint filter's noise levels.
+
+    Args:
+        arm: The arm model.
+        rate: Sampling rate [Hz].
+        motion: ``"white_jerk"`` or ``"constant_velocity"``.
+        movement_amplitude: Amplitude [rad] of the minimum-jerk movement of
+            the motion prior (:func:`motion_psd`).
+        movement_duration: Its duration [s].
+        noise: Sensor noise (default: :meth:`SensorNoise.from_models`).
+        measurement_std: Constant per-joint closed-form angle noise [rad]
+            (scalar or (7,)); default: propagated per sample (nominal value
+            ``√`` :func:`measurement_variance`).
+        process_psd: Per-joint process noise density (scalar or (7,));
+            default: :func:`motion_psd` for every joint.
+
+    Returns:
+        The settings.
+    """
+    rate = _check_rate(rate)
+    if motion not in MOTION_MODELS:
+        raise InputError(f"motion {motion!r} not in {sorted(MOTION_MODELS)}")
+    order = MOTION_MODELS[motion]
+    noise = SensorNoise.from_models() if noise is None else noise
+    if measurement_std is None:
+        variance = measurement_variance(arm, noise)
+    else:
+        std = np.broadcast_to(np.asarray(measurement_std, dtype=float), (7,))
+        if not np.all(np.isfinite(std) & (std > 0.0)):
+            raise InputError(f"measurement_std must be positive and finite [rad], got {measurement_std!r}")
+        variance = std**2
+    if process_psd is None:
+        psd = np.full(7, motion_psd(movement_amplitude, movement_duration, order))
+    else:
+        psd = np.broadcast_to(np.asarray(process_psd, dtype=float), (7,)).copy()
+    return FilterSettings(
+        np.array(variance, dtype=float), np.array(psd, dtype=float), order, rate, noise, measurement_std is None
+    )
+
+
+class KalmanEstimator:
+    """Streaming closed form + joint Kalman filter, one sample at a time.
+
+    Args:
+        arm: The arm model.
+        initial: Configuration hint [rad] for the closed form's elbow branch.
+        rate: Sampling rate [Hz] (time step of :meth:`step` when ``dt`` is not given).
+        motion: ``"white_jerk"`` or ``"constant_velocity"``.
+        movement_amplitude: Amplitude [rad] of the motion prior's movement.
+        movement_duration: Its duration [s].
+        noise: Sensor noise (:class:`SensorNoise`).
+        measurement_std: Per-joint closed-form angle noise [rad].
+        process_psd: Per-joint process noise density.
+        initial_state: Start the filter at these angles [rad] (7,) at rest
+            instead of at the first closed-form sample.
+        initial_std: Angle std [rad] of ``initial_state`` (default 0.5).
+        settings: Pre-computed :class:`FilterSettings` (overrides the noise
+            arguments; used by the batch functions).
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        initial: npt.ArrayLike | None = None,
+        rate: float = 100.0,
+        motion: str = "white_jerk",
+        movement_amplitude: float = MOVEMENT_AMPLITUDE,
+        movement_duration: float = MOVEMENT_DURATION,
+        noise: SensorNoise | None = None,
+        measurement_std: npt.ArrayLike | None = None,
+        process_psd: npt.ArrayLike | None = None,
+        initial_state: npt.ArrayLike | None = None,
+        initial_std: float = 0.5,
+        settings: FilterSettings | None = None,
+    ) -> None:
+        from .analytic import AnalyticEstimator
+
+        self.arm = arm
+        self.rate = _check_rate(rate)
+        if settings is None:
+            settings = filter_settings(
+                arm, self.rate, motion, movement_amplitude, movement_duration, noise, measurement_std, process_psd
+            )
+        self.settings = settings
+        self._analytic = AnalyticEstimator(arm, initial=initial)
+        center = 0.5 * (arm.lower + arm.upper)
+        self.filter = JointKalmanFilter(settings.variance, settings.psd, settings.order, center)
+        self._data = arm.model.createData()
+        self._initial_state = None if initial_state is None else arm.check_q(initial_state, "initial_state")
+        self._initial_std = float(initial_std)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all state (closed form and filter)."""
+        self._analytic.reset()
+        self.filter.reset()
+        if self._initial_state is not None:
+            self.filter.initialise(self._initial_state, self._initial_std**2)
+
+    def update(self, q_meas: npt.ArrayLike, status: str, dt: float | None = None) -> tuple[np.ndarray, str]:
+        """Filter one closed-form sample (no closed form computed here).
+
+        Args:
+            q_meas: Closed-form angles [rad], shape (7,) (NaN when missing).
+            status: Their closed-form status.
+            dt: Time since the previous sample [s] (default ``1 / rate``).
+
+        Returns:
+            ``(q, status)``: filtered angles [rad] and the status.
+        """
+        f = self.filter
+        if f.mean is None:
+            if status not in UPDATE_STATUSES:
+                return np.asarray(q_meas, dtype=float).copy(), status
+            z = np.asarray(q_meas, dtype=float)
+            f.initialise(z, self.settings.sample_variance(self.arm, self._data, z))
+            return f.angles, status
+        f.predict(1.0 / self.rate if dt is None else float(dt))
+        if status in UPDATE_STATUSES:
+            z = np.asarray(q_meas, dtype=float)
+            f.update(z, self.settings.sample_variance(self.arm, self._data, z))
+        return f.angles, status
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
+        """One sample: closed form, then the filter.
+
+        Args:
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or 4×4 array).
+            acc_a: Specific force of sensor A in its frame [m/s²], (3,).
+            acc_b: Specific force of sensor B in its frame [m/s²], (3,).
+            dt: Time since the previous sample [s] (default ``1 / rate``).
+
+        Returns:
+            ``(q, status)``: filtered angles [rad] and the closed-form status.
+        """
+        q_meas, status = self._analytic.step(hand_pose, acc_a, acc_b)
+        return self.update(q_meas, status, dt)
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the current angles [rad], (7,) (NaN before the first update)."""
+        if self.filter.mean is None:
+            return np.full(7, np.nan)
+        return self.filter.std
+
+
+@dataclass
+class FilterRun:
+    """Every intermediate of a forward pass over a recording (for the smoother).
+
+    Attributes:
+        q: Filtered angles [rad], (N, 7).
+        std: Their standard deviations [rad], (N, 7).
+        status: Closed-form status per sample, (N,).
+        mean_pred: Predicted means (N, 7, n) (NaN before initialisation).
+        cov_pred: Predicted covariances (N, 7, n, n).
+        mean_filt: Filtered means (N, 7, n).
+        cov_filt: Filtered covariances (N, 7, n, n).
+        dt: Time steps [s], (N,) (``dt[k]`` from sample k-1 to k; ``dt[0] = 0``).
+        first: Index of the first filtered sample (N when never initialised).
+        closed_form: The closed-form estimate that was filtered.
+        settings: The noise levels used.
+    """
+
+    q: np.ndarray
+    std: np.ndarray
+    status: np.ndarray
+    mean_pred: np.ndarray
+    cov_pred: np.ndarray
+    mean_filt: np.ndarray
+    cov_filt: np.ndarray
+    dt: np.ndarray
+    first: int
+    closed_form: Estimate
+    settings: FilterSettings
+
+
+def run_filter(
+    arm: ArmModel,
+    recording: Recording,
+    initial: npt.ArrayLike | None = None,
+    motion: str = "white_jerk",
+    movement_amplitude: float = MOVEMENT_AMPLITUDE,
+    movement_duration: float = MOVEMENT_DURATION,
+    noise: SensorNoise | None = None,
+    measurement_std: npt.ArrayLike | None = None,
+    process_psd: npt.ArrayLike | None = None,
+    initial_state: npt.ArrayLike | None = None,
+    initial_std: float = 0.5,
+) -> FilterRun:
+    """Batch forward pass: closed form (vectorised) then the joint filter.
+
+    Args:
+        arm: The arm model.
+        recording: The recording.
+        initial: Configuration hint [rad] for the closed form's elbow branch.
+        motion, movement_amplitude, movement_duration, noise, measurement_std,
+            process_psd, initial_state, initial_std: As in :class:`KalmanEstimator`; the rate is the
+            recording's median rate.
+
+    Returns:
+        The forward pass with every intermediate.
+    """
+    from .analytic import estimate as analytic_estimate
+
+    n = len(recording)
+    rate = recording.rate if n > 1 else 100.0
+    settings = filter_settings(
+        arm, rate, motion, movement_amplitude, movement_duration, noise, measurement_std, process_psd
+    )
+    closed = analytic_estimate(arm, recording, initial=initial)
+    order = settings.order
+    kf = JointKalmanFilter(settings.variance, settings.psd, order, 0.5 * (arm.lower + arm.upper))
+    if initial_state is not None:
+        kf.initialise(arm.check_q(initial_state, "initial_state"), float(initial_std) ** 2)
+    data = arm.model.createData()
+    dt = np.zeros(n)
+    dt[1:] = np.diff(recording.t)
+    q = np.array(closed.q, dtype=float)
+    std = np.full((n, 7), np.nan)
+    mp = np.full((n, 7, order), np.nan)
+    cp = np.full((n, 7, order, order), np.nan)
+    mf = np.full((n, 7, order), np.nan)
+    cf = np.full((n, 7, order, order), np.nan)
+    status = np.asarray(closed.status)
+    update = np.isin(status, UPDATE_STATUSES)
+    first = n
+    for k in range(n):
+        if kf.mean is None:
+            if not update[k]:
+                continue
+            kf.initialise(closed.q[k], settings.sample_variance(arm, data, closed.q[k]))
+            mp[k], cp[k] = kf.mean, kf.cov
+        else:
+            kf.predict(dt[k] if k > 0 else 1.0 / rate)
+            mp[k], cp[k] = kf.mean, kf.cov
+            if update[k]:
+                kf.update(closed.q[k], settings.sample_variance(arm, data, closed.q[k]))
+        if first == n:
+            first = k
+        mf[k], cf[k] = kf.mean, kf.cov
+        q[k] = kf.angles
+        std[k] = kf.std
+    return FilterRun(q, std, status, mp, cp, mf, cf, dt, first, closed, settings)
+
+
+def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
+    """Closed form then a Kalman filter per joint (method ``kalman``).
+
+    Args:
+        arm: The arm model.
+        recording: The recording (hand pose in the base frame, specific
+            forces in the sensor frames).
+        initial: Configuration hint [rad] for the closed form's elbow branch.
+        **options: ``motion``, ``movement_amplitude``, ``movement_duration``,
+            ``noise``, ``measurement_std``,
+            ``process_psd``, ``initial_state``, ``initial_std`` (see
+            :class:`KalmanEstimator`).
+
+    Returns:
+        The estimate with ``std`` [rad] per sample and joint; ``extra``
+        holds ``"closed_form"`` (the unfiltered angles, (N, 7)).
+    """
+    t0 = time.perf_counter()
+    run = run_filter(arm, recording, initial=initial, **options)
+    total = time.perf_counter() - t0
+    return Estimate(
+        t=recording.t.copy(),
+        q=run.q,
+        status=run.status.copy(),
+        joint_names=arm.joint_names,
+        method="kalman",
+        std=run.std,
+        elbow_height=run.closed_form.elbow_height,
+        timing={"total": total, "per_sample": total / len(recording)},
+        extra={"closed_form": run.closed_form.q},
+    )
