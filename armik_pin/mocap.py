@@ -38,7 +38,8 @@ being violated. The accelerometer noise model of :mod:`armik_pin.noise`
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,35 @@ FILTER_ORDER = 4
 MIN_SEGMENT = 3 * (FILTER_ORDER + 1) + 1
 #: Standard gravity [m/s²].
 GRAVITY = 9.81
+#: Margin [deg] added beyond the observed reference range when the subject's
+#: joint limits are widened.
+LIMIT_MARGIN_DEG = 5.0
+
+
+def _widened_limits(params: ArmParameters, joint_names, q: np.ndarray) -> tuple[dict, dict]:
+    """Joint limits [deg] covering the observed angles [rad] plus the margin.
+
+    Returns:
+        (all limits by joint, the widened ones only: name → (old, new)).
+    """
+    limits = dict(params.limits_deg)
+    widened = {}
+    if q.size == 0:
+        return limits, widened
+    with np.errstate(all="ignore"):
+        lo = np.degrees(np.nanmin(q, axis=0))
+        hi = np.degrees(np.nanmax(q, axis=0))
+    for i, name in enumerate(joint_names):
+        a, b = limits[name]
+        na, nb = a, b
+        if np.isfinite(lo[i]) and lo[i] < a:
+            na = float(math.floor(lo[i] - LIMIT_MARGIN_DEG))
+        if np.isfinite(hi[i]) and hi[i] > b:
+            nb = float(math.ceil(hi[i] + LIMIT_MARGIN_DEG))
+        if (na, nb) != (a, b):
+            limits[name] = (na, nb)
+            widened[name] = ((a, b), (na, nb))
+    return limits, widened
 
 
 @dataclass
@@ -319,6 +349,7 @@ def import_c3d(
     seed: int | None = 0,
     cutoff: float = CUTOFF_HZ,
     acc_fractions: tuple[float, float] = (0.25, 0.80),
+    widen_limits: bool = True,
 ) -> MocapImport:
     """Import a C3D trial as a recording of the subject arm.
 
@@ -340,6 +371,10 @@ def import_c3d(
         cutoff: Low-pass cut-off of the synthesis [Hz].
         acc_fractions: Accelerometer distances from the shoulder as fractions
             of the measured upper-arm length (A, B).
+        widen_limits: Widen the subject model's joint limits (AAOS normal
+            ranges) to the reference angles observed in the trial plus
+            :data:`LIMIT_MARGIN_DEG`, so the estimators' limits do not clip
+            the subject's real motion (reported); never narrowed.
 
     Returns:
         The import (recording, subject model, scaling, report).
@@ -377,6 +412,15 @@ def import_c3d(
             path=markers.source,
         )
 
+    lateral = -1.0 if mmap.side == "right" else 1.0
+    if shoulder_fixed[1] * lateral <= 0.0:
+        raise RecordingError(
+            f"the shoulder centre is {abs(shoulder_fixed[1]) * 100:.1f} cm to the subject's "
+            f"{'left' if shoulder_fixed[1] > 0 else 'right'} of the sternum (thorax frame y = "
+            f"{shoulder_fixed[1]:.3f} m, y to the left) but the marker map says side = {mmap.side!r}; "
+            f"check the side and the thorax markers",
+            path=markers.source,
+        )
     scaling = _scale(lm, mmap, shoulder_fixed[None, :])
     params = ArmParameters(
         upper_arm=scaling.upper_arm.median,
@@ -407,6 +451,14 @@ def import_c3d(
     # upper arm); the reference itself stays NaN there.
     rh_any = np.where(ok_rot[:, None, None], rh, np.eye(3))
     q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
+    widened = {}
+    if widen_limits:
+        limits, widened = _widened_limits(params, arm.joint_names, q_all[~lm.missing])
+        if widened:
+            params = replace(params, limits_deg=limits)
+            xml = generate_urdf(params)
+            arm = ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None)
+            q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
     arm_ok = (
         np.all(np.isfinite(elbow), axis=1)
         & np.all(np.isfinite(wrist), axis=1)
@@ -468,6 +520,11 @@ def import_c3d(
     report.append(f"upper arm (shoulder centre - elbow centre): {scaling.upper_arm}")
     report.append(f"forearm (elbow centre - wrist centre): {scaling.forearm}")
     report.append(f"hand length {scaling.hand * 100:.2f} cm ({scaling.hand_source})")
+    for name, (old_lim, new_lim) in widened.items():
+        report.append(
+            f"joint limits of {name} widened from {old_lim[0]:g}..{old_lim[1]:g} deg to "
+            f"{new_lim[0]:g}..{new_lim[1]:g} deg (observed reference range + {LIMIT_MARGIN_DEG:g} deg)"
+        )
     report.append(
         f"shoulder centre in the thorax frame {np.round(shoulder_fixed * 100, 2).tolist()} cm; "
         f"shoulder width {scaling.shoulder_width * 100:.2f} cm"
