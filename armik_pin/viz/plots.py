@@ -28,6 +28,8 @@ from ..metrics import ErrorReport, angle_error, error_report
 UNFILTERED = "analytic"
 #: File types :func:`save_figure` writes.
 FORMATS = (".png", ".svg", ".pdf")
+#: Resolution of saved raster figures [dots per inch].
+DPI = 110
 #: Width of one panel column [in] and height of one panel row [in].
 _COL_W, _ROW_H = 6.0, 1.55
 
@@ -210,7 +212,7 @@ def session_figure(
     return fig
 
 
-def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:
     """Save a figure; the format follows the extension (PNG, SVG or PDF).
 
     Raises:

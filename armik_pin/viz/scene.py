@@ -281,8 +281,8 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
 def set_camera(vis, arm: ArmModel) -> None:
     """Look at the arm from the front, its side and a little above (meshcat's
     world is z up, x forward as in the shipped arm's base frame), on a light
-    background so the translucent blue estimate stands out; the ground grid
-    goes below the hand's lowest reach along ``arm.up``."""
+    background so the translucent blue estimate stands out, without the
+    ground grid."""
     vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
     reach = arm.upper_arm_length + arm.forearm_length
@@ -291,10 +291,11 @@ def set_camera(vis, arm: ArmModel) -> None:
     # world (x, y, z) = three (x, -z, y). View from the front, the arm's side
     # and a little above.
     side = np.sign(arm.shoulder_position[1]) if abs(arm.shoulder_position[1]) > 1e-9 else -1.0
-    world = np.array([1.9, 1.4 * side, 0.8]) * reach
+    world = np.array([1.2, 0.9 * side, 0.5]) * reach
     vis["/Cameras/default/rotated/<object>"].set_property("position", [world[0], world[2], -world[1]])
-    # The ground grid below the lowest reach of the hand.
-    vis["/Grid"].set_transform(_homogeneous(np.eye(3), arm.shoulder_position - arm.up * 1.25 * reach))
+    # meshcat's ground grid lies in its z = 0 plane, through the shoulder of
+    # the shipped arm, and would cut it: hide it.
+    vis["/Grid"].set_property("visible", False)
 
 
 def build_scene(

@@ -1,0 +1,297 @@
+"""The viewer in a real headless Chromium.
+
+Chromium is driven through the DevTools protocol over a pipe
+(``--remote-debugging-pipe``: JSON messages separated by NUL bytes on file
+descriptors 3 and 4), so no debugging port is opened and no extra Python
+package is needed. Each test loads a page (the static HTML export, or the
+live server page), waits until the scene is built, and asks the page's own
+JavaScript how many meshes meshcat holds under each arm's path; both must
+equal the number of visual geometry objects of the URDF. The animation's
+duration must equal the recording's. A screenshot of each page is saved in
+``test-artifacts/``.
+"""
+
+from __future__ import annotations
+
+import base64
+import fcntl
+import json
+import os
+import select
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armik_pin import ArmModel
+from armik_pin.estimate import available_methods, estimate
+from armik_pin.simulate import simulate_session
+from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene
+from armik_pin.viz.server import ViewerServer
+from armik_pin.viz.static import static_visualizer, write_static_html
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+#: Flags of every run: headless, no sandbox (containers), no GPU, and no
+#: background traffic of the browser itself.
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--window-size=1000,750",
+)
+#: Seconds a page may take to build its scene.
+SCENE_TIMEOUT = 45.0
+
+
+def _chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+class Chromium:
+    """A headless Chromium controlled over ``--remote-debugging-pipe``."""
+
+    def __init__(self, binary: str, profile: str) -> None:
+        to_chrome_r, self._w = os.pipe()
+        self._r, from_chrome_w = os.pipe()
+
+        def child_fds():
+            # Chromium reads commands on fd 3 and writes answers on fd 4;
+            # copy high first so the dup2 calls cannot clobber each other.
+            a = fcntl.fcntl(to_chrome_r, fcntl.F_DUPFD, 10)
+            b = fcntl.fcntl(from_chrome_w, fcntl.F_DUPFD, 10)
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        self.log = Path(profile) / "chromium.log"
+        self._log = open(self.log, "w")
+        self.proc = subprocess.Popen(
+            [binary, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-pipe", "about:blank"],
+            pass_fds=(3, 4),
+            preexec_fn=child_fds,
+            stdin=subprocess.DEVNULL,
+            stdout=self._log,
+            stderr=self._log,
+            start_new_session=True,
+        )
+        os.close(to_chrome_r)
+        os.close(from_chrome_w)
+        self._buffer = b""
+        self._id = 0
+        self.console: list[str] = []
+
+    def call(self, method: str, params: dict | None = None, session: str | None = None, timeout: float = 30.0):
+        self._id += 1
+        msg = {"id": self._id, "method": method, "params": params or {}}
+        if session is not None:
+            msg["sessionId"] = session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            for reply in self._messages(deadline, method):
+                if reply.get("id") == self._id:
+                    if "error" in reply:
+                        raise RuntimeError(f"{method}: {reply['error']}")
+                    return reply["result"]
+                if reply.get("method") == "Runtime.exceptionThrown":
+                    self.console.append(json.dumps(reply["params"])[:500])
+
+    def _messages(self, deadline: float, method: str):
+        while b"\0" not in self._buffer:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                raise TimeoutError(f"Chromium did not answer {method}; log: {self.log.read_text()[-2000:]}")
+            chunk = os.read(self._r, 1 << 20)
+            if not chunk:
+                raise RuntimeError(f"Chromium exited; log: {self.log.read_text()[-2000:]}")
+            self._buffer += chunk
+        *parts, self._buffer = self._buffer.split(b"\0")
+        return [json.loads(p) for p in parts]
+
+    def open_page(self, url: str) -> str:
+        """Navigate the first tab to ``url``; returns the session id."""
+        targets = self.call("Target.getTargets")["targetInfos"]
+        page = next(t for t in targets if t["type"] == "page")
+        session = self.call("Target.attachToTarget", {"targetId": page["targetId"], "flatten": True})["sessionId"]
+        self.call("Runtime.enable", session=session)
+        self.call("Page.enable", session=session)
+        self.call("Page.navigate", {"url": url}, session=session)
+        return session
+
+    def evaluate(self, session: str, expression: str):
+        result = self.call("Runtime.evaluate", {"expression": expression, "returnByValue": True}, session=session)
+        if "exceptionDetails" in result:
+            raise RuntimeError(f"page script failed: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+    def screenshot(self, session: str, path: Path) -> Path:
+        data = self.call("Page.captureScreenshot", {"format": "png"}, session=session)["data"]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(base64.b64decode(data))
+        return path
+
+    def close(self) -> None:
+        for fd in (self._w, self._r):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+
+
+#: Counts meshes under both arms and reports the animation, from the page.
+_SCENE_JS = """(function () {
+  if (typeof viewer === 'undefined' || !viewer.scene_tree) return null;
+  if (typeof armik_ready !== 'undefined' && !armik_ready) return null;
+  function meshes(path) {
+    var node = viewer.scene_tree;
+    for (var p of path) { if (!(p in node.children)) return 0; node = node.children[p]; }
+    var n = 0;
+    node.object.traverse(function (o) { if (o.isMesh) n += 1; });
+    return n;
+  }
+  return {
+    reference: meshes(%s),
+    estimate: meshes(%s),
+    measured: meshes(["meshcat", "armik", "measured"]),
+    animations: viewer.animator.actions.length,
+    duration: viewer.animator.duration
+  };
+})()"""
+
+
+def _path_js(path: str) -> str:
+    return json.dumps(["meshcat", *path.split("/")])
+
+
+def _wait_for_scene(browser: Chromium, session: str, expected_meshes: int) -> dict:
+    js = _SCENE_JS % (_path_js(REFERENCE_PATH), _path_js(ESTIMATE_PATH))
+    deadline = time.monotonic() + SCENE_TIMEOUT
+    state = None
+    while time.monotonic() < deadline:
+        state = browser.evaluate(session, js)
+        if state and state["estimate"] >= expected_meshes and state["reference"] >= expected_meshes and state["animations"] > 0:
+            time.sleep(0.5)  # let a frame render before the screenshot
+            return browser.evaluate(session, js)
+        time.sleep(0.25)
+    raise AssertionError(f"scene not complete after {SCENE_TIMEOUT} s: {state}; page errors: {browser.console}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    binary = _chromium()
+    if binary is None:
+        pytest.skip("no Chromium binary (chromium, chromium-browser, google-chrome) on PATH; install it with apt-get install chromium")
+    profile = tempfile.mkdtemp(prefix="armik-chromium-")
+    b = Chromium(binary, profile)
+    try:
+        yield b
+    finally:
+        b.close()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def session_data():
+    arm = ArmModel.default()
+    rec = simulate_session(arm, task="hand_to_mouth", duration=3.0, rate=100.0, seed=1)
+    methods = available_methods()
+    if not methods:
+        pytest.fail("no estimation method is registered")
+    est = estimate(arm, rec, method="analytic" if "analytic" in methods else methods[0])
+    return arm, rec, est
+
+
+def _check(state: dict, arm: ArmModel, rec) -> None:
+    n_visuals = len(arm.build_visual_model().geometryObjects)
+    assert state["reference"] == n_visuals
+    assert state["estimate"] == n_visuals
+    # two sensor boxes with a two-part arrow each
+    assert state["measured"] == 6
+    assert state["animations"] > 0
+    assert state["duration"] == pytest.approx(rec.t[-1] - rec.t[0], abs=1e-3)
+
+
+#: Pause the animation at a time and show/hide each arm (for the pixel checks).
+_POSE_JS = """(function (time, ref, est) {
+  viewer.animator.pause();
+  viewer.animator.seek(time);
+  viewer.scene_tree.find(%s).object.visible = ref;
+  viewer.scene_tree.find(%s).object.visible = est;
+  viewer.set_dirty();
+  return true;
+})(%%f, %%s, %%s)"""
+
+
+def _pixels(browser: Chromium, session: str, time_s: float, ref: bool, est: bool, path: Path) -> np.ndarray:
+    js = _POSE_JS % (_path_js(REFERENCE_PATH), _path_js(ESTIMATE_PATH))
+    browser.evaluate(session, js % (time_s, str(ref).lower(), str(est).lower()))
+    time.sleep(0.4)  # a few animation frames
+    from matplotlib.image import imread
+
+    return imread(str(browser.screenshot(session, path)))[..., :3]
+
+
+def _skin(img: np.ndarray) -> int:
+    """Pixels of the URDF's skin colour (rgba 0.87 0.72 0.6), shaded: red > green > blue."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r - b > 0.12) & (r > g) & (g > b) & (r > 0.35)).sum())
+
+
+def _blue(img: np.ndarray) -> int:
+    """Pixels of the translucent blue estimate (ESTIMATE_COLOR over the light background)."""
+    r, b = img[..., 0], img[..., 2]
+    return int((b - r > 0.15).sum())
+
+
+def _check_pixels(browser: Chromium, session: str, rec, name: str) -> None:
+    """Each arm alone adds pixels of its own colour to the scene without arms
+    (which has orange sensor boxes and a blue triad axis of its own)."""
+    t_mid = 0.5 * (rec.t[-1] - rec.t[0])
+    both = _pixels(browser, session, t_mid, True, True, ARTIFACTS / f"{name}.png")
+    ref = _pixels(browser, session, t_mid, True, False, ARTIFACTS / f"{name}_reference_only.png")
+    est = _pixels(browser, session, t_mid, False, True, ARTIFACTS / f"{name}_estimate_only.png")
+    none = _pixels(browser, session, t_mid, False, False, ARTIFACTS / f"{name}_no_arm.png")
+    assert _skin(ref) - _skin(none) > 2000, f"reference arm: {_skin(ref)} skin pixels, {_skin(none)} without arms"
+    assert _blue(est) - _blue(none) > 2000, f"estimated arm: {_blue(est)} blue pixels, {_blue(none)} without arms"
+    # together (where they coincide the opaque reference may hide the translucent estimate)
+    assert _skin(both) + _blue(both) - _skin(none) - _blue(none) > 2000
+
+
+def test_static_html_shows_two_arms(browser, session_data, tmp_path):
+    arm, rec, est = session_data
+    vis = static_visualizer()
+    build_scene(vis, arm, rec, est)
+    page = write_static_html(vis, tmp_path / "viewer.html")
+    session = browser.open_page(page.resolve().as_uri())
+    state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
+    _check(state, arm, rec)
+    _check_pixels(browser, session, rec, "viewer_static")
+
+
+def test_live_server_page_shows_two_arms(browser, session_data):
+    arm, rec, est = session_data
+    with ViewerServer() as server:
+        build_scene(server.visualizer(), arm, rec, est)
+        session = browser.open_page(server.web_url)
+        state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
+        _check(state, arm, rec)
+        _check_pixels(browser, session, rec, "viewer_live")

@@ -1,0 +1,378 @@
+"""Viewer scene, static export, plots, loopback server and live view (no browser).
+
+Expected values are derived from the model (Pinocchio forward kinematics,
+geometry placements) and from the recording itself, never pasted from a run.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import umsgpack
+
+from armik_pin import ArmModel
+from armik_pin.cli import main
+from armik_pin.estimate import Estimate, available_methods, estimate
+from armik_pin.exceptions import InputError
+from armik_pin.io import read_recording, write_estimate, write_recording
+from armik_pin.metrics import angle_error, error_report
+from armik_pin.model import angle_wrap
+from armik_pin.simulate import simulate_session
+from armik_pin.viz import plots
+from armik_pin.viz.live import LiveView
+from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene, scene_frames
+from armik_pin.viz.server import ViewerServer, check_loopback
+from armik_pin.viz.static import StaticWindow, static_visualizer, write_static_html
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ArmModel.default()
+
+
+@pytest.fixture(scope="module")
+def rec(arm):
+    return simulate_session(arm, task="reach_forward", duration=2.0, rate=100.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def rec_csv(rec, tmp_path_factory):
+    path = tmp_path_factory.mktemp("viz") / "rec.csv"
+    write_recording(rec, path)
+    return path
+
+
+def _methods():
+    methods = available_methods()
+    if not methods:
+        pytest.fail("no estimation method is registered in armik_pin.estimate.METHODS")
+    return methods[:3]
+
+
+# ---------------------------------------------------------------- frames
+def test_scene_frames_keep_the_real_time_base():
+    t = np.arange(0, 1001) / 100.0  # 100 Hz, 10 s
+    f = scene_frames(t, max_fps=30.0)
+    # stride: smallest integer with 100/stride <= 30 -> 4, 25 keyframes per second
+    assert f.fps == pytest.approx(25.0, rel=1e-12)
+    assert np.all(np.diff(f.indices) <= 4) and f.indices[-1] == 1000
+    np.testing.assert_allclose(f.times / f.fps, t[f.indices] - t[0], atol=1e-12)
+    # irregular sampling: key times still follow the recording's clock
+    rng = np.random.default_rng(0)
+    t2 = np.cumsum(rng.uniform(0.008, 0.012, size=500))
+    f2 = scene_frames(t2, max_fps=50.0)
+    np.testing.assert_allclose(f2.times / f2.fps, t2[f2.indices] - t2[0], atol=1e-12)
+    with pytest.raises(InputError):
+        scene_frames(t, max_fps=0.0)
+
+
+# ---------------------------------------------------------------- scene
+def _scene_tree(window: StaticWindow, path: str):
+    node = window.tree
+    for part in ("meshcat/" + path).split("/"):
+        if part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _objects_under(node) -> int:
+    from meshcat.servers.tree import walk
+
+    return sum(1 for n in walk(node) if n.object is not None)
+
+
+def _matrix(packed: bytes) -> np.ndarray:
+    return np.asarray(umsgpack.unpackb(packed)["matrix"], dtype=float).reshape(4, 4).T
+
+
+def test_scene_holds_both_arms_and_animates_at_recording_time(arm, rec):
+    est = estimate(arm, rec, method=_methods()[0])
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, est)
+    window = vis.window
+    n_visuals = len(arm.build_visual_model().geometryObjects)
+    assert info.has_reference and info.n_arm_objects == n_visuals
+    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == n_visuals
+    assert _objects_under(_scene_tree(window, ESTIMATE_PATH)) == n_visuals
+    for key in ("hand", "shoulder_wrist", "swivel_circle", "elbow_candidate_0", "elbow_candidate_1"):
+        assert _objects_under(_scene_tree(window, info.paths[key])) >= 1, key
+    for acc in arm.accelerometers:
+        assert _objects_under(_scene_tree(window, info.paths[acc.name])) == 3  # box, shaft, head
+
+    # Static pose = first sample: each estimate visual sits where Pinocchio puts it.
+    visual = arm.build_visual_model()
+    gdata = visual.createData()
+    pin.forwardKinematics(arm.model, arm.data, est.q[0])
+    pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
+    for k, obj in enumerate(visual.geometryObjects):
+        node = _scene_tree(window, f"{ESTIMATE_PATH}/visuals/{obj.name}")
+        np.testing.assert_allclose(_matrix(node.transform), gdata.oMg[k].homogeneous, atol=1e-9)
+    # The measured hand frame is the recording's hand pose.
+    hand = _matrix(_scene_tree(window, info.paths["hand"]).transform)
+    np.testing.assert_allclose(hand[:3, 3], rec.hand_position[0], atol=1e-12)
+    np.testing.assert_allclose(hand[:3, :3], rec.hand_rotation()[0], atol=1e-9)
+
+    # Animation: one clip per animated node, last key at the recording's duration.
+    anim = umsgpack.unpackb(window.tree.animation)
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    ref_clip = clips[f"/meshcat/{REFERENCE_PATH}/visuals/{visual.geometryObjects[1].name}"]
+    times = [k["time"] for k in ref_clip["tracks"][0]["keys"]]
+    assert times[-1] / ref_clip["fps"] == pytest.approx(rec.t[-1] - rec.t[0], abs=1e-9)
+    assert len(times) == len(info.frames.indices)
+
+
+def test_scene_without_reference_shows_only_the_estimate(arm, rec):
+    est = estimate(arm, rec, method=_methods()[0])
+    no_ref = rec.slice(0, len(rec))
+    no_ref.reference = {}
+    vis = static_visualizer()
+    info = build_scene(vis, arm, no_ref, est)
+    assert not info.has_reference and "reference" not in info.paths
+    assert _scene_tree(vis.window, REFERENCE_PATH) is None
+    assert _objects_under(_scene_tree(vis.window, ESTIMATE_PATH)) == info.n_arm_objects
+
+
+def test_scene_rejects_an_estimate_of_other_samples(arm, rec):
+    est = estimate(arm, rec.slice(0, 50), method=_methods()[0])
+    with pytest.raises(InputError, match="sample times"):
+        build_scene(static_visualizer(), arm, rec, est)
+
+
+def test_static_html_is_self_contained(arm, rec, tmp_path):
+    est = estimate(arm, rec, method=_methods()[0])
+    vis = static_visualizer()
+    build_scene(vis, arm, rec, est)
+    path = write_static_html(vis, tmp_path / "v.html")
+    text = path.read_text()
+    assert "MeshCat.Viewer" in text and "armik_ready" in text
+    # No external resource: the viewer bundle is inline.
+    assert "<script src=" not in text
+    assert text.count("armik_commands.push(") == len(vis.window.commands())
+
+
+def test_view_cli_writes_static_html(rec_csv, tmp_path, capsys):
+    out = tmp_path / "view.html"
+    assert main(["view", str(rec_csv), "--method", _methods()[0], "--html", str(out)]) == 0
+    assert out.stat().st_size > 100_000  # holds the viewer bundle
+    assert "reference and estimate" in capsys.readouterr().out
+
+
+def test_view_cli_reads_an_estimate_csv(arm, rec, rec_csv, tmp_path):
+    est = estimate(arm, rec, method=_methods()[0])
+    est_csv = tmp_path / "est.csv"
+    write_estimate(est, est_csv)
+    from armik_pin.estimate_csv import read_estimate
+
+    back = read_estimate(est_csv, arm.joint_names)
+    np.testing.assert_array_equal(back.q, est.q)
+    np.testing.assert_array_equal(back.status, est.status)
+    out = tmp_path / "view.html"
+    assert main(["view", str(rec_csv), "--estimate", str(est_csv), "--html", str(out)]) == 0
+    assert out.exists()
+
+
+# ---------------------------------------------------------------- plots
+def _capture_figure(monkeypatch):
+    captured = {}
+    original = plots.save_figure
+
+    def save(fig, path, **kw):
+        captured["fig"] = fig
+        return original(fig, path, **kw)
+
+    monkeypatch.setattr(plots, "save_figure", save)
+    return captured
+
+
+def _png_size(path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_plot_command_panels_and_traces(arm, rec, rec_csv, tmp_path, monkeypatch):
+    methods = _methods()
+    captured = _capture_figure(monkeypatch)
+    out = tmp_path / "fig.png"
+    assert main(["plot", str(rec_csv), "--methods", ",".join(methods), "-o", str(out)]) == 0
+    fig = captured["fig"]
+    w, h = fig.get_size_inches() * plots.DPI
+    # pixel size = inches x dpi, up to matplotlib's rounding of a fractional pixel
+    assert np.abs(np.array(_png_size(out)) - np.array([w, h])).max() < 1.0
+    axes = fig.axes
+    assert len(axes) == 7 + 7 + 1
+    rec_back = read_recording(rec_csv)
+    q_ref = rec_back.reference_array(arm.joint_names)
+    ests = {m: estimate(arm, rec_back, method=m) for m in methods}
+    for j in range(7):
+        angle_lines = {ln.get_label(): ln for ln in axes[j].get_lines()}
+        assert set(angle_lines) == {"reference", *methods}
+        np.testing.assert_allclose(angle_lines["reference"].get_ydata(), np.degrees(q_ref[:, j]))
+        for m in methods:
+            y = np.asarray(angle_lines[m].get_ydata(), dtype=float)
+            assert y.size == len(rec) and np.isfinite(y).any()
+            np.testing.assert_allclose(y, np.degrees(ests[m].q[:, j]))
+            assert angle_lines[m].get_linestyle() == (":" if m == plots.UNFILTERED else "-")
+        err_lines = {ln.get_label(): ln for ln in axes[7 + j].get_lines() if not ln.get_label().startswith("_")}
+        for m in methods:
+            expected = np.degrees(angle_error(ests[m].q[:, j], q_ref[:, j]))
+            np.testing.assert_allclose(err_lines[m].get_ydata(), expected)
+    # RMS bars: one group of (7 joints + mean) per method, heights from error_report.
+    bars = axes[14].patches
+    assert len(bars) == 8 * len(methods)
+    for i, m in enumerate(methods):
+        rep = error_report(ests[m].q, q_ref, arm)
+        heights = [b.get_height() for b in bars[8 * i : 8 * (i + 1)]]
+        np.testing.assert_allclose(heights, np.append(rep.rms_deg, rep.mean_rms_deg), rtol=1e-12)
+
+
+def test_plot_without_reference_and_other_formats(arm, rec, tmp_path, monkeypatch):
+    no_ref = rec.slice(0, len(rec))
+    no_ref.reference = {}
+    path = tmp_path / "noref.csv"
+    write_recording(no_ref, path)
+    captured = _capture_figure(monkeypatch)
+    m = _methods()[0]
+    for suffix, magic in ((".svg", b"<?xml"), (".pdf", b"%PDF")):
+        out = tmp_path / f"fig{suffix}"
+        assert main(["plot", str(path), "--methods", m, "-o", str(out)]) == 0
+        assert out.read_bytes().startswith(magic)
+        axes = captured["fig"].axes
+        assert len(axes) == 7
+        assert all(len(ax.get_lines()) == 1 and np.isfinite(ax.get_lines()[0].get_ydata()).any() for ax in axes)
+
+
+def test_plot_command_rejects_bad_extension_and_method(rec_csv, tmp_path, capsys):
+    assert main(["plot", str(rec_csv), "-o", str(tmp_path / "fig.jpg")]) == 2
+    assert ".png" in capsys.readouterr().err
+    assert main(["plot", str(rec_csv), "--methods", "nonsense", "-o", str(tmp_path / "f.png")]) == 2
+    assert "nonsense" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- server
+@pytest.mark.parametrize("host", ["0.0.0.0", "::", "192.168.1.20", "10.0.0.1", "example.com", "", "127.0.0.1.5"])
+def test_server_refuses_non_loopback_hosts(host):
+    with pytest.raises(InputError, match="loopback"):
+        check_loopback(host)
+    with pytest.raises(InputError, match="loopback"):
+        ViewerServer(host=host)
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "127.0.0.2", "::1", "localhost"])
+def test_server_accepts_loopback_hosts(host):
+    assert check_loopback(host) == host
+
+
+def test_server_process_and_cli_refuse_non_loopback(rec_csv, capsys):
+    r = subprocess.run(
+        [sys.executable, "-m", "armik_pin.viz.server", "--host", "0.0.0.0"], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and "loopback" in r.stderr
+    assert main(["view", str(rec_csv), "--host", "0.0.0.0"]) == 2
+    assert "loopback" in capsys.readouterr().err
+
+
+def _listening_addresses(port: int) -> list[str]:
+    """Local addresses of LISTEN sockets on ``port`` from /proc/net/tcp{,6}."""
+    found = []
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not os.path.exists(name):
+            continue
+        with open(name) as f:
+            next(f)
+            for line in f:
+                fields = line.split()
+                addr, state = fields[1], fields[3]
+                hex_ip, hex_port = addr.split(":")
+                if state == "0A" and int(hex_port, 16) == port:
+                    found.append(hex_ip)
+    return found
+
+
+def test_running_server_listens_on_loopback_only():
+    if not os.path.exists("/proc/net/tcp"):
+        pytest.skip("needs Linux /proc/net/tcp to list listening sockets")
+    with ViewerServer() as server:
+        web_port = int(server.web_url.split(":")[2].split("/")[0])
+        zmq_port = int(server.zmq_url.rsplit(":", 1)[1])
+        for port in (web_port, zmq_port):
+            addrs = _listening_addresses(port)
+            assert addrs, f"nothing listens on port {port}"
+            # 127.0.0.1 in /proc's little-endian hex
+            assert set(addrs) == {"0100007F"}, addrs
+        # and the page is served there
+        with socket.create_connection(("127.0.0.1", web_port), timeout=10) as s:
+            s.sendall(b"GET /static/ HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
+            assert b"MeshCat" in s.recv(65536) + s.recv(65536)
+    assert not server.running
+
+
+# ---------------------------------------------------------------- live view
+class _SlowWindow(StaticWindow):
+    """A static window that takes ``delay`` seconds per command (a slow link)."""
+
+    def __init__(self, delay: float) -> None:
+        super().__init__()
+        self.delay = delay
+
+    def send(self, command) -> None:
+        time.sleep(self.delay)
+        super().send(command)
+
+
+def test_live_view_is_rate_limited_and_never_blocks(arm):
+    import meshcat
+
+    window = _SlowWindow(0.0)
+    vis = meshcat.Visualizer(window=window)
+    rate = 20.0
+    view = LiveView(arm, vis=vis, max_rate=rate)
+    window.delay = 0.005  # each frame: one command per visual -> ~45 ms per frame
+    rng = np.random.default_rng(7)
+    qs = arm.random_configurations(400, rng)
+    t0 = time.monotonic()
+    for q in qs:
+        view.update(q)
+        time.sleep(0.002)
+    elapsed_updates = time.monotonic() - t0
+    view.close()
+    elapsed = time.monotonic() - t0
+    assert view.updates == 400
+    # Drawing at most max_rate frames per second (plus the first one) ...
+    assert 2 <= view.frames_drawn <= elapsed * rate + 1
+    # ... and the 400 updates took far less than drawing them would (400 x 45 ms = 18 s).
+    assert elapsed_updates < 0.25 * 400 * window.delay * len(view._estimate.visual_model.geometryObjects)
+    # The last configuration offered is the one shown.
+    visual = view._estimate.visual_model
+    gdata = visual.createData()
+    pin.forwardKinematics(arm.model, arm.data, qs[-1])
+    pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
+    for k, obj in enumerate(visual.geometryObjects):
+        node = _scene_tree(window, f"{ESTIMATE_PATH}/visuals/{obj.name}")
+        np.testing.assert_allclose(_matrix(node.transform), gdata.oMg[k].homogeneous, atol=1e-9)
+    with pytest.raises(InputError, match="closed"):
+        view.update(qs[0])
+
+
+def test_live_view_draws_the_reference_when_given(arm):
+    import meshcat
+
+    window = StaticWindow()
+    view = LiveView(arm, vis=meshcat.Visualizer(window=window), max_rate=100.0)
+    q = np.zeros(7)
+    q_ref = angle_wrap(np.full(7, 0.2))
+    view.update(q, q_ref)
+    view.close()
+    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == len(arm.build_visual_model().geometryObjects)
+    with LiveView(arm, vis=meshcat.Visualizer(window=StaticWindow())) as other:
+        with pytest.raises(InputError, match="shape"):
+            other.update(np.zeros(6))
