@@ -148,7 +148,7 @@ def run_demo(
         raise InputError("no estimation method is available")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    progress = Progress(len(methods) + 4, stream)
+    progress = Progress(len(methods) + 3, stream)
     t_start = time.perf_counter()
     files: dict[str, Path] = {}
 

@@ -241,6 +241,37 @@ _POSE_JS = """(function (time, ref, est) {
 })(%%f, %%s, %%s)"""
 
 
+#: Position of a node's group (parents have identity transforms) after seeking the animation.
+_SEEK_JS = """(function (time, path) {
+  viewer.animator.pause();
+  viewer.animator.seek(time);
+  return viewer.scene_tree.find(path).object.position.toArray();
+})(%f, %s)"""
+
+
+def _check_motion(browser: Chromium, session: str, arm: ArmModel, rec, est, info) -> None:
+    """Seeking the page's animation to a keyframe's time [s] puts each arm's
+    hand where Pinocchio puts it at that sample: both arms move, on the
+    recording's own clock."""
+    import pinocchio as pin
+
+    visual = arm.build_visual_model()
+    gdata = visual.createData()
+    gid = visual.getGeometryId("hand_link_0")
+    seen = {}
+    for k in (int(info.frames.indices[1]), int(info.frames.indices[len(info.frames.indices) * 2 // 3])):
+        t_key = rec.t[k] - rec.t[0]
+        for root, q in ((REFERENCE_PATH, rec.reference_array(arm.joint_names)[k]), (ESTIMATE_PATH, est.q[k])):
+            pin.forwardKinematics(arm.model, arm.data, q)
+            pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
+            path = _path_js(f"{root}/visuals/hand_link_0")
+            got = np.array(browser.evaluate(session, _SEEK_JS % (t_key, path)))
+            np.testing.assert_allclose(got, gdata.oMg[gid].translation, atol=1e-5)
+            seen.setdefault(root, []).append(got)
+    for root, points in seen.items():
+        assert np.linalg.norm(points[1] - points[0]) > 0.05, f"{root} does not move"
+
+
 def _pixels(browser: Chromium, session: str, time_s: float, ref: bool, est: bool, path: Path) -> np.ndarray:
     js = _POSE_JS % (_path_js(REFERENCE_PATH), _path_js(ESTIMATE_PATH))
     browser.evaluate(session, js % (time_s, str(ref).lower(), str(est).lower()))
@@ -279,19 +310,21 @@ def _check_pixels(browser: Chromium, session: str, rec, name: str) -> None:
 def test_static_html_shows_two_arms(browser, session_data, tmp_path):
     arm, rec, est = session_data
     vis = static_visualizer()
-    build_scene(vis, arm, rec, est)
+    info = build_scene(vis, arm, rec, est)
     page = write_static_html(vis, tmp_path / "viewer.html")
     session = browser.open_page(page.resolve().as_uri())
     state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
     _check(state, arm, rec)
+    _check_motion(browser, session, arm, rec, est, info)
     _check_pixels(browser, session, rec, "viewer_static")
 
 
 def test_live_server_page_shows_two_arms(browser, session_data):
     arm, rec, est = session_data
     with ViewerServer() as server:
-        build_scene(server.visualizer(), arm, rec, est)
+        info = build_scene(server.visualizer(), arm, rec, est)
         session = browser.open_page(server.web_url)
         state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
         _check(state, arm, rec)
+        _check_motion(browser, session, arm, rec, est, info)
         _check_pixels(browser, session, rec, "viewer_live")
