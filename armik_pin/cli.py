@@ -241,20 +241,25 @@ def _cmd_validate(args) -> int:
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
-    short = [j.replace("shoulder_", "sh_").replace("forearm_", "fa_").replace("_flexion", "_flex") for j in arm.joint_names]
-    header = f"{'method':<12}" + "".join(f"{s:>12}" for s in short) + f"{'mean deg':>10}{'elbow cm':>10}{'samples':>9}{'time s':>8}"
-    print(f"{rec.source}: {len(rec)} samples; RMS errors against the ref_ columns")
-    print(header)
+    reports, times, statuses = {}, {}, {}
     for m in methods:
         t0 = time.perf_counter()
         est = estimate(arm, rec, method=m)
-        dt = time.perf_counter() - t0
-        rep = error_report(est.q, q_ref, arm)
-        print(
-            f"{m:<12}"
-            + "".join(f"{x:12.2f}" for x in rep.rms_deg)
-            + f"{rep.mean_rms_deg:10.2f}{rep.elbow_rms_cm:10.2f}{rep.n_used:9d}{dt:8.2f}"
-        )
+        times[m] = time.perf_counter() - t0
+        reports[m] = error_report(est.q, q_ref, arm)
+        statuses[m] = est.status_counts()
+    width = max(12, *(len(m) + 2 for m in methods))
+    label = max(len("elbow position RMS [cm]"), *(len(j) for j in arm.joint_names)) + 2
+    print(f"{rec.source}: {len(rec)} samples; RMS error of each method against the ref_ columns")
+    print(f"{'joint RMS [deg]':<{label}}" + "".join(f"{m:>{width}}" for m in methods))
+    for i, j in enumerate(arm.joint_names):
+        print(f"{j:<{label}}" + "".join(f"{reports[m].rms_deg[i]:>{width}.2f}" for m in methods))
+    print(f"{'mean joint RMS [deg]':<{label}}" + "".join(f"{reports[m].mean_rms_deg:>{width}.2f}" for m in methods))
+    print(f"{'elbow position RMS [cm]':<{label}}" + "".join(f"{reports[m].elbow_rms_cm:>{width}.2f}" for m in methods))
+    print(f"{'samples used':<{label}}" + "".join(f"{reports[m].n_used:>{width}d}" for m in methods))
+    print(f"{'time [s]':<{label}}" + "".join(f"{times[m]:>{width}.2f}" for m in methods))
+    for m in methods:
+        print(f"status {m}: {statuses[m]}")
     print(
         f"published (one accelerometer, end-effector robot): about {PUBLISHED_MEAN_JOINT_RMS_DEG} deg mean joint RMS, "
         f"about {PUBLISHED_ELBOW_RMS_CM} cm elbow RMS"

@@ -274,9 +274,7 @@ def synthesize_accelerometers(
     return out, ~ok
 
 
-def _scale(
-    landmarks: Landmarks, marker_map: MarkerMap, shoulder: np.ndarray
-) -> SubjectScaling:
+def _scale(landmarks: Landmarks, marker_map: MarkerMap, shoulder: np.ndarray, fixed: np.ndarray) -> SubjectScaling:
     upper = Spread.of(np.linalg.norm(landmarks.elbow - shoulder, axis=1))
     fore = Spread.of(np.linalg.norm(landmarks.wrist - landmarks.elbow, axis=1))
     measured = None
@@ -296,8 +294,8 @@ def _scale(
         forearm=fore,
         hand=float(hand),
         hand_source=source,
-        shoulder_width=float(2.0 * abs(shoulder[0, 1]) if shoulder.ndim == 2 else 2.0 * abs(shoulder[1])),
-        shoulder_in_thorax=np.asarray(shoulder).reshape(-1, 3)[0].copy(),
+        shoulder_width=float(2.0 * abs(fixed[1])),
+        shoulder_in_thorax=np.asarray(fixed, dtype=float).copy(),
         hand_measured=measured,
     )
 
@@ -421,7 +419,10 @@ def import_c3d(
             f"check the side and the thorax markers",
             path=markers.source,
         )
-    scaling = _scale(lm, mmap, shoulder_fixed[None, :])
+    # Upper arm: from the per-frame shoulder centre when a marker gives one,
+    # else from the fixed functional centre (the sphere's radius).
+    per_frame = acromion if mmap.shoulder_method == "marker" else shoulder_fixed[None, :]
+    scaling = _scale(lm, mmap, per_frame, shoulder_fixed)
     params = ArmParameters(
         upper_arm=scaling.upper_arm.median,
         forearm=scaling.forearm.median,
@@ -551,6 +552,12 @@ def import_c3d(
     if lm.gaps:
         report.append("gaps kept as NaN:")
         report.extend("  " + line for line in describe_gaps(lm.gaps, markers.rate))
+    names, counts = np.unique(status, return_counts=True)
+    report.append(
+        "reference (closed form with the elbow known): "
+        + ", ".join(f"{k} {int(c)}" for k, c in zip(names.tolist(), counts.tolist()))
+        + (" (reach_clamped: the wrist is beyond the fixed-shoulder model's reach)" if "reach_clamped" in names else "")
+    )
     report.append(
         f"samples: {n}, missing {int(rec.missing.sum())}, no reference {int(missing.sum())}, "
         f"no accelerometer reading {int(acc_invalid.sum())}"
