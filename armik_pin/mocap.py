@@ -204,10 +204,6 @@ def _lowpass(x: np.ndarray, rate: float, cutoff: float, order: int) -> np.ndarra
     return filtfilt(b, a, x, axis=0, padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
 
 
-def _valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
-    return gap_runs(valid)
-
-
 def _orthonormalise(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(r)
     d = np.sign(np.linalg.det(u @ vt))
@@ -260,7 +256,7 @@ def synthesize_accelerometers(
     )
     out = np.full(p.shape, np.nan)
     ok = np.zeros(n, dtype=bool)
-    for start, stop in _valid_runs(valid):
+    for start, stop in gap_runs(valid):  # runs of valid samples
         if stop - start < MIN_SEGMENT:
             continue
         sl = slice(start, stop)

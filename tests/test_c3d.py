@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from armik_pin.anthropometry import FOREARM_FRACTION, UPPER_ARM_FRACTION, ArmParameters, generate_urdf
@@ -122,13 +123,16 @@ def _lab_transform(t: np.ndarray, moving_trunk: bool) -> tuple[np.ndarray, np.nd
     return rot, trans
 
 
-def synthetic_markers(arm: ArmModel, q: np.ndarray, t: np.ndarray, moving_trunk: bool = True, shoulder_shift=None):
+def synthetic_markers(
+    arm: ArmModel, q: np.ndarray, t: np.ndarray, moving_trunk: bool = True, shoulder_shift=None, hand: float = SIM.hand
+):
     """Virtual markers of the simulated arm, in the laboratory [m].
 
     Args:
         shoulder_shift: Optional translation of the whole arm (shoulder
             centre, acromion and every distal marker) relative to the
             thorax, base axes [m], (N, 3).
+        hand: Hand length [m]: the tip marker is that far from the wrist centre.
 
     Returns:
         (labels, positions (N, M, 3)).
@@ -150,7 +154,7 @@ def synthetic_markers(arm: ArmModel, q: np.ndarray, t: np.ndarray, moving_trunk:
         pts["STYLu"][k] = w - 0.03 * r[:, 0] + shift[k]
         pts["MCP2"][k] = w + r @ MCP_RADIAL + shift[k]
         pts["MCP5"][k] = w + r @ MCP_ULNAR + shift[k]
-        pts["TIP"][k] = w + r @ np.array([0.0, 0.0, -SIM.hand]) + shift[k]
+        pts["TIP"][k] = w + r @ np.array([0.0, 0.0, -hand]) + shift[k]
     rot, trans = _lab_transform(t, moving_trunk)
     labels = [f"Sim:{k}" for k in pts]
     xyz = np.stack([np.einsum("nij,nj->ni", rot, pts[k]) + trans for k in pts], axis=1)
@@ -205,6 +209,53 @@ def test_synthetic_import_recovers_angles_shoulder_and_lengths(sim_arm, traj, tm
     assert np.max(np.abs(res.recording.hand_position - exact.hand_position)) < 1e-9
     assert np.max(np.abs(res.recording.hand_rotation() - exact.hand_rotation)) < 1e-9
     assert not res.recording.missing.any()
+
+
+def test_synthetic_left_arm(tmp_path):
+    params = ArmParameters(upper_arm=0.28, forearm=0.24, hand=0.17, shoulder_width=0.34, side="left")
+    path = tmp_path / "left.urdf"
+    path.write_text(generate_urdf(params))
+    arm = ArmModel.from_urdf(path)
+    tr = task_trajectory(arm, "random_reaches", duration=4.0, rate=RATE, seed=11)
+    labels, xyz = synthetic_markers(arm, tr.q, tr.t, hand=params.hand)
+    text = MAP_TEXT.format(method="functional", offset=[0.0, 0.0, 0.0]).replace('side = "right"', 'side = "left"')
+    res = import_c3d(_marker_data(labels, xyz, tr.t), _write_map(tmp_path, text=text))
+    assert res.arm.shoulder_position[1] > 0  # left of the sternum (y left)
+    assert res.urdf_xml == generate_urdf(params)
+    assert np.max(np.abs(_ref(res.recording, res.arm) - tr.q)) < 1e-6
+    # The wrong side is an error, not a silently mirrored subject.
+    with pytest.raises(RecordingError, match="side = 'right'"):
+        import_c3d(_marker_data(labels, xyz, tr.t), _write_map(tmp_path))
+
+
+def test_thorax_frame_axes():
+    from armik_pin.markers import thorax_frames
+
+    ij, c7, px, t8 = (np.array([THORAX[k]]) for k in ("IJ", "C7", "PX", "T8"))
+    # ISB: Y_t from mid(PX, T8) to mid(IJ, C7), Z_t right, X_t = Y_t x Z_t;
+    # here all four lie in the plane y = 0, so Z_t = -y and Y_t is the
+    # normalised (mid(IJ, C7) - mid(PX, T8)).
+    y_t = (ij + c7)[0] / 2 - (px + t8)[0] / 2
+    y_t /= np.linalg.norm(y_t)
+    rot, origin, tilt = thorax_frames(ij, px, c7, t8, up="thorax")
+    assert np.allclose(rot[0][:, 2], y_t, atol=1e-12)
+    assert np.allclose(rot[0][:, 1], [0.0, 1.0, 0.0], atol=1e-12)
+    assert np.allclose(origin, ij)
+    assert tilt[0] == pytest.approx(math.acos(y_t[2]), abs=1e-12)
+    # A rigid motion of the markers moves the ISB frame with them ...
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=3)
+    r = pin.exp3(a)
+    p = rng.normal(size=3)
+    moved = [m @ r.T + p for m in (ij, px, c7, t8)]
+    rot2, origin2, _ = thorax_frames(*moved, up="thorax")
+    assert np.allclose(rot2[0], r @ rot[0], atol=1e-12)
+    assert np.allclose(origin2[0], r @ ij[0] + p, atol=1e-12)
+    # ... while the "lab" frame keeps z on the laboratory vertical and only
+    # follows the trunk's heading (a turn about the vertical).
+    yaw = pin.exp3(np.array([0.0, 0.0, 0.8]))
+    rot3, _, _ = thorax_frames(*[m @ yaw.T for m in (ij, px, c7, t8)], up="lab")
+    assert np.allclose(rot3[0], yaw, atol=1e-12)
 
 
 def test_synthetic_c3d_file_round_trip(sim_arm, traj, tmp_path):
