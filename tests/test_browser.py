@@ -182,13 +182,18 @@ def _path_js(path: str) -> str:
     return json.dumps(["meshcat", *path.split("/")])
 
 
-def _wait_for_scene(browser: Chromium, session: str, expected_meshes: int) -> dict:
+def _wait_for_scene(browser: Chromium, session: str, expected_meshes: int, animated: bool = True) -> dict:
     js = _SCENE_JS % (_path_js(REFERENCE_PATH), _path_js(ESTIMATE_PATH))
     deadline = time.monotonic() + SCENE_TIMEOUT
     state = None
     while time.monotonic() < deadline:
         state = browser.evaluate(session, js)
-        if state and state["estimate"] >= expected_meshes and state["reference"] >= expected_meshes and state["animations"] > 0:
+        if (
+            state
+            and state["estimate"] >= expected_meshes
+            and state["reference"] >= expected_meshes
+            and (state["animations"] > 0 or not animated)
+        ):
             time.sleep(0.5)  # let a frame render before the screenshot
             return browser.evaluate(session, js)
         time.sleep(0.25)
@@ -328,3 +333,31 @@ def test_live_server_page_shows_two_arms(browser, session_data):
         _check(state, arm, rec)
         _check_motion(browser, session, arm, rec, est, info)
         _check_pixels(browser, session, rec, "viewer_live")
+
+
+def test_live_view_page_follows_updates(browser):
+    import pinocchio as pin
+
+    from armik_pin.viz import LiveView
+
+    arm = ArmModel.default()
+    rng = np.random.default_rng(11)
+    q_est, q_ref = arm.random_configurations(2, rng)
+    visual = arm.build_visual_model()
+    gdata = visual.createData()
+    gid = visual.getGeometryId("hand_link_0")
+    with LiveView(arm, max_rate=30.0) as view:
+        assert view.url.startswith("http://127.0.0.1:")
+        view.update(q_est, q_ref)
+        deadline = time.monotonic() + 20
+        while view.frames_drawn < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert view.frames_drawn == 1
+        session = browser.open_page(view.url)
+        _wait_for_scene(browser, session, len(visual.geometryObjects), animated=False)
+        for root, q in ((ESTIMATE_PATH, q_est), (REFERENCE_PATH, q_ref)):
+            pin.forwardKinematics(arm.model, arm.data, q)
+            pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
+            js = "viewer.scene_tree.find(%s).object.position.toArray()" % _path_js(f"{root}/visuals/hand_link_0")
+            np.testing.assert_allclose(browser.evaluate(session, js), gdata.oMg[gid].translation, atol=1e-5)
+        browser.screenshot(session, ARTIFACTS / "live_view.png")

@@ -376,3 +376,43 @@ def test_live_view_draws_the_reference_when_given(arm):
     with LiveView(arm, vis=meshcat.Visualizer(window=StaticWindow())) as other:
         with pytest.raises(InputError, match="shape"):
             other.update(np.zeros(6))
+
+
+def test_view_serves_the_scene_and_ctrl_c_exits_cleanly(rec_csv):
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armik_pin", "view", str(rec_csv), "--method", _methods()[0]],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        lines = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "Ctrl-C" in line:
+                break
+        text = "".join(lines)
+        assert "press Ctrl-C" in text, text + proc.stderr.read()
+        url = text.split("open ", 1)[1].split()[0]
+        assert url.startswith("http://127.0.0.1:")
+        port = int(url.split(":")[2].split("/")[0])
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            s.sendall(b"GET /static/ HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
+            assert b"HTTP/1.1 200" in s.recv(65536)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "stopped" in out and "Traceback" not in err
+    # the server process went with it
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=5).close()
