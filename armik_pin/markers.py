@@ -254,6 +254,7 @@ class Landmarks:
         wrist: Wrist centre in the thorax frame [m], (N, 3).
         hand_rotation: Thorax←hand rotations, (N, 3, 3).
         hand_tip: Distal hand marker in the thorax frame [m], (N, 3), or ``None``.
+        metacarpal_mid: Midpoint of the two metacarpal markers in the thorax frame [m], (N, 3).
         shoulder_marker: Shoulder marker (plus offset) in the thorax frame [m], (N, 3), or ``None``.
         trunk_tilt: Angle between the ISB thorax up axis and the laboratory vertical [rad], (N,).
         filled: Samples where any used marker was filled by the spline, (N,) bool.
@@ -269,6 +270,7 @@ class Landmarks:
     wrist: np.ndarray
     hand_rotation: np.ndarray
     hand_tip: np.ndarray | None
+    metacarpal_mid: np.ndarray
     shoulder_marker: np.ndarray | None
     trunk_tilt: np.ndarray
     filled: np.ndarray
@@ -447,6 +449,7 @@ def compute_landmarks(markers: MarkerData, marker_map: MarkerMap, fill_gap: int 
         wrist=wrist,
         hand_rotation=hand_rot,
         hand_tip=tip,
+        metacarpal_mid=_to_thorax(rot, origin, (m(marker_map.hand, "radial") + m(marker_map.hand, "ulnar")) / 2.0),
         shoulder_marker=shoulder,
         trunk_tilt=tilt,
         filled=filled,

@@ -145,6 +145,8 @@ class SubjectScaling:
         shoulder_in_thorax: Fixed shoulder centre in the thorax frame
             (origin at the sternal notch) [m], (3,).
         hand_measured: Wrist centre to the hand tip marker, when there is one.
+        metacarpals: Wrist centre to the midpoint of the two metacarpal markers
+            (the hand frame's z axis; its spread shows the hand markers' rigidity).
     """
 
     upper_arm: Spread
@@ -154,6 +156,7 @@ class SubjectScaling:
     shoulder_width: float
     shoulder_in_thorax: np.ndarray
     hand_measured: Spread | None = None
+    metacarpals: Spread | None = None
 
 
 @dataclass
@@ -270,6 +273,14 @@ def synthesize_accelerometers(
     return out, ~ok
 
 
+def _noise_name(noise) -> str:
+    from .noise import ACCELEROMETER_NOISE
+
+    if noise is None:
+        return "none"
+    return next((k for k, v in ACCELEROMETER_NOISE.items() if v == noise), "custom AccelerometerNoise")
+
+
 def _scale(landmarks: Landmarks, marker_map: MarkerMap, shoulder: np.ndarray, fixed: np.ndarray) -> SubjectScaling:
     upper = Spread.of(np.linalg.norm(landmarks.elbow - shoulder, axis=1))
     fore = Spread.of(np.linalg.norm(landmarks.wrist - landmarks.elbow, axis=1))
@@ -293,6 +304,7 @@ def _scale(landmarks: Landmarks, marker_map: MarkerMap, shoulder: np.ndarray, fi
         shoulder_width=float(2.0 * abs(fixed[1])),
         shoulder_in_thorax=np.asarray(fixed, dtype=float).copy(),
         hand_measured=measured,
+        metacarpals=Spread.of(np.linalg.norm(landmarks.metacarpal_mid - landmarks.wrist, axis=1)),
     )
 
 
@@ -516,7 +528,11 @@ def import_c3d(
     # --- report ------------------------------------------------------------------
     report.append(f"upper arm (shoulder centre - elbow centre): {scaling.upper_arm}")
     report.append(f"forearm (elbow centre - wrist centre): {scaling.forearm}")
-    report.append(f"hand length {scaling.hand * 100:.2f} cm ({scaling.hand_source})")
+    report.append(f"wrist centre - metacarpal midpoint: {scaling.metacarpals}")
+    report.append(
+        f"hand length {scaling.hand * 100:.2f} cm ({scaling.hand_source}); model hand frame "
+        f"{(np.round(-arm.wrist_in_hand * 100, 2) + 0.0).tolist()} cm from the wrist centre, in hand axes"
+    )
     for name, (old_lim, new_lim) in widened.items():
         report.append(
             f"joint limits of {name} widened from {old_lim[0]:g}..{old_lim[1]:g} deg to "
@@ -539,7 +555,7 @@ def import_c3d(
             )
     report.append(
         f"accelerometers: Butterworth order {FILTER_ORDER} low-pass at {cutoff:g} Hz, forward-backward; "
-        f"noise {'none' if noise is None else type(noise).__name__}"
+        f"noise {_noise_name(noise)}"
         + (f" (seed {seed})" if noise is not None else "")
     )
     if lm.filled_runs:
