@@ -416,3 +416,27 @@ def test_view_serves_the_scene_and_ctrl_c_exits_cleanly(rec_csv):
     # the server process went with it
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", port), timeout=5).close()
+
+
+def test_scene_with_missing_samples_skips_them_without_failing(arm, rec):
+    gap = rec.slice(0, len(rec))
+    gap.hand_position = gap.hand_position.copy()
+    gap.hand_position[40:80] = np.nan
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = estimate(arm, gap, method="analytic")
+    vis = static_visualizer()
+    info = build_scene(vis, arm, gap, est)
+    anim = umsgpack.unpackb(vis.window.tree.animation)
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    name = arm.build_visual_model().geometryObjects[-1].name
+    keys = {
+        root: len(clips[f"/meshcat/{root}/visuals/{name}"]["tracks"][0]["keys"]) for root in (REFERENCE_PATH, ESTIMATE_PATH)
+    }
+    shown = info.frames.indices
+    assert keys[REFERENCE_PATH] == len(shown)
+    assert keys[ESTIMATE_PATH] == int(np.all(np.isfinite(est.q[shown]), axis=1).sum())
+    hand_keys = clips[f"/meshcat/{info.paths['hand']}"]["tracks"][0]["keys"]
+    assert len(hand_keys) == int((~gap.missing[shown]).sum()) < len(shown)
