@@ -540,3 +540,17 @@ def test_real_trial_estimators_run_end_to_end(real_import, tmp_path, capsys):
     assert header.split()[3:] == methods
     elbow = next(line for line in lines if line.startswith("elbow position RMS [cm]"))
     assert all(np.isfinite(float(x)) for x in elbow.split()[4:])
+
+
+@needs_real
+def test_real_trial_moving_shoulder_and_filled_gaps():
+    res = import_c3d(REAL_C3D, SHIPPED_MAP, moving_shoulder=True, fill_gap=15, noise=None)
+    # Every gap of this trial is at most 14 samples: all are filled and flagged.
+    assert res.filled.sum() > 0 and not res.recording.missing.any()
+    assert any("filled by spline" in line for line in res.report)
+    # The shoulder moved relative to the thorax (acromion, a few cm) and the
+    # synthesis added it.
+    d = np.linalg.norm(res.shoulder_displacement, axis=1)
+    assert 0.005 < np.sqrt(np.mean(d**2)) < 0.06
+    q = res.recording.reference_array(res.arm.joint_names)
+    assert np.max(np.abs(np.diff(q, axis=0))) < 0.15
