@@ -20,6 +20,9 @@ from .recording import Recording
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {}
+METHODS["ekf"] = "armik_pin.solvers.ekf"
+METHODS["kalman"] = "armik_pin.solvers.kalman"
+METHODS["smoother"] = "armik_pin.solvers.smoother"
 
 #: Per-sample status strings shared by every estimator.
 STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing")

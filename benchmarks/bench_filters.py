@@ -31,15 +31,9 @@ from armik_pin.solvers.kalman import KalmanEstimator
 METHODS = ("analytic", "kalman", "smoother", "ekf")
 
 
-def _poses(rec) -> list[np.ndarray]:
+def _poses(rec) -> list[pin.SE3]:
     rot = rec.hand_rotation()
-    out = []
-    for k in range(len(rec)):
-        m = np.eye(4)
-        m[:3, :3] = rot[k]
-        m[:3, 3] = rec.hand_position[k]
-        out.append(m)
-    return out
+    return [pin.SE3(rot[k], rec.hand_position[k]) for k in range(len(rec))]
 
 
 def _median_us(fn, n: int) -> float:

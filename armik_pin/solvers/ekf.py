@@ -36,10 +36,11 @@ Why an EKF (and not an error-state filter or a UKF):
 
 Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
-complete sample, zero velocity and acceleration, with the covariance
-``diag(r_q, σ_v0², σ_a0²)`` (``r_q``: the propagated variance of the closed
-form, :func:`~armik_pin.solvers.kalman.measurement_variance`), unless an
-explicit ``initial_state`` is given.
+complete sample, zero velocity and acceleration; the angle covariance is the
+closed form's own at that sample, propagated from the sensor noise
+(:func:`~armik_pin.solvers.kalman.closed_form_covariance`, a full 7×7 matrix
+mostly along the swivel direction), the velocity and acceleration variances
+``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that.
 
 Per-sample status (``Estimate.status``):
 
@@ -85,6 +86,7 @@ from .kalman import (
     MOVEMENT_AMPLITUDE,
     MOVEMENT_DURATION,
     SensorNoise,
+    closed_form_covariance,
     measurement_variance,
     motion_psd,
     parse_hand_pose,
@@ -249,6 +251,11 @@ class EKFEstimator:
             (``None`` disables gating).
         max_gated: Consecutive rejections of a block after which the next
             one is accepted unconditionally.
+        iterations: Most Gauss-Newton iterations of the update (iterated
+            EKF); 1 is the plain EKF.
+        relinearise: An update that moves an angle by more than this [rad]
+            is relinearised at the new state and repeated (up to
+            ``iterations``); ordinary steps (≪ 1 mrad) need one pass.
         initial_state: Start at this state instead of the closed form:
             angles (7,) [rad] at rest, or the full (21,) state.
         initial_std: Std [rad] of the initial angles when ``initial_state``
@@ -268,6 +275,8 @@ class EKFEstimator:
         jerk_density: npt.ArrayLike | None = None,
         gate_probability: float | None = 0.9999,
         max_gated: int = 10,
+        iterations: int = 5,
+        relinearise: float = 1e-3,
         initial_state: npt.ArrayLike | None = None,
         initial_std: float | None = None,
         initial_velocity_std: float = INITIAL_VELOCITY_STD,
@@ -295,6 +304,10 @@ class EKFEstimator:
                 raise InputError(f"gate_probability must be in (0, 1) or None, got {gate_probability!r}")
             self.gate = float(chi2.ppf(gate_probability, 6))
         self.max_gated = int(max_gated)
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise InputError(f"iterations must be a positive integer, got {iterations!r}")
+        self.iterations = iterations
+        self.relinearise = float(relinearise)
         self._analytic = AnalyticEstimator(arm, initial=initial)
         self._data = arm.model.createData()
         self._prior = np.concatenate(
@@ -363,7 +376,8 @@ class EKFEstimator:
         """One sample: predict, then update with the hand pose and both accelerometers.
 
         Args:
-            hand_pose: Hand pose in the base frame (``pin.SE3`` or 4×4 array).
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or
+                ``(position [m], quaternion x, y, z, w)``).
             acc_a: Specific force of sensor A in its frame [m/s²], (3,).
             acc_b: Specific force of sensor B in its frame [m/s²], (3,).
             dt: Time since the previous sample [s] (default ``1 / rate``).
@@ -380,10 +394,12 @@ class EKFEstimator:
             if not complete:
                 return np.full(7, np.nan), "missing"
             q0, status = self._analytic.step(hand_pose, acc_a, acc_b)
-            p = self._prior.copy()
             self.x = np.concatenate([q0, np.zeros(14)])
-            self.P = np.diag(p)
             self._project()
+            # Angle covariance: the closed form's own, propagated from the sensor
+            # noise at q0 (mostly along the swivel direction), capped where singular.
+            self.P = np.diag(self._prior)
+            self.P[:7, :7] = closed_form_covariance(self.arm, self.x[:7], self.noise, self._data)
             return self.x[:7].copy(), status
         f, qn = self._matrices(1.0 / self.rate if dt is None else float(dt))
         self.x = f @ self.x
@@ -408,23 +424,41 @@ class EKFEstimator:
                 self._gated_run[b] += 1
             else:
                 self._gated_run[b] = 0
-        if not (gated[0] or gated[1]):
-            su, phu, ru = s, ph, res
-        elif use.any():
-            su, phu, ru = s[np.ix_(use, use)], ph[:, use], res[use]
-        else:
-            su = None
-        if su is not None:
-            # Kᵀ = S⁻¹ (P Hᵀ)ᵀ by Cholesky (S is symmetric positive definite).
-            _, kt, info = _dposv(su, phu.T)
-            if info != 0:
-                kt = np.linalg.solve(su, phu.T)
-            self.x = self.x + kt.T @ ru
-            self.P = self.P - kt.T @ phu.T
+        if use.any():
+            self._correct(use, res, h, ph, s, pos, rot, acc)
         self.P = 0.5 * (self.P + self.P.T)
         self._project()
         self.last_gated = (gated[0], gated[1])
         return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
+
+
+    def _correct(self, use, res, h, ph, s, pos, rot, acc) -> None:
+        """Measurement update of the blocks in ``use``; iterated (Gauss-Newton) when the correction is large."""
+        x_prior = self.x
+        p_prior = self.P
+        all_used = bool(use.all())
+        for it in range(self.iterations):
+            if all_used:
+                su, phu, hu, ru = s, ph, h, res
+            else:
+                su, phu, hu, ru = s[np.ix_(use, use)], ph[:, use], h[use], res[use]
+            # Kᵀ = S⁻¹ (P Hᵀ)ᵀ by Cholesky (S is symmetric positive definite).
+            _, kt, info = _dposv(su, phu.T)
+            if info != 0:
+                kt = np.linalg.solve(su, phu.T)
+            if it == 0:
+                x_new = x_prior + kt.T @ ru
+            else:  # iterated EKF: innovation of the model linearised at the current iterate
+                x_new = x_prior + kt.T @ (ru - hu @ (x_prior - self.x))
+            step = float(np.max(np.abs(x_new[:7] - self.x[:7])))
+            self.x = x_new
+            self.P = p_prior - kt.T @ phu.T
+            if step < self.relinearise or it + 1 == self.iterations:
+                break
+            res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
+            ph = p_prior @ h.T
+            s = h @ ph
+            s[_DIAG12] += self.r_diag
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
@@ -447,7 +481,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     t0 = time.perf_counter()
     ekf = EKFEstimator(arm, initial=initial, rate=rate, **options)
     setup = time.perf_counter() - t0
-    rot = recording.hand_rotation()
     q = np.empty((n, 7))
     std = np.full((n, 7), np.nan)
     vel = np.full((n, 7), np.nan)
@@ -457,9 +490,7 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     t = recording.t
     t1 = time.perf_counter()
     for k in range(n):
-        pose = np.eye(4)
-        pose[:3, :3] = rot[k]
-        pose[:3, 3] = recording.hand_position[k]
+        pose = (recording.hand_position[k], recording.hand_quaternion[k])
         q[k], status[k] = ekf.step(pose, recording.acc_a[k], recording.acc_b[k], None if k == 0 else t[k] - t[k - 1])
         if ekf.P is not None:
             std[k] = ekf.std

@@ -87,8 +87,13 @@ MOTION_MODELS = {"constant_velocity": 2, "white_jerk": 3}
 MOVEMENT_AMPLITUDE = 1.0
 MOVEMENT_DURATION = 1.0
 
-#: Closed-form statuses that are a measurement update; every other status is predict-only.
-UPDATE_STATUSES = ("ok",)
+#: Closed-form statuses that are a measurement update; every other status
+#: (missing or degenerate: ``reach_clamped``, ``swivel_unobservable``,
+#: ``euler_singular``) is predict-only. ``height_clamped`` is an update: the
+#: clamped elbow (top or bottom of the circle) is the best estimate for a
+#: height just outside the circle's range, and its variance is the
+#: extremum formula of :func:`closed_form_covariance`.
+UPDATE_STATUSES = ("ok", "height_clamped")
 
 #: Prior standard deviation of the initial joint velocity [rad/s] and
 #: acceleration [rad/s²] (the filters start at rest with this uncertainty;
@@ -188,7 +193,27 @@ def height_std(arm: ArmModel, accel_std: float) -> float:
 def closed_form_covariance(
     arm: ArmModel, q: npt.ArrayLike, noise: SensorNoise, data: pin.Data | None = None
 ) -> np.ndarray:
-    """First-order covariance of the closed-form angles at a configuration.
+    """Covariance of the closed-form angles at a configuration, from the sensor noise.
+
+    The closed form fixes six degrees of freedom with the hand pose and the
+    seventh, the swivel angle ``ψ`` of the elbow on its circle, with the
+    elbow height ``h``: it inverts ``q → (hand pose, h)``, whose Jacobian is
+    ``A = [J; a_h]`` (``J`` the hand Jacobian in the hand frame,
+    ``a_h = upᵀ J_elbow``). With ``J⁺`` the pseudo-inverse (swivel held),
+    ``t = ∂q/∂ψ`` the self-motion direction (null space of ``J``) scaled so
+    the elbow moves ``ρ`` (circle radius) per radian, ``b = a_h J⁺`` (height
+    change per pose change) and ``Σ = diag(σ_p² I₃, σ_r² I₃)``, the
+    first-order covariance ``A⁻¹ diag(Σ, σ_h²) A⁻ᵀ`` is::
+
+        Cov(q) = J⁺ Σ J⁺ᵀ - J⁺Σbᵀ yᵀ - y bΣJ⁺ᵀ + t tᵀ σ_eff² / D
+        σ_eff² = σ_h² + bΣbᵀ,   y = t (dh/dψ) / D,   D = (dh/dψ)²
+
+    which is exact to first order. At the top or bottom of the circle
+    (``dh/dψ = 0``, ``A`` singular) a height error ``δh`` moves the estimate
+    by ``√(2 |δh| / H)`` (``H = ρ |up ⊥ n|``, half the vertical range; the
+    other half of the errors is clamped), whose mean square is
+    ``(2/√(2π)) σ / H``; so ``D = (dh/dψ)² + c H σ_eff`` with ``c = √(2π)/2``
+    gives both limits (and keeps ``Cov`` positive semi-definite).
 
     Args:
         arm: The arm model.
@@ -197,38 +222,89 @@ def closed_form_covariance(
         data: Pinocchio data to use (default: ``arm.data``).
 
     Returns:
-        ``A⁻¹ diag(σ_p² I₃, σ_r² I₃, σ_h²) A⁻ᵀ`` [rad²], shape (7, 7), with
-        ``A`` the Jacobian of (hand pose in the hand frame, elbow height along
-        "up") with respect to ``q``. Where ``A`` is singular (swivel angle
-        unobservable: elbow at the top or bottom of its circle, arm straight)
-        the diagonal is capped at :data:`MAX_VARIANCE`.
+        The covariance [rad²], shape (7, 7), diagonal capped at
+        :data:`MAX_VARIANCE`.
     """
     q = arm.check_q(q)
-    return _closed_form_covariance(arm, arm.data if data is None else data, q, _noise_sigmas(arm, noise))
+    return _closed_form_covariance(arm, arm.data if data is None else data, q, noise)
 
 
-def _noise_sigmas(arm: ArmModel, noise: SensorNoise) -> np.ndarray:
-    return np.array([noise.position_std] * 3 + [noise.orientation_std] * 3 + [height_std(arm, noise.accel_std)])
+#: ``c`` of :func:`closed_form_covariance`: mean square swivel error at a
+#: circle extremum is ``σ_h / (c H)``.
+_EXTREMUM = math.sqrt(2.0 * math.pi) / 2.0
 
 
-def _closed_form_covariance(arm: ArmModel, data: pin.Data, q: np.ndarray, sig: np.ndarray) -> np.ndarray:
-    model = arm.model
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    a = np.empty((7, 7))
-    a[:6] = pin.getFrameJacobian(model, data, arm.hand_frame_id, pin.LOCAL)
-    elbow = pin.SE3(np.eye(3), np.asarray(arm.elbow_in_upper_arm, dtype=float))
-    j_elbow = pin.getFrameJacobian(model, data, arm.joint_ids[2], elbow, pin.LOCAL_WORLD_ALIGNED)
-    a[6] = arm.up @ j_elbow[:3]
-    try:
-        ainv = np.linalg.inv(a) * sig
-    except np.linalg.LinAlgError:
-        return np.diag(np.full(7, MAX_VARIANCE))
-    cov = ainv @ ainv.T
-    d = np.diagonal(cov)
-    if not np.all(d <= MAX_VARIANCE):
-        return np.diag(np.minimum(np.nan_to_num(d, nan=MAX_VARIANCE), MAX_VARIANCE))
-    return cov
+_EYE7 = np.eye(7)
+_MINORS = np.array([[c for c in range(7) if c != i] for i in range(7)])
+_SIGNS = np.array([(-1.0) ** i for i in range(7)])
+
+
+class _CovarianceModel:
+    """Constants of :func:`closed_form_covariance` for one arm and noise (hot path)."""
+
+    def __init__(self, arm: ArmModel, noise: SensorNoise) -> None:
+        self.arm = arm
+        self.elbow_local = np.asarray(arm.elbow_in_upper_arm, dtype=float)
+        self.wrist_local = np.asarray(arm.wrist_in_last, dtype=float)
+        self.elbow = pin.SE3(np.eye(3), self.elbow_local)
+        self.shoulder = np.asarray(arm.shoulder_position, dtype=float)
+        self.up = np.asarray(arm.up, dtype=float)
+        self.sh = height_std(arm, noise.accel_std)
+        self.sig = np.array([noise.position_std] * 3 + [noise.orientation_std] * 3)
+        self.j3 = arm.joint_ids[2]
+        self.j7 = arm.joint_ids[6]
+
+    def covariance(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        arm = self.arm
+        model = arm.model
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        j = pin.getFrameJacobian(model, data, arm.hand_frame_id, pin.LOCAL)
+        j_elbow = pin.getFrameJacobian(model, data, self.j3, self.elbow, pin.LOCAL_WORLD_ALIGNED)[:3]
+        # Null vector of the 6x7 hand Jacobian: signed 6x6 minors (generalised cross product).
+        nv = _SIGNS * np.linalg.det(j[:, _MINORS].transpose(1, 0, 2))
+        nn = math.sqrt(float(nv @ nv))
+        if not nn > 1e-300:
+            return np.diag(np.full(7, MAX_VARIANCE))
+        t = nv / nn
+        a = np.empty((7, 7))
+        a[:6] = j
+        a[6] = t
+        # [J; tᵀ]⁻¹ = [J⁺, t]: the first six columns are the pseudo-inverse.
+        jpinv = np.linalg.inv(a)[:, :6]
+        var_pose = self.sig * self.sig
+        s = self.shoulder
+        es = data.oMi[self.j3].act(self.elbow_local) - s
+        ws = data.oMi[self.j7].act(self.wrist_local) - s
+        n = ws / math.sqrt(float(ws @ ws))
+        radial = es - float(es @ n) * n
+        rho = math.sqrt(float(radial @ radial))
+        up = self.up
+        upp = up - float(up @ n) * n
+        half_range = rho * math.sqrt(float(upp @ upp))
+        a_h = up @ j_elbow  # dh/dq (1, 7)
+        b = a_h @ jpinv  # height change per pose change with the swivel held (6,)
+        cross = jpinv @ (var_pose * b)  # J⁺ Σ bᵀ (7,)
+        cov = (jpinv * var_pose) @ jpinv.T
+        ve = j_elbow @ t
+        speed = math.sqrt(float(ve @ ve))
+        if speed < 1e-12 or rho < 1e-9:
+            cov += MAX_VARIANCE * np.outer(t, t)
+        else:
+            t = t * (rho / speed)  # ∂q/∂ψ
+            dh = float(a_h @ t)  # dh/dψ
+            var_eff = self.sh * self.sh + float(b @ (var_pose * b))
+            den = dh * dh + _EXTREMUM * half_range * math.sqrt(var_eff)
+            y = t * (dh / den)  # ∂q/∂h, regularised at the circle's extrema
+            cov += var_eff / den * np.outer(t, t) - np.outer(cross, y) - np.outer(y, cross)
+        d = np.diagonal(cov)
+        if not np.all(d <= MAX_VARIANCE):
+            return np.diag(np.minimum(np.nan_to_num(d, nan=MAX_VARIANCE), MAX_VARIANCE))
+        return cov
+
+
+def _closed_form_covariance(arm: ArmModel, data: pin.Data, q: np.ndarray, noise: SensorNoise) -> np.ndarray:
+    return _CovarianceModel(arm, noise).covariance(data, q)
 
 
 def measurement_variance(arm: ArmModel, noise: SensorNoise, n: int = VARIANCE_SAMPLES, seed: int = 0) -> np.ndarray:
@@ -245,9 +321,9 @@ def measurement_variance(arm: ArmModel, noise: SensorNoise, n: int = VARIANCE_SA
         :func:`closed_form_covariance` [rad²], shape (7,).
     """
     qs = arm.random_configurations(n, np.random.default_rng(seed), margin=0.05)
-    sig = _noise_sigmas(arm, noise)
     data = arm.model.createData()
-    diag = np.array([np.diagonal(_closed_form_covariance(arm, data, q, sig)) for q in qs])
+    model = _CovarianceModel(arm, noise)
+    diag = np.array([np.diagonal(model.covariance(data, q)) for q in qs])
     return np.median(diag, axis=0)
 
 
@@ -306,13 +382,38 @@ def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarr
 
 
 def parse_hand_pose(hand_pose) -> tuple[np.ndarray, np.ndarray]:
-    """Position [m] and rotation base←hand of a hand pose (``pin.SE3`` or 4×4 array)."""
+    """Position [m] and rotation base←hand of a hand pose in the base frame.
+
+    Args:
+        hand_pose: A ``pinocchio.SE3`` or ``(position (3,) [m], quaternion
+            (4,) x, y, z, w)`` (as :meth:`AnalyticEstimator.step` takes).
+
+    Returns:
+        ``(position (3,), rotation (3, 3))`` (NaN where the input is).
+    """
     if isinstance(hand_pose, pin.SE3):
-        return np.asarray(hand_pose.translation, dtype=float), np.asarray(hand_pose.rotation, dtype=float)
-    m = np.asarray(hand_pose, dtype=float)
-    if m.shape != (4, 4):
-        raise InputError(f"hand_pose must be a pinocchio.SE3 or a 4x4 homogeneous matrix, got shape {m.shape}")
-    return m[:3, 3], m[:3, :3]
+        return hand_pose.translation, hand_pose.rotation
+    try:
+        pos, quat = hand_pose
+        p = np.asarray(pos, dtype=float).reshape(-1)
+        x, y, z, w = np.asarray(quat, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(
+            "hand_pose must be a pinocchio.SE3 or (position (3,) [m], quaternion (4,) x, y, z, w) in the base frame"
+        ) from None
+    if p.shape != (3,):
+        raise InputError(f"hand position must have 3 components [m], got {p.shape}")
+    nrm = math.sqrt(x * x + y * y + z * z + w * w)
+    if nrm > 0.0:
+        x, y, z, w = x / nrm, y / nrm, z / nrm, w / nrm
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return p, r
 
 
 def _check_rate(rate: float) -> float:
@@ -446,7 +547,11 @@ class FilterSettings:
         """Measurement variance [rad²] (7,) of closed-form angles ``q`` (``None``: use :attr:`variance`)."""
         if not self.per_sample:
             return None
-        return np.diagonal(_closed_form_covariance(arm, data, q, _noise_sigmas(arm, self.noise))).copy()
+        model = self.__dict__.get("_cov_model")
+        if model is None or model.arm is not arm:
+            model = _CovarianceModel(arm, self.noise)
+            self.__dict__["_cov_model"] = model
+        return np.diagonal(model.covariance(data, q)).copy()
 
     @property
     def bandwidth(self) -> np.ndarray:
@@ -507,21 +612,35 @@ def filter_settings(
 class KalmanEstimator:
     """Streaming closed form + joint Kalman filter, one sample at a time.
 
+    Once the filter runs, each sample's closed form is solved with the
+    filter's predicted angles as its configuration hint
+    (``AnalyticEstimator(arm, initial=prediction)``), so the elbow branch,
+    the held swivel direction and the free Euler angle follow the filter's
+    motion model rather than the previous noisy sample (near the bottom of
+    the swivel circle the two elbow candidates nearly meet and noise alone
+    would pick either).
+
     Args:
         arm: The arm model.
-        initial: Configuration hint [rad] for the closed form's elbow branch.
+        initial: Configuration hint [rad] for the closed form before the
+            filter starts.
         rate: Sampling rate [Hz] (time step of :meth:`step` when ``dt`` is not given).
         motion: ``"white_jerk"`` or ``"constant_velocity"``.
         movement_amplitude: Amplitude [rad] of the motion prior's movement.
         movement_duration: Its duration [s].
         noise: Sensor noise (:class:`SensorNoise`).
-        measurement_std: Per-joint closed-form angle noise [rad].
+        measurement_std: Constant per-joint closed-form angle noise [rad]
+            (default: propagated per sample).
         process_psd: Per-joint process noise density.
         initial_state: Start the filter at these angles [rad] (7,) at rest
-            instead of at the first closed-form sample.
-        initial_std: Angle std [rad] of ``initial_state`` (default 0.5).
+            instead of at the first usable closed-form sample.
+        initial_std: Angle std [rad] of ``initial_state``.
         settings: Pre-computed :class:`FilterSettings` (overrides the noise
-            arguments; used by the batch functions).
+            arguments).
+
+    Attributes:
+        closed_form: Closed-form angles [rad] of the last sample (7,).
+        prediction: ``(mean, cov)`` of the last prediction step, or ``None``.
     """
 
     def __init__(
@@ -548,23 +667,38 @@ class KalmanEstimator:
                 arm, self.rate, motion, movement_amplitude, movement_duration, noise, measurement_std, process_psd
             )
         self.settings = settings
+        self._analytic_cls = AnalyticEstimator
         self._analytic = AnalyticEstimator(arm, initial=initial)
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(settings.variance, settings.psd, settings.order, center)
         self._data = arm.model.createData()
         self._initial_state = None if initial_state is None else arm.check_q(initial_state, "initial_state")
         self._initial_std = float(initial_std)
+        if not (math.isfinite(self._initial_std) and self._initial_std > 0.0):
+            raise InputError(f"initial_std must be a positive angle [rad], got {initial_std!r}")
         self.reset()
 
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
         self._analytic.reset()
         self.filter.reset()
+        self.closed_form = np.full(7, np.nan)
+        self.prediction = None
         if self._initial_state is not None:
             self.filter.initialise(self._initial_state, self._initial_std**2)
 
+    def _correct(self, z: np.ndarray, status: str) -> None:
+        if status in UPDATE_STATUSES:
+            self.filter.update(z, self.settings.sample_variance(self.arm, self._data, z))
+
+    def _start(self, z: np.ndarray, status: str) -> bool:
+        if status not in UPDATE_STATUSES:
+            return False
+        self.filter.initialise(z, self.settings.sample_variance(self.arm, self._data, z))
+        return True
+
     def update(self, q_meas: npt.ArrayLike, status: str, dt: float | None = None) -> tuple[np.ndarray, str]:
-        """Filter one closed-form sample (no closed form computed here).
+        """Filter one closed-form sample computed elsewhere (no branch feedback).
 
         Args:
             q_meas: Closed-form angles [rad], shape (7,) (NaN when missing).
@@ -574,37 +708,45 @@ class KalmanEstimator:
         Returns:
             ``(q, status)``: filtered angles [rad] and the status.
         """
+        z = np.asarray(q_meas, dtype=float)
+        self.closed_form = z
         f = self.filter
         if f.mean is None:
-            if status not in UPDATE_STATUSES:
-                return np.asarray(q_meas, dtype=float).copy(), status
-            z = np.asarray(q_meas, dtype=float)
-            f.initialise(z, self.settings.sample_variance(self.arm, self._data, z))
-            return f.angles, status
+            return (f.angles, status) if self._start(z, status) else (z.copy(), status)
         f.predict(1.0 / self.rate if dt is None else float(dt))
-        if status in UPDATE_STATUSES:
-            z = np.asarray(q_meas, dtype=float)
-            f.update(z, self.settings.sample_variance(self.arm, self._data, z))
+        self.prediction = (f.mean, f.cov)
+        self._correct(z, status)
         return f.angles, status
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
-        """One sample: closed form, then the filter.
+        """One sample: predict, closed form hinted by the prediction, update.
 
         Args:
-            hand_pose: Hand pose in the base frame (``pin.SE3`` or 4×4 array).
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or
+                ``(position [m], quaternion x, y, z, w)``).
             acc_a: Specific force of sensor A in its frame [m/s²], (3,).
             acc_b: Specific force of sensor B in its frame [m/s²], (3,).
             dt: Time since the previous sample [s] (default ``1 / rate``).
 
         Returns:
-            ``(q, status)``: filtered angles [rad] and the closed-form status.
+            ``(q, status)``: filtered angles [rad] and the closed-form status
+            (``q`` is the closed form itself before the filter starts).
         """
-        q_meas, status = self._analytic.step(hand_pose, acc_a, acc_b)
-        return self.update(q_meas, status, dt)
+        f = self.filter
+        if f.mean is None:
+            z, status = self._analytic.step(hand_pose, acc_a, acc_b)
+            self.closed_form = z
+            return (f.angles, status) if self._start(z, status) else (z.copy(), status)
+        f.predict(1.0 / self.rate if dt is None else float(dt))
+        self.prediction = (f.mean, f.cov)
+        z, status = self._analytic_cls(self.arm, initial=f.angles).step(hand_pose, acc_a, acc_b)
+        self.closed_form = z
+        self._correct(z, status)
+        return f.angles, status
 
     @property
     def std(self) -> np.ndarray:
-        """Standard deviation of the current angles [rad], (7,) (NaN before the first update)."""
+        """Standard deviation of the current angles [rad], (7,) (NaN before the filter starts)."""
         if self.filter.mean is None:
             return np.full(7, np.nan)
         return self.filter.std
@@ -618,96 +760,78 @@ class FilterRun:
         q: Filtered angles [rad], (N, 7).
         std: Their standard deviations [rad], (N, 7).
         status: Closed-form status per sample, (N,).
-        mean_pred: Predicted means (N, 7, n) (NaN before initialisation).
+        closed_form: The closed-form angles that were filtered [rad], (N, 7).
+        mean_pred: Predicted means (N, 7, n) (NaN before the filter starts).
         cov_pred: Predicted covariances (N, 7, n, n).
         mean_filt: Filtered means (N, 7, n).
         cov_filt: Filtered covariances (N, 7, n, n).
         dt: Time steps [s], (N,) (``dt[k]`` from sample k-1 to k; ``dt[0] = 0``).
-        first: Index of the first filtered sample (N when never initialised).
-        closed_form: The closed-form estimate that was filtered.
+        first: Index of the first filtered sample (N when never started).
         settings: The noise levels used.
+        per_sample: Mean time of one :meth:`KalmanEstimator.step` [s].
     """
 
     q: np.ndarray
     std: np.ndarray
     status: np.ndarray
+    closed_form: np.ndarray
     mean_pred: np.ndarray
     cov_pred: np.ndarray
     mean_filt: np.ndarray
     cov_filt: np.ndarray
     dt: np.ndarray
     first: int
-    closed_form: Estimate
     settings: FilterSettings
+    per_sample: float
 
 
-def run_filter(
-    arm: ArmModel,
-    recording: Recording,
-    initial: npt.ArrayLike | None = None,
-    motion: str = "white_jerk",
-    movement_amplitude: float = MOVEMENT_AMPLITUDE,
-    movement_duration: float = MOVEMENT_DURATION,
-    noise: SensorNoise | None = None,
-    measurement_std: npt.ArrayLike | None = None,
-    process_psd: npt.ArrayLike | None = None,
-    initial_state: npt.ArrayLike | None = None,
-    initial_std: float = 0.5,
-) -> FilterRun:
-    """Batch forward pass: closed form (vectorised) then the joint filter.
+def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> FilterRun:
+    """Forward pass over a recording: :meth:`KalmanEstimator.step` on every sample.
 
     Args:
         arm: The arm model.
         recording: The recording.
-        initial: Configuration hint [rad] for the closed form's elbow branch.
-        motion, movement_amplitude, movement_duration, noise, measurement_std,
-            process_psd, initial_state, initial_std: As in :class:`KalmanEstimator`; the rate is the
-            recording's median rate.
+        initial: Configuration hint [rad] for the closed form before the filter starts.
+        **options: Keyword arguments of :class:`KalmanEstimator` (the rate is
+            the recording's median rate; each step uses the actual time step).
 
     Returns:
         The forward pass with every intermediate.
     """
-    from .analytic import estimate as analytic_estimate
-
     n = len(recording)
     rate = recording.rate if n > 1 else 100.0
-    settings = filter_settings(
-        arm, rate, motion, movement_amplitude, movement_duration, noise, measurement_std, process_psd
-    )
-    closed = analytic_estimate(arm, recording, initial=initial)
-    order = settings.order
-    kf = JointKalmanFilter(settings.variance, settings.psd, order, 0.5 * (arm.lower + arm.upper))
-    if initial_state is not None:
-        kf.initialise(arm.check_q(initial_state, "initial_state"), float(initial_std) ** 2)
-    data = arm.model.createData()
+    kf = KalmanEstimator(arm, initial=initial, rate=rate, **options)
+    order = kf.settings.order
     dt = np.zeros(n)
     dt[1:] = np.diff(recording.t)
-    q = np.array(closed.q, dtype=float)
+    q = np.empty((n, 7))
     std = np.full((n, 7), np.nan)
+    closed = np.empty((n, 7))
+    status = np.empty(n, dtype=object)
     mp = np.full((n, 7, order), np.nan)
     cp = np.full((n, 7, order, order), np.nan)
     mf = np.full((n, 7, order), np.nan)
     cf = np.full((n, 7, order, order), np.nan)
-    status = np.asarray(closed.status)
-    update = np.isin(status, UPDATE_STATUSES)
     first = n
+    pos, quat = recording.hand_position, recording.hand_quaternion
+    t0 = time.perf_counter()
     for k in range(n):
-        if kf.mean is None:
-            if not update[k]:
-                continue
-            kf.initialise(closed.q[k], settings.sample_variance(arm, data, closed.q[k]))
-            mp[k], cp[k] = kf.mean, kf.cov
-        else:
-            kf.predict(dt[k] if k > 0 else 1.0 / rate)
-            mp[k], cp[k] = kf.mean, kf.cov
-            if update[k]:
-                kf.update(closed.q[k], settings.sample_variance(arm, data, closed.q[k]))
+        kf.prediction = None
+        q[k], status[k] = kf.step((pos[k], quat[k]), recording.acc_a[k], recording.acc_b[k], dt[k] if k else None)
+        closed[k] = kf.closed_form
+        f = kf.filter
+        if f.mean is None:
+            continue
         if first == n:
             first = k
-        mf[k], cf[k] = kf.mean, kf.cov
-        q[k] = kf.angles
-        std[k] = kf.std
-    return FilterRun(q, std, status, mp, cp, mf, cf, dt, first, closed, settings)
+        if kf.prediction is None:  # the filter started here: prediction = initial state
+            mp[k], cp[k] = f.mean, f.cov
+        else:
+            mp[k], cp[k] = kf.prediction
+        mf[k], cf[k] = f.mean, f.cov
+        std[k] = f.std
+    per_sample = (time.perf_counter() - t0) / max(n, 1)
+    return FilterRun(q, std, np.asarray(status, dtype=str), closed, mp, cp, mf, cf, dt, first, kf.settings, per_sample)
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
@@ -717,15 +841,15 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         arm: The arm model.
         recording: The recording (hand pose in the base frame, specific
             forces in the sensor frames).
-        initial: Configuration hint [rad] for the closed form's elbow branch.
-        **options: ``motion``, ``movement_amplitude``, ``movement_duration``,
-            ``noise``, ``measurement_std``,
-            ``process_psd``, ``initial_state``, ``initial_std`` (see
-            :class:`KalmanEstimator`).
+        initial: Configuration hint [rad] for the closed form before the filter starts.
+        **options: Keyword arguments of :class:`KalmanEstimator`
+            (``motion``, ``movement_amplitude``, ``movement_duration``,
+            ``noise``, ``measurement_std``, ``process_psd``,
+            ``initial_state``, ``initial_std``).
 
     Returns:
         The estimate with ``std`` [rad] per sample and joint; ``extra``
-        holds ``"closed_form"`` (the unfiltered angles, (N, 7)).
+        holds ``"closed_form"`` (the closed-form angles that were filtered, (N, 7)).
     """
     t0 = time.perf_counter()
     run = run_filter(arm, recording, initial=initial, **options)
@@ -733,11 +857,10 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     return Estimate(
         t=recording.t.copy(),
         q=run.q,
-        status=run.status.copy(),
+        status=run.status,
         joint_names=arm.joint_names,
         method="kalman",
         std=run.std,
-        elbow_height=run.closed_form.elbow_height,
-        timing={"total": total, "per_sample": total / len(recording)},
-        extra={"closed_form": run.closed_form.q},
+        timing={"total": total, "per_sample": run.per_sample},
+        extra={"closed_form": run.closed_form},
     )

@@ -89,7 +89,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         joint_names=arm.joint_names,
         method="smoother",
         std=std,
-        elbow_height=run.closed_form.elbow_height,
         timing={"total": total, "per_sample": total / len(recording)},
-        extra={"closed_form": run.closed_form.q, "filtered": run.q},
+        extra={"closed_form": run.closed_form, "filtered": run.q},
     )

@@ -1,0 +1,303 @@
+"""Tests of the filters: ``kalman``, ``smoother`` (RTS) and ``ekf``.
+
+One short seeded session (task ``reach_forward``, 100 Hz, ADXL202, robot
+encoders, sensors 1 cm off the upper-arm axis) is simulated once per module
+and shared. Expected values come from the simulator's true angles (the
+reference), from Pinocchio (the exact sensor model of
+:func:`armik_pin.simulate.measure`), from finite differences, or from Monte
+Carlo runs of the closed form; none is pasted from a run of the filters.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from armik_pin.estimate import estimate
+from armik_pin.metrics import error_report
+from armik_pin.model import AccelerometerPlacement, ArmModel
+from armik_pin.noise import ADXL202, ADXL202_WHITE, NOISELESS_POSE, ROBOT_ENCODERS, PoseNoise
+from armik_pin.recording import Recording
+from armik_pin.simulate import measure, off_axis_placements, simulate_session
+from armik_pin.solvers import ekf as ekf_mod
+from armik_pin.solvers import kalman as kalman_mod
+from armik_pin.solvers.ekf import EKFEstimator, measurement_residual, predict_measurements
+from armik_pin.solvers.kalman import KalmanEstimator, SensorNoise, closed_form_covariance, height_std
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmModel:
+    return ArmModel.default(accelerometers=off_axis_placements(ArmModel.default(), offset=0.01))
+
+
+@pytest.fixture(scope="module")
+def session(arm):
+    rec = simulate_session(arm, "reach_forward", rate=100.0, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=3)
+    return rec, rec.reference_array(arm.joint_names)
+
+
+@pytest.fixture(scope="module")
+def results(arm, session):
+    rec, _ = session
+    return {m: estimate(arm, rec, method=m) for m in ("analytic", "kalman", "smoother", "ekf")}
+
+
+def _pose(rec: Recording, k: int) -> tuple[np.ndarray, np.ndarray]:
+    return rec.hand_position[k], rec.hand_quaternion[k]
+
+
+def _rotated_sensor_arm() -> ArmModel:
+    # Off-axis AND rotated sensors: every term of the Jacobian matters.
+    return ArmModel.default(
+        accelerometers=[
+            AccelerometerPlacement("sa", "upper_arm", (0.012, 0.006, -0.08), (0.3, 0.1, -0.2)),
+            AccelerometerPlacement("sb", "upper_arm", (-0.01, 0.011, -0.26), (0.0, 0.2, 1.0)),
+        ]
+    )
+
+
+# ---------------------------------------------------------------- EKF model
+def test_predicted_measurements_equal_the_simulator():
+    """The EKF's measurement model is the simulator's exact sensor model."""
+    arm = _rotated_sensor_arm()
+    rng = np.random.default_rng(11)
+    q = arm.random_configurations(5, rng)
+    v = rng.normal(scale=2.0, size=(5, 7))
+    a = rng.normal(scale=10.0, size=(5, 7))
+    exact = measure(arm, q, v, a)
+    for k in range(5):
+        pred = predict_measurements(arm, np.concatenate([q[k], v[k], a[k]]))
+        np.testing.assert_allclose(pred.hand.translation, exact.hand_position[k], atol=1e-12)
+        np.testing.assert_allclose(pred.hand.rotation, exact.hand_rotation[k], atol=1e-12)
+        np.testing.assert_allclose(pred.acc, np.concatenate([exact.acc_a[k], exact.acc_b[k]]), atol=1e-10)
+
+
+def test_measurement_jacobian_matches_finite_differences():
+    """H = -dr/dx (hand pose log-map and six accelerometer axes) against central differences."""
+    arm = _rotated_sensor_arm()
+    rng = np.random.default_rng(5)
+    eps = 1e-6
+    for _ in range(4):
+        x = np.concatenate([arm.random_configurations(1, rng)[0], rng.normal(size=7), rng.normal(scale=3.0, size=7)])
+        meas = arm.hand_pose(x[:7] + rng.normal(scale=0.05, size=7))  # residual away from zero
+        acc = rng.normal(size=6)
+        _, h = measurement_residual(arm, x, meas.translation, meas.rotation, acc)
+        num = np.empty_like(h)
+        for j in range(21):
+            e = np.zeros(21)
+            e[j] = eps
+            rp = measurement_residual(arm, x + e, meas.translation, meas.rotation, acc)[0]
+            rm = measurement_residual(arm, x - e, meas.translation, meas.rotation, acc)[0]
+            num[:, j] = -(rp - rm) / (2 * eps)
+        # Central differences: truncation ~eps² * |d³r| and rounding ~1e-16 * |r| / eps, both < 1e-7 here.
+        np.testing.assert_allclose(h, num, atol=1e-7 * max(1.0, np.abs(h).max()))
+
+
+# ------------------------------------------------------- noise derivation
+def test_closed_form_covariance_matches_monte_carlo(arm):
+    """The propagated variance of the closed-form angles equals the spread of the
+    closed form over many noisy copies of one static sample."""
+    from armik_pin.solvers.analytic import estimate as analytic_estimate
+
+    pose_noise = PoseNoise(position_std=0.2e-3, orientation_std=math.radians(0.3))  # optical tracker
+    noise = SensorNoise(ADXL202_WHITE.white_std, pose_noise.position_std, pose_noise.orientation_std)
+    # A static configuration whose elbow is well away from the top/bottom of the swivel circle.
+    q = np.radians([60.0, 40.0, 30.0, 80.0, 10.0, 10.0, 5.0])
+    n = 3000
+    rng = np.random.default_rng(2)
+    exact = measure(arm, np.tile(q, (n, 1)))
+    pos = exact.hand_position + pose_noise.position_std * rng.standard_normal((n, 3))
+    from armik_pin.noise import exp_so3
+    from armik_pin.recording import quaternion_from_rotation
+
+    rot = exact.hand_rotation @ exp_so3(pose_noise.orientation_std * rng.standard_normal((n, 3)))
+    sa = ADXL202_WHITE.white_std
+    rec = Recording(
+        t=np.arange(n) * 0.01,
+        hand_position=pos,
+        hand_quaternion=quaternion_from_rotation(rot),
+        acc_a=exact.acc_a + sa * rng.standard_normal((n, 3)),
+        acc_b=exact.acc_b + sa * rng.standard_normal((n, 3)),
+    )
+    est = analytic_estimate(arm, rec, initial=q)
+    assert np.all(est.status == "ok")
+    emp = np.var(est.q - q, axis=0)
+    pred = np.diag(closed_form_covariance(arm, q, noise))
+    # Sample variance of n Gaussian draws: relative std sqrt(2/n) = 2.6 %; 5 sigma plus
+    # the (second-order) linearisation error.
+    np.testing.assert_allclose(emp, pred, rtol=0.15)
+    # The elbow-height formula alone, on its own.
+    h = est.elbow_height
+    assert abs(np.std(h) / height_std(arm, sa) - 1.0) < 0.15
+
+
+# ------------------------------------------------------------- orderings
+def test_filters_improve_in_the_expected_order(arm, session, results):
+    """Weaker, robust versions of the benchmark's orderings, on one session."""
+    _, ref = session
+    rms = {m: error_report(e.q, ref).rms_deg for m, e in results.items()}
+    assert rms["kalman"].mean() < 0.8 * rms["analytic"].mean()
+    assert rms["ekf"].mean() < 0.8 * rms["kalman"].mean()
+    # RTS uses the future too: no joint clearly worse than the causal filter.
+    assert np.all(rms["smoother"] <= 1.05 * rms["kalman"] + 1e-3)
+
+
+def test_every_filter_reports_a_std(arm, session, results):
+    rec, ref = session
+    for m in ("kalman", "smoother", "ekf"):
+        est = results[m]
+        assert est.std is not None and est.std.shape == (len(rec), 7)
+        assert np.all(np.isfinite(est.std[1:])) and np.all(est.std[1:] > 0)
+    # The smoother's covariance is never larger than the filter's (it adds information).
+    assert np.all(results["smoother"].std <= results["kalman"].std * (1 + 1e-9) + 1e-15)
+    # EKF std is honest to within a factor: the RMS error per joint is of the order of the mean std.
+    err = np.sqrt(np.mean((results["ekf"].q - ref) ** 2, axis=0))
+    ratio = err / np.mean(results["ekf"].std, axis=0)
+    assert np.all((ratio > 0.1) & (ratio < 10.0))
+
+
+# ----------------------------------------------------------- convergence
+#: Samples (0.5 s at 100 Hz) after which a filter started 0.2 rad off on every
+#: joint must agree with the normally initialised filter to CONVERGENCE_TOL.
+CONVERGENCE_SAMPLES = 50
+CONVERGENCE_TOL = math.radians(0.5)
+
+
+@pytest.mark.parametrize("method", ["kalman", "ekf"])
+def test_converges_from_a_wrong_initial_state(arm, session, results, method):
+    rec, ref = session
+    start = np.clip(ref[0] + 0.2 * np.array([1, -1, 1, 1, -1, 1, -1]), arm.lower + 0.01, arm.upper - 0.01)
+    est = estimate(arm, rec, method=method, initial_state=start, initial_std=0.3)
+    # It really started off: after the first update it still differs from the normal start.
+    assert np.abs(est.q[0] - results[method].q[0]).max() > math.radians(1.0)
+    np.testing.assert_allclose(est.q[CONVERGENCE_SAMPLES:], results[method].q[CONVERGENCE_SAMPLES:], atol=CONVERGENCE_TOL)
+
+
+# ------------------------------------------------------ batch == streaming
+def test_kalman_streaming_equals_batch(arm, session, results):
+    rec, _ = session
+    kf = KalmanEstimator(arm, rate=rec.rate)
+    q = np.empty((len(rec), 7))
+    std = np.empty((len(rec), 7))
+    for k in range(len(rec)):
+        dt = None if k == 0 else rec.t[k] - rec.t[k - 1]
+        q[k], status = kf.step(_pose(rec, k), rec.acc_a[k], rec.acc_b[k], dt)
+        std[k] = kf.std
+        assert status == results["kalman"].status[k]
+    np.testing.assert_allclose(q, results["kalman"].q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(std, results["kalman"].std, atol=1e-12, rtol=1e-9)
+
+
+def test_ekf_streaming_equals_batch(arm, session, results):
+    rec, _ = session
+    f = EKFEstimator(arm, rate=rec.rate)
+    n = 200
+    q = np.empty((n, 7))
+    for k in range(n):
+        dt = None if k == 0 else rec.t[k] - rec.t[k - 1]
+        q[k], status = f.step(pin.SE3(rec.hand_rotation()[k], rec.hand_position[k]), rec.acc_a[k], rec.acc_b[k], dt)
+        assert status == results["ekf"].status[k]
+    np.testing.assert_allclose(q, results["ekf"].q[:n], atol=1e-9, rtol=0)
+
+
+# --------------------------------------------------------- missing samples
+def _with_gap(rec: Recording, start: int, stop: int) -> Recording:
+    acc_a = rec.acc_a.copy()
+    pos = rec.hand_position.copy()
+    acc_a[start:stop] = np.nan
+    pos[start + 3 : stop] = np.nan
+    return Recording(rec.t, pos, rec.hand_quaternion, acc_a, rec.acc_b, rec.reference)
+
+
+@pytest.mark.parametrize("method", ["kalman", "smoother", "ekf"])
+def test_missing_samples_are_prediction_steps(arm, session, results, method):
+    rec, ref = session
+    start, stop = 300, 315
+    gap = _with_gap(rec, start, stop)
+    est = estimate(arm, gap, method=method)
+    assert np.all(est.status[start:stop] == "missing")
+    assert np.all(np.isfinite(est.q)) and np.all(np.isfinite(est.std[1:]))
+    if method != "smoother":
+        # Predict-only: the std grows monotonically through the gap.
+        assert np.all(np.diff(est.std[start - 1 : stop], axis=0) > 0)
+    else:
+        # Filled from both sides: tighter than the causal filter in the gap.
+        kal = estimate(arm, gap, method="kalman")
+        assert np.all(est.std[start:stop] < kal.std[start:stop])
+    # Away from the gap the estimate is the clean one (the gap is forgotten within 1 s).
+    after = slice(stop + 100, None)
+    np.testing.assert_allclose(est.q[after], results[method].q[after], atol=math.radians(0.5))
+    # And in the gap the prediction stays near the truth (15 samples of extrapolation).
+    assert np.degrees(np.abs(est.q[start:stop] - ref[start:stop])).max() < 10.0
+
+
+# ------------------------------------------------------------------ gating
+def test_ekf_gates_a_hand_pose_glitch(arm, session, results):
+    rec, ref = session
+    k0 = 400
+    pos = rec.hand_position.copy()
+    pos[k0] += np.array([0.03, -0.02, 0.02])  # a 4 cm marker glitch
+    glitch = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    est = estimate(arm, glitch, method="ekf")
+    assert est.status[k0] == ekf_mod.GATED
+    assert est.extra["gated_pose"][k0] and not est.extra["gated_accel"][k0]
+    # At the glitch the filter predicts and uses the accelerometers only: within 0.5° of the
+    # clean estimate; every other sample equals the clean one to 0.05° (the glitch left no trace).
+    clean = results["ekf"].q
+    np.testing.assert_allclose(est.q[k0], clean[k0], atol=math.radians(0.5))
+    others = np.arange(len(rec)) != k0
+    np.testing.assert_allclose(est.q[others], clean[others], atol=math.radians(0.05))
+    # No false alarms on the clean session (gate false-alarm rate 1e-4 per block and sample).
+    assert np.mean(results["ekf"].status == ekf_mod.GATED) < 0.01
+
+
+# ------------------------------------------------------------------ limits
+def test_ekf_respects_joint_limits(arm):
+    """An elbow held straight, on its lower limit: the noisy estimate must never leave the limits."""
+    from armik_pin.motions import via_point_motion
+    from armik_pin.simulate import simulate_motion
+
+    a = np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 0.0, 0.0])
+    b = np.radians([70.0, 20.0, -10.0, 0.0, -10.0, 10.0, 0.0])
+    motion = via_point_motion(np.array([a, b, a]), [1.0, 1.0])
+    rec = simulate_motion(arm, motion, np.arange(200) * 0.01, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=1)
+    # Start 5° beyond the limit: the first projection must bring it back.
+    est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
+    assert np.all(est.q >= arm.lower) and np.all(est.q <= arm.upper)
+    # It is pinned at the limit for part of the time (the projection is active).
+    assert np.any(est.q[:, 3] == arm.lower[3])
+
+
+# -------------------------------------------------------------------- CLI
+def test_cli_writes_std_columns(arm, tmp_path):
+    from armik_pin.cli import main
+    from armik_pin.io import write_recording
+
+    base = ArmModel.default()
+    rec = simulate_session(base, "reach_forward", duration=2.0, seed=0)
+    path = tmp_path / "rec.csv"
+    write_recording(rec, path)
+    out = tmp_path / "est.csv"
+    for method in ("kalman", "smoother", "ekf"):
+        assert main(["estimate", str(path), "--method", method, "--with-std", "-o", str(out)]) == 0
+        header = out.read_text().splitlines()[0].split(",")
+        assert header[-7:] == ["std_" + j for j in base.joint_names]
+        values = np.loadtxt(out, delimiter=",", skiprows=1, usecols=range(len(header) - 7, len(header)))
+        want = estimate(base, rec, method=method).std
+        np.testing.assert_allclose(values[1:], want[1:], rtol=1e-6)
+
+
+def test_bad_options_are_reported(arm, session):
+    from armik_pin.exceptions import InputError
+
+    rec, _ = session
+    with pytest.raises(InputError, match="motion"):
+        estimate(arm, rec, method="kalman", motion="constant_jerk")
+    with pytest.raises(InputError, match="gate_probability"):
+        estimate(arm, rec, method="ekf", gate_probability=1.5)
+    with pytest.raises(InputError, match="initial_state"):
+        estimate(arm, rec, method="ekf", initial_state=np.zeros(5))
+    assert kalman_mod.motion_psd(1.0, 1.0, 3) == pytest.approx(720.0)
