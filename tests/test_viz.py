@@ -267,9 +267,14 @@ def test_server_refuses_non_loopback_hosts(host):
         ViewerServer(host=host)
 
 
-@pytest.mark.parametrize("host", ["127.0.0.1", "127.0.0.2", "::1", "localhost"])
-def test_server_accepts_loopback_hosts(host):
-    assert check_loopback(host) == host
+@pytest.mark.parametrize(("host", "bound"), [("127.0.0.1", "127.0.0.1"), ("127.0.0.2", "127.0.0.2"), ("localhost", "127.0.0.1")])
+def test_server_accepts_loopback_hosts(host, bound):
+    assert check_loopback(host) == bound
+
+
+def test_server_refuses_ipv6_loopback_with_the_reason():
+    with pytest.raises(InputError, match="IPv6"):
+        check_loopback("::1")
 
 
 def test_server_process_and_cli_refuse_non_loopback(rec_csv, capsys):
@@ -298,19 +303,22 @@ def _listening_addresses(port: int) -> list[str]:
     return found
 
 
-def test_running_server_listens_on_loopback_only():
+@pytest.mark.parametrize(("host", "address"), [("127.0.0.1", "127.0.0.1"), ("localhost", "127.0.0.1"), ("127.0.0.2", "127.0.0.2")])
+def test_running_server_listens_on_loopback_only(host, address):
     if not os.path.exists("/proc/net/tcp"):
         pytest.skip("needs Linux /proc/net/tcp to list listening sockets")
-    with ViewerServer() as server:
+    # /proc/net/tcp writes the IPv4 address as little-endian hex
+    proc_hex = "".join(f"{int(b):02X}" for b in reversed(address.split(".")))
+    with ViewerServer(host=host) as server:
+        assert server.web_url.startswith(f"http://{address}:")
         web_port = int(server.web_url.split(":")[2].split("/")[0])
         zmq_port = int(server.zmq_url.rsplit(":", 1)[1])
         for port in (web_port, zmq_port):
             addrs = _listening_addresses(port)
             assert addrs, f"nothing listens on port {port}"
-            # 127.0.0.1 in /proc's little-endian hex
-            assert set(addrs) == {"0100007F"}, addrs
+            assert set(addrs) == {proc_hex}, addrs
         # and the page is served there
-        with socket.create_connection(("127.0.0.1", web_port), timeout=10) as s:
+        with socket.create_connection((address, web_port), timeout=10) as s:
             s.sendall(b"GET /static/ HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
             assert b"MeshCat" in s.recv(65536) + s.recv(65536)
     assert not server.running

@@ -29,33 +29,36 @@ START_TIMEOUT = 20.0
 
 
 def check_loopback(host: str) -> str:
-    """Return ``host`` if it is a loopback address, else raise.
+    """The IPv4 loopback address to bind for ``host``, or raise.
 
-    Accepted: ``localhost`` and literal IPv4/IPv6 loopback addresses
-    (``127.0.0.0/8``, ``::1``). Names other than ``localhost`` are refused
-    without a DNS lookup.
+    Accepted: literal addresses in ``127.0.0.0/8`` and ``localhost`` (bound
+    as ``127.0.0.1``). Refused: every other address, host names other than
+    ``localhost`` (without a DNS lookup) and IPv6 ``::1`` (meshcat 0.3.2
+    formats its ZeroMQ and web URLs for IPv4 only).
 
     Raises:
-        InputError: The host is not loopback (the viewer must not be
-            reachable from other machines).
+        InputError: The host is not an IPv4 loopback address (the viewer
+            must not be reachable from other machines).
     """
     if not isinstance(host, str) or not host:
         raise InputError(f"viewer host must be a loopback address such as {DEFAULT_HOST!r}, got {host!r}")
     if host == "localhost":
-        return host
+        return DEFAULT_HOST
     try:
         address = ipaddress.ip_address(host.strip("[]"))
     except ValueError:
         raise InputError(
-            f"viewer host {host!r} is not a loopback address; the viewer binds only to "
-            f"127.0.0.1, ::1 or localhost"
+            f"viewer host {host!r} is not a loopback address; the viewer binds only to 127.0.0.0/8 or localhost"
         ) from None
+    if address.version == 6 and address.is_loopback:
+        raise InputError(
+            f"viewer host {host!r}: IPv6 loopback is not supported by meshcat's server; use {DEFAULT_HOST!r}"
+        )
     if not address.is_loopback:
         raise InputError(
-            f"viewer host {host!r} is not a loopback address; the viewer binds only to "
-            f"127.0.0.1, ::1 or localhost"
+            f"viewer host {host!r} is not a loopback address; the viewer binds only to 127.0.0.0/8 or localhost"
         )
-    return host
+    return str(address)
 
 
 def _bridge_class():
@@ -68,8 +71,7 @@ def _bridge_class():
         """``ZMQWebSocketBridge`` whose web server listens on ``host`` only."""
 
         def __init__(self, host: str = DEFAULT_HOST, port: int | None = None) -> None:
-            check_loopback(host)
-            super().__init__(zmq_url=None, host=host, port=port)
+            super().__init__(zmq_url=None, host=check_loopback(host), port=port)
 
         def make_app(self):
             app = super().make_app()
@@ -99,7 +101,7 @@ class ViewerServer:
     Use as a context manager or call :meth:`close`.
 
     Attributes:
-        host: The loopback host it listens on.
+        host: The IPv4 loopback address it listens on.
         zmq_url: Where ``meshcat.Visualizer(zmq_url=...)`` connects.
         web_url: The page to open in a browser.
     """
@@ -190,11 +192,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--port", type=int, default=None)
     args = parser.parse_args(argv)
     try:
-        check_loopback(args.host)
+        host = check_loopback(args.host)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    return _serve(args.host, args.port)
+    return _serve(host, args.port)
 
 
 if __name__ == "__main__":
