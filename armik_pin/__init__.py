@@ -50,6 +50,8 @@ from .simulate import (
     simulate_motion,
     simulate_session,
 )
+from .solvers.ekf import EKFEstimator
+from .solvers.kalman import KalmanEstimator, SensorNoise
 
 __version__ = "0.1.0"
 
@@ -63,10 +65,12 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "EKFEstimator",
     "Estimate",
     "FrameNotFound",
     "InputError",
     "JointNotFound",
+    "KalmanEstimator",
     "Landmarks",
     "MarkerData",
     "MarkerMap",
@@ -86,6 +90,7 @@ __all__ = [
     "Recording",
     "RecordingError",
     "SensorGeometryError",
+    "SensorNoise",
     "Setup",
     "SetupError",
     "SolverError",

@@ -81,6 +81,7 @@ def speed(arm: ArmModel, n: int = 2000) -> dict[str, float]:
     closed = [an.step(poses[k], rec.acc_a[k], rec.acc_b[k]) for k in range(n)]
     an.reset()
     kf_only = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings)
+    kf_const = KalmanEstimator(arm, rate=rec.rate, measurement_std=np.sqrt(kf.settings.variance))
     qs = arm.random_configurations(n, np.random.default_rng(0))
     model, data = arm.model, arm.model.createData()
     res = {
@@ -88,6 +89,7 @@ def speed(arm: ArmModel, n: int = 2000) -> dict[str, float]:
         "analytic step": _median_us(lambda i: an.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "kalman step (closed form + filter)": _median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "kalman filter update only": _median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
+        "kalman update only, constant variance": _median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
         "ekf step": _median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
     }
     return res
@@ -125,7 +127,12 @@ def main() -> None:
     sp = speed(arm)
     fk = sp["framesForwardKinematics"]
     print("\nspeed (median of 2000 calls, one core)      median [µs]   x framesForwardKinematics   target [µs]")
-    targets = {"kalman step (closed form + filter)": 30.0, "kalman filter update only": 30.0, "ekf step": 300.0}
+    targets = {
+        "kalman step (closed form + filter)": 30.0,
+        "kalman filter update only": 30.0,
+        "kalman update only, constant variance": 30.0,
+        "ekf step": 300.0,
+    }
     for label, us in sp.items():
         tgt = targets.get(label)
         print(f"{label:<44}{us:11.2f}{us / fk:24.1f}{'' if tgt is None else f'{tgt:16.0f}'}")

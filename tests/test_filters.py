@@ -301,3 +301,11 @@ def test_bad_options_are_reported(arm, session):
     with pytest.raises(InputError, match="initial_state"):
         estimate(arm, rec, method="ekf", initial_state=np.zeros(5))
     assert kalman_mod.motion_psd(1.0, 1.0, 3) == pytest.approx(720.0)
+
+
+def test_gate_threshold_is_the_chi_square_quantile():
+    from scipy.stats import chi2
+
+    for p in (0.5, 0.99, 0.9999, 0.999999):
+        assert ekf_mod.chi2_quantile_6dof(p) == pytest.approx(chi2.ppf(p, 6), rel=1e-10)
+    assert EKFEstimator(ArmModel.default()).gate == pytest.approx(chi2.ppf(0.9999, 6), rel=1e-10)

@@ -74,7 +74,6 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dtrtrs as _dtrtrs
-from scipy.stats import chi2
 
 from ..estimate import Estimate
 from ..exceptions import InputError
@@ -227,6 +226,33 @@ def _residual(
     return res, h
 
 
+def chi2_quantile_6dof(probability: float) -> float:
+    """Quantile of the chi-square distribution with 6 degrees of freedom.
+
+    For an even number of degrees of freedom the tail is elementary:
+    ``P(X > x) = exp(-x/2) (1 + x/2 + (x/2)²/2)``; it is inverted by
+    bisection (to 1e-12 relative).
+
+    Args:
+        probability: Lower-tail probability in (0, 1).
+
+    Returns:
+        ``x`` with ``P(X <= x) = probability``.
+    """
+    tail = 1.0 - float(probability)
+    lo, hi = 0.0, 1000.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        u = 0.5 * mid
+        if math.exp(-u) * (1.0 + u + 0.5 * u * u) > tail:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-12 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
 def _as_vector(x: npt.ArrayLike, n: int, name: str) -> np.ndarray:
     arr = np.asarray(x, dtype=float).reshape(-1)
     if arr.shape != (n,):
@@ -302,7 +328,7 @@ class EKFEstimator:
         else:
             if not (0.0 < gate_probability < 1.0):
                 raise InputError(f"gate_probability must be in (0, 1) or None, got {gate_probability!r}")
-            self.gate = float(chi2.ppf(gate_probability, 6))
+            self.gate = chi2_quantile_6dof(gate_probability)
         self.max_gated = int(max_gated)
         if not (isinstance(iterations, int) and iterations >= 1):
             raise InputError(f"iterations must be a positive integer, got {iterations!r}")
