@@ -310,7 +310,7 @@ def _cmd_view(args) -> int:
     import time
     import webbrowser
 
-    from .viz.scene import build_scene
+    from .viz.scene import build_scene, legend
     from .viz.server import ViewerServer, check_loopback
 
     check_loopback(args.host)
@@ -320,7 +320,9 @@ def _cmd_view(args) -> int:
 
         vis = static_visualizer()
         info = build_scene(vis, arm, rec, est, max_fps=args.fps)
-        write_static_html(vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}")
+        write_static_html(
+            vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}", legend=legend(info, est.method)
+        )
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
         return 0

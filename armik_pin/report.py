@@ -136,7 +136,7 @@ def run_demo(
     from .noise import ADXL202, ROBOT_ENCODERS
     from .simulate import simulate_session
     from .viz import plots
-    from .viz.scene import build_scene
+    from .viz.scene import build_scene, legend
     from .viz.static import static_visualizer, write_static_html
 
     all_methods = available_methods()
@@ -194,8 +194,10 @@ def run_demo(
     viewer_method = min(reports, key=lambda m: reports[m].mean_rms_deg)
     progress.step(f"writing the 3-D viewer (reference and {viewer_method})")
     vis = static_visualizer()
-    build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])
-    files["viewer"] = write_static_html(vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}")
+    info = build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])
+    files["viewer"] = write_static_html(
+        vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}", legend=legend(info, viewer_method)
+    )
     timing["total"] = time.perf_counter() - t_start
     progress.finish()
     return DemoResult(out, files, reports, timing, table, viewer_method, statuses)

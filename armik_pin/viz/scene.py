@@ -375,3 +375,19 @@ def build_scene(
         timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
     )
 
+
+
+def legend(info: SceneInfo, method: str) -> list[str]:
+    """Plain-text key to the scene's colours, one line per element."""
+    lines = []
+    if info.has_reference:
+        lines.append("reference arm (recording's ref_ angles): opaque, skin colour")
+    lines += [
+        f"estimated arm ({method}): translucent blue",
+        "measured hand frame: x red, y green, z blue",
+        f"accelerometers: orange boxes, red arrow = measured specific force ({FORCE_SCALE * 100:g} cm per m/s²)",
+        "shoulder-wrist line: dark grey; swivel circle: purple",
+        "elbow candidates of the closed form: green (+psi), magenta (-psi)",
+        f"animation: {info.frames.duration:.2f} s at real speed (Open Controls > Animations: play, pause, time)",
+    ]
+    return lines

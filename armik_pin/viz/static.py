@@ -19,6 +19,7 @@ _PAGE = """<!DOCTYPE html>
 <head><meta charset="utf-8"><title>{title}</title></head>
 <body>
 <div id="meshcat-pane"></div>
+{legend}
 <script>
 {script}
 </script>
@@ -37,6 +38,8 @@ Promise.all(armik_commands).then(function (buffers) {{
 <style>
 body {{ margin: 0; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#armik-legend {{ position: absolute; left: 8px; top: 8px; padding: 6px 10px; background: rgba(255,255,255,0.85);
+  font: 12px sans-serif; color: #222; border-radius: 4px; pointer-events: none; }}
 </style>
 </body>
 </html>
@@ -99,9 +102,15 @@ class StaticWindow:
                 animations.append(node.animation)
         return out + animations
 
-    def get_scene(self, title: str = "armik-pin") -> str:
-        """The whole scene as one self-contained HTML page."""
+    def get_scene(self, title: str = "armik-pin", legend: list[str] | None = None) -> str:
+        """The whole scene as one self-contained HTML page.
+
+        Args:
+            title: Page title.
+            legend: Lines of plain text shown over the scene's top-left corner.
+        """
         import base64
+        import html
 
         import meshcat
 
@@ -112,7 +121,15 @@ class StaticWindow:
             + '").then(r => r.arrayBuffer()));'
             for c in self.commands()
         ]
-        return _PAGE.format(title=title, script=script.replace("</script", "<\\/script"), commands="\n".join(lines))
+        box = ""
+        if legend:
+            box = '<div id="armik-legend">' + "<br>".join(html.escape(x) for x in legend) + "</div>"
+        return _PAGE.format(
+            title=html.escape(title),
+            legend=box,
+            script=script.replace("</script", "<\\/script"),
+            commands="\n".join(lines),
+        )
 
 
 def static_visualizer():
@@ -122,17 +139,18 @@ def static_visualizer():
     return meshcat.Visualizer(window=StaticWindow())
 
 
-def write_static_html(vis, path: str | Path, title: str = "armik-pin") -> Path:
+def write_static_html(vis, path: str | Path, title: str = "armik-pin", legend: list[str] | None = None) -> Path:
     """Write the scene of a static visualizer as one HTML file.
 
     Args:
         vis: A visualizer from :func:`static_visualizer`.
         path: Output file.
         title: Page title.
+        legend: Lines of plain text shown over the scene (e.g. :func:`armik_pin.viz.scene.legend`).
 
     Returns:
         The path written.
     """
     path = Path(path)
-    path.write_text(vis.window.get_scene(title=title), encoding="utf-8")
+    path.write_text(vis.window.get_scene(title=title, legend=legend), encoding="utf-8")
     return path
