@@ -612,13 +612,16 @@ def filter_settings(
 class KalmanEstimator:
     """Streaming closed form + joint Kalman filter, one sample at a time.
 
-    Once the filter runs, each sample's closed form is solved with the
-    filter's predicted angles as its configuration hint
-    (``AnalyticEstimator(arm, initial=prediction)``), so the elbow branch,
-    the held swivel direction and the free Euler angle follow the filter's
-    motion model rather than the previous noisy sample (near the bottom of
-    the swivel circle the two elbow candidates nearly meet and noise alone
-    would pick either).
+    Once the filter runs, each sample's closed form is solved on its own with
+    the filter's predicted angles as its configuration hint
+    (``AnalyticEstimator(arm, initial=prediction).step(...)``), so the elbow
+    branch, the held swivel direction and the free Euler angle follow the
+    filter's motion model rather than the previous noisy sample: near the
+    bottom of the swivel circle the two elbow candidates nearly meet and the
+    closed form's own continuity rule (nearest the previous noisy elbow)
+    picks either, then keeps the mirror branch. (Checking the branch first
+    and re-solving only on disagreement was tried: it keeps most of those
+    mirror-branch errors, 9.4° against 3.4° mean RMS on ten sessions.)
 
     Args:
         arm: The arm model.
@@ -668,10 +671,10 @@ class KalmanEstimator:
             )
         self.settings = settings
         self._analytic_cls = AnalyticEstimator
-        self._analytic = AnalyticEstimator(arm, initial=initial)
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(settings.variance, settings.psd, settings.order, center)
         self._data = arm.model.createData()
+        self._initial = initial
         self._initial_state = None if initial_state is None else arm.check_q(initial_state, "initial_state")
         self._initial_std = float(initial_std)
         if not (math.isfinite(self._initial_std) and self._initial_std > 0.0):
@@ -680,7 +683,7 @@ class KalmanEstimator:
 
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
-        self._analytic.reset()
+        self._analytic = self._analytic_cls(self.arm, initial=self._initial)
         self.filter.reset()
         self.closed_form = np.full(7, np.nan)
         self.prediction = None
@@ -739,6 +742,8 @@ class KalmanEstimator:
             return (f.angles, status) if self._start(z, status) else (z.copy(), status)
         f.predict(1.0 / self.rate if dt is None else float(dt))
         self.prediction = (f.mean, f.cov)
+        # Closed form of this sample with the prediction as its hint (branch,
+        # held swivel direction, free Euler angle, 2π representative).
         z, status = self._analytic_cls(self.arm, initial=f.angles).step(hand_pose, acc_a, acc_b)
         self.closed_form = z
         self._correct(z, status)
