@@ -448,3 +448,50 @@ def test_scene_with_missing_samples_skips_them_without_failing(arm, rec):
     assert keys[ESTIMATE_PATH] == int(np.all(np.isfinite(est.q[shown]), axis=1).sum())
     hand_keys = clips[f"/meshcat/{info.paths['hand']}"]["tracks"][0]["keys"]
     assert len(hand_keys) == int((~gap.missing[shown]).sum()) < len(shown)
+
+
+def _scale_property(node) -> np.ndarray:
+    values = [umsgpack.unpackb(p) for p in node.properties]
+    return np.asarray([v["value"] for v in values if v["property"] == "scale"][-1], dtype=float)
+
+
+def test_scene_measurements_and_swivel_geometry(arm, rec):
+    """First-sample nodes against an independent computation from the recording and the model."""
+    from armik_pin.viz.scene import FORCE_SCALE
+
+    rec = rec.slice(len(rec) // 2, len(rec))  # mid-reach: elbow bent, the circle is not degenerate
+    est = estimate(arm, rec, method=_methods()[0])
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, est)
+    window = vis.window
+    q_ref = rec.reference_array(arm.joint_names)
+    data = arm.forward(q_ref[0])
+    for acc, f in zip(arm.accelerometers, (rec.acc_a[0], rec.acc_b[0])):
+        box = _matrix(_scene_tree(window, info.paths[acc.name]).transform)
+        np.testing.assert_allclose(box, data.oMf[acc.frame_id].homogeneous, atol=1e-12)
+        arrow = _scene_tree(window, info.paths[acc.name] + "/force")
+        # the arrow's +y axis (in the sensor frame) is the measured specific force
+        np.testing.assert_allclose(_matrix(arrow.transform)[:3, 1], f / np.linalg.norm(f), atol=1e-9)
+        np.testing.assert_allclose(_scale_property(arrow), [1.0, FORCE_SCALE * np.linalg.norm(f), 1.0], rtol=1e-12)
+    # wrist centre from the measured hand pose and the model's wrist-in-hand offset
+    wrist = rec.hand_position[0] + rec.hand_rotation()[0] @ arm.wrist_in_hand
+    s = arm.shoulder_position
+    line = _scene_tree(window, info.paths["shoulder_wrist"])
+    m = _matrix(line.transform)
+    np.testing.assert_allclose(m[:3, 3], s, atol=1e-12)
+    np.testing.assert_allclose(m[:3, 1], (wrist - s) / np.linalg.norm(wrist - s), atol=1e-9)
+    np.testing.assert_allclose(_scale_property(line)[1], np.linalg.norm(wrist - s), rtol=1e-9)
+    # circle: centre on the shoulder-wrist line, normal along it, radius from both spheres
+    circle = _scene_tree(window, info.paths["swivel_circle"])
+    c = _matrix(circle.transform)
+    radius = _scale_property(circle)[0]
+    assert radius > 0.05, "pick a sample with a bent elbow"
+    np.testing.assert_allclose(c[:3, 2], (wrist - s) / np.linalg.norm(wrist - s), atol=1e-9)
+    for phi in np.linspace(0.0, 2.0 * np.pi, 7):
+        e = c[:3, 3] + radius * (np.cos(phi) * c[:3, 0] + np.sin(phi) * c[:3, 1])
+        assert np.linalg.norm(e - s) == pytest.approx(arm.upper_arm_length, abs=1e-9)
+    # both candidates: elbow points at upper-arm length from the shoulder on that circle
+    for i in range(2):
+        e = _matrix(_scene_tree(window, info.paths[f"elbow_candidate_{i}"]).transform)[:3, 3]
+        assert np.linalg.norm(e - s) == pytest.approx(arm.upper_arm_length, abs=1e-9)
+        assert abs((e - c[:3, 3]) @ c[:3, 2]) < 1e-9
