@@ -20,6 +20,7 @@ from .recording import Recording
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {}
+METHODS["analytic"] = "armik_pin.solvers.analytic"
 METHODS["ekf"] = "armik_pin.solvers.ekf"
 METHODS["kalman"] = "armik_pin.solvers.kalman"
 METHODS["smoother"] = "armik_pin.solvers.smoother"

@@ -131,6 +131,11 @@ class SensorGeometryError(ModelError):
     same distance from the shoulder)."""
 
 
+class SensorGeometryWarning(UserWarning):
+    """The accelerometer placement works but amplifies reading noise strongly
+    (e.g. the two sensors close together along the upper arm)."""
+
+
 class SolverError(ArmikError):
     """A numerical backend (CasADi, IPOPT, qrqp) failed.
 

@@ -1,0 +1,1249 @@
+"""The closed-form estimator of Mihelj & Munih, for any S-R-S URDF arm.
+
+Method (every formula derived again from the model; see
+``shared/reference/NOTES.md`` for the paper's misprints):
+
+1. **Elbow height** from the two accelerometers. For a sensor on the
+   shoulder-elbow line at distance ``r`` from a fixed shoulder, the specific
+   force along its axis (unit elbow → shoulder) is
+   ``f = g (up·axis) + r |omega_perp|²`` exactly, and ``up·axis = -h / l_u``
+   with ``h`` the elbow height above the shoulder along ``arm.up``. Two
+   sensors cancel the centripetal term:
+   ``G = (r_b f_a - r_a f_b) / (r_b - r_a) = -g h / l_u``, so
+   ``h = -l_u G / g`` (:func:`elbow_height`). Independent reading noise
+   ``sigma`` on both sensors gives ``sigma_G = k sigma`` with
+   ``k = sqrt(r_a² + r_b²) / |r_b - r_a|`` (:func:`height_noise_gain`).
+2. **Elbow on the swivel circle** (:mod:`armik_pin.solvers.swivel`): two
+   candidates at that height; the branch is chosen by continuity (nearest
+   the previous elbow), else by the hint ``initial``, else inside the
+   limits and nearest the limits' centre.
+3. **Seven angles** in the product-of-exponentials form of the URDF,
+   ``R(q) = Rot(b1, q1) ... Rot(b7, q7) R(0)`` with ``b_i`` the joint axes
+   at ``q = 0`` in the base frame: the elbow angle from the law of cosines
+   on ``|w - s|`` (two bends ``±``), the shoulder rotation ``S`` as the
+   rotation taking the ``q = 0`` triad (shoulder→wrist, shoulder-wrist
+   line→elbow) onto the measured one, ``q1..q3`` from ``S`` and
+   ``q5..q7`` from ``Rot(b4, -q4) S^T R_hand R_hand(0)^T`` by a general
+   three-axis decomposition for arbitrary unit axes (two solutions each).
+
+Choices among the discrete solutions (elbow bend, each Euler pair, the 2π
+representative): each angle is wrapped into its joint's limit range (the
+representative nearest the range); among solutions, the one with the
+smaller limit violation wins; on a tie (e.g. both inside the limits) the one
+nearest the reference — the previous estimate, else ``initial``, else the
+limits' centre.
+
+Statuses (first that applies): ``missing`` (non-finite input: NaN out, the
+state is kept so the next valid sample continues), ``reach_clamped`` (wrist
+out of the elbow's reach: clamped along the shoulder-wrist line),
+``swivel_unobservable`` (half vertical range of the circle below
+``swivel_tolerance``: shoulder-wrist line near vertical or arm straight —
+the previous elbow direction is carried over to the new circle),
+``height_clamped`` (measured height outside the circle's vertical range:
+the nearest point, top or bottom, is used), ``euler_singular`` (first and
+third axis of a three-axis group aligned within ``singular_tolerance``: the
+free first angle keeps its reference value). ``Estimate.extra`` has every
+flag as a bit of ``"flags"`` (1 reach, 2 swivel unobservable, 4 height, 8
+shoulder singular, 16 distal singular, 32 missing).
+
+The batch :func:`estimate` is vectorised with numpy over samples; the
+choices that need the previous estimate (a held swivel, a tie, a
+singularity) are rare and redone one by one with the same scalar kernel
+that :class:`AnalyticEstimator` uses, so batch and streaming agree.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..estimate import Estimate
+from ..exceptions import InputError, SensorGeometryError, SensorGeometryWarning
+from ..recording import Recording
+from .swivel import (
+    SCALAR,
+    SWIVEL_TOLERANCE,
+    VECTOR,
+    Geometry,
+    as_points,
+    candidates_kernel,
+    circle_kernel,
+    geometry,
+    transport_kernel,
+)
+
+#: Default of ``singular_tolerance``: sine of the angle between the first and
+#: third axis of a three-axis group below which the group is singular.
+SINGULAR_TOLERANCE = 1e-6
+
+#: Limit violations [rad] closer than this count as equal (a tie).
+TIE_TOLERANCE = 1e-9
+
+#: The warning threshold on :func:`height_noise_gain`.
+NOISE_GAIN_WARNING = 5.0
+
+#: The two sensors count as at the same distance below this [m].
+SAME_DISTANCE = 1e-6
+
+_TWO_PI = 2.0 * math.pi
+_PI = math.pi
+
+# Flag bits of Estimate.extra["flags"].
+FLAG_REACH = 1
+FLAG_UNOBSERVABLE = 2
+FLAG_HEIGHT = 4
+FLAG_SHOULDER_SINGULAR = 8
+FLAG_DISTAL_SINGULAR = 16
+FLAG_MISSING = 32
+
+
+# --------------------------------------------------------------- elbow height
+def height_noise_gain(arm) -> float:
+    """Noise amplification of the elbow-height gravity term.
+
+    With independent noise ``sigma`` on each sensor's axial reading, the
+    gravity term ``G`` has noise ``k sigma``, ``k = sqrt(r_a² + r_b²) /
+    |r_b - r_a|`` (exact propagation of the linear combination).
+
+    Raises:
+        SensorGeometryError: Both sensors at the same distance from the shoulder.
+    """
+    ra, rb = (float(s.distance) for s in arm.accelerometers)
+    if abs(rb - ra) < SAME_DISTANCE:
+        names = [s.name for s in arm.accelerometers]
+        raise SensorGeometryError(
+            f"accelerometers {names} are both {ra:.6f} m from the shoulder along the upper arm; the "
+            f"centripetal term cannot be cancelled (place them at different distances)"
+        )
+    return math.hypot(ra, rb) / abs(rb - ra)
+
+
+def _height_coefficients(arm) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    gain = height_noise_gain(arm)
+    if gain > NOISE_GAIN_WARNING:
+        ra, rb = (float(s.distance) for s in arm.accelerometers)
+        warnings.warn(
+            SensorGeometryWarning(
+                f"accelerometers at {ra:.4f} m and {rb:.4f} m from the shoulder amplify reading noise "
+                f"{gain:.1f}x in the elbow height (more than {NOISE_GAIN_WARNING:g}x); move them apart"
+            ),
+            stacklevel=3,
+        )
+    sa, sb = arm.accelerometers
+    ra, rb = float(sa.distance), float(sb.distance)
+    k = float(arm.upper_arm_length) / (float(np.linalg.norm(arm.gravity)) * (rb - ra))
+    ca = tuple(float(x) for x in -k * rb * np.asarray(sa.axis, dtype=float))
+    cb = tuple(float(x) for x in k * ra * np.asarray(sb.axis, dtype=float))
+    return ca, cb
+
+
+def elbow_height(arm, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike) -> np.ndarray:
+    """Elbow height above the shoulder centre along ``arm.up`` from two accelerometers.
+
+    Args:
+        arm: The arm model.
+        acc_a: Specific force of accelerometer A in its frame [m/s²], shape (N, 3).
+        acc_b: Specific force of accelerometer B in its frame [m/s²], shape (N, 3).
+
+    Returns:
+        Heights [m], shape (N,) (negative: elbow below the shoulder; NaN where
+        an input is NaN).
+
+    Raises:
+        SensorGeometryError: The sensors are at the same distance from the shoulder.
+
+    Warns:
+        SensorGeometryWarning: Their placement amplifies noise more than 5x
+            (see :func:`height_noise_gain`).
+    """
+    fa = as_points(acc_a, "acc_a")
+    fb = as_points(acc_b, "acc_b")
+    if fa.shape != fb.shape:
+        raise InputError(f"acc_a has shape {fa.shape}, acc_b {fb.shape}")
+    ca, cb = _height_coefficients(arm)
+    return fa @ np.array(ca) + fb @ np.array(cb)
+
+
+def wrist_from_hand(arm, hand_position: npt.ArrayLike, hand_rotation: npt.ArrayLike) -> np.ndarray:
+    """Wrist centre from the measured hand pose.
+
+    Args:
+        arm: The arm model.
+        hand_position: Hand-frame origin in the base frame [m], shape (N, 3).
+        hand_rotation: Rotation base ← hand, shape (N, 3, 3).
+
+    Returns:
+        Wrist centres in the base frame [m], shape (N, 3).
+    """
+    p = as_points(hand_position, "hand_position")
+    r = _as_rotations(hand_rotation, p.shape[0])
+    return p + r @ np.asarray(arm.wrist_in_hand, dtype=float)
+
+
+def _as_rotations(r: npt.ArrayLike, n: int) -> np.ndarray:
+    a = np.asarray(r, dtype=float)
+    if a.ndim == 2:
+        a = a[None]
+    if a.shape != (n, 3, 3):
+        raise InputError(f"hand_rotation must have shape ({n}, 3, 3) (base <- hand), got {np.shape(r)}")
+    return a
+
+
+# ----------------------------------------------------------------- the kernels
+def _wrap(xp, x, lo, hi, wide, ref):
+    """Representative of angle ``x`` in the joint range and its limit violation."""
+    if wide:
+        r = ref + (xp.mod(x - ref + _PI, _TWO_PI) - _PI)
+        r = xp.where(r > hi, r - _TWO_PI, r)
+        r = xp.where(r < lo, r + _TWO_PI, r)
+    else:
+        r = lo + xp.mod(x - lo, _TWO_PI)
+        r = xp.where(r - hi > lo + _TWO_PI - r, r - _TWO_PI, r)
+    return r, xp.maximum(r - hi, 0.0) + xp.maximum(lo - r, 0.0)
+
+
+def _sqdist(xp, a, ref):
+    d = xp.mod(a - ref + _PI, _TWO_PI) - _PI
+    return d * d
+
+
+def _euler(xp, E, ux, uy, uz, xx, xy, xz):
+    """Both solutions of ``R = Rot(a1,q1) Rot(a2,q2) Rot(a3,q3)`` from ``u = R a3``, ``x = R^T a1``.
+
+    Returns:
+        ((q1, q2, q3) for ``q2 = gamma + delta``, the same for ``gamma - delta``,
+        ``|a1 × u|`` (0 at the singularity, where only q1 ± q3 is defined)).
+    """
+    a1x, a1y, a1z = E.a1
+    a3x, a3y, a3z = E.a3
+    au = a1x * ux + a1y * uy + a1z * uz
+    cx, cy, cz = a1y * uz - a1z * uy, a1z * ux - a1x * uz, a1x * uy - a1y * ux
+    sing = xp.sqrt(cx * cx + cy * cy + cz * cz)
+    if E.orthogonal:
+        cd, sd = au, sing
+    else:
+        cd = xp.clip((au - E.k) / E.r, -1.0, 1.0)
+        sd = xp.sqrt(xp.maximum(1.0 - cd * cd, 0.0))
+    delta = xp.atan2(sd, cd)
+    a3_x = a3x * xx + a3y * xy + a3z * xz
+    upx, upy, upz = ux - au * a1x, uy - au * a1y, uz - au * a1z
+    xpx, xpy, xpz = xx - a3_x * a3x, xy - a3_x * a3y, xz - a3_x * a3z
+    out = []
+    for sign in (1.0, -1.0):
+        c2 = E.cg * cd - sign * E.sg * sd
+        s2 = E.sg * cd + sign * E.cg * sd
+        omc = 1.0 - c2
+        vx = a3x * c2 + E.a2xa3[0] * s2 + E.p3[0] * omc
+        vy = a3y * c2 + E.a2xa3[1] * s2 + E.p3[1] * omc
+        vz = a3z * c2 + E.a2xa3[2] * s2 + E.p3[2] * omc
+        # q1: Rot(a1, q1) v = u, from the parts perpendicular to a1 (accurate near the singularity)
+        av = a1x * vx + a1y * vy + a1z * vz
+        vx, vy, vz = vx - av * a1x, vy - av * a1y, vz - av * a1z
+        wx, wy, wz = vy * upz - vz * upy, vz * upx - vx * upz, vx * upy - vy * upx
+        q1 = xp.atan2(a1x * wx + a1y * wy + a1z * wz, vx * upx + vy * upy + vz * upz)
+        # q3: Rot(a3, q3) x = y with y = Rot(a2, -q2) a1
+        yx = a1x * c2 - E.a2xa1[0] * s2 + E.p1[0] * omc
+        yy = a1y * c2 - E.a2xa1[1] * s2 + E.p1[1] * omc
+        yz = a1z * c2 - E.a2xa1[2] * s2 + E.p1[2] * omc
+        a3y_ = a3x * yx + a3y * yy + a3z * yz
+        yx, yy, yz = yx - a3y_ * a3x, yy - a3y_ * a3y, yz - a3y_ * a3z
+        zx, zy, zz = xpy * yz - xpz * yy, xpz * yx - xpx * yz, xpx * yy - xpy * yx
+        q3 = xp.atan2(a3x * zx + a3y * zy + a3z * zz, xpx * yx + xpy * yy + xpz * yz)
+        out.append((q1, E.gamma + sign * delta, q3))
+    return out[0], out[1], sing
+
+
+def _rodrigues(ax, v, c, s):
+    """``Rot(ax, theta) v`` for unit ``ax`` with ``cos theta = c``, ``sin theta = s`` (scalars)."""
+    kx, ky, kz = ax
+    vx, vy, vz = v
+    d = (kx * vx + ky * vy + kz * vz) * (1.0 - c)
+    return (
+        vx * c + (ky * vz - kz * vy) * s + kx * d,
+        vy * c + (kz * vx - kx * vz) * s + ky * d,
+        vz * c + (kx * vy - ky * vx) * s + kz * d,
+    )
+
+
+def _subproblem(ax, x, y):
+    """Angle of the rotation about unit ``ax`` taking ``x`` to ``y`` (scalars)."""
+    kx, ky, kz = ax
+    cx, cy, cz = x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]
+    kxv = kx * x[0] + ky * x[1] + kz * x[2]
+    kyv = kx * y[0] + ky * y[1] + kz * y[2]
+    return math.atan2(kx * cx + ky * cy + kz * cz, x[0] * y[0] + x[1] * y[1] + x[2] * y[2] - kxv * kyv)
+
+
+def _singular_third(E, q1, q2, target_p):
+    """At a singularity, q3 given q1 and q2 from ``R p3`` (scalars): ``Rot(a3,q3) p3 = Rot(a2,-q2) Rot(a1,-q1) R p3``."""
+    y = _rodrigues(E.a1, target_p, math.cos(q1), -math.sin(q1))
+    y = _rodrigues(E.a2, y, math.cos(q2), -math.sin(q2))
+    return _subproblem(E.a3, E.perp3, y)
+
+
+def _pick(xp, qa, va, da, qb, vb, db):
+    """Choose between two solutions by limit violation, then by distance to the reference."""
+    tie = xp.abs(va - vb) <= TIE_TOLERANCE
+    take_b = xp.where(tie, db < da, vb < va)
+    q = tuple(xp.where(take_b, b, a) for a, b in zip(qa, qb))
+    return q, xp.where(take_b, vb, va), xp.where(take_b, db, da), tie
+
+
+def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol):
+    """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
+
+    Returns:
+        (q (7-tuple), violation, squared distance to ``ref``, tie, shoulder
+        singular, distal singular).
+    """
+    lo, hi, wide = G.lower, G.upper, G.wide
+    lu, rf = G.l_u, G.r_f
+    s4 = sigma * s4m
+    px = lu + rf * c4
+    py = rf * s4
+    if G.planar:
+        qq = rf * s4m
+        yh, zh = sigma, 0.0
+    else:
+        qq = xp.sqrt(py * py + G.a * G.a)
+        yh, zh = py / qq, G.a / qq
+    dinv = 1.0 / xp.sqrt(px * px + qq * qq)
+    # Local triad in the elbow basis (columns of L): n0, m0, k0.
+    n0 = (px * dinv, qq * yh * dinv, qq * zh * dinv)
+    m0 = (qq * dinv, -px * yh * dinv, -px * zh * dinv)
+    k0 = (0.0, zh, -yh)
+    nx, ny, nz = n
+    mx, my, mz = m
+    kx, ky, kz = ny * mz - nz * my, nz * mx - nx * mz, nx * my - ny * mx
+    # --- shoulder: S = W L^T E^T; u = S b3, x = S^T b1
+    b3 = G.b_basis[2]
+    l1 = n0[0] * b3[0] + n0[1] * b3[1] + n0[2] * b3[2]
+    l2 = m0[0] * b3[0] + m0[1] * b3[1] + m0[2] * b3[2]
+    l3 = k0[1] * b3[1] + k0[2] * b3[2]
+    ux, uy, uz = l1 * nx + l2 * mx + l3 * kx, l1 * ny + l2 * my + l3 * ky, l1 * nz + l2 * mz + l3 * kz
+    b1x, b1y, b1z = G.b[0]
+    mu1, mu2, mu3 = nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z
+    v0 = n0[0] * mu1 + m0[0] * mu2
+    v1 = n0[1] * mu1 + m0[1] * mu2 + k0[1] * mu3
+    v2 = n0[2] * mu1 + m0[2] * mu2 + k0[2] * mu3
+    e0, e1, e2 = G.basis_rows
+    xx = e0[0] * v0 + e0[1] * v1 + e0[2] * v2
+    xy = e1[0] * v0 + e1[1] * v1 + e1[2] * v2
+    xz = e2[0] * v0 + e2[1] * v1 + e2[2] * v2
+    sa, sb, ssing = _euler(xp, G.shoulder_euler, ux, uy, uz, xx, xy, xz)
+    # --- elbow
+    q4raw = xp.atan2(s4, c4) - G.phi0
+    cphi, sphi = math.cos(G.phi0), math.sin(G.phi0)
+    cq4 = c4 * cphi + s4 * sphi
+    sq4 = s4 * cphi - c4 * sphi
+    # --- distal, in the elbow basis: Wr' = Rz(-q4) L W^T R_H R_H0^T E
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    h0, h1, h2 = G.h7
+    zx = r00 * h0 + r01 * h1 + r02 * h2
+    zy = r10 * h0 + r11 * h1 + r12 * h2
+    zz = r20 * h0 + r21 * h1 + r22 * h2
+    z1, z2, z3 = nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz
+    t0 = n0[0] * z1 + m0[0] * z2
+    t1 = n0[1] * z1 + m0[1] * z2 + k0[1] * z3
+    t2 = n0[2] * z1 + m0[2] * z2 + k0[2] * z3
+    dux, duy, duz = t0 * cq4 + t1 * sq4, -t0 * sq4 + t1 * cq4, t2
+    b5 = G.b_basis[4]
+    be0, be1, be2 = b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2]
+    g1 = n0[0] * be0 + n0[1] * be1 + n0[2] * be2
+    g2 = m0[0] * be0 + m0[1] * be1 + m0[2] * be2
+    g3 = k0[1] * be1 + k0[2] * be2
+    wx, wy, wz = g1 * nx + g2 * mx + g3 * kx, g1 * ny + g2 * my + g3 * ky, g1 * nz + g2 * mz + g3 * kz
+    hx = r00 * wx + r10 * wy + r20 * wz
+    hy = r01 * wx + r11 * wy + r21 * wz
+    hz = r02 * wx + r12 * wy + r22 * wz
+    f0, f1, f2 = G.basis_from_hand0
+    dxx = f0[0] * hx + f0[1] * hy + f0[2] * hz
+    dxy = f1[0] * hx + f1[1] * hy + f1[2] * hz
+    dxz = f2[0] * hx + f2[1] * hy + f2[2] * hz
+    da, db, dsing = _euler(xp, G.distal_euler, dux, duy, duz, dxx, dxy, dxz)
+    s_sing = ssing < sing_tol
+    d_sing = dsing < sing_tol
+    if not xp.vector and (s_sing or d_sing):
+        # Singular group: the free first angle keeps its reference value (scalars only;
+        # the batch redoes these samples here).
+        if s_sing:
+            p = G.shoulder_euler.perp3
+            pb = G.basis_rows
+            pp = (
+                pb[0][0] * p[0] + pb[1][0] * p[1] + pb[2][0] * p[2],
+                pb[0][1] * p[0] + pb[1][1] * p[1] + pb[2][1] * p[2],
+                pb[0][2] * p[0] + pb[1][2] * p[1] + pb[2][2] * p[2],
+            )
+            c1 = n0[0] * pp[0] + n0[1] * pp[1] + n0[2] * pp[2]
+            c2 = m0[0] * pp[0] + m0[1] * pp[1] + m0[2] * pp[2]
+            c3 = k0[1] * pp[1] + k0[2] * pp[2]
+            sp = (c1 * nx + c2 * mx + c3 * kx, c1 * ny + c2 * my + c3 * ky, c1 * nz + c2 * mz + c3 * kz)
+            q1 = ref[0]
+            sa = sb = (q1, sa[1], _singular_third(G.shoulder_euler, q1, sa[1], sp))
+        if d_sing:
+            p = G.distal_euler.perp3
+            # Wr' p = Rz(-q4) L W^T R_H (R_H0^T E p)
+            ep = (
+                e0[0] * p[0] + e0[1] * p[1] + e0[2] * p[2],
+                e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2],
+                e2[0] * p[0] + e2[1] * p[1] + e2[2] * p[2],
+            )
+            rh = G.r_h0
+            hp = (
+                rh[0][0] * ep[0] + rh[1][0] * ep[1] + rh[2][0] * ep[2],
+                rh[0][1] * ep[0] + rh[1][1] * ep[1] + rh[2][1] * ep[2],
+                rh[0][2] * ep[0] + rh[1][2] * ep[1] + rh[2][2] * ep[2],
+            )
+            px_ = r00 * hp[0] + r01 * hp[1] + r02 * hp[2]
+            py_ = r10 * hp[0] + r11 * hp[1] + r12 * hp[2]
+            pz_ = r20 * hp[0] + r21 * hp[1] + r22 * hp[2]
+            y1, y2, y3 = nx * px_ + ny * py_ + nz * pz_, mx * px_ + my * py_ + mz * pz_, kx * px_ + ky * py_ + kz * pz_
+            u0_ = n0[0] * y1 + m0[0] * y2
+            u1_ = n0[1] * y1 + m0[1] * y2 + k0[1] * y3
+            u2_ = n0[2] * y1 + m0[2] * y2 + k0[2] * y3
+            wp = (u0_ * cq4 + u1_ * sq4, -u0_ * sq4 + u1_ * cq4, u2_)
+            q5 = ref[4]
+            da = db = (q5, da[1], _singular_third(G.distal_euler, q5, da[1], wp))
+    # --- wrap every candidate angle into its range and pick the pairs
+    sol_s = []
+    for cand in (sa, sb):
+        reps, viol, dist = [], 0.0, 0.0
+        for j in range(3):
+            r, v = _wrap(xp, cand[j], lo[j], hi[j], wide[j], ref[j])
+            reps.append(r)
+            viol = viol + v
+            dist = dist + _sqdist(xp, r, ref[j])
+        sol_s.append((reps, viol, dist))
+    sol_d = []
+    for cand in (da, db):
+        reps, viol, dist = [], 0.0, 0.0
+        for j in range(3):
+            r, v = _wrap(xp, cand[j], lo[4 + j], hi[4 + j], wide[4 + j], ref[4 + j])
+            reps.append(r)
+            viol = viol + v
+            dist = dist + _sqdist(xp, r, ref[4 + j])
+        sol_d.append((reps, viol, dist))
+    qs, vs, ds, tie_s = _pick(xp, *sol_s[0], *sol_s[1])
+    qd, vd, dd, tie_d = _pick(xp, *sol_d[0], *sol_d[1])
+    q4, v4 = _wrap(xp, q4raw, lo[3], hi[3], wide[3], ref[3])
+    d4 = _sqdist(xp, q4, ref[3])
+    q = (qs[0], qs[1], qs[2], q4, qd[0], qd[1], qd[2])
+    tie = tie_s | tie_d | s_sing | d_sing
+    if any(wide):
+        tie = tie | True
+    return q, vs + v4 + vd, ds + d4 + dd, tie, s_sing, d_sing
+
+
+def _q4_violation(xp, G: Geometry, c4, s4m, sigma, ref3):
+    r, v = _wrap(xp, xp.atan2(sigma * s4m, c4) - G.phi0, G.lower[3], G.upper[3], G.wide[3], ref3)
+    return v
+
+
+def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+    """Both elbow bends when needed; the better one (scalars).
+
+    Returns:
+        (q, violation, distance, ref_used, shoulder singular, distal singular).
+    """
+    vp = _q4_violation(SCALAR, G, c4, s4m, 1.0, ref[3])
+    vm = _q4_violation(SCALAR, G, c4, s4m, -1.0, ref[3])
+    if abs(vp - vm) > TIE_TOLERANCE:
+        return _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol)
+    a = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
+    b = _solve_bend(SCALAR, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
+    tie = abs(a[1] - b[1]) <= TIE_TOLERANCE
+    take_b = (b[2] < a[2]) if tie else (b[1] < a[1])
+    best = b if take_b else a
+    return best[0], best[1], best[2], best[3] or tie, best[4], best[5]
+
+
+def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+    """Vectorised :func:`_solve_scalar` (same choices; ``ref`` floats or arrays)."""
+    xp = VECTOR
+    vp = _q4_violation(xp, G, c4, s4m, 1.0, ref[3])
+    vm = _q4_violation(xp, G, c4, s4m, -1.0, ref[3])
+    both = np.abs(vp - vm) <= TIE_TOLERANCE
+    sigma = np.where(vp <= vm, 1.0, -1.0)
+    sigma[both] = 1.0
+    q, v, d, tie, ss, ds = _solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol)
+    q = [np.array(x, dtype=float) for x in q]
+    v, d = np.array(v, dtype=float), np.array(d, dtype=float)
+    tie, ss, ds = (np.array(np.broadcast_to(x, c4.shape)) for x in (tie, ss, ds))
+    idx = np.flatnonzero(both)
+    if idx.size:
+        sub = _take(idx, n, m, c4, s4m, rot, ref)
+        b = _solve_bend(xp, G, *sub[:4], -1.0, sub[4], sub[5], sing_tol)
+        bq = [np.broadcast_to(x, idx.shape) for x in b[0]]
+        t2 = np.abs(v[idx] - b[1]) <= TIE_TOLERANCE
+        take_b = np.where(t2, b[2] < d[idx], b[1] < v[idx])
+        sel = idx[take_b]
+        for j in range(7):
+            q[j][sel] = bq[j][take_b]
+        v[sel] = np.broadcast_to(b[1], idx.shape)[take_b]
+        d[sel] = np.broadcast_to(b[2], idx.shape)[take_b]
+        tie[sel] = np.broadcast_to(b[3], idx.shape)[take_b]
+        ss[sel] = np.broadcast_to(b[4], idx.shape)[take_b]
+        ds[sel] = np.broadcast_to(b[5], idx.shape)[take_b]
+        tie[idx] |= t2
+    return q, v, d, tie, ss, ds
+
+
+def _take(idx, n, m, c4, s4m, rot, ref):
+    sub = lambda t: tuple(x[idx] if isinstance(x, np.ndarray) and x.ndim else x for x in t)  # noqa: E731
+    return sub(n), sub(m), c4[idx], s4m[idx], sub(rot), sub(ref)
+
+
+# ------------------------------------------------------------- streaming state
+class _Options:
+    def __init__(self, swivel_tolerance: float = SWIVEL_TOLERANCE, singular_tolerance: float = SINGULAR_TOLERANCE):
+        for name, val in (("swivel_tolerance", swivel_tolerance), ("singular_tolerance", singular_tolerance)):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0.0):
+                raise InputError(f"{name} must be a finite non-negative number, got {val!r}")
+        self.swivel_tolerance = float(swivel_tolerance)
+        self.singular_tolerance = float(singular_tolerance)
+
+
+def _ref_elbow(arm, q) -> tuple[float, float, float]:
+    """Elbow point of configuration ``q`` minus the shoulder centre (base frame) [m]."""
+    e = arm.elbow_position(q) - np.asarray(arm.shoulder_position, dtype=float)
+    return (float(e[0]), float(e[1]), float(e[2]))
+
+
+class _Sample:
+    """Everything one sample computes (scalars)."""
+
+    __slots__ = ("q", "status", "flags", "elbow", "m", "cands", "branch", "swivel", "psi", "height", "wrist", "circ")
+
+
+def _status(flags: int) -> str:
+    if flags & FLAG_MISSING:
+        return "missing"
+    if flags & FLAG_REACH:
+        return "reach_clamped"
+    if flags & FLAG_UNOBSERVABLE:
+        return "swivel_unobservable"
+    if flags & FLAG_HEIGHT:
+        return "height_clamped"
+    if flags & (FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR):
+        return "euler_singular"
+    return "ok"
+
+
+def _wrapped_abs(x: float) -> float:
+    return abs((x + _PI) % _TWO_PI - _PI)
+
+
+#: Chosen elbows at most this many samples old are extrapolated (across missing samples).
+HISTORY_SPAN = 10
+
+
+def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
+    """Index of the candidate that continues the motion at sample index ``k``.
+
+    The elbow is predicted by polynomial extrapolation (Lagrange, in sample
+    index) of the chosen elbows of the last observable samples in ``hist``
+    (``(index, elbow)``, oldest first; quadratic with three, linear with
+    two), else taken as the previous elbow; the candidate nearest the
+    prediction wins. So a pass through the top or bottom of the circle,
+    where the two candidates meet, is followed, also across missing samples.
+    """
+    if len(hist) >= 2:
+        t = float(k)
+        if len(hist) == 3:
+            (t1, a), (t2, b), (t3, c) = hist
+            w1 = (t - t2) * (t - t3) / ((t1 - t2) * (t1 - t3))
+            w2 = (t - t1) * (t - t3) / ((t2 - t1) * (t2 - t3))
+            w3 = (t - t1) * (t - t2) / ((t3 - t1) * (t3 - t2))
+            px = w1 * a[0] + w2 * b[0] + w3 * c[0]
+            py = w1 * a[1] + w2 * b[1] + w3 * c[1]
+            pz = w1 * a[2] + w2 * b[2] + w3 * c[2]
+        else:
+            (t1, a), (t2, b) = hist
+            w1 = (t - t2) / (t1 - t2)
+            w2 = (t - t1) / (t2 - t1)
+            px, py, pz = w1 * a[0] + w2 * b[0], w1 * a[1] + w2 * b[1], w1 * a[2] + w2 * b[2]
+    else:
+        px, py, pz = prev_e
+    a0, a1, a2 = e0[0] - px, e0[1] - py, e0[2] - pz
+    b0, b1, b2 = e1[0] - px, e1[1] - py, e1[2] - pz
+    return 0 if a0 * a0 + a1 * a1 + a2 * a2 <= b0 * b0 + b1 * b1 + b2 * b2 else 1
+
+
+def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow):
+    """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`."""
+    h = ca[0] * fa[0] + ca[1] * fa[1] + ca[2] * fa[2] + cb[0] * fb[0] + cb[1] * fb[1] + cb[2] * fb[2]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    wh = G.wrist_in_hand
+    wx = p[0] + r00 * wh[0] + r01 * wh[1] + r02 * wh[2]
+    wy = p[1] + r10 * wh[0] + r11 * wh[1] + r12 * wh[2]
+    wz = p[2] + r20 * wh[0] + r21 * wh[1] + r22 * wh[2]
+    circ = circle_kernel(SCALAR, G, wx, wy, wz)
+    cp, sp, m0, m1, hclamp = candidates_kernel(SCALAR, circ, h)
+    psi0 = math.atan2(sp, cp)
+    return _finish_scalar(
+        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, (wx, wy, wz)
+    )
+
+
+def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist):
+    cx, cy, cz = circ["c"]
+    rho = circ["rho"]
+    n = circ["n"]
+    c4, s4m = circ["c4"], circ["s4"]
+    tol = opts.singular_tolerance
+    flags = FLAG_REACH if circ["reach"] else 0
+    if hclamp:
+        flags |= FLAG_HEIGHT
+    e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
+    e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
+    if circ["hr"] < opts.swivel_tolerance:
+        flags |= FLAG_UNOBSERVABLE
+        src = prev_m if prev_m is not None else ref_elbow
+        m = transport_kernel(SCALAR, circ, *src)
+        branch = -1
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol)
+    elif prev_e is not None:
+        branch = _nearest_candidate(e0, e1, prev_e, hist, k)
+        m = m0 if branch == 0 else m1
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol)
+    else:
+        sa = _solve_scalar(G, n, m0, c4, s4m, rot, ref, tol)
+        sb = _solve_scalar(G, n, m1, c4, s4m, rot, ref, tol)
+        tie = abs(sa[1] - sb[1]) <= TIE_TOLERANCE
+        branch = (1 if sb[2] < sa[2] else 0) if tie else (1 if sb[1] < sa[1] else 0)
+        sol, m = (sb, m1) if branch else (sa, m0)
+    if sol[4]:
+        flags |= FLAG_SHOULDER_SINGULAR
+    if sol[5]:
+        flags |= FLAG_DISTAL_SINGULAR
+    out = _Sample()
+    out.q = sol[0]
+    out.flags = flags
+    out.status = _status(flags)
+    out.m = m
+    out.elbow = (cx + rho * m[0], cy + rho * m[1], cz + rho * m[2])
+    out.cands = (e0, e1)
+    out.branch = branch
+    xu, yu = circ["xu"], circ["yu"]
+    if branch < 0:
+        out.swivel = math.atan2(m[0] * yu[0] + m[1] * yu[1] + m[2] * yu[2], m[0] * xu[0] + m[1] * xu[1] + m[2] * xu[2])
+        out.psi = None
+    else:
+        out.swivel = out.psi = -psi0 if branch else psi0
+    out.height = h
+    out.wrist = wrist
+    out.circ = circ
+    return out
+
+
+def _hand_pose_floats(hand_pose):
+    """(position 3-tuple, rotation 9-tuple row-major) from an SE3 or (position, quaternion xyzw)."""
+    if isinstance(hand_pose, pin.SE3):
+        p = hand_pose.translation.tolist()
+        r = hand_pose.rotation.tolist()
+        return p, (*r[0], *r[1], *r[2])
+    try:
+        pos, quat = hand_pose
+        p = [float(v) for v in pos]
+        x, y, z, w = (float(v) for v in quat)
+    except (TypeError, ValueError):
+        raise InputError(
+            "hand_pose must be a pinocchio.SE3 or (position (3,) [m], quaternion (4,) x, y, z, w) in the base frame"
+        ) from None
+    if len(p) != 3:
+        raise InputError(f"hand position must have 3 components [m], got {len(p)}")
+    nrm2 = x * x + y * y + z * z + w * w
+    if abs(nrm2 - 1.0) > 1e-9 and nrm2 > 0.0:
+        # Normalise only a visibly non-unit quaternion, so a unit one gives
+        # exactly Recording.hand_rotation()'s matrix.
+        nrm = math.sqrt(nrm2)
+        x, y, z, w = x / nrm, y / nrm, z / nrm, w / nrm
+    return p, (
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    )  # fmt: skip
+
+
+def _acc_floats(a, name):
+    try:
+        v = a.tolist() if isinstance(a, np.ndarray) else [float(x) for x in a]
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be 3 specific-force components [m/s²] in the sensor frame") from None
+    if len(v) != 3:
+        raise InputError(f"{name} must have 3 components [m/s²], got {len(v)}")
+    return v
+
+
+def _check_initial(arm, initial, n: int | None = None) -> np.ndarray | None:
+    if initial is None:
+        return None
+    q = np.asarray(initial, dtype=float)
+    if q.shape == (7,):
+        return arm.check_q(q, "initial")
+    if n is not None and q.shape == (n, 7):
+        if not np.all(np.isfinite(q)):
+            raise InputError("initial (per-sample hints) must be finite")
+        return q
+    want = "(7,)" if n is None else f"(7,) or ({n}, 7)"
+    raise InputError(f"initial must have shape {want} [rad], got {q.shape}")
+
+
+class AnalyticEstimator:
+    """Streaming closed-form estimator: one sample at a time, with state.
+
+    Args:
+        arm: The arm model.
+        initial: Optional configuration hint [rad], shape (7,): chooses the
+            elbow branch and the free choices of the first sample (and after
+            :meth:`reset`).
+        swivel_tolerance: Half vertical range of the swivel circle [m] below
+            which the swivel is held (status ``swivel_unobservable``).
+        singular_tolerance: Sine of the angle between the first and third
+            axes of a three-axis group below which it is singular.
+
+    Attributes:
+        elbow: Elbow point of the last valid sample in the base frame [m] (3-tuple).
+        candidates: The two elbow candidates of the last valid sample [m].
+        branch: Index of the chosen candidate (-1: swivel held).
+        swivel: Swivel angle of the last valid sample [rad] (0: elbow lowest on the circle).
+        height: Last measured elbow height above the shoulder [m].
+
+    Raises:
+        SensorGeometryError: The accelerometers are at the same distance from the shoulder.
+    """
+
+    def __init__(
+        self,
+        arm,
+        initial: npt.ArrayLike | None = None,
+        swivel_tolerance: float = SWIVEL_TOLERANCE,
+        singular_tolerance: float = SINGULAR_TOLERANCE,
+    ) -> None:
+        self.arm = arm
+        self._g = geometry(arm)
+        self._opts = _Options(swivel_tolerance, singular_tolerance)
+        self._ca, self._cb = _height_coefficients(arm)
+        init = _check_initial(arm, initial)
+        self._initial = None if init is None else tuple(float(x) for x in init)
+        self._hint = self._initial if self._initial is not None else self._g.centre
+        self._hint_elbow = _ref_elbow(arm, np.array(self._hint))
+        self._nan = (math.nan,) * 7
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous samples (the next one uses ``initial`` or the limits)."""
+        self._prev_e = None
+        self._hist = []
+        self._count = 0
+        self._prev_m = None
+        self._prev_q = None
+        self.elbow = None
+        self.candidates = None
+        self.branch = -1
+        self.swivel = math.nan
+        self.height = math.nan
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike) -> tuple[np.ndarray, str]:
+        """Estimate one sample.
+
+        Args:
+            hand_pose: Hand pose in the base frame: a ``pinocchio.SE3`` or
+                ``(position (3,) [m], quaternion (4,) x, y, z, w)``.
+            acc_a: Specific force of accelerometer A in its frame [m/s²], (3,).
+            acc_b: Specific force of accelerometer B in its frame [m/s²], (3,).
+
+        Returns:
+            (q [rad] shape (7,), status). A non-finite input gives NaN angles
+            and ``"missing"`` and leaves the state unchanged.
+        """
+        p, rot = _hand_pose_floats(hand_pose)
+        fa = _acc_floats(acc_a, "acc_a")
+        fb = _acc_floats(acc_b, "acc_b")
+        total = sum(p) + sum(rot) + sum(fa) + sum(fb)
+        k = self._count
+        self._count = k + 1
+        if not math.isfinite(total):
+            return np.array(self._nan), "missing"
+        ref = self._prev_q if self._prev_q is not None else self._hint
+        hist = [h for h in self._hist if k - h[0] <= HISTORY_SPAN]
+        out = _step_scalar(
+            self._g, self._opts, self._ca, self._cb, p, rot, fa, fb,
+            self._prev_e, hist, k, self._prev_m, ref, self._hint_elbow,
+        )  # fmt: skip
+        self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
+        self._prev_e = out.elbow
+        self._prev_m = out.m
+        self._prev_q = out.q
+        self.elbow = out.elbow
+        self.candidates = out.cands
+        self.branch = out.branch
+        self.swivel = out.swivel
+        self.height = out.height
+        return np.array(out.q), out.status
+
+
+# ----------------------------------------------------------------------- batch
+def _scan_labels(first: int, f0: np.ndarray, f1: np.ndarray) -> np.ndarray:
+    """Labels ``l_0 = first``, ``l_j = f_{l_{j-1}}(j)`` for maps given by ``f0[j]``, ``f1[j]`` (j >= 1).
+
+    Each map on {0, 1} is the identity, a swap or a constant; a constant
+    restarts the chain, swaps flip it: a vectorised prefix over the maps.
+    """
+    n = f0.shape[0]
+    const = f0 == f1
+    const[0] = True
+    base = f0.astype(np.int64)
+    base[0] = first
+    swap = (~const) & (f0 == 1)
+    swap[0] = False
+    cs = np.cumsum(swap)
+    pos = np.where(const, np.arange(n), 0)
+    last = np.maximum.accumulate(pos)
+    return (base[last] + cs - cs[last]) % 2
+
+
+def _sq(ax, ay, az, bx, by, bz):
+    dx, dy, dz = ax - bx, ay - by, az - bz
+    return dx * dx + dy * dy + dz * dz
+
+
+def _f(x) -> float:
+    return float(x)
+
+
+def _circ_at(circ: dict, j: int) -> dict:
+    """Scalar view of sample ``j`` of a vectorised circle."""
+    out = {}
+    for k, v in circ.items():
+        out[k] = tuple(float(c[j]) for c in v) if isinstance(v, tuple) else (bool(v[j]) if k == "reach" else float(v[j]))
+    return out
+
+
+class _Batch:
+    """Output arrays of the batch estimator, filled chunk by chunk."""
+
+    def __init__(self, n: int) -> None:
+        self.q = np.full((n, 7), np.nan)
+        self.flags = np.full(n, FLAG_MISSING, dtype=np.int64)
+        self.cands = np.full((n, 2, 3), np.nan)
+        self.elbow = np.full((n, 3), np.nan)
+        self.m = np.full((n, 3), np.nan)
+        self.branch = np.full(n, -1, dtype=np.int64)
+        self.swivel = np.full(n, np.nan)
+        self.centre = np.full((n, 3), np.nan)
+        self.normal = np.full((n, 3), np.nan)
+        self.radius = np.full(n, np.nan)
+
+    def put_scalar(self, i: int, out: _Sample) -> None:
+        self.q[i] = out.q
+        self.flags[i] = out.flags
+        self.elbow[i] = out.elbow
+        self.m[i] = out.m
+        self.branch[i] = out.branch
+        self.swivel[i] = out.swivel
+
+
+def estimate(
+    arm,
+    recording: Recording,
+    initial: npt.ArrayLike | None = None,
+    swivel_tolerance: float = SWIVEL_TOLERANCE,
+    singular_tolerance: float = SINGULAR_TOLERANCE,
+    independent: bool = False,
+    chunk_size: int = 16384,
+) -> Estimate:
+    """Closed-form joint angles of a whole recording (vectorised over samples).
+
+    Gives the same numbers as feeding the samples in order to
+    :class:`AnalyticEstimator` (to rounding).
+
+    Args:
+        arm: The arm model.
+        recording: Hand poses (base frame) and accelerometer readings (sensor frames).
+        initial: Configuration hint [rad]: shape (7,) for the first sample
+            (then each sample continues from the previous one), or (N, 7)
+            to estimate every sample on its own with its own hint.
+        swivel_tolerance: See :class:`AnalyticEstimator` [m].
+        singular_tolerance: See :class:`AnalyticEstimator`.
+        independent: Estimate every sample on its own (no continuity), each
+            with ``initial`` (or the limits' centre) as its hint.
+        chunk_size: Samples processed per vectorised block.
+
+    Returns:
+        The estimate, with ``elbow_height`` [m] and in ``extra``:
+        ``elbow_candidates`` (N, 2, 3) [m], ``branch`` (N,) (index of the
+        chosen candidate, -1 where the swivel was held or missing),
+        ``swivel_angle`` (N,) [rad] (0 with the elbow lowest on the circle,
+        positive about the shoulder→wrist normal), ``elbow`` and ``wrist``
+        (N, 3) [m], ``circle_centre``/``circle_normal`` (N, 3),
+        ``circle_radius`` (N,) [m] and ``flags`` (N,) (bits, see the module).
+    """
+    t_start = time.perf_counter()
+    if not isinstance(recording, Recording):
+        raise InputError(f"recording must be an armik_pin.Recording, got {type(recording).__name__}")
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    n = len(recording)
+    G = geometry(arm)
+    opts = _Options(swivel_tolerance, singular_tolerance)
+    ca, cb = _height_coefficients(arm)
+    init = _check_initial(arm, initial, n)
+    if independent and (init is None or init.ndim == 1):
+        init = np.broadcast_to(np.array(G.centre) if init is None else init, (n, 7))
+    per_sample = init is not None and init.ndim == 2
+    valid = ~recording.missing
+    rot_all = recording.hand_rotation()
+    pos = recording.hand_position
+    fa, fb = recording.acc_a, recording.acc_b
+    # Same operations in the same order as the streaming step (bitwise equal results).
+    height = ca[0] * fa[:, 0] + ca[1] * fa[:, 1] + ca[2] * fa[:, 2] + cb[0] * fb[:, 0] + cb[1] * fb[:, 1] + cb[2] * fb[:, 2]
+    wh = G.wrist_in_hand
+    wrist = np.empty((n, 3))
+    for k in range(3):
+        wrist[:, k] = pos[:, k] + rot_all[:, k, 0] * wh[0] + rot_all[:, k, 1] * wh[1] + rot_all[:, k, 2] * wh[2]
+    height[~valid] = np.nan
+    wrist[~valid] = np.nan
+    out = _Batch(n)
+    idx = np.flatnonzero(valid)
+    hint = tuple(init) if (init is not None and not per_sample) else G.centre
+    hint = tuple(float(x) for x in hint)
+    hint_elbow = _ref_elbow(arm, np.array(hint))
+    state = {"e": None, "hist": [], "m": None, "q": None, "last": None}
+    for start in range(0, idx.size, chunk_size):
+        ci = idx[start : start + chunk_size]
+        if per_sample:
+            _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
+        else:
+            _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
+    status = np.array([_status(int(f)) for f in range(64)])[out.flags]
+    elapsed = time.perf_counter() - t_start
+    return Estimate(
+        t=recording.t.copy(),
+        q=out.q,
+        status=status,
+        joint_names=tuple(arm.joint_names),
+        method="analytic",
+        elbow_height=height,
+        timing={"total": elapsed, "per_sample": elapsed / max(n, 1)},
+        extra={
+            "elbow_candidates": out.cands,
+            "branch": out.branch,
+            "swivel_angle": out.swivel,
+            "elbow": out.elbow,
+            "wrist": wrist,
+            "circle_centre": out.centre,
+            "circle_normal": out.normal,
+            "circle_radius": out.radius,
+            "flags": out.flags,
+        },
+    )
+
+
+def _chunk_inputs(G, recording, rot_all, height, wrist, ci):
+    rot = rot_all[ci].reshape(-1, 9).T.copy()
+    rot = tuple(rot[k] for k in range(9))
+    w = wrist[ci].T.copy()
+    circ = circle_kernel(VECTOR, G, w[0], w[1], w[2])
+    cp, sp, m0, m1, hcl = candidates_kernel(VECTOR, circ, height[ci])
+    return rot, circ, cp, sp, m0, m1, hcl
+
+
+def _store_geometry(out: _Batch, ci, circ, m0, m1) -> None:
+    cx, cy, cz = circ["c"]
+    rho = circ["rho"]
+    for k, (c, a, b) in enumerate(zip((cx, cy, cz), m0, m1)):
+        out.cands[ci, 0, k] = c + rho * a
+        out.cands[ci, 1, k] = c + rho * b
+        out.centre[ci, k] = c
+        out.normal[ci, k] = circ["n"][k]
+    out.radius[ci] = rho
+
+
+def _base_flags(circ, hcl, unobs):
+    return (
+        np.where(circ["reach"], FLAG_REACH, 0)
+        | np.where(hcl, FLAG_HEIGHT, 0)
+        | np.where(unobs, FLAG_UNOBSERVABLE, 0)
+    )
+
+
+def _swivel(circ, mx, my, mz):
+    xu, yu = circ["xu"], circ["yu"]
+    return np.arctan2(mx * yu[0] + my * yu[1] + mz * yu[2], mx * xu[0] + my * xu[1] + mz * xu[2])
+
+
+def _sample_inputs(recording, rot_all, i):
+    p = recording.hand_position[i].tolist()
+    r = rot_all[i].tolist()
+    return p, (*r[0], *r[1], *r[2]), recording.acc_a[i].tolist(), recording.acc_b[i].tolist()
+
+
+def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow) -> None:
+    """One block of samples in order, continuing from ``state`` (updated), as the streaming estimator would."""
+    rot, circ, cp, sp, m0, m1, hcl = _chunk_inputs(G, recording, rot_all, height, wrist, ci)
+    _store_geometry(out, ci, circ, m0, m1)
+    nc = ci.size
+    unobs = circ["hr"] < opts.swivel_tolerance
+    cx, cy, cz = circ["c"]
+    rho = circ["rho"]
+    e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
+    e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
+    last = state["last"]
+    prev_idx = np.concatenate(([ci[0] - 1 if last is None else last], ci[:-1]))
+    gap = (ci - prev_idx) > 1
+    psi0 = np.arctan2(sp, cp)
+    # Robust samples: whichever branch the three previous samples had (the same
+    # one), the prediction keeps it; they need no sequential work.
+    robust = np.zeros(nc, dtype=bool)
+    if nc > 3:
+        ok = ~gap[3:] & ~gap[2:-1] & ~gap[1:-2] & ~unobs[3:] & ~unobs[2:-1] & ~unobs[1:-2] & ~unobs[:-3]
+        c0 = tuple(c[3:] for c in e0)
+        c1 = tuple(c[3:] for c in e1)
+        for lab, eb in ((0, e0), (1, e1)):
+            pred = tuple(1.0 * c[:-3] + -3.0 * c[1:-2] + 3.0 * c[2:-1] for c in eb)
+            d0 = _sq(*c0, *pred)
+            d1 = _sq(*c1, *pred)
+            ok &= (d0 <= d1) if lab == 0 else (d1 < d0)
+        robust[3:] = ok
+    label = np.full(nc, -1, dtype=np.int64)
+    psi = np.full(nc, np.nan)
+    ch = np.empty((3, nc))
+    mm = np.empty((3, nc))
+    special = np.zeros(nc, dtype=bool)  # redone by the scalar kernel afterwards
+
+    def _hist(k):
+        """The streaming estimator's elbow history ``(index, elbow)`` before sample k."""
+        now = int(ci[k]) if k < nc else None
+        h = []
+        j = k - 1
+        while len(h) < 3 and j >= 0:
+            if label[j] < 0:
+                return h
+            h.insert(0, (int(ci[j]), (float(ch[0, j]), float(ch[1, j]), float(ch[2, j]))))
+            j -= 1
+        if j < 0 and len(h) < 3:
+            h = (list(state["hist"]) + h)[-3:]
+        if now is not None:
+            h = [x for x in h if now - x[0] <= HISTORY_SPAN]
+        return h
+
+    nonrobust = np.flatnonzero(~robust)
+    ptr = 0
+    k = 0
+    force = False
+    while k < nc:
+        if force or not robust[k]:
+            pe = tuple(ch[:, k - 1].tolist()) if k >= 1 else state["e"]
+            pm = tuple(mm[:, k - 1].tolist()) if k >= 1 else state["m"]
+            hist = _hist(k)
+            if unobs[k]:
+                cj = _circ_at(circ, k)
+                m = transport_kernel(SCALAR, cj, *(pm if pm is not None else hint_elbow))
+                lab = -1
+                special[k] = True
+            elif pe is None:
+                i = int(ci[k])
+                p, r, fa, fb = _sample_inputs(recording, rot_all, i)
+                res = _step_scalar(G, opts, ca, cb, p, r, fa, fb, None, [], i, None, hint, hint_elbow)
+                lab = res.branch
+                src = m1 if lab == 1 else m0
+                m = (float(src[0][k]), float(src[1][k]), float(src[2][k]))
+                special[k] = True
+            else:
+                lab = _nearest_candidate(
+                    (float(e0[0][k]), float(e0[1][k]), float(e0[2][k])),
+                    (float(e1[0][k]), float(e1[1][k]), float(e1[2][k])),
+                    pe,
+                    hist,
+                    int(ci[k]),
+                )
+                src = m1 if lab == 1 else m0
+                m = (float(src[0][k]), float(src[1][k]), float(src[2][k]))
+            label[k] = lab
+            if lab >= 0:
+                psi[k] = -psi0[k] if lab else psi0[k]
+            mm[:, k] = m
+            ch[0, k] = cx[k] + rho[k] * m[0]
+            ch[1, k] = cy[k] + rho[k] * m[1]
+            ch[2, k] = cz[k] + rho[k] * m[2]
+            force = lab == -1 or k < 2 or not (lab == label[k - 1] == label[k - 2])
+            k += 1
+            continue
+        while ptr < nonrobust.size and nonrobust[ptr] <= k:
+            ptr += 1
+        stop = int(nonrobust[ptr]) if ptr < nonrobust.size else nc
+        lab = int(label[k - 1])
+        src_m, src_e = (m1, e1) if lab == 1 else (m0, e0)
+        label[k:stop] = lab
+        psi[k:stop] = -psi0[k:stop] if lab else psi0[k:stop]
+        for d in range(3):
+            mm[d, k:stop] = src_m[d][k:stop]
+            ch[d, k:stop] = src_e[d][k:stop]
+        k = stop
+    mx, my, mz = mm[0], mm[1], mm[2]
+    q, viol, dist, tie, ss, ds = _solve_vector(
+        G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance
+    )
+    flags = _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
+    out.q[ci] = np.column_stack(q)
+    out.flags[ci] = flags
+    out.elbow[ci] = ch.T
+    out.m[ci] = mm.T
+    out.branch[ci] = label
+    out.swivel[ci] = np.where(np.isnan(psi), _swivel(circ, mx, my, mz), psi)
+    # Samples whose angles depend on the previous estimate: redo them in order
+    # with the scalar kernel (same elbow choice, the previous q as reference).
+    for j in np.flatnonzero(special | tie):
+        i = int(ci[j])
+        pq = tuple(out.q[int(ci[j - 1])].tolist()) if j > 0 else state["q"]
+        ref = pq if pq is not None else hint
+        sol = _solve_scalar(
+            G, _circ_at(circ, j)["n"], tuple(mm[:, j].tolist()), float(circ["c4"][j]), float(circ["s4"][j]),
+            tuple(float(c[j]) for c in rot), ref, opts.singular_tolerance,
+        )  # fmt: skip
+        out.q[i] = sol[0]
+        fl = int(out.flags[i]) & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
+        out.flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
+    e_last = tuple(ch[:, -1].tolist())
+    state.update(e=e_last, hist=_hist(nc), m=tuple(mm[:, -1].tolist()), q=tuple(out.q[int(ci[-1])].tolist()))
+    state["last"] = int(ci[-1])
+
+
+def _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out) -> None:
+    """One block of samples, each on its own with its own hint ``init[i]``."""
+    rot, circ, cp, sp, m0, m1, hcl = _chunk_inputs(G, recording, rot_all, height, wrist, ci)
+    _store_geometry(out, ci, circ, m0, m1)
+    unobs = circ["hr"] < opts.swivel_tolerance
+    psi0 = np.arctan2(sp, cp)
+    ref = tuple(np.ascontiguousarray(init[ci, k]) for k in range(7))
+    tol = opts.singular_tolerance
+    a = _solve_vector(G, circ["n"], m0, circ["c4"], circ["s4"], rot, ref, tol)
+    b = _solve_vector(G, circ["n"], m1, circ["c4"], circ["s4"], rot, ref, tol)
+    tie = np.abs(a[1] - b[1]) <= TIE_TOLERANCE
+    take_b = np.where(tie, b[2] < a[2], b[1] < a[1])
+    q = np.where(take_b[:, None], np.column_stack(b[0]), np.column_stack(a[0]))
+    ss = np.where(take_b, b[4], a[4])
+    ds = np.where(take_b, b[5], a[5])
+    mx, my, mz = (np.where(take_b, y, x) for x, y in zip(m0, m1))
+    cx, cy, cz = circ["c"]
+    rho = circ["rho"]
+    out.q[ci] = q
+    out.flags[ci] = (
+        _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
+    )
+    out.elbow[ci] = np.column_stack((cx + rho * mx, cy + rho * my, cz + rho * mz))
+    out.m[ci] = np.column_stack((mx, my, mz))
+    out.branch[ci] = take_b.astype(np.int64)
+    out.swivel[ci] = np.where(take_b, -psi0, psi0)
+    special = unobs | a[4] | a[5] | b[4] | b[5]
+    if any(G.wide):
+        special[:] = True
+    for j in np.flatnonzero(special):
+        i = int(ci[j])
+        h = tuple(float(x) for x in init[i])
+        p, r, fa, fb = _sample_inputs(recording, rot_all, i)
+        res = _step_scalar(G, opts, ca, cb, p, r, fa, fb, None, [], i, None, h, _ref_elbow(arm, np.array(h)))
+        out.put_scalar(i, res)
+
+
+# ------------------------------------------------------- known elbow position
+def angles_from_elbow(
+    arm,
+    elbow: npt.ArrayLike,
+    wrist: npt.ArrayLike,
+    hand_rotation: npt.ArrayLike,
+    previous: npt.ArrayLike | None = None,
+    singular_tolerance: float = SINGULAR_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form joint angles when the elbow position is known (e.g. from markers).
+
+    Only the elbow's swivel direction is used: the elbow is projected onto
+    the swivel circle of the wrist (so a marker a little off the joint
+    centre, or segment lengths a little off, still give a consistent
+    configuration). The hand position enters through ``wrist``.
+
+    Args:
+        arm: The arm model.
+        elbow: Elbow points in the base frame [m], shape (N, 3).
+        wrist: Wrist centres in the base frame [m], shape (N, 3).
+        hand_rotation: Hand orientation base ← hand, shape (N, 3, 3).
+        previous: Reference configuration [rad] for the free choices
+            (elbow bend, Euler branch on a limit tie, free angle at a
+            singularity): (7,) for the first sample (then each sample
+            refers to the one before), (N, 7) per sample, or ``None`` (the
+            limits' centre first).
+        singular_tolerance: See :class:`AnalyticEstimator`.
+
+    Returns:
+        (q [rad] shape (N, 7), status (N,)): ``missing`` (non-finite input,
+        NaN out), ``reach_clamped``, ``swivel_unobservable`` (elbow on the
+        shoulder-wrist line: no swivel direction; the circle's lowest point
+        is used), ``euler_singular`` or ``ok``.
+    """
+    e = as_points(elbow, "elbow")
+    w = as_points(wrist, "wrist")
+    n = e.shape[0]
+    if w.shape[0] != n:
+        raise InputError(f"wrist has {w.shape[0]} samples, elbow has {n}")
+    r_all = _as_rotations(hand_rotation, n)
+    G = geometry(arm)
+    opts = _Options(SWIVEL_TOLERANCE, singular_tolerance)
+    prev = None
+    if previous is not None:
+        prev = np.asarray(previous, dtype=float)
+        if prev.shape not in ((7,), (n, 7)) or not np.all(np.isfinite(prev)):
+            raise InputError(f"previous must be finite with shape (7,) or ({n}, 7) [rad], got {prev.shape}")
+    per_sample = prev is not None and prev.ndim == 2
+    valid = np.all(np.isfinite(e), axis=1) & np.all(np.isfinite(w), axis=1) & np.all(np.isfinite(r_all), axis=(1, 2))
+    q_out = np.full((n, 7), np.nan)
+    flags = np.full(n, FLAG_MISSING, dtype=np.int64)
+    ci = np.flatnonzero(valid)
+    if ci.size:
+        rot = r_all[ci].reshape(-1, 9).T.copy()
+        rot = tuple(rot[k] for k in range(9))
+        wt = w[ci].T.copy()
+        circ = circle_kernel(VECTOR, G, wt[0], wt[1], wt[2])
+        s = np.asarray(G.s)
+        d = (e[ci] - s).T.copy()
+        nx, ny, nz = circ["n"]
+        dn = d[0] * nx + d[1] * ny + d[2] * nz
+        px, py, pz = d[0] - dn * nx, d[1] - dn * ny, d[2] - dn * nz
+        on_line = np.sqrt(px * px + py * py + pz * pz) <= 1e-9
+        m = transport_kernel(VECTOR, circ, d[0], d[1], d[2])
+        ref = tuple(np.ascontiguousarray(prev[ci, k]) for k in range(7)) if per_sample else G.centre
+        q, viol, dist, tie, ss, ds = _solve_vector(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, singular_tolerance)
+        q_out[ci] = np.column_stack(q)
+        flags[ci] = (
+            np.where(circ["reach"], FLAG_REACH, 0)
+            | np.where(on_line, FLAG_UNOBSERVABLE, 0)
+            | np.where(ss, FLAG_SHOULDER_SINGULAR, 0)
+            | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
+        )
+        redo = ss | ds if per_sample else (ss | ds | tie)
+        if any(G.wide):
+            redo[:] = True
+        first_ref = tuple(float(x) for x in prev) if (prev is not None and not per_sample) else G.centre
+        for j in np.flatnonzero(redo):
+            i = int(ci[j])
+            if per_sample:
+                r_ = tuple(float(x) for x in prev[i])
+            elif j > 0:
+                r_ = tuple(q_out[int(ci[j - 1])].tolist())
+            else:
+                r_ = first_ref
+            sol = _solve_scalar(
+                G, _circ_at(circ, j)["n"], tuple(float(c[j]) for c in m), float(circ["c4"][j]),
+                float(circ["s4"][j]), tuple(float(c[j]) for c in rot), r_, singular_tolerance,
+            )  # fmt: skip
+            q_out[i] = sol[0]
+            fl = flags[i] & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
+            flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
+    del opts
+    status = np.array([_status(int(f)) for f in range(64)])[flags]
+    return q_out, status
