@@ -82,6 +82,32 @@ def _text(param: dict, default: str = "") -> str:
     return str(value).strip()
 
 
+def _declared_frames(path: Path, head: bytes) -> int | None:
+    """Frame count the raw file header declares (``None`` when unknown).
+
+    ``ezc3d`` rewrites its header copy to the frames it could read, so the
+    512-byte header is decoded here: words 4 and 5 are the first and last
+    frame (16-bit, byte order from the processor type stored in byte 4 of
+    the parameter section: 84 Intel, 85 DEC little-endian, 86 MIPS big-endian).
+    A last frame of 65535 means the count overflowed the header (long
+    trials); then it is unknown here.
+    """
+    block = head[0]
+    if block < 1:
+        return None
+    with path.open("rb") as fh:
+        fh.seek(512 * (block - 1))
+        params = fh.read(4)
+    if len(params) < 4 or params[3] not in (84, 85, 86):
+        return None
+    order = "big" if params[3] == 86 else "little"
+    first = int.from_bytes(head[6:8], order)
+    last = int.from_bytes(head[8:10], order)
+    if last >= 65535 or last < first:
+        return None
+    return last - first + 1
+
+
 def read_c3d(path: str | Path) -> MarkerData:
     """Read every 3D point of a C3D file.
 
@@ -93,7 +119,8 @@ def read_c3d(path: str | Path) -> MarkerData:
 
     Raises:
         RecordingError: The file does not exist, is not a C3D file, cannot be
-            parsed, has no 3D points, or has units other than mm, cm or m.
+            parsed, is truncated, has no 3D points, or has units other than
+            mm, cm or m.
     """
     path = Path(path)
     src = str(path)
@@ -138,6 +165,11 @@ def read_c3d(path: str | Path) -> MarkerData:
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not (np.isfinite(rate) and rate > 0):
         raise RecordingError(f"point rate {rate!r} Hz is not positive", path=src, column="POINT:RATE")
+    declared = _declared_frames(path, head)
+    if declared is not None and data.shape[2] < declared:
+        raise RecordingError(
+            f"the file is truncated: its header declares {declared} frames, it holds {data.shape[2]}", path=src
+        )
     xyz = data[:3].transpose(2, 1, 0) * UNIT_SCALE[units]  # (N, M, 3)
     gap = ~np.all(np.isfinite(xyz), axis=2) | np.all(xyz == 0.0, axis=2)
     residuals = c3d["data"].get("meta_points", {}).get("residuals")

@@ -413,6 +413,19 @@ def test_not_a_c3d_file(tmp_path):
         read_c3d(tmp_path / "absent.c3d")
 
 
+def test_truncated_c3d_file(sim_arm, traj, tmp_path):
+    labels, xyz = synthetic_markers(sim_arm, traj.q[:200], traj.t[:200])
+    path = tmp_path / "full.c3d"
+    write_c3d(path, labels, xyz)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.c3d"
+    # 200 frames x 12 points x 4 float32 = 38 kB of point data after a few kB
+    # of header and parameters: keeping 60 % of the bytes drops frames.
+    cut.write_bytes(data[: int(0.6 * len(data))])
+    with pytest.raises(RecordingError, match="truncated: its header declares 200 frames"):
+        read_c3d(cut)
+
+
 def test_all_nan_marker_and_too_many_gaps(sim_arm, traj, tmp_path):
     labels, xyz = synthetic_markers(sim_arm, traj.q[:60], traj.t[:60])
     k = labels.index("Sim:STYLu")
