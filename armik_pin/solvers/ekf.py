@@ -34,6 +34,15 @@ Why an EKF (and not an error-state filter or a UKF):
     each from Python, i.e. > 400 µs per sample), beyond the 300 µs budget;
     the EKF needs one derivative pass.
 
+Accelerometer errors: the per-run bias, scale and misalignment errors of
+the sensor model are treated as white noise of the same variance
+(:meth:`~armik_pin.solvers.kalman.SensorNoise.from_models`). Adding the six
+offsets to the state (27 states) was tried: over 8-10 s sessions the
+offsets and the swivel angle are hard to separate while the arm moves
+little, and the angles got worse on four of the five benchmark tasks (e.g.
+0.35° against 0.83° mean RMS with a 0.3 m/s² offset injected), so the state
+stays (q, q̇, q̈).
+
 Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
 complete sample, zero velocity and acceleration; the angle covariance is the

@@ -9,13 +9,15 @@ filter per joint (the seven filters run vectorised), with either motion model
 * ``"constant_velocity"``: state (q, q̇), the acceleration is white noise of
   density ``s`` [rad²/s³].
 
-The measurement is the closed-form angle; the innovation is wrapped to
-(-π, π] and the output angle to the joint's limit range (centre ± π), so
-there are no 2π jumps. A sample whose closed-form status is not ``"ok"``
-(missing or degenerate: ``height_clamped``, ``reach_clamped``,
-``swivel_unobservable``, ``euler_singular``) is a prediction step only, and
-keeps its closed-form status; the filtered angle stays finite and ``std``
-grows. The output status is the closed-form status.
+The measurement is the closed-form angle, solved with the filter's
+prediction as configuration hint (see :class:`KalmanEstimator`); the
+innovation is wrapped to (-π, π] and the output angle to the joint's limit
+range (centre ± π), so there are no 2π jumps. A missing or degenerate
+sample (closed-form status ``missing``, ``reach_clamped``,
+``swivel_unobservable``, ``euler_singular``) is a prediction step only: the
+filtered angle stays finite and ``std`` grows. ``height_clamped`` samples
+are measurements (see :data:`UPDATE_STATUSES`). The output status is the
+closed-form status.
 
 Default noise levels (derived, not tuned; every one can be set by the user):
 
@@ -33,11 +35,12 @@ Default noise levels (derived, not tuned; every one can be set by the user):
 3. **Angle noise of the closed form** (:func:`closed_form_covariance`): the
    closed form inverts the map ``q → (hand pose, elbow height)``, whose
    Jacobian is ``A = [J_hand (6×7, hand frame); upᵀ J_elbow (1×7)]``; to first
-   order ``Cov(q) = A⁻¹ diag(σ_p² I₃, σ_r² I₃, σ_h²) A⁻ᵀ``. Each sample's
-   per-joint measurement variance ``r_j`` is the diagonal at that sample's
-   closed-form angles, so a sample near a swivel singularity (elbow near the
-   top or bottom of its circle, where the height hardly changes with the
-   swivel angle) counts little (capped at :data:`MAX_VARIANCE`). The median
+   order ``Cov(q) = A⁻¹ diag(σ_p² I₃, σ_r² I₃, σ_h²) A⁻ᵀ``, regularised at
+   the top and bottom of the swivel circle (where ``A`` is singular) by the
+   exact second-order behaviour there. Each sample's per-joint measurement
+   variance ``r_j`` is the diagonal at that sample's closed-form angles, so
+   a sample near a swivel singularity counts little (capped at
+   :data:`MAX_VARIANCE`). The median
    of the diagonal over seeded random configurations inside the limits
    (:func:`measurement_variance`) is the initial variance and the nominal
    value (:attr:`FilterSettings.variance`). A user-given ``measurement_std``
@@ -114,7 +117,8 @@ class SensorNoise:
     """White measurement noise per sample, per axis.
 
     Attributes:
-        accel_std: Accelerometer noise standard deviation per axis [m/s²].
+        accel_std: Accelerometer noise standard deviation per axis [m/s²]
+            (everything that is not modelled, treated as white).
         position_std: Hand position noise per axis, base frame [m].
         orientation_std: Hand orientation noise per axis (rotation vector) [rad].
     """
