@@ -48,10 +48,12 @@ needs_real = pytest.mark.skipif(
 SIM = ArmParameters(upper_arm=0.30, forearm=0.25, hand=0.18, shoulder_width=0.36)
 RATE = 100.0
 
-#: ISB thorax markers in the base frame [m] (in the mid-sagittal plane y = 0):
-#: the thorax frame with a vertical z then has the base axes, and the subject
-#: base (origin level with the shoulder in that plane) is the simulation's.
-THORAX = {"IJ": (0.03, 0.0, 0.05), "C7": (-0.12, 0.0, 0.07), "PX": (0.06, 0.0, -0.12), "T8": (-0.13, 0.0, -0.10)}
+#: ISB thorax markers in the base frame [m], in the mid-sagittal plane y = 0
+#: and with mid(IJ, C7) - mid(PX, T8) along z: both thorax frames ("lab"
+#: with z vertical, and the ISB axes) then have the base axes, and the
+#: subject base (origin level with the shoulder in that plane) is the
+#: simulation's.
+THORAX = {"IJ": (0.03, 0.0, 0.05), "C7": (-0.12, 0.0, 0.05), "PX": (0.06, 0.0, -0.12), "T8": (-0.15, 0.0, -0.12)}
 #: Acromion marker relative to the shoulder centre, base axes [m].
 ACRO_OFFSET = np.array([0.0, -0.02, 0.05])
 #: Metacarpal markers in the hand frame, relative to the wrist centre [m].
@@ -124,7 +126,13 @@ def _lab_transform(t: np.ndarray, moving_trunk: bool) -> tuple[np.ndarray, np.nd
 
 
 def synthetic_markers(
-    arm: ArmModel, q: np.ndarray, t: np.ndarray, moving_trunk: bool = True, shoulder_shift=None, hand: float = SIM.hand
+    arm: ArmModel,
+    q: np.ndarray,
+    t: np.ndarray,
+    moving_trunk: bool = True,
+    shoulder_shift=None,
+    hand: float = SIM.hand,
+    tilt: np.ndarray | None = None,
 ):
     """Virtual markers of the simulated arm, in the laboratory [m].
 
@@ -133,6 +141,7 @@ def synthetic_markers(
             centre, acromion and every distal marker) relative to the
             thorax, base axes [m], (N, 3).
         hand: Hand length [m]: the tip marker is that far from the wrist centre.
+        tilt: Constant laboratory←base rotation applied first (a leaning trunk).
 
     Returns:
         (labels, positions (N, M, 3)).
@@ -156,6 +165,8 @@ def synthetic_markers(
         pts["MCP5"][k] = w + r @ MCP_ULNAR + shift[k]
         pts["TIP"][k] = w + r @ np.array([0.0, 0.0, -hand]) + shift[k]
     rot, trans = _lab_transform(t, moving_trunk)
+    if tilt is not None:
+        rot = rot @ tilt
     labels = [f"Sim:{k}" for k in pts]
     xyz = np.stack([np.einsum("nij,nj->ni", rot, pts[k]) + trans for k in pts], axis=1)
     return labels, xyz
@@ -226,6 +237,26 @@ def test_synthetic_left_arm(tmp_path):
     # The wrong side is an error, not a silently mirrored subject.
     with pytest.raises(RecordingError, match="side = 'right'"):
         import_c3d(_marker_data(labels, xyz, tr.t), _write_map(tmp_path))
+
+
+def test_thorax_up_follows_a_leaning_trunk(sim_arm, traj, tmp_path):
+    # The trunk leans 12 deg forward for the whole trial: with up = "thorax"
+    # the base is the ISB thorax frame (here the simulation's base), gravity
+    # in it is tilted, and the accelerometers are those of the simulated arm
+    # under that tilted gravity.
+    tilt = pin.exp3(np.array([0.0, math.radians(12.0), 0.0]))
+    labels, xyz = synthetic_markers(sim_arm, traj.q, traj.t, moving_trunk=False, tilt=tilt)
+    text = MAP_TEXT.format(method="functional", offset=[0.0, 0.0, 0.0]).replace('up = "lab"', 'up = "thorax"')
+    res = import_c3d(_marker_data(labels, xyz, traj.t), _write_map(tmp_path, text=text), noise=None)
+    g = tilt.T @ np.array([0.0, 0.0, -9.81])
+    assert np.allclose(res.arm.gravity, g, atol=1e-9)
+    assert np.max(np.abs(_ref(res.recording, res.arm) - traj.q)) < 1e-6
+    leaning = ArmModel.from_urdf(sim_arm.urdf_path, gravity=g)
+    exact = measure(leaning, traj.q, traj.v, traj.a)
+    inner = slice(30, -30)
+    err = np.linalg.norm(res.recording.acc_a[inner] - exact.acc_a[inner], axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03  # as in the synthesis test above
+    assert any("trunk tilt from the vertical: median 12.0 deg" in line for line in res.report)
 
 
 def test_thorax_frame_axes():
