@@ -96,6 +96,33 @@ def test_measurement_jacobian_matches_finite_differences():
         np.testing.assert_allclose(h, num, atol=1e-7 * max(1.0, np.abs(h).max()))
 
 
+def test_ekf_on_a_general_urdf(tmp_path):
+    """y up, shoulder away from the origin, hand frame offset, unaligned joint frames:
+    the EKF's model is the URDF's, so its Jacobian is exact there too and it tracks
+    a noisy session as on the shipped arm."""
+    from urdf_variants import combined
+
+    path, kwargs, _ = combined(tmp_path)
+    arm = ArmModel.from_urdf(path, **kwargs)
+    rng = np.random.default_rng(8)
+    x = np.concatenate([arm.random_configurations(1, rng)[0], rng.normal(size=7), rng.normal(size=7)])
+    meas = arm.hand_pose(x[:7] + 0.03)
+    acc = rng.normal(size=6)
+    _, h = measurement_residual(arm, x, meas.translation, meas.rotation, acc)
+    num = np.empty_like(h)
+    for j in range(21):
+        e = np.zeros(21)
+        e[j] = 1e-6
+        rp = measurement_residual(arm, x + e, meas.translation, meas.rotation, acc)[0]
+        rm = measurement_residual(arm, x - e, meas.translation, meas.rotation, acc)[0]
+        num[:, j] = -(rp - rm) / 2e-6
+    np.testing.assert_allclose(h, num, atol=1e-7 * max(1.0, np.abs(h).max()))
+    rec = simulate_session(arm, "hand_to_mouth", duration=4.0, seed=0)
+    err = error_report(estimate(arm, rec, method="ekf").q, rec.reference_array(arm.joint_names))
+    # Same sensors and noise as on the shipped arm, where the EKF stays near 0.2° mean RMS.
+    assert err.mean_rms_deg < 0.5 and err.rms_deg.max() < 1.0
+
+
 # ------------------------------------------------------- noise derivation
 def test_closed_form_covariance_matches_monte_carlo(arm):
     """The propagated variance of the closed-form angles equals the spread of the

@@ -40,8 +40,9 @@ the sensor model are treated as white noise of the same variance
 offsets to the state (27 states) was tried: over 8-10 s sessions the
 offsets and the swivel angle are hard to separate while the arm moves
 little, and the angles got worse on four of the five benchmark tasks (e.g.
-0.35° against 0.83° mean RMS with a 0.3 m/s² offset injected), so the state
-stays (q, q̇, q̈).
+``reach_forward`` with a 0.3 m/s² offset injected on sensor A: 0.35° mean
+RMS without the offset states, 0.83° with them), so the state stays
+(q, q̇, q̈).
 
 Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
