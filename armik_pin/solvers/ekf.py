@@ -298,6 +298,11 @@ class EKFEstimator:
             is given (default: the closed-form std).
         initial_velocity_std: Prior std of the initial velocity [rad/s].
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
+        accel_noise: Accelerometer error model
+            (:class:`armik_pin.noise.AccelerometerNoise`) to derive ``noise``
+            from when ``noise`` is not given (default ``ADXL202``).
+        pose_noise: Hand-pose error model (:class:`armik_pin.noise.PoseNoise`),
+            likewise (default ``ROBOT_ENCODERS``).
     """
 
     def __init__(
@@ -317,13 +322,15 @@ class EKFEstimator:
         initial_std: float | None = None,
         initial_velocity_std: float = INITIAL_VELOCITY_STD,
         initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
+        accel_noise=None,
+        pose_noise=None,
     ) -> None:
         from .analytic import AnalyticEstimator
         from .kalman import _check_rate
 
         self.arm = arm
         self.rate = _check_rate(rate)
-        self.noise = SensorNoise.from_models() if noise is None else noise
+        self.noise = SensorNoise.from_models(accel_noise, pose_noise) if noise is None else noise
         self.q_variance = measurement_variance(arm, self.noise)
         if jerk_density is None:
             self.jerk_density = np.full(7, motion_psd(movement_amplitude, movement_duration, 3))

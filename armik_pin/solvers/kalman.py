@@ -644,6 +644,11 @@ class KalmanEstimator:
         initial_std: Angle std [rad] of ``initial_state``.
         settings: Pre-computed :class:`FilterSettings` (overrides the noise
             arguments).
+        accel_noise: Accelerometer error model
+            (:class:`armik_pin.noise.AccelerometerNoise`) to derive ``noise``
+            from when ``noise`` is not given (default ``ADXL202``).
+        pose_noise: Hand-pose error model (:class:`armik_pin.noise.PoseNoise`),
+            likewise (default ``ROBOT_ENCODERS``).
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).
@@ -664,12 +669,16 @@ class KalmanEstimator:
         initial_state: npt.ArrayLike | None = None,
         initial_std: float = 0.5,
         settings: FilterSettings | None = None,
+        accel_noise=None,
+        pose_noise=None,
     ) -> None:
         from .analytic import AnalyticEstimator
 
         self.arm = arm
         self.rate = _check_rate(rate)
         if settings is None:
+            if noise is None:
+                noise = SensorNoise.from_models(accel_noise, pose_noise)
             settings = filter_settings(
                 arm, self.rate, motion, movement_amplitude, movement_duration, noise, measurement_std, process_psd
             )
@@ -853,8 +862,8 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         initial: Configuration hint [rad] for the closed form before the filter starts.
         **options: Keyword arguments of :class:`KalmanEstimator`
             (``motion``, ``movement_amplitude``, ``movement_duration``,
-            ``noise``, ``measurement_std``, ``process_psd``,
-            ``initial_state``, ``initial_std``).
+            ``noise`` or ``accel_noise``/``pose_noise``, ``measurement_std``,
+            ``process_psd``, ``initial_state``, ``initial_std``).
 
     Returns:
         The estimate with ``std`` [rad] per sample and joint; ``extra``
