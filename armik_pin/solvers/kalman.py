@@ -293,16 +293,17 @@ class _CovarianceModel:
         ve = j_elbow @ t
         speed = math.sqrt(float(ve @ ve))
         if speed < 1e-12 or rho < 1e-9:
-            cov += MAX_VARIANCE * np.outer(t, t)
+            cov += MAX_VARIANCE * (t[:, None] * t)
         else:
             t = t * (rho / speed)  # ∂q/∂ψ
             dh = float(a_h @ t)  # dh/dψ
             var_eff = self.sh * self.sh + float(b @ (var_pose * b))
             den = dh * dh + _EXTREMUM * half_range * math.sqrt(var_eff)
             y = t * (dh / den)  # ∂q/∂h, regularised at the circle's extrema
-            cov += var_eff / den * np.outer(t, t) - np.outer(cross, y) - np.outer(y, cross)
+            cy = cross[:, None] * y
+            cov += (var_eff / den) * (t[:, None] * t) - cy - cy.T
         d = np.diagonal(cov)
-        if not np.all(d <= MAX_VARIANCE):
+        if not d.max() <= MAX_VARIANCE:
             return np.diag(np.minimum(np.nan_to_num(d, nan=MAX_VARIANCE), MAX_VARIANCE))
         return cov
 
