@@ -61,17 +61,21 @@ def accuracy(arm: ArmModel, tasks: list[str], seeds: int) -> dict[str, dict[str,
 
 
 def _table(title: str, names: tuple[str, ...], rows: dict[str, np.ndarray]) -> None:
-    short = [n.replace("shoulder_", "sh_").replace("forearm_", "fa_").replace("wrist_", "wr_") for n in names]
+    short = [
+        n.replace("shoulder_", "sh_").replace("forearm_", "fa_").replace("wrist_", "wr_").replace("elbow_", "el_")
+        for n in names
+    ]
     print(f"\n{title}")
-    print(f"{'method':<10}" + "".join(f"{s:>13}" for s in short) + f"{'mean':>9}")
+    print(f"{'method':<10}" + "".join(f"{s:>14}" for s in short) + f"{'mean':>9}")
     for m, r in rows.items():
-        print(f"{m:<10}" + "".join(f"{v:13.3f}" for v in r) + f"{r.mean():9.3f}")
+        print(f"{m:<10}" + "".join(f"{v:14.3f}" for v in r) + f"{r.mean():9.3f}")
 
 
-def speed(arm: ArmModel, n: int = 2000) -> dict[str, float]:
-    """Median time [µs] of a streaming step and of one framesForwardKinematics call."""
+def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
+    """Median time [µs] of a streaming step and of one framesForwardKinematics call
+    (over the samples of one ``random_reaches`` session)."""
     rec = simulate_session(arm, "random_reaches", rate=100.0, seed=0)
-    n = min(n, len(rec))
+    n = len(rec)
     poses = _poses(rec)
     kf = KalmanEstimator(arm, rate=rec.rate)
     ekf = EKFEstimator(arm, rate=rec.rate)
@@ -92,7 +96,7 @@ def speed(arm: ArmModel, n: int = 2000) -> dict[str, float]:
         "kalman update only, constant variance": _median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
         "ekf step": _median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
     }
-    return res
+    return n, res
 
 
 def main() -> None:
@@ -124,9 +128,9 @@ def main() -> None:
     for label, value, target, ok in checks:
         print(f"{label:<48}{value:8.3f}{target:8.2f}   {'yes' if ok else 'NO'}")
     print(f"(accuracy part took {time.perf_counter() - t0:.1f} s)")
-    sp = speed(arm)
+    n_calls, sp = speed(arm)
     fk = sp["framesForwardKinematics"]
-    print("\nspeed (median of 2000 calls, one core)      median [µs]   x framesForwardKinematics   target [µs]")
+    print(f"\nspeed (median of {n_calls} calls, one core)      median [µs]   x framesForwardKinematics   target [µs]   pass")
     targets = {
         "kalman step (closed form + filter)": 30.0,
         "kalman filter update only": 30.0,
@@ -135,7 +139,8 @@ def main() -> None:
     }
     for label, us in sp.items():
         tgt = targets.get(label)
-        print(f"{label:<44}{us:11.2f}{us / fk:24.1f}{'' if tgt is None else f'{tgt:16.0f}'}")
+        verdict = "" if tgt is None else f"{tgt:16.0f}   {'yes' if us <= tgt else 'NO'}"
+        print(f"{label:<44}{us:11.2f}{us / fk:24.1f}{verdict}")
 
 
 if __name__ == "__main__":
