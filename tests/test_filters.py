@@ -19,7 +19,7 @@ import pytest
 from armik_pin.estimate import estimate
 from armik_pin.metrics import error_report
 from armik_pin.model import AccelerometerPlacement, ArmModel
-from armik_pin.noise import ADXL202, ADXL202_WHITE, NOISELESS_POSE, ROBOT_ENCODERS, PoseNoise
+from armik_pin.noise import ADXL202, ADXL202_WHITE, ROBOT_ENCODERS, PoseNoise
 from armik_pin.recording import Recording
 from armik_pin.simulate import measure, off_axis_placements, simulate_session
 from armik_pin.solvers import ekf as ekf_mod
