@@ -20,7 +20,7 @@ from .exceptions import (
     SetupError,
     SolverError,
 )
-from .functional import SphereFit, fit_sphere
+from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_recording, validate_recording, write_recording
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .mocap import MocapImport, SubjectScaling, import_c3d
@@ -89,6 +89,7 @@ __all__ = [
     "ROBOT_ENCODERS",
     "Recording",
     "RecordingError",
+    "ScoreFit",
     "SensorGeometryError",
     "SensorNoise",
     "Setup",
@@ -103,6 +104,7 @@ __all__ = [
     "available_methods",
     "compute_landmarks",
     "estimate",
+    "fit_score",
     "fit_sphere",
     "generate_urdf",
     "import_c3d",

@@ -1,12 +1,17 @@
-"""Functional joint centre: least-squares sphere fit.
+"""Functional joint centres: least-squares sphere fit and SCoRE.
 
-The shoulder (gleno-humeral) centre is estimated functionally as the centre
-of the sphere on which the elbow centre moves relative to the thorax over a
-trial (the "sphere fit" family of functional methods; see Ehrig et al.,
-J. Biomech. 39 (2006) 2798–2809, for a comparison with SCoRE). The fit is
-the algebraic least-squares solution of ``|p|² = 2 p·c + (r² − |c|²)``
-(linear in c and r² − |c|²), refined by Gauss–Newton on the geometric
-residual ``|p − c| − r``; for points exactly on a sphere both are exact.
+The shoulder (gleno-humeral) centre is estimated functionally over a trial
+(Ehrig et al., J. Biomech. 39 (2006) 2798–2809, compare both families):
+
+* :func:`fit_sphere` — the centre of the sphere on which the elbow centre
+  moves relative to the thorax: the algebraic least-squares solution of
+  ``|p|² = 2 p·c + (r² − |c|²)`` (linear in c and r² − |c|²), refined by
+  Gauss–Newton on the geometric residual ``|p − c| − r``; for points
+  exactly on a sphere both are exact. Assumes a centre fixed in the thorax.
+* :func:`fit_score` — SCoRE: the point fixed both in the thorax and in a
+  rigid upper-arm marker cluster; it also gives the centre in every frame
+  (carried by the cluster), i.e. the shoulder's translation relative to the
+  thorax.
 """
 
 from __future__ import annotations
@@ -96,4 +101,72 @@ def fit_sphere(points: npt.ArrayLike, iterations: int = 20, tol: float = 1e-12) 
         rms=float(np.sqrt(np.mean((dist - r) ** 2))),
         n_used=n,
         spread=spread,
+    )
+
+
+@dataclass
+class ScoreFit:
+    """Result of :func:`fit_score`.
+
+    Attributes:
+        centre_parent: Joint centre in the parent frame (here the thorax frame) [m], (3,).
+        centre_child: Joint centre in the child segment's cluster frame [m], (3,).
+        rms: RMS distance between the two per-frame estimates of the centre [m].
+        n_used: Frames used.
+    """
+
+    centre_parent: np.ndarray
+    centre_child: np.ndarray
+    rms: float
+    n_used: int
+
+    def trajectory(self, rotations: npt.ArrayLike, origins: npt.ArrayLike) -> np.ndarray:
+        """Per-frame centre carried by the child segment, in the parent frame [m], (N, 3)."""
+        r = np.asarray(rotations, dtype=float)
+        o = np.asarray(origins, dtype=float)
+        return np.einsum("nij,j->ni", r, self.centre_child) + o
+
+
+def fit_score(rotations: npt.ArrayLike, origins: npt.ArrayLike) -> ScoreFit:
+    """Symmetrical centre of rotation estimation (SCoRE).
+
+    Ehrig, Taylor, Duda & Heller, "A survey of formal methods for
+    determining the centre of rotation of ball joints", J. Biomech. 39
+    (2006) 2798–2809: the centre is a point fixed in both segments, so with
+    the child segment's pose ``(R_k, o_k)`` in the parent frame it solves,
+    in the least-squares sense, ``c_parent = R_k c_child + o_k`` for every
+    frame k (linear in both unknowns).
+
+    Args:
+        rotations: Parent←child rotations, (N, 3, 3); frames with a NaN are skipped.
+        origins: Child frame origins in the parent frame [m], (N, 3).
+
+    Returns:
+        The fit.
+
+    Raises:
+        InputError: Fewer than 10 usable frames, or rotations that do not
+            span enough directions (the centre is then undetermined).
+    """
+    r = np.asarray(rotations, dtype=float)
+    o = np.asarray(origins, dtype=float)
+    if r.ndim != 3 or r.shape[1:] != (3, 3) or o.shape != (r.shape[0], 3):
+        raise InputError(f"rotations must be (N, 3, 3) and origins (N, 3), got {r.shape} and {o.shape}")
+    ok = np.all(np.isfinite(r.reshape(-1, 9)), axis=1) & np.all(np.isfinite(o), axis=1)
+    r, o = r[ok], o[ok]
+    n = r.shape[0]
+    if n < 10:
+        raise InputError(f"SCoRE needs at least 10 frames with the segment's pose, got {n}")
+    a = np.concatenate([np.broadcast_to(np.eye(3), (n, 3, 3)), -r], axis=2).reshape(3 * n, 6)
+    b = o.reshape(3 * n)
+    sv = np.linalg.svd(a, compute_uv=False)
+    if sv[-1] < MIN_SPREAD_RATIO * sv[0]:
+        raise InputError(
+            "the segment rotates too little (or about one axis only) for a SCoRE centre: "
+            f"singular values {np.round(sv, 4).tolist()}"
+        )
+    x = np.linalg.lstsq(a, b, rcond=None)[0]
+    res = (a @ x - b).reshape(n, 3)
+    return ScoreFit(
+        centre_parent=x[:3], centre_child=x[3:], rms=float(np.sqrt(np.mean(np.sum(res**2, axis=1)))), n_used=n
     )

@@ -40,7 +40,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .c3d import MarkerData, fill_gaps, gap_runs
-from .exceptions import RecordingError, SetupError
+from .exceptions import InputError, RecordingError, SetupError
 
 try:  # Python >= 3.11
     import tomllib
@@ -48,7 +48,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 #: Shoulder-centre methods of a marker map.
-SHOULDER_METHODS = ("functional", "marker")
+SHOULDER_METHODS = ("functional", "marker", "score")
 
 _ROLES = {
     "thorax": ("ij", "px", "c7", "t8"),
@@ -69,12 +69,16 @@ class MarkerMap:
         up: ``"lab"`` or ``"thorax"`` (see the module docstring).
         lab_up: Laboratory vertical in the file's axes (unit vector).
         shoulder_method: ``"functional"`` (sphere fit of the elbow centre in
-            the thorax frame) or ``"marker"`` (a marker plus an offset).
+            the thorax frame), ``"score"`` (SCoRE with an upper-arm marker
+            cluster) or ``"marker"`` (a marker plus an offset).
         shoulder_marker: Label of the acromion marker (required for
             ``"marker"``; with ``"functional"`` it is used, if given, for the
             moving-shoulder option).
         shoulder_offset: Offset from the shoulder marker to the shoulder
             centre in the thorax frame axes [m].
+        shoulder_cluster: Labels of at least three upper-arm markers moving
+            rigidly with the humerus (e.g. an arm cluster and the
+            epicondyles), required for ``"score"``.
         elbow: Role → label for ``lateral``, ``medial`` epicondyles.
         wrist: Role → label for ``radial``, ``ulnar`` styloids.
         hand: Role → label for ``radial``, ``ulnar`` metacarpal markers.
@@ -101,6 +105,7 @@ class MarkerMap:
     hand_length: float | None = None
     max_missing_fraction: float = 0.5
     source: str | None = None
+    shoulder_cluster: tuple[str, ...] = ()
 
     def label(self, name: str) -> str:
         """Full C3D label of a marker name of the map (prefix added)."""
@@ -111,12 +116,14 @@ class MarkerMap:
         names = [*self.thorax.values(), *self.elbow.values(), *self.wrist.values(), *self.hand.values()]
         if self.shoulder_method == "marker" and self.shoulder_marker:
             names.append(self.shoulder_marker)
+        if self.shoulder_method == "score":
+            names.extend(n for n in self.shoulder_cluster if n not in names)
         return [self.label(n) for n in names]
 
     def optional_labels(self) -> list[str]:
         """Labels used when present (acromion for a functional shoulder, hand tip)."""
         names = []
-        if self.shoulder_method == "functional" and self.shoulder_marker:
+        if self.shoulder_method in ("functional", "score") and self.shoulder_marker:
             names.append(self.shoulder_marker)
         if self.hand_tip:
             names.append(self.hand_tip)
@@ -203,8 +210,10 @@ def load_marker_map(path: str | Path) -> MarkerMap:
 
     sh = table("shoulder")
     for k in sh:
-        if k not in ("method", "marker", "offset"):
-            raise SetupError("unknown key; expected one of ['marker', 'method', 'offset']", path=src, key=f"shoulder.{k}")
+        if k not in ("method", "marker", "offset", "cluster"):
+            raise SetupError(
+                "unknown key; expected one of ['cluster', 'marker', 'method', 'offset']", path=src, key=f"shoulder.{k}"
+            )
     method = sh.get("method", "functional")
     if method not in SHOULDER_METHODS:
         raise SetupError(f"{method!r} not in {list(SHOULDER_METHODS)}", path=src, key="shoulder.method")
@@ -214,6 +223,15 @@ def load_marker_map(path: str | Path) -> MarkerMap:
     if method == "marker" and marker is None:
         raise SetupError("method 'marker' needs a marker label", path=src, key="shoulder.marker")
     offset = _vector(sh.get("offset", [0.0, 0.0, 0.0]), src, "shoulder.offset")
+    cluster = sh.get("cluster", [])
+    if not isinstance(cluster, list) or not all(isinstance(c, str) and c for c in cluster):
+        raise SetupError("must be a list of marker labels", path=src, key="shoulder.cluster")
+    if method == "score" and len(set(cluster)) < 3:
+        raise SetupError(
+            f"method 'score' needs at least 3 distinct upper-arm cluster markers, got {cluster}",
+            path=src,
+            key="shoulder.cluster",
+        )
 
     hand = labels("hand", ("tip", "length"))
     ht = table("hand")
@@ -239,6 +257,7 @@ def load_marker_map(path: str | Path) -> MarkerMap:
         hand_length=None if length is None else float(length),
         max_missing_fraction=float(frac),
         source=src,
+        shoulder_cluster=tuple(cluster),
     )
 
 
@@ -257,6 +276,8 @@ class Landmarks:
         metacarpal_mid: Midpoint of the two metacarpal markers in the thorax frame [m], (N, 3).
         shoulder_marker: Shoulder marker (plus offset) in the thorax frame [m], (N, 3), or ``None``.
         trunk_tilt: Angle between the ISB thorax up axis and the laboratory vertical [rad], (N,).
+        cluster_rotation: Thorax←cluster rotations of the upper-arm cluster, (N, 3, 3), or ``None``.
+        cluster_origin: Cluster frame origin in the thorax frame [m], (N, 3), or ``None``.
         filled: Samples where any used marker was filled by the spline, (N,) bool.
         missing: Samples where any landmark is NaN, (N,) bool.
         gaps: Per label, the (start, stop) sample runs that stayed missing.
@@ -277,6 +298,8 @@ class Landmarks:
     missing: np.ndarray
     gaps: dict = field(default_factory=dict)
     filled_runs: dict = field(default_factory=dict)
+    cluster_rotation: np.ndarray | None = None
+    cluster_origin: np.ndarray | None = None
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -343,6 +366,64 @@ def hand_frames(wrist: npt.ArrayLike, radial: npt.ArrayLike, ulnar: npt.ArrayLik
     ex = _unit(d - np.sum(d * ez, axis=1, keepdims=True) * ez)
     ey = np.cross(ez, ex)
     return np.stack([ex, ey, ez], axis=2)
+
+
+def cluster_frames(points: npt.ArrayLike, min_markers: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Poses of a (nearly) rigid marker cluster.
+
+    The cluster's shape (marker coordinates in its own frame) is the mean
+    shape over the trial: first the frame with the most markers seen gives
+    it, each frame's pose is the least-squares rigid fit (Kabsch/SVD) of
+    that shape to the markers seen, then the shape is re-averaged in the
+    fitted frames and the poses fitted again. The cluster frame's axes are
+    those of the input frame at the reference frame, its origin the shape's
+    centroid.
+
+    Args:
+        points: Cluster markers [m], (N, K, 3), NaN where not seen.
+        min_markers: Fewest markers (non-collinear) needed for a pose.
+
+    Returns:
+        (rotations input←cluster (N, 3, 3), origins (N, 3)); NaN where fewer
+        than ``min_markers`` markers are seen.
+    """
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 3 or p.shape[2] != 3 or p.shape[1] < min_markers:
+        raise InputError(f"cluster points must have shape (N, K >= {min_markers}, 3), got {p.shape}")
+    seen = np.all(np.isfinite(p), axis=2)
+    n = p.shape[0]
+    if not np.any(seen.sum(axis=1) >= min_markers):
+        raise InputError(f"no frame sees {min_markers} markers of the cluster")
+    ref = int(np.argmax(seen.sum(axis=1)))
+    shape = p[ref] - np.nanmean(p[ref], axis=0)
+
+    def fit(shape):
+        rot = np.full((n, 3, 3), np.nan)
+        org = np.full((n, 3), np.nan)
+        for k in range(n):
+            m = seen[k] & np.all(np.isfinite(shape), axis=1)
+            if m.sum() < min_markers:
+                continue
+            a, b = shape[m], p[k, m]
+            ca, cb = a.mean(axis=0), b.mean(axis=0)
+            h = (a - ca).T @ (b - cb)
+            u, sv, vt = np.linalg.svd(h)
+            if sv[1] < 1e-9 * max(sv[0], 1e-300):
+                continue  # collinear markers: rotation about their line unknown
+            d = np.sign(np.linalg.det(vt.T @ u.T))
+            r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+            rot[k] = r
+            org[k] = cb - r @ ca
+        return rot, org
+
+    rot, org = fit(shape)
+    local = np.einsum("nji,nkj->nki", rot, p - org[:, None, :])
+    with np.errstate(all="ignore"):
+        counts = np.sum(np.isfinite(local[..., 0]), axis=0)
+        mean = np.nanmean(np.where(np.isfinite(local), local, np.nan), axis=0)
+    shape = np.where(counts[:, None] > 0, mean, shape)
+    shape = shape - shape.mean(axis=0)
+    return fit(shape)
 
 
 def _to_thorax(rot: np.ndarray, origin: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -434,6 +515,10 @@ def compute_landmarks(markers: MarkerData, marker_map: MarkerMap, fill_gap: int 
     if marker_map.shoulder_marker and marker_map.label(marker_map.shoulder_marker) in traj:
         shoulder = _to_thorax(rot, origin, traj[marker_map.label(marker_map.shoulder_marker)])
         shoulder = shoulder + marker_map.shoulder_offset
+    c_rot = c_org = None
+    if marker_map.shoulder_method == "score":
+        pts = np.stack([_to_thorax(rot, origin, traj[marker_map.label(c)]) for c in marker_map.shoulder_cluster], axis=1)
+        c_rot, c_org = cluster_frames(pts)
     missing = ~(
         np.all(np.isfinite(elbow), axis=1)
         & np.all(np.isfinite(wrist), axis=1)
@@ -456,6 +541,8 @@ def compute_landmarks(markers: MarkerData, marker_map: MarkerMap, fill_gap: int 
         missing=missing,
         gaps=gaps,
         filled_runs=filled_runs,
+        cluster_rotation=c_rot,
+        cluster_origin=c_org,
     )
 
 
@@ -472,6 +559,7 @@ def describe_gaps(runs: dict, rate: float) -> list[str]:
 __all__ = [
     "Landmarks",
     "MarkerMap",
+    "cluster_frames",
     "compute_landmarks",
     "describe_gaps",
     "hand_frames",

@@ -19,20 +19,30 @@ shoulder centre sits at (0, ∓w/2, 0) exactly as
 shoulder centre's lateral distance from the mid-sagittal plane through the
 sternal notch).
 
+Reference angles: :func:`armik_pin.solvers.analytic.angles_from_elbow` on
+the subject model, from the wrist centre, the hand orientation and the
+elbow centre's swivel direction about the shoulder–wrist line (the model's
+elbow is the point of its swivel circle in that direction, so segment
+lengths that vary a little with soft-tissue artefact still give a
+consistent configuration; a wrist beyond the model's reach is flagged
+``reach_clamped``). The hand pose columns are the marker hand frame with the
+origin placed so the model's wrist centre is the measured one.
+
 Accelerometer synthesis: the upper-arm pose is the model's, at the
-reference angles (its direction is shoulder → elbow centre, its rotation
-about that axis is set by the shoulder–elbow–wrist plane); each sensor's
+reference shoulder angles (direction towards the elbow, rotation about it
+from the shoulder–elbow–wrist plane); each sensor's
 origin and orientation are low-pass filtered with a Butterworth filter
 (order :data:`FILTER_ORDER`, cut-off :data:`CUTOFF_HZ` Hz by default) run
 forward and backward (``scipy.signal.filtfilt``, zero phase), the origin
 is differentiated twice (second-order central differences), and the
 specific force is ``R_sᵀ (a − g)``. With ``moving_shoulder=True`` the
 sensors follow the real motion in the laboratory: the trunk's motion and
-the shoulder's translation relative to the thorax (taken as the
-displacement of the acromion marker from its median position) are added,
-and the reference angles use the displaced shoulder — the estimators,
-which assume a fixed shoulder, are then tested against that assumption
-being violated. The accelerometer noise model of :mod:`armik_pin.noise`
+the shoulder's translation relative to the thorax (the SCoRE or marker
+per-frame shoulder centre, or with a sphere fit the displacement of the
+acromion marker from its median position) are added, and the reference
+angles use the displaced shoulder — the estimators, which assume a fixed
+shoulder, are then tested against that assumption being violated. The
+accelerometer noise model of :mod:`armik_pin.noise`
 (e.g. the paper's ADXL202) is applied last.
 """
 
@@ -49,7 +59,7 @@ import pinocchio as pin
 from .anthropometry import FOREARM_FRACTION, HAND_FRACTION, ArmParameters, generate_urdf
 from .c3d import MarkerData, gap_runs, read_c3d
 from .exceptions import InputError, RecordingError
-from .functional import SphereFit, fit_sphere
+from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .markers import Landmarks, MarkerMap, compute_landmarks, describe_gaps, load_marker_map
 from .model import ArmModel
 from .noise import AccelerometerNoise
@@ -170,7 +180,7 @@ class MocapImport:
         urdf_xml: The subject URDF.
         scaling: Measured segment lengths.
         landmarks: Landmarks in the thorax frame.
-        shoulder_fit: The functional sphere fit, when the shoulder is functional.
+        shoulder_fit: The functional fit (:class:`SphereFit` or :class:`ScoreFit`), if any.
         base_origin: Origin of the subject base frame in the thorax frame [m], (3,).
         shoulder_displacement: Shoulder translation relative to its fixed
             position, in the base frame [m], (N, 3) (zeros for a fixed shoulder).
@@ -189,7 +199,7 @@ class MocapImport:
     urdf_xml: str
     scaling: SubjectScaling
     landmarks: Landmarks
-    shoulder_fit: SphereFit | None
+    shoulder_fit: SphereFit | ScoreFit | None
     base_origin: np.ndarray
     shoulder_displacement: np.ndarray
     filled: np.ndarray
@@ -398,6 +408,7 @@ def import_c3d(
     # --- shoulder centre (thorax frame, origin at the sternal notch) ----------
     fit = None
     acromion = lm.shoulder_marker
+    per_frame = None  # per-frame shoulder centre, when the method gives one
     if mmap.shoulder_method == "functional":
         fit = fit_sphere(lm.elbow)
         shoulder_fixed = fit.centre
@@ -405,16 +416,32 @@ def import_c3d(
             f"shoulder centre: functional sphere fit of the elbow centre over {fit.n_used} frames, "
             f"radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
         )
-        disp_t = np.zeros((n, 3))
-        if acromion is not None:
-            disp_t = acromion - np.nanmedian(acromion, axis=0)
+    elif mmap.shoulder_method == "score":
+        fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
+        shoulder_fixed = fit.centre_parent
+        per_frame = fit.trajectory(lm.cluster_rotation, lm.cluster_origin)
+        report.append(
+            f"shoulder centre: SCoRE of the upper-arm cluster {list(mmap.shoulder_cluster)} over {fit.n_used} "
+            f"frames, RMS residual {fit.rms * 1000:.2f} mm"
+        )
     else:
+        per_frame = acromion
         shoulder_fixed = np.nanmedian(acromion, axis=0)
-        disp_t = acromion - shoulder_fixed
         report.append(f"shoulder centre: marker {mmap.shoulder_marker} + offset {mmap.shoulder_offset.tolist()} m")
-    if moving_shoulder and acromion is None:
+    # Shoulder translation relative to the thorax: from the per-frame centre,
+    # else (sphere fit) the acromion marker's displacement from its median.
+    disp_t = np.zeros((n, 3))
+    moving_source = None
+    if per_frame is not None:
+        disp_t = per_frame - shoulder_fixed
+        moving_source = "per-frame shoulder centre"
+    elif acromion is not None:
+        disp_t = acromion - np.nanmedian(acromion, axis=0)
+        moving_source = "acromion marker"
+    if moving_shoulder and moving_source is None:
         raise RecordingError(
-            "moving_shoulder needs the shoulder (acromion) marker in the marker map ([shoulder] marker = ...)",
+            "moving_shoulder needs a per-frame shoulder centre: method 'score' or 'marker', or an acromion marker "
+            "in the marker map ([shoulder] marker = ...)",
             path=markers.source,
         )
 
@@ -427,10 +454,9 @@ def import_c3d(
             f"check the side and the thorax markers",
             path=markers.source,
         )
-    # Upper arm: from the per-frame shoulder centre when a marker gives one,
+    # Upper arm: from the per-frame shoulder centre when the method gives one,
     # else from the fixed functional centre (the sphere's radius).
-    per_frame = acromion if mmap.shoulder_method == "marker" else shoulder_fixed[None, :]
-    scaling = _scale(lm, mmap, per_frame, shoulder_fixed)
+    scaling = _scale(lm, mmap, shoulder_fixed[None, :] if per_frame is None else per_frame, shoulder_fixed)
     params = ArmParameters(
         upper_arm=scaling.upper_arm.median,
         forearm=scaling.forearm.median,
@@ -545,12 +571,12 @@ def import_c3d(
     tilt = np.degrees(lm.trunk_tilt[np.isfinite(lm.trunk_tilt)])
     if tilt.size:
         report.append(f"trunk tilt from the vertical: median {np.median(tilt):.1f} deg, max {tilt.max():.1f} deg")
-    if acromion is not None:
+    if moving_source is not None:
         d = np.linalg.norm(disp_t, axis=1)
         d = d[np.isfinite(d)]
         if d.size:
             report.append(
-                f"shoulder (acromion) translation relative to the thorax: RMS {np.sqrt(np.mean(d**2)) * 100:.2f} cm, "
+                f"shoulder translation relative to the thorax ({moving_source}): RMS {np.sqrt(np.mean(d**2)) * 100:.2f} cm, "
                 f"max {d.max() * 100:.2f} cm ({'added' if moving_shoulder else 'not added: fixed shoulder'})"
             )
     report.append(

@@ -56,6 +56,12 @@ RATE = 100.0
 THORAX = {"IJ": (0.03, 0.0, 0.05), "C7": (-0.12, 0.0, 0.05), "PX": (0.06, 0.0, -0.12), "T8": (-0.15, 0.0, -0.12)}
 #: Acromion marker relative to the shoulder centre, base axes [m].
 ACRO_OFFSET = np.array([0.0, -0.02, 0.05])
+#: Upper-arm cluster markers in the upper_arm link frame [m] (lateral side, mid-arm).
+ARM_CLUSTER = {
+    "ARM1": np.array([0.02, -0.05, -0.10]),
+    "ARM2": np.array([-0.03, -0.05, -0.12]),
+    "ARM3": np.array([0.0, -0.055, -0.18]),
+}
 #: Metacarpal markers in the hand frame, relative to the wrist centre [m].
 MCP_RADIAL = np.array([0.05, 0.0, -0.08])
 MCP_ULNAR = np.array([-0.05, 0.0, -0.08])
@@ -74,6 +80,7 @@ lab_up = [0.0, 0.0, 1.0]
 method = "{method}"
 marker = "ACRO"
 offset = {offset}
+cluster = ["ARM1", "ARM2", "ARM3"]
 [elbow]
 lateral = "EPICl"
 medial = "EPICm"
@@ -150,7 +157,7 @@ def synthetic_markers(
     shift = np.zeros((n, 3)) if shoulder_shift is None else shoulder_shift
     pts = {k: np.tile(v, (n, 1)) for k, v in THORAX.items()}
     pts["ACRO"] = arm.shoulder_position + ACRO_OFFSET + shift
-    for name in ("EPICl", "EPICm", "STYLr", "STYLu", "MCP2", "MCP5", "TIP"):
+    for name in ("EPICl", "EPICm", "STYLr", "STYLu", "MCP2", "MCP5", "TIP", *ARM_CLUSTER):
         pts[name] = np.empty((n, 3))
     for k in range(n):
         e = arm.elbow_position(q[k])
@@ -164,6 +171,9 @@ def synthetic_markers(
         pts["MCP2"][k] = w + r @ MCP_RADIAL + shift[k]
         pts["MCP5"][k] = w + r @ MCP_ULNAR + shift[k]
         pts["TIP"][k] = w + r @ np.array([0.0, 0.0, -hand]) + shift[k]
+        u = arm.forward(q[k]).oMf[arm.frame_id("upper_arm")]
+        for name, local in ARM_CLUSTER.items():
+            pts[name][k] = u.act(local) + shift[k]
     rot, trans = _lab_transform(t, moving_trunk)
     if tilt is not None:
         rot = rot @ tilt
@@ -377,6 +387,45 @@ def test_moving_shoulder_reference_and_accelerometers(sim_arm, traj, tmp_path):
     # (the shoulder moved ~1.5 cm: a few tenths of a degree at the shoulder).
     fixed = import_c3d(md, mp, moving_shoulder=False, noise=None)
     assert np.max(np.abs(_ref(fixed.recording, fixed.arm) - traj.q)) > 1e-3
+
+
+def test_score_shoulder_centre(sim_arm, traj, tmp_path):
+    # A rigid upper-arm cluster and a shoulder fixed in the thorax: SCoRE's
+    # point fixed in both segments is the shoulder centre, in every frame.
+    labels, xyz = synthetic_markers(sim_arm, traj.q, traj.t)
+    res = import_c3d(_marker_data(labels, xyz, traj.t), _write_map(tmp_path, method="score"), moving_shoulder=True,
+                     noise=None)
+    true_shoulder = sim_arm.shoulder_position - np.array(THORAX["IJ"])
+    assert np.linalg.norm(res.scaling.shoulder_in_thorax - true_shoulder) < 1e-3
+    assert np.linalg.norm(res.shoulder_fit.centre_parent - true_shoulder) < 1e-9
+    assert res.shoulder_fit.rms < 1e-9
+    assert np.max(np.abs(res.shoulder_displacement)) < 1e-9
+    assert abs(res.scaling.upper_arm.median - SIM.upper_arm) < 1e-9
+    assert np.max(np.abs(_ref(res.recording, res.arm) - traj.q)) < 1e-6
+    with pytest.raises(SetupError, match="at least 3 distinct"):
+        load_marker_map(
+            _write_map(tmp_path, text=MAP_TEXT.format(method="score", offset=[0.0, 0.0, 0.0]).replace('"ARM3"', '"ARM2"'))
+        )
+
+
+def test_cluster_frames_recover_a_rigid_motion():
+    from armik_pin.markers import cluster_frames
+
+    rng = np.random.default_rng(8)
+    local = rng.normal(scale=0.05, size=(4, 3))
+    n = 50
+    rot = np.array([pin.exp3(rng.normal(size=3)) for _ in range(n)])
+    org = rng.normal(size=(n, 3))
+    pts = np.einsum("nij,kj->nki", rot, local) + org[:, None, :]
+    pts[5, 1] = np.nan  # one marker unseen: three are enough
+    pts[7, :2] = np.nan  # two unseen: no pose
+    r, o = cluster_frames(pts)
+    # The cluster frame is the input frame at the reference sample (0, all
+    # markers seen), origin at the centroid: R_k = rot_k rot_0^T.
+    for k in (0, 5, 20):
+        assert np.allclose(r[k], rot[k] @ rot[0].T, atol=1e-9)
+        assert np.allclose(o[k], rot[k] @ local.mean(axis=0) + org[k], atol=1e-9)
+    assert np.all(np.isnan(r[7])) and np.all(np.isnan(o[7]))
 
 
 # ------------------------------------------------------------------ gaps
