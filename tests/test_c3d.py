@@ -606,6 +606,15 @@ def test_real_trial_reference_is_continuous(real_import):
     # 10 rad/s even in fast throwing-like motions); a 2*pi wrap or a branch
     # flip would exceed it.
     assert step.max() < 0.15
+    # The reference configuration reproduces the recording's hand pose: the
+    # orientation always, the position where the wrist is within reach.
+    arm = real_import.arm
+    rot = rec.hand_rotation()
+    for k in np.flatnonzero(ok)[::7]:
+        pose = arm.hand_pose(q[k])
+        assert np.allclose(pose.rotation, rot[k], atol=1e-9)
+        if real_import.reference_status[k] == "ok":
+            assert np.allclose(pose.translation, rec.hand_position[k], atol=1e-9)
 
 
 @needs_real
