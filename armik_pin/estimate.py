@@ -23,6 +23,8 @@ METHODS: dict[str, str] = {}
 METHODS["analytic"] = "armik_pin.solvers.analytic"
 METHODS["ekf"] = "armik_pin.solvers.ekf"
 METHODS["kalman"] = "armik_pin.solvers.kalman"
+METHODS["refined"] = "armik_pin.solvers.refine"
+METHODS["refined_window"] = "armik_pin.solvers.refine_window"
 METHODS["smoother"] = "armik_pin.solvers.smoother"
 
 #: Per-sample status strings shared by every estimator.

@@ -1,0 +1,868 @@
+"""Method ``refined``: the closed-form solution refined by constrained least squares.
+
+The closed form (:mod:`armik_pin.solvers.analytic`) meets the measured hand
+pose and elbow height exactly, but its configuration can violate the joint
+limits (noise, a wrong branch, a subject outside the model's range) and it
+has no exact answer when the measurements contradict each other (hand out
+of reach, a height no elbow can have). This module solves, per sample,
+
+    minimise    ½ ‖(p(q) − p_m) / σ_p‖² + ½ ‖log(R_mᵀ R(q)) / σ_R‖² + ½ ‖(q − q_prev) / σ_q‖²
+    subject to  lower ≤ q ≤ upper                                   (hard)
+                up · (elbow(q) − shoulder) = h_m                    (elbow height)
+
+with the hand pose ``(p, R)`` of the model in the base frame, the measured
+pose ``(p_m, R_m)``, the measured elbow height ``h_m`` [m] above the shoulder
+along ``arm.up``, the previous sample's solution ``q_prev`` and the standard
+deviations ``σ_p`` [m] and ``σ_R`` [rad] of the hand-pose measurement noise
+model (:class:`armik_pin.noise.PoseNoise`, default
+:data:`~armik_pin.noise.ROBOT_ENCODERS`); ``σ_q`` [rad] is large (1 rad), so
+the term toward the previous solution only decides where the hand pose does
+not (singular wrist or shoulder at a limit).
+
+Elbow height. Within the box of the limits the reachable elbow heights form
+an interval ``[h_min, h_max]`` (computed once per model: the height is
+continuous on a connected box). Inside it the height is an exact equality
+(met to ~1e-16 m; checked against ``height_tol``, 1e-6 m). Outside it the
+height cannot be met together with the limits: the slack ``s = h(q) − h_m``
+is then the smallest possible — the limit of an infinitely heavy slack
+weight, a lexicographic priority of the height over the hand pose — i.e.
+the target becomes the nearest reachable height (1e-7 m inside it, where the
+equality stays regular), and the status is ``"height_slack"``.
+
+Solver (one CasADi function per iteration, see :meth:`RefinementProblem._iteration`).
+A damped SQP with the exact Hessian of the Lagrangian (the Gauss–Newton
+``JᵀJ`` alone converges only linearly here: along the elbow's swivel the
+hand pose has no curvature and the curvature of the height constraint,
+``λ∇²c``, and the residual's own second derivatives decide), the joint
+limits as an active set (primal–dual passes over 8×8 KKT solves, so every
+iterate is inside the limits), a second-order correction of the height and
+an exact-penalty merit with Levenberg damping. One iteration for one sample
+is an expanded ``SX`` function (compiled by CasADi's JIT when a C compiler
+is found), called zero-copy through ``Function.buffer()`` — mapped over all
+the samples being solved (``Function.map``) in batch mode. Its costs and
+those of the alternatives (IPOPT; ``sqpmethod`` with ``qrqp``; the same
+algorithm in numpy) are in ``benchmarks/bench_refine.py``.
+
+Seed. The closed-form solution projected into the limits or the previous
+sample's solution, whichever has the lower merit; the multiplier of the
+height starts from the previous solve's. In batch mode runs of consecutive
+samples that need a solve are processed like the streaming estimator (the
+j-th sample of every run together), so both give the same numbers. When the
+closed-form solution is inside the limits and consistent (hand pose and
+height met to ``consistent_tol``), it is the exact minimiser and is
+returned unchanged (no solve).
+
+Per-sample status (``Estimate.status``):
+
+* ``"ok"`` — limits respected, height met to ``height_tol``;
+* ``"height_slack"`` — the measured height cannot be met within the joint
+  limits; the nearest height is used (``extra["height_residual"]`` says by how much);
+* ``"reach_clamped"`` — the measured hand position is out of the arm's reach
+  (from the closed form); the refined hand is as near as the limits allow;
+* ``"swivel_unobservable"``, ``"euler_singular"`` — passed on from the
+  closed form when its seed is returned unchanged;
+* ``"missing"`` — no measurement: NaN angles.
+
+``Estimate.extra``: ``"seed"`` (N, 7) the closed-form angles [rad];
+``"hand_residual"`` (N, 6) position [m] and rotation log map [rad] of the
+refined hand pose against the measured one; ``"height_residual"`` (N,) [m];
+``"iterations"`` (N,); ``"refined"`` (N,) bool, whether a solve was needed;
+``"converged"`` (N,) bool, whether the solve met its stopping test (a solve
+that stops at the iteration limit still returns its best configuration,
+inside the limits).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import numpy.typing as npt
+
+from ..estimate import Estimate
+from ..exceptions import InputError, SolverError
+from ..model import ArmModel
+from ..recording import Recording
+from .symbolic import SymbolicArm, se3_residual
+
+#: Height error [m] that weighs as much as one unit of cost when ranking two
+#: starting configurations (the height has priority).
+HEIGHT_SLACK_STD = 1e-10
+
+#: Distance [m] inside the reachable heights at which an unreachable height is targeted.
+_SLACK_MARGIN = 1e-7
+
+#: Primal–dual active-set passes of the quadratic step (each adds or releases limits).
+_QP_PASSES = 4
+
+#: Default tolerance [m] on the elbow height: worse is reported as ``"height_slack"``.
+HEIGHT_TOL = 1e-6
+
+#: A seed meeting the hand pose and height to this ([m] and [rad]) and inside
+#: the limits is consistent: it is the solution.
+CONSISTENT_TOL = 1e-9
+
+#: Smallest standard deviations used as weights [m], [rad] (noise-free presets).
+_MIN_STD = 1e-7
+
+#: Size of the parameter vector of one sample: p_m (3), vec(R_m) (9), h (1), q_prev (7).
+_NP = 20
+
+
+
+@dataclass(frozen=True)
+class RefineWeights:
+    """Standard deviations that weight the refinement residuals.
+
+    Attributes:
+        position_std: Hand position noise per axis [m].
+        orientation_std: Hand orientation noise per axis [rad].
+        prior_std: Spread of the term toward the previous solution [rad]
+            (``math.inf`` switches it off).
+    """
+
+    position_std: float = 0.03e-3
+    orientation_std: float = math.radians(0.03)
+    prior_std: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("position_std", "orientation_std", "prior_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0 and not math.isnan(v)):
+                raise InputError(f"{name} must be a positive number, got {v!r}")
+
+    @classmethod
+    def from_noise(cls, pose_noise=None, prior_std: float = 1.0) -> RefineWeights:
+        """Weights from a hand-pose noise model.
+
+        Args:
+            pose_noise: A :class:`armik_pin.noise.PoseNoise` (``None``: the
+                :data:`~armik_pin.noise.ROBOT_ENCODERS` preset). A zero
+                standard deviation is raised to 1e-7 (m or rad).
+            prior_std: See :attr:`prior_std` [rad].
+        """
+        if pose_noise is None:
+            from ..noise import ROBOT_ENCODERS
+
+            pose_noise = ROBOT_ENCODERS
+        try:
+            ps, os_ = float(pose_noise.position_std), float(pose_noise.orientation_std)
+        except AttributeError:
+            raise InputError(
+                f"pose_noise must have position_std [m] and orientation_std [rad] (a PoseNoise), got {pose_noise!r}"
+            ) from None
+        return cls(max(ps, _MIN_STD), max(os_, _MIN_STD), prior_std)
+
+
+@dataclass
+class RefineResult:
+    """Solutions of a batch of refinement problems.
+
+    Attributes:
+        q: Refined joint angles [rad], (N, 7), inside the limits.
+        hand_residual: Hand position error [m] (base frame) and rotation
+            log map [rad] (hand frame) against the measurement, (N, 6).
+        height_residual: Elbow height minus the measured height [m], (N,).
+        slack: The measured height is outside the heights reachable within
+            the limits, (N,) bool.
+        iterations: Levenberg–Marquardt iterations, (N,).
+        converged: Whether each solve met its stopping test, (N,) bool.
+        multiplier: Multiplier of the height equality [1/m in cost units], (N,).
+    """
+
+    q: np.ndarray
+    hand_residual: np.ndarray
+    height_residual: np.ndarray
+    slack: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    multiplier: np.ndarray
+
+
+class _Evaluator:
+    """Zero-copy evaluation of a CasADi function (optionally mapped over N samples).
+
+    Inputs and outputs are preallocated numpy arrays bound once to the
+    function's buffer; :meth:`__call__` copies the inputs in and triggers
+    the evaluation.
+    """
+
+    def __init__(self, fun: ca.Function, n: int) -> None:
+        self.fun = fun if n == 1 else fun.map(n, "serial")
+        self.n = n
+        self.inputs = [np.zeros((n,) + (fun.size1_in(i) * fun.size2_in(i),)) for i in range(fun.n_in())]
+        self.outputs = [np.zeros((n,) + (fun.size1_out(i) * fun.size2_out(i),)) for i in range(fun.n_out())]
+        self._buf, self._trigger = self.fun.buffer()
+        for i, a in enumerate(self.inputs):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outputs):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for dst, src in zip(self.inputs, args):
+            dst[...] = src.reshape(dst.shape)
+        self._trigger()
+        if self._buf.ret() != 0:
+            raise SolverError(
+                "evaluation of the refinement residual failed", solver="casadi", backend_message=f"{self.fun.name()} returned {self._buf.ret()}"
+            )
+        return self.outputs
+
+
+class RefinementProblem:
+    """The per-sample refinement problem of an arm and its solver.
+
+    Args:
+        arm: The arm model.
+        weights: Residual weights (default :meth:`RefineWeights.from_noise`).
+        height_tol: Height error [m] above which a sample is ``"height_slack"``.
+        max_iter: Iteration limit of the solver per sample.
+        symbolic: A :class:`SymbolicArm` of ``arm`` to reuse.
+        jit: Compile the solver's CasADi function to machine code with the
+            system C compiler (about 0.6 s once; evaluations ~15x faster).
+            ``None``: when a compiler (``cc``/``gcc``) is on the PATH.
+
+    Attributes:
+        h_min: Lowest elbow height above the shoulder along ``arm.up``
+            reachable within the limits [m].
+        h_max: Highest one [m].
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        weights: RefineWeights | None = None,
+        height_tol: float = HEIGHT_TOL,
+        max_iter: int = 50,
+        symbolic: SymbolicArm | None = None,
+        jit: bool | None = None,
+    ) -> None:
+        self.arm = arm
+        self.weights = weights if weights is not None else RefineWeights.from_noise()
+        if not height_tol > 0:
+            raise InputError(f"height_tol must be positive [m], got {height_tol!r}")
+        if int(max_iter) < 1:
+            raise InputError(f"max_iter must be at least 1, got {max_iter!r}")
+        self.height_tol = float(height_tol)
+        self.max_iter = int(max_iter)
+        self.sym = symbolic if symbolic is not None else SymbolicArm(arm)
+        self.lower = arm.lower.copy()
+        self.upper = arm.upper.copy()
+        w = self.weights
+        q = self.sym.q
+        pm = ca.SX.sym("p_m", 3)
+        rm = ca.SX.sym("R_m", 3, 3)
+        h = ca.SX.sym("h")
+        qp = ca.SX.sym("q_prev", 7)
+        rot, pos = self.sym.frame_expr(arm.hand_frame)
+        e = se3_residual(rot, pos, rm, pm)
+        prior = (q - qp) / w.prior_std if math.isfinite(w.prior_std) else ca.SX.zeros(7)
+        res = ca.vertcat(e[:3] / w.position_std, e[3:] / w.orientation_std, prior)
+        con = self.sym.elbow_height_expr - h
+        par = ca.vertcat(pm, ca.vec(rm), h, qp)
+        lam = ca.SX.sym("lambda")
+        f = 0.5 * ca.dot(res, res)
+        jac = ca.jacobian(res, q)
+        hess_l = ca.hessian(f, q)[0] + lam * ca.hessian(con, q)[0]
+        # Everything one solver iteration needs, in one expanded SX function:
+        # cost, gradient, Hessian of the Lagrangian f + λc, Marquardt scaling
+        # diag(JᵀJ), height error and its gradient.
+        step = ca.Function(
+                "refine_step",
+                [q, ca.vertcat(par, lam)],
+                [ca.densify(x) for x in (f, ca.gradient(f, q), ca.vec(hess_l), ca.sum1(jac * jac).T, con, ca.gradient(con, q))],
+                ["q", "p"],
+                ["f", "g", "H", "D", "c", "a"],
+            )
+        self._fun = step
+        self._height = ca.Function("height_error", [q, par], [ca.densify(con)], ["q", "p"], ["c"])
+        self._fc = ca.Function("cost_height", [q, par], [f, con], ["q", "p"], ["f", "c"])
+        self._iterate = self._compile(self._iteration(step, par.shape[0]), jit)
+        self._err = ca.Function("hand_error", [q, par], [ca.densify(e), ca.densify(con)], ["q", "p"], ["e", "c"])
+        self._evaluators: dict[tuple[str, int], _Evaluator] = {}
+        self.h_min, self.h_max = self._height_range()
+
+    # ------------------------------------------------------------- helpers
+    @staticmethod
+    def _compile(fun: ca.Function, jit: bool | None) -> ca.Function:
+        """``fun`` compiled by CasADi's JIT through the shell compiler, or as is."""
+        import shutil
+
+        if jit is None:
+            jit = shutil.which("cc") is not None or shutil.which("gcc") is not None
+        if not jit:
+            return fun
+        ins = fun.sx_in()
+        try:
+            return ca.Function(
+                fun.name(),
+                ins,
+                fun.call(ins),
+                fun.name_in(),
+                fun.name_out(),
+                {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}},
+            )
+        except RuntimeError as exc:
+            raise SolverError("JIT compilation of the refinement function failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
+
+    def _evaluator(self, which: str, n: int) -> _Evaluator:
+        key = (which, n)
+        if key not in self._evaluators:
+            if len(self._evaluators) > 24:
+                self._evaluators = {k: v for k, v in self._evaluators.items() if k[1] == 1}
+            fun = {"step": self._fun, "err": self._err, "iterate": self._iterate}[which]
+            self._evaluators[key] = _Evaluator(fun, n)
+        return self._evaluators[key]
+
+    def _height_range(self) -> tuple[float, float]:
+        """Elbow heights reachable inside the limits: dense grid over the joints moving the elbow, then polish."""
+        from scipy.optimize import minimize
+
+        nshoulder = 3  # the elbow point is fixed in the joint-3 frame
+        grid = np.meshgrid(*[np.linspace(self.lower[i], self.upper[i], 21) for i in range(nshoulder)], indexing="ij")
+        qs = np.zeros((grid[0].size, 7))
+        for i in range(nshoulder):
+            qs[:, i] = grid[i].ravel()
+        qs[:, nshoulder:] = np.clip(0.0, self.lower[nshoulder:], self.upper[nshoulder:])
+        height = ca.Function("h", [self.sym.q], [self.sym.elbow_height_expr])
+        grad = ca.Function("dh", [self.sym.q], [ca.gradient(self.sym.elbow_height_expr, self.sym.q)])
+        hs = np.asarray(height.map(qs.shape[0])(qs.T)).ravel()
+        bounds = list(zip(self.lower[:nshoulder], self.upper[:nshoulder]))
+        extremes = []
+        for sign in (1.0, -1.0):
+            q0 = qs[int(np.argmin(sign * hs))]
+
+            def fun(x, sign=sign, q0=q0):
+                full = q0.copy()
+                full[:nshoulder] = x
+                return sign * float(height(full)), sign * np.asarray(grad(full)).ravel()[:nshoulder]
+
+            sol = minimize(fun, q0[:nshoulder], jac=True, method="L-BFGS-B", bounds=bounds, options={"ftol": 1e-15, "gtol": 1e-12})
+            # The polished value, or the grid's when the polish did not improve it.
+            extremes.append(sign * min(float(sol.fun), float(np.min(sign * hs))))
+        return extremes[0], extremes[1]
+
+    @staticmethod
+    def _params(hand_position: np.ndarray, hand_rotation: np.ndarray, height: np.ndarray, q_prev: np.ndarray) -> np.ndarray:
+        n = hand_position.shape[0]
+        par = np.empty((n, _NP))
+        par[:, 0:3] = hand_position
+        # vec() of CasADi is column-major: R[:, 0], R[:, 1], R[:, 2].
+        par[:, 3:12] = hand_rotation.transpose(0, 2, 1).reshape(n, 9)
+        par[:, 12] = height
+        par[:, 13:20] = q_prev
+        return par
+
+    def errors(self, q: npt.ArrayLike, hand_position: npt.ArrayLike, hand_rotation: npt.ArrayLike, height: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Hand-pose and height errors of configurations.
+
+        Args:
+            q: Joint angles [rad], (N, 7).
+            hand_position: Measured hand positions in the base frame [m], (N, 3).
+            hand_rotation: Measured hand rotations base←hand, (N, 3, 3).
+            height: Measured elbow heights above the shoulder along ``up`` [m], (N,).
+
+        Returns:
+            ``(e, c)``: (N, 6) position error [m] and rotation log map [rad];
+            (N,) height error [m].
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = q.shape[0]
+        par = self._params(
+            np.asarray(hand_position, dtype=float).reshape(n, 3),
+            np.asarray(hand_rotation, dtype=float).reshape(n, 3, 3),
+            np.asarray(height, dtype=float).reshape(n),
+            np.zeros((n, 7)),
+        )
+        e, c = self._evaluator("err", n)(q, par)
+        return e.copy(), c[:, 0].copy()
+
+    def cost(
+        self,
+        q: npt.ArrayLike,
+        hand_position: npt.ArrayLike,
+        hand_rotation: npt.ArrayLike,
+        q_prev: npt.ArrayLike | None = None,
+    ) -> np.ndarray:
+        """Objective without the height term: weighted hand-pose residual plus the prior term.
+
+        Args:
+            q: Joint angles [rad], (N, 7).
+            hand_position: Measured hand positions [m], (N, 3).
+            hand_rotation: Measured rotations base←hand, (N, 3, 3).
+            q_prev: Previous solutions [rad], (N, 7); ``None``: no prior term.
+
+        Returns:
+            ``½‖r‖²`` per configuration, (N,) [1].
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        e, _ = self.errors(q, hand_position, hand_rotation, np.zeros(q.shape[0]))
+        w = self.weights
+        val = 0.5 * (np.sum((e[:, :3] / w.position_std) ** 2, axis=1) + np.sum((e[:, 3:] / w.orientation_std) ** 2, axis=1))
+        if q_prev is not None and math.isfinite(w.prior_std):
+            val += 0.5 * np.sum(((q - np.asarray(q_prev, dtype=float)) / w.prior_std) ** 2, axis=1)
+        return val
+
+    # --------------------------------------------------------------- solver
+    def solve(
+        self,
+        seed: npt.ArrayLike,
+        hand_position: npt.ArrayLike,
+        hand_rotation: npt.ArrayLike,
+        height: npt.ArrayLike,
+        q_prev: npt.ArrayLike | None = None,
+        alternative: npt.ArrayLike | None = None,
+        multiplier: npt.ArrayLike | None = None,
+    ) -> RefineResult:
+        """Solve N refinement problems together (vectorised).
+
+        Args:
+            seed: Starting configurations [rad], (N, 7) (projected into the limits).
+            hand_position: Measured hand positions in the base frame [m], (N, 3).
+            hand_rotation: Measured rotations base←hand, (N, 3, 3).
+            height: Measured elbow heights above the shoulder along ``up`` [m], (N,).
+            q_prev: Previous solutions [rad], (N, 7) (``None``: the seeds).
+            alternative: Second starting configurations [rad], (N, 7) (e.g.
+                the previous solutions); per sample, the start with the
+                lower merit is used.
+            multiplier: Starting multipliers of the height equality, (N,)
+                (a warm start, e.g. the previous sample's; default 0).
+
+        Returns:
+            The solutions, inside the limits.
+
+        Raises:
+            InputError: Shapes do not match or values are not finite.
+            SolverError: The CasADi evaluation failed.
+        """
+        seed = np.atleast_2d(np.asarray(seed, dtype=float))
+        n = seed.shape[0]
+        pos = np.asarray(hand_position, dtype=float).reshape(n, 3)
+        rot = np.asarray(hand_rotation, dtype=float).reshape(n, 3, 3)
+        h_meas = np.asarray(height, dtype=float).reshape(n)
+        prev = seed if q_prev is None else np.asarray(q_prev, dtype=float).reshape(n, 7)
+        for name, arr in (("seed", seed), ("hand_position", pos), ("hand_rotation", rot), ("height", h_meas), ("q_prev", prev)):
+            if not np.all(np.isfinite(arr)):
+                raise InputError(f"{name} is not finite; missing samples must be removed before solve()")
+        # The reachable height nearest the measurement (equal to it when reachable):
+        # the smallest slack, i.e. the limit of an infinitely heavy slack weight.
+        # (A hair inside the extremes, where the height's gradient vanishes
+        # and the equality would lose its regularity.)
+        margin = min(_SLACK_MARGIN, 0.25 * self.height_tol)
+        h_target = np.clip(h_meas, self.h_min + margin, self.h_max - margin)
+        par = self._params(pos, rot, h_target, prev)
+        start = np.clip(seed, self.lower, self.upper)
+        if alternative is not None:
+            alt = np.clip(np.asarray(alternative, dtype=float).reshape(n, 7), self.lower, self.upper)
+            if not np.all(np.isfinite(alt)):
+                raise InputError("alternative is not finite")
+            start = np.where((self._merit(alt, par) < self._merit(start, par))[:, None], alt, start)
+        lam0 = np.zeros(n) if multiplier is None else np.nan_to_num(np.asarray(multiplier, dtype=float).reshape(n))
+        q, iters, converged, lam = self._lm(start, par, lam0)
+        e, c = self.errors(q, pos, rot, h_meas)
+        slack = (h_meas < self.h_min + margin) | (h_meas > self.h_max - margin)
+        return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=lam)
+
+    def _merit(self, q: np.ndarray, par: np.ndarray) -> np.ndarray:
+        """The solver's objective ``½‖[r; c / σ_s]‖²`` at configurations inside the limits, (N,)."""
+        f, _, _, _, c, _ = self._evaluator("step", q.shape[0])(q, np.concatenate([par, np.zeros((q.shape[0], 1))], axis=1))
+        return f[:, 0] + np.abs(c[:, 0]) / HEIGHT_SLACK_STD
+
+    def _iteration(self, step: ca.Function, npar: int) -> ca.Function:
+        """One solver iteration for one sample as an expanded SX function.
+
+        Inputs: ``q`` (7) inside the limits, ``state`` = (λ, ν, μ, growth,
+        active), ``p`` the sample's parameters. Outputs: the new ``q`` and
+        ``state`` and ``info`` = (accepted, step [rad], merit decrease,
+        merit, height error at the new ``q`` [m], predicted decrease).
+
+        The iteration of a damped SQP with the exact Hessian of the
+        Lagrangian and the joint limits as an active set:
+
+        1. ``f, g, H = ∇²f + λ∇²c, D = diag(JᵀJ), c, a`` at ``q``;
+        2. the step ``d`` of ``min ½ dᵀ(H + μD)d + gᵀd`` s.t. ``aᵀd = −c``
+           and the limits, by :data:`_QP_PASSES` primal–dual active-set
+           passes (each an 8×8 KKT solve; joints at a limit whose
+           multiplier has the wrong sign are released, free joints that
+           would cross a limit are held at it);
+        3. projection of ``q + d`` into the limits, then a second-order
+           correction of the height in the metric of the QP,
+           ``δ = −c(q+d) K⁻¹a / (aᵀK⁻¹a)`` (the cheapest pose change that
+           restores it);
+        4. acceptance when the exact-penalty merit ``f + ν|c|``
+           (``ν ≥ 2|λ|``) decreases, and Nielsen's update of ``μ`` from the
+           ratio of actual to predicted decrease. An indefinite ``H`` gives
+           rejected steps until ``μD`` dominates it.
+        """
+        lo = ca.DM(self.lower)
+        hi = ca.DM(self.upper)
+        q = ca.SX.sym("q", 7)
+        state = ca.SX.sym("state", 5)
+        par = ca.SX.sym("p", npar)
+        lam, nu, mu, grow, active = (state[i] for i in range(5))
+        f, g, hess, dsc, c, a = step(q, ca.vertcat(par, lam))
+        hess = ca.reshape(hess, 7, 7)
+        floor = 1e-10 * (1.0 + ca.mmax(dsc))
+        hd = hess + (mu * ca.mmax(dsc) + floor) * ca.SX.eye(7)
+        held = ca.logic_or(ca.logic_and(q <= lo, g > 0), ca.logic_and(q >= hi, g < 0))
+        fix = ca.SX.zeros(7)
+        eye = ca.SX.eye(7)
+        # Symmetric diagonal scaling (equilibration) of the KKT matrix: the
+        # hand weights make H ~1e9 while a ~0.3 m/rad.
+        sc = 1 / ca.sqrt(ca.fmax(ca.diag(hd), floor))
+        for _pass in range(_QP_PASSES):
+            free = 1 - held
+            af = free * a * sc
+            t = 1 / ca.fmax(ca.norm_2(af), 1e-12)
+            kkt = ca.SX.zeros(8, 8)
+            kkt[:7, :7] = ca.diag(held) @ eye + ca.diag(free) @ (ca.diag(sc) @ hd @ ca.diag(sc))
+            kkt[:7, 7] = af * t
+            kkt[7, :7] = (af * t).T
+            kkt[7, 7] = -1e-20 * t * t
+            rhs = ca.vertcat(held * fix / sc - free * sc * g, t * (-c - ca.dot(held * a, fix)))
+            sol = ca.solve(kkt, rhs)
+            d, lam_new = sol[:7] * sc, sol[7] * t
+            used = held
+            z = g + hd @ d + a * lam_new
+            release = ca.logic_and(held, ca.logic_or(ca.logic_and(q + fix <= lo, z < 0), ca.logic_and(q + fix >= hi, z > 0)))
+            new_lo = ca.logic_and(1 - held, q + d < lo)
+            new_hi = ca.logic_and(1 - held, q + d > hi)
+            keep = ca.logic_and(held, 1 - release)
+            fix = new_lo * (lo - q) + new_hi * (hi - q) + keep * fix
+            held = ca.logic_or(keep, ca.logic_or(new_lo, new_hi))
+        # No joint free in the last solve moves the elbow: no multiplier.
+        a_f = a * (1 - used)
+        lam_new = ca.if_else(ca.dot(a_f, a_f) > 1e-16, lam_new, 0)
+        q_t = ca.fmin(ca.fmax(q + d, lo), hi)
+        dq0 = q_t - q
+        c_t = self._height(q_t, par)
+        free_t = 1 - ca.logic_or(q_t <= lo, q_t >= hi)
+        a_t = a * free_t
+        x = ca.solve(ca.diag(1 - free_t) @ eye + ca.diag(free_t) @ hd, a_t)
+        ax = ca.dot(a_t, x)
+        q_t = ca.fmin(ca.fmax(q_t - ca.if_else(ax > 0, c_t / ax, 0) * x, lo), hi)
+        f_t, c_t = self._fc(q_t, par)
+        nu_new = ca.fmax(nu, 2 * ca.fabs(lam_new))
+        merit = f + nu_new * ca.fabs(c)
+        merit_t = f_t + nu_new * ca.fabs(c_t)
+        dq = q_t - q
+        # Predicted decrease from the QP step (before the correction, which
+        # only removes the height's second-order error).
+        model = f + ca.dot(g, dq0) + 0.5 * ca.dot(dq0, hess @ dq0) + nu_new * ca.fabs(c + ca.dot(a, dq0))
+        predicted = merit - model
+        actual = merit - merit_t
+        accept = ca.logic_and(actual > 0, active > 0)
+        rho = actual / ca.if_else(predicted > 0, predicted, ca.inf)
+        gain = ca.fmax(1.0 / 3.0, 1 - (2 * ca.fmin(ca.fmax(rho, 0), 1) - 1) ** 3)
+        mu_new = ca.fmin(ca.fmax(ca.if_else(accept, mu * gain, mu * grow), 1e-12), 1e15)
+        new_state = ca.vertcat(
+            ca.if_else(accept, lam_new, lam),
+            ca.if_else(active > 0, nu_new, nu),
+            ca.if_else(active > 0, mu_new, mu),
+            ca.if_else(accept, 2.0, 2.0 * grow),
+            active,
+        )
+        info = ca.vertcat(accept, ca.mmax(ca.fabs(dq)), actual, merit, ca.if_else(accept, c_t, c), predicted)
+        return ca.Function("refine_iteration", [q, state, par], [ca.if_else(accept, q_t, q), new_state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
+
+    def _lm(self, q: np.ndarray, par: np.ndarray, lam0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Run :meth:`_iteration` on every sample until each has converged (batched, zero-copy)."""
+        n = q.shape[0]
+        state = np.zeros((n, 5))
+        state[:, 0] = lam0
+        # ν: penalty of the height in the merit [cost/m], from the first
+        # moment on at least the cost of moving the hand by 1 m, so a step
+        # cannot trade the height for the hand pose before λ is known.
+        state[:, 1] = 1.0 / self.weights.position_std**2
+        state[:, 2] = 1e-8  # μ
+        state[:, 3] = 2.0  # growth
+        state[:, 4] = 1.0  # active
+        iters = np.zeros(n, dtype=int)
+        converged = np.zeros(n, dtype=bool)
+        idx = np.arange(n)
+        for _ in range(self.max_iter):
+            k = idx.size
+            if k == 0:
+                break
+            qn, sn, info = self._evaluator("iterate", k)(q[idx], state[idx], par[idx])
+            q[idx] = qn
+            state[idx] = sn
+            iters[idx] += 1
+            accepted, step, actual, merit, cnew, predicted = info.T
+            # Nothing left to gain: the step, the achieved or the predicted
+            # decrease is below the merit's rounding level (ν|c| at ~1e-16 |c|).
+            floor = 1e-13 * np.abs(merit) + 1e-16 * sn[:, 1]
+            tiny = (step <= 1e-10) | ((accepted > 0) & (actual <= floor)) | (predicted <= floor)
+            stalled = sn[:, 2] >= 1e15
+            done = (tiny & (np.abs(cnew) <= 1e-12)) | stalled | (step <= 1e-14)
+            converged[idx[done & ~stalled & (np.abs(cnew) <= 1e-9)]] = True
+            idx = idx[~done]
+        return q, iters, converged, state[:, 0].copy()
+
+# ----------------------------------------------------------------- estimators
+_PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def problem_for(arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol: float = HEIGHT_TOL, max_iter: int = 50) -> RefinementProblem:
+    """The :class:`RefinementProblem` of an arm and options, built once and cached per arm model."""
+    weights = RefineWeights.from_noise(pose_noise, prior_std)
+    key = (weights, float(height_tol), int(max_iter))
+    per_arm = _PROBLEMS.setdefault(arm, {})
+    if key not in per_arm:
+        per_arm[key] = RefinementProblem(arm, weights, height_tol=height_tol, max_iter=max_iter)
+    return per_arm[key]
+
+
+def _options(arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol: float = HEIGHT_TOL, max_iter: int = 50, consistent_tol: float = CONSISTENT_TOL):
+    if not consistent_tol > 0:
+        raise InputError(f"consistent_tol must be positive, got {consistent_tol!r}")
+    return problem_for(arm, pose_noise, prior_std, height_tol, max_iter), float(consistent_tol)
+
+
+def _consistent(problem: RefinementProblem, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whether closed-form configurations are inside the limits and meet pose and height to ``tol``."""
+    e, c = problem.errors(q, pos, rot, h)
+    ok = problem.arm.within_limits(q) & (np.abs(c) <= tol) & np.all(np.abs(e) <= tol, axis=1)
+    return ok, e, c
+
+
+def _refined_status(seed_status: np.ndarray, height_residual: np.ndarray, height_tol: float) -> np.ndarray:
+    """Status of refined samples: ``height_slack``, else ``reach_clamped`` from the seed, else ``ok``."""
+    out = np.where(seed_status == "reach_clamped", "reach_clamped", "ok").astype(object)
+    out[np.abs(height_residual) > height_tol] = "height_slack"
+    return out
+
+
+def estimate(
+    arm: ArmModel,
+    recording: Recording,
+    initial: npt.ArrayLike | None = None,
+    pose_noise=None,
+    prior_std: float = 1.0,
+    height_tol: float = HEIGHT_TOL,
+    max_iter: int = 50,
+    consistent_tol: float = CONSISTENT_TOL,
+    problem: RefinementProblem | None = None,
+    independent: bool = False,
+) -> Estimate:
+    """Refine the closed-form estimate of a whole recording (batch, vectorised).
+
+    Args:
+        arm: The arm model.
+        recording: Hand poses (base frame) and accelerometer readings.
+        initial: Optional configuration hint [rad]: (7,) for the first
+            sample (branch choice of the closed form and the previous
+            solution of the first sample) or (N, 7) per-sample hints (as in
+            :func:`armik_pin.solvers.analytic.estimate`).
+        pose_noise: Hand-pose noise model (:class:`armik_pin.noise.PoseNoise`)
+            giving the weights; ``None``: :data:`~armik_pin.noise.ROBOT_ENCODERS`.
+        prior_std: Spread [rad] of the term toward the previous sample's solution.
+        height_tol: Height error [m] above which a sample is ``"height_slack"``.
+        max_iter: Solver iterations per sample at most.
+        consistent_tol: Tolerance [m, rad] under which a closed-form
+            configuration inside the limits is returned unchanged.
+        problem: A prebuilt :class:`RefinementProblem` of ``arm`` (then
+            ``pose_noise``, ``prior_std``, ``height_tol`` and ``max_iter``
+            are its own).
+        independent: Every sample on its own: the closed form without
+            continuity (see the analytic method) and, as the previous
+            solution, the sample's own hint (``initial[k]``, else its
+            closed-form configuration) projected into the limits.
+
+    Returns:
+        The estimate (method ``"refined"``; see the module docstring for
+        ``status`` and ``extra``).
+    """
+    from .analytic import estimate as analytic_estimate
+
+    t_start = time.perf_counter()
+    if problem is None:
+        problem, tol = _options(arm, pose_noise, prior_std, height_tol, max_iter, consistent_tol)
+    else:
+        if problem.arm is not arm:
+            raise InputError("problem was built for another arm model")
+        tol = float(consistent_tol)
+    t_built = time.perf_counter()
+    seed_est = analytic_estimate(arm, recording, initial=initial, independent=independent)
+    t_seed = time.perf_counter()
+    n = len(recording)
+    q0 = np.asarray(seed_est.q, dtype=float)
+    st0 = np.asarray(seed_est.status).astype(object)
+    h = np.asarray(seed_est.elbow_height, dtype=float)
+    pos = recording.hand_position
+    rot = recording.hand_rotation()
+    valid = (st0 != "missing") & np.all(np.isfinite(q0), axis=1) & np.isfinite(h) & ~recording.missing
+    vi = np.flatnonzero(valid)
+    q = np.full((n, 7), np.nan)
+    status = np.where(valid, st0, "missing").astype(object)
+    hand_res = np.full((n, 6), np.nan)
+    height_res = np.full(n, np.nan)
+    iterations = np.zeros(n, dtype=int)
+    refined = np.zeros(n, dtype=bool)
+    converged = np.ones(n, dtype=bool)
+    if vi.size:
+        ok, e, c = _consistent(problem, q0[vi], pos[vi], rot[vi], h[vi], tol)
+        q[vi] = q0[vi]
+        hand_res[vi], height_res[vi] = e, c
+        need = vi[~ok]
+        refined[need] = True
+        if need.size:
+            init = None if initial is None else np.asarray(initial, dtype=float)
+            first = np.clip(init if init is not None and init.ndim == 1 else q0[vi[0]], arm.lower, arm.upper)
+            base = np.clip(q0, arm.lower, arm.upper)
+            if independent or (init is not None and init.ndim == 2):
+                # every sample on its own: one vectorised solve
+                own = init[need] if init is not None and init.ndim == 2 else q0[need]
+                waves = [(need, np.clip(own, arm.lower, arm.upper))]
+            else:
+                waves = None
+            res_q = np.empty((n, 7))
+            res_e = np.empty((n, 6))
+            res_c = np.empty(n)
+            res_it = np.zeros(n, dtype=int)
+            res_conv = np.zeros(n, dtype=bool)
+            lam_of = np.zeros(n)
+
+            def run(samples, prev, lam0):
+                res = problem.solve(base[samples], pos[samples], rot[samples], h[samples], q_prev=prev, alternative=prev, multiplier=lam0)
+                res_q[samples], res_e[samples], res_c[samples] = res.q, res.hand_residual, res.height_residual
+                res_it[samples], res_conv[samples], lam_of[samples] = res.iterations, res.converged, res.multiplier
+                q[samples] = res.q
+
+            if waves is not None:
+                for samples, prev in waves:
+                    run(samples, prev, None)
+            else:
+                # Runs of consecutive samples that need a solve are processed
+                # like the streaming estimator: the j-th sample of every run
+                # together, each continuing from its predecessor's solution
+                # (start, previous-solution term and multiplier) — the same
+                # numbers as RefinedEstimator, vectorised over runs.
+                order = np.searchsorted(vi, need)
+                breaks = np.flatnonzero(np.diff(order) != 1) + 1
+                runs = np.split(need, breaks)
+                starts = np.array([r[0] for r in runs])
+                lengths = np.array([len(r) for r in runs])
+                first_pos = np.searchsorted(vi, starts)
+                pred = np.where(first_pos > 0, vi[np.maximum(first_pos - 1, 0)], -1)
+                runs_arr = np.full((len(runs), lengths.max()), -1)
+                for i, r in enumerate(runs):
+                    runs_arr[i, : len(r)] = r
+                for j in range(lengths.max()):
+                    live = lengths > j
+                    samples = runs_arr[live, j]
+                    if j == 0:
+                        pj = pred[live]
+                        prev = np.where((pj >= 0)[:, None], np.where(np.isfinite(q[np.maximum(pj, 0)]), q[np.maximum(pj, 0)], first), first)
+                        lam0 = None
+                    else:
+                        before = runs_arr[live, j - 1]
+                        prev, lam0 = q[before], lam_of[before]
+                    run(samples, prev, lam0)
+            hand_res[need], height_res[need] = res_e[need], res_c[need]
+            iterations[need] = res_it[need]
+            converged[need] = res_conv[need]
+            status[need] = _refined_status(st0[need], res_c[need], problem.height_tol)
+    t_end = time.perf_counter()
+    return Estimate(
+        t=recording.t.copy(),
+        q=q,
+        status=status.astype(str),
+        joint_names=arm.joint_names,
+        method="refined",
+        elbow_height=h,
+        timing={
+            "total": t_end - t_start,
+            "setup": t_built - t_start,
+            "analytic": t_seed - t_built,
+            "refine": t_end - t_seed,
+            "per_sample": (t_end - t_built) / n,
+            "n_refined": float(refined.sum()),
+        },
+        extra={
+            "seed": q0,
+            "hand_residual": hand_res,
+            "height_residual": height_res,
+            "iterations": iterations,
+            "refined": refined,
+            "converged": converged,
+        },
+    )
+
+
+class RefinedEstimator:
+    """Streaming refinement: the closed form, then the constrained least squares, per sample.
+
+    Args:
+        arm: The arm model.
+        initial: Optional configuration hint [rad], (7,) (closed-form branch
+            choice and previous solution of the first sample).
+        pose_noise, prior_std, height_tol, max_iter, consistent_tol: As in :func:`estimate`.
+
+    Attributes:
+        problem: The :class:`RefinementProblem` (built once).
+        last: The last :class:`RefineResult` of a sample that needed a solve.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        initial: npt.ArrayLike | None = None,
+        pose_noise=None,
+        prior_std: float = 1.0,
+        height_tol: float = HEIGHT_TOL,
+        max_iter: int = 50,
+        consistent_tol: float = CONSISTENT_TOL,
+    ) -> None:
+        from .analytic import AnalyticEstimator
+
+        self.arm = arm
+        self.problem, self._tol = _options(arm, pose_noise, prior_std, height_tol, max_iter, consistent_tol)
+        self._analytic = AnalyticEstimator(arm, initial=initial)
+        self._initial = None if initial is None else np.clip(arm.check_q(initial, "initial"), arm.lower, arm.upper)
+        self.last: RefineResult | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous samples."""
+        self._analytic.reset()
+        self._prev = self._initial
+        self._lam = 0.0
+        self.last = None
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike) -> tuple[np.ndarray, str]:
+        """Estimate one sample.
+
+        Args:
+            hand_pose: Hand pose in the base frame: a ``pinocchio.SE3`` or
+                ``(position (3,) [m], quaternion (4,) x, y, z, w)``.
+            acc_a: Specific force of accelerometer A in its frame [m/s²], (3,).
+            acc_b: Specific force of accelerometer B in its frame [m/s²], (3,).
+
+        Returns:
+            (q [rad] (7,), status). A non-finite input gives NaN and ``"missing"``.
+        """
+        from .analytic import _hand_pose_floats
+
+        q0, st = self._analytic.step(hand_pose, acc_a, acc_b)
+        if st == "missing":
+            return q0, st
+        p, r = _hand_pose_floats(hand_pose)
+        pos = np.asarray(p, dtype=float).reshape(1, 3)
+        rot = np.asarray(r, dtype=float).reshape(1, 3, 3)
+        h = np.array([self._analytic.height])
+        q0 = q0.reshape(1, 7)
+        ok, _, _ = _consistent(self.problem, q0, pos, rot, h, self._tol)
+        if ok[0]:
+            self._prev = q0[0]
+            return q0[0], st
+        prev = self._prev if self._prev is not None else np.clip(q0[0], self.arm.lower, self.arm.upper)
+        res = self.problem.solve(q0, pos, rot, h, q_prev=prev[None], alternative=prev[None], multiplier=np.array([self._lam]))
+        self.last = res
+        self._prev = res.q[0]
+        self._lam = float(res.multiplier[0])
+        return res.q[0].copy(), str(_refined_status(np.array([st], dtype=object), res.height_residual, self.problem.height_tol)[0])
