@@ -28,7 +28,7 @@ METHODS["refined_window"] = "armik_pin.solvers.refine_window"
 METHODS["smoother"] = "armik_pin.solvers.smoother"
 
 #: Per-sample status strings shared by every estimator.
-STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing")
+STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing", "gated")
 
 
 @dataclass
