@@ -186,6 +186,56 @@ def test_every_filter_reports_a_std(arm, session, results):
     assert np.all((ratio > 0.1) & (ratio < 10.0))
 
 
+def test_rts_smoother_equals_the_batch_least_squares_solution():
+    """RTS over the joint filter = the exact MAP of the linear-Gaussian model over the whole
+    sequence (normal equations of every prior, process and measurement term)."""
+    from armik_pin.solvers.kalman import FilterRun, FilterSettings, JointKalmanFilter, white_jerk_matrices
+    from armik_pin.solvers.smoother import smooth
+
+    rng = np.random.default_rng(4)
+    n, dt, r, psd = 40, 0.01, 1e-4, 720.0
+    z = np.cumsum(rng.normal(scale=0.01, size=(n, 7)), axis=0) + rng.normal(scale=0.01, size=(n, 7))
+    kf = JointKalmanFilter(np.full(7, r), np.full(7, psd), order=3)
+    mp, cp, mf, cf = (np.empty((n, 7, 3)), np.empty((n, 7, 3, 3)), np.empty((n, 7, 3)), np.empty((n, 7, 3, 3)))
+    kf.initialise(z[0])
+    m0, p0 = kf.mean.copy(), kf.cov.copy()
+    for k in range(n):
+        if k:
+            kf.predict(dt)
+        mp[k], cp[k] = kf.mean, kf.cov
+        if k:
+            kf.update(z[k])
+        mf[k], cf[k] = kf.mean, kf.cov
+    settings = FilterSettings(np.full(7, r), np.full(7, psd), 3, 1 / dt, SensorNoise(1.0, 1.0, 1.0), False)
+    run = FilterRun(mf[:, :, 0], np.sqrt(cf[:, :, 0, 0]), np.full(n, "ok"), z, mp, cp, mf, cf, np.full(n, dt), 0, settings, 0.0)
+    ms, cs = smooth(run)
+    f, q1 = white_jerk_matrices(dt, 3)
+    qinv = np.linalg.inv(psd * q1)
+    for j in range(7):
+        # Unknowns x_0..x_{n-1} (3 each): prior on x_0 (the initialisation, which used z[0]),
+        # process terms, and measurements z[1:].
+        hess = np.zeros((3 * n, 3 * n))
+        grad = np.zeros(3 * n)
+        p0inv = np.linalg.inv(p0[j])
+        hess[:3, :3] += p0inv
+        grad[:3] += p0inv @ m0[j]
+        for k in range(n - 1):
+            a = np.zeros((3, 3 * n))
+            a[:, 3 * k : 3 * k + 3] = -f
+            a[:, 3 * k + 3 : 3 * k + 6] = np.eye(3)
+            hess += a.T @ qinv @ a
+        for k in range(1, n):
+            hess[3 * k, 3 * k] += 1.0 / r
+            grad[3 * k] += z[k, j] / r
+        x = np.linalg.solve(hess, grad).reshape(n, 3)
+        cov = np.linalg.inv(hess)
+        # The dense normal equations are badly conditioned (cond(Q) ~ 7e10 at dt = 10 ms),
+        # so they are accurate to ~1e-7 relative; the recursions agree with them to that.
+        scale = np.abs(x).max(axis=0)  # per state component: angle, velocity, acceleration
+        np.testing.assert_allclose(ms[:, j] / scale, x / scale, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(cs[:, j, 0, 0], np.diag(cov)[::3], rtol=1e-6)
+
+
 # ----------------------------------------------------------- convergence
 #: Samples (0.5 s at 100 Hz) after which a filter started 0.2 rad off on every
 #: joint must agree with the normally initialised filter to CONVERGENCE_TOL.
