@@ -311,6 +311,22 @@ def test_missing_samples_are_prediction_steps(arm, session, results, method):
     assert np.degrees(np.abs(est.q[start:stop] - ref[start:stop])).max() < 10.0
 
 
+@pytest.mark.parametrize("status", ["reach_clamped", "swivel_unobservable", "euler_singular", "missing"])
+def test_kalman_degenerate_samples_are_prediction_steps(arm, status):
+    from armik_pin.solvers.kalman import white_jerk_matrices
+
+    kf = KalmanEstimator(arm, rate=100.0)
+    q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
+    kf.update(q0, "ok")
+    kf.update(q0 + 0.01, "ok")
+    mean, std = kf.filter.mean.copy(), kf.std.copy()
+    z = np.full(7, np.nan) if status == "missing" else q0 + 0.5  # a wild value: must be ignored
+    q, out = kf.update(z, status)
+    f, _ = white_jerk_matrices(0.01, 3)
+    np.testing.assert_allclose(q, (mean @ f.T)[:, 0], atol=1e-15)
+    assert out == status and np.all(kf.std > std)
+
+
 # ------------------------------------------------------------------ gating
 def test_ekf_gates_a_hand_pose_glitch(arm, session, results):
     rec, ref = session
