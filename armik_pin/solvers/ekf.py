@@ -54,12 +54,13 @@ mostly along the swivel direction), the velocity and acceleration variances
 
 Per-sample status (``Estimate.status``):
 
-* ``"ok"``: full update.
+* ``"ok"``: full update (the first sample carries the closed-form status
+  of the initialisation instead).
 * ``"missing"``: some measurement is not finite; prediction only (the
   estimate stays finite and its ``std`` grows).
-* ``"gated"`` (added by this module): the hand-pose block or the
-  accelerometer block failed the innovation gate and was not used for this
-  sample (the other block was). The gate is a chi-square test of the
+* ``"gated"`` (this module's; listed in :data:`armik_pin.estimate.STATUSES`):
+  the hand-pose block or the accelerometer block failed the innovation gate
+  and was not used for this sample (the other block was). The gate is a chi-square test of the
   block's normalised innovation squared ``yᵀ S⁻¹ y`` with 6 degrees of
   freedom at ``gate_probability`` (default 0.9999, threshold 27.86: a
   correct measurement is rejected once in 10,000 samples). After
