@@ -91,6 +91,7 @@ NOISE_GAIN_WARNING = 5.0
 SAME_DISTANCE = 1e-6
 
 _TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 _PI = math.pi
 
 # Flag bits of Estimate.extra["flags"].
@@ -195,25 +196,44 @@ def _as_rotations(r: npt.ArrayLike, n: int) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- the kernels
+def _into(xp, x, c0):
+    """``x`` plus a multiple of 2π, in ``[c0, c0 + 2π)`` (to rounding) [rad]."""
+    return x - _TWO_PI * xp.floor((x - c0) * _INV_TWO_PI)
+
+
 def _wrap(xp, x, lo, hi, wide, ref):
-    """Representative of angle ``x`` in the joint range and its limit violation."""
+    """Representative of angle ``x`` in the joint range and its limit violation [rad].
+
+    For a range narrower than 2π: the representative nearest the range (the
+    cut is the middle of the excluded arc, ``centre ± π``); for a wider one:
+    the representative nearest ``ref`` inside the range.
+    """
+    mid = 0.5 * (lo + hi)
     if wide:
-        r = ref + (xp.mod(x - ref + _PI, _TWO_PI) - _PI)
+        r = _into(xp, x, ref - _PI)
         r = xp.where(r > hi, r - _TWO_PI, r)
         r = xp.where(r < lo, r + _TWO_PI, r)
     else:
-        r = lo + xp.mod(x - lo, _TWO_PI)
-        r = xp.where(r - hi > lo + _TWO_PI - r, r - _TWO_PI, r)
-    return r, xp.maximum(r - hi, 0.0) + xp.maximum(lo - r, 0.0)
+        c0 = mid - _PI
+        r = x - _TWO_PI * xp.floor((x - c0) * _INV_TWO_PI)
+    v = xp.abs(r - mid) - 0.5 * (hi - lo)
+    return r, (v if v > 0.0 else 0.0) if not xp.vector else xp.maximum(v, 0.0)
 
 
 def _sqdist(xp, a, ref):
-    d = xp.mod(a - ref + _PI, _TWO_PI) - _PI
+    d = _into(xp, a, ref - _PI) - ref
     return d * d
 
 
 def _euler(xp, E, ux, uy, uz, xx, xy, xz):
     """Both solutions of ``R = Rot(a1,q1) Rot(a2,q2) Rot(a3,q3)`` from ``u = R a3``, ``x = R^T a1``.
+
+    ``q2 = gamma ± delta`` from ``a1·u``; then ``Rot(a1, q1) v = u`` with
+    ``v = Rot(a2, q2) a3`` and ``Rot(a3, q3) x = y`` with ``y = Rot(a2, -q2) a1``,
+    each angle from the parts perpendicular to its axis (accurate near the
+    singularity; ``a1·v = a1·u`` and ``a3·y = a3·x``). ``v`` and ``y`` are
+    linear in ``(cos q2, sin q2, 1)``, so the four dot products the two
+    ``atan2`` need are formed once for both branches.
 
     Returns:
         ((q1, q2, q3) for ``q2 = gamma + delta``, the same for ``gamma - delta``,
@@ -230,30 +250,38 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
         cd = xp.clip((au - E.k) / E.r, -1.0, 1.0)
         sd = xp.sqrt(xp.maximum(1.0 - cd * cd, 0.0))
     delta = xp.atan2(sd, cd)
-    a3_x = a3x * xx + a3y * xy + a3z * xz
+    ax_ = a3x * xx + a3y * xy + a3z * xz
+    # perpendicular parts of u (to a1) and x (to a3)
     upx, upy, upz = ux - au * a1x, uy - au * a1y, uz - au * a1z
-    xpx, xpy, xpz = xx - a3_x * a3x, xy - a3_x * a3y, xz - a3_x * a3z
+    xpx, xpy, xpz = xx - ax_ * a3x, xy - ax_ * a3y, xz - ax_ * a3z
+    # g = u_perp × a1, h = a3 × x_perp: q1 = atan2(v_perp·g, v_perp·u_perp), q3 = atan2(y_perp·h, y_perp·x_perp)
+    gx, gy, gz = upy * a1z - upz * a1y, upz * a1x - upx * a1z, upx * a1y - upy * a1x
+    hx, hy, hz = a3y * xpz - a3z * xpy, a3z * xpx - a3x * xpz, a3x * xpy - a3y * xpx
+    # v_perp = A c2 + B s2 + C, y_perp = D c2 + F s2 + H
+    (acx, acy, acz), (bsx, bsy, bsz), (p3x, p3y, p3z) = E.v_c, E.v_s, E.p3
+    (dcx, dcy, dcz), (fsx, fsy, fsz), (p1x, p1y, p1z) = E.y_c, E.y_s, E.p1
+    c0x, c0y, c0z = p3x - au * a1x, p3y - au * a1y, p3z - au * a1z
+    h0x, h0y, h0z = p1x - ax_ * a3x, p1y - ax_ * a3y, p1z - ax_ * a3z
+    n1c = acx * gx + acy * gy + acz * gz
+    n1s = bsx * gx + bsy * gy + bsz * gz
+    n10 = c0x * gx + c0y * gy + c0z * gz
+    d1c = acx * upx + acy * upy + acz * upz
+    d1s = bsx * upx + bsy * upy + bsz * upz
+    d10 = c0x * upx + c0y * upy + c0z * upz
+    n3c = dcx * hx + dcy * hy + dcz * hz
+    n3s = fsx * hx + fsy * hy + fsz * hz
+    n30 = h0x * hx + h0y * hy + h0z * hz
+    d3c = dcx * xpx + dcy * xpy + dcz * xpz
+    d3s = fsx * xpx + fsy * xpy + fsz * xpz
+    d30 = h0x * xpx + h0y * xpy + h0z * xpz
+    k1, k2 = E.cg * cd, E.sg * sd
+    k3, k4 = E.sg * cd, E.cg * sd
     out = []
     for sign in (1.0, -1.0):
-        c2 = E.cg * cd - sign * E.sg * sd
-        s2 = E.sg * cd + sign * E.cg * sd
-        omc = 1.0 - c2
-        vx = a3x * c2 + E.a2xa3[0] * s2 + E.p3[0] * omc
-        vy = a3y * c2 + E.a2xa3[1] * s2 + E.p3[1] * omc
-        vz = a3z * c2 + E.a2xa3[2] * s2 + E.p3[2] * omc
-        # q1: Rot(a1, q1) v = u, from the parts perpendicular to a1 (accurate near the singularity)
-        av = a1x * vx + a1y * vy + a1z * vz
-        vx, vy, vz = vx - av * a1x, vy - av * a1y, vz - av * a1z
-        wx, wy, wz = vy * upz - vz * upy, vz * upx - vx * upz, vx * upy - vy * upx
-        q1 = xp.atan2(a1x * wx + a1y * wy + a1z * wz, vx * upx + vy * upy + vz * upz)
-        # q3: Rot(a3, q3) x = y with y = Rot(a2, -q2) a1
-        yx = a1x * c2 - E.a2xa1[0] * s2 + E.p1[0] * omc
-        yy = a1y * c2 - E.a2xa1[1] * s2 + E.p1[1] * omc
-        yz = a1z * c2 - E.a2xa1[2] * s2 + E.p1[2] * omc
-        a3y_ = a3x * yx + a3y * yy + a3z * yz
-        yx, yy, yz = yx - a3y_ * a3x, yy - a3y_ * a3y, yz - a3y_ * a3z
-        zx, zy, zz = xpy * yz - xpz * yy, xpz * yx - xpx * yz, xpx * yy - xpy * yx
-        q3 = xp.atan2(a3x * zx + a3y * zy + a3z * zz, xpx * yx + xpy * yy + xpz * yz)
+        c2 = k1 - sign * k2
+        s2 = k3 + sign * k4
+        q1 = xp.atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
+        q3 = xp.atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
         out.append((q1, E.gamma + sign * delta, q3))
     return out[0], out[1], sing
 
@@ -289,12 +317,15 @@ def _singular_third(E, q1, q2, target_p):
 def _pick(xp, qa, va, da, qb, vb, db):
     """Choose between two solutions by limit violation, then by distance to the reference."""
     tie = xp.abs(va - vb) <= TIE_TOLERANCE
+    if not xp.vector:
+        take_b = (db < da) if tie else (vb < va)
+        return (qb, vb, db, tie) if take_b else (qa, va, da, tie)
     take_b = xp.where(tie, db < da, vb < va)
     q = tuple(xp.where(take_b, b, a) for a, b in zip(qa, qb))
     return q, xp.where(take_b, vb, va), xp.where(take_b, db, da), tie
 
 
-def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol):
+def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True):
     """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
 
     Returns:
@@ -410,31 +441,39 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol):
             q5 = ref[4]
             da = db = (q5, da[1], _singular_third(G.distal_euler, q5, da[1], wp))
     # --- wrap every candidate angle into its range and pick the pairs
-    sol_s = []
-    for cand in (sa, sb):
-        reps, viol, dist = [], 0.0, 0.0
-        for j in range(3):
-            r, v = _wrap(xp, cand[j], lo[j], hi[j], wide[j], ref[j])
-            reps.append(r)
-            viol = viol + v
-            dist = dist + _sqdist(xp, r, ref[j])
-        sol_s.append((reps, viol, dist))
-    sol_d = []
-    for cand in (da, db):
-        reps, viol, dist = [], 0.0, 0.0
-        for j in range(3):
-            r, v = _wrap(xp, cand[j], lo[4 + j], hi[4 + j], wide[4 + j], ref[4 + j])
-            reps.append(r)
-            viol = viol + v
-            dist = dist + _sqdist(xp, r, ref[4 + j])
-        sol_d.append((reps, viol, dist))
-    qs, vs, ds, tie_s = _pick(xp, *sol_s[0], *sol_s[1])
-    qd, vd, dd, tie_d = _pick(xp, *sol_d[0], *sol_d[1])
+    sols = []
+    if not xp.vector and not G.any_wide and not need_dist:
+        # the same arithmetic as _wrap, inlined for the streaming step
+        c0s, mids, halves, floor = G.wrap_c0, G.wrap_mid, G.wrap_half, math.floor
+        for off, pair in ((0, (sa, sb)), (4, (da, db))):
+            for cand in pair:
+                reps, viol = [], 0.0
+                for j in range(3):
+                    x = cand[j]
+                    jj = off + j
+                    r = x - _TWO_PI * floor((x - c0s[jj]) * _INV_TWO_PI)
+                    v = abs(r - mids[jj]) - halves[jj]
+                    reps.append(r)
+                    viol = viol + (v if v > 0.0 else 0.0)
+                sols.append((reps, viol, 0.0))
+    else:
+        for off, pair in ((0, (sa, sb)), (4, (da, db))):
+            for cand in pair:
+                reps, viol, dist = [], 0.0, 0.0
+                for j in range(3):
+                    r, v = _wrap(xp, cand[j], lo[off + j], hi[off + j], wide[off + j], ref[off + j])
+                    reps.append(r)
+                    viol = viol + v
+                    if need_dist:
+                        dist = dist + _sqdist(xp, r, ref[off + j])
+                sols.append((reps, viol, dist))
+    qs, vs, ds, tie_s = _pick(xp, *sols[0], *sols[1])
+    qd, vd, dd, tie_d = _pick(xp, *sols[2], *sols[3])
     q4, v4 = _wrap(xp, q4raw, lo[3], hi[3], wide[3], ref[3])
-    d4 = _sqdist(xp, q4, ref[3])
+    d4 = _sqdist(xp, q4, ref[3]) if need_dist else 0.0
     q = (qs[0], qs[1], qs[2], q4, qd[0], qd[1], qd[2])
     tie = tie_s | tie_d | s_sing | d_sing
-    if any(wide):
+    if G.any_wide:
         tie = tie | True
     return q, vs + v4 + vd, ds + d4 + dd, tie, s_sing, d_sing
 
@@ -444,8 +483,11 @@ def _q4_violation(xp, G: Geometry, c4, s4m, sigma, ref3):
     return v
 
 
-def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True):
     """Both elbow bends when needed; the better one (scalars).
+
+    With ``need_dist=False`` the distances to ``ref`` are computed only
+    when a tie needs them (same result, faster).
 
     Returns:
         (q, violation, distance, ref_used, shoulder singular, distal singular).
@@ -453,7 +495,10 @@ def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     vp = _q4_violation(SCALAR, G, c4, s4m, 1.0, ref[3])
     vm = _q4_violation(SCALAR, G, c4, s4m, -1.0, ref[3])
     if abs(vp - vm) > TIE_TOLERANCE:
-        return _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol)
+        sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, need_dist)
+        if sol[3] and not need_dist:
+            sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, True)
+        return sol
     a = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
     b = _solve_bend(SCALAR, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
     tie = abs(a[1] - b[1]) <= TIE_TOLERANCE
@@ -462,22 +507,27 @@ def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     return best[0], best[1], best[2], best[3] or tie, best[4], best[5]
 
 
-def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
-    """Vectorised :func:`_solve_scalar` (same choices; ``ref`` floats or arrays)."""
+def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True):
+    """Vectorised :func:`_solve_scalar` (same choices; ``ref`` floats or arrays).
+
+    With ``need_dist=False`` the distances to ``ref`` are not computed (the
+    caller redoes every tie).
+    """
     xp = VECTOR
     vp = _q4_violation(xp, G, c4, s4m, 1.0, ref[3])
     vm = _q4_violation(xp, G, c4, s4m, -1.0, ref[3])
     both = np.abs(vp - vm) <= TIE_TOLERANCE
     sigma = np.where(vp <= vm, 1.0, -1.0)
     sigma[both] = 1.0
-    q, v, d, tie, ss, ds = _solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol)
+    q, v, d, tie, ss, ds = _solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist)
     q = [np.array(x, dtype=float) for x in q]
-    v, d = np.array(v, dtype=float), np.array(d, dtype=float)
+    v = np.array(v, dtype=float)
+    d = np.array(np.broadcast_to(d, c4.shape), dtype=float)
     tie, ss, ds = (np.array(np.broadcast_to(x, c4.shape)) for x in (tie, ss, ds))
     idx = np.flatnonzero(both)
     if idx.size:
         sub = _take(idx, n, m, c4, s4m, rot, ref)
-        b = _solve_bend(xp, G, *sub[:4], -1.0, sub[4], sub[5], sing_tol)
+        b = _solve_bend(xp, G, *sub[:4], -1.0, sub[4], sub[5], sing_tol, need_dist)
         bq = [np.broadcast_to(x, idx.shape) for x in b[0]]
         t2 = np.abs(v[idx] - b[1]) <= TIE_TOLERANCE
         take_b = np.where(t2, b[2] < d[idx], b[1] < v[idx])
@@ -606,11 +656,11 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
         src = prev_m if prev_m is not None else ref_elbow
         m = transport_kernel(SCALAR, circ, *src)
         branch = -1
-        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol)
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
     elif prev_e is not None:
         branch = _nearest_candidate(e0, e1, prev_e, hist, k)
         m = m0 if branch == 0 else m1
-        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol)
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
     else:
         sa = _solve_scalar(G, n, m0, c4, s4m, rot, ref, tol)
         sb = _solve_scalar(G, n, m1, c4, s4m, rot, ref, tol)
@@ -828,17 +878,22 @@ def _circ_at(circ: dict, j: int) -> dict:
 class _Batch:
     """Output arrays of the batch estimator, filled chunk by chunk."""
 
-    def __init__(self, n: int) -> None:
-        self.q = np.full((n, 7), np.nan)
-        self.flags = np.full(n, FLAG_MISSING, dtype=np.int64)
-        self.cands = np.full((n, 2, 3), np.nan)
-        self.elbow = np.full((n, 3), np.nan)
-        self.m = np.full((n, 3), np.nan)
-        self.branch = np.full(n, -1, dtype=np.int64)
-        self.swivel = np.full(n, np.nan)
-        self.centre = np.full((n, 3), np.nan)
-        self.normal = np.full((n, 3), np.nan)
-        self.radius = np.full(n, np.nan)
+    def __init__(self, n: int, missing: np.ndarray) -> None:
+        self.q = np.empty((n, 7))
+        self.flags = np.empty(n, dtype=np.int64)
+        self.cands = np.empty((n, 2, 3))
+        self.elbow = np.empty((n, 3))
+        self.m = np.empty((n, 3))
+        self.branch = np.empty(n, dtype=np.int64)
+        self.swivel = np.empty(n)
+        self.centre = np.empty((n, 3))
+        self.normal = np.empty((n, 3))
+        self.radius = np.empty(n)
+        if missing.any():
+            for a in (self.q, self.cands, self.elbow, self.m, self.swivel, self.centre, self.normal, self.radius):
+                a[missing] = np.nan
+            self.flags[missing] = FLAG_MISSING
+            self.branch[missing] = -1
 
     def put_scalar(self, i: int, out: _Sample) -> None:
         self.q[i] = out.q
@@ -856,7 +911,7 @@ def estimate(
     swivel_tolerance: float = SWIVEL_TOLERANCE,
     singular_tolerance: float = SINGULAR_TOLERANCE,
     independent: bool = False,
-    chunk_size: int = 16384,
+    chunk_size: int = 8192,
 ) -> Estimate:
     """Closed-form joint angles of a whole recording (vectorised over samples).
 
@@ -909,7 +964,7 @@ def estimate(
         wrist[:, k] = pos[:, k] + rot_all[:, k, 0] * wh[0] + rot_all[:, k, 1] * wh[1] + rot_all[:, k, 2] * wh[2]
     height[~valid] = np.nan
     wrist[~valid] = np.nan
-    out = _Batch(n)
+    out = _Batch(n, ~valid)
     idx = np.flatnonzero(valid)
     hint = tuple(init) if (init is not None and not per_sample) else G.centre
     hint = tuple(float(x) for x in hint)
@@ -1011,84 +1066,80 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
             d1 = _sq(*c1, *pred)
             ok &= (d0 <= d1) if lab == 0 else (d1 < d0)
         robust[3:] = ok
+    # Sequential pass over the non-robust samples only (plain floats, as the streaming step).
     label = np.full(nc, -1, dtype=np.int64)
-    psi = np.full(nc, np.nan)
     ch = np.empty((3, nc))
     mm = np.empty((3, nc))
-    special = np.zeros(nc, dtype=bool)  # redone by the scalar kernel afterwards
-
-    def _hist(k):
-        """The streaming estimator's elbow history ``(index, elbow)`` before sample k."""
-        now = int(ci[k]) if k < nc else None
-        h = []
-        j = k - 1
-        while len(h) < 3 and j >= 0:
-            if label[j] < 0:
-                return h
-            h.insert(0, (int(ci[j]), (float(ch[0, j]), float(ch[1, j]), float(ch[2, j]))))
-            j -= 1
-        if j < 0 and len(h) < 3:
-            h = (list(state["hist"]) + h)[-3:]
-        if now is not None:
-            h = [x for x in h if now - x[0] <= HISTORY_SPAN]
-        return h
-
-    nonrobust = np.flatnonzero(~robust)
+    sp_idx, sp_lab, sp_m, sp_e = [], [], [], []  # results of the sequential samples
+    special = np.zeros(nc, dtype=bool)  # angles redone by the scalar kernel afterwards
+    prev_e, prev_m, hist = state["e"], state["m"], list(state["hist"])
+    nonrobust = np.flatnonzero(~robust).tolist()
+    robust_l = robust.tolist()
+    unobs_l = unobs.tolist()
+    cil = ci.tolist()
     ptr = 0
     k = 0
     force = False
+    lab_1 = lab_2 = -1  # labels of the two previous samples
     while k < nc:
-        if force or not robust[k]:
-            pe = tuple(ch[:, k - 1].tolist()) if k >= 1 else state["e"]
-            pm = tuple(mm[:, k - 1].tolist()) if k >= 1 else state["m"]
-            hist = _hist(k)
-            if unobs[k]:
+        if force or not robust_l[k]:
+            now = cil[k]
+            if hist and now - hist[0][0] > HISTORY_SPAN:
+                hist = [h for h in hist if now - h[0] <= HISTORY_SPAN]
+            if unobs_l[k]:
                 cj = _circ_at(circ, k)
-                m = transport_kernel(SCALAR, cj, *(pm if pm is not None else hint_elbow))
+                m = transport_kernel(SCALAR, cj, *(prev_m if prev_m is not None else hint_elbow))
                 lab = -1
                 special[k] = True
-            elif pe is None:
-                i = int(ci[k])
-                p, r, fa, fb = _sample_inputs(recording, rot_all, i)
-                res = _step_scalar(G, opts, ca, cb, p, r, fa, fb, None, [], i, None, hint, hint_elbow)
-                lab = res.branch
-                src = m1 if lab == 1 else m0
-                m = (float(src[0][k]), float(src[1][k]), float(src[2][k]))
-                special[k] = True
             else:
-                lab = _nearest_candidate(
-                    (float(e0[0][k]), float(e0[1][k]), float(e0[2][k])),
-                    (float(e1[0][k]), float(e1[1][k]), float(e1[2][k])),
-                    pe,
-                    hist,
-                    int(ci[k]),
-                )
-                src = m1 if lab == 1 else m0
+                if prev_e is None:
+                    p, r, fa, fb = _sample_inputs(recording, rot_all, now)
+                    lab = _step_scalar(G, opts, ca, cb, p, r, fa, fb, None, [], now, None, hint, hint_elbow).branch
+                    special[k] = True
+                else:
+                    a0 = (float(e0[0][k]), float(e0[1][k]), float(e0[2][k]))
+                    a1 = (float(e1[0][k]), float(e1[1][k]), float(e1[2][k]))
+                    lab = _nearest_candidate(a0, a1, prev_e, hist, now)
+                src = m1 if lab else m0
                 m = (float(src[0][k]), float(src[1][k]), float(src[2][k]))
-            label[k] = lab
-            if lab >= 0:
-                psi[k] = -psi0[k] if lab else psi0[k]
-            mm[:, k] = m
-            ch[0, k] = cx[k] + rho[k] * m[0]
-            ch[1, k] = cy[k] + rho[k] * m[1]
-            ch[2, k] = cz[k] + rho[k] * m[2]
-            force = lab == -1 or k < 2 or not (lab == label[k - 1] == label[k - 2])
+            rk = float(rho[k])
+            prev_e = (float(cx[k]) + rk * m[0], float(cy[k]) + rk * m[1], float(cz[k]) + rk * m[2])
+            prev_m = m
+            sp_idx.append(k)
+            sp_lab.append(lab)
+            sp_m.append(m)
+            sp_e.append(prev_e)
+            hist = [] if lab < 0 else (hist + [(now, prev_e)])[-3:]
+            force = lab == -1 or k < 2 or not (lab == lab_1 == lab_2)
+            lab_2, lab_1 = lab_1, lab
             k += 1
             continue
-        while ptr < nonrobust.size and nonrobust[ptr] <= k:
+        while ptr < len(nonrobust) and nonrobust[ptr] <= k:
             ptr += 1
-        stop = int(nonrobust[ptr]) if ptr < nonrobust.size else nc
-        lab = int(label[k - 1])
-        src_m, src_e = (m1, e1) if lab == 1 else (m0, e0)
+        stop = nonrobust[ptr] if ptr < len(nonrobust) else nc
+        lab = lab_1
         label[k:stop] = lab
-        psi[k:stop] = -psi0[k:stop] if lab else psi0[k:stop]
+        src_m, src_e = (m1, e1) if lab else (m0, e0)
         for d in range(3):
             mm[d, k:stop] = src_m[d][k:stop]
             ch[d, k:stop] = src_e[d][k:stop]
+        last = stop - 1
+        prev_e = (float(src_e[0][last]), float(src_e[1][last]), float(src_e[2][last]))
+        prev_m = (float(src_m[0][last]), float(src_m[1][last]), float(src_m[2][last]))
+        tail = [
+            (cil[j], (float(src_e[0][j]), float(src_e[1][j]), float(src_e[2][j]))) for j in range(max(k, stop - 3), stop)
+        ]
+        hist = (hist + tail)[-3:]
+        lab_2 = lab_1 = lab
         k = stop
+    if sp_idx:
+        label[sp_idx] = sp_lab
+        mm[:, sp_idx] = np.array(sp_m).T
+        ch[:, sp_idx] = np.array(sp_e).T
+    psi = np.where(label >= 0, np.where(label == 1, -psi0, psi0), np.nan)
     mx, my, mz = mm[0], mm[1], mm[2]
     q, viol, dist, tie, ss, ds = _solve_vector(
-        G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance
+        G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance, need_dist=False
     )
     flags = _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
     out.q[ci] = np.column_stack(q)
@@ -1110,8 +1161,7 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
         out.q[i] = sol[0]
         fl = int(out.flags[i]) & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
         out.flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
-    e_last = tuple(ch[:, -1].tolist())
-    state.update(e=e_last, hist=_hist(nc), m=tuple(mm[:, -1].tolist()), q=tuple(out.q[int(ci[-1])].tolist()))
+    state.update(e=prev_e, hist=hist, m=prev_m, q=tuple(out.q[int(ci[-1])].tolist()))
     state["last"] = int(ci[-1])
 
 

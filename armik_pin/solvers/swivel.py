@@ -81,6 +81,8 @@ class _Scalar:
     def mod(x, p):
         return x % p
 
+    floor = staticmethod(math.floor)
+
 
 class _Vector:
     """Backend of numpy arrays of shape (N,) (batch estimator)."""
@@ -93,6 +95,7 @@ class _Vector:
     minimum = staticmethod(np.minimum)
     where = staticmethod(np.where)
     mod = staticmethod(np.mod)
+    floor = staticmethod(np.floor)
 
     @staticmethod
     def clip(x, lo, hi):
@@ -165,6 +168,11 @@ class Geometry:
         self.upper = tuple(float(x) for x in arm.upper)
         self.centre = tuple(0.5 * (lo + hi) for lo, hi in zip(self.lower, self.upper))
         self.wide = tuple(hi - lo >= 2.0 * math.pi - 1e-12 for lo, hi in zip(self.lower, self.upper))
+        self.any_wide = any(self.wide)
+        # wrapping constants (see analytic._wrap): range middle, half width, cut
+        self.wrap_mid = tuple(0.5 * (lo + hi) for lo, hi in zip(self.lower, self.upper))
+        self.wrap_half = tuple(0.5 * (hi - lo) for lo, hi in zip(self.lower, self.upper))
+        self.wrap_c0 = tuple(mid - math.pi for mid in self.wrap_mid)
         self.e0 = _f3(e0)
         self.u0 = _f3(e0 - s)
 
@@ -193,8 +201,16 @@ class EulerAxes:
         self.orthogonal = abs(self.k) < 1e-12 and abs(self.r - 1.0) < 1e-12
         self.a2xa3 = _f3(np.cross(a2, a3))
         self.a2xa1 = _f3(np.cross(a2, a1))
-        self.p3 = _f3(float(a2 @ a3) * a2)
-        self.p1 = _f3(float(a2 @ a1) * a2)
+        p3 = float(a2 @ a3) * a2
+        p1 = float(a2 @ a1) * a2
+        self.p3 = _f3(p3)
+        self.p1 = _f3(p1)
+        # Rot(a2, q2) a3 = (a3 - p3) cos q2 + (a2 × a3) sin q2 + p3, and
+        # Rot(a2, -q2) a1 = (a1 - p1) cos q2 - (a2 × a1) sin q2 + p1
+        self.v_c = _f3(a3 - p3)
+        self.v_s = self.a2xa3
+        self.y_c = _f3(a1 - p1)
+        self.y_s = _f3(-np.cross(a2, a1))
         # A unit vector perpendicular to a3 (for the singular case).
         trial = np.eye(3)[int(np.argmin(np.abs(a3)))]
         perp = trial - (trial @ a3) * a3
