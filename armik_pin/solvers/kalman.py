@@ -401,24 +401,19 @@ def parse_hand_pose(hand_pose) -> tuple[np.ndarray, np.ndarray]:
     try:
         pos, quat = hand_pose
         p = np.asarray(pos, dtype=float).reshape(-1)
-        x, y, z, w = np.asarray(quat, dtype=float).reshape(-1)
+        xyzw = np.asarray(quat, dtype=float).reshape(-1)
     except (TypeError, ValueError):
+        p = xyzw = None
+    if p is None or p.shape != (3,) or xyzw.shape != (4,):
         raise InputError(
             "hand_pose must be a pinocchio.SE3 or (position (3,) [m], quaternion (4,) x, y, z, w) in the base frame"
-        ) from None
-    if p.shape != (3,):
-        raise InputError(f"hand position must have 3 components [m], got {p.shape}")
-    nrm = math.sqrt(x * x + y * y + z * z + w * w)
-    if nrm > 0.0:
-        x, y, z, w = x / nrm, y / nrm, z / nrm, w / nrm
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    return p, r
+        )
+    if not np.all(np.isfinite(xyzw)):
+        return p, np.full((3, 3), np.nan)
+    if not float(xyzw @ xyzw) > 0.0:
+        raise InputError("hand quaternion is zero; it must be a unit quaternion (x, y, z, w)")
+    quat = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized()
+    return p, quat.toRotationMatrix()
 
 
 def _check_rate(rate: float) -> float:
