@@ -330,6 +330,7 @@ def _cmd_view(args) -> int:
         info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps)
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"armik-pin view: {what} ({est.method}), {info.frames.duration:.2f} s; open {server.web_url}")
+        print("\n".join("  " + line for line in legend(info, est.method)))
         print("press Ctrl-C to stop", flush=True)
         if args.open:
             webbrowser.open(server.web_url, new=2)
