@@ -17,6 +17,7 @@ from .exceptions import (
     NotSRSError,
     RecordingError,
     SensorGeometryError,
+    SensorGeometryWarning,
     SetupError,
     SolverError,
 )
@@ -50,6 +51,7 @@ from .simulate import (
     simulate_motion,
     simulate_session,
 )
+from .solvers.analytic import AnalyticEstimator, angles_from_elbow
 from .solvers.ekf import EKFEstimator
 from .solvers.kalman import KalmanEstimator, SensorNoise
 
@@ -62,6 +64,7 @@ __all__ = [
     "Accelerometer",
     "AccelerometerNoise",
     "AccelerometerPlacement",
+    "AnalyticEstimator",
     "ArmModel",
     "ArmParameters",
     "ArmikError",
@@ -91,6 +94,7 @@ __all__ = [
     "RecordingError",
     "ScoreFit",
     "SensorGeometryError",
+    "SensorGeometryWarning",
     "SensorNoise",
     "Setup",
     "SetupError",
@@ -100,6 +104,7 @@ __all__ = [
     "TASKS",
     "Trajectory",
     "add_noise",
+    "angles_from_elbow",
     "apply_accelerometer_noise",
     "available_methods",
     "compute_landmarks",
