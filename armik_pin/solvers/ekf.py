@@ -282,7 +282,7 @@ class EKFEstimator:
             the white-jerk prior (:func:`~armik_pin.solvers.kalman.motion_psd`).
         movement_duration: Its duration [s].
         noise: Sensor noise (:class:`~armik_pin.solvers.kalman.SensorNoise`;
-            default from the ADXL202 and robot-encoder presets at ``rate``).
+            default from ``accel_noise`` and ``pose_noise``).
         jerk_density: Per-joint white-jerk density [rad²/s⁵] (overrides the movement).
         gate_probability: Chi-square gate of each 6-dim measurement block
             (``None`` disables gating).
@@ -296,7 +296,8 @@ class EKFEstimator:
         initial_state: Start at this state instead of the closed form:
             angles (7,) [rad] at rest, or the full (21,) state.
         initial_std: Std [rad] of the initial angles when ``initial_state``
-            is given (default: the closed-form std).
+            is given (default: the typical closed-form std,
+            :func:`~armik_pin.solvers.kalman.measurement_variance`).
         initial_velocity_std: Prior std of the initial velocity [rad/s].
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
         accel_noise: Accelerometer error model
@@ -344,10 +345,12 @@ class EKFEstimator:
         if gate_probability is None:
             self.gate = math.inf
         else:
-            if not (0.0 < gate_probability < 1.0):
+            if not (isinstance(gate_probability, (int, float)) and 0.0 < gate_probability < 1.0):
                 raise InputError(f"gate_probability must be in (0, 1) or None, got {gate_probability!r}")
             self.gate = chi2_quantile_6dof(gate_probability)
-        self.max_gated = int(max_gated)
+        if not (isinstance(max_gated, int) and max_gated >= 0):
+            raise InputError(f"max_gated must be a non-negative integer, got {max_gated!r}")
+        self.max_gated = max_gated
         if not (isinstance(iterations, int) and iterations >= 1):
             raise InputError(f"iterations must be a positive integer, got {iterations!r}")
         self.iterations = iterations
