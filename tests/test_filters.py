@@ -264,7 +264,7 @@ def test_kalman_streaming_equals_batch(arm, session, results):
         q[k], status = kf.step(_pose(rec, k), rec.acc_a[k], rec.acc_b[k], dt)
         std[k] = kf.std
         assert status == results["kalman"].status[k]
-    np.testing.assert_allclose(q, results["kalman"].q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(q, results["kalman"].q, atol=1e-12, rtol=0)
     np.testing.assert_allclose(std, results["kalman"].std, atol=1e-12, rtol=1e-9)
 
 
@@ -277,7 +277,7 @@ def test_ekf_streaming_equals_batch(arm, session, results):
         dt = None if k == 0 else rec.t[k] - rec.t[k - 1]
         q[k], status = f.step(pin.SE3(rec.hand_rotation()[k], rec.hand_position[k]), rec.acc_a[k], rec.acc_b[k], dt)
         assert status == results["ekf"].status[k]
-    np.testing.assert_allclose(q, results["ekf"].q[:n], atol=1e-9, rtol=0)
+    np.testing.assert_allclose(q, results["ekf"].q[:n], atol=1e-12, rtol=0)
 
 
 # --------------------------------------------------------- missing samples
