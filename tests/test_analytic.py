@@ -573,3 +573,25 @@ def test_angles_from_elbow_exact(arms, name):
     e[5] = np.nan
     qn, sn = angles_from_elbow(arm, e, w, rot)
     assert sn[5] == "missing" and np.all(np.isnan(qn[5])) and sn[6] == st[6]
+
+
+def test_joint_range_wider_than_a_turn_keeps_continuity(tmp_path):
+    # shoulder rotation limited to ±3.5 rad (more than a full turn): the 2π representative
+    # must follow the previous sample, not a fixed range
+    xml = generate_urdf()
+    old = 'lower="-1.570796" upper="1.22173"'
+    assert xml.count(old) == 1
+    path = tmp_path / "wide.urdf"
+    path.write_text(xml.replace(old, 'lower="-3.5" upper="3.5"'))
+    arm = ArmModel.from_urdf(path)
+    t = np.arange(0.0, 1.0, 0.01)
+    q = np.tile(np.radians([40.0, 30.0, 0.0, 70.0, 10.0, 5.0, 0.0]), (len(t), 1))
+    q[:, 2] = np.linspace(-3.3, 3.3, len(t))  # through ±π
+    rec = recording_from_trajectory(arm, t, q)
+    est = estimate(arm, rec, initial=q[0])
+    assert np.all(est.status == "ok")
+    assert np.abs(est.q - q).max() < 1e-8  # no wrapping: the same numbers, beyond ±π
+    qs, st = _stream(arm, rec, initial=q[0])
+    assert np.abs(qs - est.q).max() < 1e-12
+    ind = estimate(arm, rec, initial=q)  # each sample on its own: nearest its hint
+    assert np.abs(ind.q - q).max() < 1e-8

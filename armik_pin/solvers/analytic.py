@@ -14,9 +14,15 @@ Method (every formula derived again from the model; see
    ``sigma`` on both sensors gives ``sigma_G = k sigma`` with
    ``k = sqrt(r_a² + r_b²) / |r_b - r_a|`` (:func:`height_noise_gain`).
 2. **Elbow on the swivel circle** (:mod:`armik_pin.solvers.swivel`): two
-   candidates at that height; the branch is chosen by continuity (nearest
-   the previous elbow), else by the hint ``initial``, else inside the
-   limits and nearest the limits' centre.
+   candidates at that height (mirror images about the vertical plane through
+   the shoulder-wrist line). The branch is chosen by continuity — the
+   candidate nearest the elbow extrapolated (quadratically, in sample index)
+   from the last three chosen elbows, so passes through the top or bottom of
+   the circle, where the candidates meet, are followed — else by the hint
+   ``initial`` (the candidate whose full solution has the smaller limit
+   violation, then is nearest the hint), else the same with the limits'
+   centre as hint. Sampling is assumed uniform; missing samples count as
+   steps of the extrapolation (up to :data:`HISTORY_SPAN` samples back).
 3. **Seven angles** in the product-of-exponentials form of the URDF,
    ``R(q) = Rot(b1, q1) ... Rot(b7, q7) R(0)`` with ``b_i`` the joint axes
    at ``q = 0`` in the base frame: the elbow angle from the law of cosines
@@ -46,10 +52,18 @@ free first angle keeps its reference value). ``Estimate.extra`` has every
 flag as a bit of ``"flags"`` (1 reach, 2 swivel unobservable, 4 height, 8
 shoulder singular, 16 distal singular, 32 missing).
 
-The batch :func:`estimate` is vectorised with numpy over samples; the
-choices that need the previous estimate (a held swivel, a tie, a
-singularity) are rare and redone one by one with the same scalar kernel
-that :class:`AnalyticEstimator` uses, so batch and streaming agree.
+The batch :func:`estimate` is vectorised with numpy over samples (blocks
+of ``chunk_size``); the few samples whose result depends on the previous one
+in a way the vectorised pass cannot know (the candidates nearly meeting, a
+held swivel, a limit tie, a singularity) are redone one by one with the same
+scalar kernel that :class:`AnalyticEstimator` uses, so batch and streaming
+agree to rounding (same operations in the same order).
+
+Per-sample estimation: ``estimate(arm, recording, initial=Q)`` with ``Q`` of
+shape (N, 7) (or ``independent=True``) treats every sample on its own with
+its own hint. One sample has two exact solutions (the two candidates); the
+hint decides, so near the top or bottom of the circle a hint far from the
+truth can select the mirror solution (exact for the measurements as well).
 """
 
 from __future__ import annotations
@@ -70,12 +84,27 @@ from .swivel import (
     SWIVEL_TOLERANCE,
     VECTOR,
     Geometry,
+    SwivelCircle,
     as_points,
     candidates_kernel,
     circle_kernel,
+    elbow_candidates,
     geometry,
+    swivel_circle,
     transport_kernel,
 )
+
+__all__ = [
+    "AnalyticEstimator",
+    "SwivelCircle",
+    "angles_from_elbow",
+    "elbow_candidates",
+    "elbow_height",
+    "estimate",
+    "height_noise_gain",
+    "swivel_circle",
+    "wrist_from_hand",
+]
 
 #: Default of ``singular_tolerance``: sine of the angle between the first and
 #: third axis of a three-axis group below which the group is singular.
@@ -544,7 +573,11 @@ def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
 
 
 def _take(idx, n, m, c4, s4m, rot, ref):
-    sub = lambda t: tuple(x[idx] if isinstance(x, np.ndarray) and x.ndim else x for x in t)  # noqa: E731
+    """The samples ``idx`` of the vectorised inputs (scalars stay scalars)."""
+
+    def sub(t):
+        return tuple(x[idx] if isinstance(x, np.ndarray) and x.ndim else x for x in t)
+
     return sub(n), sub(m), c4[idx], s4m[idx], sub(rot), sub(ref)
 
 
@@ -582,10 +615,6 @@ def _status(flags: int) -> str:
     if flags & (FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR):
         return "euler_singular"
     return "ok"
-
-
-def _wrapped_abs(x: float) -> float:
-    return abs((x + _PI) % _TWO_PI - _PI)
 
 
 #: Chosen elbows at most this many samples old are extrapolated (across missing samples).
@@ -839,32 +868,9 @@ class AnalyticEstimator:
 
 
 # ----------------------------------------------------------------------- batch
-def _scan_labels(first: int, f0: np.ndarray, f1: np.ndarray) -> np.ndarray:
-    """Labels ``l_0 = first``, ``l_j = f_{l_{j-1}}(j)`` for maps given by ``f0[j]``, ``f1[j]`` (j >= 1).
-
-    Each map on {0, 1} is the identity, a swap or a constant; a constant
-    restarts the chain, swaps flip it: a vectorised prefix over the maps.
-    """
-    n = f0.shape[0]
-    const = f0 == f1
-    const[0] = True
-    base = f0.astype(np.int64)
-    base[0] = first
-    swap = (~const) & (f0 == 1)
-    swap[0] = False
-    cs = np.cumsum(swap)
-    pos = np.where(const, np.arange(n), 0)
-    last = np.maximum.accumulate(pos)
-    return (base[last] + cs - cs[last]) % 2
-
-
 def _sq(ax, ay, az, bx, by, bz):
     dx, dy, dz = ax - bx, ay - by, az - bz
     return dx * dx + dy * dy + dz * dz
-
-
-def _f(x) -> float:
-    return float(x)
 
 
 def _circ_at(circ: dict, j: int) -> dict:
@@ -952,7 +958,7 @@ def estimate(
     if independent and (init is None or init.ndim == 1):
         init = np.broadcast_to(np.array(G.centre) if init is None else init, (n, 7))
     per_sample = init is not None and init.ndim == 2
-    valid = ~recording.missing
+    valid = _valid_rows(recording)
     rot_all = recording.hand_rotation()
     pos = recording.hand_position
     fa, fb = recording.acc_a, recording.acc_b
@@ -1000,7 +1006,23 @@ def estimate(
     )
 
 
+def _sel(ci: np.ndarray):
+    """A slice for a contiguous block of indices (faster indexing), else the indices."""
+    return slice(int(ci[0]), int(ci[-1]) + 1) if int(ci[-1]) - int(ci[0]) + 1 == ci.size else ci
+
+
+def _valid_rows(recording: Recording) -> np.ndarray:
+    """``~recording.missing``, faster: a row with any NaN/inf has a non-finite column sum."""
+    cols = [recording.hand_position, recording.hand_quaternion, recording.acc_a, recording.acc_b]
+    total = np.zeros(len(recording))
+    for a in cols:
+        for j in range(a.shape[1]):
+            total += a[:, j]
+    return np.isfinite(total)
+
+
 def _chunk_inputs(G, recording, rot_all, height, wrist, ci):
+    ci = _sel(ci)
     rot = rot_all[ci].reshape(-1, 9).T.copy()
     rot = tuple(rot[k] for k in range(9))
     w = wrist[ci].T.copy()
@@ -1010,6 +1032,7 @@ def _chunk_inputs(G, recording, rot_all, height, wrist, ci):
 
 
 def _store_geometry(out: _Batch, ci, circ, m0, m1) -> None:
+    ci = _sel(ci)
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
     for k, (c, a, b) in enumerate(zip((cx, cy, cz), m0, m1)):
@@ -1142,12 +1165,17 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
         G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance, need_dist=False
     )
     flags = _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
-    out.q[ci] = np.column_stack(q)
-    out.flags[ci] = flags
-    out.elbow[ci] = ch.T
-    out.m[ci] = mm.T
-    out.branch[ci] = label
-    out.swivel[ci] = np.where(np.isnan(psi), _swivel(circ, mx, my, mz), psi)
+    sel = _sel(ci)
+    out.q[sel] = np.column_stack(q)
+    out.flags[sel] = flags
+    out.elbow[sel] = ch.T
+    out.m[sel] = mm.T
+    out.branch[sel] = label
+    held = np.flatnonzero(label < 0)
+    if held.size:
+        circ_h = {"xu": tuple(c[held] for c in circ["xu"]), "yu": tuple(c[held] for c in circ["yu"])}
+        psi[held] = _swivel(circ_h, mx[held], my[held], mz[held])
+    out.swivel[sel] = psi
     # Samples whose angles depend on the previous estimate: redo them in order
     # with the scalar kernel (same elbow choice, the previous q as reference).
     for j in np.flatnonzero(special | tie):
@@ -1183,14 +1211,15 @@ def _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, 
     mx, my, mz = (np.where(take_b, y, x) for x, y in zip(m0, m1))
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
-    out.q[ci] = q
-    out.flags[ci] = (
+    sel = _sel(ci)
+    out.q[sel] = q
+    out.flags[sel] = (
         _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
     )
-    out.elbow[ci] = np.column_stack((cx + rho * mx, cy + rho * my, cz + rho * mz))
-    out.m[ci] = np.column_stack((mx, my, mz))
-    out.branch[ci] = take_b.astype(np.int64)
-    out.swivel[ci] = np.where(take_b, -psi0, psi0)
+    out.elbow[sel] = np.column_stack((cx + rho * mx, cy + rho * my, cz + rho * mz))
+    out.m[sel] = np.column_stack((mx, my, mz))
+    out.branch[sel] = take_b.astype(np.int64)
+    out.swivel[sel] = np.where(take_b, -psi0, psi0)
     special = unobs | a[4] | a[5] | b[4] | b[5]
     if any(G.wide):
         special[:] = True
@@ -1243,7 +1272,7 @@ def angles_from_elbow(
         raise InputError(f"wrist has {w.shape[0]} samples, elbow has {n}")
     r_all = _as_rotations(hand_rotation, n)
     G = geometry(arm)
-    opts = _Options(SWIVEL_TOLERANCE, singular_tolerance)
+    _Options(SWIVEL_TOLERANCE, singular_tolerance)  # validates singular_tolerance
     prev = None
     if previous is not None:
         prev = np.asarray(previous, dtype=float)
@@ -1294,6 +1323,5 @@ def angles_from_elbow(
             q_out[i] = sol[0]
             fl = flags[i] & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
             flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
-    del opts
     status = np.array([_status(int(f)) for f in range(64)])[flags]
     return q_out, status
