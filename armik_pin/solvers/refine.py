@@ -45,7 +45,7 @@ algorithm in numpy) are in ``benchmarks/bench_refine.py``.
 
 Seed. The closed-form solution projected into the limits or the previous
 sample's solution, whichever has the lower merit; the multiplier of the
-height starts from the previous solve's. In batch mode runs of consecutive
+height, the merit's penalty and the damping start from the previous solve's. In batch mode runs of consecutive
 samples that need a solve are processed like the streaming estimator (the
 j-th sample of every run together), so both give the same numbers. When the
 closed-form solution is inside the limits and consistent (hand pose and
@@ -171,7 +171,9 @@ class RefineResult:
             the limits, (N,) bool.
         iterations: Levenberg–Marquardt iterations, (N,).
         converged: Whether each solve met its stopping test, (N,) bool.
-        multiplier: Multiplier of the height equality [1/m in cost units], (N,).
+        multiplier: Multiplier of the height equality [cost/m], (N,).
+        warm: Solver state to warm-start a following, similar problem
+            (multiplier, merit penalty, damping and its floor), (N, 4).
     """
 
     q: np.ndarray
@@ -181,6 +183,19 @@ class RefineResult:
     iterations: np.ndarray
     converged: np.ndarray
     multiplier: np.ndarray
+    warm: np.ndarray
+
+
+def _rows(x: npt.ArrayLike, n: int | None, width: int, name: str) -> np.ndarray:
+    """``x`` as a float array of shape (n, width) (a single row may be given flat)."""
+    arr = np.asarray(x, dtype=float)
+    if arr.size == width and (n is None or n == 1):
+        return arr.reshape(1, width)
+    count = arr.shape[0] if arr.ndim else 0
+    if (n is not None and count != n) or arr.size != count * width:
+        want = f"({n if n is not None else 'N'}, {width})" if width != 9 else f"({n if n is not None else 'N'}, 3, 3)"
+        raise InputError(f"{name} must have shape {want}, got {arr.shape}")
+    return arr.reshape(count, width)
 
 
 class _Evaluator:
@@ -282,7 +297,10 @@ class RefinementProblem:
         self._height = ca.Function("height_error", [q, par], [ca.densify(con)], ["q", "p"], ["c"])
         self._fc = ca.Function("cost_height", [q, par], [f, con], ["q", "p"], ["f", "c"])
         self._iterate = self._compile(self._iteration(step, par.shape[0]), jit)
-        self._err = ca.Function("hand_error", [q, par], [ca.densify(e), ca.densify(con)], ["q", "p"], ["e", "c"])
+        # Hand-pose error, height error and cost (without the height) in one function.
+        self._err = self._compile(
+            ca.Function("hand_error", [q, par], [ca.densify(e), ca.densify(con), ca.densify(f)], ["q", "p"], ["e", "c", "f"]), jit
+        )
         self._evaluators: dict[tuple[str, int], _Evaluator] = {}
         self.h_min, self.h_max = self._height_range()
 
@@ -378,7 +396,7 @@ class RefinementProblem:
             np.asarray(height, dtype=float).reshape(n),
             np.zeros((n, 7)),
         )
-        e, c = self._evaluator("err", n)(q, par)
+        e, c, _ = self._evaluator("err", n)(q, par)
         return e.copy(), c[:, 0].copy()
 
     def cost(
@@ -416,7 +434,7 @@ class RefinementProblem:
         height: npt.ArrayLike,
         q_prev: npt.ArrayLike | None = None,
         alternative: npt.ArrayLike | None = None,
-        multiplier: npt.ArrayLike | None = None,
+        warm: npt.ArrayLike | None = None,
     ) -> RefineResult:
         """Solve N refinement problems together (vectorised).
 
@@ -429,8 +447,9 @@ class RefinementProblem:
             alternative: Second starting configurations [rad], (N, 7) (e.g.
                 the previous solutions); per sample, the start with the
                 lower merit is used.
-            multiplier: Starting multipliers of the height equality, (N,)
-                (a warm start, e.g. the previous sample's; default 0).
+            warm: Solver state of a previous, similar solve
+                (``RefineResult.warm``, (N, 4)), e.g. the previous sample's;
+                default: multiplier 0, cold damping.
 
         Returns:
             The solutions, inside the limits.
@@ -439,15 +458,16 @@ class RefinementProblem:
             InputError: Shapes do not match or values are not finite.
             SolverError: The CasADi evaluation failed.
         """
-        seed = np.atleast_2d(np.asarray(seed, dtype=float))
+        seed = _rows(seed, None, 7, "seed")
         n = seed.shape[0]
-        pos = np.asarray(hand_position, dtype=float).reshape(n, 3)
-        rot = np.asarray(hand_rotation, dtype=float).reshape(n, 3, 3)
-        h_meas = np.asarray(height, dtype=float).reshape(n)
-        prev = seed if q_prev is None else np.asarray(q_prev, dtype=float).reshape(n, 7)
-        for name, arr in (("seed", seed), ("hand_position", pos), ("hand_rotation", rot), ("height", h_meas), ("q_prev", prev)):
-            if not np.all(np.isfinite(arr)):
-                raise InputError(f"{name} is not finite; missing samples must be removed before solve()")
+        pos = _rows(hand_position, n, 3, "hand_position")
+        rot = _rows(hand_rotation, n, 9, "hand_rotation").reshape(n, 3, 3)
+        h_meas = _rows(height, n, 1, "height")[:, 0]
+        prev = seed if q_prev is None else _rows(q_prev, n, 7, "q_prev")
+        if not math.isfinite(float(seed.sum() + pos.sum() + rot.sum() + h_meas.sum() + prev.sum())):
+            for name, arr in (("seed", seed), ("hand_position", pos), ("hand_rotation", rot), ("height", h_meas), ("q_prev", prev)):
+                if not np.all(np.isfinite(arr)):
+                    raise InputError(f"{name} is not finite; missing samples must be removed before solve()")
         # The reachable height nearest the measurement (equal to it when reachable):
         # the smallest slack, i.e. the limit of an infinitely heavy slack weight.
         # (A hair inside the extremes, where the height's gradient vanishes
@@ -457,26 +477,26 @@ class RefinementProblem:
         par = self._params(pos, rot, h_target, prev)
         start = np.clip(seed, self.lower, self.upper)
         if alternative is not None:
-            alt = np.clip(np.asarray(alternative, dtype=float).reshape(n, 7), self.lower, self.upper)
+            alt = np.clip(_rows(alternative, n, 7, "alternative"), self.lower, self.upper)
             if not np.all(np.isfinite(alt)):
                 raise InputError("alternative is not finite")
             start = np.where((self._merit(alt, par) < self._merit(start, par))[:, None], alt, start)
-        lam0 = np.zeros(n) if multiplier is None else np.nan_to_num(np.asarray(multiplier, dtype=float).reshape(n))
-        q, iters, converged, lam = self._lm(start, par, lam0)
+        warm0 = None if warm is None else _rows(warm, n, 4, "warm")
+        q, iters, converged, state = self._lm(start, par, warm0)
         e, c = self.errors(q, pos, rot, h_meas)
         slack = (h_meas < self.h_min + margin) | (h_meas > self.h_max - margin)
-        return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=lam)
+        return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=state[:, 0].copy(), warm=state[:, [0, 1, 2, 5]].copy())
 
     def _merit(self, q: np.ndarray, par: np.ndarray) -> np.ndarray:
         """The solver's objective ``½‖[r; c / σ_s]‖²`` at configurations inside the limits, (N,)."""
-        f, _, _, _, c, _ = self._evaluator("step", q.shape[0])(q, np.concatenate([par, np.zeros((q.shape[0], 1))], axis=1))
+        _, c, f = self._evaluator("err", q.shape[0])(q, par)
         return f[:, 0] + np.abs(c[:, 0]) / HEIGHT_SLACK_STD
 
     def _iteration(self, step: ca.Function, npar: int) -> ca.Function:
         """One solver iteration for one sample as an expanded SX function.
 
         Inputs: ``q`` (7) inside the limits, ``state`` = (λ, ν, μ, growth,
-        active), ``p`` the sample's parameters. Outputs: the new ``q`` and
+        active, floor of μ), ``p`` the sample's parameters. Outputs: the new ``q`` and
         ``state`` and ``info`` = (accepted, step [rad], merit decrease,
         merit, height error at the new ``q`` [m], predicted decrease).
 
@@ -501,9 +521,9 @@ class RefinementProblem:
         lo = ca.DM(self.lower)
         hi = ca.DM(self.upper)
         q = ca.SX.sym("q", 7)
-        state = ca.SX.sym("state", 5)
+        state = ca.SX.sym("state", 6)
         par = ca.SX.sym("p", npar)
-        lam, nu, mu, grow, active = (state[i] for i in range(5))
+        lam, nu, mu, grow, active, mu_floor = (state[i] for i in range(6))
         f, g, hess, dsc, c, a = step(q, ca.vertcat(par, lam))
         hess = ca.reshape(hess, 7, 7)
         floor = 1e-10 * (1.0 + ca.mmax(dsc))
@@ -558,22 +578,34 @@ class RefinementProblem:
         accept = ca.logic_and(actual > 0, active > 0)
         rho = actual / ca.if_else(predicted > 0, predicted, ca.inf)
         gain = ca.fmax(1.0 / 3.0, 1 - (2 * ca.fmin(ca.fmax(rho, 0), 1) - 1) ** 3)
-        mu_new = ca.fmin(ca.fmax(ca.if_else(accept, mu * gain, mu * grow), 1e-12), 1e15)
+        # A QP step that does not even predict a decrease means negative
+        # curvature left in H + μD: μ was too small — remember it as a floor
+        # (halved after each success) and grow fast.
+        indefinite = predicted <= 0
+        floor_new = ca.if_else(indefinite, ca.fmax(mu_floor, 2 * mu), ca.if_else(accept, ca.fmax(0.5 * mu_floor, 1e-12), mu_floor))
+        mu_new = ca.if_else(accept, ca.fmax(mu * gain, floor_new), ca.if_else(indefinite, 10 * mu, mu * grow))
+        mu_new = ca.fmin(ca.fmax(mu_new, 1e-12), 1e15)
         new_state = ca.vertcat(
             ca.if_else(accept, lam_new, lam),
             ca.if_else(active > 0, nu_new, nu),
             ca.if_else(active > 0, mu_new, mu),
             ca.if_else(accept, 2.0, 2.0 * grow),
             active,
+            ca.if_else(active > 0, floor_new, mu_floor),
         )
         info = ca.vertcat(accept, ca.mmax(ca.fabs(dq)), actual, merit, ca.if_else(accept, c_t, c), predicted)
         return ca.Function("refine_iteration", [q, state, par], [ca.if_else(accept, q_t, q), new_state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
 
-    def _lm(self, q: np.ndarray, par: np.ndarray, lam0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Run :meth:`_iteration` on every sample until each has converged (batched, zero-copy)."""
+    def _lm(self, q: np.ndarray, par: np.ndarray, warm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Run :meth:`_iteration` on every sample until each has converged (batched, zero-copy).
+
+        The samples still iterating are kept compacted (one mapped call per
+        iteration for all of them); a sample stops when the step, the
+        achieved or the predicted decrease of the merit is below its
+        rounding level with the height met, or when the damping saturates.
+        """
         n = q.shape[0]
-        state = np.zeros((n, 5))
-        state[:, 0] = lam0
+        state = np.zeros((n, 6))
         # ν: penalty of the height in the merit [cost/m], from the first
         # moment on at least the cost of moving the hand by 1 m, so a step
         # cannot trade the height for the hand pose before λ is known.
@@ -581,27 +613,44 @@ class RefinementProblem:
         state[:, 2] = 1e-8  # μ
         state[:, 3] = 2.0  # growth
         state[:, 4] = 1.0  # active
-        iters = np.zeros(n, dtype=int)
+        state[:, 5] = 1e-12  # floor of μ
+        if warm is not None:
+            cold = ~np.all(np.isfinite(warm), axis=1)
+            warm = np.where(cold[:, None], [0.0, 0.0, 1e-8, 1e-12], warm)
+            state[:, 0] = warm[:, 0]
+            # the penalty restarts from the multiplier, not from the previous
+            # solve's (possibly inflated) penalty
+            state[:, 1] = np.maximum(state[:, 1], 2.0 * np.abs(state[:, 0]))
+            state[:, 5] = np.clip(warm[:, 3], 1e-12, 1e12)
+            state[:, 2] = np.clip(warm[:, 2], state[:, 5], 1e12)
+        iters = np.full(n, self.max_iter)
         converged = np.zeros(n, dtype=bool)
         idx = np.arange(n)
-        for _ in range(self.max_iter):
-            k = idx.size
-            if k == 0:
-                break
-            qn, sn, info = self._evaluator("iterate", k)(q[idx], state[idx], par[idx])
-            q[idx] = qn
-            state[idx] = sn
-            iters[idx] += 1
+        qa, sa, pa = q.copy(), state.copy(), par
+        ev = self._evaluator("iterate", n)
+        for it in range(1, self.max_iter + 1):
+            qn, sn, info = ev(qa, sa, pa)
+            qa, sa = qn.copy(), sn.copy()
             accepted, step, actual, merit, cnew, predicted = info.T
             # Nothing left to gain: the step, the achieved or the predicted
             # decrease is below the merit's rounding level (ν|c| at ~1e-16 |c|).
-            floor = 1e-13 * np.abs(merit) + 1e-16 * sn[:, 1]
+            floor = 4e-15 * np.abs(merit) + 1e-16 * sa[:, 1]
             tiny = (step <= 1e-10) | ((accepted > 0) & (actual <= floor)) | (predicted <= floor)
-            stalled = sn[:, 2] >= 1e15
+            stalled = sa[:, 2] >= 1e15
             done = (tiny & (np.abs(cnew) <= 1e-12)) | stalled | (step <= 1e-14)
-            converged[idx[done & ~stalled & (np.abs(cnew) <= 1e-9)]] = True
-            idx = idx[~done]
-        return q, iters, converged, state[:, 0].copy()
+            if done.any():
+                fin = idx[done]
+                q[fin], state[fin], iters[fin] = qa[done], sa[done], it
+                converged[fin] = ~stalled[done] & (np.abs(cnew[done]) <= 1e-9)
+                keep = ~done
+                idx = idx[keep]
+                if idx.size == 0:
+                    break
+                qa, sa, pa = qa[keep], sa[keep], pa[keep]
+                ev = self._evaluator("iterate", idx.size)
+        if idx.size:
+            q[idx], state[idx] = qa, sa
+        return q, iters, converged, state
 
 # ----------------------------------------------------------------- estimators
 _PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -623,11 +672,20 @@ def _options(arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol:
     return problem_for(arm, pose_noise, prior_std, height_tol, max_iter), float(consistent_tol)
 
 
-def _consistent(problem: RefinementProblem, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Whether closed-form configurations are inside the limits and meet pose and height to ``tol``."""
-    e, c = problem.errors(q, pos, rot, h)
-    ok = problem.arm.within_limits(q) & (np.abs(c) <= tol) & np.all(np.abs(e) <= tol, axis=1)
-    return ok, e, c
+def _consistent(problem: RefinementProblem, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray, status: np.ndarray, tol: float) -> np.ndarray:
+    """Whether closed-form configurations are inside the limits and meet pose and height to ``tol``.
+
+    A closed-form ``"ok"`` sample meets both by construction (to rounding,
+    ~1e-15; checked by the analytic method's tests), so only the other
+    statuses are evaluated.
+    """
+    inside = problem.arm.within_limits(q)
+    ok = inside & (status == "ok")
+    other = np.flatnonzero(inside & (status != "ok"))
+    if other.size:
+        e, c = problem.errors(q[other], pos[other], rot[other], h[other])
+        ok[other] = (np.abs(c) <= tol) & np.all(np.abs(e) <= tol, axis=1)
+    return ok
 
 
 def _refined_status(seed_status: np.ndarray, height_residual: np.ndarray, height_tol: float) -> np.ndarray:
@@ -705,9 +763,9 @@ def estimate(
     refined = np.zeros(n, dtype=bool)
     converged = np.ones(n, dtype=bool)
     if vi.size:
-        ok, e, c = _consistent(problem, q0[vi], pos[vi], rot[vi], h[vi], tol)
+        ok = _consistent(problem, q0[vi], pos[vi], rot[vi], h[vi], st0[vi], tol)
         q[vi] = q0[vi]
-        hand_res[vi], height_res[vi] = e, c
+        hand_res[vi], height_res[vi] = problem.errors(q0[vi], pos[vi], rot[vi], h[vi])
         need = vi[~ok]
         refined[need] = True
         if need.size:
@@ -725,12 +783,14 @@ def estimate(
             res_c = np.empty(n)
             res_it = np.zeros(n, dtype=int)
             res_conv = np.zeros(n, dtype=bool)
-            lam_of = np.zeros(n)
+            warm_of = np.zeros((n, 4))
 
-            def run(samples, prev, lam0):
-                res = problem.solve(base[samples], pos[samples], rot[samples], h[samples], q_prev=prev, alternative=prev, multiplier=lam0)
+            def run(samples, prev, warm):
+                res = problem.solve(base[samples], pos[samples], rot[samples], h[samples], q_prev=prev, alternative=prev, warm=warm)
                 res_q[samples], res_e[samples], res_c[samples] = res.q, res.hand_residual, res.height_residual
-                res_it[samples], res_conv[samples], lam_of[samples] = res.iterations, res.converged, res.multiplier
+                res_it[samples], res_conv[samples] = res.iterations, res.converged
+                # a solve that did not converge passes no warm start on (cold: NaN)
+                warm_of[samples] = np.where(res.converged[:, None], res.warm, np.nan)
                 q[samples] = res.q
 
             if waves is not None:
@@ -740,7 +800,7 @@ def estimate(
                 # Runs of consecutive samples that need a solve are processed
                 # like the streaming estimator: the j-th sample of every run
                 # together, each continuing from its predecessor's solution
-                # (start, previous-solution term and multiplier) — the same
+                # (start, previous-solution term and solver state) — the same
                 # numbers as RefinedEstimator, vectorised over runs.
                 order = np.searchsorted(vi, need)
                 breaks = np.flatnonzero(np.diff(order) != 1) + 1
@@ -758,11 +818,11 @@ def estimate(
                     if j == 0:
                         pj = pred[live]
                         prev = np.where((pj >= 0)[:, None], np.where(np.isfinite(q[np.maximum(pj, 0)]), q[np.maximum(pj, 0)], first), first)
-                        lam0 = None
+                        warm = None
                     else:
                         before = runs_arr[live, j - 1]
-                        prev, lam0 = q[before], lam_of[before]
-                    run(samples, prev, lam0)
+                        prev, warm = q[before], warm_of[before]
+                    run(samples, prev, warm)
             hand_res[need], height_res[need] = res_e[need], res_c[need]
             iterations[need] = res_it[need]
             converged[need] = res_conv[need]
@@ -831,7 +891,7 @@ class RefinedEstimator:
         """Forget the previous samples."""
         self._analytic.reset()
         self._prev = self._initial
-        self._lam = 0.0
+        self._warm = None
         self.last = None
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike) -> tuple[np.ndarray, str]:
@@ -856,13 +916,13 @@ class RefinedEstimator:
         rot = np.asarray(r, dtype=float).reshape(1, 3, 3)
         h = np.array([self._analytic.height])
         q0 = q0.reshape(1, 7)
-        ok, _, _ = _consistent(self.problem, q0, pos, rot, h, self._tol)
-        if ok[0]:
+        if (st == "ok" and self.arm.within_limits(q0[0])) or _consistent(self.problem, q0, pos, rot, h, np.array([st]), self._tol)[0]:
             self._prev = q0[0]
+            self._warm = None  # a new run of solves starts cold (as in batch mode)
             return q0[0], st
         prev = self._prev if self._prev is not None else np.clip(q0[0], self.arm.lower, self.arm.upper)
-        res = self.problem.solve(q0, pos, rot, h, q_prev=prev[None], alternative=prev[None], multiplier=np.array([self._lam]))
+        res = self.problem.solve(q0, pos, rot, h, q_prev=prev[None], alternative=prev[None], warm=self._warm)
         self.last = res
         self._prev = res.q[0]
-        self._lam = float(res.multiplier[0])
+        self._warm = res.warm if res.converged[0] else None
         return res.q[0].copy(), str(_refined_status(np.array([st], dtype=object), res.height_residual, self.problem.height_tol)[0])
