@@ -312,6 +312,11 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
         q1 = xp.atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
         q3 = xp.atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
         out.append((q1, E.gamma + sign * delta, q3))
+        if E.orthogonal:
+            # a1 ⟂ a2 ⟂ a3: Rot(a1, π) Rot(a3, π) = Rot(a2, 2 gamma), so the second
+            # solution is (q1 + π, 2 gamma - q2, q3 + π)
+            out.append((q1 + _PI, E.gamma - delta, q3 + _PI))
+            break
     return out[0], out[1], sing
 
 
@@ -373,24 +378,36 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
         qq = xp.sqrt(py * py + G.a * G.a)
         yh, zh = py / qq, G.a / qq
     dinv = 1.0 / xp.sqrt(px * px + qq * qq)
-    # Local triad in the elbow basis (columns of L): n0, m0, k0.
+    # Local triad in the elbow basis (columns of L): n0, m0, k0 = (0, zh, -yh).
     n0 = (px * dinv, qq * yh * dinv, qq * zh * dinv)
     m0 = (qq * dinv, -px * yh * dinv, -px * zh * dinv)
     k0 = (0.0, zh, -yh)
     nx, ny, nz = n
     mx, my, mz = m
     kx, ky, kz = ny * mz - nz * my, nz * mx - nx * mz, nx * my - ny * mx
+    planar = G.planar
+
+    def lt(v0, v1, v2):
+        """L^T v (in the elbow basis; the planar elbow has n0_z = m0_z = 0, k0 = (0, 0, -sigma))."""
+        if planar:
+            return n0[0] * v0 + n0[1] * v1, m0[0] * v0 + m0[1] * v1, -yh * v2
+        return (
+            n0[0] * v0 + n0[1] * v1 + n0[2] * v2,
+            m0[0] * v0 + m0[1] * v1 + m0[2] * v2,
+            zh * v1 - yh * v2,
+        )
+
+    def lv(c1, c2, c3):
+        """L c (elbow basis)."""
+        if planar:
+            return n0[0] * c1 + m0[0] * c2, n0[1] * c1 + m0[1] * c2, -yh * c3
+        return n0[0] * c1 + m0[0] * c2, n0[1] * c1 + m0[1] * c2 + zh * c3, n0[2] * c1 + m0[2] * c2 - yh * c3
+
     # --- shoulder: S = W L^T E^T; u = S b3, x = S^T b1
-    b3 = G.b_basis[2]
-    l1 = n0[0] * b3[0] + n0[1] * b3[1] + n0[2] * b3[2]
-    l2 = m0[0] * b3[0] + m0[1] * b3[1] + m0[2] * b3[2]
-    l3 = k0[1] * b3[1] + k0[2] * b3[2]
+    l1, l2, l3 = lt(*G.b_basis[2])
     ux, uy, uz = l1 * nx + l2 * mx + l3 * kx, l1 * ny + l2 * my + l3 * ky, l1 * nz + l2 * mz + l3 * kz
     b1x, b1y, b1z = G.b[0]
-    mu1, mu2, mu3 = nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z
-    v0 = n0[0] * mu1 + m0[0] * mu2
-    v1 = n0[1] * mu1 + m0[1] * mu2 + k0[1] * mu3
-    v2 = n0[2] * mu1 + m0[2] * mu2 + k0[2] * mu3
+    v0, v1, v2 = lv(nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z)
     e0, e1, e2 = G.basis_rows
     xx = e0[0] * v0 + e0[1] * v1 + e0[2] * v2
     xy = e1[0] * v0 + e1[1] * v1 + e1[2] * v2
@@ -407,16 +424,10 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     zx = r00 * h0 + r01 * h1 + r02 * h2
     zy = r10 * h0 + r11 * h1 + r12 * h2
     zz = r20 * h0 + r21 * h1 + r22 * h2
-    z1, z2, z3 = nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz
-    t0 = n0[0] * z1 + m0[0] * z2
-    t1 = n0[1] * z1 + m0[1] * z2 + k0[1] * z3
-    t2 = n0[2] * z1 + m0[2] * z2 + k0[2] * z3
+    t0, t1, t2 = lv(nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz)
     dux, duy, duz = t0 * cq4 + t1 * sq4, -t0 * sq4 + t1 * cq4, t2
     b5 = G.b_basis[4]
-    be0, be1, be2 = b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2]
-    g1 = n0[0] * be0 + n0[1] * be1 + n0[2] * be2
-    g2 = m0[0] * be0 + m0[1] * be1 + m0[2] * be2
-    g3 = k0[1] * be1 + k0[2] * be2
+    g1, g2, g3 = lt(b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2])
     wx, wy, wz = g1 * nx + g2 * mx + g3 * kx, g1 * ny + g2 * my + g3 * ky, g1 * nz + g2 * mz + g3 * kz
     hx = r00 * wx + r10 * wy + r20 * wz
     hy = r01 * wx + r11 * wy + r21 * wz
