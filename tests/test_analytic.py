@@ -220,7 +220,19 @@ def _round_trip(arm, name, n, seed, perturb):
 
 
 @pytest.mark.parametrize(
-    "name", ["shipped", "y_up", "shoulder_offset", "hand_offset", "left", "unaligned", "whole_body", "combined", "elbow_offset"]
+    "name",
+    [
+        "shipped",
+        "y_up",
+        "shoulder_offset",
+        "hand_offset",
+        "left",
+        "unaligned",
+        "whole_body",
+        "whole_body_left",
+        "combined",
+        "elbow_offset",
+    ],
 )
 def test_random_round_trip_every_angle_back(arms, name):
     arm = arms[name]
