@@ -851,6 +851,9 @@ class AnalyticEstimator:
         Returns:
             (q [rad] shape (7,), status). A non-finite input gives NaN angles
             and ``"missing"`` and leaves the state unchanged.
+
+        Samples are taken as equally spaced in time: every call, a missing
+        sample too, is one step of the elbow prediction that picks the branch.
         """
         p, rot = _hand_pose_floats(hand_pose)
         fa = _acc_floats(acc_a, "acc_a")
