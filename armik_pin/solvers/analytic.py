@@ -646,9 +646,12 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
         t = float(k)
         if len(hist) == 3:
             (t1, a), (t2, b), (t3, c) = hist
-            w1 = (t - t2) * (t - t3) / ((t1 - t2) * (t1 - t3))
-            w2 = (t - t1) * (t - t3) / ((t2 - t1) * (t2 - t3))
-            w3 = (t - t1) * (t - t2) / ((t3 - t1) * (t3 - t2))
+            if t3 == k - 1 and t1 == k - 3:
+                w1, w2, w3 = 1.0, -3.0, 3.0  # consecutive samples (what the formula gives exactly)
+            else:
+                w1 = (t - t2) * (t - t3) / ((t1 - t2) * (t1 - t3))
+                w2 = (t - t1) * (t - t3) / ((t2 - t1) * (t2 - t3))
+                w3 = (t - t1) * (t - t2) / ((t3 - t1) * (t3 - t2))
             px = w1 * a[0] + w2 * b[0] + w3 * c[0]
             py = w1 * a[1] + w2 * b[1] + w3 * c[1]
             pz = w1 * a[2] + w2 * b[2] + w3 * c[2]
@@ -734,9 +737,8 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
 def _hand_pose_floats(hand_pose):
     """(position 3-tuple, rotation 9-tuple row-major) from an SE3 or (position, quaternion xyzw)."""
     if isinstance(hand_pose, pin.SE3):
-        p = hand_pose.translation.tolist()
-        r = hand_pose.rotation.tolist()
-        return p, (*r[0], *r[1], *r[2])
+        r0, r1, r2, _ = hand_pose.homogeneous.tolist()
+        return (r0[3], r1[3], r2[3]), (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
     try:
         pos, quat = hand_pose
         p = [float(v) for v in pos]
@@ -864,7 +866,9 @@ class AnalyticEstimator:
         if not math.isfinite(total):
             return np.array(self._nan), "missing"
         ref = self._prev_q if self._prev_q is not None else self._hint
-        hist = [h for h in self._hist if k - h[0] <= HISTORY_SPAN]
+        hist = self._hist
+        if hist and k - hist[0][0] > HISTORY_SPAN:
+            hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
         out = _step_scalar(
             self._g, self._opts, self._ca, self._cb, p, rot, fa, fb,
             self._prev_e, hist, k, self._prev_m, ref, self._hint_elbow,

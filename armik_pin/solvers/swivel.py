@@ -74,6 +74,10 @@ class _Scalar:
         return a if c else b
 
     @staticmethod
+    def where3(c, a, b):
+        return a if c else b
+
+    @staticmethod
     def clip(x, lo, hi):
         return lo if x < lo else (hi if x > hi else x)
 
@@ -100,6 +104,10 @@ class _Vector:
     @staticmethod
     def clip(x, lo, hi):
         return np.minimum(np.maximum(x, lo), hi)
+
+    @staticmethod
+    def where3(c, a, b):
+        return tuple(np.where(c, x, y) for x, y in zip(a, b))
 
 
 SCALAR = _Scalar()
@@ -246,9 +254,7 @@ def circle_kernel(xp, G: Geometry, wx, wy, wz):
     ok = d > 1e-12
     inv = 1.0 / xp.maximum(d, 1e-12)
     ux, uy, uz = G.up
-    nx = xp.where(ok, dx * inv, -ux)
-    ny = xp.where(ok, dy * inv, -uy)
-    nz = xp.where(ok, dz * inv, -uz)
+    nx, ny, nz = xp.where3(ok, (dx * inv, dy * inv, dz * inv), (-ux, -uy, -uz))
     dc = xp.clip(d, G.d_min, G.d_max)
     reach = xp.abs(dc - d) > CLAMP_TOLERANCE
     lu, lf, rf = G.l_u, G.l_f, G.r_f
@@ -268,9 +274,7 @@ def circle_kernel(xp, G: Geometry, wx, wy, wz):
     fd = fx * nx + fy * ny + fz * nz
     gx, gy, gz = fx - fd * nx, fy - fd * ny, fz - fd * nz
     ginv = 1.0 / xp.maximum(xp.sqrt(gx * gx + gy * gy + gz * gz), 1e-12)
-    xux = xp.where(tok, -tx * tinv, gx * ginv)
-    xuy = xp.where(tok, -ty * tinv, gy * ginv)
-    xuz = xp.where(tok, -tz * tinv, gz * ginv)
+    xux, xuy, xuz = xp.where3(tok, (-tx * tinv, -ty * tinv, -tz * tinv), (gx * ginv, gy * ginv, gz * ginv))
     yux, yuy, yuz = ny * xuz - nz * xuy, nz * xux - nx * xuz, nx * xuy - ny * xux
     return {
         "n": (nx, ny, nz),
