@@ -468,24 +468,39 @@ class RefinementProblem:
             for name, arr in (("seed", seed), ("hand_position", pos), ("hand_rotation", rot), ("height", h_meas), ("q_prev", prev)):
                 if not np.all(np.isfinite(arr)):
                     raise InputError(f"{name} is not finite; missing samples must be removed before solve()")
+        par = self._prepare(pos, rot, h_meas, prev)
+        alt = None
+        if alternative is not None:
+            alt = _rows(alternative, n, 7, "alternative")
+            if not np.all(np.isfinite(alt)):
+                raise InputError("alternative is not finite")
+        q, iters, converged, state = self._solve_core(seed, alt, par, None if warm is None else _rows(warm, n, 4, "warm"))
+        e, c = self.errors(q, pos, rot, h_meas)
+        margin = self._margin()
+        slack = (h_meas < self.h_min + margin) | (h_meas > self.h_max - margin)
+        return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=state[:, 0].copy(), warm=state[:, [0, 1, 2, 5]].copy())
+
+    def _margin(self) -> float:
+        return min(_SLACK_MARGIN, 0.25 * self.height_tol)
+
+    def _prepare(self, pos: np.ndarray, rot: np.ndarray, h_meas: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """Parameter rows of the solver for validated inputs (height target projected into the reachable heights)."""
         # The reachable height nearest the measurement (equal to it when reachable):
         # the smallest slack, i.e. the limit of an infinitely heavy slack weight.
         # (A hair inside the extremes, where the height's gradient vanishes
         # and the equality would lose its regularity.)
-        margin = min(_SLACK_MARGIN, 0.25 * self.height_tol)
-        h_target = np.clip(h_meas, self.h_min + margin, self.h_max - margin)
-        par = self._params(pos, rot, h_target, prev)
+        margin = self._margin()
+        return self._params(pos, rot, np.clip(h_meas, self.h_min + margin, self.h_max - margin), prev)
+
+    def _solve_core(self, seed: np.ndarray, alternative: np.ndarray | None, par: np.ndarray, warm: np.ndarray | None):
+        """Solve from the better (lower merit) of two starts; inputs already validated."""
         start = np.clip(seed, self.lower, self.upper)
         if alternative is not None:
-            alt = np.clip(_rows(alternative, n, 7, "alternative"), self.lower, self.upper)
-            if not np.all(np.isfinite(alt)):
-                raise InputError("alternative is not finite")
-            start = np.where((self._merit(alt, par) < self._merit(start, par))[:, None], alt, start)
-        warm0 = None if warm is None else _rows(warm, n, 4, "warm")
-        q, iters, converged, state = self._lm(start, par, warm0)
-        e, c = self.errors(q, pos, rot, h_meas)
-        slack = (h_meas < self.h_min + margin) | (h_meas > self.h_max - margin)
-        return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=state[:, 0].copy(), warm=state[:, [0, 1, 2, 5]].copy())
+            alt = np.clip(alternative, self.lower, self.upper)
+            n = start.shape[0]
+            merit = self._merit(np.concatenate([start, alt]), np.concatenate([par, par]))
+            start = np.where((merit[n:] < merit[:n])[:, None], alt, start)
+        return self._lm(start, par, warm)
 
     def _merit(self, q: np.ndarray, par: np.ndarray) -> np.ndarray:
         """The solver's objective ``½‖[r; c / σ_s]‖²`` at configurations inside the limits, (N,)."""
@@ -784,14 +799,15 @@ def estimate(
             res_it = np.zeros(n, dtype=int)
             res_conv = np.zeros(n, dtype=bool)
             warm_of = np.zeros((n, 4))
+            par_all = np.zeros((n, _NP))
 
             def run(samples, prev, warm):
-                res = problem.solve(base[samples], pos[samples], rot[samples], h[samples], q_prev=prev, alternative=prev, warm=warm)
-                res_q[samples], res_e[samples], res_c[samples] = res.q, res.hand_residual, res.height_residual
-                res_it[samples], res_conv[samples] = res.iterations, res.converged
+                par_all[samples] = problem._prepare(pos[samples], rot[samples], h[samples], prev)
+                qs, its, conv, state = problem._solve_core(base[samples], prev, par_all[samples], warm)
+                res_q[samples], res_it[samples], res_conv[samples] = qs, its, conv
                 # a solve that did not converge passes no warm start on (cold: NaN)
-                warm_of[samples] = np.where(res.converged[:, None], res.warm, np.nan)
-                q[samples] = res.q
+                warm_of[samples] = np.where(conv[:, None], state[:, [0, 1, 2, 5]], np.nan)
+                q[samples] = qs
 
             if waves is not None:
                 for samples, prev in waves:
@@ -823,6 +839,7 @@ def estimate(
                         before = runs_arr[live, j - 1]
                         prev, warm = q[before], warm_of[before]
                     run(samples, prev, warm)
+            res_e[need], res_c[need] = problem.errors(res_q[need], pos[need], rot[need], h[need])
             hand_res[need], height_res[need] = res_e[need], res_c[need]
             iterations[need] = res_it[need]
             converged[need] = res_conv[need]
