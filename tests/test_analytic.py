@@ -607,3 +607,13 @@ def test_joint_range_wider_than_a_turn_keeps_continuity(tmp_path):
     assert np.abs(qs - est.q).max() < 1e-12
     ind = estimate(arm, rec, initial=q)  # each sample on its own: nearest its hint
     assert np.abs(ind.q - q).max() < 1e-8
+
+
+def test_estimate_rejects_unknown_option(arm):
+    rec = recording_from_trajectory(arm, [0.0], np.zeros((1, 7)))
+    with pytest.raises(InputError, match="unknown option"):
+        estimate(arm, rec, swivel_tol=1e-3)
+    with pytest.raises(InputError, match="chunk_size"):
+        estimate(arm, rec, chunk_size=0)
+    with pytest.raises(InputError, match="initial"):
+        estimate(arm, rec, initial=np.zeros((2, 7)))

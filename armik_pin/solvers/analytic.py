@@ -928,15 +928,16 @@ class _Batch:
         self.swivel[i] = out.swivel
 
 
-def estimate(
-    arm,
-    recording: Recording,
-    initial: npt.ArrayLike | None = None,
-    swivel_tolerance: float = SWIVEL_TOLERANCE,
-    singular_tolerance: float = SINGULAR_TOLERANCE,
-    independent: bool = False,
-    chunk_size: int = 8192,
-) -> Estimate:
+#: Options of :func:`estimate` and their defaults.
+ESTIMATE_OPTIONS = {
+    "swivel_tolerance": SWIVEL_TOLERANCE,
+    "singular_tolerance": SINGULAR_TOLERANCE,
+    "independent": False,
+    "chunk_size": 8192,
+}
+
+
+def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
     """Closed-form joint angles of a whole recording (vectorised over samples).
 
     Gives the same numbers as feeding the samples in order to
@@ -948,11 +949,14 @@ def estimate(
         initial: Configuration hint [rad]: shape (7,) for the first sample
             (then each sample continues from the previous one), or (N, 7)
             to estimate every sample on its own with its own hint.
-        swivel_tolerance: See :class:`AnalyticEstimator` [m].
-        singular_tolerance: See :class:`AnalyticEstimator`.
-        independent: Estimate every sample on its own (no continuity), each
-            with ``initial`` (or the limits' centre) as its hint.
-        chunk_size: Samples processed per vectorised block.
+        **options: ``swivel_tolerance`` [m] and ``singular_tolerance`` (see
+            :class:`AnalyticEstimator`); ``independent`` (bool: every sample
+            on its own, each with ``initial`` or the limits' centre as hint);
+            ``chunk_size`` (samples per vectorised block, default 8192).
+
+    Raises:
+        InputError: Bad recording, ``initial`` or option.
+        SensorGeometryError: Both accelerometers at the same distance from the shoulder.
 
     Returns:
         The estimate, with ``elbow_height`` [m] and in ``extra``:
@@ -964,6 +968,12 @@ def estimate(
         ``circle_radius`` (N,) [m] and ``flags`` (N,) (bits, see the module).
     """
     t_start = time.perf_counter()
+    unknown = sorted(set(options) - set(ESTIMATE_OPTIONS))
+    if unknown:
+        raise InputError(f"unknown option(s) {unknown} of method 'analytic'; valid: {sorted(ESTIMATE_OPTIONS)}")
+    opt = {**ESTIMATE_OPTIONS, **options}
+    swivel_tolerance, singular_tolerance = opt["swivel_tolerance"], opt["singular_tolerance"]
+    independent, chunk_size = bool(opt["independent"]), opt["chunk_size"]
     if not isinstance(recording, Recording):
         raise InputError(f"recording must be an armik_pin.Recording, got {type(recording).__name__}")
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
