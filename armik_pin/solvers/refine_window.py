@@ -143,7 +143,6 @@ class WindowProblem:
             "ipopt.sb": "yes",
             "ipopt.tol": 1e-8,
             "ipopt.max_iter": 200,
-            "ipopt.bound_relax_factor": 0.0,
         }
         for k, v in (ipopt_options or {}).items():
             opts[f"ipopt.{k}"] = v
