@@ -92,6 +92,9 @@ __all__ = [
     "ROBOT_ENCODERS",
     "Recording",
     "RecordingError",
+    "RefineWeights",
+    "RefinedEstimator",
+    "RefinementProblem",
     "ScoreFit",
     "SensorGeometryError",
     "SensorGeometryWarning",
@@ -101,6 +104,7 @@ __all__ = [
     "SolverError",
     "SphereFit",
     "SubjectScaling",
+    "SymbolicArm",
     "TASKS",
     "Trajectory",
     "add_noise",
@@ -128,3 +132,19 @@ __all__ = [
     "validate_recording",
     "write_recording",
 ]
+
+#: Names imported on first use (they load CasADi).
+_LAZY = {
+    "RefineWeights": "armik_pin.solvers.refine",
+    "RefinedEstimator": "armik_pin.solvers.refine",
+    "RefinementProblem": "armik_pin.solvers.refine",
+    "SymbolicArm": "armik_pin.solvers.symbolic",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'armik_pin' has no attribute {name!r}")
