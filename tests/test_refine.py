@@ -273,7 +273,7 @@ def test_window_mode_is_smoother_and_more_accurate(arm):
 
 def test_window_hard_height_meets_the_height(arm):
     rec = simulate_session(arm, "reach_forward", 0.4, seed=5)
-    win = ap.estimate(arm, rec, method="refined_window", window=40, overlap=5, height="hard")
+    win = ap.estimate(arm, rec, method="refined_window", window=40, overlap=5, height="hard", guess="refined")
     sym = refine.problem_for(arm).sym
     h = np.array([float(sym.elbow_height(x)) for x in win.q])
     ok = win.status == "ok"

@@ -307,10 +307,17 @@ class RefinementProblem:
     # ------------------------------------------------------------- helpers
     @staticmethod
     def _compile(fun: ca.Function, jit: bool | None) -> ca.Function:
-        """``fun`` compiled by CasADi's JIT through the shell compiler, or as is."""
-        import shutil
+        """``fun`` compiled by CasADi's JIT through the shell compiler, or as is.
 
-        if jit is None:
+        With ``jit=None`` a failing compilation falls back to the
+        interpreted function with a warning; with ``jit=True`` it raises
+        :class:`SolverError` with the compiler's message.
+        """
+        import shutil
+        import warnings
+
+        auto = jit is None
+        if auto:
             jit = shutil.which("cc") is not None or shutil.which("gcc") is not None
         if not jit:
             return fun
@@ -325,6 +332,9 @@ class RefinementProblem:
                 {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}},
             )
         except RuntimeError as exc:
+            if auto:
+                warnings.warn(f"CasADi JIT compilation failed, using the interpreted solver (slower): {exc}", RuntimeWarning, stacklevel=3)
+                return fun
             raise SolverError("JIT compilation of the refinement function failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
 
     def _evaluator(self, which: str, n: int) -> _Evaluator:

@@ -11,7 +11,9 @@ accelerations:
     subject to lower ≤ q_k ≤ upper.
 
 Windows overlap by ``overlap`` samples on each side; each keeps its central
-part, and is initialised with the per-sample ``refined`` solution.
+part. The windows start from the ``smoother`` estimate projected into the
+limits (option ``guess``; ``refined`` is the fallback), the per-sample
+``refined`` solution gives the statuses and heights.
 
 The elbow height. Per sample, the height is an equality (the issue's
 problem), which leaves the smoothness term nothing to act on but the very
@@ -30,7 +32,7 @@ window has valid samples).
 Statuses: ``"missing"``, ``"height_slack"`` (measured height outside the
 heights reachable within the limits), ``"reach_clamped"`` (from the closed
 form), ``"ok"``. ``Estimate.extra``: ``"per_sample"`` (N, 7) the ``refined``
-solution used as initial guess; ``"windows"`` the number of windows;
+solution; ``"guess"`` (N, 7) the initial guess; ``"windows"`` the number of windows;
 ``"ipopt_status"`` (number of windows,) IPOPT's return status per window.
 """
 
@@ -43,15 +45,17 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from ..estimate import Estimate
+from ..estimate import METHODS, Estimate
 from ..exceptions import InputError, SolverError
 from ..model import ArmModel
 from ..recording import Recording
 from . import refine
 from .symbolic import se3_residual
 
-#: Default standard deviation of the joint accelerations [rad/s²] of the smoothness term.
-ACC_STD = 20.0
+#: Default standard deviation of the joint accelerations [rad/s²] of the
+#: smoothness term (rehabilitation movements: a few rad/s²; 5 gave the lowest
+#: error over the simulator's tasks among 3, 5, 10 and 20).
+ACC_STD = 5.0
 
 #: IPOPT return statuses that are results (the others raise SolverError).
 _ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded")
@@ -205,6 +209,7 @@ def estimate(
     acc_std: float = ACC_STD,
     height: str = "soft",
     ipopt_options: dict | None = None,
+    guess: str | None = None,
     **refine_options,
 ) -> Estimate:
     """Moving-horizon refinement of a recording.
@@ -221,6 +226,11 @@ def estimate(
         height: ``"soft"`` (a residual with the measured height's std) or
             ``"hard"`` (a per-sample equality).
         ipopt_options: Extra IPOPT options.
+        guess: Method whose estimate (projected into the limits) initialises
+            the windows: ``"refined"`` (the per-sample solution) or any
+            method of :func:`armik_pin.estimate`; ``None``: ``"smoother"``
+            when available (it recovers from the closed form's branch
+            flips, which a local NLP started at them cannot), else ``"refined"``.
         **refine_options: Options of :func:`armik_pin.solvers.refine.estimate`
             for the per-sample initial guess.
 
@@ -246,8 +256,17 @@ def estimate(
     valid = per.status != "missing"
     if not valid.any():
         raise InputError("the recording has no valid sample")
-    # Initial guess: the per-sample solution, held across missing samples.
-    q0 = per.q.copy()
+    # Initial guess: the per-sample solution (or another method's estimate
+    # projected into the limits), held across missing samples.
+    if guess is None:
+        guess = "smoother" if "smoother" in METHODS else "refined"
+    if guess == "refined":
+        q0 = per.q.copy()
+    else:
+        from ..estimate import estimate as estimate_any
+
+        other = estimate_any(arm, recording, method=guess, initial=initial)
+        q0 = np.where(np.isfinite(other.q), np.clip(other.q, arm.lower, arm.upper), per.q)
     vi = np.flatnonzero(valid)
     fill = vi[np.clip(np.searchsorted(vi, np.arange(n)), 0, vi.size - 1)]
     q0[~valid] = per.q[fill[~valid]]
@@ -294,5 +313,5 @@ def estimate(
         method="refined_window",
         elbow_height=per.elbow_height,
         timing={"total": t_end - t_start, "per_sample_refined": per.timing["total"], "per_sample": (t_end - t_start) / n},
-        extra={"per_sample": per.q, "windows": np.array(len(statuses)), "ipopt_status": np.array(statuses)},
+        extra={"per_sample": per.q, "guess": q0, "windows": np.array(len(statuses)), "ipopt_status": np.array(statuses)},
     )
