@@ -118,7 +118,7 @@ def solved_problems(arm: ArmModel, rec, limit: int = 150):
     idx = np.flatnonzero(e.extra["refined"] & (np.arange(len(rec)) > 0))[:limit]
     prev = e.q[idx - 1]
     problem = refine.problem_for(arm)
-    h = np.clip(e.elbow_height[idx], problem.h_min + 1e-7, problem.h_max - 1e-7)
+    h = problem.height_target(e.elbow_height[idx])
     return prev, rec.hand_position[idx], rec.hand_rotation()[idx], h, prev, e.q[idx]
 
 

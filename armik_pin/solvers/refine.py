@@ -91,13 +91,16 @@ from .symbolic import SymbolicArm, se3_residual
 
 #: Height error [m] that weighs as much as one unit of cost when ranking two
 #: starting configurations (the height has priority).
-HEIGHT_SLACK_STD = 1e-10
+_RANK_HEIGHT_STD = 1e-10
 
 #: Distance [m] inside the reachable heights at which an unreachable height is targeted.
 _SLACK_MARGIN = 1e-7
 
 #: Primal–dual active-set passes of the quadratic step (each adds or releases limits).
 _QP_PASSES = 4
+
+#: Solver iterations per call of the compiled iteration function.
+_CHAIN = 3
 
 #: Default tolerance [m] on the elbow height: worse is reported as ``"height_slack"``.
 HEIGHT_TOL = 1e-6
@@ -113,7 +116,6 @@ _MIN_STD = 1e-7
 _NP = 20
 
 
-
 @dataclass(frozen=True)
 class RefineWeights:
     """Standard deviations that weight the refinement residuals.
@@ -125,8 +127,8 @@ class RefineWeights:
             (``math.inf`` switches it off).
     """
 
-    position_std: float = 0.03e-3
-    orientation_std: float = math.radians(0.03)
+    position_std: float
+    orientation_std: float
     prior_std: float = 1.0
 
     def __post_init__(self) -> None:
@@ -169,7 +171,7 @@ class RefineResult:
         height_residual: Elbow height minus the measured height [m], (N,).
         slack: The measured height is outside the heights reachable within
             the limits, (N,) bool.
-        iterations: Levenberg–Marquardt iterations, (N,).
+        iterations: Solver iterations, (N,).
         converged: Whether each solve met its stopping test, (N,) bool.
         multiplier: Multiplier of the height equality [cost/m], (N,).
         warm: Solver state to warm-start a following, similar problem
@@ -283,20 +285,19 @@ class RefinementProblem:
         f = 0.5 * ca.dot(res, res)
         jac = ca.jacobian(res, q)
         hess_l = ca.hessian(f, q)[0] + lam * ca.hessian(con, q)[0]
-        # Everything one solver iteration needs, in one expanded SX function:
-        # cost, gradient, Hessian of the Lagrangian f + λc, Marquardt scaling
-        # diag(JᵀJ), height error and its gradient.
+        # What one solver iteration needs at its point: cost, gradient,
+        # Hessian of the Lagrangian f + λc, diag(JᵀJ) (scale of the damping),
+        # height error and its gradient (inlined into the iteration function).
         step = ca.Function(
-                "refine_step",
-                [q, ca.vertcat(par, lam)],
-                [ca.densify(x) for x in (f, ca.gradient(f, q), ca.vec(hess_l), ca.sum1(jac * jac).T, con, ca.gradient(con, q))],
-                ["q", "p"],
-                ["f", "g", "H", "D", "c", "a"],
-            )
-        self._fun = step
+            "refine_step",
+            [q, ca.vertcat(par, lam)],
+            [ca.densify(x) for x in (f, ca.gradient(f, q), ca.vec(hess_l), ca.sum1(jac * jac).T, con, ca.gradient(con, q))],
+            ["q", "p"],
+            ["f", "g", "H", "D", "c", "a"],
+        )
         self._height = ca.Function("height_error", [q, par], [ca.densify(con)], ["q", "p"], ["c"])
         self._fc = ca.Function("cost_height", [q, par], [f, con], ["q", "p"], ["f", "c"])
-        self._iterate = self._compile(self._iteration(step, par.shape[0]), jit)
+        self._iterate = self._chain(self._compile(self._iteration(step, par.shape[0]), jit), _CHAIN)
         # Hand-pose error, height error and cost (without the height) in one function.
         self._err = self._compile(
             ca.Function("hand_error", [q, par], [ca.densify(e), ca.densify(con), ca.densify(f)], ["q", "p"], ["e", "c", "f"]), jit
@@ -337,12 +338,33 @@ class RefinementProblem:
                 return fun
             raise SolverError("JIT compilation of the refinement function failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
 
+    @staticmethod
+    def _chain(one: ca.Function, k: int) -> ca.Function:
+        """``k`` iterations in one call (an MX function calling ``one`` k times).
+
+        Same inputs and outputs as ``one``; info = (done, converged,
+        iterations done): one Python call per ``k`` iterations.
+        """
+        q0 = ca.MX.sym("q", one.size1_in(0))
+        s0 = ca.MX.sym("state", one.size1_in(1))
+        par = ca.MX.sym("p", one.size1_in(2))
+        q, state = q0, s0
+        conv = ca.MX(0)
+        count = ca.MX(0)
+        for _ in range(k):
+            q, state_new, info = one(q, state, par)
+            conv = ca.if_else(state[4] > 0, info[1], conv)
+            count = count + info[2]
+            state = state_new
+        info = ca.vertcat(1 - state[4], conv, count)
+        return ca.Function("refine_iterations", [q0, s0, par], [q, state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
+
     def _evaluator(self, which: str, n: int) -> _Evaluator:
         key = (which, n)
         if key not in self._evaluators:
             if len(self._evaluators) > 24:
                 self._evaluators = {k: v for k, v in self._evaluators.items() if k[1] == 1}
-            fun = {"step": self._fun, "err": self._err, "iterate": self._iterate}[which]
+            fun = {"err": self._err, "iterate": self._iterate}[which]
             self._evaluators[key] = _Evaluator(fun, n)
         return self._evaluators[key]
 
@@ -493,14 +515,20 @@ class RefinementProblem:
     def _margin(self) -> float:
         return min(_SLACK_MARGIN, 0.25 * self.height_tol)
 
-    def _prepare(self, pos: np.ndarray, rot: np.ndarray, h_meas: np.ndarray, prev: np.ndarray) -> np.ndarray:
-        """Parameter rows of the solver for validated inputs (height target projected into the reachable heights)."""
-        # The reachable height nearest the measurement (equal to it when reachable):
-        # the smallest slack, i.e. the limit of an infinitely heavy slack weight.
-        # (A hair inside the extremes, where the height's gradient vanishes
-        # and the equality would lose its regularity.)
+    def height_target(self, height: npt.ArrayLike) -> np.ndarray:
+        """The elbow heights the solver imposes [m]: the measured ones where reachable.
+
+        The reachable height nearest the measurement: the smallest slack,
+        i.e. the limit of an infinitely heavy slack weight — a hair
+        (1e-7 m) inside the extremes, where the height's gradient vanishes
+        and the equality would lose its regularity.
+        """
         margin = self._margin()
-        return self._params(pos, rot, np.clip(h_meas, self.h_min + margin, self.h_max - margin), prev)
+        return np.clip(np.asarray(height, dtype=float), self.h_min + margin, self.h_max - margin)
+
+    def _prepare(self, pos: np.ndarray, rot: np.ndarray, h_meas: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """Parameter rows of the solver for validated inputs."""
+        return self._params(pos, rot, self.height_target(h_meas), prev)
 
     def _solve_core(self, seed: np.ndarray, alternative: np.ndarray | None, par: np.ndarray, warm: np.ndarray | None):
         """Solve from the better (lower merit) of two starts; inputs already validated."""
@@ -515,15 +543,16 @@ class RefinementProblem:
     def _merit(self, q: np.ndarray, par: np.ndarray) -> np.ndarray:
         """The solver's objective ``½‖[r; c / σ_s]‖²`` at configurations inside the limits, (N,)."""
         _, c, f = self._evaluator("err", q.shape[0])(q, par)
-        return f[:, 0] + np.abs(c[:, 0]) / HEIGHT_SLACK_STD
+        return f[:, 0] + np.abs(c[:, 0]) / _RANK_HEIGHT_STD
 
     def _iteration(self, step: ca.Function, npar: int) -> ca.Function:
         """One solver iteration for one sample as an expanded SX function.
 
         Inputs: ``q`` (7) inside the limits, ``state`` = (λ, ν, μ, growth,
         active, floor of μ), ``p`` the sample's parameters. Outputs: the new ``q`` and
-        ``state`` and ``info`` = (accepted, step [rad], merit decrease,
-        merit, height error at the new ``q`` [m], predicted decrease).
+        ``state`` and ``info`` = (done, converged, 1 if it iterated): the
+        stopping test. A sample whose ``active`` entry is 0 passes through
+        unchanged, so several iterations can be chained in one call.
 
         The iteration of a damped SQP with the exact Hessian of the
         Lagrangian and the joint limits as an active set:
@@ -610,24 +639,35 @@ class RefinementProblem:
         floor_new = ca.if_else(indefinite, ca.fmax(mu_floor, 2 * mu), ca.if_else(accept, ca.fmax(0.5 * mu_floor, 1e-12), mu_floor))
         mu_new = ca.if_else(accept, ca.fmax(mu * gain, floor_new), ca.if_else(indefinite, 10 * mu, mu * grow))
         mu_new = ca.fmin(ca.fmax(mu_new, 1e-12), 1e15)
+        # Stopping test: nothing left to gain — the step, the achieved or the
+        # predicted decrease is below the merit's rounding level (ν|c| at
+        # ~1e-16 |c|) — with the height met, or the damping saturated.
+        step_size = ca.mmax(ca.fabs(dq))
+        c_new = ca.if_else(accept, c_t, c)
+        level = 4e-15 * ca.fabs(merit) + 1e-16 * nu_new
+        tiny = ca.logic_or(ca.logic_or(step_size <= 1e-10, ca.logic_and(accept, actual <= level)), predicted <= level)
+        stalled = mu_new >= 1e15
+        done = ca.logic_or(ca.logic_or(ca.logic_and(tiny, ca.fabs(c_new) <= 1e-12), stalled), step_size <= 1e-14)
+        converged = ca.logic_and(ca.logic_and(done, 1 - stalled), ca.fabs(c_new) <= 1e-9)
+        on = active > 0
         new_state = ca.vertcat(
             ca.if_else(accept, lam_new, lam),
-            ca.if_else(active > 0, nu_new, nu),
-            ca.if_else(active > 0, mu_new, mu),
-            ca.if_else(accept, 2.0, 2.0 * grow),
-            active,
-            ca.if_else(active > 0, floor_new, mu_floor),
+            ca.if_else(on, nu_new, nu),
+            ca.if_else(on, mu_new, mu),
+            ca.if_else(on, ca.if_else(accept, 2.0, 2.0 * grow), grow),
+            ca.if_else(on, 1 - done, 0),
+            ca.if_else(on, floor_new, mu_floor),
         )
-        info = ca.vertcat(accept, ca.mmax(ca.fabs(dq)), actual, merit, ca.if_else(accept, c_t, c), predicted)
+        # (done, converged, iterations done) — an inactive sample passes through.
+        info = ca.vertcat(ca.if_else(on, done, 1), ca.if_else(on, converged, 0), on)
         return ca.Function("refine_iteration", [q, state, par], [ca.if_else(accept, q_t, q), new_state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
 
     def _lm(self, q: np.ndarray, par: np.ndarray, warm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Run :meth:`_iteration` on every sample until each has converged (batched, zero-copy).
 
         The samples still iterating are kept compacted (one mapped call per
-        iteration for all of them); a sample stops when the step, the
-        achieved or the predicted decrease of the merit is below its
-        rounding level with the height met, or when the damping saturates.
+        iteration for all of them) until the iteration's stopping test says
+        done.
         """
         n = q.shape[0]
         state = np.zeros((n, 6))
@@ -653,20 +693,16 @@ class RefinementProblem:
         idx = np.arange(n)
         qa, sa, pa = q.copy(), state.copy(), par
         ev = self._evaluator("iterate", n)
-        for it in range(1, self.max_iter + 1):
+        count = np.zeros(n, dtype=int)
+        for _ in range(0, self.max_iter, _CHAIN):
             qn, sn, info = ev(qa, sa, pa)
             qa, sa = qn.copy(), sn.copy()
-            accepted, step, actual, merit, cnew, predicted = info.T
-            # Nothing left to gain: the step, the achieved or the predicted
-            # decrease is below the merit's rounding level (ν|c| at ~1e-16 |c|).
-            floor = 4e-15 * np.abs(merit) + 1e-16 * sa[:, 1]
-            tiny = (step <= 1e-10) | ((accepted > 0) & (actual <= floor)) | (predicted <= floor)
-            stalled = sa[:, 2] >= 1e15
-            done = (tiny & (np.abs(cnew) <= 1e-12)) | stalled | (step <= 1e-14)
+            count[idx] += info[:, 2].astype(int)
+            done = info[:, 0] > 0
             if done.any():
                 fin = idx[done]
-                q[fin], state[fin], iters[fin] = qa[done], sa[done], it
-                converged[fin] = ~stalled[done] & (np.abs(cnew[done]) <= 1e-9)
+                q[fin], state[fin] = qa[done], sa[done]
+                converged[fin] = info[done, 1] > 0
                 keep = ~done
                 idx = idx[keep]
                 if idx.size == 0:
@@ -675,6 +711,7 @@ class RefinementProblem:
                 ev = self._evaluator("iterate", idx.size)
         if idx.size:
             q[idx], state[idx] = qa, sa
+        iters = count
         return q, iters, converged, state
 
 # ----------------------------------------------------------------- estimators

@@ -178,7 +178,8 @@ class WindowProblem:
         par = np.empty((n, 14))
         par[:, 0:3] = pos
         par[:, 3:12] = rot.transpose(0, 2, 1).reshape(n, 9)
-        target = h if self.height_std is not None else np.clip(h, self.problem.h_min, self.problem.h_max)
+        # as in ``refined``: unreachable heights become the nearest reachable one
+        target = h if self.height_std is not None else self.problem.height_target(h)
         par[:, 12] = target
         par[:, 13] = valid
         p = np.concatenate([par.reshape(-1), np.diff(t)])
