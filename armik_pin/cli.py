@@ -62,6 +62,16 @@ def _add_estimate(sub) -> None:
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
     p.add_argument("--initial", default=None, help="starting configuration q1,...,q7 [rad]")
     p.add_argument("--with-std", action="store_true", help="add std_<joint> columns [rad] (filters only)")
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p.add_argument(
+        "--noise", choices=list(ACCELEROMETER_NOISE), default=None,
+        help="accelerometer noise model the filters assume (kalman, smoother, ekf; default adxl202)",
+    )  # fmt: skip
+    p.add_argument(
+        "--pose-noise", choices=list(POSE_NOISE), default=None,
+        help="hand-pose noise model the filters assume (kalman, smoother, ekf; default encoders)",
+    )  # fmt: skip
     p.add_argument("-o", "--output", default="-", help="output CSV ('-' for standard output)")
 
 
@@ -79,14 +89,30 @@ def _parse_initial(text: str | None):
     return np.array(values)
 
 
+#: Methods that take the ``accel_noise`` / ``pose_noise`` options (``--noise``, ``--pose-noise``).
+NOISE_MODEL_METHODS = ("kalman", "smoother", "ekf")
+
+
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
     from .io import read_recording, validate_recording, write_estimate
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
+    options = {}
+    if args.noise is not None:
+        options["accel_noise"] = ACCELEROMETER_NOISE[args.noise]
+    if args.pose_noise is not None:
+        options["pose_noise"] = POSE_NOISE[args.pose_noise]
+    if options and args.method not in NOISE_MODEL_METHODS:
+        flags = " and ".join(f for f, v in (("--noise", args.noise), ("--pose-noise", args.pose_noise)) if v is not None)
+        raise ArmikError(
+            f"{flags}: method {args.method!r} does not use a sensor noise model; "
+            f"only {', '.join(NOISE_MODEL_METHODS)} do"
+        )
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
-    est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial))
+    est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
     write_estimate(est, args.output, with_std=args.with_std)
     counts = est.status_counts()
     if args.output != "-":

@@ -617,3 +617,24 @@ def test_estimate_rejects_unknown_option(arm):
         estimate(arm, rec, chunk_size=0)
     with pytest.raises(InputError, match="initial"):
         estimate(arm, rec, initial=np.zeros((2, 7)))
+
+
+def test_step_hint_equals_a_fresh_estimator_with_that_initial(arm):
+    """``step(..., hint=h)`` solves the sample as a first sample with ``initial=h`` would be, and
+    ``hint_elbow`` is the model's elbow point."""
+    rng = np.random.default_rng(11)
+    qs = arm.random_configurations(40, rng, margin=0.05)
+    est = AnalyticEstimator(arm)
+    for q in qs:
+        m = measure(arm, q[None], np.zeros((1, 7)), np.zeros((1, 7)))
+        m.acc_a, m.acc_b = m.acc_a[0], m.acc_b[0]
+        pose = arm.hand_pose(q)
+        hint = q + rng.normal(scale=0.1, size=7)
+        got, st = est.step(pose, m.acc_a, m.acc_b, hint=hint)
+        want, st2 = AnalyticEstimator(arm, initial=np.clip(hint, arm.lower, arm.upper)).step(pose, m.acc_a, m.acc_b)
+        if np.all(hint >= arm.lower) and np.all(hint <= arm.upper):
+            np.testing.assert_array_equal(got, want)
+            assert st == st2
+        np.testing.assert_allclose(est.hint_elbow(hint), arm.elbow_position(hint), atol=1e-14)
+    with pytest.raises(InputError):
+        est.step(pose, m.acc_a, m.acc_b, hint=[0.0] * 6)

@@ -311,8 +311,7 @@ def test_missing_samples_are_prediction_steps(arm, session, results, method):
     assert np.degrees(np.abs(est.q[start:stop] - ref[start:stop])).max() < 10.0
 
 
-@pytest.mark.parametrize("status", ["reach_clamped", "swivel_unobservable", "euler_singular", "missing"])
-def test_kalman_degenerate_samples_are_prediction_steps(arm, status):
+def test_kalman_missing_sample_is_a_prediction_step(arm):
     from armik_pin.solvers.kalman import white_jerk_matrices
 
     kf = KalmanEstimator(arm, rate=100.0)
@@ -320,11 +319,34 @@ def test_kalman_degenerate_samples_are_prediction_steps(arm, status):
     kf.update(q0, "ok")
     kf.update(q0 + 0.01, "ok")
     mean, std = kf.filter.mean.copy(), kf.std.copy()
-    z = np.full(7, np.nan) if status == "missing" else q0 + 0.5  # a wild value: must be ignored
-    q, out = kf.update(z, status)
+    q, out = kf.update(np.full(7, np.nan), "missing")
     f, _ = white_jerk_matrices(0.01, 3)
     np.testing.assert_allclose(q, (mean @ f.T)[:, 0], atol=1e-15)
-    assert out == status and np.all(kf.std > std)
+    assert out == "missing" and np.all(kf.std > std)
+
+
+@pytest.mark.parametrize("status", ["reach_clamped", "swivel_unobservable", "euler_singular", "height_clamped"])
+def test_kalman_degenerate_samples_are_weighted_updates(arm, status):
+    """A degenerate sample is an update weighted by the closed form's propagated variance at it
+    (a straight arm: the rank-deficient hand Jacobian's null directions get MAX_VARIANCE)."""
+    from armik_pin.solvers.kalman import MAX_VARIANCE, white_jerk_matrices
+
+    kf = KalmanEstimator(arm, rate=100.0)
+    q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
+    kf.update(q0, "ok")
+    kf.update(q0 + 0.01, "ok")
+    mean, cov = kf.filter.mean.copy(), kf.filter.cov.copy()
+    z = q0.copy()
+    z[3] = 0.0  # straight arm: the hand Jacobian has rank 5
+    q, out = kf.update(z, status)
+    r = kf.settings.sample_variance(arm, arm.model.createData(), z)
+    assert np.all(r <= MAX_VARIANCE) and r.max() > 0.1  # unobservable directions weigh ~nothing
+    f, qd = white_jerk_matrices(0.01, 3)
+    mp = mean @ f.T
+    pp = f @ cov @ f.T + kf.settings.psd[:, None, None] * qd
+    expected = mp[:, 0] + pp[:, 0, 0] / (pp[:, 0, 0] + r) * (z - mp[:, 0])
+    np.testing.assert_allclose(q, np.clip(expected, arm.lower, arm.upper), atol=1e-12)
+    assert out == status
 
 
 # ------------------------------------------------------------------ gating
@@ -402,3 +424,97 @@ def test_gate_threshold_is_the_chi_square_quantile():
     for p in (0.5, 0.99, 0.9999, 0.999999):
         assert ekf_mod.chi2_quantile_6dof(p) == pytest.approx(chi2.ppf(p, 6), rel=1e-10)
     assert EKFEstimator(ArmModel.default()).gate == pytest.approx(chi2.ppf(0.9999, 6), rel=1e-10)
+
+
+# ------------------------------------------------ fixes of the Vicon-trial review
+def test_streaming_variance_cache_matches_the_full_model(arm, session):
+    """The cached slow factors + the sample's exact dh/dψ give the full model's variance:
+    the std within 2 % at the median sample and within 25 % at the 90th percentile (the rest
+    are samples near the circle's extrema, where the std changes by orders of magnitude)."""
+    rec, _ = session
+    kf = KalmanEstimator(arm, rate=rec.rate)
+    data = arm.model.createData()
+    rel = []
+    for k in range(0, 300):
+        kf.step(_pose(rec, k), rec.acc_a[k], rec.acc_b[k])
+        if k == 0:
+            continue
+        approx = np.array(kf._cache.variance(kf._z, kf._analytic.last))
+        exact = kf.settings.sample_variance(arm, data, np.array(kf._z))
+        rel.append(np.abs(np.sqrt(approx / exact) - 1.0))
+    rel = np.array(rel)
+    assert np.median(rel) < 0.02 and np.percentile(rel, 90) < 0.25
+
+
+def test_kalman_stays_in_the_limits_through_a_straight_arm_hold(arm):
+    """The elbow extends fast to straight and stays there with the wrist 1 cm beyond reach
+    (``reach_clamped``, as on the Vicon trial): the filter keeps the elbow at its stop instead of
+    predicting it past the limit (the first version went 150° past it)."""
+    n, dt = 120, 0.01
+    t = np.arange(n) * dt
+    q = np.tile(np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0]), (n, 1))
+    # elbow 60° -> 0° in 0.3 s (about 3.5 rad/s at the middle), then held straight
+    s = np.clip(t / 0.3, 0.0, 1.0)
+    q[:, 3] = np.radians(60.0) * (1.0 - (10 * s**3 - 15 * s**4 + 6 * s**5))
+    v = np.gradient(q, dt, axis=0)
+    a = np.gradient(v, dt, axis=0)
+    from armik_pin.simulate import recording_from_trajectory
+
+    rec = recording_from_trajectory(arm, t, q, v, a)
+    pos = rec.hand_position.copy()
+    s0 = np.asarray(arm.shoulder_position)
+    hold = t > 0.35
+    d = pos[hold] - s0
+    pos[hold] = s0 + d * (1.0 + 0.01 / np.linalg.norm(d, axis=1))[:, None]
+    rec = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    est = estimate(arm, rec, method="kalman")
+    assert np.all(est.status[hold] == "reach_clamped")
+    assert np.all(est.q >= arm.lower - 1e-12) and np.all(est.q <= arm.upper + 1e-12)
+    # straight arm: after the filter's lag (0.1 s after the hold starts) the elbow is at its
+    # stop within 1°, and the unobservable shoulder rotation / pronation split stays
+    # within 1° of the truth (the held swivel follows the filter, it does not run away).
+    late = t > 0.45
+    assert np.abs(est.q[late, 3] - arm.lower[3]).max() < math.radians(1.0)
+    assert np.abs(est.q[late] - q[late]).max() < math.radians(1.0)
+
+
+def test_ekf_reacquires_after_a_persistent_hand_pose_offset(arm, session, results):
+    """A persistent 2 cm offset of the hand pose (e.g. a marker cluster slipping) is rejected
+    max_gated times, then accepted until the innovation is back in the gate: no periodic
+    10-of-11 rejections for the rest of the session."""
+    rec, _ = session
+    k0 = 300
+    pos = rec.hand_position.copy()
+    pos[k0:] += np.array([0.02, 0.0, 0.0])
+    shifted = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    ekf = EKFEstimator(arm, rate=rec.rate)
+    gated = []
+    for k in range(len(rec)):
+        ekf.step(_pose(shifted, k), shifted.acc_a[k], shifted.acc_b[k])
+        gated.append(ekf.last_gated[0])
+    gated = np.array(gated)
+    assert gated[k0 : k0 + ekf.max_gated].all() and not gated[k0 + ekf.max_gated]
+    # (The offset pose contradicts the accelerometers, so either block fails now and
+    # then; the rule "accept one, then gate again" rejected ~10 of every 11 samples.)
+    assert np.mean(gated[k0:]) < 0.25
+
+
+def test_cli_estimate_forwards_noise_presets(arm, tmp_path):
+    from armik_pin.cli import main
+    from armik_pin.io import write_recording
+    from armik_pin.noise import OPTICAL_TRACKER
+
+    rec = simulate_session(arm, "reach_forward", duration=1.0, seed=1)
+    path = tmp_path / "rec.csv"
+    write_recording(rec, path)
+    out = tmp_path / "est.csv"
+    assert main(["estimate", str(path), "--method", "kalman", "--pose-noise", "optical", "--noise", "adxl202-white",
+                 "--with-std", "-o", str(out)]) == 0  # fmt: skip
+    header = out.read_text().splitlines()[0].split(",")
+    values = np.loadtxt(out, delimiter=",", skiprows=1, usecols=range(len(header) - 7, len(header)))
+    want = estimate(arm, rec, method="kalman", accel_noise=ADXL202_WHITE, pose_noise=OPTICAL_TRACKER).std
+    default = estimate(arm, rec, method="kalman").std
+    np.testing.assert_allclose(values[1:], want[1:], rtol=1e-6)
+    assert np.abs(want[1:] - default[1:]).max() > 1e-4  # the preset really changed the filter
+    # a method without a noise model rejects the options with a clear error (exit code 2)
+    assert main(["estimate", str(path), "--method", "analytic", "--noise", "none", "-o", str(out)]) == 2

@@ -805,6 +805,10 @@ class AnalyticEstimator:
         branch: Index of the chosen candidate (-1: swivel held).
         swivel: Swivel angle of the last valid sample [rad] (0: elbow lowest on the circle).
         height: Last measured elbow height above the shoulder [m].
+        last: The intermediates of the last sample (its swivel circle
+            ``last.circ``, chosen elbow ``last.elbow`` [m], swivel angle
+            ``last.swivel`` [rad], ...; ``None`` after a missing sample), as
+            the filters use them.
 
     Raises:
         SensorGeometryError: The accelerometers are at the same distance from the shoulder.
@@ -826,6 +830,17 @@ class AnalyticEstimator:
         self._hint = self._initial if self._initial is not None else self._g.centre
         self._hint_elbow = _ref_elbow(arm, np.array(self._hint))
         self._nan = (math.nan,) * 7
+        # Elbow minus shoulder centre at q = 0 (base frame) [m]: the elbow of a
+        # hint is Rot(b1, q1) Rot(b2, q2) Rot(b3, q3) of it (the three shoulder
+        # axes pass through the shoulder centre).
+        self._elbow0 = _ref_elbow(arm, np.zeros(7))
+        # Forearm (wrist minus elbow) at q = 0 with the elbow bent to the middle of
+        # its range (base frame) [m]: with it a hint's elbow side is defined even
+        # when the hint's arm is straight (see _hint_side).
+        bent = np.zeros(7)
+        bent[3] = self._g.centre[3]
+        fb = arm.wrist_position(bent) - arm.elbow_position(bent)
+        self._forearm_bent = (float(fb[0]), float(fb[1]), float(fb[2]))
         self.reset()
 
     def reset(self) -> None:
@@ -840,8 +855,42 @@ class AnalyticEstimator:
         self.branch = -1
         self.swivel = math.nan
         self.height = math.nan
+        self.last = None
 
-    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike) -> tuple[np.ndarray, str]:
+    def hint_elbow(self, hint) -> tuple[float, float, float]:
+        """Elbow point of configuration ``hint`` [rad] in the base frame [m] (plain floats).
+
+        ``s + Rot(b1, q1) Rot(b2, q2) Rot(b3, q3) (e0 - s)`` with ``b_i`` the
+        shoulder axes and ``e0`` the elbow at ``q = 0`` (equal to
+        :meth:`armik_pin.model.ArmModel.elbow_position` to rounding).
+        """
+        b = self._g.b
+        q1, q2, q3 = hint[0], hint[1], hint[2]
+        v = _rodrigues(b[2], self._elbow0, math.cos(q3), math.sin(q3))
+        v = _rodrigues(b[1], v, math.cos(q2), math.sin(q2))
+        v = _rodrigues(b[0], v, math.cos(q1), math.sin(q1))
+        s = self._g.s
+        return (s[0] + v[0], s[1] + v[1], s[2] + v[2])
+
+    def _hint_side(self, hint) -> tuple[float, float, float]:
+        """Direction from the shoulder-wrist line to the elbow of ``hint`` with its elbow bent to mid-range.
+
+        The held swivel of a hinted sample (``swivel_unobservable``, or a
+        straight arm, where the hint's own elbow lies on the shoulder-wrist
+        line) is carried over from this direction: it is the hint's elbow
+        side in its bending plane, defined for any hint (the upper arm's
+        rotation about its own axis), unlike the hint's elbow point.
+        """
+        b = self._g.b
+        q1, q2, q3 = hint[0], hint[1], hint[2]
+        c1, s1, c2, s2, c3, s3 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3)
+        u = _rodrigues(b[0], _rodrigues(b[1], _rodrigues(b[2], self._elbow0, c3, s3), c2, s2), c1, s1)
+        f = _rodrigues(b[0], _rodrigues(b[1], _rodrigues(b[2], self._forearm_bent, c3, s3), c2, s2), c1, s1)
+        wx, wy, wz = u[0] + f[0], u[1] + f[1], u[2] + f[2]
+        k = (u[0] * wx + u[1] * wy + u[2] * wz) / (wx * wx + wy * wy + wz * wz)
+        return (u[0] - k * wx, u[1] - k * wy, u[2] - k * wz)
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, hint=None) -> tuple[np.ndarray, str]:
         """Estimate one sample.
 
         Args:
@@ -849,6 +898,21 @@ class AnalyticEstimator:
                 ``(position (3,) [m], quaternion (4,) x, y, z, w)``.
             acc_a: Specific force of accelerometer A in its frame [m/s²], (3,).
             acc_b: Specific force of accelerometer B in its frame [m/s²], (3,).
+            hint: Optional configuration hint [rad] (7,) for this sample
+                only, e.g. a filter's prediction: the sample is solved as a
+                first sample with ``initial=hint`` would be, without
+                constructing an estimator — the elbow candidate whose full
+                solution has the smaller limit violation, then is nearest
+                the hint (sum of squared angle differences), is taken
+                instead of the one continuing the previous samples; a held
+                swivel is carried over from the hint's elbow side (its
+                upper arm's rotation about its axis, defined also for a
+                straight hint), and the free
+                choices (elbow bend and Euler branches on a limit tie, the
+                free angle at a singularity, the 2π representative of a
+                joint range wider than a turn) refer to the hint. The state
+                is updated as without a hint, so later samples continue
+                from this one.
 
         Returns:
             (q [rad] shape (7,), status). A non-finite input gives NaN angles
@@ -857,6 +921,11 @@ class AnalyticEstimator:
         Samples are taken as equally spaced in time: every call, a missing
         sample too, is one step of the elbow prediction that picks the branch.
         """
+        q, status = self._step(hand_pose, acc_a, acc_b, hint)
+        return np.array(q), status
+
+    def _step(self, hand_pose, acc_a, acc_b, hint):
+        """:meth:`step` with the angles as a tuple of floats (the filters' hot path)."""
         p, rot = _hand_pose_floats(hand_pose)
         fa = _acc_floats(acc_a, "acc_a")
         fb = _acc_floats(acc_b, "acc_b")
@@ -864,15 +933,26 @@ class AnalyticEstimator:
         k = self._count
         self._count = k + 1
         if not math.isfinite(total):
-            return np.array(self._nan), "missing"
-        ref = self._prev_q if self._prev_q is not None else self._hint
+            self.last = None
+            return self._nan, "missing"
         hist = self._hist
         if hist and k - hist[0][0] > HISTORY_SPAN:
             hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
-        out = _step_scalar(
-            self._g, self._opts, self._ca, self._cb, p, rot, fa, fb,
-            self._prev_e, hist, k, self._prev_m, ref, self._hint_elbow,
-        )  # fmt: skip
+        if hint is None:
+            out = _step_scalar(
+                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, self._prev_e, hist, k, self._prev_m,
+                self._prev_q if self._prev_q is not None else self._hint, self._hint_elbow,
+            )  # fmt: skip
+        else:
+            try:
+                ref = tuple(float(x) for x in hint)
+            except (TypeError, ValueError):
+                ref = ()
+            if len(ref) != 7 or not math.isfinite(sum(ref)):
+                raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
+            out = _step_scalar(
+                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref, self._hint_side(ref)
+            )
         self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
         self._prev_e = out.elbow
         self._prev_m = out.m
@@ -882,7 +962,8 @@ class AnalyticEstimator:
         self.branch = out.branch
         self.swivel = out.swivel
         self.height = out.height
-        return np.array(out.q), out.status
+        self.last = out
+        return out.q, out.status
 
 
 # ----------------------------------------------------------------------- batch

@@ -64,8 +64,13 @@ Per-sample status (``Estimate.status``):
   block's normalised innovation squared ``yᵀ S⁻¹ y`` with 6 degrees of
   freedom at ``gate_probability`` (default 0.9999, threshold 27.86: a
   correct measurement is rejected once in 10,000 samples). After
-  ``max_gated`` consecutive rejections of a block the next one is accepted
-  unconditionally, so a real jump cannot lock the filter out.
+  ``max_gated`` consecutive rejections of a block the block is accepted
+  unconditionally until one of its samples passes the gate again, so a real
+  jump (or a persistent model mismatch) cannot lock the filter out. (A
+  first version accepted only the one next sample and then gated again:
+  on the Vicon trial of ``armik-pin import-c3d``, whose hand pose the
+  fixed-shoulder model cannot follow to the encoder preset's 0.03 mm, it
+  rejected 447 of 580 samples and drifted to 74° mean joint RMS.)
   ``Estimate.extra["gated_pose"]`` and ``["gated_accel"]`` tell which block.
 
 Joint limits: after each update a state outside the limits is projected
@@ -286,8 +291,8 @@ class EKFEstimator:
         jerk_density: Per-joint white-jerk density [rad²/s⁵] (overrides the movement).
         gate_probability: Chi-square gate of each 6-dim measurement block
             (``None`` disables gating).
-        max_gated: Consecutive rejections of a block after which the next
-            one is accepted unconditionally.
+        max_gated: Consecutive rejections of a block after which it is
+            accepted unconditionally until it passes the gate again.
         iterations: Most Gauss-Newton iterations of the update (iterated
             EKF); 1 is the plain EKF.
         relinearise: An update that moves an angle by more than this [rad]
@@ -465,12 +470,15 @@ class EKFEstimator:
             chol, info = _dpotrf(s[sl, sl], lower=1)
             z, info2 = _dtrtrs(chol, res[sl], lower=1)
             d2 = float(z @ z) if info == 0 and info2 == 0 else math.inf
-            if d2 > self.gate and self._gated_run[b] < self.max_gated:
+            if d2 <= self.gate:
+                self._gated_run[b] = 0
+            elif self._gated_run[b] < self.max_gated:
                 gated[b] = True
                 use = use & ~_BLOCK_MASKS[b]
                 self._gated_run[b] += 1
-            else:
-                self._gated_run[b] = 0
+            # else: the block has been rejected max_gated times in a row, so it is
+            # no glitch: it is accepted (and the run is kept) until it passes the gate
+            # again, so the filter re-acquires instead of rejecting 10 of every 11.
         if use.any():
             self._correct(use, res, h, ph, s, pos, rot, acc)
         self.P = 0.5 * (self.P + self.P.T)

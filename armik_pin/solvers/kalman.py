@@ -90,13 +90,22 @@ MOTION_MODELS = {"constant_velocity": 2, "white_jerk": 3}
 MOVEMENT_AMPLITUDE = 1.0
 MOVEMENT_DURATION = 1.0
 
-#: Closed-form statuses that are a measurement update; every other status
-#: (missing or degenerate: ``reach_clamped``, ``swivel_unobservable``,
-#: ``euler_singular``) is predict-only. ``height_clamped`` is an update: the
-#: clamped elbow (top or bottom of the circle) is the best estimate for a
-#: height just outside the circle's range, and its variance is the
-#: extremum formula of :func:`closed_form_covariance`.
-UPDATE_STATUSES = ("ok", "height_clamped")
+#: Closed-form statuses that are a measurement update: every status but
+#: ``missing``. A degenerate sample still fixes most of the configuration:
+#: ``height_clamped`` (the clamped elbow, top or bottom of the circle, is
+#: the best estimate for a height just outside the circle's range; its
+#: variance is the extremum formula of :func:`closed_form_covariance`),
+#: ``reach_clamped`` (the straight arm nearest the measured wrist),
+#: ``swivel_unobservable`` and ``euler_singular`` (the free swivel or Euler
+#: angle is the filter's own prediction, the hint). Each is weighted by its
+#: propagated covariance, in which the directions the sample does not
+#: observe to first order (the swivel on a vertical shoulder-wrist line, the
+#: null directions of a rank-deficient hand Jacobian at a straight arm or an
+#: Euler singularity) get :data:`MAX_VARIANCE`. (Skipping them, as a first
+#: version did, lets the white-jerk prediction run away over long stretches:
+#: on the Vicon trial of ``armik-pin import-c3d`` the arm is straight for
+#: 0.65 s and the predicted elbow went 150° past its limit.)
+UPDATE_STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular")
 
 #: Prior standard deviation of the initial joint velocity [rad/s] and
 #: acceleration [rad/s²] (the filters start at rest with this uncertainty;
@@ -107,6 +116,13 @@ INITIAL_ACCELERATION_STD = 20.0
 #: Cap of a closed-form angle variance [rad²] (a 1 rad std: the sample then
 #: carries practically no information about that joint).
 MAX_VARIANCE = 1.0
+
+#: Largest change of a closed-form angle [rad] over which the streaming
+#: filter reuses the slowly varying factors of the measurement variance
+#: (:class:`_VarianceCache`): they are smooth in ``q`` (Jacobian entries vary
+#: by ~sin δ), so over 0.05 rad (3°) they change by a few per cent, well
+#: below the spread of the per-sample variance itself.
+VARIANCE_REFRESH = 0.05
 
 #: Number of seeded random configurations for :func:`measurement_variance`.
 VARIANCE_SAMPLES = 200
@@ -243,8 +259,22 @@ _MINORS = np.array([[c for c in range(7) if c != i] for i in range(7)])
 _SIGNS = np.array([(-1.0) ** i for i in range(7)])
 
 
+#: Relative singular value of the hand Jacobian below which a direction of
+#: the joint space counts as unobservable to first order (straight arm,
+#: aligned Euler axes): it gets :data:`MAX_VARIANCE`.
+RANK_TOLERANCE = 1e-6
+
+
 class _CovarianceModel:
-    """Constants of :func:`closed_form_covariance` for one arm and noise (hot path)."""
+    """Constants of :func:`closed_form_covariance` for one arm and noise (hot path).
+
+    :meth:`parts` computes the slowly varying factors at a configuration
+    (the pose pseudo-inverse term, the self-motion direction ``t = ∂q/∂ψ``
+    oriented with ``ψ`` about the circle normal, the cross term and
+    ``σ_eff²``); :meth:`diagonal` combines them with the height sensitivity
+    ``dh/dψ`` and half range ``H`` of a sample's own swivel circle, the
+    factor that changes fast near the top and bottom of the circle.
+    """
 
     def __init__(self, arm: ArmModel, noise: SensorNoise) -> None:
         self.arm = arm
@@ -257,26 +287,22 @@ class _CovarianceModel:
         self.sig = np.array([noise.position_std] * 3 + [noise.orientation_std] * 3)
         self.j3 = arm.joint_ids[2]
         self.j7 = arm.joint_ids[6]
+        self.up_t = tuple(float(x) for x in self.up)
 
-    def covariance(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    def parts(self, data: pin.Data, q: np.ndarray) -> dict:
+        """Slowly varying factors of the covariance at ``q`` (see the class)."""
         arm = self.arm
         model = arm.model
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         j = pin.getFrameJacobian(model, data, arm.hand_frame_id, pin.LOCAL)
         j_elbow = pin.getFrameJacobian(model, data, self.j3, self.elbow, pin.LOCAL_WORLD_ALIGNED)[:3]
-        # Null vector of the 6x7 hand Jacobian: signed 6x6 minors (generalised cross product).
-        nv = _SIGNS * np.linalg.det(j[:, _MINORS].transpose(1, 0, 2))
-        nn = math.sqrt(float(nv @ nv))
-        if not nn > 1e-300:
-            return np.diag(np.full(7, MAX_VARIANCE))
-        t = nv / nn
-        a = np.empty((7, 7))
-        a[:6] = j
-        a[6] = t
-        # [J; tᵀ]⁻¹ = [J⁺, t]: the first six columns are the pseudo-inverse.
-        jpinv = np.linalg.inv(a)[:, :6]
         var_pose = self.sig * self.sig
+        u, sv, vt = np.linalg.svd(j)
+        rank = int(np.sum(sv > RANK_TOLERANCE * sv[0])) if sv[0] > 0.0 else 0
+        jpinv = (vt[:rank].T / sv[:rank]) @ u[:, :rank].T  # J⁺ (7, 6), rank-truncated
+        null = [vt[k] for k in range(rank, 7)]
+        cov = (jpinv * var_pose) @ jpinv.T
         s = self.shoulder
         es = data.oMi[self.j3].act(self.elbow_local) - s
         ws = data.oMi[self.j7].act(self.wrist_local) - s
@@ -285,27 +311,109 @@ class _CovarianceModel:
         rho = math.sqrt(float(radial @ radial))
         up = self.up
         upp = up - float(up @ n) * n
-        half_range = rho * math.sqrt(float(upp @ upp))
-        a_h = up @ j_elbow  # dh/dq (1, 7)
-        b = a_h @ jpinv  # height change per pose change with the swivel held (6,)
-        cross = jpinv @ (var_pose * b)  # J⁺ Σ bᵀ (7,)
-        cov = (jpinv * var_pose) @ jpinv.T
-        ve = j_elbow @ t
-        speed = math.sqrt(float(ve @ ve))
-        if speed < 1e-12 or rho < 1e-9:
-            cov += MAX_VARIANCE * (t[:, None] * t)
-        else:
-            t = t * (rho / speed)  # ∂q/∂ψ
-            dh = float(a_h @ t)  # dh/dψ
-            var_eff = self.sh * self.sh + float(b @ (var_pose * b))
+        out = {"pose": cov, "t": None, "null": null, "dh": 0.0, "half_range": rho * math.sqrt(float(upp @ upp))}
+        if rank == 6:
+            t = null.pop()
+            ve = j_elbow @ t
+            speed = math.sqrt(float(ve @ ve))
+            if speed < 1e-12 or rho < 1e-9:
+                null.append(t)
+            else:
+                tangent = np.cross(n, radial)  # elbow velocity per unit ψ about n
+                t = t * (rho / speed) * (1.0 if float(ve @ tangent) >= 0.0 else -1.0)  # ∂q/∂ψ
+                a_h = up @ j_elbow  # dh/dq (7,)
+                b = a_h @ jpinv  # height change per pose change with the swivel held (6,)
+                out["t"] = t
+                out["cross"] = jpinv @ (var_pose * b)  # J⁺ Σ bᵀ (7,)
+                out["var_eff"] = self.sh * self.sh + float(b @ (var_pose * b))
+                out["dh"] = float(up @ tangent)  # dh/dψ
+        return out
+
+    @staticmethod
+    def assemble(parts: dict, dh: float, half_range: float) -> np.ndarray:
+        """Full covariance from :meth:`parts` and a circle's ``dh/dψ`` [m/rad] and half range [m]."""
+        cov = parts["pose"].copy()
+        for v in parts["null"]:
+            cov += MAX_VARIANCE * (v[:, None] * v)
+        t = parts["t"]
+        if t is not None:
+            var_eff = parts["var_eff"]
             den = dh * dh + _EXTREMUM * half_range * math.sqrt(var_eff)
             y = t * (dh / den)  # ∂q/∂h, regularised at the circle's extrema
-            cy = cross[:, None] * y
+            cy = parts["cross"][:, None] * y
             cov += (var_eff / den) * (t[:, None] * t) - cy - cy.T
         d = np.diagonal(cov)
         if not d.max() <= MAX_VARIANCE:
             return np.diag(np.minimum(np.nan_to_num(d, nan=MAX_VARIANCE), MAX_VARIANCE))
         return cov
+
+    def covariance(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        parts = self.parts(data, q)
+        return self.assemble(parts, parts["dh"], parts["half_range"])
+
+
+class _VarianceCache:
+    """Per-sample closed-form variance for the streaming filter (cheap).
+
+    The factors of :meth:`_CovarianceModel.parts` (pose pseudo-inverse,
+    self-motion direction, cross term) vary smoothly with the configuration;
+    they are recomputed only when the closed-form angles moved more than
+    :data:`VARIANCE_REFRESH` [rad] on some joint from where they were last
+    computed. The fast factor — the height sensitivity ``dh/dψ = up·(n × (e
+    - c))`` and half range ``H`` of the sample's own swivel circle (normal
+    ``n``, centre ``c``, chosen elbow ``e``) — is exact per sample. The
+    result depends only on the sequence of samples, so batch and streaming
+    (the same code) agree exactly.
+    """
+
+    def __init__(self, model: _CovarianceModel, data: pin.Data) -> None:
+        self.model = model
+        self.data = data
+        self.q = None
+
+    def _refresh(self, q) -> None:
+        parts = self.model.parts(self.data, np.array(q, dtype=float))
+        base = np.diagonal(parts["pose"]).copy()
+        for v in parts["null"]:
+            base += MAX_VARIANCE * v * v
+        self.base = base.tolist()
+        t = parts["t"]
+        self.t = None
+        if t is not None:
+            self.tt = (t * t).tolist()
+            self.ct = (2.0 * parts["cross"] * t).tolist()
+            self.var_eff = parts["var_eff"]
+            self.sq = _EXTREMUM * math.sqrt(parts["var_eff"])
+            self.t = True
+        self.q = list(q)
+
+    def variance(self, q, sample) -> list[float]:
+        """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``."""
+        qc = self.q
+        if qc is None:
+            self._refresh(q)
+        else:
+            two_pi, pi, lim = 2.0 * math.pi, math.pi, VARIANCE_REFRESH
+            for a, b in zip(q, qc):
+                if abs((a - b + pi) % two_pi - pi) > lim:
+                    self._refresh(q)
+                    break
+        if self.t is None:
+            return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
+        circ = sample.circ
+        nx, ny, nz = circ["n"]
+        cx, cy, cz = circ["c"]
+        ex, ey, ez = sample.elbow
+        rx, ry, rz = ex - cx, ey - cy, ez - cz
+        ux, uy, uz = self.model.up_t
+        dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
+        den = dh * dh + self.sq * circ["hr"]
+        a, c = self.var_eff / den, dh / den
+        out = []
+        for b, tt, ct in zip(self.base, self.tt, self.ct):
+            v = b + a * tt - c * ct
+            out.append(v if v < MAX_VARIANCE else MAX_VARIANCE)
+        return out
 
 
 def _closed_form_covariance(arm: ArmModel, data: pin.Data, q: np.ndarray, noise: SensorNoise) -> np.ndarray:
@@ -424,7 +532,20 @@ def _check_rate(rate: float) -> float:
 
 
 class JointKalmanFilter:
-    """Seven independent linear Kalman filters on joint angles (vectorised).
+    """Seven independent linear Kalman filters on joint angles (plain floats).
+
+    Each joint's state is a list of floats and its covariance the upper
+    triangle (3 or 6 floats): in Python, 7 small filters in scalar
+    arithmetic cost less than numpy's per-call overhead on (7, 3, 3) arrays.
+    :attr:`mean` and :attr:`cov` give numpy copies.
+
+    Joint limits (``lower``/``upper``, optional): after each update an angle
+    outside its joint's range is projected back onto it (estimate
+    projection, D. Simon and T. Chia, "Kalman filtering with state equality
+    constraints", IEEE TAES 38(1), 2002: the constrained estimate nearest the
+    unconstrained one), and the velocity and acceleration components that
+    point further out are set to zero — the joint is at its stop. Joints
+    whose range spans a full turn are not projected.
 
     Args:
         variance: Measurement variance per joint [rad²], shape (7,).
@@ -433,6 +554,8 @@ class JointKalmanFilter:
         center: Centre of each joint's output range [rad], shape (7,).
         initial_velocity_std: Prior std of the initial velocity [rad/s].
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
+        lower: Lower joint limits [rad] (7,) to project onto (``None``: none).
+        upper: Upper joint limits [rad] (7,).
 
     Attributes:
         mean: State mean (7, order): angle [rad], velocity [rad/s] (and
@@ -448,6 +571,8 @@ class JointKalmanFilter:
         center: npt.ArrayLike = 0.0,
         initial_velocity_std: float = INITIAL_VELOCITY_STD,
         initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
+        lower: npt.ArrayLike | None = None,
+        upper: npt.ArrayLike | None = None,
     ) -> None:
         self.variance = np.broadcast_to(np.asarray(variance, dtype=float), (7,)).copy()
         self.psd = np.broadcast_to(np.asarray(psd, dtype=float), (7,)).copy()
@@ -458,68 +583,176 @@ class JointKalmanFilter:
             raise InputError(f"order must be 2 or 3, got {order!r}")
         self.order = order
         self.center = np.broadcast_to(np.asarray(center, dtype=float), (7,)).copy()
-        prior = [1.0, initial_velocity_std**2, initial_acceleration_std**2][:order]
-        self._prior = np.array(prior)
+        self._c = self.center.tolist()
+        self._var = self.variance.tolist()
+        self._psd = self.psd.tolist()
+        self._prior = [1.0, initial_velocity_std**2, initial_acceleration_std**2][:order]
+        self._limits = None
+        if lower is not None and upper is not None:
+            lo = np.broadcast_to(np.asarray(lower, dtype=float), (7,))
+            hi = np.broadcast_to(np.asarray(upper, dtype=float), (7,))
+            self._limits = [
+                (float(a), float(b)) if b - a < 2.0 * math.pi - 1e-12 else None for a, b in zip(lo, hi)
+            ]
         self._dt = None
-        self._f = None
-        self._q = None
         self.reset()
 
     def reset(self) -> None:
         """Forget the state (the next measurement initialises the filter)."""
-        self.mean = None
-        self.cov = None
+        self._m = None
+        self._p = None
 
     def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
         """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
-        q = np.asarray(q, dtype=float)
-        self.mean = np.zeros((7, self.order))
-        self.mean[:, 0] = q
-        var = self.variance if variance is None else np.broadcast_to(np.asarray(variance, dtype=float), (7,))
-        diag = np.tile(self._prior, (7, 1))
-        diag[:, 0] = var
-        self.cov = np.zeros((7, self.order, self.order))
-        idx = np.arange(self.order)
-        self.cov[:, idx, idx] = diag
+        q = [float(x) for x in np.asarray(q, dtype=float).reshape(7)]
+        var = self._var if variance is None else [float(x) for x in np.broadcast_to(np.asarray(variance, dtype=float), (7,))]
+        pr = self._prior
+        if self.order == 3:
+            self._m = [[x, 0.0, 0.0] for x in q]
+            self._p = [[v, 0.0, 0.0, pr[1], 0.0, pr[2]] for v in var]
+        else:
+            self._m = [[x, 0.0] for x in q]
+            self._p = [[v, 0.0, pr[1]] for v in var]
+        self._project()
 
-    def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        if dt != self._dt:
-            f, q1 = white_jerk_matrices(dt, self.order)
-            self._f, self._ft = f, f.T.copy()
-            self._q = self.psd[:, None, None] * q1
-            self._dt = dt
-        return self._f, self._q
+    def _coefficients(self, dt: float) -> None:
+        t = float(dt)
+        self._dt = dt
+        if self.order == 3:
+            # s * [t⁵/20, t⁴/8, t³/6, t³/3, t²/2, t] (upper triangle of Q)
+            q1 = (t**5 / 20.0, t**4 / 8.0, t**3 / 6.0, t**3 / 3.0, t**2 / 2.0, t)
+        else:
+            q1 = (t**3 / 3.0, t**2 / 2.0, t)
+        self._qs = [tuple(s * c for c in q1) for s in self._psd]
+        self._t = t
 
     def predict(self, dt: float) -> None:
         """Propagate the state by ``dt`` [s]."""
-        f, q = self._matrices(dt)
-        self.mean = self.mean @ self._ft
-        self.cov = f @ self.cov @ self._ft + q
+        if dt != self._dt:
+            self._coefficients(dt)
+        t = self._t
+        if self.order == 3:
+            h = 0.5 * t * t
+            for m, p, q in zip(self._m, self._p, self._qs):
+                m[0] += t * m[1] + h * m[2]
+                m[1] += t * m[2]
+                p00, p01, p02, p11, p12, p22 = p
+                a0 = p00 + t * p01 + h * p02
+                a1 = p01 + t * p11 + h * p12
+                a2 = p02 + t * p12 + h * p22
+                b1 = p11 + t * p12
+                b2 = p12 + t * p22
+                p[0] = a0 + t * a1 + h * a2 + q[0]
+                p[1] = a1 + t * a2 + q[1]
+                p[2] = a2 + q[2]
+                p[3] = b1 + t * b2 + q[3]
+                p[4] = b2 + q[4]
+                p[5] = p22 + q[5]
+        else:
+            for m, p, q in zip(self._m, self._p, self._qs):
+                m[0] += t * m[1]
+                p00, p01, p11 = p
+                a1 = p01 + t * p11
+                p[0] = p00 + t * p01 + t * a1 + q[0]
+                p[1] = a1 + q[1]
+                p[2] = p11 + q[2]
 
-    def update(self, z: np.ndarray, variance: np.ndarray | None = None) -> None:
+    def update(self, z, variance=None) -> None:
         """Measurement update with closed-form angles ``z`` [rad], shape (7,).
 
         Args:
             z: Measured angles [rad], (7,).
             variance: Their variance [rad²], (7,) (default: :attr:`variance`).
         """
-        y = angle_wrap(z - self.mean[:, 0])
-        p = self.cov
-        pc = p[:, :, 0]
-        s = pc[:, 0] + (self.variance if variance is None else variance)
-        k = pc / s[:, None]
-        self.mean = self.mean + k * y[:, None]
-        self.cov = p - k[:, :, None] * pc[:, None, :]
+        var = self._var if variance is None else variance
+        two_pi, pi = 2.0 * math.pi, math.pi
+        o3 = self.order == 3
+        for j, (m, p) in enumerate(zip(self._m, self._p)):
+            y = (float(z[j]) - m[0] + pi) % two_pi - pi
+            p00 = p[0]
+            si = 1.0 / (p00 + float(var[j]))
+            if o3:
+                p01, p02 = p[1], p[2]
+                k0, k1, k2 = p00 * si, p01 * si, p02 * si
+                m[0] += k0 * y
+                m[1] += k1 * y
+                m[2] += k2 * y
+                p[0] = p00 - k0 * p00
+                p[1] = p01 - k0 * p01
+                p[2] = p02 - k0 * p02
+                p[3] -= k1 * p01
+                p[4] -= k1 * p02
+                p[5] -= k2 * p02
+            else:
+                p01 = p[1]
+                k0, k1 = p00 * si, p01 * si
+                m[0] += k0 * y
+                m[1] += k1 * y
+                p[0] = p00 - k0 * p00
+                p[1] = p01 - k0 * p01
+                p[2] -= k1 * p01
+        self._project()
+
+    def _project(self) -> None:
+        lim = self._limits
+        if lim is None:
+            return
+        two_pi, pi = 2.0 * math.pi, math.pi
+        for m, c, lh in zip(self._m, self._c, lim):
+            if lh is None:
+                continue
+            x = (m[0] - c + pi) % two_pi - pi + c
+            lo, hi = lh
+            if x < lo:
+                m[0] = lo
+                for i in range(1, len(m)):
+                    if m[i] < 0.0:
+                        m[i] = 0.0
+            elif x > hi:
+                m[0] = hi
+                for i in range(1, len(m)):
+                    if m[i] > 0.0:
+                        m[i] = 0.0
+
+    def angles_floats(self) -> list[float]:
+        """Filtered angles [rad], wrapped to the joints' ranges (plain floats)."""
+        two_pi, pi = 2.0 * math.pi, math.pi
+        return [(m[0] - c + pi) % two_pi - pi + c for m, c in zip(self._m, self._c)]
+
+    @property
+    def mean(self) -> np.ndarray | None:
+        """State mean (7, order) (a copy; ``None`` before the filter starts)."""
+        return None if self._m is None else np.array(self._m)
+
+    @property
+    def cov(self) -> np.ndarray | None:
+        """State covariance (7, order, order) (a copy; ``None`` before the filter starts)."""
+        if self._p is None:
+            return None
+        p = np.array(self._p)
+        if self.order == 3:
+            idx = ([0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2])
+        else:
+            idx = ([0, 0, 1], [0, 1, 1])
+        out = np.empty((7, self.order, self.order))
+        out[:, idx[0], idx[1]] = p
+        out[:, idx[1], idx[0]] = p
+        return out
+
+    @property
+    def started(self) -> bool:
+        """Whether the filter has been initialised."""
+        return self._m is not None
 
     @property
     def angles(self) -> np.ndarray:
         """Filtered angles [rad], wrapped to the joints' ranges, shape (7,)."""
-        return angle_wrap(self.mean[:, 0], self.center)
+        return np.array(self.angles_floats())
 
     @property
     def std(self) -> np.ndarray:
         """Standard deviation of the filtered angles [rad], shape (7,)."""
-        return np.sqrt(self.cov[:, 0, 0])
+        return np.sqrt([p[0] for p in self._p])
 
 
 @dataclass
@@ -547,11 +780,15 @@ class FilterSettings:
         """Measurement variance [rad²] (7,) of closed-form angles ``q`` (``None``: use :attr:`variance`)."""
         if not self.per_sample:
             return None
+        return np.diagonal(self.covariance_model(arm).covariance(data, q)).copy()
+
+    def covariance_model(self, arm: ArmModel) -> _CovarianceModel:
+        """The (cached) closed-form covariance model of ``arm`` at this noise."""
         model = self.__dict__.get("_cov_model")
         if model is None or model.arm is not arm:
             model = _CovarianceModel(arm, self.noise)
             self.__dict__["_cov_model"] = model
-        return np.diagonal(model.covariance(data, q)).copy()
+        return model
 
     @property
     def bandwidth(self) -> np.ndarray:
@@ -681,7 +918,9 @@ class KalmanEstimator:
         self.settings = settings
         self._analytic_cls = AnalyticEstimator
         center = 0.5 * (arm.lower + arm.upper)
-        self.filter = JointKalmanFilter(settings.variance, settings.psd, settings.order, center)
+        self.filter = JointKalmanFilter(
+            settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper
+        )
         self._data = arm.model.createData()
         self._initial = initial
         self._initial_state = None if initial_state is None else arm.check_q(initial_state, "initial_state")
@@ -693,20 +932,32 @@ class KalmanEstimator:
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
         self._analytic = self._analytic_cls(self.arm, initial=self._initial)
+        self._cache = None
+        if self.settings.per_sample:
+            self._cache = _VarianceCache(self.settings.covariance_model(self.arm), self._data)
         self.filter.reset()
-        self.closed_form = np.full(7, np.nan)
+        self._z = (math.nan,) * 7
         self.prediction = None
+        self.record = False
         if self._initial_state is not None:
             self.filter.initialise(self._initial_state, self._initial_std**2)
 
-    def _correct(self, z: np.ndarray, status: str) -> None:
-        if status in UPDATE_STATUSES:
-            self.filter.update(z, self.settings.sample_variance(self.arm, self._data, z))
+    @property
+    def closed_form(self) -> np.ndarray:
+        """Closed-form angles [rad] of the last sample (7,)."""
+        return np.array(self._z, dtype=float)
 
-    def _start(self, z: np.ndarray, status: str) -> bool:
+    def _variance(self, z, sample):
+        if self._cache is None:
+            return None
+        if sample is None:  # no analytic intermediates (update()): the full model
+            return self.settings.sample_variance(self.arm, self._data, np.asarray(z, dtype=float))
+        return self._cache.variance(z, sample)
+
+    def _start(self, z, status: str, sample) -> bool:
         if status not in UPDATE_STATUSES:
             return False
-        self.filter.initialise(z, self.settings.sample_variance(self.arm, self._data, z))
+        self.filter.initialise(z, self._variance(z, sample))
         return True
 
     def update(self, q_meas: npt.ArrayLike, status: str, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -721,13 +972,15 @@ class KalmanEstimator:
             ``(q, status)``: filtered angles [rad] and the status.
         """
         z = np.asarray(q_meas, dtype=float)
-        self.closed_form = z
+        self._z = tuple(z.tolist())
         f = self.filter
-        if f.mean is None:
-            return (f.angles, status) if self._start(z, status) else (z.copy(), status)
+        if not f.started:
+            return (f.angles, status) if self._start(z, status, None) else (z.copy(), status)
         f.predict(1.0 / self.rate if dt is None else float(dt))
-        self.prediction = (f.mean, f.cov)
-        self._correct(z, status)
+        if self.record:
+            self.prediction = (f.mean, f.cov)
+        if status in UPDATE_STATUSES:
+            f.update(z, self._variance(z, None))
         return f.angles, status
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -745,23 +998,26 @@ class KalmanEstimator:
             (``q`` is the closed form itself before the filter starts).
         """
         f = self.filter
-        if f.mean is None:
-            z, status = self._analytic.step(hand_pose, acc_a, acc_b)
-            self.closed_form = z
-            return (f.angles, status) if self._start(z, status) else (z.copy(), status)
+        an = self._analytic
+        if not f.started:
+            z, status = an._step(hand_pose, acc_a, acc_b, None)
+            self._z = z
+            return (f.angles, status) if self._start(z, status, an.last) else (np.array(z), status)
         f.predict(1.0 / self.rate if dt is None else float(dt))
-        self.prediction = (f.mean, f.cov)
+        if self.record:
+            self.prediction = (f.mean, f.cov)
         # Closed form of this sample with the prediction as its hint (branch,
         # held swivel direction, free Euler angle, 2π representative).
-        z, status = self._analytic_cls(self.arm, initial=f.angles).step(hand_pose, acc_a, acc_b)
-        self.closed_form = z
-        self._correct(z, status)
-        return f.angles, status
+        z, status = an._step(hand_pose, acc_a, acc_b, f.angles_floats())
+        self._z = z
+        if status in UPDATE_STATUSES:
+            f.update(z, self._variance(z, an.last))
+        return np.array(f.angles_floats()), status
 
     @property
     def std(self) -> np.ndarray:
         """Standard deviation of the current angles [rad], (7,) (NaN before the filter starts)."""
-        if self.filter.mean is None:
+        if not self.filter.started:
             return np.full(7, np.nan)
         return self.filter.std
 
@@ -829,12 +1085,13 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
     first = n
     pos, quat = recording.hand_position, recording.hand_quaternion
     t0 = time.perf_counter()
+    kf.record = True
     for k in range(n):
         kf.prediction = None
         q[k], status[k] = kf.step((pos[k], quat[k]), recording.acc_a[k], recording.acc_b[k], dt[k] if k else None)
-        closed[k] = kf.closed_form
+        closed[k] = kf._z
         f = kf.filter
-        if f.mean is None:
+        if not f.started:
             continue
         if first == n:
             first = k
