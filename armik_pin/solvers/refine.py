@@ -38,8 +38,9 @@ limits as an active set (primal–dual passes over 8×8 KKT solves, so every
 iterate is inside the limits), a second-order correction of the height and
 an exact-penalty merit with Levenberg damping. One iteration for one sample
 is an expanded ``SX`` function (compiled by CasADi's JIT when a C compiler
-is found), called zero-copy through ``Function.buffer()`` — mapped over all
-the samples being solved (``Function.map``) in batch mode. Its costs and
+is found); three of them are chained per call, which is made zero-copy
+through ``Function.buffer()`` — mapped over all the samples being solved
+(``Function.map``) in batch mode. Its costs and
 those of the alternatives (IPOPT; ``sqpmethod`` with ``qrqp``; the same
 algorithm in numpy) are in ``benchmarks/bench_refine.py``.
 
@@ -670,15 +671,11 @@ class RefinementProblem:
         done.
         """
         n = q.shape[0]
-        state = np.zeros((n, 6))
-        # ν: penalty of the height in the merit [cost/m], from the first
-        # moment on at least the cost of moving the hand by 1 m, so a step
-        # cannot trade the height for the hand pose before λ is known.
-        state[:, 1] = 1.0 / self.weights.position_std**2
-        state[:, 2] = 1e-8  # μ
-        state[:, 3] = 2.0  # growth
-        state[:, 4] = 1.0  # active
-        state[:, 5] = 1e-12  # floor of μ
+        # (λ, ν, μ, growth, active, floor of μ). ν: penalty of the height in
+        # the merit [cost/m], from the first moment on at least the cost of
+        # moving the hand by 1 m, so a step cannot trade the height for the
+        # hand pose before λ is known.
+        state = np.tile([0.0, 1.0 / self.weights.position_std**2, 1e-8, 2.0, 1.0, 1e-12], (n, 1))
         if warm is not None:
             cold = ~np.all(np.isfinite(warm), axis=1)
             warm = np.where(cold[:, None], [0.0, 0.0, 1e-8, 1e-12], warm)
@@ -989,4 +986,6 @@ class RefinedEstimator:
         self.last = res
         self._prev = res.q[0]
         self._warm = res.warm if res.converged[0] else None
-        return res.q[0].copy(), str(_refined_status(np.array([st], dtype=object), res.height_residual, self.problem.height_tol)[0])
+        if abs(float(res.height_residual[0])) > self.problem.height_tol:
+            return res.q[0].copy(), "height_slack"
+        return res.q[0].copy(), "reach_clamped" if st == "reach_clamped" else "ok"
