@@ -290,7 +290,7 @@ def test_window_backend_errors_are_solver_errors(arm):
 # -------------------------------------------------------------------- inputs
 def test_bad_inputs(arm, problem):
     with pytest.raises(InputError):
-        refine.RefineWeights(position_std=-1.0)
+        refine.RefineWeights(position_std=-1.0, orientation_std=1e-3)
     with pytest.raises(InputError):
         problem.solve(np.full((1, 7), np.nan), np.zeros((1, 3)), np.eye(3)[None], np.zeros(1))
     rec = simulate_session(arm, "reach_forward", 0.2, seed=6)
