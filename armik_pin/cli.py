@@ -245,6 +245,12 @@ def _add_validate(sub) -> None:
     p.add_argument("recording", help="recording with ref_<joint> columns (.csv or .npz)")
     p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
     p.add_argument("--setup", default=None, help="setup TOML (the subject model); default: the shipped arm")
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default=None,
+                   help="accelerometer noise model the filters assume (kalman, smoother, ekf only)")  # fmt: skip
+    p.add_argument("--pose-noise", choices=list(POSE_NOISE), default=None,
+                   help="hand-pose noise model the filters assume (kalman, smoother, ekf only)")  # fmt: skip
 
 
 def _cmd_validate(args) -> int:
@@ -267,10 +273,17 @@ def _cmd_validate(args) -> int:
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    noise = {}
+    if args.noise is not None:
+        noise["accel_noise"] = ACCELEROMETER_NOISE[args.noise]
+    if args.pose_noise is not None:
+        noise["pose_noise"] = POSE_NOISE[args.pose_noise]
     reports, times, statuses = {}, {}, {}
     for m in methods:
         t0 = time.perf_counter()
-        est = estimate(arm, rec, method=m)
+        est = estimate(arm, rec, method=m, **(noise if m in NOISE_MODEL_METHODS else {}))
         times[m] = time.perf_counter() - t0
         reports[m] = error_report(est.q, q_ref, arm)
         statuses[m] = est.status_counts()

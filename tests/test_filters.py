@@ -518,3 +518,85 @@ def test_cli_estimate_forwards_noise_presets(arm, tmp_path):
     assert np.abs(want[1:] - default[1:]).max() > 1e-4  # the preset really changed the filter
     # a method without a noise model rejects the options with a clear error (exit code 2)
     assert main(["estimate", str(path), "--method", "analytic", "--noise", "none", "-o", str(out)]) == 2
+
+
+def test_ekf_restarts_from_the_closed_form_after_a_long_gap(arm, session, results):
+    """A gap longer than max_gated samples: the next complete sample restarts the EKF from the
+    closed form hinted by its prediction, and it is back on the clean estimate within 0.5 s."""
+    rec, ref = session
+    k0, gap = 300, 30
+    pos = rec.hand_position.copy()
+    pos[k0 : k0 + gap] = np.nan
+    holed = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    est = estimate(arm, holed, method="ekf")
+    k1 = k0 + gap
+    assert np.all(est.status[k0:k1] == "missing") and est.status[k1] != ekf_mod.GATED
+    # the restart sample is the closed form of that sample (here the hint picks the branch
+    # the closed form's own continuity picks too)
+    np.testing.assert_allclose(est.q[k1], results["analytic"].q[k1], atol=1e-9)
+    np.testing.assert_allclose(est.q[k1 + 50 :], results["ekf"].q[k1 + 50 :], atol=math.radians(0.5))
+
+
+# ------------------------------------------------------------- the Vicon trial
+def _shared_c3d():
+    import os
+    from pathlib import Path
+
+    env = os.environ.get("ARMIK_SHARED_DATA")
+    base = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
+    return base / "pyomeca_markers_analogs.c3d", Path(__file__).resolve().parents[1] / "markers" / "pyomeca_right_arm.toml"
+
+
+@pytest.fixture(scope="module")
+def vicon():
+    c3d, markers = _shared_c3d()
+    if not c3d.is_file():
+        pytest.skip(f"the shared pyomeca recording {c3d} is absent (set ARMIK_SHARED_DATA to its folder)")
+    import warnings
+
+    from armik_pin.mocap import import_c3d
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = import_c3d(c3d, markers, noise=ADXL202, seed=0)
+        clean = import_c3d(c3d, markers, noise=None)
+    return res.arm, res.recording, clean.recording
+
+
+def _joint_rms_deg(arm, q, ref):
+    e = np.angle(np.exp(1j * (q - ref)))
+    ok = np.all(np.isfinite(e), axis=1)
+    return np.degrees(np.sqrt(np.mean(e[ok] ** 2, axis=0)))
+
+
+def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
+    """On the real trial (0.65 s of straight arm, 0.3 s marker gaps): the elbow angle, which the
+    hand pose fixes, stays as exact as the closed form's (the first version had 30° RMS even
+    without accelerometer noise); the filters pick the elbow branch their prediction supports
+    (the closed form's own continuity rule is wrong on most frames where the candidates are
+    > 2 cm apart); no output leaves the joint limits; the EKF does not diverge."""
+    arm, rec, clean = vicon
+    ref = rec.reference_array(arm.joint_names)
+    an = estimate(arm, rec, method="analytic")
+    cand = an.extra["elbow_candidates"]
+    ok = np.isin(an.status, ["ok", "height_clamped"]) & np.all(np.isfinite(ref), axis=1)
+    sep = np.linalg.norm(cand[:, 0] - cand[:, 1], axis=1)
+    sel = ok & (sep > 0.02)
+
+    def wrong(q):
+        e = np.array([arm.elbow_position(x) for x in q[sel]])
+        e_ref = np.array([arm.elbow_position(x) for x in ref[sel]])
+        d = np.linalg.norm(cand[sel] - e[:, None], axis=2)
+        d_ref = np.linalg.norm(cand[sel] - e_ref[:, None], axis=2)
+        return int(np.sum(np.argmin(d, axis=1) != np.argmin(d_ref, axis=1)))
+
+    assert wrong(an.q) > 0.5 * sel.sum()  # the closed form alone: mostly the mirror branch
+    for method in ("kalman", "smoother"):
+        est = estimate(arm, rec, method=method)
+        assert wrong(est.q) < 0.1 * sel.sum()
+        finite = np.all(np.isfinite(est.q), axis=1)
+        assert np.all(est.q[finite] >= arm.lower - 1e-12) and np.all(est.q[finite] <= arm.upper + 1e-12)
+    quiet = estimate(arm, clean, method="kalman")
+    assert _joint_rms_deg(arm, quiet.q, ref)[3] < 2.0
+    ekf = estimate(arm, rec, method="ekf")
+    assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 10.0

@@ -482,12 +482,12 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
             da = db = (q5, da[1], _singular_third(G.distal_euler, q5, da[1], wp))
     # --- wrap every candidate angle into its range and pick the pairs
     sols = []
-    if not xp.vector and not G.any_wide and not need_dist:
-        # the same arithmetic as _wrap, inlined for the streaming step
+    if not xp.vector and not G.any_wide:
+        # the same arithmetic as _wrap (and _sqdist), inlined for the streaming step
         c0s, mids, halves, floor = G.wrap_c0, G.wrap_mid, G.wrap_half, math.floor
         for off, pair in ((0, (sa, sb)), (4, (da, db))):
             for cand in pair:
-                reps, viol = [], 0.0
+                reps, viol, dist = [], 0.0, 0.0
                 for j in range(3):
                     x = cand[j]
                     jj = off + j
@@ -495,7 +495,11 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
                     v = abs(r - mids[jj]) - halves[jj]
                     reps.append(r)
                     viol = viol + (v if v > 0.0 else 0.0)
-                sols.append((reps, viol, 0.0))
+                    if need_dist:
+                        rf = ref[jj]
+                        d = r - _TWO_PI * floor((r - (rf - _PI)) * _INV_TWO_PI) - rf
+                        dist = dist + d * d
+                sols.append((reps, viol, dist))
     else:
         for off, pair in ((0, (sa, sb)), (4, (da, db))):
             for cand in pair:
@@ -924,8 +928,12 @@ class AnalyticEstimator:
         q, status = self._step(hand_pose, acc_a, acc_b, hint)
         return np.array(q), status
 
-    def _step(self, hand_pose, acc_a, acc_b, hint):
-        """:meth:`step` with the angles as a tuple of floats (the filters' hot path)."""
+    def _step(self, hand_pose, acc_a, acc_b, hint, hold=None):
+        """:meth:`step` with the angles as a tuple of floats (the filters' hot path).
+
+        ``hold`` (7 floats [rad], with ``hint``): a held swivel is carried over
+        from this configuration's elbow side instead of the hint's.
+        """
         p, rot = _hand_pose_floats(hand_pose)
         fa = _acc_floats(acc_a, "acc_a")
         fb = _acc_floats(acc_b, "acc_b")
@@ -951,7 +959,7 @@ class AnalyticEstimator:
             if len(ref) != 7 or not math.isfinite(sum(ref)):
                 raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
             out = _step_scalar(
-                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref, self._hint_side(ref)
+                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref, self._hint_side(ref if hold is None else hold)
             )
         self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
         self._prev_e = out.elbow

@@ -73,6 +73,13 @@ Per-sample status (``Estimate.status``):
   rejected 447 of 580 samples and drifted to 74° mean joint RMS.)
   ``Estimate.extra["gated_pose"]`` and ``["gated_accel"]`` tell which block.
 
+Gaps: after more than ``max_gated`` missing samples in a row the filter
+restarts from the closed form at the next complete sample (hinted by its
+prediction), as at the start: the white-jerk extrapolation over such a gap
+is no better than a lost lock (on the Vicon trial of ``armik-pin
+import-c3d`` a 0.3 s marker gap left the prediction tens of degrees off, and
+the gate then rejected both blocks).
+
 Joint limits: after each update a state outside the limits is projected
 back (angle clipped to the limit, velocity and acceleration components
 pointing further out set to zero).
@@ -385,6 +392,7 @@ class EKFEstimator:
         self.x = None
         self.P = None
         self._gated_run = [0, 0]
+        self._missing_run = 0
         self.last_gated = (False, False)
         if self._initial_state is not None:
             p = self._prior.copy()
@@ -442,10 +450,21 @@ class EKFEstimator:
         acc = np.concatenate([_as_vector(acc_a, 3, "acc_a"), _as_vector(acc_b, 3, "acc_b")])
         complete = bool(np.isfinite(pos).all() and np.isfinite(rot).all() and np.isfinite(acc).all())
         self.last_gated = (False, False)
-        if self.x is None:
+        restart = self.x is not None and complete and self._missing_run > self.max_gated
+        if self.x is None or restart:
             if not complete:
                 return np.full(7, np.nan), "missing"
-            q0, status = self._analytic.step(hand_pose, acc_a, acc_b)
+            if restart:
+                # After a gap of more than max_gated samples the white-jerk
+                # extrapolation is no better than a lost lock: restart from the
+                # closed form, hinted by the prediction (elbow branch, held swivel).
+                f, _ = self._matrices(1.0 / self.rate if dt is None else float(dt))
+                hint = np.clip((f @ self.x)[:7], self.arm.lower, self.arm.upper)
+                q0, status = self._analytic.step(hand_pose, acc_a, acc_b, hint=hint)
+                self._gated_run = [0, 0]
+            else:
+                q0, status = self._analytic.step(hand_pose, acc_a, acc_b)
+            self._missing_run = 0
             self.x = np.concatenate([q0, np.zeros(14)])
             self._project()
             # Angle covariance: the closed form's own, propagated from the sensor
@@ -458,7 +477,9 @@ class EKFEstimator:
         self.P = f @ self.P @ self._FT + qn
         if not complete:
             self._project()
+            self._missing_run += 1
             return self.x[:7].copy(), "missing"
+        self._missing_run = 0
         res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
         ph = self.P @ h.T
         s = h @ ph

@@ -373,11 +373,18 @@ class _VarianceCache:
 
     def _refresh(self, q) -> None:
         parts = self.model.parts(self.data, np.array(q, dtype=float))
-        base = np.diagonal(parts["pose"]).copy()
+        pose = np.diagonal(parts["pose"]).copy()
+        unobserved = np.zeros(7)  # diagonal of Σ v vᵀ over the unobservable unit directions
         for v in parts["null"]:
-            base += MAX_VARIANCE * v * v
-        self.base = base.tolist()
+            unobserved += v * v
         t = parts["t"]
+        if t is not None:
+            unobserved_held = unobserved + t * t / float(t @ t)
+        else:
+            unobserved_held = unobserved
+        self.pose = pose.tolist()
+        self.unobserved_held = unobserved_held.tolist()
+        self.base = (pose + MAX_VARIANCE * unobserved).tolist()
         self.t = None
         if t is not None:
             self.tt = (t * t).tolist()
@@ -387,8 +394,14 @@ class _VarianceCache:
             self.t = True
         self.q = list(q)
 
-    def variance(self, q, sample) -> list[float]:
-        """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``."""
+    def variance(self, q, sample, hold=None) -> list[float]:
+        """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
+
+        ``hold`` (7 floats [rad²]): the sample held its swivel from the previous
+        estimate; its unobservable directions (swivel, and at a straight arm the
+        other null direction of the hand Jacobian) get this variance instead of
+        the first-order propagation.
+        """
         qc = self.q
         if qc is None:
             self._refresh(q)
@@ -398,6 +411,12 @@ class _VarianceCache:
                 if abs((a - b + pi) % two_pi - pi) > lim:
                     self._refresh(q)
                     break
+        if hold is not None:
+            out = []
+            for p, u, h in zip(self.pose, self.unobserved_held, hold):
+                v = p + h * u
+                out.append(v if v < MAX_VARIANCE else MAX_VARIANCE)
+            return out
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
         circ = sample.circ
@@ -947,6 +966,27 @@ class KalmanEstimator:
         """Closed-form angles [rad] of the last sample (7,)."""
         return np.array(self._z, dtype=float)
 
+    def _hold_variance(self, dt: float) -> list[float]:
+        """Variance [rad²] per joint of a held swivel (the paper's rule when the swivel is unobservable).
+
+        The closed form holds the swivel of the previous estimate (status
+        ``swivel_unobservable``, or a straight arm, ``reach_clamped``): the
+        paper assumes the swivel does not move while it cannot be seen. The
+        filter takes that assumption at the strength of one step of its own
+        motion prior, the angle variance a step adds when the rates are
+        known: ``s dt⁵/20`` (white jerk) or ``s dt³/3`` (constant velocity).
+        Weighting the held directions as unobserved (MAX_VARIANCE) instead
+        lets the prediction carry the velocity of the last observed samples
+        through the whole stretch: on the Vicon trial the straight arm
+        (0.65 s) drove shoulder rotation and pronation to their limits.
+        """
+        if dt != self.__dict__.get("_hold_dt"):
+            order = self.settings.order
+            f = dt**5 / 20.0 if order == 3 else dt**3 / 3.0
+            self._hold = [float(x) * f for x in self.settings.psd]
+            self._hold_dt = dt
+        return self._hold
+
     def _variance(self, z, sample):
         if self._cache is None:
             return None
@@ -1003,15 +1043,22 @@ class KalmanEstimator:
             z, status = an._step(hand_pose, acc_a, acc_b, None)
             self._z = z
             return (f.angles, status) if self._start(z, status, an.last) else (np.array(z), status)
-        f.predict(1.0 / self.rate if dt is None else float(dt))
+        previous = f.angles_floats()
+        step = 1.0 / self.rate if dt is None else float(dt)
+        f.predict(step)
         if self.record:
             self.prediction = (f.mean, f.cov)
         # Closed form of this sample with the prediction as its hint (branch,
-        # held swivel direction, free Euler angle, 2π representative).
-        z, status = an._step(hand_pose, acc_a, acc_b, f.angles_floats())
+        # free Euler angle, 2π representative); a held swivel is held from the
+        # previous estimate (see _hold_variance).
+        z, status = an._step(hand_pose, acc_a, acc_b, f.angles_floats(), previous)
         self._z = z
         if status in UPDATE_STATUSES:
-            f.update(z, self._variance(z, an.last))
+            sample = an.last
+            if self._cache is not None and sample.branch < 0:
+                f.update(z, self._cache.variance(z, sample, self._hold_variance(step)))
+            else:
+                f.update(z, self._variance(z, sample))
         return np.array(f.angles_floats()), status
 
     @property

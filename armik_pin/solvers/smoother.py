@@ -12,7 +12,8 @@ Missing and degenerate samples were prediction steps in the forward pass;
 the backward pass fills them from both sides, so their ``std`` is smaller
 than the filter's. Samples before the filter's first update keep the
 closed-form value (NaN when missing) and no ``std``. The status is the
-closed-form status.
+closed-form status. Smoothed angles outside a joint's range are projected
+onto it, as the forward filter does.
 """
 
 from __future__ import annotations
@@ -80,6 +81,11 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     sl = slice(run.first, None)
     center = 0.5 * (arm.lower + arm.upper)
     q[sl] = angle_wrap(ms[sl, :, 0], center)
+    # The same projection onto the joint limits as the forward filter
+    # (JointKalmanFilter): the backward pass mixes in the predictions, which
+    # can leave a joint's range at its stop (e.g. a straight elbow).
+    bounded = (arm.upper - arm.lower) < 2.0 * np.pi - 1e-12
+    q[sl] = np.where(bounded, np.clip(q[sl], arm.lower, arm.upper), q[sl])
     std[sl] = np.sqrt(cs[sl, :, 0, 0])
     total = time.perf_counter() - t0
     return Estimate(
