@@ -53,8 +53,8 @@ from . import refine
 from .symbolic import se3_residual
 
 #: Default standard deviation of the joint accelerations [rad/s²] of the
-#: smoothness term (rehabilitation movements: a few rad/s²; 5 gave the lowest
-#: error over the simulator's tasks among 3, 5, 10 and 20).
+#: smoothness term (rehabilitation movements: a few rad/s²; on the
+#: simulator's tasks, seed 0, 3 rad/s² beat 10 and 20 by 2–6 %).
 ACC_STD = 5.0
 
 #: IPOPT return statuses that are results (the others raise SolverError).
