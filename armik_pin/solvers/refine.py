@@ -298,11 +298,13 @@ class RefinementProblem:
         )
         self._height = ca.Function("height_error", [q, par], [ca.densify(con)], ["q", "p"], ["c"])
         self._fc = ca.Function("cost_height", [q, par], [f, con], ["q", "p"], ["f", "c"])
-        self._iterate = self._chain(self._compile(self._iteration(step, par.shape[0]), jit), _CHAIN)
+        one = self._compile(self._iteration(step, par.shape[0]), jit)
         # Hand-pose error, height error and cost (without the height) in one function.
         self._err = self._compile(
             ca.Function("hand_error", [q, par], [ca.densify(e), ca.densify(con), ca.densify(f)], ["q", "p"], ["e", "c", "f"]), jit
         )
+        self._iterate = self._chain(one, _CHAIN)
+        self._iterate_first = self._chain(one, _CHAIN, self._err)
         self._evaluators: dict[tuple[str, int], _Evaluator] = {}
         self.h_min, self.h_max = self._height_range()
 
@@ -340,16 +342,26 @@ class RefinementProblem:
             raise SolverError("JIT compilation of the refinement function failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
 
     @staticmethod
-    def _chain(one: ca.Function, k: int) -> ca.Function:
+    def _chain(one: ca.Function, k: int, err: ca.Function | None = None) -> ca.Function:
         """``k`` iterations in one call (an MX function calling ``one`` k times).
 
         Same inputs and outputs as ``one``; info = (done, converged,
-        iterations done): one Python call per ``k`` iterations.
+        iterations done): one Python call per ``k`` iterations. With
+        ``err`` (the hand/height error function) there is a second start
+        ``q_alt`` after ``q``; the iterations begin at the one of lower merit
+        ``f + |c| / 1e-10 m`` (the height first).
         """
         q0 = ca.MX.sym("q", one.size1_in(0))
         s0 = ca.MX.sym("state", one.size1_in(1))
         par = ca.MX.sym("p", one.size1_in(2))
+        inputs, names = [q0, s0, par], ["q", "state", "p"]
         q, state = q0, s0
+        if err is not None:
+            q_alt = ca.MX.sym("q_alt", one.size1_in(0))
+            _, c0, f0 = err(q0, par)
+            _, c1, f1 = err(q_alt, par)
+            q = ca.if_else(f1 + ca.fabs(c1) / _RANK_HEIGHT_STD < f0 + ca.fabs(c0) / _RANK_HEIGHT_STD, q_alt, q0)
+            inputs, names = [q0, q_alt, s0, par], ["q", "q_alt", "state", "p"]
         conv = ca.MX(0)
         count = ca.MX(0)
         for _ in range(k):
@@ -358,14 +370,14 @@ class RefinementProblem:
             count = count + info[2]
             state = state_new
         info = ca.vertcat(1 - state[4], conv, count)
-        return ca.Function("refine_iterations", [q0, s0, par], [q, state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
+        return ca.Function("refine_iterations", inputs, [q, state, info], names, ["q_new", "state_new", "info"])
 
     def _evaluator(self, which: str, n: int) -> _Evaluator:
         key = (which, n)
         if key not in self._evaluators:
             if len(self._evaluators) > 24:
                 self._evaluators = {k: v for k, v in self._evaluators.items() if k[1] == 1}
-            fun = {"err": self._err, "iterate": self._iterate}[which]
+            fun = {"err": self._err, "iterate": self._iterate, "first": self._iterate_first}[which]
             self._evaluators[key] = _Evaluator(fun, n)
         return self._evaluators[key]
 
@@ -534,17 +546,8 @@ class RefinementProblem:
     def _solve_core(self, seed: np.ndarray, alternative: np.ndarray | None, par: np.ndarray, warm: np.ndarray | None):
         """Solve from the better (lower merit) of two starts; inputs already validated."""
         start = np.clip(seed, self.lower, self.upper)
-        if alternative is not None:
-            alt = np.clip(alternative, self.lower, self.upper)
-            n = start.shape[0]
-            merit = self._merit(np.concatenate([start, alt]), np.concatenate([par, par]))
-            start = np.where((merit[n:] < merit[:n])[:, None], alt, start)
-        return self._lm(start, par, warm)
-
-    def _merit(self, q: np.ndarray, par: np.ndarray) -> np.ndarray:
-        """The solver's objective ``½‖[r; c / σ_s]‖²`` at configurations inside the limits, (N,)."""
-        _, c, f = self._evaluator("err", q.shape[0])(q, par)
-        return f[:, 0] + np.abs(c[:, 0]) / _RANK_HEIGHT_STD
+        alt = start if alternative is None else np.clip(alternative, self.lower, self.upper)
+        return self._lm(start, alt, par, warm)
 
     def _iteration(self, step: ca.Function, npar: int) -> ca.Function:
         """One solver iteration for one sample as an expanded SX function.
@@ -663,9 +666,10 @@ class RefinementProblem:
         info = ca.vertcat(ca.if_else(on, done, 1), ca.if_else(on, converged, 0), on)
         return ca.Function("refine_iteration", [q, state, par], [ca.if_else(accept, q_t, q), new_state, info], ["q", "state", "p"], ["q_new", "state_new", "info"])
 
-    def _lm(self, q: np.ndarray, par: np.ndarray, warm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _lm(self, q: np.ndarray, alt: np.ndarray, par: np.ndarray, warm: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Run :meth:`_iteration` on every sample until each has converged (batched, zero-copy).
 
+        The first call starts each sample at the better of ``q`` and ``alt``.
         The samples still iterating are kept compacted (one mapped call per
         iteration for all of them) until the iteration's stopping test says
         done.
@@ -685,14 +689,16 @@ class RefinementProblem:
             state[:, 1] = np.maximum(state[:, 1], 2.0 * np.abs(state[:, 0]))
             state[:, 5] = np.clip(warm[:, 3], 1e-12, 1e12)
             state[:, 2] = np.clip(warm[:, 2], state[:, 5], 1e12)
-        iters = np.full(n, self.max_iter)
         converged = np.zeros(n, dtype=bool)
         idx = np.arange(n)
         qa, sa, pa = q.copy(), state.copy(), par
         ev = self._evaluator("iterate", n)
         count = np.zeros(n, dtype=int)
-        for _ in range(0, self.max_iter, _CHAIN):
-            qn, sn, info = ev(qa, sa, pa)
+        for call in range(0, self.max_iter, _CHAIN):
+            if call == 0:
+                qn, sn, info = self._evaluator("first", n)(qa, alt, sa, pa)
+            else:
+                qn, sn, info = ev(qa, sa, pa)
             qa, sa = qn.copy(), sn.copy()
             count[idx] += info[:, 2].astype(int)
             done = info[:, 0] > 0
@@ -708,8 +714,8 @@ class RefinementProblem:
                 ev = self._evaluator("iterate", idx.size)
         if idx.size:
             q[idx], state[idx] = qa, sa
-        iters = count
-        return q, iters, converged, state
+        return q, count, converged, state
+
 
 # ----------------------------------------------------------------- estimators
 _PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
