@@ -86,11 +86,28 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     an.reset()
     kf_only = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings)
     kf_const = KalmanEstimator(arm, rate=rec.rate, measurement_std=np.sqrt(kf.settings.variance))
+    # The hinted closed form as the filter calls it (its predictions recorded in one run).
+    hints: list = []
+    probe = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings)
+    step_fn = probe._analytic._step
+
+    def _record(hp, a, b, hint, hold=None):
+        if hint is not None:
+            hints.append((hint, hold))
+        return step_fn(hp, a, b, hint, hold)
+
+    probe._analytic._step = _record
+    for k in range(n):
+        probe.step(poses[k], rec.acc_a[k], rec.acc_b[k])
+    hinted = AnalyticEstimator(arm)
     qs = arm.random_configurations(n, np.random.default_rng(0))
     model, data = arm.model, arm.model.createData()
     res = {
         "framesForwardKinematics": _median_us(lambda i: pin.framesForwardKinematics(model, data, qs[i]), n),
         "analytic step": _median_us(lambda i: an.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
+        "analytic step hinted by the prediction": _median_us(
+            lambda i: hinted._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
+        ),
         "kalman step (closed form + filter)": _median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "kalman filter update only": _median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
         "kalman update only, constant variance": _median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),

@@ -671,7 +671,7 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
     return 0 if a0 * a0 + a1 * a1 + a2 * a2 <= b0 * b0 + b1 * b1 + b2 * b2 else 1
 
 
-def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow):
+def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None):
     """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`."""
     h = ca[0] * fa[0] + ca[1] * fa[1] + ca[2] * fa[2] + cb[0] * fb[0] + cb[1] * fb[1] + cb[2] * fb[2]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
@@ -683,11 +683,12 @@ def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, 
     cp, sp, m0, m1, hclamp = candidates_kernel(SCALAR, circ, h)
     psi0 = math.atan2(sp, cp)
     return _finish_scalar(
-        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, (wx, wy, wz)
+        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, (wx, wy, wz), ref_point
     )
 
 
-def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist):
+def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist,
+                   ref_point=None):  # fmt: skip
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
     n = circ["n"]
@@ -700,7 +701,7 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
     if circ["hr"] < opts.swivel_tolerance:
         flags |= FLAG_UNOBSERVABLE
-        src = prev_m if prev_m is not None else ref_elbow
+        src = prev_m if prev_m is not None else (ref_elbow() if callable(ref_elbow) else ref_elbow)
         m = transport_kernel(SCALAR, circ, *src)
         branch = -1
         sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
@@ -709,11 +710,33 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
         m = m0 if branch == 0 else m1
         sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
     else:
-        sa = _solve_scalar(G, n, m0, c4, s4m, rot, ref, tol)
-        sb = _solve_scalar(G, n, m1, c4, s4m, rot, ref, tol)
-        tie = abs(sa[1] - sb[1]) <= TIE_TOLERANCE
-        branch = (1 if sb[2] < sa[2] else 0) if tie else (1 if sb[1] < sa[1] else 0)
-        sol, m = (sb, m1) if branch else (sa, m0)
+        sol = None
+        if ref_point is not None:
+            # Solve first the candidate nearer the reference's elbow point; the other
+            # one cannot win when this one is inside the limits and nearer ``ref``
+            # than any configuration with the other elbow can be: the elbow moves at
+            # most l_u |δ| per shoulder angle change δ, so a configuration with elbow
+            # e is at squared angle distance >= |e - e_ref|² / (3 l_u²) from ref.
+            # (Same choice as solving both, at the cost of one.)
+            px, py, pz = ref_point
+            d0 = _sq(e0[0], e0[1], e0[2], px, py, pz)
+            d1 = _sq(e1[0], e1[1], e1[2], px, py, pz)
+            first = 0 if d0 <= d1 else 1
+            sf = _solve_scalar(G, n, m1 if first else m0, c4, s4m, rot, ref, tol)
+            bound = (d0 if first else d1) / (3.0 * G.l_u * G.l_u)
+            if sf[1] <= 0.0 and sf[2] < bound:
+                branch, sol, m = first, sf, (m1 if first else m0)
+            elif first:
+                sa, sb = _solve_scalar(G, n, m0, c4, s4m, rot, ref, tol), sf
+            else:
+                sa, sb = sf, _solve_scalar(G, n, m1, c4, s4m, rot, ref, tol)
+        else:
+            sa = _solve_scalar(G, n, m0, c4, s4m, rot, ref, tol)
+            sb = _solve_scalar(G, n, m1, c4, s4m, rot, ref, tol)
+        if sol is None:
+            tie = abs(sa[1] - sb[1]) <= TIE_TOLERANCE
+            branch = (1 if sb[2] < sa[2] else 0) if tie else (1 if sb[1] < sa[1] else 0)
+            sol, m = (sb, m1) if branch else (sa, m0)
     if sol[4]:
         flags |= FLAG_SHOULDER_SINGULAR
     if sol[5]:
@@ -958,9 +981,11 @@ class AnalyticEstimator:
                 ref = ()
             if len(ref) != 7 or not math.isfinite(sum(ref)):
                 raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
+            held = ref if hold is None else hold
             out = _step_scalar(
-                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref, self._hint_side(ref if hold is None else hold)
-            )
+                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
+                lambda: self._hint_side(held), self.hint_elbow(ref),
+            )  # fmt: skip
         self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
         self._prev_e = out.elbow
         self._prev_m = out.m
