@@ -600,3 +600,19 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
     assert _joint_rms_deg(arm, quiet.q, ref)[3] < 2.0
     ekf = estimate(arm, rec, method="ekf")
     assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 10.0
+
+
+def test_ekf_with_noiseless_presets_stays_finite(arm):
+    """The noiseless presets make S numerically singular (variances ~1e-24): the update falls
+    back to the minimum-norm gain instead of raising numpy's LinAlgError; on noiseless data
+    the estimate stays on the truth."""
+    from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
+
+    rec = simulate_session(arm, "reach_forward", duration=1.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=2)
+    ref = rec.reference_array(arm.joint_names)
+    est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE)
+    assert np.all(np.isfinite(est.q))
+    # Without the gate (which, with zero assumed noise, rejects the EKF's own linearisation
+    # error) the estimate stays on the truth.
+    est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, gate_probability=None)
+    assert np.abs(np.angle(np.exp(1j * (est.q - ref)))).max() < math.radians(0.1)

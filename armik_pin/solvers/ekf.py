@@ -115,6 +115,13 @@ from .kalman import (
     white_jerk_matrices,
 )
 
+#: Floor of the measurement variances (position [m²], orientation [rad²],
+#: specific force [(m/s²)²]): 1e-8 of each measurement's scale (1 m, 1 rad,
+#: 10 m/s²) as a standard deviation. Below it (the noiseless presets give
+#: ~1e-24) the innovation covariance S is singular to double precision and
+#: the update is garbage; at it, cond(S) stays below ~1e10.
+_R_FLOOR = np.array([1e-8**2] * 3 + [1e-8**2] * 3 + [1e-7**2] * 6)
+
 #: Status of a sample where a measurement block was rejected by the innovation gate.
 GATED = "gated"
 
@@ -353,7 +360,9 @@ class EKFEstimator:
             if not np.all(np.isfinite(self.jerk_density) & (self.jerk_density > 0)):
                 raise InputError(f"jerk_density must be positive and finite, got {jerk_density!r}")
         n = self.noise
-        self.r_diag = np.array([n.position_std**2] * 3 + [n.orientation_std**2] * 3 + [n.accel_std**2] * 6)
+        self.r_diag = np.maximum(
+            np.array([n.position_std**2] * 3 + [n.orientation_std**2] * 3 + [n.accel_std**2] * 6), _R_FLOOR
+        )
         if gate_probability is None:
             self.gate = math.inf
         else:
@@ -521,7 +530,9 @@ class EKFEstimator:
             # Kᵀ = S⁻¹ (P Hᵀ)ᵀ by Cholesky (S is symmetric positive definite).
             _, kt, info = _dposv(su, phu.T)
             if info != 0:
-                kt = np.linalg.solve(su, phu.T)
+                # S not numerically positive definite (e.g. the noiseless presets, whose
+                # variances are ~1e-24): the minimum-norm solution (pseudo-inverse).
+                kt = np.linalg.lstsq(su, phu.T, rcond=None)[0]
             if it == 0:
                 x_new = x_prior + kt.T @ ru
             else:  # iterated EKF: innovation of the model linearised at the current iterate
