@@ -397,10 +397,12 @@ class _VarianceCache:
     def variance(self, q, sample, hold=None) -> list[float]:
         """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
 
-        ``hold`` (7 floats [rad²]): the sample held its swivel from the previous
-        estimate; its unobservable directions (swivel, and at a straight arm the
-        other null direction of the hand Jacobian) get this variance instead of
-        the first-order propagation.
+        ``hold`` (float [(rad/s)²]): the sample held its swivel from the previous
+        estimate; then ``(variance, rate_variance)`` is returned: the
+        unobservable directions (swivel, and at a straight arm the other null
+        direction of the hand Jacobian) get :data:`MAX_VARIANCE`, and
+        ``rate_variance`` (7 floats, ``inf`` for joints outside those
+        directions) weights the zero-velocity pseudo-measurement of the hold.
         """
         qc = self.q
         if qc is None:
@@ -412,11 +414,16 @@ class _VarianceCache:
                     self._refresh(q)
                     break
         if hold is not None:
-            out = []
-            for p, u, h in zip(self.pose, self.unobserved_held, hold):
-                v = p + h * u
+            # held swivel: the unobservable directions are unobserved (MAX_VARIANCE);
+            # the hold itself is the filter's zero-rate pseudo-measurement, weighted
+            # by each joint's share of those directions (``hold`` is its variance
+            # at full share, [(rad/s)²]).
+            out, rate = [], []
+            for p, u in zip(self.pose, self.unobserved_held):
+                v = p + MAX_VARIANCE * u
                 out.append(v if v < MAX_VARIANCE else MAX_VARIANCE)
-            return out
+                rate.append(hold / u if u > 1e-6 else math.inf)
+            return out, rate
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
         circ = sample.circ
@@ -712,6 +719,42 @@ class JointKalmanFilter:
                 p[2] -= k1 * p01
         self._project()
 
+    def update_rate(self, variance) -> None:
+        """Pseudo-measurement "the joint velocity is zero" [rad/s], variance per joint [(rad/s)²].
+
+        ``inf`` skips a joint. The angle variance is only reduced through its
+        correlation with the velocity (no information on the angle itself).
+        """
+        o3 = self.order == 3
+        for m, p, r in zip(self._m, self._p, variance):
+            if not r < math.inf:
+                continue
+            if o3:
+                p01, p11, p12 = p[1], p[3], p[4]
+                si = 1.0 / (p11 + r)
+                k0, k1, k2 = p01 * si, p11 * si, p12 * si
+                y = -m[1]
+                m[0] += k0 * y
+                m[1] += k1 * y
+                m[2] += k2 * y
+                p[0] -= k0 * p01
+                p[1] -= k0 * p11
+                p[2] -= k0 * p12
+                p[3] -= k1 * p11
+                p[4] -= k1 * p12
+                p[5] -= k2 * p12
+            else:
+                p01, p11 = p[1], p[2]
+                si = 1.0 / (p11 + r)
+                k0, k1 = p01 * si, p11 * si
+                y = -m[1]
+                m[0] += k0 * y
+                m[1] += k1 * y
+                p[0] -= k0 * p01
+                p[1] -= k0 * p11
+                p[2] -= k1 * p11
+        self._project()
+
     def _project(self) -> None:
         lim = self._limits
         if lim is None:
@@ -966,24 +1009,25 @@ class KalmanEstimator:
         """Closed-form angles [rad] of the last sample (7,)."""
         return np.array(self._z, dtype=float)
 
-    def _hold_variance(self, dt: float) -> list[float]:
-        """Variance [rad²] per joint of a held swivel (the paper's rule when the swivel is unobservable).
+    def _hold_variance(self, dt: float) -> float:
+        """Variance [(rad/s)²] of the zero swivel rate of a held swivel (the paper's rule).
 
         The closed form holds the swivel of the previous estimate (status
         ``swivel_unobservable``, or a straight arm, ``reach_clamped``): the
         paper assumes the swivel does not move while it cannot be seen. The
-        filter takes that assumption at the strength of one step of its own
-        motion prior, the angle variance a step adds when the rates are
-        known: ``s dt⁵/20`` (white jerk) or ``s dt³/3`` (constant velocity).
-        Weighting the held directions as unobserved (MAX_VARIANCE) instead
-        lets the prediction carry the velocity of the last observed samples
-        through the whole stretch: on the Vicon trial the straight arm
-        (0.65 s) drove shoulder rotation and pronation to their limits.
+        filter takes that as a pseudo-measurement "rate zero" along the
+        unobservable directions, as certain as one step of its own motion
+        prior makes a rate: ``s dt³/3`` (white jerk: the rate variance one
+        step adds) or ``s dt`` (constant velocity), with ``s`` the largest
+        joint density. It stops the prediction from carrying the rate of the
+        last observed samples through the stretch (on the Vicon trial the
+        straight arm, 0.65 s, drove shoulder rotation and pronation to their
+        limits) without claiming to know the held angle itself: its std keeps
+        growing with the motion prior.
         """
         if dt != self.__dict__.get("_hold_dt"):
-            order = self.settings.order
-            f = dt**5 / 20.0 if order == 3 else dt**3 / 3.0
-            self._hold = [float(x) * f for x in self.settings.psd]
+            s = float(np.max(self.settings.psd))
+            self._hold = s * (dt**3 / 3.0 if self.settings.order == 3 else dt)
             self._hold_dt = dt
         return self._hold
 
@@ -1056,7 +1100,9 @@ class KalmanEstimator:
         if status in UPDATE_STATUSES:
             sample = an.last
             if self._cache is not None and sample.branch < 0:
-                f.update(z, self._cache.variance(z, sample, self._hold_variance(step)))
+                var, rate = self._cache.variance(z, sample, self._hold_variance(step))
+                f.update(z, var)
+                f.update_rate(rate)
             else:
                 f.update(z, self._variance(z, sample))
         return np.array(f.angles_floats()), status
