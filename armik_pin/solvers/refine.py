@@ -100,6 +100,9 @@ _SLACK_MARGIN = 1e-7
 #: Primal–dual active-set passes of the quadratic step (each adds or releases limits).
 _QP_PASSES = 4
 
+#: Warm-start row of a cold start: multiplier, penalty, damping, damping floor.
+COLD_START = np.array([0.0, 0.0, 1e-8, 1e-12])
+
 #: Solver iterations per call of the compiled iteration function.
 _CHAIN = 3
 
@@ -494,7 +497,7 @@ class RefinementProblem:
                 lower merit is used.
             warm: Solver state of a previous, similar solve
                 (``RefineResult.warm``, (N, 4)), e.g. the previous sample's;
-                default: multiplier 0, cold damping.
+                a row :data:`COLD_START` (and the default) starts cold.
 
         Returns:
             The solutions, inside the limits.
@@ -681,14 +684,11 @@ class RefinementProblem:
         # hand pose before λ is known.
         state = np.tile([0.0, 1.0 / self.weights.position_std**2, 1e-8, 2.0, 1.0, 1e-12], (n, 1))
         if warm is not None:
-            cold = ~np.all(np.isfinite(warm), axis=1)
-            warm = np.where(cold[:, None], [0.0, 0.0, 1e-8, 1e-12], warm)
-            state[:, 0] = warm[:, 0]
-            # the penalty restarts from the multiplier, not from the previous
-            # solve's (possibly inflated) penalty
-            state[:, 1] = np.maximum(state[:, 1], 2.0 * np.abs(state[:, 0]))
-            state[:, 5] = np.clip(warm[:, 3], 1e-12, 1e12)
-            state[:, 2] = np.clip(warm[:, 2], state[:, 5], 1e12)
+            # (rows of COLD_START are cold starts) multiplier, damping and its
+            # floor; the penalty restarts from the multiplier, not from the
+            # previous solve's (possibly inflated) penalty
+            state[:, [0, 2, 5]] = np.clip(warm[:, [0, 2, 3]], [-np.inf, 1e-12, 1e-12], [np.inf, 1e12, 1e12])
+            state[:, 1] = np.maximum(state[:, 1], 2.0 * np.abs(warm[:, 0]))
         converged = np.zeros(n, dtype=bool)
         idx = np.arange(n)
         qa, sa, pa = q.copy(), state.copy(), par
@@ -855,8 +855,8 @@ def estimate(
                 par_all[samples] = problem._prepare(pos[samples], rot[samples], h[samples], prev)
                 qs, its, conv, state = problem._solve_core(base[samples], prev, par_all[samples], warm)
                 res_q[samples], res_it[samples], res_conv[samples] = qs, its, conv
-                # a solve that did not converge passes no warm start on (cold: NaN)
-                warm_of[samples] = np.where(conv[:, None], state[:, [0, 1, 2, 5]], np.nan)
+                # a solve that did not converge passes no warm start on
+                warm_of[samples] = np.where(conv[:, None], state[:, [0, 1, 2, 5]], COLD_START)
                 q[samples] = qs
 
             if waves is not None:
