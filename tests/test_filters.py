@@ -616,3 +616,23 @@ def test_ekf_with_noiseless_presets_stays_finite(arm):
     # error) the estimate stays on the truth.
     est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, gate_probability=None)
     assert np.abs(np.angle(np.exp(1j * (est.q - ref)))).max() < math.radians(0.1)
+
+
+def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
+    """At a straight arm the hand Jacobian has rank 5; the reach clamp observes the elbow to
+    second order (q4² = |δd| / H4), so the only unobservable direction is the swivel: a
+    self-motion that keeps the hand pose and the elbow angle."""
+    from armik_pin.solvers.kalman import _EXTREMUM, _CovarianceModel
+
+    noise = SensorNoise.from_models()
+    q = np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0])
+    model = _CovarianceModel(arm, noise)
+    parts = model.parts(arm.model.createData(), q)
+    assert len(parts["null"]) == 1
+    v = parts["null"][0]
+    j = arm.frame_jacobian(q, arm.hand_frame)
+    assert np.abs(j @ v).max() < 1e-9 and abs(v[3]) < 1e-9
+    d = np.linalg.norm(arm.wrist_position(q) - np.asarray(arm.shoulder_position))
+    h4 = arm.upper_arm_length * arm.forearm_length / (2.0 * d)
+    var4 = noise.position_std / (_EXTREMUM * h4)
+    assert parts["pose"][3, 3] <= var4 * (1.0 + 1e-9)

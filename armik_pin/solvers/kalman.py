@@ -306,9 +306,24 @@ class _CovarianceModel:
         s = self.shoulder
         es = data.oMi[self.j3].act(self.elbow_local) - s
         ws = data.oMi[self.j7].act(self.wrist_local) - s
-        n = ws / math.sqrt(float(ws @ ws))
+        dist = math.sqrt(float(ws @ ws))
+        n = ws / dist
         radial = es - float(es @ n) * n
         rho = math.sqrt(float(radial @ radial))
+        if rank < 6 and rho < 1e-6 * self.arm.upper_arm_length:
+            # Straight arm: to first order the hand pose sees neither the swivel nor
+            # the elbow, but the elbow is fixed to second order — the reach is at its
+            # maximum, |w - s| ≈ d_max - H₄ q₄² with H₄ = l_u l_f / (2 d_max), so a
+            # distance error δ gives q₄² = |δ| / H₄, of mean square σ_p / (c H₄)
+            # (the extremum formula of the swivel). Add that elbow observation; only
+            # the swivel stays unobservable.
+            h4 = self.arm.upper_arm_length * self.arm.forearm_length / (2.0 * dist)
+            info = (j.T / var_pose) @ j
+            info[3, 3] += _EXTREMUM * h4 / self.sig[0]
+            w, v = np.linalg.eigh(info)
+            keep = w > RANK_TOLERANCE * RANK_TOLERANCE * w[-1]
+            cov = (v[:, keep] / w[keep]) @ v[:, keep].T
+            null = [v[:, k] for k in np.flatnonzero(~keep)]
         up = self.up
         upp = up - float(up @ n) * n
         out = {"pose": cov, "t": None, "null": null, "dh": 0.0, "half_range": rho * math.sqrt(float(upp @ upp))}
