@@ -2,7 +2,8 @@
 
 The closed-form estimator (:mod:`armik_pin.solvers.analytic`) gives noisy
 angles, sample by sample. This module filters them with one linear Kalman
-filter per joint (the seven filters run vectorised), with either motion model
+filter per joint (seven small filters in plain float arithmetic, cheaper in
+Python than numpy on (7, 3, 3) arrays), with either motion model
 
 * ``"white_jerk"`` (default): state (q, q̇, q̈) per joint, the jerk is white
   noise of spectral density ``s`` [rad²/s⁵];
@@ -12,12 +13,17 @@ filter per joint (the seven filters run vectorised), with either motion model
 The measurement is the closed-form angle, solved with the filter's
 prediction as configuration hint (see :class:`KalmanEstimator`); the
 innovation is wrapped to (-π, π] and the output angle to the joint's limit
-range (centre ± π), so there are no 2π jumps. A missing or degenerate
-sample (closed-form status ``missing``, ``reach_clamped``,
-``swivel_unobservable``, ``euler_singular``) is a prediction step only: the
-filtered angle stays finite and ``std`` grows. ``height_clamped`` samples
-are measurements (see :data:`UPDATE_STATUSES`). The output status is the
-closed-form status.
+range (centre ± π), so there are no 2π jumps. A ``missing`` sample is a
+prediction step only (the filtered angle stays finite and ``std`` grows);
+every other sample, degenerate ones included, is a measurement weighted by
+its propagated covariance, in which what the sample does not observe gets
+:data:`MAX_VARIANCE` (see :data:`UPDATE_STATUSES`). Where the closed form
+holds the swivel (``swivel_unobservable``, a straight arm), the hold is the
+paper's assumption "the swivel does not move", taken as a zero-rate
+pseudo-measurement along the unobservable directions
+(:meth:`KalmanEstimator._hold_variance`). After each update the angles are
+projected onto the joint limits (:class:`JointKalmanFilter`). The output
+status is the closed-form status.
 
 Default noise levels (derived, not tuned; every one can be set by the user):
 
@@ -40,7 +46,11 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    exact second-order behaviour there. Each sample's per-joint measurement
    variance ``r_j`` is the diagonal at that sample's closed-form angles, so
    a sample near a swivel singularity counts little (capped at
-   :data:`MAX_VARIANCE`). The median
+   :data:`MAX_VARIANCE`). In streaming (:meth:`KalmanEstimator.step`) the
+   slowly varying factors are cached and recomputed when an angle moved by
+   more than :data:`VARIANCE_REFRESH`, the fast factor (``dh/dψ`` of the
+   sample's own circle) is exact (:class:`_VarianceCache`; the std is within
+   2 % of the full model at the median sample). The median
    of the diagonal over seeded random configurations inside the limits
    (:func:`measurement_variance`) is the initial variance and the nominal
    value (:attr:`FilterSettings.variance`). A user-given ``measurement_std``
@@ -928,14 +938,17 @@ class KalmanEstimator:
 
     Once the filter runs, each sample's closed form is solved on its own with
     the filter's predicted angles as its configuration hint
-    (``AnalyticEstimator(arm, initial=prediction).step(...)``), so the elbow
-    branch, the held swivel direction and the free Euler angle follow the
-    filter's motion model rather than the previous noisy sample: near the
-    bottom of the swivel circle the two elbow candidates nearly meet and the
-    closed form's own continuity rule (nearest the previous noisy elbow)
-    picks either, then keeps the mirror branch. (Checking the branch first
-    and re-solving only on disagreement was tried: it keeps most of those
-    mirror-branch errors, 9.4° against 3.4° mean RMS on ten sessions.)
+    (``AnalyticEstimator.step(..., hint=prediction)``, no estimator built per
+    sample), so the elbow branch and the free Euler angle follow the filter's
+    motion model rather than the previous noisy sample: near the bottom of
+    the swivel circle the two elbow candidates nearly meet and the closed
+    form's own continuity rule (nearest the previous noisy elbow) picks
+    either, then keeps the mirror branch. (Checking the branch first and
+    re-solving only on disagreement was tried: it keeps most of those
+    mirror-branch errors, 9.4° against 3.4° mean RMS on ten sessions. Taking
+    simply the candidate nearest the prediction's elbow, one solve instead
+    of up to two, was tried too: 29° against 15° mean joint RMS on the Vicon
+    trial.) A held swivel is carried over from the previous estimate.
 
     Args:
         arm: The arm model.
