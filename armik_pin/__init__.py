@@ -22,8 +22,9 @@ from .exceptions import (
     SolverError,
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
-from .io import read_recording, validate_recording, write_recording
+from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
+from .metrics import ErrorReport, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -69,6 +70,7 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "EKFEstimator",
+    "ErrorReport",
     "Estimate",
     "FrameNotFound",
     "InputError",
@@ -112,6 +114,7 @@ __all__ = [
     "apply_accelerometer_noise",
     "available_methods",
     "compute_landmarks",
+    "error_report",
     "estimate",
     "fit_score",
     "fit_sphere",
@@ -123,6 +126,7 @@ __all__ = [
     "minimum_jerk",
     "off_axis_placements",
     "read_c3d",
+    "read_estimate",
     "read_recording",
     "recording_from_trajectory",
     "simulate_motion",
@@ -130,6 +134,7 @@ __all__ = [
     "task_motion",
     "task_trajectory",
     "validate_recording",
+    "write_estimate",
     "write_recording",
 ]
 

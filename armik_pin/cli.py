@@ -89,26 +89,43 @@ def _parse_initial(text: str | None):
     return np.array(values)
 
 
-#: Methods that take the ``accel_noise`` / ``pose_noise`` options (``--noise``, ``--pose-noise``).
-NOISE_MODEL_METHODS = ("kalman", "smoother", "ekf")
+#: Sensor-noise options each method takes: ``accel_noise`` (``--noise``) and/or
+#: ``pose_noise`` (``--pose-noise``).
+NOISE_MODEL_OPTIONS = {
+    "ekf": ("accel_noise", "pose_noise"),
+    "kalman": ("accel_noise", "pose_noise"),
+    "refined": ("pose_noise",),
+    "refined_window": ("accel_noise", "pose_noise"),
+    "smoother": ("accel_noise", "pose_noise"),
+}
+
+
+def _noise_options(method: str, noise: str | None, pose_noise: str | None) -> dict:
+    """The ``accel_noise`` / ``pose_noise`` options of ``method`` from preset names.
+
+    Raises:
+        ArmikError: A preset was given for a method that does not use it.
+    """
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    given = {"accel_noise": (noise, "--noise", ACCELEROMETER_NOISE), "pose_noise": (pose_noise, "--pose-noise", POSE_NOISE)}
+    takes = NOISE_MODEL_OPTIONS.get(method, ())
+    options = {}
+    for key, (name, flag, presets) in given.items():
+        if name is None:
+            continue
+        if key not in takes:
+            users = sorted(m for m, keys in NOISE_MODEL_OPTIONS.items() if key in keys)
+            raise ArmikError(f"{flag}: method {method!r} does not use it; only {', '.join(users)} do")
+        options[key] = presets[name]
+    return options
 
 
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
     from .io import read_recording, validate_recording, write_estimate
-    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
-    options = {}
-    if args.noise is not None:
-        options["accel_noise"] = ACCELEROMETER_NOISE[args.noise]
-    if args.pose_noise is not None:
-        options["pose_noise"] = POSE_NOISE[args.pose_noise]
-    if options and args.method not in NOISE_MODEL_METHODS:
-        flags = " and ".join(f for f, v in (("--noise", args.noise), ("--pose-noise", args.pose_noise)) if v is not None)
-        raise ArmikError(
-            f"{flags}: method {args.method!r} does not use a sensor noise model; "
-            f"only {', '.join(NOISE_MODEL_METHODS)} do"
-        )
+    options = _noise_options(args.method, args.noise, args.pose_noise)
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
@@ -175,7 +192,7 @@ def _add_import_c3d(sub) -> None:
         help="optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers",
     )
     p.add_argument("c3d", help="C3D file (markers; units from POINT:UNITS)")
-    p.add_argument("--markers", required=True, help="marker map TOML (e.g. markers/pyomeca_right_arm.toml)")
+    p.add_argument("--markers", required=True, help="marker map TOML, or the name of a shipped map (pyomeca_right_arm)")
     p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
     p.add_argument("--urdf-out", default=None, help="write the subject URDF here")
     p.add_argument(
@@ -273,17 +290,15 @@ def _cmd_validate(args) -> int:
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
-    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
-
-    noise = {}
-    if args.noise is not None:
-        noise["accel_noise"] = ACCELEROMETER_NOISE[args.noise]
-    if args.pose_noise is not None:
-        noise["pose_noise"] = POSE_NOISE[args.pose_noise]
     reports, times, statuses = {}, {}, {}
     for m in methods:
+        # Presets go to the methods that use them (the others take none).
+        keys = NOISE_MODEL_OPTIONS.get(m, ())
+        options = _noise_options(
+            m, args.noise if "accel_noise" in keys else None, args.pose_noise if "pose_noise" in keys else None
+        )
         t0 = time.perf_counter()
-        est = estimate(arm, rec, method=m, **(noise if m in NOISE_MODEL_METHODS else {}))
+        est = estimate(arm, rec, method=m, **options)
         times[m] = time.perf_counter() - t0
         reports[m] = error_report(est.q, q_ref, arm)
         statuses[m] = est.status_counts()
@@ -333,7 +348,7 @@ def _view_inputs(args):
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
     if args.estimate is not None:
-        from .estimate_csv import read_estimate
+        from .io import read_estimate
 
         est = read_estimate(args.estimate, arm.joint_names)
         if len(est) != len(rec) or not np.allclose(est.t, rec.t, rtol=0.0, atol=1e-9):
@@ -478,6 +493,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"armik-pin {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of standard output went away (e.g. `| head`): not an error.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

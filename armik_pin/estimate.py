@@ -19,13 +19,14 @@ from .model import ArmModel
 from .recording import Recording
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
-METHODS: dict[str, str] = {}
-METHODS["analytic"] = "armik_pin.solvers.analytic"
-METHODS["ekf"] = "armik_pin.solvers.ekf"
-METHODS["kalman"] = "armik_pin.solvers.kalman"
-METHODS["refined"] = "armik_pin.solvers.refine"
-METHODS["refined_window"] = "armik_pin.solvers.refine_window"
-METHODS["smoother"] = "armik_pin.solvers.smoother"
+METHODS: dict[str, str] = {
+    "analytic": "armik_pin.solvers.analytic",
+    "ekf": "armik_pin.solvers.ekf",
+    "kalman": "armik_pin.solvers.kalman",
+    "refined": "armik_pin.solvers.refine",
+    "refined_window": "armik_pin.solvers.refine_window",
+    "smoother": "armik_pin.solvers.smoother",
+}
 
 #: Per-sample status strings shared by every estimator.
 STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing", "gated")

@@ -1,4 +1,4 @@
-"""Reading and writing recordings (CSV, NPZ) and estimates (CSV).
+"""Reading and writing recordings (CSV, NPZ) and estimates (CSV, both ways).
 
 Recording CSV: one header row, then one row per sample, SI units::
 
@@ -25,12 +25,17 @@ import math
 import sys
 import warnings
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .exceptions import InputError, JointNotFound, MissingSamplesWarning, RecordingError
 from .recording import Recording
+
+if TYPE_CHECKING:
+    from .estimate import Estimate
 
 #: Time column [s].
 TIME_COLUMN = "t"
@@ -478,3 +483,69 @@ def write_estimate(est, path: str | Path, with_std: bool = False) -> None:
     finally:
         if close:
             out.close()
+
+
+def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | None = None) -> Estimate:
+    """Read an estimate CSV written by ``armik-pin estimate``.
+
+    Args:
+        path: The CSV file.
+        joint_names: The model's joint names; the file must have one column
+            per joint (any order).
+        method: Name to give the estimate (default: ``file:<name>``).
+
+    Returns:
+        The estimate (``std`` when the file has every ``std_`` column).
+
+    Raises:
+        RecordingError: Missing or unknown columns, non-numeric cells, a
+            row of the wrong width (the message names file, row and column).
+    """
+    p = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise RecordingError("file does not exist", path=p) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
+    reader = csv.reader(_io.StringIO(text))
+    try:
+        names = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise RecordingError("the file is empty; expected a header row", path=p) from None
+    header_line = reader.line_num
+    std_names = ["std_" + j for j in joint_names]
+    valid = [TIME_COLUMN, *joint_names, "status", *std_names]
+    for name in names:
+        if name not in valid:
+            raise RecordingError(f"unknown column; valid columns are {valid}", path=p, row=header_line, column=name)
+    for name in [TIME_COLUMN, *joint_names, "status"]:
+        if name not in names:
+            raise RecordingError(f"column missing; the file has {names}", path=p, row=header_line, column=name)
+    if len(set(names)) != len(names):
+        raise RecordingError(f"a column appears twice in {names}", path=p, row=header_line)
+    with_std = all(s in names for s in std_names)
+    numeric = [TIME_COLUMN, *joint_names] + (std_names if with_std else [])
+    index = {n: k for k, n in enumerate(names)}
+    values, status = [], []
+    for row in reader:
+        line = reader.line_num
+        if not row:
+            continue
+        if len(row) != len(names):
+            raise RecordingError(f"row has {len(row)} cells, the header has {len(names)}", path=p, row=line)
+        values.append([_parse_cell(row[index[n]], p, line, n) for n in numeric])
+        status.append(row[index["status"]].strip())
+    if not values:
+        raise RecordingError("the file has a header but no samples", path=p, row=header_line + 1)
+    data = np.array(values, dtype=float)
+    from .estimate import Estimate
+
+    return Estimate(
+        t=data[:, 0],
+        q=data[:, 1:8],
+        status=np.array(status),
+        joint_names=tuple(joint_names),
+        method=method if method is not None else f"file:{Path(path).name}",
+        std=data[:, 8:15] if with_std else None,
+    )

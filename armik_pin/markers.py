@@ -1,7 +1,7 @@
 """Marker maps (TOML) and the anatomical landmarks they define.
 
 A marker map names which C3D labels give the thorax frame, the shoulder,
-elbow and wrist centres and the hand frame (see ``markers/pyomeca_right_arm.toml``
+elbow and wrist centres and the hand frame (see ``armik_pin/data/pyomeca_right_arm.toml``
 and the README). :func:`compute_landmarks` turns markers into landmarks
 expressed in the **thorax frame** defined here.
 
@@ -140,12 +140,28 @@ def _vector(value, path: str, key: str) -> np.ndarray:
     return v
 
 
+#: Marker maps shipped with the package (``armik_pin/data/<name>.toml``), by name.
+SHIPPED_MARKER_MAPS = ("pyomeca_right_arm",)
+
+
+def shipped_marker_map(name: str) -> Path:
+    """Path of a marker map shipped with armik-pin.
+
+    Raises:
+        SetupError: ``name`` is not a shipped map (the message lists them).
+    """
+    if name not in SHIPPED_MARKER_MAPS:
+        raise SetupError(f"marker map {name!r} not in {list(SHIPPED_MARKER_MAPS)}")
+    return Path(__file__).resolve().parent / "data" / f"{name}.toml"
+
+
 def load_marker_map(path: str | Path) -> MarkerMap:
     """Load a marker map TOML file.
 
     Args:
-        path: The TOML file (format in the README and the shipped
-            ``markers/pyomeca_right_arm.toml``).
+        path: The TOML file (format in the README), or the name of a shipped
+            map (:data:`SHIPPED_MARKER_MAPS`, e.g. ``"pyomeca_right_arm"`` for
+            ``armik_pin/data/pyomeca_right_arm.toml``).
 
     Returns:
         The marker map.
@@ -154,10 +170,12 @@ def load_marker_map(path: str | Path) -> MarkerMap:
         SetupError: The file is missing, not TOML, or a key is missing or wrong
             (the message names the key).
     """
+    if str(path) in SHIPPED_MARKER_MAPS:
+        path = shipped_marker_map(str(path))
     path = Path(path)
     src = str(path)
     if not path.is_file():
-        raise SetupError("marker map file does not exist", path=src)
+        raise SetupError(f"marker map file does not exist (shipped maps: {list(SHIPPED_MARKER_MAPS)})", path=src)
     try:
         doc = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

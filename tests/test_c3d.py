@@ -28,7 +28,7 @@ from armik_pin.motions import task_trajectory
 from armik_pin.simulate import measure
 
 REPO = Path(__file__).resolve().parents[1]
-SHIPPED_MAP = REPO / "markers" / "pyomeca_right_arm.toml"
+SHIPPED_MAP = REPO / "armik_pin" / "data" / "pyomeca_right_arm.toml"
 
 
 def _shared_data() -> Path:
@@ -656,3 +656,14 @@ def test_real_trial_moving_shoulder_and_filled_gaps():
     assert 0.005 < np.sqrt(np.mean(d**2)) < 0.06
     q = res.recording.reference_array(res.arm.joint_names)
     assert np.max(np.abs(np.diff(q, axis=0))) < 0.15
+
+
+def test_shipped_marker_map_by_name_and_unknown_name():
+    from armik_pin.exceptions import SetupError
+    from armik_pin.markers import SHIPPED_MARKER_MAPS, load_marker_map, shipped_marker_map
+
+    assert repr(load_marker_map("pyomeca_right_arm")) == repr(load_marker_map(SHIPPED_MAP))
+    assert shipped_marker_map("pyomeca_right_arm") == SHIPPED_MAP.resolve()
+    with pytest.raises(SetupError, match="not in"):
+        shipped_marker_map("pyomeca_left_arm")
+    assert SHIPPED_MARKER_MAPS == ("pyomeca_right_arm",)

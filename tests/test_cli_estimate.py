@@ -12,7 +12,7 @@ import pytest
 from urdf_variants import unaligned, y_up
 
 from armik_pin.cli import main
-from armik_pin.estimate_csv import read_estimate
+from armik_pin.io import read_estimate
 from armik_pin.io import write_recording
 from armik_pin.model import ArmModel, angle_wrap
 from armik_pin.simulate import recording_from_trajectory

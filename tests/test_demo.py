@@ -9,7 +9,7 @@ import pytest
 from armik_pin import ArmModel
 from armik_pin.cli import main
 from armik_pin.estimate import available_methods
-from armik_pin.estimate_csv import read_estimate
+from armik_pin.io import read_estimate
 from armik_pin.io import read_recording
 from armik_pin.metrics import error_report
 from armik_pin.report import DEMO_DURATION, DEMO_RATE, rms_table

@@ -544,7 +544,7 @@ def _shared_c3d():
 
     env = os.environ.get("ARMIK_SHARED_DATA")
     base = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    return base / "pyomeca_markers_analogs.c3d", Path(__file__).resolve().parents[1] / "markers" / "pyomeca_right_arm.toml"
+    return base / "pyomeca_markers_analogs.c3d", "pyomeca_right_arm"
 
 
 @pytest.fixture(scope="module")

@@ -170,7 +170,7 @@ def test_view_cli_reads_an_estimate_csv(arm, rec, rec_csv, tmp_path):
     est = estimate(arm, rec, method=_methods()[0])
     est_csv = tmp_path / "est.csv"
     write_estimate(est, est_csv)
-    from armik_pin.estimate_csv import read_estimate
+    from armik_pin.io import read_estimate
 
     back = read_estimate(est_csv, arm.joint_names)
     np.testing.assert_array_equal(back.q, est.q)

@@ -761,7 +761,7 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
     return out
 
 
-def _hand_pose_floats(hand_pose):
+def hand_pose_floats(hand_pose):
     """(position 3-tuple, rotation 9-tuple row-major) from an SE3 or (position, quaternion xyzw)."""
     if isinstance(hand_pose, pin.SE3):
         r0, r1, r2, _ = hand_pose.homogeneous.tolist()
@@ -957,7 +957,7 @@ class AnalyticEstimator:
         ``hold`` (7 floats [rad], with ``hint``): a held swivel is carried over
         from this configuration's elbow side instead of the hint's.
         """
-        p, rot = _hand_pose_floats(hand_pose)
+        p, rot = hand_pose_floats(hand_pose)
         fa = _acc_floats(acc_a, "acc_a")
         fb = _acc_floats(acc_b, "acc_b")
         total = sum(p) + sum(rot) + sum(fa) + sum(fb)

@@ -973,12 +973,12 @@ class RefinedEstimator:
         Returns:
             (q [rad] (7,), status). A non-finite input gives NaN and ``"missing"``.
         """
-        from .analytic import _hand_pose_floats
+        from .analytic import hand_pose_floats
 
         q0, st = self._analytic.step(hand_pose, acc_a, acc_b)
         if st == "missing":
             return q0, st
-        p, r = _hand_pose_floats(hand_pose)
+        p, r = hand_pose_floats(hand_pose)
         pos = np.asarray(p, dtype=float).reshape(1, 3)
         rot = np.asarray(r, dtype=float).reshape(1, 3, 3)
         h = np.array([self._analytic.height])
