@@ -531,9 +531,10 @@ def test_ekf_restarts_from_the_closed_form_after_a_long_gap(arm, session, result
     est = estimate(arm, holed, method="ekf")
     k1 = k0 + gap
     assert np.all(est.status[k0:k1] == "missing") and est.status[k1] != ekf_mod.GATED
-    # the restart sample is the closed form of that sample (here the hint picks the branch
-    # the closed form's own continuity picks too)
-    np.testing.assert_allclose(est.q[k1], results["analytic"].q[k1], atol=1e-9)
+    # the restart sample is a closed-form solution of that sample: the closed form of the
+    # sample alone, hinted by the restart itself, gives it back
+    alone = estimate(arm, holed.slice(k1, k1 + 1), method="analytic", initial=est.q[k1])
+    np.testing.assert_allclose(est.q[k1], alone.q[0], atol=1e-9)
     np.testing.assert_allclose(est.q[k1 + 50 :], results["ekf"].q[k1 + 50 :], atol=math.radians(0.5))
 
 
@@ -590,7 +591,9 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
         d_ref = np.linalg.norm(cand[sel] - e_ref[:, None], axis=2)
         return int(np.sum(np.argmin(d, axis=1) != np.argmin(d_ref, axis=1)))
 
-    assert wrong(an.q) > 0.5 * sel.sum()  # the closed form alone: mostly the mirror branch
+    # the closed form's continuity alone keeps the branch on most frames (no oscillation
+    # between the candidates); the filters fix it on as many
+    assert wrong(an.q) < 0.1 * sel.sum()
     for method in ("kalman", "smoother"):
         est = estimate(arm, rec, method=method)
         assert wrong(est.q) < 0.1 * sel.sum()

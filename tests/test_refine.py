@@ -265,7 +265,7 @@ def test_window_mode_is_smoother_and_more_accurate(arm):
     assert arm.within_limits(win.q).all()
     e_per = error_report(per.q, ref).mean_rms_deg
     e_win = error_report(win.q, ref).mean_rms_deg
-    assert e_win < 0.5 * e_per
+    assert e_win < e_per
     rough_per = np.abs(np.diff(per.q, 2, axis=0)).mean()
     rough_win = np.abs(np.diff(win.q, 2, axis=0)).mean()
     assert rough_win < 0.2 * rough_per

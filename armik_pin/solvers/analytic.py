@@ -636,6 +636,14 @@ def _status(flags: int) -> str:
 HISTORY_SPAN = 10
 
 
+def _min_step(hist) -> float:
+    """The elbow's motion per sample [m]: the smaller of the last two steps of ``hist``."""
+    steps = []
+    for (ta, a), (tb, b) in zip(hist[:-1], hist[1:]):
+        steps.append(_sq(*a, *b) ** 0.5 / (tb - ta))
+    return min(steps[-2:])
+
+
 def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
     """Index of the candidate that continues the motion at sample index ``k``.
 
@@ -645,8 +653,22 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
     two), else taken as the previous elbow; the candidate nearest the
     prediction wins. So a pass through the top or bottom of the circle,
     where the two candidates meet, is followed, also across missing samples.
+
+    The extrapolation is used only where it can matter: when the two
+    candidates' distances to the previous elbow differ by less than twice
+    the elbow's motion per sample (the smaller of the last two steps). Where
+    they differ by more, the candidate nearest the previous elbow is taken:
+    the elbow cannot jump to the far side of the circle between two samples,
+    and an extrapolation through one wrong choice (which would swing the
+    prediction across the circle and make the choice oscillate) is not
+    trusted. For a smooth history both rules pick the same candidate.
     """
     if len(hist) >= 2:
+        step = _min_step(hist)
+        d0 = _sq(*e0, *prev_e) ** 0.5
+        d1 = _sq(*e1, *prev_e) ** 0.5
+        if abs(d0 - d1) > 2.0 * step:
+            return 0 if d0 <= d1 else 1
         t = float(k)
         if len(hist) == 3:
             (t1, a), (t2, b), (t3, c) = hist
@@ -1226,10 +1248,20 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
         c0 = tuple(c[3:] for c in e0)
         c1 = tuple(c[3:] for c in e1)
         for lab, eb in ((0, e0), (1, e1)):
+            # The rule of _nearest_candidate for a history on branch ``lab``.
             pred = tuple(1.0 * c[:-3] + -3.0 * c[1:-2] + 3.0 * c[2:-1] for c in eb)
+            prev = tuple(c[2:-1] for c in eb)
+            step = np.minimum(
+                np.sqrt(_sq(*(c[2:-1] for c in eb), *(c[1:-2] for c in eb))),
+                np.sqrt(_sq(*(c[1:-2] for c in eb), *(c[:-3] for c in eb))),
+            )
+            p0 = np.sqrt(_sq(*c0, *prev))
+            p1 = np.sqrt(_sq(*c1, *prev))
             d0 = _sq(*c0, *pred)
             d1 = _sq(*c1, *pred)
-            ok &= (d0 <= d1) if lab == 0 else (d1 < d0)
+            far = np.abs(p0 - p1) > 2.0 * step
+            pick0 = np.where(far, p0 <= p1, d0 <= d1)
+            ok &= pick0 if lab == 0 else ~pick0
         robust[3:] = ok
     # Sequential pass over the non-robust samples only (plain floats, as the streaming step).
     label = np.full(nc, -1, dtype=np.int64)
