@@ -21,7 +21,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
 from .exceptions import InputError
 from .metrics import ErrorReport, error_report

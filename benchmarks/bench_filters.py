@@ -27,6 +27,7 @@ from armik_pin.noise import ADXL202, ROBOT_ENCODERS
 from armik_pin.simulate import off_axis_placements, simulate_session
 from armik_pin.solvers.ekf import EKFEstimator
 from armik_pin.solvers.kalman import KalmanEstimator
+from timing import median_us
 
 METHODS = ("analytic", "kalman", "smoother", "ekf")
 
@@ -34,15 +35,6 @@ METHODS = ("analytic", "kalman", "smoother", "ekf")
 def _poses(rec) -> list[pin.SE3]:
     rot = rec.hand_rotation()
     return [pin.SE3(rot[k], rec.hand_position[k]) for k in range(len(rec))]
-
-
-def _median_us(fn, n: int) -> float:
-    ts = np.empty(n)
-    for i in range(n):
-        t0 = time.perf_counter()
-        fn(i)
-        ts[i] = time.perf_counter() - t0
-    return float(np.median(ts) * 1e6)
 
 
 def accuracy(arm: ArmModel, tasks: list[str], seeds: int) -> dict[str, dict[str, np.ndarray]]:
@@ -103,15 +95,15 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     qs = arm.random_configurations(n, np.random.default_rng(0))
     model, data = arm.model, arm.model.createData()
     res = {
-        "framesForwardKinematics": _median_us(lambda i: pin.framesForwardKinematics(model, data, qs[i]), n),
-        "analytic step": _median_us(lambda i: an.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
-        "analytic step hinted by the prediction": _median_us(
+        "framesForwardKinematics": median_us(lambda i: pin.framesForwardKinematics(model, data, qs[i]), n),
+        "analytic step": median_us(lambda i: an.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
+        "analytic step hinted by the prediction": median_us(
             lambda i: hinted._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
         ),
-        "kalman step (closed form + filter)": _median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
-        "kalman filter update only": _median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
-        "kalman update only, constant variance": _median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
-        "ekf step": _median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
+        "kalman step (closed form + filter)": median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
+        "kalman filter update only": median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
+        "kalman update only, constant variance": median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
+        "ekf step": median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
     }
     return n, res
 

@@ -30,7 +30,6 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from armik_pin.anthropometry import ArmParameters, generate_urdf
 from armik_pin.estimate import METHODS, estimate
@@ -41,24 +40,10 @@ from armik_pin.noise import ADXL202, ROBOT_ENCODERS
 from armik_pin.simulate import off_axis_placements, simulate_session
 from armik_pin.solvers import refine
 from armik_pin.solvers.symbolic import se3_residual
+from timing import fk_us, median_us
 
 #: Shoulder-flexion upper limit [deg] of the model the "beyond the limits" subject is estimated with.
 NARROW_FLEXION_DEG = 50.0
-
-
-def _median_us(fn, n: int) -> float:
-    ts = np.empty(n)
-    for i in range(n):
-        t0 = time.perf_counter()
-        fn(i)
-        ts[i] = time.perf_counter() - t0
-    return float(np.median(ts) * 1e6)
-
-
-def _fk_us(arm: ArmModel, n: int = 20000) -> float:
-    qs = arm.random_configurations(n, np.random.default_rng(0))
-    data = arm.model.createData()
-    return _median_us(lambda i: pin.framesForwardKinematics(arm.model, data, qs[i]), n)
 
 
 def narrow_model(tmp: Path) -> ArmModel:
@@ -173,7 +158,7 @@ def alternatives(arm: ArmModel, rec, fk: float) -> list[tuple[str, float, float,
         def one(i, p=p, out=out):
             out[i] = p.solve(start[i : i + 1], pos[i : i + 1], rot[i : i + 1], h[i : i + 1], prev[i : i + 1]).q[0]
 
-        t = _median_us(one, n)
+        t = median_us(one, n)
         rows.append([label, t, t / fk, None, 1.0])
         results.append(out.copy())
     t0 = time.perf_counter()
@@ -202,7 +187,7 @@ def alternatives(arm: ArmModel, rec, fk: float) -> list[tuple[str, float, float,
         trigger()
         out[i] = xo
 
-    t = _median_us(one_sqp, n)
+    t = median_us(one_sqp, n)
     for i in range(n):  # success flags need the ordinary call (no stats through the buffer)
         sqp(x0=start[i], p=par[i], lbx=arm.lower, ubx=arm.upper, lbg=0.0, ubg=0.0)
         ok[i] = bool(sqp.stats()["success"])
@@ -216,7 +201,7 @@ def alternatives(arm: ArmModel, rec, fk: float) -> list[tuple[str, float, float,
         out[i] = np.asarray(sol["x"]).ravel()
         ok[i] = ipopt.stats()["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
-    t = _median_us(one_ipopt, m)
+    t = median_us(one_ipopt, m)
     rows.append(["IPOPT (ordinary call, first 40)", t, t / fk, None, float(ok[:m].mean())])
     results.append(out)
     # quality: feasible and as cheap as the best solver's answer
@@ -283,7 +268,7 @@ def main() -> None:
     print(f"narrow model: shoulder_flexion upper limit {NARROW_FLEXION_DEG:g} deg (shipped: 180 deg)")
 
     # ---- speed
-    fk = _fk_us(arm)
+    fk = fk_us(arm)
     rec = simulate_session(arm, "random_reaches", rate=100.0, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=0)
     for a in (arm, narrow):
         refine.problem_for(a)  # build (and compile) once, outside the timings
@@ -307,7 +292,7 @@ def main() -> None:
         if "iterations" in s:
             print(f"  {'iterations per solve (median)':<44}{s['iterations']:12.0f}")
 
-    print(f"\nsolver alternatives on the samples the narrow model had to solve (warm start: previous solution)")
+    print("\nsolver alternatives on the samples the narrow model had to solve (warm start: previous solution)")
     print(f"{'solver':<46}{'median [µs]':>12}{'x FK':>10}{'as good':>9}{'success':>9}")
     for label, t, ratio, agree, success in alternatives(narrow, rec, fk):
         print(f"{label:<46}{t:12.1f}{ratio:10.0f}{agree:9.2f}{success:9.2f}")

@@ -29,15 +29,7 @@ from armik_pin.viz import plots
 from armik_pin.viz.live import LiveView
 from armik_pin.viz.scene import build_scene
 from armik_pin.viz.static import static_visualizer, write_static_html
-
-
-def _median(fn, n: int) -> float:
-    ts = np.empty(n)
-    for i in range(n):
-        t0 = time.perf_counter()
-        fn(i)
-        ts[i] = time.perf_counter() - t0
-    return float(np.median(ts))
+from timing import median_seconds
 
 
 def main() -> None:
@@ -48,14 +40,14 @@ def main() -> None:
     arm = ArmModel.default()
     rng = np.random.default_rng(0)
     qs = arm.random_configurations(2000, rng)
-    base = _median(lambda i: pin.framesForwardKinematics(arm.model, arm.data, qs[i]), len(qs))
+    base = median_seconds(lambda i: pin.framesForwardKinematics(arm.model, arm.data, qs[i]), len(qs))
 
     import meshcat
 
     from armik_pin.viz.static import StaticWindow
 
     with LiveView(arm, vis=meshcat.Visualizer(window=StaticWindow()), max_rate=30.0) as view:
-        update = _median(lambda i: view.update(qs[i]), len(qs))
+        update = median_seconds(lambda i: view.update(qs[i]), len(qs))
 
     rec = simulate_session(arm, task=DEMO_TASK, duration=DEMO_DURATION, rate=DEMO_RATE, seed=0)
     est = estimate(arm, rec, method="analytic")
@@ -67,11 +59,11 @@ def main() -> None:
         build_scene(vis, arm, rec, est)
         scenes.append(vis)
 
-    t_scene = _median(scene, args.repeats)
+    t_scene = median_seconds(scene, args.repeats)
     with tempfile.TemporaryDirectory() as tmp:
-        t_html = _median(lambda i: write_static_html(scenes[0], Path(tmp) / f"v{i}.html"), args.repeats)
+        t_html = median_seconds(lambda i: write_static_html(scenes[0], Path(tmp) / f"v{i}.html"), args.repeats)
         size = (Path(tmp) / "v0.html").stat().st_size
-        t_fig = _median(
+        t_fig = median_seconds(
             lambda i: plots.save_figure(
                 plots.session_figure(rec.t, [est], q_ref, arm.joint_names), Path(tmp) / f"f{i}.png"
             ),

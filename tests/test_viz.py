@@ -20,7 +20,7 @@ import umsgpack
 
 from armik_pin import ArmModel
 from armik_pin.cli import main
-from armik_pin.estimate import Estimate, available_methods, estimate
+from armik_pin.estimate import available_methods, estimate
 from armik_pin.exceptions import InputError
 from armik_pin.io import read_recording, write_estimate, write_recording
 from armik_pin.metrics import angle_error, error_report
