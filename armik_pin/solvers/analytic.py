@@ -305,19 +305,21 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
     d30 = h0x * xpx + h0y * xpy + h0z * xpz
     k1, k2 = E.cg * cd, E.sg * sd
     k3, k4 = E.sg * cd, E.cg * sd
-    out = []
-    for sign in (1.0, -1.0):
-        c2 = k1 - sign * k2
-        s2 = k3 + sign * k4
-        q1 = xp.atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
-        q3 = xp.atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
-        out.append((q1, E.gamma + sign * delta, q3))
-        if E.orthogonal:
-            # a1 ⟂ a2 ⟂ a3: Rot(a1, π) Rot(a3, π) = Rot(a2, 2 gamma), so the second
-            # solution is (q1 + π, 2 gamma - q2, q3 + π)
-            out.append((q1 + _PI, E.gamma - delta, q3 + _PI))
-            break
-    return out[0], out[1], sing
+    atan2, gamma = xp.atan2, E.gamma
+    # q2 = gamma + delta (the sign ±1 of the formula written out)
+    c2, s2 = k1 - k2, k3 + k4
+    q1 = atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
+    q3 = atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
+    first = (q1, gamma + delta, q3)
+    if E.orthogonal:
+        # a1 ⟂ a2 ⟂ a3: Rot(a1, π) Rot(a3, π) = Rot(a2, 2 gamma), so the second
+        # solution is (q1 + π, 2 gamma - q2, q3 + π)
+        return first, (q1 + _PI, gamma - delta, q3 + _PI), sing
+    # q2 = gamma - delta
+    c2, s2 = k1 + k2, k3 - k4
+    q1 = atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
+    q3 = atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
+    return first, (q1, gamma - delta, q3), sing
 
 
 def _rodrigues(ax, v, c, s):
@@ -359,6 +361,65 @@ def _pick(xp, qa, va, da, qb, vb, db):
     return q, xp.where(take_b, vb, va), xp.where(take_b, db, da), tie
 
 
+def _wrap_group(G: Geometry, off: int) -> tuple[float, ...]:
+    """The wrapping constants of joints ``off..off+2`` (cut ``c0``, middle, half width; see :func:`_wrap`)."""
+    key = "_analytic_wrap_group_%d" % off
+    w = G.__dict__.get(key)
+    if w is None:
+        r = range(off, off + 3)
+        w = tuple(G.wrap_c0[k] for k in r) + tuple(G.wrap_mid[k] for k in r) + tuple(G.wrap_half[k] for k in r)
+        G.__dict__[key] = w
+    return w
+
+
+def _sqdist3_scalar(off: int, r, ref) -> float:
+    """:func:`_sqdist` summed over joints ``off..off+2`` (scalars)."""
+    floor = math.floor
+    f0, f1, f2 = ref[off], ref[off + 1], ref[off + 2]
+    d0 = r[0] - _TWO_PI * floor((r[0] - (f0 - _PI)) * _INV_TWO_PI) - f0
+    d1 = r[1] - _TWO_PI * floor((r[1] - (f1 - _PI)) * _INV_TWO_PI) - f1
+    d2 = r[2] - _TWO_PI * floor((r[2] - (f2 - _PI)) * _INV_TWO_PI) - f2
+    return (d0 * d0 + d1 * d1) + d2 * d2
+
+
+def _pick_scalar(G: Geometry, off: int, a, b, ref, need_dist: bool):
+    """:func:`_wrap` and :func:`_pick` of the two Euler solutions ``a``, ``b`` of joints ``off..off+2`` (scalars).
+
+    For joint ranges narrower than 2π. The distances to ``ref`` are formed
+    only where the choice (a tie) or the caller (``need_dist``, the chosen
+    one) needs them; without ``need_dist`` they are 0 (as in :func:`_solve_bend`).
+    """
+    c0, c1, c2, m0, m1, m2, h0, h1, h2 = _wrap_group(G, off)
+    floor, tp, itp = math.floor, _TWO_PI, _INV_TWO_PI
+    x0, x1, x2 = a
+    r0 = x0 - tp * floor((x0 - c0) * itp)
+    r1 = x1 - tp * floor((x1 - c1) * itp)
+    r2 = x2 - tp * floor((x2 - c2) * itp)
+    v0 = abs(r0 - m0) - h0
+    v1 = abs(r1 - m1) - h1
+    v2 = abs(r2 - m2) - h2
+    va = ((v0 if v0 > 0.0 else 0.0) + (v1 if v1 > 0.0 else 0.0)) + (v2 if v2 > 0.0 else 0.0)
+    x0, x1, x2 = b
+    s0 = x0 - tp * floor((x0 - c0) * itp)
+    s1 = x1 - tp * floor((x1 - c1) * itp)
+    s2 = x2 - tp * floor((x2 - c2) * itp)
+    v0 = abs(s0 - m0) - h0
+    v1 = abs(s1 - m1) - h1
+    v2 = abs(s2 - m2) - h2
+    vb = ((v0 if v0 > 0.0 else 0.0) + (v1 if v1 > 0.0 else 0.0)) + (v2 if v2 > 0.0 else 0.0)
+    ra, rb = (r0, r1, r2), (s0, s1, s2)
+    tie = abs(va - vb) <= TIE_TOLERANCE
+    if not need_dist:
+        return (ra, va, 0.0, tie) if (tie or not vb < va) else (rb, vb, 0.0, tie)
+    if tie:
+        da = _sqdist3_scalar(off, ra, ref)
+        db = _sqdist3_scalar(off, rb, ref)
+        return (rb, vb, db, tie) if db < da else (ra, va, da, tie)
+    if vb < va:
+        return rb, vb, _sqdist3_scalar(off, rb, ref), tie
+    return ra, va, _sqdist3_scalar(off, ra, ref), tie
+
+
 def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True):
     """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
 
@@ -386,28 +447,23 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     mx, my, mz = m
     kx, ky, kz = ny * mz - nz * my, nz * mx - nx * mz, nx * my - ny * mx
     planar = G.planar
-
-    def lt(v0, v1, v2):
-        """L^T v (in the elbow basis; the planar elbow has n0_z = m0_z = 0, k0 = (0, 0, -sigma))."""
-        if planar:
-            return n0[0] * v0 + n0[1] * v1, m0[0] * v0 + m0[1] * v1, -yh * v2
-        return (
-            n0[0] * v0 + n0[1] * v1 + n0[2] * v2,
-            m0[0] * v0 + m0[1] * v1 + m0[2] * v2,
-            zh * v1 - yh * v2,
-        )
-
-    def lv(c1, c2, c3):
-        """L c (elbow basis)."""
-        if planar:
-            return n0[0] * c1 + m0[0] * c2, n0[1] * c1 + m0[1] * c2, -yh * c3
-        return n0[0] * c1 + m0[0] * c2, n0[1] * c1 + m0[1] * c2 + zh * c3, n0[2] * c1 + m0[2] * c2 - yh * c3
-
+    n00, n01, n02 = n0
+    m00, m01, m02 = m0
+    # L^T v and L c (elbow basis) are written out below; the planar elbow has
+    # n0_z = m0_z = 0 and k0 = (0, 0, -sigma).
     # --- shoulder: S = W L^T E^T; u = S b3, x = S^T b1
-    l1, l2, l3 = lt(*G.b_basis[2])
+    w0, w1, w2 = G.b_basis[2]
+    if planar:
+        l1, l2, l3 = n00 * w0 + n01 * w1, m00 * w0 + m01 * w1, -yh * w2
+    else:
+        l1, l2, l3 = n00 * w0 + n01 * w1 + n02 * w2, m00 * w0 + m01 * w1 + m02 * w2, zh * w1 - yh * w2
     ux, uy, uz = l1 * nx + l2 * mx + l3 * kx, l1 * ny + l2 * my + l3 * ky, l1 * nz + l2 * mz + l3 * kz
     b1x, b1y, b1z = G.b[0]
-    v0, v1, v2 = lv(nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z)
+    c1, c2, c3 = nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z
+    if planar:
+        v0, v1, v2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2, -yh * c3
+    else:
+        v0, v1, v2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2 + zh * c3, n02 * c1 + m02 * c2 - yh * c3
     e0, e1, e2 = G.basis_rows
     xx = e0[0] * v0 + e0[1] * v1 + e0[2] * v2
     xy = e1[0] * v0 + e1[1] * v1 + e1[2] * v2
@@ -424,10 +480,18 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     zx = r00 * h0 + r01 * h1 + r02 * h2
     zy = r10 * h0 + r11 * h1 + r12 * h2
     zz = r20 * h0 + r21 * h1 + r22 * h2
-    t0, t1, t2 = lv(nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz)
+    c1, c2, c3 = nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz
+    if planar:
+        t0, t1, t2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2, -yh * c3
+    else:
+        t0, t1, t2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2 + zh * c3, n02 * c1 + m02 * c2 - yh * c3
     dux, duy, duz = t0 * cq4 + t1 * sq4, -t0 * sq4 + t1 * cq4, t2
     b5 = G.b_basis[4]
-    g1, g2, g3 = lt(b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2])
+    w0, w1, w2 = b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2]
+    if planar:
+        g1, g2, g3 = n00 * w0 + n01 * w1, m00 * w0 + m01 * w1, -yh * w2
+    else:
+        g1, g2, g3 = n00 * w0 + n01 * w1 + n02 * w2, m00 * w0 + m01 * w1 + m02 * w2, zh * w1 - yh * w2
     wx, wy, wz = g1 * nx + g2 * mx + g3 * kx, g1 * ny + g2 * my + g3 * ky, g1 * nz + g2 * mz + g3 * kz
     hx = r00 * wx + r10 * wy + r20 * wz
     hy = r01 * wx + r11 * wy + r21 * wz
@@ -481,26 +545,22 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
             q5 = ref[4]
             da = db = (q5, da[1], _singular_third(G.distal_euler, q5, da[1], wp))
     # --- wrap every candidate angle into its range and pick the pairs
-    sols = []
     if not xp.vector and not G.any_wide:
-        # the same arithmetic as _wrap (and _sqdist), inlined for the streaming step
-        c0s, mids, halves, floor = G.wrap_c0, G.wrap_mid, G.wrap_half, math.floor
-        for off, pair in ((0, (sa, sb)), (4, (da, db))):
-            for cand in pair:
-                reps, viol, dist = [], 0.0, 0.0
-                for j in range(3):
-                    x = cand[j]
-                    jj = off + j
-                    r = x - _TWO_PI * floor((x - c0s[jj]) * _INV_TWO_PI)
-                    v = abs(r - mids[jj]) - halves[jj]
-                    reps.append(r)
-                    viol = viol + (v if v > 0.0 else 0.0)
-                    if need_dist:
-                        rf = ref[jj]
-                        d = r - _TWO_PI * floor((r - (rf - _PI)) * _INV_TWO_PI) - rf
-                        dist = dist + d * d
-                sols.append((reps, viol, dist))
+        # the same arithmetic as _wrap, _sqdist and _pick, inlined for the streaming step
+        qs, vs, ds, tie_s = _pick_scalar(G, 0, sa, sb, ref, need_dist)
+        qd, vd, dd, tie_d = _pick_scalar(G, 4, da, db, ref, need_dist)
+        q4 = q4raw - _TWO_PI * math.floor((q4raw - G.wrap_c0[3]) * _INV_TWO_PI)
+        v4 = abs(q4 - G.wrap_mid[3]) - G.wrap_half[3]
+        if not v4 > 0.0:
+            v4 = 0.0
+        if need_dist:
+            r3 = ref[3]
+            d4 = q4 - _TWO_PI * math.floor((q4 - (r3 - _PI)) * _INV_TWO_PI) - r3
+            d4 = d4 * d4
+        else:
+            d4 = 0.0
     else:
+        sols = []
         for off, pair in ((0, (sa, sb)), (4, (da, db))):
             for cand in pair:
                 reps, viol, dist = [], 0.0, 0.0
@@ -511,10 +571,10 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
                     if need_dist:
                         dist = dist + _sqdist(xp, r, ref[off + j])
                 sols.append((reps, viol, dist))
-    qs, vs, ds, tie_s = _pick(xp, *sols[0], *sols[1])
-    qd, vd, dd, tie_d = _pick(xp, *sols[2], *sols[3])
-    q4, v4 = _wrap(xp, q4raw, lo[3], hi[3], wide[3], ref[3])
-    d4 = _sqdist(xp, q4, ref[3]) if need_dist else 0.0
+        qs, vs, ds, tie_s = _pick(xp, *sols[0], *sols[1])
+        qd, vd, dd, tie_d = _pick(xp, *sols[2], *sols[3])
+        q4, v4 = _wrap(xp, q4raw, lo[3], hi[3], wide[3], ref[3])
+        d4 = _sqdist(xp, q4, ref[3]) if need_dist else 0.0
     q = (qs[0], qs[1], qs[2], q4, qd[0], qd[1], qd[2])
     tie = tie_s | tie_d | s_sing | d_sing
     if G.any_wide:
@@ -536,8 +596,17 @@ def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
     Returns:
         (q, violation, distance, ref_used, shoulder singular, distal singular).
     """
-    vp = _q4_violation(SCALAR, G, c4, s4m, 1.0, ref[3])
-    vm = _q4_violation(SCALAR, G, c4, s4m, -1.0, ref[3])
+    if G.wide[3]:
+        vp = _q4_violation(SCALAR, G, c4, s4m, 1.0, ref[3])
+        vm = _q4_violation(SCALAR, G, c4, s4m, -1.0, ref[3])
+    else:  # _q4_violation inlined (the arithmetic of _wrap)
+        c0, mid, half, phi0, floor, atan2 = G.wrap_c0[3], G.wrap_mid[3], G.wrap_half[3], G.phi0, math.floor, math.atan2
+        x = atan2(1.0 * s4m, c4) - phi0
+        vp = abs(x - _TWO_PI * floor((x - c0) * _INV_TWO_PI) - mid) - half
+        x = atan2(-1.0 * s4m, c4) - phi0
+        vm = abs(x - _TWO_PI * floor((x - c0) * _INV_TWO_PI) - mid) - half
+        vp = vp if vp > 0.0 else 0.0
+        vm = vm if vm > 0.0 else 0.0
     if abs(vp - vm) > TIE_TOLERANCE:
         sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, need_dist)
         if sol[3] and not need_dist:
@@ -914,12 +983,20 @@ class AnalyticEstimator:
         :meth:`armik_pin.model.ArmModel.elbow_position` to rounding).
         """
         b = self._g.b
+        cos, sin = math.cos, math.sin
         q1, q2, q3 = hint[0], hint[1], hint[2]
-        v = _rodrigues(b[2], self._elbow0, math.cos(q3), math.sin(q3))
-        v = _rodrigues(b[1], v, math.cos(q2), math.sin(q2))
-        v = _rodrigues(b[0], v, math.cos(q1), math.sin(q1))
+        vx, vy, vz = self._elbow0
+        # _rodrigues three times, written out (the same arithmetic)
+        for (kx, ky, kz), q in ((b[2], q3), (b[1], q2), (b[0], q1)):
+            c, sn = cos(q), sin(q)
+            d = (kx * vx + ky * vy + kz * vz) * (1.0 - c)
+            vx, vy, vz = (
+                vx * c + (ky * vz - kz * vy) * sn + kx * d,
+                vy * c + (kz * vx - kx * vz) * sn + ky * d,
+                vz * c + (kx * vy - ky * vx) * sn + kz * d,
+            )
         s = self._g.s
-        return (s[0] + v[0], s[1] + v[1], s[2] + v[2])
+        return (s[0] + vx, s[1] + vy, s[2] + vz)
 
     def _hint_side(self, hint) -> tuple[float, float, float]:
         """Direction from the shoulder-wrist line to the elbow of ``hint`` with its elbow bent to mid-range.
@@ -998,7 +1075,7 @@ class AnalyticEstimator:
             )  # fmt: skip
         else:
             try:
-                ref = tuple(float(x) for x in hint)
+                ref = tuple(map(float, hint))
             except (TypeError, ValueError):
                 ref = ()
             if len(ref) != 7 or not math.isfinite(sum(ref)):

@@ -419,6 +419,16 @@ class _VarianceCache:
             self.t = True
         self.q = list(q)
 
+    def _circle_factors(self, sample) -> tuple[float, float]:
+        """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle."""
+        circ = sample.circ
+        nx, ny, nz = circ["n"]
+        cx, cy, cz = circ["c"]
+        ex, ey, ez = sample.elbow
+        rx, ry, rz = ex - cx, ey - cy, ez - cz
+        ux, uy, uz = self.model.up_t
+        return ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx), circ["hr"]
+
     def variance(self, q, sample, hold=None) -> list[float]:
         """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
 
@@ -430,12 +440,31 @@ class _VarianceCache:
         directions) weights the zero-velocity pseudo-measurement of the hold.
         """
         qc = self.q
+        two_pi, pi, lim = 2.0 * math.pi, math.pi, VARIANCE_REFRESH
+        near = lim - 1e-9  # a plain difference this small wraps to itself within 1e-15
         if qc is None:
             self._refresh(q)
+        elif hold is None and self.t is not None:
+            # The common case: the refresh test and the variance in one pass.
+            dh, hr = self._circle_factors(sample)
+            den = dh * dh + self.sq * hr
+            a, c = self.var_eff / den, dh / den
+            cap = MAX_VARIANCE
+            out = []
+            append = out.append
+            for qa, qb, b, tt, ct in zip(q, qc, self.base, self.tt, self.ct):
+                d = qa - qb
+                if not -near < d < near and abs((d + pi) % two_pi - pi) > lim:
+                    break
+                v = b + a * tt - c * ct
+                append(v if v < cap else cap)
+            else:
+                return out
+            self._refresh(q)
         else:
-            two_pi, pi, lim = 2.0 * math.pi, math.pi, VARIANCE_REFRESH
             for a, b in zip(q, qc):
-                if abs((a - b + pi) % two_pi - pi) > lim:
+                d = a - b
+                if not -near < d < near and abs((d + pi) % two_pi - pi) > lim:
                     self._refresh(q)
                     break
         if hold is not None:
@@ -451,19 +480,15 @@ class _VarianceCache:
             return out, rate
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
-        circ = sample.circ
-        nx, ny, nz = circ["n"]
-        cx, cy, cz = circ["c"]
-        ex, ey, ez = sample.elbow
-        rx, ry, rz = ex - cx, ey - cy, ez - cz
-        ux, uy, uz = self.model.up_t
-        dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
-        den = dh * dh + self.sq * circ["hr"]
+        dh, hr = self._circle_factors(sample)
+        den = dh * dh + self.sq * hr
         a, c = self.var_eff / den, dh / den
+        cap = MAX_VARIANCE
         out = []
+        append = out.append
         for b, tt, ct in zip(self.base, self.tt, self.ct):
             v = b + a * tt - c * ct
-            out.append(v if v < MAX_VARIANCE else MAX_VARIANCE)
+            append(v if v < cap else cap)
         return out
 
 
@@ -652,6 +677,7 @@ class JointKalmanFilter:
         """Forget the state (the next measurement initialises the filter)."""
         self._m = None
         self._p = None
+        self._angles = None  # angles_floats() of the state, where known (hot path)
 
     def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
         """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
@@ -679,34 +705,142 @@ class JointKalmanFilter:
 
     def predict(self, dt: float) -> None:
         """Propagate the state by ``dt`` [s]."""
+        self._predict_mean(dt)
+        self._predict_cov()
+
+    def _predict_mean(self, dt: float) -> tuple[list[float], list[float]]:
+        """First half of :meth:`predict`: the means only (hot path of :meth:`KalmanEstimator.step`).
+
+        The covariance must follow before anything else uses the filter:
+        :meth:`_predict_cov`, or :meth:`_predict_cov_update` (both halves give
+        exactly the numbers of :meth:`predict`).
+
+        Returns:
+            ``(previous, predicted)``: :meth:`angles_floats` before and after.
+        """
         if dt != self._dt:
             self._coefficients(dt)
+        before = self._angles
+        if before is None:
+            before = self.angles_floats()
+        self._angles = None
+        t = self._t
+        two_pi, pi = 2.0 * math.pi, math.pi
+        after = []
+        if self.order == 3:
+            h = 0.5 * t * t
+            for m, c in zip(self._m, self._c):
+                x, v, a = m
+                x += t * v + h * a
+                m[0] = x
+                m[1] = v + t * a
+                after.append((x - c + pi) % two_pi - pi + c)
+        else:
+            for m, c in zip(self._m, self._c):
+                x, v = m
+                x += t * v
+                m[0] = x
+                after.append((x - c + pi) % two_pi - pi + c)
+        return before, after
+
+    def _predict_cov(self) -> None:
+        """Second half of :meth:`predict`: ``P ← F P Fᵀ + Q`` per joint (after :meth:`_predict_mean`)."""
         t = self._t
         if self.order == 3:
             h = 0.5 * t * t
-            for m, p, q in zip(self._m, self._p, self._qs):
-                m[0] += t * m[1] + h * m[2]
-                m[1] += t * m[2]
+            for p, q in zip(self._p, self._qs):
                 p00, p01, p02, p11, p12, p22 = p
                 a0 = p00 + t * p01 + h * p02
                 a1 = p01 + t * p11 + h * p12
                 a2 = p02 + t * p12 + h * p22
                 b1 = p11 + t * p12
                 b2 = p12 + t * p22
-                p[0] = a0 + t * a1 + h * a2 + q[0]
-                p[1] = a1 + t * a2 + q[1]
-                p[2] = a2 + q[2]
-                p[3] = b1 + t * b2 + q[3]
-                p[4] = b2 + q[4]
-                p[5] = p22 + q[5]
+                p[:] = (
+                    a0 + t * a1 + h * a2 + q[0], a1 + t * a2 + q[1], a2 + q[2], b1 + t * b2 + q[3], b2 + q[4], p22 + q[5]
+                )  # fmt: skip
         else:
-            for m, p, q in zip(self._m, self._p, self._qs):
-                m[0] += t * m[1]
+            for p, q in zip(self._p, self._qs):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p[0] = p00 + t * p01 + t * a1 + q[0]
-                p[1] = a1 + q[1]
-                p[2] = p11 + q[2]
+                p[:] = (p00 + t * p01 + t * a1 + q[0], a1 + q[1], p11 + q[2])
+
+    def _predict_cov_update(self, z, variance) -> list[float]:
+        """:meth:`_predict_cov`, :meth:`update` and :meth:`angles_floats` fused, joint by joint (hot path).
+
+        After :meth:`_predict_mean`; ``z`` and ``variance`` are 7 floats each.
+        The same arithmetic in the same order as those three calls (the
+        projection onto the limits included), so the same numbers.
+
+        Returns:
+            The filtered angles [rad], wrapped to the joints' ranges.
+        """
+        t = self._t
+        two_pi, pi = 2.0 * math.pi, math.pi
+        lim = self._limits or (None,) * 7
+        out = []
+        if self.order == 3:
+            h = 0.5 * t * t
+            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+                p00, p01, p02, p11, p12, p22 = p
+                q0, q1, q2, q3, q4, q5 = q
+                a0 = p00 + t * p01 + h * p02
+                a1 = p01 + t * p11 + h * p12
+                a2 = p02 + t * p12 + h * p22
+                b1 = p11 + t * p12
+                b2 = p12 + t * p22
+                p00 = a0 + t * a1 + h * a2 + q0
+                p01 = a1 + t * a2 + q1
+                p02 = a2 + q2
+                x, v, a = m
+                y = (zj - x + pi) % two_pi - pi
+                si = 1.0 / (p00 + r)
+                k0, k1, k2 = p00 * si, p01 * si, p02 * si
+                x += k0 * y
+                m[:] = (x, v + k1 * y, a + k2 * y)
+                p[:] = (
+                    p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02,
+                    b1 + t * b2 + q3 - k1 * p01, b2 + q4 - k1 * p02, p22 + q5 - k2 * p02,
+                )  # fmt: skip
+                w = (x - c + pi) % two_pi - pi + c
+                if lh is not None and (w < lh[0] or w > lh[1]):
+                    w = self._project_joint(m, c, lh, w)
+                out.append(w)
+        else:
+            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+                p00, p01, p11 = p
+                a1 = p01 + t * p11
+                p00 = p00 + t * p01 + t * a1 + q[0]
+                p01 = a1 + q[1]
+                x, v = m
+                y = (zj - x + pi) % two_pi - pi
+                si = 1.0 / (p00 + r)
+                k0, k1 = p00 * si, p01 * si
+                x += k0 * y
+                m[:] = (x, v + k1 * y)
+                p[:] = (p00 - k0 * p00, p01 - k0 * p01, p11 + q[2] - k1 * p01)
+                w = (x - c + pi) % two_pi - pi + c
+                if lh is not None and (w < lh[0] or w > lh[1]):
+                    w = self._project_joint(m, c, lh, w)
+                out.append(w)
+        self._angles = out
+        return out
+
+    @staticmethod
+    def _project_joint(m: list[float], c: float, lh: tuple[float, float], w: float) -> float:
+        """:meth:`_project` of one joint whose wrapped angle ``w`` is outside ``lh``; its new wrapped angle."""
+        two_pi, pi = 2.0 * math.pi, math.pi
+        lo, hi = lh
+        if w < lo:
+            m[0] = lo
+            for i in range(1, len(m)):
+                if m[i] < 0.0:
+                    m[i] = 0.0
+        else:
+            m[0] = hi
+            for i in range(1, len(m)):
+                if m[i] > 0.0:
+                    m[i] = 0.0
+        return (m[0] - c + pi) % two_pi - pi + c
 
     def update(self, z, variance=None) -> None:
         """Measurement update with closed-form angles ``z`` [rad], shape (7,).
@@ -781,6 +915,7 @@ class JointKalmanFilter:
         self._project()
 
     def _project(self) -> None:
+        self._angles = None
         lim = self._limits
         if lim is None:
             return
@@ -1115,25 +1250,39 @@ class KalmanEstimator:
             z, status = an._step(hand_pose, acc_a, acc_b, None)
             self._z = z
             return (f.angles, status) if self._start(z, status, an.last) else (np.array(z), status)
-        previous = f.angles_floats()
         step = 1.0 / self.rate if dt is None else float(dt)
-        f.predict(step)
+        # The prediction in two halves (the same numbers as f.predict): the means
+        # now, the covariance fused with the update (every path below completes it).
+        previous, predicted = f._predict_mean(step)
         if self.record:
+            f._predict_cov()
             self.prediction = (f.mean, f.cov)
         # Closed form of this sample with the prediction as its hint (branch,
         # free Euler angle, 2π representative); a held swivel is held from the
         # previous estimate (see _hold_variance).
-        z, status = an._step(hand_pose, acc_a, acc_b, f.angles_floats(), previous)
+        try:
+            z, status = an._step(hand_pose, acc_a, acc_b, predicted, previous)
+        except BaseException:
+            if not self.record:
+                f._predict_cov()
+            raise
         self._z = z
-        if status in UPDATE_STATUSES:
+        cache = self._cache
+        if status not in UPDATE_STATUSES or self.record or (cache is not None and an.last.branch < 0):
+            if not self.record:
+                f._predict_cov()
+            if status not in UPDATE_STATUSES:
+                return np.array(f.angles_floats()), status
             sample = an.last
-            if self._cache is not None and sample.branch < 0:
-                var, rate = self._cache.variance(z, sample, self._hold_variance(step))
+            if cache is not None and sample.branch < 0:
+                var, rate = cache.variance(z, sample, self._hold_variance(step))
                 f.update(z, var)
                 f.update_rate(rate)
             else:
                 f.update(z, self._variance(z, sample))
-        return np.array(f.angles_floats()), status
+            return np.array(f.angles_floats()), status
+        var = f._var if cache is None else cache.variance(z, an.last)
+        return np.array(f._predict_cov_update(z, var)), status
 
     @property
     def std(self) -> np.ndarray:
