@@ -755,14 +755,19 @@ class JointKalmanFilter:
                 a2 = p02 + t * p12 + h * p22
                 b1 = p11 + t * p12
                 b2 = p12 + t * p22
-                p[:] = (
-                    a0 + t * a1 + h * a2 + q[0], a1 + t * a2 + q[1], a2 + q[2], b1 + t * b2 + q[3], b2 + q[4], p22 + q[5]
-                )  # fmt: skip
+                p[0] = a0 + t * a1 + h * a2 + q[0]
+                p[1] = a1 + t * a2 + q[1]
+                p[2] = a2 + q[2]
+                p[3] = b1 + t * b2 + q[3]
+                p[4] = b2 + q[4]
+                p[5] = p22 + q[5]
         else:
             for p, q in zip(self._p, self._qs):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p[:] = (p00 + t * p01 + t * a1 + q[0], a1 + q[1], p11 + q[2])
+                p[0] = p00 + t * p01 + t * a1 + q[0]
+                p[1] = a1 + q[1]
+                p[2] = p11 + q[2]
 
     def _predict_cov_update(self, z, variance) -> list[float]:
         """:meth:`_predict_cov`, :meth:`update` and :meth:`angles_floats` fused, joint by joint (hot path).
@@ -796,11 +801,15 @@ class JointKalmanFilter:
                 si = 1.0 / (p00 + r)
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
                 x += k0 * y
-                m[:] = (x, v + k1 * y, a + k2 * y)
-                p[:] = (
-                    p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02,
-                    b1 + t * b2 + q3 - k1 * p01, b2 + q4 - k1 * p02, p22 + q5 - k2 * p02,
-                )  # fmt: skip
+                m[0] = x
+                m[1] = v + k1 * y
+                m[2] = a + k2 * y
+                p[0] = p00 - k0 * p00
+                p[1] = p01 - k0 * p01
+                p[2] = p02 - k0 * p02
+                p[3] = b1 + t * b2 + q3 - k1 * p01
+                p[4] = b2 + q4 - k1 * p02
+                p[5] = p22 + q5 - k2 * p02
                 w = (x - c + pi) % two_pi - pi + c
                 if lh is not None and (w < lh[0] or w > lh[1]):
                     w = self._project_joint(m, c, lh, w)
@@ -816,8 +825,11 @@ class JointKalmanFilter:
                 si = 1.0 / (p00 + r)
                 k0, k1 = p00 * si, p01 * si
                 x += k0 * y
-                m[:] = (x, v + k1 * y)
-                p[:] = (p00 - k0 * p00, p01 - k0 * p01, p11 + q[2] - k1 * p01)
+                m[0] = x
+                m[1] = v + k1 * y
+                p[0] = p00 - k0 * p00
+                p[1] = p01 - k0 * p01
+                p[2] = p11 + q[2] - k1 * p01
                 w = (x - c + pi) % two_pi - pi + c
                 if lh is not None and (w < lh[0] or w > lh[1]):
                     w = self._project_joint(m, c, lh, w)
