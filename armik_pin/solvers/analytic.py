@@ -361,48 +361,70 @@ def _pick(xp, qa, va, da, qb, vb, db):
     return q, xp.where(take_b, vb, va), xp.where(take_b, db, da), tie
 
 
-def _wrap_group(G: Geometry, off: int) -> tuple[float, ...]:
-    """The wrapping constants of joints ``off..off+2`` (cut ``c0``, middle, half width; see :func:`_wrap`)."""
-    key = "_analytic_wrap_group_%d" % off
-    w = G.__dict__.get(key)
+_WRAP_GROUPS = "_analytic_wrap_groups"
+
+
+def _wrap_groups(G: Geometry) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The wrapping constants (cut ``c0``, middle, half width; see :func:`_wrap`) of joints 1-3 and 5-7.
+
+    Computed once per :class:`Geometry` (kept on it).
+    """
+    w = G.__dict__.get(_WRAP_GROUPS)
     if w is None:
-        r = range(off, off + 3)
-        w = tuple(G.wrap_c0[k] for k in r) + tuple(G.wrap_mid[k] for k in r) + tuple(G.wrap_half[k] for k in r)
-        G.__dict__[key] = w
+        w = tuple(
+            tuple(G.wrap_c0[k] for k in r) + tuple(G.wrap_mid[k] for k in r) + tuple(G.wrap_half[k] for k in r)
+            for r in (range(0, 3), range(4, 7))
+        )
+        G.__dict__[_WRAP_GROUPS] = w
     return w
 
 
 def _sqdist3_scalar(off: int, r, ref) -> float:
-    """:func:`_sqdist` summed over joints ``off..off+2`` (scalars)."""
-    floor = math.floor
+    """:func:`_sqdist` summed over joints ``off..off+2`` (scalars).
+
+    ``floor(k)`` is 0 for ``0 <= k < 1`` (then ``r - 2π·0 = r`` exactly): skipped.
+    """
+    floor, tp, itp = math.floor, _TWO_PI, _INV_TWO_PI
     f0, f1, f2 = ref[off], ref[off + 1], ref[off + 2]
-    d0 = r[0] - _TWO_PI * floor((r[0] - (f0 - _PI)) * _INV_TWO_PI) - f0
-    d1 = r[1] - _TWO_PI * floor((r[1] - (f1 - _PI)) * _INV_TWO_PI) - f1
-    d2 = r[2] - _TWO_PI * floor((r[2] - (f2 - _PI)) * _INV_TWO_PI) - f2
+    r0, r1, r2 = r
+    k = (r0 - (f0 - _PI)) * itp
+    d0 = (r0 if 0.0 <= k < 1.0 else r0 - tp * floor(k)) - f0
+    k = (r1 - (f1 - _PI)) * itp
+    d1 = (r1 if 0.0 <= k < 1.0 else r1 - tp * floor(k)) - f1
+    k = (r2 - (f2 - _PI)) * itp
+    d2 = (r2 if 0.0 <= k < 1.0 else r2 - tp * floor(k)) - f2
     return (d0 * d0 + d1 * d1) + d2 * d2
 
 
-def _pick_scalar(G: Geometry, off: int, a, b, ref, need_dist: bool):
+def _pick_scalar(group, off: int, a, b, ref, need_dist: bool):
     """:func:`_wrap` and :func:`_pick` of the two Euler solutions ``a``, ``b`` of joints ``off..off+2`` (scalars).
 
-    For joint ranges narrower than 2π. The distances to ``ref`` are formed
-    only where the choice (a tie) or the caller (``need_dist``, the chosen
-    one) needs them; without ``need_dist`` they are 0 (as in :func:`_solve_bend`).
+    For joint ranges narrower than 2π; ``group`` are their constants (see
+    :func:`_wrap_groups`). The distances to ``ref`` are formed only where the
+    choice (a tie) or the caller (``need_dist``, the chosen one) needs them;
+    without ``need_dist`` they are 0 (as in :func:`_solve_bend`). ``floor(k)``
+    is 0 for ``0 <= k < 1`` (then ``x - 2π·0 = x`` exactly): skipped.
     """
-    c0, c1, c2, m0, m1, m2, h0, h1, h2 = _wrap_group(G, off)
+    c0, c1, c2, m0, m1, m2, h0, h1, h2 = group
     floor, tp, itp = math.floor, _TWO_PI, _INV_TWO_PI
     x0, x1, x2 = a
-    r0 = x0 - tp * floor((x0 - c0) * itp)
-    r1 = x1 - tp * floor((x1 - c1) * itp)
-    r2 = x2 - tp * floor((x2 - c2) * itp)
+    k = (x0 - c0) * itp
+    r0 = x0 if 0.0 <= k < 1.0 else x0 - tp * floor(k)
+    k = (x1 - c1) * itp
+    r1 = x1 if 0.0 <= k < 1.0 else x1 - tp * floor(k)
+    k = (x2 - c2) * itp
+    r2 = x2 if 0.0 <= k < 1.0 else x2 - tp * floor(k)
     v0 = abs(r0 - m0) - h0
     v1 = abs(r1 - m1) - h1
     v2 = abs(r2 - m2) - h2
     va = ((v0 if v0 > 0.0 else 0.0) + (v1 if v1 > 0.0 else 0.0)) + (v2 if v2 > 0.0 else 0.0)
     x0, x1, x2 = b
-    s0 = x0 - tp * floor((x0 - c0) * itp)
-    s1 = x1 - tp * floor((x1 - c1) * itp)
-    s2 = x2 - tp * floor((x2 - c2) * itp)
+    k = (x0 - c0) * itp
+    s0 = x0 if 0.0 <= k < 1.0 else x0 - tp * floor(k)
+    k = (x1 - c1) * itp
+    s1 = x1 if 0.0 <= k < 1.0 else x1 - tp * floor(k)
+    k = (x2 - c2) * itp
+    s2 = x2 if 0.0 <= k < 1.0 else x2 - tp * floor(k)
     v0 = abs(s0 - m0) - h0
     v1 = abs(s1 - m1) - h1
     v2 = abs(s2 - m2) - h2
@@ -547,9 +569,11 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     # --- wrap every candidate angle into its range and pick the pairs
     if not xp.vector and not G.any_wide:
         # the same arithmetic as _wrap, _sqdist and _pick, inlined for the streaming step
-        qs, vs, ds, tie_s = _pick_scalar(G, 0, sa, sb, ref, need_dist)
-        qd, vd, dd, tie_d = _pick_scalar(G, 4, da, db, ref, need_dist)
-        q4 = q4raw - _TWO_PI * math.floor((q4raw - G.wrap_c0[3]) * _INV_TWO_PI)
+        g_s, g_d = _wrap_groups(G)
+        qs, vs, ds, tie_s = _pick_scalar(g_s, 0, sa, sb, ref, need_dist)
+        qd, vd, dd, tie_d = _pick_scalar(g_d, 4, da, db, ref, need_dist)
+        k = (q4raw - G.wrap_c0[3]) * _INV_TWO_PI
+        q4 = q4raw if 0.0 <= k < 1.0 else q4raw - _TWO_PI * math.floor(k)  # floor(k) = 0 skipped
         v4 = abs(q4 - G.wrap_mid[3]) - G.wrap_half[3]
         if not v4 > 0.0:
             v4 = 0.0
@@ -602,9 +626,11 @@ def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
     else:  # _q4_violation inlined (the arithmetic of _wrap)
         c0, mid, half, phi0, floor, atan2 = G.wrap_c0[3], G.wrap_mid[3], G.wrap_half[3], G.phi0, math.floor, math.atan2
         x = atan2(1.0 * s4m, c4) - phi0
-        vp = abs(x - _TWO_PI * floor((x - c0) * _INV_TWO_PI) - mid) - half
+        k = (x - c0) * _INV_TWO_PI
+        vp = abs((x if 0.0 <= k < 1.0 else x - _TWO_PI * floor(k)) - mid) - half  # floor(k) = 0 skipped
         x = atan2(-1.0 * s4m, c4) - phi0
-        vm = abs(x - _TWO_PI * floor((x - c0) * _INV_TWO_PI) - mid) - half
+        k = (x - c0) * _INV_TWO_PI
+        vm = abs((x if 0.0 <= k < 1.0 else x - _TWO_PI * floor(k)) - mid) - half
         vp = vp if vp > 0.0 else 0.0
         vm = vm if vm > 0.0 else 0.0
     if abs(vp - vm) > TIE_TOLERANCE:
