@@ -727,6 +727,10 @@ def _status(flags: int) -> str:
     return "ok"
 
 
+#: :func:`_status` of every combination of the flag bits (the streaming step's lookup).
+_STATUS_OF_FLAGS = tuple(_status(f) for f in range(64))
+
+
 #: Chosen elbows at most this many samples old are extrapolated (across missing samples).
 HISTORY_SPAN = 10
 
@@ -836,8 +840,10 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
             # e is at squared angle distance >= |e - e_ref|² / (3 l_u²) from ref.
             # (Same choice as solving both, at the cost of one.)
             px, py, pz = ref_point
-            d0 = _sq(e0[0], e0[1], e0[2], px, py, pz)
-            d1 = _sq(e1[0], e1[1], e1[2], px, py, pz)
+            dx, dy, dz = e0[0] - px, e0[1] - py, e0[2] - pz
+            d0 = dx * dx + dy * dy + dz * dz  # _sq, written out
+            dx, dy, dz = e1[0] - px, e1[1] - py, e1[2] - pz
+            d1 = dx * dx + dy * dy + dz * dz
             first = 0 if d0 <= d1 else 1
             sf = _solve_scalar(G, n, m1 if first else m0, c4, s4m, rot, ref, tol)
             bound = (d0 if first else d1) / (3.0 * G.l_u * G.l_u)
@@ -861,7 +867,7 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
     out = _Sample()
     out.q = sol[0]
     out.flags = flags
-    out.status = _status(flags)
+    out.status = _STATUS_OF_FLAGS[flags]
     out.m = m
     out.elbow = (cx + rho * m[0], cy + rho * m[1], cz + rho * m[2])
     out.cands = (e0, e1)
