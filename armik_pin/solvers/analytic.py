@@ -763,11 +763,6 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
     trusted. For a smooth history both rules pick the same candidate.
     """
     if len(hist) >= 2:
-        step = _min_step(hist)
-        d0 = _sq(*e0, *prev_e) ** 0.5
-        d1 = _sq(*e1, *prev_e) ** 0.5
-        if abs(d0 - d1) > 2.0 * step:
-            return 0 if d0 <= d1 else 1
         t = float(k)
         if len(hist) == 3:
             (t1, a), (t2, b), (t3, c) = hist
@@ -789,7 +784,18 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
         px, py, pz = prev_e
     a0, a1, a2 = e0[0] - px, e0[1] - py, e0[2] - pz
     b0, b1, b2 = e1[0] - px, e1[1] - py, e1[2] - pz
-    return 0 if a0 * a0 + a1 * a1 + a2 * a2 <= b0 * b0 + b1 * b1 + b2 * b2 else 1
+    lab = 0 if a0 * a0 + a1 * a1 + a2 * a2 <= b0 * b0 + b1 * b1 + b2 * b2 else 1
+    if len(hist) < 2:
+        return lab
+    qx, qy, qz = prev_e
+    a0, a1, a2 = e0[0] - qx, e0[1] - qy, e0[2] - qz
+    b0, b1, b2 = e1[0] - qx, e1[1] - qy, e1[2] - qz
+    s0 = a0 * a0 + a1 * a1 + a2 * a2
+    s1 = b0 * b0 + b1 * b1 + b2 * b2
+    near = 0 if s0 <= s1 else 1
+    if near == lab:  # both rules agree (the common case): no need for the motion scale
+        return lab
+    return near if abs(s0**0.5 - s1**0.5) > 2.0 * _min_step(hist) else lab
 
 
 def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None):
@@ -1359,17 +1365,17 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
         for lab, eb in ((0, e0), (1, e1)):
             # The rule of _nearest_candidate for a history on branch ``lab``.
             pred = tuple(1.0 * c[:-3] + -3.0 * c[1:-2] + 3.0 * c[2:-1] for c in eb)
+            pick0 = _sq(*c0, *pred) <= _sq(*c1, *pred)
             prev = tuple(c[2:-1] for c in eb)
-            step = np.minimum(
-                np.sqrt(_sq(*(c[2:-1] for c in eb), *(c[1:-2] for c in eb))),
-                np.sqrt(_sq(*(c[1:-2] for c in eb), *(c[:-3] for c in eb))),
-            )
-            p0 = np.sqrt(_sq(*c0, *prev))
-            p1 = np.sqrt(_sq(*c1, *prev))
-            d0 = _sq(*c0, *pred)
-            d1 = _sq(*c1, *pred)
-            far = np.abs(p0 - p1) > 2.0 * step
-            pick0 = np.where(far, p0 <= p1, d0 <= d1)
+            s0 = _sq(*c0, *prev)
+            s1 = _sq(*c1, *prev)
+            near0 = s0 <= s1
+            dis = np.flatnonzero(near0 != pick0)  # only where the two rules disagree
+            if dis.size:
+                e3, e2, e1_ = (tuple(c[sl][dis] for c in eb) for sl in (slice(2, -1), slice(1, -2), slice(None, -3)))
+                step = np.minimum(np.sqrt(_sq(*e3, *e2)), np.sqrt(_sq(*e2, *e1_)))
+                far = np.abs(np.sqrt(s0[dis]) - np.sqrt(s1[dis])) > 2.0 * step
+                pick0[dis] = np.where(far, near0[dis], pick0[dis])
             ok &= pick0 if lab == 0 else ~pick0
         robust[3:] = ok
     # Sequential pass over the non-robust samples only (plain floats, as the streaming step).
