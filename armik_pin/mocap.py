@@ -481,9 +481,10 @@ def import_c3d(
     shift = disp_t if moving_shoulder else np.zeros((n, 3))
     ok_rot = np.all(np.isfinite(rh.reshape(n, 9)), axis=1)
     # The upper-arm angles (q1..q4) need only the shoulder, elbow and wrist
-    # centres: where the hand markers alone are missing, the identity stands in for the hand
-    # orientation keeps them, for the accelerometers (the sensors are on the
-    # upper arm); the reference itself stays NaN there.
+    # centres: where the hand markers alone are missing, the identity stands
+    # in for the hand orientation so that they are still computed for the
+    # accelerometers (the sensors are on the upper arm); the reference itself
+    # stays NaN there.
     rh_any = np.where(ok_rot[:, None, None], rh, np.eye(3))
     q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
     widened = {}
