@@ -92,6 +92,8 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     for k in range(n):
         probe.step(poses[k], rec.acc_a[k], rec.acc_b[k])
     hinted = AnalyticEstimator(arm)
+    hinted_py = AnalyticEstimator(arm, jit=False)
+    kf_py = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings, jit=False)
     qs = arm.random_configurations(n, np.random.default_rng(0))
     model, data = arm.model, arm.model.createData()
     res = {
@@ -100,9 +102,13 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
         "analytic step hinted by the prediction": median_us(
             lambda i: hinted._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
         ),
+        "  hinted, Python kernels (jit=False)": median_us(
+            lambda i: hinted_py._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
+        ),
         "kalman step (closed form + filter)": median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
-        "kalman filter update only": median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
-        "kalman update only, constant variance": median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
+        "  kalman step, Python kernels (jit=False)": median_us(lambda i: kf_py.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
+        "kalman update(), full variance model": median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
+        "kalman update(), constant variance": median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
         "ekf step": median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
     }
     return n, res
@@ -140,12 +146,8 @@ def main() -> None:
     n_calls, sp = speed(arm)
     fk = sp["framesForwardKinematics"]
     print(f"\nspeed (median of {n_calls} calls, one core)      median [µs]   x framesForwardKinematics   target [µs]   pass")
-    targets = {
-        "kalman step (closed form + filter)": 30.0,
-        "kalman filter update only": 30.0,
-        "kalman update only, constant variance": 30.0,
-        "ekf step": 300.0,
-    }
+    # the targets of issue 4 (the other rows show where the time goes)
+    targets = {"kalman step (closed form + filter)": 30.0, "ekf step": 300.0}
     for label, us in sp.items():
         tgt = targets.get(label)
         verdict = "" if tgt is None else f"{tgt:16.0f}   {'yes' if us <= tgt else 'NO'}"

@@ -633,8 +633,82 @@ def test_step_hint_equals_a_fresh_estimator_with_that_initial(arm):
         got, st = est.step(pose, m.acc_a, m.acc_b, hint=hint)
         want, st2 = AnalyticEstimator(arm, initial=np.clip(hint, arm.lower, arm.upper)).step(pose, m.acc_a, m.acc_b)
         if np.all(hint >= arm.lower) and np.all(hint <= arm.upper):
-            np.testing.assert_array_equal(got, want)
+            # the hinted step runs compiled (the same kernels, rounding only: see
+            # test_compiled_hinted_step_equals_the_python_kernels)
+            np.testing.assert_allclose(got, want, atol=1e-12, rtol=0)
             assert st == st2
         np.testing.assert_allclose(est.hint_elbow(hint), arm.elbow_position(hint), atol=1e-14)
     with pytest.raises(InputError):
         est.step(pose, m.acc_a, m.acc_b, hint=[0.0] * 6)
+
+
+def test_compiled_hinted_step_equals_the_python_kernels(arms):
+    """The compiled hinted solve (armik_pin.solvers.hinted) gives the Python kernels' result.
+
+    Both run the same kernels (CasADi SX backend vs plain floats), so every
+    sample must agree to rounding: angles, elbow, circle and swivel to 1e-12,
+    the status and the chosen branch exactly. The samples cover every path:
+    random configurations with hints off by 0.3 rad (either candidate,
+    either bend, limit ties and violations), noisy accelerometers (heights
+    outside the circle: ``height_clamped``), hands pushed out of reach
+    (``reach_clamped``), and straight, vertical arms (held swivel, which the
+    kernel leaves to Python).
+    """
+    from armik_pin.solvers.jit import have_compiler
+
+    if not have_compiler():
+        pytest.skip("no C compiler (cc/gcc) on the PATH: the hinted solve runs in Python only")
+    rng = np.random.default_rng(23)
+    for name, arm in arms.items():
+        fast = AnalyticEstimator(arm, jit=True)
+        slow = AnalyticEstimator(arm, jit=False)
+        qs = arm.random_configurations(1000, rng)
+        qs[:20] = np.clip(0.0, arm.lower, arm.upper)  # hanging straight arm: vertical, unobservable
+        m = measure(arm, qs, np.zeros_like(qs), np.zeros_like(qs))
+        counts = {"compiled": 0, "python": 0}
+        statuses = set()
+        rows = {"fast": [], "slow": []}
+        for k, q in enumerate(qs):
+            pose = arm.hand_pose(q)
+            if k % 10 == 1:  # hand 5 cm further out along the shoulder-wrist line: out of reach
+                d = arm.wrist_position(q) - arm.shoulder_position
+                pose = pin.SE3(pose.rotation, pose.translation + 0.05 * d / np.linalg.norm(d))
+            a = m.acc_a[k] + rng.normal(scale=0.3, size=3)
+            b = m.acc_b[k] + rng.normal(scale=0.3, size=3)
+            hint = q + rng.normal(scale=0.3, size=7)
+            for key, est in (("fast", fast), ("slow", slow)):
+                got, st = est.step(pose, a, b, hint=hint)
+                c = est.last.circ
+                rows[key].append((st, est.branch, [*got, *est.elbow, est.swivel, *est.last.wrist,
+                                  *(v for key in sorted(c) for v in np.atleast_1d(c[key]))]))  # fmt: skip
+            counts["python" if fast._kernel.outputs[9] else "compiled"] += 1
+            statuses.add(st)
+        for (st, br, x), (st2, br2, y) in zip(rows["fast"], rows["slow"]):
+            assert (st, br) == (st2, br2), name
+        fx = np.array([r[2] for r in rows["fast"]], dtype=float)
+        sx = np.array([r[2] for r in rows["slow"]], dtype=float)
+        np.testing.assert_allclose(fx, sx, atol=1e-12, rtol=0, err_msg=name)
+        assert fast._kernel is not False and fast._kernel.compiled
+        assert counts["compiled"] > 900 and counts["python"] >= 20, (name, counts)
+        assert {"ok", "height_clamped", "reach_clamped", "swivel_unobservable"} <= statuses, (name, statuses)
+
+
+def test_hinted_step_without_a_compiler(monkeypatch):
+    """No C compiler on the PATH: ``jit=None`` runs the Python kernels (same numbers),
+    ``jit=True`` raises the project's SolverError with the compiler's message."""
+    from armik_pin.exceptions import SolverError
+
+    arm = ArmModel.default()  # a fresh arm: nothing compiled for it yet
+    q = np.radians([30.0, 40.0, 10.0, 60.0, 10.0, 5.0, -5.0])
+    m = measure(arm, q[None], np.zeros((1, 7)), np.zeros((1, 7)))
+    hint = q + 0.05
+    want, _ = AnalyticEstimator(arm, jit=False).step(arm.hand_pose(q), m.acc_a[0], m.acc_b[0], hint=hint)
+    monkeypatch.setenv("PATH", "")
+    est = AnalyticEstimator(arm)
+    got, st = est.step(arm.hand_pose(q), m.acc_a[0], m.acc_b[0], hint=hint)
+    assert est._kernel is False and st == "ok"
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got, q, atol=1e-9)
+    with pytest.raises(SolverError, match="hinted closed form") as info:
+        AnalyticEstimator(arm, jit=True).step(arm.hand_pose(q), m.acc_a[0], m.acc_b[0], hint=hint)
+    assert info.value.backend_message

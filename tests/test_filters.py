@@ -268,6 +268,17 @@ def test_kalman_streaming_equals_batch(arm, session, results):
     np.testing.assert_allclose(std, results["kalman"].std, atol=1e-12, rtol=1e-9)
 
 
+def test_kalman_compiled_closed_form_equals_python(arm, session, results):
+    """``kalman`` with the hinted closed form in the Python kernels (``jit=False``) gives the
+    compiled run's numbers: the kernels agree to rounding (test_analytic), and the
+    filter is a contraction, so rounding stays rounding (1e-10 rad over the session)."""
+    rec, _ = session
+    py = estimate(arm, rec, method="kalman", jit=False)
+    np.testing.assert_array_equal(py.status, results["kalman"].status)
+    np.testing.assert_allclose(py.q, results["kalman"].q, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(py.extra["closed_form"], results["kalman"].extra["closed_form"], atol=1e-10, rtol=0)
+
+
 def test_ekf_streaming_equals_batch(arm, session, results):
     rec, _ = session
     f = EKFEstimator(arm, rate=rec.rate)

@@ -600,9 +600,9 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
         q4, v4 = _wrap(xp, q4raw, lo[3], hi[3], wide[3], ref[3])
         d4 = _sqdist(xp, q4, ref[3]) if need_dist else 0.0
     q = (qs[0], qs[1], qs[2], q4, qd[0], qd[1], qd[2])
-    tie = tie_s | tie_d | s_sing | d_sing
+    tie = xp.logic_or(xp.logic_or(tie_s, tie_d), xp.logic_or(s_sing, d_sing))
     if G.any_wide:
-        tie = tie | True
+        tie = xp.logic_or(tie, True)
     return q, vs + v4 + vd, ds + d4 + dd, tie, s_sing, d_sing
 
 
@@ -798,19 +798,37 @@ def _nearest_candidate(e0, e1, prev_e, hist, k) -> int:
     return near if abs(s0**0.5 - s1**0.5) > 2.0 * _min_step(hist) else lab
 
 
-def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None):
-    """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`."""
-    h = ca[0] * fa[0] + ca[1] * fa[1] + ca[2] * fa[2] + cb[0] * fb[0] + cb[1] * fb[1] + cb[2] * fb[2]
+def _height_scalar(ca, cb, fa, fb):
+    """Elbow height above the shoulder [m] from the two readings (:func:`elbow_height`, plain floats)."""
+    return ca[0] * fa[0] + ca[1] * fa[1] + ca[2] * fa[2] + cb[0] * fb[0] + cb[1] * fb[1] + cb[2] * fb[2]
+
+
+def _sample_circle(xp, G, p, rot, h):
+    """Wrist centre, swivel circle and both elbow candidates of one sample (backend ``xp``).
+
+    ``p`` and ``rot`` (row-major) are the hand pose in the base frame, ``h``
+    the elbow height [m].
+
+    Returns:
+        (wrist (3), circle, cos psi, sin psi, m0, m1, height clamped, psi)
+        (see :func:`armik_pin.solvers.swivel.candidates_kernel`).
+    """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
     wh = G.wrist_in_hand
     wx = p[0] + r00 * wh[0] + r01 * wh[1] + r02 * wh[2]
     wy = p[1] + r10 * wh[0] + r11 * wh[1] + r12 * wh[2]
     wz = p[2] + r20 * wh[0] + r21 * wh[1] + r22 * wh[2]
-    circ = circle_kernel(SCALAR, G, wx, wy, wz)
-    cp, sp, m0, m1, hclamp = candidates_kernel(SCALAR, circ, h)
-    psi0 = math.atan2(sp, cp)
+    circ = circle_kernel(xp, G, wx, wy, wz)
+    cp, sp, m0, m1, hclamp = candidates_kernel(xp, circ, h)
+    return (wx, wy, wz), circ, cp, sp, m0, m1, hclamp, xp.atan2(sp, cp)
+
+
+def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None):
+    """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`."""
+    h = _height_scalar(ca, cb, fa, fb)
+    wrist, circ, _, _, m0, m1, hclamp, psi0 = _sample_circle(SCALAR, G, p, rot, h)
     return _finish_scalar(
-        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, (wx, wy, wz), ref_point
+        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist, ref_point
     )
 
 
@@ -954,6 +972,12 @@ class AnalyticEstimator:
             which the swivel is held (status ``swivel_unobservable``).
         singular_tolerance: Sine of the angle between the first and third
             axes of a three-axis group below which it is singular.
+        jit: Run the hinted solve (``step(..., hint=...)``, the filters' hot
+            path) as machine code (:mod:`armik_pin.solvers.hinted`, the same
+            kernels compiled once per arm, about 0.5 s at the first hinted
+            step): ``None`` when a C compiler is on the ``PATH`` (else the
+            Python kernels, the same numbers to rounding), ``True``
+            required, ``False`` never.
 
     Attributes:
         elbow: Elbow point of the last valid sample in the base frame [m] (3-tuple).
@@ -976,9 +1000,12 @@ class AnalyticEstimator:
         initial: npt.ArrayLike | None = None,
         swivel_tolerance: float = SWIVEL_TOLERANCE,
         singular_tolerance: float = SINGULAR_TOLERANCE,
+        jit: bool | None = None,
     ) -> None:
         self.arm = arm
         self._g = geometry(arm)
+        self._jit = jit
+        self._kernel = None  # the compiled hinted solve, built at the first hinted step (False: none)
         self._opts = _Options(swivel_tolerance, singular_tolerance)
         self._ca, self._cb = _height_coefficients(arm)
         init = _check_initial(arm, initial)
@@ -1118,11 +1145,13 @@ class AnalyticEstimator:
                 ref = ()
             if len(ref) != 7 or not math.isfinite(sum(ref)):
                 raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
-            held = ref if hold is None else hold
-            out = _step_scalar(
-                self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
-                lambda: self._hint_side(held), self.hint_elbow(ref),
-            )  # fmt: skip
+            out = self._hinted_compiled(p, rot, fa, fb, ref) if self._kernel is not False else None
+            if out is None:
+                held = ref if hold is None else hold
+                out = _step_scalar(
+                    self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
+                    lambda: self._hint_side(held), self.hint_elbow(ref),
+                )  # fmt: skip
         self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
         self._prev_e = out.elbow
         self._prev_m = out.m
@@ -1134,6 +1163,43 @@ class AnalyticEstimator:
         self.height = out.height
         self.last = out
         return out.q, out.status
+
+
+    def _hinted_compiled(self, p, rot, fa, fb, ref) -> _Sample | None:
+        """The hinted sample by the compiled kernel (``None``: not compiled, or a case it leaves to Python)."""
+        kern = self._kernel
+        if kern is None:
+            from .hinted import HintedKernel
+
+            kern = HintedKernel(self._g, self._jit)
+            self._kernel = kern = kern if kern.compiled else False
+            if kern is False:
+                return None
+        h = _height_scalar(self._ca, self._cb, fa, fb)
+        opts = self._opts
+        o = kern.solve(p, rot, h, ref, opts.singular_tolerance, opts.swivel_tolerance)
+        if o[9]:  # held swivel or a singular group: the Python kernels
+            return None
+        out = _Sample()
+        out.q = tuple(o[0:7])
+        branch = 1 if o[7] else 0
+        reach = bool(o[10])
+        flags = (FLAG_REACH if reach else 0) | (FLAG_HEIGHT if o[11] else 0)
+        out.flags = flags
+        out.status = _STATUS_OF_FLAGS[flags]
+        out.m = tuple(o[18:21])
+        e0, e1 = tuple(o[12:15]), tuple(o[15:18])
+        out.elbow = e1 if branch else e0
+        out.cands = (e0, e1)
+        out.branch = branch
+        out.swivel = out.psi = -o[8] if branch else o[8]
+        out.height = h
+        out.wrist = tuple(o[40:43])
+        out.circ = {
+            "n": tuple(o[21:24]), "d": o[24], "c": tuple(o[25:28]), "rho": o[28], "x": o[29], "c4": o[30],
+            "s4": o[31], "nu": o[32], "hr": o[33], "xu": tuple(o[34:37]), "yu": tuple(o[37:40]), "reach": reach,
+        }  # fmt: skip
+        return out
 
 
 # ----------------------------------------------------------------------- batch

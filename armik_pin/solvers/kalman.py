@@ -1095,7 +1095,10 @@ class KalmanEstimator:
     mirror-branch errors, 9.4° against 3.4° mean RMS on ten sessions. Taking
     simply the candidate nearest the prediction's elbow, one solve instead
     of up to two, was tried too: 29° against 15° mean joint RMS on the Vicon
-    trial.) A held swivel is carried over from the previous estimate.
+    trial.) A held swivel is carried over from the previous estimate. The
+    hinted solve runs compiled (:mod:`armik_pin.solvers.hinted`: 26–39 µs
+    a sample in Python, about 9 µs compiled), which puts a whole step at
+    about 20 µs.
 
     Args:
         arm: The arm model.
@@ -1119,6 +1122,9 @@ class KalmanEstimator:
             from when ``noise`` is not given (default ``ADXL202``).
         pose_noise: Hand-pose error model (:class:`armik_pin.noise.PoseNoise`),
             likewise (default ``ROBOT_ENCODERS``).
+        jit: Run the hinted closed form compiled (see
+            :class:`armik_pin.solvers.analytic.AnalyticEstimator`; ``None``:
+            when a C compiler is on the ``PATH``).
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).
@@ -1141,6 +1147,7 @@ class KalmanEstimator:
         settings: FilterSettings | None = None,
         accel_noise=None,
         pose_noise=None,
+        jit: bool | None = None,
     ) -> None:
         from .analytic import AnalyticEstimator
 
@@ -1154,6 +1161,7 @@ class KalmanEstimator:
             )
         self.settings = settings
         self._analytic_cls = AnalyticEstimator
+        self._jit = jit
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(
             settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper
@@ -1168,7 +1176,7 @@ class KalmanEstimator:
 
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
-        self._analytic = self._analytic_cls(self.arm, initial=self._initial)
+        self._analytic = self._analytic_cls(self.arm, initial=self._initial, jit=self._jit)
         self._cache = None
         if self.settings.per_sample:
             self._cache = _VarianceCache(self.settings.covariance_model(self.arm), self._data)
@@ -1398,7 +1406,7 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         **options: Keyword arguments of :class:`KalmanEstimator`
             (``motion``, ``movement_amplitude``, ``movement_duration``,
             ``noise`` or ``accel_noise``/``pose_noise``, ``measurement_std``,
-            ``process_psd``, ``initial_state``, ``initial_std``).
+            ``process_psd``, ``initial_state``, ``initial_std``, ``jit``).
 
     Returns:
         The estimate with ``std`` [rad] per sample and joint; ``extra``

@@ -88,6 +88,7 @@ from ..estimate import Estimate
 from ..exceptions import InputError, SolverError
 from ..model import ArmModel
 from ..recording import Recording
+from .jit import compile_function
 from .symbolic import SymbolicArm, se3_residual
 
 #: Height error [m] that weighs as much as one unit of cost when ranking two
@@ -314,35 +315,8 @@ class RefinementProblem:
     # ------------------------------------------------------------- helpers
     @staticmethod
     def _compile(fun: ca.Function, jit: bool | None) -> ca.Function:
-        """``fun`` compiled by CasADi's JIT through the shell compiler, or as is.
-
-        With ``jit=None`` a failing compilation falls back to the
-        interpreted function with a warning; with ``jit=True`` it raises
-        :class:`SolverError` with the compiler's message.
-        """
-        import shutil
-        import warnings
-
-        auto = jit is None
-        if auto:
-            jit = shutil.which("cc") is not None or shutil.which("gcc") is not None
-        if not jit:
-            return fun
-        ins = fun.sx_in()
-        try:
-            return ca.Function(
-                fun.name(),
-                ins,
-                fun.call(ins),
-                fun.name_in(),
-                fun.name_out(),
-                {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}},
-            )
-        except RuntimeError as exc:
-            if auto:
-                warnings.warn(f"CasADi JIT compilation failed, using the interpreted solver (slower): {exc}", RuntimeWarning, stacklevel=3)
-                return fun
-            raise SolverError("JIT compilation of the refinement function failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
+        """``fun`` compiled by CasADi's JIT (:func:`armik_pin.solvers.jit.compile_function`)."""
+        return compile_function(fun, jit, "the refinement function")[0]
 
     @staticmethod
     def _chain(one: ca.Function, k: int, err: ca.Function | None = None) -> ca.Function:

@@ -85,6 +85,10 @@ class _Scalar:
     def mod(x, p):
         return x % p
 
+    @staticmethod
+    def logic_or(a, b):
+        return a or b
+
     floor = staticmethod(math.floor)
 
 
@@ -100,6 +104,7 @@ class _Vector:
     where = staticmethod(np.where)
     mod = staticmethod(np.mod)
     floor = staticmethod(np.floor)
+    logic_or = staticmethod(np.logical_or)
 
     @staticmethod
     def clip(x, lo, hi):

@@ -1,0 +1,68 @@
+"""Machine code for CasADi functions: the JIT through the system C compiler.
+
+Used by the refinement (:mod:`armik_pin.solvers.refine`) and by the
+compiled closed form (:mod:`armik_pin.solvers.hinted`). CasADi writes the
+function's C source and compiles it with the shell compiler (``cc``/``gcc``
+on the ``PATH``); evaluations of an expanded ``SX`` function then cost about
+1/15 of the interpreted virtual machine.
+"""
+
+from __future__ import annotations
+
+import shutil
+import warnings
+
+import casadi as ca
+
+from ..exceptions import SolverError
+
+#: Flags of the C compiler: ``-O1`` compiles several times faster than
+#: ``-O3`` for these straight-line functions and runs as fast (measured on
+#: the refinement step). No ``-ffast-math``: IEEE arithmetic, the same
+#: rounding as the Python and numpy kernels.
+FLAGS = ("-O1",)
+
+
+def have_compiler() -> bool:
+    """Whether a C compiler (``cc`` or ``gcc``) is on the ``PATH``."""
+    return shutil.which("cc") is not None or shutil.which("gcc") is not None
+
+
+def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.Function, bool]:
+    """``fun`` compiled by CasADi's JIT through the shell compiler, or as is.
+
+    Args:
+        fun: An ``SX`` function.
+        jit: ``True``: compile or raise; ``False``: return ``fun``; ``None``:
+            compile when a compiler is on the ``PATH``, and fall back to
+            ``fun`` with a ``RuntimeWarning`` when the compilation fails.
+        what: What the function is, for the messages ("the refinement function").
+
+    Returns:
+        ``(function, compiled)``.
+
+    Raises:
+        SolverError: ``jit=True`` and the compilation failed (the compiler's
+            message is kept in ``backend_message``).
+    """
+    auto = jit is None
+    if auto:
+        jit = have_compiler()
+    if not jit:
+        return fun, False
+    ins = fun.sx_in()
+    try:
+        out = ca.Function(
+            fun.name(),
+            ins,
+            fun.call(ins),
+            fun.name_in(),
+            fun.name_out(),
+            {"jit": True, "compiler": "shell", "jit_options": {"flags": list(FLAGS), "verbose": False}},
+        )
+    except RuntimeError as exc:
+        if auto:
+            warnings.warn(f"CasADi JIT compilation of {what} failed, using it interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
+            return fun, False
+        raise SolverError(f"JIT compilation of {what} failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
+    return out, True
