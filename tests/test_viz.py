@@ -495,3 +495,33 @@ def test_scene_measurements_and_swivel_geometry(arm, rec):
         e = _matrix(_scene_tree(window, info.paths[f"elbow_candidate_{i}"]).transform)[:3, 3]
         assert np.linalg.norm(e - s) == pytest.approx(arm.upper_arm_length, abs=1e-9)
         assert abs((e - c[:3, 3]) @ c[:3, 2]) < 1e-9
+
+
+def test_scene_is_upright_with_the_shoulder_at_the_origin(arm, rec, tmp_path):
+    """The base frame is placed in meshcat's z-up world so that "up" is z and the shoulder is
+    at the origin the camera orbits: the same physical arm described in a y-up base (OpenSim's
+    convention) is shown exactly as the shipped z-up arm."""
+    from urdf_variants import Y_UP, y_up
+
+    from armik_pin.viz.scene import ROOT, display_transform
+
+    v = y_up(tmp_path)
+    arm_y = ArmModel.from_urdf(v.path, **v.kwargs)
+    d_s, d_y = display_transform(arm), display_transform(arm_y)
+    np.testing.assert_allclose(d_s[:3, :3], np.eye(3), atol=1e-12)  # x forward, z up already
+    np.testing.assert_allclose(d_s[:3, 3], -arm.shoulder_position, atol=1e-12)
+    np.testing.assert_allclose(d_y[:3, :3] @ arm_y.up, [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(d_y[:3, :3] @ d_y[:3, :3].T, np.eye(3), atol=1e-12)
+    # y-up world point = Y_UP · thorax point; both arms put it at the same viewer point
+    np.testing.assert_allclose(d_y @ Y_UP.homogeneous, d_s, atol=1e-12)
+    for model, recording, want in ((arm, rec, d_s), (arm_y, simulate_session(arm_y, "reach_forward", duration=0.3, seed=1), d_y)):
+        vis = static_visualizer()
+        build_scene(vis, model, recording, estimate(model, recording, method="analytic"))
+        np.testing.assert_allclose(_matrix(_scene_tree(vis.window, ROOT).transform), want, atol=1e-12)
+        # camera on the right arm's side (world -y), in front (+x), above (+z): three.js (x, z, -y)
+        node = vis.window.tree
+        for part in ("Cameras", "default", "rotated", "<object>"):
+            node = node[part]
+        cam = [umsgpack.unpackb(p) for p in node.properties]
+        x, z, minus_y = next(c["value"] for c in cam if c["property"] == "position")
+        assert x > 0 and z > 0 and minus_y > 0, cam

@@ -278,23 +278,46 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
             _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
 
 
+def display_transform(arm: ArmModel) -> np.ndarray:
+    """Placement of the model's base frame in the viewer's world (4×4, metres).
+
+    meshcat's world is z up and its camera orbits the origin: the base frame
+    is rotated so that the model's "up" (``-gravity``) is the world's z and
+    the base x axis, made horizontal, the world's x (the base y axis where x
+    is vertical), and moved so that the shoulder centre is at the origin. For
+    the shipped arm (x forward, z up) that is a translation only; a y-up
+    model (OpenSim's convention) is shown upright too.
+    """
+    up = np.asarray(arm.up, dtype=float)
+    fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    if np.linalg.norm(fwd) < 1e-6:
+        fwd = np.array([0.0, 1.0, 0.0]) - up[1] * up
+    fwd /= np.linalg.norm(fwd)
+    rot = np.vstack([fwd, np.cross(up, fwd), up])  # rows: the world axes in base coordinates
+    return _homogeneous(rot, -rot @ np.asarray(arm.shoulder_position, dtype=float))
+
+
 def set_camera(vis, arm: ArmModel) -> None:
-    """Look at the arm from the front, its side and a little above (meshcat's
-    world is z up, x forward as in the shipped arm's base frame), on a light
-    background so the translucent blue estimate stands out, without the
-    ground grid."""
+    """Place the arm upright at the origin (:func:`display_transform`, on the
+    :data:`ROOT` node) and look at it from the front, its side and a little
+    above, on a light background so the translucent blue estimate stands
+    out, without the ground grid."""
     vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
+    placement = display_transform(arm)
+    vis[ROOT].set_transform(placement)
     reach = arm.upper_arm_length + arm.forearm_length
-    # The camera orbits the base-frame origin. Its position is in three.js
-    # axes (y up); the "rotated" node turns them into meshcat's z-up world:
-    # world (x, y, z) = three (x, -z, y). View from the front, the arm's side
-    # and a little above.
-    side = np.sign(arm.shoulder_position[1]) if abs(arm.shoulder_position[1]) > 1e-9 else -1.0
+    # The camera orbits the world origin, the shoulder. Its position is in
+    # three.js axes (y up); the "rotated" node turns them into meshcat's z-up
+    # world: world (x, y, z) = three (x, -z, y). View from the front, the
+    # arm's side (the shoulder's side of the base origin, the trunk) and a
+    # little above.
+    lateral = float(placement[:3, :3][1] @ np.asarray(arm.shoulder_position, dtype=float))
+    side = np.sign(lateral) if abs(lateral) > 1e-9 else -1.0
     world = np.array([1.2, 0.9 * side, 0.5]) * reach
     vis["/Cameras/default/rotated/<object>"].set_property("position", [world[0], world[2], -world[1]])
-    # meshcat's ground grid lies in its z = 0 plane, through the shoulder of
-    # the shipped arm, and would cut it: hide it.
+    # meshcat's ground grid lies in its z = 0 plane, through the shoulder,
+    # and would cut the arm: hide it.
     vis["/Grid"].set_property("visible", False)
 
 
