@@ -9,6 +9,7 @@ from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    GatedSamplesWarning,
     InputError,
     JointNotFound,
     MethodNotFound,
@@ -73,6 +74,7 @@ __all__ = [
     "ErrorReport",
     "Estimate",
     "FrameNotFound",
+    "GatedSamplesWarning",
     "InputError",
     "JointNotFound",
     "KalmanEstimator",

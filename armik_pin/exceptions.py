@@ -159,6 +159,31 @@ class InputError(ArmikError):
     """An argument has the wrong shape, type or value (names the argument)."""
 
 
+class GatedSamplesWarning(UserWarning):
+    """The EKF's innovation gate rejected one measurement block on many samples.
+
+    The data disagree with the filter's noise model more than its gate
+    allows: the assumed sensor noise is too optimistic for these data (e.g.
+    the robot-encoder preset for a hand pose from motion capture), or the
+    model does not fit the subject. The rejected samples have status
+    ``"gated"``; the message names the block, the share and the first
+    samples, and the preset to try.
+
+    Attributes:
+        block: ``"hand pose"`` or ``"accelerometers"``.
+        count: Samples on which the block was rejected.
+        total: Samples with measurements.
+        samples: Indices (0-based) of the first rejected samples.
+    """
+
+    def __init__(self, message: str, block: str = "", count: int = 0, total: int = 0, samples: Iterable[int] = ()) -> None:
+        self.block = block
+        self.count = int(count)
+        self.total = int(total)
+        self.samples = [int(k) for k in samples]
+        super().__init__(message)
+
+
 class MissingSamplesWarning(UserWarning):
     """A recording has missing samples (NaN or empty cells, e.g. occluded
     markers); they are kept as NaN and flagged in ``Recording.missing``.

@@ -620,11 +620,13 @@ def test_ekf_with_noiseless_presets_stays_finite(arm):
     """The noiseless presets make S numerically singular (variances ~1e-24): the update falls
     back to the minimum-norm gain instead of raising numpy's LinAlgError; on noiseless data
     the estimate stays on the truth."""
+    from armik_pin.exceptions import GatedSamplesWarning
     from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
 
     rec = simulate_session(arm, "reach_forward", duration=1.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=2)
     ref = rec.reference_array(arm.joint_names)
-    est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE)
+    with pytest.warns(GatedSamplesWarning, match="gate_probability=None"):
+        est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE)
     assert np.all(np.isfinite(est.q))
     # Without the gate (which, with zero assumed noise, rejects the EKF's own linearisation
     # error) the estimate stays on the truth.
@@ -650,3 +652,27 @@ def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
     h4 = arm.upper_arm_length * arm.forearm_length / (2.0 * d)
     var4 = noise.position_std / (_EXTREMUM * h4)
     assert parts["pose"][3, 3] <= var4 * (1.0 + 1e-9)
+
+
+def test_ekf_warns_when_the_noise_model_is_too_optimistic(arm):
+    """A hand pose from an optical tracker (0.2 mm, 0.3° per axis) filtered with the robot-encoder
+    preset (0.03 mm, 0.03°) is 7-10σ off on every sample: the gate rejects it on most samples and
+    the user is told which block and which preset to use. With the matching preset the gate
+    (probability 0.9999) rejects few samples and nothing is reported."""
+    import warnings
+
+    from armik_pin.exceptions import GatedSamplesWarning
+    from armik_pin.noise import OPTICAL_TRACKER
+
+    rec = simulate_session(arm, "reach_forward", duration=2.0, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=5)
+    with pytest.warns(GatedSamplesWarning, match="hand pose.*--pose-noise optical") as record:
+        est = estimate(arm, rec, method="ekf")
+    w = next(r.message for r in record if isinstance(r.message, GatedSamplesWarning))
+    assert w.block == "hand pose" and w.total == len(rec)
+    assert w.count == int(est.extra["gated_pose"].sum()) > ekf_mod.GATED_WARNING_SHARE * len(rec)
+    assert w.samples == np.flatnonzero(est.extra["gated_pose"])[:10].tolist()
+    assert np.all(est.status[w.samples] == "gated")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GatedSamplesWarning)
+        est = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
+    assert est.extra["gated_pose"].sum() <= ekf_mod.GATED_WARNING_SHARE * len(rec)

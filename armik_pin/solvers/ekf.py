@@ -72,6 +72,9 @@ Per-sample status (``Estimate.status``):
   fixed-shoulder model cannot follow to the encoder preset's 0.03 mm, it
   rejected 447 of 580 samples and drifted to 74° mean joint RMS.)
   ``Estimate.extra["gated_pose"]`` and ``["gated_accel"]`` tell which block.
+  A block rejected on more than :data:`GATED_WARNING_SHARE` of the samples
+  means the noise model does not fit the data: :func:`estimate` warns
+  (:class:`~armik_pin.exceptions.GatedSamplesWarning`, with the preset to try).
 
 Gaps: after more than ``max_gated`` missing samples in a row the filter
 restarts from the closed form at the next complete sample (hinted by its
@@ -99,7 +102,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dtrtrs as _dtrtrs
 
 from ..estimate import Estimate
-from ..exceptions import InputError
+from ..exceptions import GatedSamplesWarning, InputError
 from ..model import ArmModel
 from ..recording import Recording
 from .kalman import (
@@ -548,6 +551,53 @@ class EKFEstimator:
             s[_DIAG12] += self.r_diag
 
 
+#: Share of the samples with measurements above which a block rejected by
+#: the gate is reported (:class:`armik_pin.exceptions.GatedSamplesWarning`):
+#: with the noise model right, the gate (probability 0.9999) rejects about
+#: one sample in 10,000.
+GATED_WARNING_SHARE = 0.05
+
+#: Assumed hand-position [m] and accelerometer [m/s²] noise below which the
+#: warning treats the noise model as "noiseless" (the presets' 1e-12 scale).
+NOISELESS_STD = (1e-6, 1e-6)
+
+
+def _warn_gated(ekf: EKFEstimator, gated_pose: np.ndarray, gated_accel: np.ndarray, total: int, source) -> None:
+    """Warn about each block the gate rejected on more than :data:`GATED_WARNING_SHARE` of the samples."""
+    import warnings
+
+    from ..noise import OPTICAL_TRACKER
+
+    n = ekf.noise
+    optical = SensorNoise.from_models(pose_noise=OPTICAL_TRACKER)
+    adxl = SensorNoise.from_models()  # the ADXL202 preset
+    check = "check the arm model (segment lengths, hand and sensor frames) against the data"
+    exact = ("with a noiseless model the gate rejects the filter's own linearisation error: for exact "
+             "(simulated) data pass gate_probability=None")  # fmt: skip
+    where = f"{source}: " if source else ""
+    for block, mask, model, hint in (
+        ("hand pose", gated_pose,
+         f"{1e3 * n.position_std:.3g} mm and {math.degrees(n.orientation_std):.3g} deg per axis",
+         exact if n.position_std < NOISELESS_STD[0] else
+         "for a hand pose from motion capture use pose_noise=OPTICAL_TRACKER (CLI: --pose-noise optical)"
+         if n.position_std < optical.position_std else check),
+        ("accelerometers", gated_accel, f"{n.accel_std:.3g} m/s^2 per axis",
+         exact if n.accel_std < NOISELESS_STD[1] else
+         "for ADXL202-class sensors use accel_noise=ADXL202 (CLI: --noise adxl202)"
+         if n.accel_std < adxl.accel_std else check + "; the method assumes a fixed shoulder"),
+    ):  # fmt: skip
+        count = int(np.sum(mask))
+        if total and count > GATED_WARNING_SHARE * total:
+            first = np.flatnonzero(mask)[:10].tolist()
+            message = (
+                f"{where}ekf rejected the {block} on {count} of {total} samples ({100.0 * count / total:.0f} %, "
+                f"status 'gated'; first samples {first}): the data disagree with the assumed noise "
+                f"({model}) or with the arm model; {hint}"
+            )
+            warning = GatedSamplesWarning(message, block=block, count=count, total=total, samples=first)
+            warnings.warn(warning, stacklevel=4)  # stacklevel: the caller of armik_pin.estimate()
+
+
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
     """EKF over a recording (method ``ekf``); the same code as :meth:`EKFEstimator.step`.
 
@@ -584,6 +634,7 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
             vel[k] = ekf.x[7:14]
         gp[k], ga[k] = ekf.last_gated
     loop = time.perf_counter() - t1
+    _warn_gated(ekf, gp, ga, int(np.sum(~recording.missing)), recording.source)
     return Estimate(
         t=t.copy(),
         q=q,
