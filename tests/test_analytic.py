@@ -8,6 +8,7 @@ run of the estimator.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -642,7 +643,21 @@ def test_step_hint_equals_a_fresh_estimator_with_that_initial(arm):
         est.step(pose, m.acc_a, m.acc_b, hint=[0.0] * 6)
 
 
-def test_compiled_hinted_step_equals_the_python_kernels(arms):
+def _wide_pronation_urdf(tmp_path):
+    """The shipped arm with a pronation range wider than a turn (±4 rad: the 2π representative
+    is chosen by the hint, the kernels' "wide" path)."""
+    xml = generate_urdf()
+    start = xml.index('<joint name="forearm_pronation"')
+    end = xml.index("</joint>", start)
+    joint = xml[start:end]
+    wide = re.sub(r'lower="[^"]*"', 'lower="-4.0"', re.sub(r'upper="[^"]*"', 'upper="4.0"', joint))
+    assert wide != joint
+    path = tmp_path / "wide_pronation.urdf"
+    path.write_text(xml.replace(joint, wide))
+    return path
+
+
+def test_compiled_hinted_step_equals_the_python_kernels(arms, tmp_path):
     """The compiled hinted solve (armik_pin.solvers.hinted) gives the Python kernels' result.
 
     Both run the same kernels (CasADi SX backend vs plain floats), so every
@@ -651,15 +666,18 @@ def test_compiled_hinted_step_equals_the_python_kernels(arms):
     random configurations with hints off by 0.3 rad (either candidate,
     either bend, limit ties and violations), noisy accelerometers (heights
     outside the circle: ``height_clamped``), hands pushed out of reach
-    (``reach_clamped``), and straight, vertical arms (held swivel, which the
-    kernel leaves to Python).
+    (``reach_clamped``), straight, vertical arms (held swivel, which the
+    kernel leaves to Python), on every URDF variant and an arm whose
+    pronation range is wider than a turn.
     """
     from armik_pin.solvers.jit import have_compiler
 
     if not have_compiler():
         pytest.skip("no C compiler (cc/gcc) on the PATH: the hinted solve runs in Python only")
     rng = np.random.default_rng(23)
-    for name, arm in arms.items():
+    wide = ArmModel.from_urdf(_wide_pronation_urdf(tmp_path))
+    assert wide.upper[4] - wide.lower[4] > 2.0 * math.pi
+    for name, arm in {**arms, "wide_pronation": wide}.items():
         fast = AnalyticEstimator(arm, jit=True)
         slow = AnalyticEstimator(arm, jit=False)
         qs = arm.random_configurations(1000, rng)

@@ -24,7 +24,7 @@ The solve is exact in the sense of the Python kernels: the same operations
 in the same order on IEEE doubles (no fast-math), so the angles agree to
 rounding (the tests find them equal to 1e-12 rad). A choice between two
 solutions whose limit violations or distances differ by rounding only
-could differ; the tests count none over 10,000 samples.
+could differ; the tests count none over 11,000 samples (11 arms).
 """
 
 from __future__ import annotations
