@@ -107,7 +107,7 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
         ),
         "kalman step (closed form + filter)": median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "  kalman step, Python kernels (jit=False)": median_us(lambda i: kf_py.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
-        "kalman update(), full variance model": median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
+        "kalman update(), per-sample variance": median_us(lambda i: kf_only.update(closed[i][0], closed[i][1]), n),
         "kalman update(), constant variance": median_us(lambda i: kf_const.update(closed[i][0], closed[i][1]), n),
         "ekf step": median_us(lambda i: ekf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
     }

@@ -676,3 +676,25 @@ def test_ekf_warns_when_the_noise_model_is_too_optimistic(arm):
         warnings.simplefilter("error", GatedSamplesWarning)
         est = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
     assert est.extra["gated_pose"].sum() <= ekf_mod.GATED_WARNING_SHARE * len(rec)
+
+
+def test_kalman_update_uses_the_step_variance_model(arm):
+    """``update(z, status)`` with the closed-form angles that ``step`` filtered gives ``step``'s
+    numbers: on noise-free data the angles reproduce the measured hand pose, so the swivel
+    circle ``update`` rebuilds from them by forward kinematics is the measured one (to
+    rounding) and both weigh every sample with the same variance."""
+    from armik_pin.exceptions import InputError
+    from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
+
+    rec = simulate_session(arm, "hand_to_mouth", duration=3.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=4)
+    a, b = KalmanEstimator(arm, rate=rec.rate), KalmanEstimator(arm, rate=rec.rate)
+    for k in range(len(rec)):
+        qa, st = a.step(_pose(rec, k), rec.acc_a[k], rec.acc_b[k])
+        assert st == "ok"
+        qb, _ = b.update(a.closed_form, st)
+        np.testing.assert_allclose(qb, qa, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(b.std, a.std, rtol=1e-9)
+    with pytest.raises(InputError, match="finite for status 'ok'"):
+        b.update(np.full(7, np.nan), "ok")
+    with pytest.raises(InputError, match="7 joint angles"):
+        b.update(np.zeros(6), "ok")

@@ -1080,6 +1080,12 @@ def filter_settings(
     )
 
 
+class _AnglesSample:
+    """The parts of a closed-form sample that :class:`_VarianceCache` reads, computed from angles."""
+
+    __slots__ = ("circ", "elbow")
+
+
 class KalmanEstimator:
     """Streaming closed form + joint Kalman filter, one sample at a time.
 
@@ -1217,9 +1223,22 @@ class KalmanEstimator:
     def _variance(self, z, sample):
         if self._cache is None:
             return None
-        if sample is None:  # no analytic intermediates (update()): the full model
-            return self.settings.sample_variance(self.arm, self._data, np.asarray(z, dtype=float))
+        if sample is None:  # no analytic intermediates (update()): the circle of z itself
+            sample = self._circle_of(z)
         return self._cache.variance(z, sample)
+
+    def _circle_of(self, z) -> _AnglesSample:
+        """The swivel circle and elbow of configuration ``z`` [rad] (base frame), as the
+        variance cache reads them from a closed-form sample (:meth:`update`'s path)."""
+        from .swivel import SCALAR, circle_kernel, geometry
+
+        cm = self._cache.model
+        data = self._data
+        pin.forwardKinematics(self.arm.model, data, np.asarray(z, dtype=float))
+        out = _AnglesSample()
+        out.elbow = tuple(data.oMi[cm.j3].act(cm.elbow_local).tolist())
+        out.circ = circle_kernel(SCALAR, geometry(self.arm), *data.oMi[cm.j7].act(cm.wrist_local).tolist())
+        return out
 
     def _start(self, z, status: str, sample) -> bool:
         if status not in UPDATE_STATUSES:
@@ -1230,6 +1249,11 @@ class KalmanEstimator:
     def update(self, q_meas: npt.ArrayLike, status: str, dt: float | None = None) -> tuple[np.ndarray, str]:
         """Filter one closed-form sample computed elsewhere (no branch feedback).
 
+        The measurement variance is the per-sample model of :meth:`step`
+        (the cached slowly varying factors, the exact circle factors of the
+        sample), its circle and elbow taken from ``q_meas`` by forward
+        kinematics.
+
         Args:
             q_meas: Closed-form angles [rad], shape (7,) (NaN when missing).
             status: Their closed-form status.
@@ -1239,6 +1263,12 @@ class KalmanEstimator:
             ``(q, status)``: filtered angles [rad] and the status.
         """
         z = np.asarray(q_meas, dtype=float)
+        if z.shape != (7,):
+            raise InputError(f"q_meas must be 7 joint angles [rad], got shape {z.shape}")
+        if status in UPDATE_STATUSES and not np.all(np.isfinite(z)):
+            raise InputError(
+                f"q_meas must be finite for status {status!r} (got {z.tolist()}); give NaN angles status 'missing'"
+            )
         self._z = tuple(z.tolist())
         f = self.filter
         if not f.started:
