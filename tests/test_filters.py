@@ -17,6 +17,7 @@ import pinocchio as pin
 import pytest
 
 from armik_pin.estimate import estimate
+from armik_pin.exceptions import GatedSamplesWarning
 from armik_pin.metrics import error_report
 from armik_pin.model import AccelerometerPlacement, ArmModel
 from armik_pin.noise import ADXL202, ADXL202_WHITE, ROBOT_ENCODERS, PoseNoise
@@ -390,8 +391,11 @@ def test_ekf_respects_joint_limits(arm):
     b = np.radians([70.0, 20.0, -10.0, 0.0, -10.0, 10.0, 0.0])
     motion = via_point_motion(np.array([a, b, a]), [1.0, 1.0])
     rec = simulate_motion(arm, motion, np.arange(200) * 0.01, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=1)
-    # Start 5° beyond the limit: the first projection must bring it back.
-    est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
+    # Start 5° beyond the limit: the first projection must bring it back. (Pinned at the
+    # stop, the estimate cannot follow the noisy "beyond straight" hand poses to the encoder
+    # preset's 0.03 mm: the gate rejects them and says so.)
+    with pytest.warns(GatedSamplesWarning, match="hand pose"):
+        est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
     assert np.all(est.q >= arm.lower) and np.all(est.q <= arm.upper)
     # It is pinned at the limit for part of the time (the projection is active).
     assert np.any(est.q[:, 3] == arm.lower[3])
@@ -612,7 +616,9 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
         assert np.all(est.q[finite] >= arm.lower - 1e-12) and np.all(est.q[finite] <= arm.upper + 1e-12)
     quiet = estimate(arm, clean, method="kalman")
     assert _joint_rms_deg(arm, quiet.q, ref)[3] < 2.0
-    ekf = estimate(arm, rec, method="ekf")
+    # markers against the encoder preset: the gate rejects many hand poses and says so
+    with pytest.warns(GatedSamplesWarning, match="--pose-noise optical"):
+        ekf = estimate(arm, rec, method="ekf")
     assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 10.0
 
 
@@ -620,7 +626,6 @@ def test_ekf_with_noiseless_presets_stays_finite(arm):
     """The noiseless presets make S numerically singular (variances ~1e-24): the update falls
     back to the minimum-norm gain instead of raising numpy's LinAlgError; on noiseless data
     the estimate stays on the truth."""
-    from armik_pin.exceptions import GatedSamplesWarning
     from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
 
     rec = simulate_session(arm, "reach_forward", duration=1.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=2)
@@ -661,7 +666,6 @@ def test_ekf_warns_when_the_noise_model_is_too_optimistic(arm):
     (probability 0.9999) rejects few samples and nothing is reported."""
     import warnings
 
-    from armik_pin.exceptions import GatedSamplesWarning
     from armik_pin.noise import OPTICAL_TRACKER
 
     rec = simulate_session(arm, "reach_forward", duration=2.0, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=5)

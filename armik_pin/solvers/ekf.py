@@ -571,7 +571,7 @@ def _warn_gated(ekf: EKFEstimator, gated_pose: np.ndarray, gated_accel: np.ndarr
     n = ekf.noise
     optical = SensorNoise.from_models(pose_noise=OPTICAL_TRACKER)
     adxl = SensorNoise.from_models()  # the ADXL202 preset
-    check = "check the arm model (segment lengths, hand and sensor frames) against the data"
+    check = "check the arm model against the data"
     exact = ("with a noiseless model the gate rejects the filter's own linearisation error: for exact "
              "(simulated) data pass gate_probability=None")  # fmt: skip
     where = f"{source}: " if source else ""
@@ -592,7 +592,7 @@ def _warn_gated(ekf: EKFEstimator, gated_pose: np.ndarray, gated_accel: np.ndarr
             message = (
                 f"{where}ekf rejected the {block} on {count} of {total} samples ({100.0 * count / total:.0f} %, "
                 f"status 'gated'; first samples {first}): the data disagree with the assumed noise "
-                f"({model}) or with the arm model; {hint}"
+                f"({model}) or with the arm model (segment lengths, frames, joint limits); {hint}"
             )
             warning = GatedSamplesWarning(message, block=block, count=count, total=total, samples=first)
             warnings.warn(warning, stacklevel=4)  # stacklevel: the caller of armik_pin.estimate()
