@@ -702,3 +702,28 @@ def test_kalman_update_uses_the_step_variance_model(arm):
         b.update(np.full(7, np.nan), "ok")
     with pytest.raises(InputError, match="7 joint angles"):
         b.update(np.zeros(6), "ok")
+
+
+def test_filters_compile_before_the_first_sample(arm, monkeypatch):
+    """A control loop must not stall at its first sample: the estimators compile the hinted
+    closed form (about 0.4 s) when constructed, once per arm and process; their steps,
+    including the first, compile nothing."""
+    from armik_pin.solvers import hinted
+    from armik_pin.solvers.jit import have_compiler
+
+    if not have_compiler():
+        pytest.skip("no C compiler (cc/gcc) on the PATH: nothing is compiled")
+    calls = []
+    real = hinted.compile_function
+    monkeypatch.setattr(hinted, "compile_function", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
+    fresh = ArmModel.default()  # nothing compiled for this arm yet
+    rec = simulate_session(fresh, "reach_forward", duration=0.1, seed=0)
+    for cls in (KalmanEstimator, EKFEstimator):
+        est = cls(fresh, rate=rec.rate)
+        assert est._analytic._kernel is not None and est._analytic._kernel.compiled
+        n = len(calls)
+        for k in range(len(rec)):
+            est.step(_pose(rec, k), rec.acc_a[k], rec.acc_b[k])
+        assert len(calls) == n, cls.__name__
+    assert calls == ["the hinted closed form"]  # the EKF reused the Kalman filter's
+    assert KalmanEstimator(fresh, rate=rec.rate, jit=False)._analytic._kernel is False

@@ -975,7 +975,7 @@ class AnalyticEstimator:
         jit: Run the hinted solve (``step(..., hint=...)``, the filters' hot
             path) as machine code (:mod:`armik_pin.solvers.hinted`, the same
             kernels compiled once per arm, about 0.5 s at the first hinted
-            step): ``None`` when a C compiler is on the ``PATH`` (else the
+            step or at :meth:`compile_hinted`): ``None`` when a C compiler is on the ``PATH`` (else the
             Python kernels, the same numbers to rounding), ``True``
             required, ``False`` never.
 
@@ -1165,14 +1165,37 @@ class AnalyticEstimator:
         return out.q, out.status
 
 
+    def compile_hinted(self) -> bool:
+        """Build the compiled hinted solve now rather than at the first hinted step.
+
+        Compiling takes about 0.5 s once per arm and process (later estimators
+        of the arm reuse it); a control loop calls this before its first
+        sample (:class:`~armik_pin.solvers.kalman.KalmanEstimator` and
+        :class:`~armik_pin.solvers.ekf.EKFEstimator` do it when constructed).
+
+        Returns:
+            Whether hinted steps run as machine code (``False``: ``jit=False``,
+            or no C compiler with ``jit=None``).
+
+        Raises:
+            SolverError: ``jit=True`` and the compilation failed.
+        """
+        if self._kernel is None:
+            if self._jit is False:
+                self._kernel = False
+            else:
+                from .hinted import HintedKernel
+
+                kern = HintedKernel(self._g, self._jit)
+                self._kernel = kern if kern.compiled else False
+        return self._kernel is not False
+
     def _hinted_compiled(self, p, rot, fa, fb, ref) -> _Sample | None:
         """The hinted sample by the compiled kernel (``None``: not compiled, or a case it leaves to Python)."""
         kern = self._kernel
         if kern is None:
-            from .hinted import HintedKernel
-
-            kern = HintedKernel(self._g, self._jit)
-            self._kernel = kern = kern if kern.compiled else False
+            self.compile_hinted()
+            kern = self._kernel
             if kern is False:
                 return None
         h = _height_scalar(self._ca, self._cb, fa, fb)

@@ -327,6 +327,8 @@ class EKFEstimator:
             from when ``noise`` is not given (default ``ADXL202``).
         pose_noise: Hand-pose error model (:class:`armik_pin.noise.PoseNoise`),
             likewise (default ``ROBOT_ENCODERS``).
+        jit: Compile the hinted closed form of the restarts (see
+            :class:`armik_pin.solvers.analytic.AnalyticEstimator`).
     """
 
     def __init__(
@@ -348,6 +350,7 @@ class EKFEstimator:
         initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
         accel_noise=None,
         pose_noise=None,
+        jit: bool | None = None,
     ) -> None:
         from .analytic import AnalyticEstimator
         from .kalman import _check_rate
@@ -379,7 +382,8 @@ class EKFEstimator:
             raise InputError(f"iterations must be a positive integer, got {iterations!r}")
         self.iterations = iterations
         self.relinearise = float(relinearise)
-        self._analytic = AnalyticEstimator(arm, initial=initial)
+        self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
+        self._analytic.compile_hinted()  # restarts after a gap solve hinted: no stall in a loop
         self._data = arm.model.createData()
         self._prior = np.concatenate(
             [self.q_variance, np.full(7, initial_velocity_std**2), np.full(7, initial_acceleration_std**2)]

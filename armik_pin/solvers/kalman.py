@@ -1183,6 +1183,7 @@ class KalmanEstimator:
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
         self._analytic = self._analytic_cls(self.arm, initial=self._initial, jit=self._jit)
+        self._analytic.compile_hinted()  # now, not at the first sample of a control loop
         self._cache = None
         if self.settings.per_sample:
             self._cache = _VarianceCache(self.settings.covariance_model(self.arm), self._data)
