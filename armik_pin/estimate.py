@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from .exceptions import MethodNotFound
+from .exceptions import InputError, MethodNotFound
 from .model import ArmModel
 from .recording import Recording
 
@@ -72,6 +72,18 @@ class Estimate:
         return {str(k): int(c) for k, c in zip(names, counts)}
 
 
+def option_names(fn, exclude: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Keyword options of a method's ``estimate`` or estimator class, sorted (for ``ESTIMATE_OPTIONS``).
+
+    Every named parameter of ``fn`` but ``self``, ``*args``/``**kwargs`` and ``exclude``.
+    """
+    import inspect
+
+    skip = {inspect.Parameter.VAR_KEYWORD, inspect.Parameter.VAR_POSITIONAL}
+    params = inspect.signature(fn).parameters.values()
+    return tuple(sorted(p.name for p in params if p.kind not in skip and p.name != "self" and p.name not in exclude))
+
+
 def available_methods() -> list[str]:
     """Names of the estimation methods, sorted."""
     return sorted(METHODS)
@@ -99,8 +111,13 @@ def estimate(
 
     Raises:
         MethodNotFound: Unknown method (the message lists the valid ones).
+        InputError: An option the method does not have (the message lists its options).
     """
     if method not in METHODS:
         raise MethodNotFound(method, METHODS)
     module = importlib.import_module(METHODS[method])
+    valid = sorted(module.ESTIMATE_OPTIONS)
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise InputError(f"unknown option(s) {unknown} of method {method!r}; valid: {valid}")
     return module.estimate(arm, recording, initial=initial, **options)

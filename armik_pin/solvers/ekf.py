@@ -101,7 +101,7 @@ from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dtrtrs as _dtrtrs
 
-from ..estimate import Estimate
+from ..estimate import Estimate, option_names
 from ..exceptions import GatedSamplesWarning, InputError
 from ..model import ArmModel
 from ..recording import Recording
@@ -554,6 +554,10 @@ class EKFEstimator:
             s = h @ ph
             s[_DIAG12] += self.r_diag
 
+
+#: Options of method ``ekf``: the keyword arguments of :class:`EKFEstimator`
+#: (the rate is the recording's).
+ESTIMATE_OPTIONS = option_names(EKFEstimator, exclude=("arm", "initial", "rate"))
 
 #: Share of the samples with measurements above which a block rejected by
 #: the gate is reported (:class:`armik_pin.exceptions.GatedSamplesWarning`):

@@ -87,7 +87,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ..estimate import Estimate
+from ..estimate import Estimate, option_names
 from ..exceptions import InputError
 from ..model import ArmModel, angle_wrap
 from ..recording import Recording
@@ -1341,6 +1341,11 @@ class KalmanEstimator:
         if not self.filter.started:
             return np.full(7, np.nan)
         return self.filter.std
+
+
+#: Options of method ``kalman`` (and ``smoother``): the keyword arguments of
+#: :class:`KalmanEstimator` (the rate is the recording's).
+ESTIMATE_OPTIONS = option_names(KalmanEstimator, exclude=("arm", "initial", "rate"))
 
 
 @dataclass

@@ -84,7 +84,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from ..estimate import Estimate
+from ..estimate import Estimate, option_names
 from ..exceptions import InputError, SolverError
 from ..model import ArmModel
 from ..recording import Recording
@@ -894,6 +894,9 @@ def estimate(
         },
     )
 
+#: Options of method ``refined``: the keyword arguments of :func:`estimate`.
+ESTIMATE_OPTIONS = option_names(estimate, exclude=("arm", "recording", "initial"))
+
 
 class RefinedEstimator:
     """Streaming refinement: the closed form, then the constrained least squares, per sample.
@@ -969,3 +972,4 @@ class RefinedEstimator:
         if abs(float(res.height_residual[0])) > self.problem.height_tol:
             return res.q[0].copy(), "height_slack"
         return res.q[0].copy(), "reach_clamped" if st == "reach_clamped" else "ok"
+

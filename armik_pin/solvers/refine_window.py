@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from ..estimate import METHODS, Estimate
+from ..estimate import METHODS, Estimate, option_names
 from ..exceptions import InputError, SolverError
 from ..model import ArmModel
 from ..recording import Recording
@@ -316,3 +316,10 @@ def estimate(
         timing={"total": t_end - t_start, "per_sample_refined": per.timing["total"], "per_sample": (t_end - t_start) / n},
         extra={"per_sample": per.q, "guess": q0, "windows": np.array(len(statuses)), "ipopt_status": np.array(statuses)},
     )
+
+
+#: Options of method ``refined_window``: the keyword arguments of
+#: :func:`estimate` and those of ``refined`` it passes on.
+ESTIMATE_OPTIONS = tuple(
+    sorted(set(option_names(estimate, exclude=("arm", "recording", "initial"))) | set(refine.ESTIMATE_OPTIONS) - {"problem"})
+)

@@ -26,6 +26,7 @@ import numpy.typing as npt
 from ..estimate import Estimate
 from ..model import ArmModel, angle_wrap
 from ..recording import Recording
+from .kalman import ESTIMATE_OPTIONS as kalman_options
 from .kalman import run_filter, white_jerk_matrices
 
 
@@ -58,6 +59,10 @@ def smooth(run) -> tuple[np.ndarray, np.ndarray]:
         ms[k] = run.mean_filt[k] + np.einsum("jab,jb->ja", c, d)
         cs[k] = pf + c @ (cs[k + 1] - pp) @ np.swapaxes(c, 1, 2)
     return ms, cs
+
+
+#: Options of method ``smoother``: those of ``kalman`` (the forward pass).
+ESTIMATE_OPTIONS = kalman_options
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
