@@ -159,28 +159,35 @@ class InputError(ArmikError):
     """An argument has the wrong shape, type or value (names the argument)."""
 
 
-class GatedSamplesWarning(UserWarning):
-    """The EKF's innovation gate rejected one measurement block on many samples.
+class NoiseModelWarning(UserWarning):
+    """The data disagree with the EKF's assumed sensor noise.
 
-    The data disagree with the filter's noise model more than its gate
-    allows: the assumed sensor noise is too optimistic for these data (e.g.
-    the robot-encoder preset for a hand pose from motion capture), or the
-    model does not fit the subject. The rejected samples have status
-    ``"gated"``; the message names the block, the share and the first
+    The innovations show a noise level well above the preset's (the filter
+    then uses the data's own level, ``adaptive_noise``), or the innovation
+    gate rejected the block on many samples (status ``"gated"``): the preset
+    is too optimistic for these data (e.g. the robot-encoder preset for a hand
+    pose from motion capture), or the model does not fit the subject. The
+    message names the block, both noise levels, the gated share and first
     samples, and the preset to try.
 
     Attributes:
         block: ``"hand pose"`` or ``"accelerometers"``.
-        count: Samples on which the block was rejected.
+        count: Samples on which the gate rejected the block.
         total: Samples with measurements.
         samples: Indices (0-based) of the first rejected samples.
+        assumed_std: The preset's noise per axis (hand pose: position [m],
+            orientation [rad]; accelerometers: [m/s²]).
+        data_std: The level the data showed (median over the samples), same units.
     """
 
-    def __init__(self, message: str, block: str = "", count: int = 0, total: int = 0, samples: Iterable[int] = ()) -> None:
+    def __init__(self, message: str, block: str = "", count: int = 0, total: int = 0, samples: Iterable[int] = (),
+                 assumed_std: Iterable[float] = (), data_std: Iterable[float] = ()) -> None:  # fmt: skip
         self.block = block
         self.count = int(count)
         self.total = int(total)
         self.samples = [int(k) for k in samples]
+        self.assumed_std = [float(x) for x in assumed_std]
+        self.data_std = [float(x) for x in data_std]
         super().__init__(message)
 
 

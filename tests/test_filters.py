@@ -17,10 +17,10 @@ import pinocchio as pin
 import pytest
 
 from armik_pin.estimate import estimate
-from armik_pin.exceptions import GatedSamplesWarning
+from armik_pin.exceptions import NoiseModelWarning
 from armik_pin.metrics import error_report
 from armik_pin.model import AccelerometerPlacement, ArmModel
-from armik_pin.noise import ADXL202, ADXL202_WHITE, ROBOT_ENCODERS, PoseNoise
+from armik_pin.noise import ADXL202, ADXL202_WHITE, OPTICAL_TRACKER, ROBOT_ENCODERS, PoseNoise
 from armik_pin.recording import Recording
 from armik_pin.simulate import measure, off_axis_placements, simulate_session
 from armik_pin.solvers import ekf as ekf_mod
@@ -394,7 +394,7 @@ def test_ekf_respects_joint_limits(arm):
     # Start 5° beyond the limit: the first projection must bring it back. (Pinned at the
     # stop, the estimate cannot follow the noisy "beyond straight" hand poses to the encoder
     # preset's 0.03 mm: the gate rejects them and says so.)
-    with pytest.warns(GatedSamplesWarning, match="hand pose"):
+    with pytest.warns(NoiseModelWarning, match="hand pose"):
         est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
     assert np.all(est.q >= arm.lower) and np.all(est.q <= arm.upper)
     # It is pinned at the limit for part of the time (the projection is active).
@@ -517,7 +517,6 @@ def test_ekf_reacquires_after_a_persistent_hand_pose_offset(arm, session, result
 def test_cli_estimate_forwards_noise_presets(arm, tmp_path):
     from armik_pin.cli import main
     from armik_pin.io import write_recording
-    from armik_pin.noise import OPTICAL_TRACKER
 
     rec = simulate_session(arm, "reach_forward", duration=1.0, seed=1)
     path = tmp_path / "rec.csv"
@@ -616,27 +615,36 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
         assert np.all(est.q[finite] >= arm.lower - 1e-12) and np.all(est.q[finite] <= arm.upper + 1e-12)
     quiet = estimate(arm, clean, method="kalman")
     assert _joint_rms_deg(arm, quiet.q, ref)[3] < 2.0
-    # markers against the encoder preset: the gate rejects many hand poses and says so
-    with pytest.warns(GatedSamplesWarning, match="--pose-noise optical"):
+    # The EKF is within the paper's published accuracy (about 3.5° mean joint RMS with an
+    # end-effector robot) with the optical preset, and with the encoder preset too: the
+    # marker-based hand pose disagrees with it by millimetres (skin motion, segment length
+    # spread), which the adaptive noise finds in the innovations and reports.
+    ekf = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
+    assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 3.5
+    with pytest.warns(NoiseModelWarning, match="--pose-noise optical") as record:
         ekf = estimate(arm, rec, method="ekf")
-    assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 10.0
+    assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 3.5
+    w = next(r.message for r in record if isinstance(r.message, NoiseModelWarning))
+    assert w.block == "hand pose" and w.data_std[0] > 10.0 * w.assumed_std[0]  # mm against 0.03 mm
 
 
 def test_ekf_with_noiseless_presets_stays_finite(arm):
     """The noiseless presets make S numerically singular (variances ~1e-24): the update falls
-    back to the minimum-norm gain instead of raising numpy's LinAlgError; on noiseless data
-    the estimate stays on the truth."""
+    back to the minimum-norm gain instead of raising numpy's LinAlgError, and the std stays
+    finite. The gate and the adaptive noise then react to the filter's own linearisation
+    error, and the warning says how to turn them off; with both off, the estimate stays on
+    the truth."""
     from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
 
     rec = simulate_session(arm, "reach_forward", duration=1.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=2)
     ref = rec.reference_array(arm.joint_names)
-    with pytest.warns(GatedSamplesWarning, match="gate_probability=None"):
-        est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE)
-    assert np.all(np.isfinite(est.q))
-    # Without the gate (which, with zero assumed noise, rejects the EKF's own linearisation
-    # error) the estimate stays on the truth.
-    est = estimate(arm, rec, method="ekf", accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, gate_probability=None)
+    noiseless = {"accel_noise": NOISELESS_ACC, "pose_noise": NOISELESS_POSE}
+    with pytest.warns(NoiseModelWarning, match="gate_probability=None, adaptive_noise=None"):
+        est = estimate(arm, rec, method="ekf", **noiseless)
+    assert np.all(np.isfinite(est.q)) and np.all(np.isfinite(est.std))
+    est = estimate(arm, rec, method="ekf", gate_probability=None, adaptive_noise=None, **noiseless)
     assert np.abs(np.angle(np.exp(1j * (est.q - ref)))).max() < math.radians(0.1)
+    assert np.all(np.isfinite(est.std))
 
 
 def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
@@ -659,27 +667,33 @@ def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
     assert parts["pose"][3, 3] <= var4 * (1.0 + 1e-9)
 
 
-def test_ekf_warns_when_the_noise_model_is_too_optimistic(arm):
+def test_ekf_adapts_to_a_noisier_hand_pose_and_says_so(arm):
     """A hand pose from an optical tracker (0.2 mm, 0.3° per axis) filtered with the robot-encoder
-    preset (0.03 mm, 0.03°) is 7-10σ off on every sample: the gate rejects it on most samples and
-    the user is told which block and which preset to use. With the matching preset the gate
-    (probability 0.9999) rejects few samples and nothing is reported."""
+    preset (0.03 mm, 0.03°): covariance matching on the innovations finds the tracker's own
+    noise level (within 25 % over a 10 s session: the EWMA over ~1 s of 3 axes has a ~10 %
+    spread, and it starts from the preset), the filter uses it, and the warning names the
+    block, both levels and the preset to use. With the matching preset nothing adapts (the
+    EKF's prior innovations are within H P Hᵀ + R) and nothing is reported."""
     import warnings
 
     from armik_pin.noise import OPTICAL_TRACKER
 
-    rec = simulate_session(arm, "reach_forward", duration=2.0, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=5)
-    with pytest.warns(GatedSamplesWarning, match="hand pose.*--pose-noise optical") as record:
+    rec = simulate_session(arm, "reach_forward", duration=10.0, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=5)
+    with pytest.warns(NoiseModelWarning, match="hand pose.*--pose-noise optical") as record:
         est = estimate(arm, rec, method="ekf")
-    w = next(r.message for r in record if isinstance(r.message, GatedSamplesWarning))
+    w = next(r.message for r in record if isinstance(r.message, NoiseModelWarning))
     assert w.block == "hand pose" and w.total == len(rec)
-    assert w.count == int(est.extra["gated_pose"].sum()) > ekf_mod.GATED_WARNING_SHARE * len(rec)
+    np.testing.assert_allclose(w.assumed_std, [ROBOT_ENCODERS.position_std, ROBOT_ENCODERS.orientation_std], rtol=1e-12)
+    np.testing.assert_allclose(w.data_std, [OPTICAL_TRACKER.position_std, OPTICAL_TRACKER.orientation_std], rtol=0.25)
+    np.testing.assert_allclose(np.nanmedian(est.extra["noise_std"][:, :2], axis=0), w.data_std, rtol=1e-12)
+    assert w.count == int(est.extra["gated_pose"].sum())
     assert w.samples == np.flatnonzero(est.extra["gated_pose"])[:10].tolist()
     assert np.all(est.status[w.samples] == "gated")
     with warnings.catch_warnings():
-        warnings.simplefilter("error", GatedSamplesWarning)
+        warnings.simplefilter("error", NoiseModelWarning)
         est = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
     assert est.extra["gated_pose"].sum() <= ekf_mod.GATED_WARNING_SHARE * len(rec)
+    np.testing.assert_allclose(est.extra["noise_std"][-1, :2], [OPTICAL_TRACKER.position_std, OPTICAL_TRACKER.orientation_std])
 
 
 def test_kalman_update_uses_the_step_variance_model(arm):
@@ -727,3 +741,26 @@ def test_filters_compile_before_the_first_sample(arm, monkeypatch):
         assert len(calls) == n, cls.__name__
     assert calls == ["the hinted closed form"]  # the EKF reused the Kalman filter's
     assert KalmanEstimator(fresh, rate=rec.rate, jit=False)._analytic._kernel is False
+
+
+@pytest.mark.parametrize("name", ["AnalyticEstimator", "KalmanEstimator", "EKFEstimator", "RefinedEstimator"])
+def test_streaming_estimators_refuse_bad_samples_alike(arm, name):
+    """Every streaming estimator parses a sample with the same code: a zero quaternion, a
+    non-numeric or a 2-component reading is the project's InputError naming the input (a zero
+    quaternion was read as the identity rotation by three of them), a non-finite one is a
+    missing sample."""
+    import armik_pin
+    from armik_pin.exceptions import InputError
+
+    est = getattr(armik_pin, name)(arm)
+    q = 0.5 * (arm.lower + arm.upper)
+    pose = arm.hand_pose(q)
+    g = [0.0, 9.81, 0.0]
+    with pytest.raises(InputError, match="hand quaternion is zero"):
+        est.step((pose.translation, [0.0, 0.0, 0.0, 0.0]), g, g)
+    with pytest.raises(InputError, match="acc_a must be 3 specific-force components"):
+        est.step(pose, np.array(["1", "2", "x"]), g)
+    with pytest.raises(InputError, match="acc_b must have 3 components"):
+        est.step(pose, g, g[:2])
+    _, status = est.step(pose, [np.nan, 0.0, 0.0], g)
+    assert status == "missing"

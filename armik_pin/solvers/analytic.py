@@ -909,7 +909,16 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
 
 
 def hand_pose_floats(hand_pose):
-    """(position 3-tuple, rotation 9-tuple row-major) from an SE3 or (position, quaternion xyzw)."""
+    """(position 3-tuple [m], rotation 9-tuple row-major) of a hand pose in the base frame.
+
+    Args:
+        hand_pose: A ``pinocchio.SE3`` or ``(position (3,) [m], quaternion
+            (4,) x, y, z, w)``; a visibly non-unit quaternion is normalised,
+            a non-finite one gives NaN (a missing sample).
+
+    Raises:
+        InputError: Not a pose, wrong lengths, or a zero quaternion.
+    """
     if isinstance(hand_pose, pin.SE3):
         r0, r1, r2, _ = hand_pose.homogeneous.tolist()
         return (r0[3], r1[3], r2[3]), (r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
@@ -924,6 +933,8 @@ def hand_pose_floats(hand_pose):
     if len(p) != 3:
         raise InputError(f"hand position must have 3 components [m], got {len(p)}")
     nrm2 = x * x + y * y + z * z + w * w
+    if nrm2 == 0.0:
+        raise InputError("hand quaternion is zero; it must be a unit quaternion (x, y, z, w)")
     if abs(nrm2 - 1.0) > 1e-9 and nrm2 > 0.0:
         # Normalise only a visibly non-unit quaternion, so a unit one gives
         # exactly Recording.hand_rotation()'s matrix.
@@ -936,9 +947,13 @@ def hand_pose_floats(hand_pose):
     )  # fmt: skip
 
 
-def _acc_floats(a, name):
+def acc_floats(a, name: str) -> list[float]:
+    """The 3 components [m/s²] of specific force ``a`` (sensor frame) as floats; ``name`` for the message."""
     try:
-        v = a.tolist() if isinstance(a, np.ndarray) else [float(x) for x in a]
+        if isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype.kind == "f":
+            v = a.tolist()  # the hot path
+        else:
+            v = [float(x) for x in np.asarray(a, dtype=object).reshape(-1)]
     except (TypeError, ValueError):
         raise InputError(f"{name} must be 3 specific-force components [m/s²] in the sensor frame") from None
     if len(v) != 3:
@@ -1122,8 +1137,8 @@ class AnalyticEstimator:
         from this configuration's elbow side instead of the hint's.
         """
         p, rot = hand_pose_floats(hand_pose)
-        fa = _acc_floats(acc_a, "acc_a")
-        fb = _acc_floats(acc_b, "acc_b")
+        fa = acc_floats(acc_a, "acc_a")
+        fb = acc_floats(acc_b, "acc_b")
         total = sum(p) + sum(rot) + sum(fa) + sum(fb)
         k = self._count
         self._count = k + 1

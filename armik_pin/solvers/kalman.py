@@ -570,36 +570,6 @@ def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarr
     return f, q1
 
 
-def parse_hand_pose(hand_pose) -> tuple[np.ndarray, np.ndarray]:
-    """Position [m] and rotation base←hand of a hand pose in the base frame.
-
-    Args:
-        hand_pose: A ``pinocchio.SE3`` or ``(position (3,) [m], quaternion
-            (4,) x, y, z, w)`` (as :meth:`AnalyticEstimator.step` takes).
-
-    Returns:
-        ``(position (3,), rotation (3, 3))`` (NaN where the input is).
-    """
-    if isinstance(hand_pose, pin.SE3):
-        return hand_pose.translation, hand_pose.rotation
-    try:
-        pos, quat = hand_pose
-        p = np.asarray(pos, dtype=float).reshape(-1)
-        xyzw = np.asarray(quat, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        p = xyzw = None
-    if p is None or p.shape != (3,) or xyzw.shape != (4,):
-        raise InputError(
-            "hand_pose must be a pinocchio.SE3 or (position (3,) [m], quaternion (4,) x, y, z, w) in the base frame"
-        )
-    if not np.all(np.isfinite(xyzw)):
-        return p, np.full((3, 3), np.nan)
-    if not float(xyzw @ xyzw) > 0.0:
-        raise InputError("hand quaternion is zero; it must be a unit quaternion (x, y, z, w)")
-    quat = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).normalized()
-    return p, quat.toRotationMatrix()
-
-
 def _check_rate(rate: float) -> float:
     rate = float(rate)
     if not (math.isfinite(rate) and rate > 0.0):
