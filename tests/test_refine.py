@@ -309,3 +309,21 @@ def test_compiled_and_interpreted_solvers_agree(narrow, problem):
     seed = analytic.estimate(narrow, rec, initial=q_true)
     args = (seed.q, rec.hand_position, rec.hand_rotation(), seed.elbow_height)
     np.testing.assert_allclose(plain.solve(*args).q, problem.solve(*args).q, atol=1e-10)
+
+
+def test_jit_writes_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    """CasADi's JIT writes its C source and library to the working directory by default (which
+    may be read-only, or a user's data folder): ours go to the temporary directory, and the
+    compiled function evaluates like the interpreted one."""
+    import casadi as ca
+
+    from armik_pin.solvers.jit import compile_function, have_compiler
+
+    if not have_compiler():
+        pytest.skip("no C compiler (cc/gcc) on the PATH")
+    monkeypatch.chdir(tmp_path)
+    x = ca.SX.sym("x", 2)
+    fun = ca.Function("probe", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.atan2(x[1], x[0]))])
+    compiled, ok = compile_function(fun, True, "the probe")
+    assert ok and list(tmp_path.iterdir()) == []
+    np.testing.assert_allclose(np.array(compiled([0.3, -1.2])), np.array(fun([0.3, -1.2])), rtol=0, atol=1e-15)

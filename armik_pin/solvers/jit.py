@@ -9,7 +9,9 @@ on the ``PATH``); evaluations of an expanded ``SX`` function then cost about
 
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
 import warnings
 
 import casadi as ca
@@ -51,15 +53,17 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
     if not jit:
         return fun, False
     ins = fun.sx_in()
+    # The C source and the shared object go to the temporary directory (CasADi's default is
+    # the working directory, which may be read-only or a user's data folder); CasADi removes
+    # them once the library is loaded.
+    options = {
+        "jit": True,
+        "compiler": "shell",
+        "jit_name": "armik_jit",
+        "jit_options": {"flags": list(FLAGS), "verbose": False, "directory": tempfile.gettempdir() + os.sep},
+    }
     try:
-        out = ca.Function(
-            fun.name(),
-            ins,
-            fun.call(ins),
-            fun.name_in(),
-            fun.name_out(),
-            {"jit": True, "compiler": "shell", "jit_options": {"flags": list(FLAGS), "verbose": False}},
-        )
+        out = ca.Function(fun.name(), ins, fun.call(ins), fun.name_in(), fun.name_out(), options)
     except RuntimeError as exc:
         if auto:
             warnings.warn(f"CasADi JIT compilation of {what} failed, using it interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
