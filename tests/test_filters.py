@@ -619,7 +619,10 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
     # end-effector robot) with the optical preset, and with the encoder preset too: the
     # marker-based hand pose disagrees with it by millimetres (skin motion, segment length
     # spread), which the adaptive noise finds in the innovations and reports.
-    ekf = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
+    # (even against the optical preset the markers' hand orientation is ~1° off the rigid
+    # model: reported, with the advice to check the model)
+    with pytest.warns(NoiseModelWarning, match="check the arm model"):
+        ekf = estimate(arm, rec, method="ekf", pose_noise=OPTICAL_TRACKER)
     assert np.mean(_joint_rms_deg(arm, ekf.q, ref)) < 3.5
     with pytest.warns(NoiseModelWarning, match="--pose-noise optical") as record:
         ekf = estimate(arm, rec, method="ekf")
