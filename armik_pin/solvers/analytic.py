@@ -1020,7 +1020,7 @@ class AnalyticEstimator:
         self.arm = arm
         self._g = geometry(arm)
         self._jit = jit
-        self._kernel = None  # the compiled hinted solve, built at the first hinted step (False: none)
+        self._kernel = None  # the compiled hinted solve (None: not built yet; False: none, see compile_hinted)
         self._opts = _Options(swivel_tolerance, singular_tolerance)
         self._ca, self._cb = _height_coefficients(arm)
         init = _check_initial(arm, initial)
@@ -1160,7 +1160,7 @@ class AnalyticEstimator:
                 ref = ()
             if len(ref) != 7 or not math.isfinite(sum(ref)):
                 raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
-            out = self._hinted_compiled(p, rot, fa, fb, ref) if self._kernel is not False else None
+            out = self._hinted_compiled(p, rot, fa, fb, ref) if self.compile_hinted() else None
             if out is None:
                 held = ref if hold is None else hold
                 out = _step_scalar(
@@ -1178,7 +1178,6 @@ class AnalyticEstimator:
         self.height = out.height
         self.last = out
         return out.q, out.status
-
 
     def compile_hinted(self) -> bool:
         """Build the compiled hinted solve now rather than at the first hinted step.
@@ -1206,16 +1205,10 @@ class AnalyticEstimator:
         return self._kernel is not False
 
     def _hinted_compiled(self, p, rot, fa, fb, ref) -> _Sample | None:
-        """The hinted sample by the compiled kernel (``None``: not compiled, or a case it leaves to Python)."""
-        kern = self._kernel
-        if kern is None:
-            self.compile_hinted()
-            kern = self._kernel
-            if kern is False:
-                return None
+        """The hinted sample by the compiled kernel (``None``: a case it leaves to the Python kernels)."""
         h = _height_scalar(self._ca, self._cb, fa, fb)
         opts = self._opts
-        o = kern.solve(p, rot, h, ref, opts.singular_tolerance, opts.swivel_tolerance)
+        o = self._kernel.solve(p, rot, h, ref, opts.singular_tolerance, opts.swivel_tolerance)
         if o[9]:  # held swivel or a singular group: the Python kernels
             return None
         out = _Sample()

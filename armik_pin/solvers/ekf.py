@@ -453,7 +453,6 @@ class EKFEstimator:
         self.last_gated = (False, False)
         self.r_eff = self.r_diag.copy()
         self._excess = np.zeros(3)  # EWMA of the innovation power beyond H P Hᵀ, per group
-        self._drifted = [False, False]  # per block: gated at the previous sample
         if self._initial_state is not None:
             p = self._prior.copy()
             if self._initial_std is not None:
@@ -574,7 +573,7 @@ class EKFEstimator:
             # no glitch: it is accepted (and the run is kept) until it passes the gate
             # again, so the filter re-acquires instead of rejecting 10 of every 11.
         if self.adaptive_noise is not None:
-            self._adapt(res, hph, s[_DIAG12], 1.0 / self.rate if dt is None else float(dt), gated)
+            self._adapt(res, hph, s[_DIAG12], 1.0 / self.rate if dt is None else float(dt))
         if use.any():
             self._correct(use, res, h, ph, s, pos, rot, acc)
         self.P = 0.5 * (self.P + self.P.T)
@@ -582,20 +581,18 @@ class EKFEstimator:
         self.last_gated = (gated[0], gated[1])
         return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
 
-
-    def _adapt(self, res: np.ndarray, hph: np.ndarray, s_diag: np.ndarray, dt: float, gated) -> None:
+    def _adapt(self, res: np.ndarray, hph: np.ndarray, s_diag: np.ndarray, dt: float) -> None:
         """Covariance matching of the measurement noise (see :data:`ADAPTIVE_TIME`).
 
         ``res``: prior innovation (12,); ``hph``: diagonal of H P Hᵀ; ``s_diag``:
-        diagonal of S with the current noise; ``gated``: per block, rejected
-        by the gate this sample. Each group (position, orientation,
-        accelerometers) of a block that is used keeps an exponentially
-        weighted mean of ``y² - (H P Hᵀ)_ii`` (each term capped at
-        ``ADAPTIVE_CAP · S_ii``, so a glitch moves it little); its effective
-        variance is the larger of that mean and the preset's. A gated block
-        is not averaged, nor the first sample after it: while it is rejected
-        the prediction drifts, and those innovations measure the drift, not
-        the sensor.
+        diagonal of S with the current noise. Each group (position,
+        orientation, accelerometers) keeps an exponentially weighted mean of
+        ``y² - (H P Hᵀ)_ii`` over every complete sample, gated ones included
+        (each term capped at ``ADAPTIVE_CAP · S_ii``, so a glitch moves it
+        little); its effective variance is the larger of that mean and the
+        preset's. (Leaving the gated samples out was tried: with an
+        over-confident preset nearly every sample is gated, so the level was
+        never learnt, 0.91° against 0.82° mean RMS on eight sessions.)
         """
         beta = min(1.0, dt / self.adaptive_noise)
         y2 = np.minimum(res * res, ADAPTIVE_CAP * s_diag) - hph

@@ -89,8 +89,9 @@ import pinocchio as pin
 
 from ..estimate import Estimate, option_names
 from ..exceptions import InputError
-from ..model import ArmModel, angle_wrap
+from ..model import ArmModel
 from ..recording import Recording
+from .swivel import SCALAR, circle_kernel, geometry
 
 #: Motion models: name → number of states per joint.
 MOTION_MODELS = {"constant_velocity": 2, "white_jerk": 3}
@@ -1201,8 +1202,6 @@ class KalmanEstimator:
     def _circle_of(self, z) -> _AnglesSample:
         """The swivel circle and elbow of configuration ``z`` [rad] (base frame), as the
         variance cache reads them from a closed-form sample (:meth:`update`'s path)."""
-        from .swivel import SCALAR, circle_kernel, geometry
-
         cm = self._cache.model
         data = self._data
         pin.forwardKinematics(self.arm.model, data, np.asarray(z, dtype=float))
