@@ -25,6 +25,7 @@ METHODS: dict[str, str] = {
     "kalman": "armik_pin.solvers.kalman",
     "refined": "armik_pin.solvers.refine",
     "refined_window": "armik_pin.solvers.refine_window",
+    "robust": "armik_pin.solvers.robust",
     "smoother": "armik_pin.solvers.smoother",
 }
 

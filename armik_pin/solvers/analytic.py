@@ -98,6 +98,7 @@ __all__ = [
     "AnalyticEstimator",
     "SwivelCircle",
     "angles_from_elbow",
+    "angles_from_swivel",
     "elbow_candidates",
     "elbow_height",
     "estimate",
@@ -1652,10 +1653,47 @@ def angles_from_elbow(
         is used), ``euler_singular`` or ``ok``.
     """
     e = as_points(elbow, "elbow")
+    return _angles_from_direction(arm, e - np.asarray(geometry(arm).s), wrist, hand_rotation, previous,
+                                  singular_tolerance, "elbow")  # fmt: skip
+
+
+def angles_from_swivel(
+    arm,
+    wrist: npt.ArrayLike,
+    direction: npt.ArrayLike,
+    hand_rotation: npt.ArrayLike,
+    previous: npt.ArrayLike | None = None,
+    singular_tolerance: float = SINGULAR_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form joint angles for a given swivel direction of the elbow.
+
+    The same solution as :func:`angles_from_elbow`, with the elbow given by
+    its direction from the swivel circle's centre instead of a point, so it
+    stays defined for a straight arm (circle of radius 0), where the
+    direction still fixes the upper arm's roll about the shoulder-wrist line.
+
+    Args:
+        arm: The arm model.
+        wrist: Wrist centres in the base frame [m], shape (N, 3).
+        direction: Elbow directions in the base frame, shape (N, 3) (any
+            length; the component along the shoulder-wrist line is ignored).
+        hand_rotation: Hand orientation base ← hand, shape (N, 3, 3).
+        previous: As in :func:`angles_from_elbow`.
+        singular_tolerance: See :class:`AnalyticEstimator`.
+
+    Returns:
+        (q [rad] shape (N, 7), status (N,)) as in :func:`angles_from_elbow`.
+    """
+    return _angles_from_direction(arm, as_points(direction, "direction"), wrist, hand_rotation, previous,
+                                  singular_tolerance, "direction")  # fmt: skip
+
+
+def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_tolerance, name):
+    """Common body of :func:`angles_from_elbow` and :func:`angles_from_swivel` (``d_all``: (N, 3))."""
     w = as_points(wrist, "wrist")
-    n = e.shape[0]
+    n = d_all.shape[0]
     if w.shape[0] != n:
-        raise InputError(f"wrist has {w.shape[0]} samples, elbow has {n}")
+        raise InputError(f"wrist has {w.shape[0]} samples, {name} has {n}")
     r_all = _as_rotations(hand_rotation, n)
     G = geometry(arm)
     _Options(SWIVEL_TOLERANCE, singular_tolerance)  # validates singular_tolerance
@@ -1665,7 +1703,7 @@ def angles_from_elbow(
         if prev.shape not in ((7,), (n, 7)) or not np.all(np.isfinite(prev)):
             raise InputError(f"previous must be finite with shape (7,) or ({n}, 7) [rad], got {prev.shape}")
     per_sample = prev is not None and prev.ndim == 2
-    valid = np.all(np.isfinite(e), axis=1) & np.all(np.isfinite(w), axis=1) & np.all(np.isfinite(r_all), axis=(1, 2))
+    valid = np.all(np.isfinite(d_all), axis=1) & np.all(np.isfinite(w), axis=1) & np.all(np.isfinite(r_all), axis=(1, 2))
     q_out = np.full((n, 7), np.nan)
     flags = np.full(n, FLAG_MISSING, dtype=np.int64)
     ci = np.flatnonzero(valid)
@@ -1674,8 +1712,7 @@ def angles_from_elbow(
         rot = tuple(rot[k] for k in range(9))
         wt = w[ci].T.copy()
         circ = circle_kernel(VECTOR, G, wt[0], wt[1], wt[2])
-        s = np.asarray(G.s)
-        d = (e[ci] - s).T.copy()
+        d = d_all[ci].T.copy()
         nx, ny, nz = circ["n"]
         dn = d[0] * nx + d[1] * ny + d[2] * nz
         px, py, pz = d[0] - dn * nx, d[1] - dn * ny, d[2] - dn * nz

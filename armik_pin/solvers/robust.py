@@ -1,0 +1,745 @@
+"""The default estimator (method ``robust``): the swivel angle tracked on the whole circle.
+
+Given the hand pose, an S-R-S arm has one free parameter, the swivel angle
+``psi`` of the elbow about the shoulder-wrist line. This method estimates
+``psi`` and gets the seven angles from the closed form
+(:func:`~armik_pin.solvers.analytic.angles_from_swivel`), so the estimate
+reproduces the measured hand pose by construction (up to a wrist out of the
+elbow's reach, status ``reach_clamped``); ``Estimate.extra`` reports the
+hand-pose residual either way.
+
+Why the whole circle: the paper's information (the elbow height from the
+two radial accelerations) leaves two elbows, mirror images on the circle;
+the closed form and the paper's filters keep one by continuity and, once
+they hold the wrong one, stay on it. All three axes of both accelerometers
+tell the two apart at almost every pose (they see the upper arm's roll, not
+only its elevation; see ``shared/reference/mirror-observability.md``), and
+the joint limits rule out the mirror in most poses. So:
+
+1. **Global stage (every swivel angle in play).** ``bins`` angles on the
+   circle (default 72, 5°) are scored at every sample with the full
+   measurement model of both accelerometers at their real placement
+   (gravity and the motion of the upper arm at constant swivel, see
+   :mod:`armik_pin.solvers.swivel_grid`) with a heavy-tailed (Student-t)
+   likelihood, plus a soft joint-limit prior; samples are grouped in blocks
+   of about 20 ms. A random-walk motion model with a small probability of
+   a jump links the blocks (a hidden Markov model on the circle), and the
+   most likely sequence of angles is found by Viterbi. Both elbow
+   candidates of the paper and every other angle are hypotheses here; a
+   wrong stretch cannot persist when the data disagree, and after a gap the
+   jump term re-acquires.
+2. **Local stage (precision).** Along that sequence, the sensor
+   accelerations are computed from the path itself (so swivel motion is
+   modelled), each sample's accelerometer residual gives a measurement of
+   ``psi`` in closed form (its squared residual is a sinusoid in ``psi``),
+   and a Rauch-Tung-Striebel smoother with a white-acceleration prior on
+   ``(psi, psi')`` smooths it; three passes.
+3. **Discrete choices of the closed form** (each three-axis group's two
+   decompositions, the elbow bend): the one with the smaller limit
+   violation, on a tie (both inside the limits) the one nearest the
+   previous sample's angles, so the estimate stays continuous through the
+   shoulder's decomposition singularity (e.g. near 90° abduction for a
+   Z-X-Y shoulder).
+
+Noise levels come from the data: the hand position's noise from its
+fourth differences, the accelerometer residual level (sensor noise plus
+everything the model does not capture) from the residuals themselves
+(robust scale, re-estimated at each pass), and the swivel's motion
+bandwidth by maximum likelihood over a grid of process noises. A preset
+(``accel_noise``, ``pose_noise``), when given, only enters as a prior
+worth :data:`PRIOR_WEIGHT` samples: a wrong one cannot make the estimate
+diverge.
+
+Statuses: those of the closed form (``ok``, ``reach_clamped``,
+``euler_singular``) and ``missing`` (non-finite input: NaN out; the
+swivel track continues through the gap). ``Estimate.extra``: ``"swivel"``
+[rad] (from the transported reference direction), ``"swivel_std"`` [rad],
+``"hand_residual_mm"`` and ``"hand_residual_deg"`` (FK of the estimate vs
+the measured hand pose), ``"accel_residual"`` (RMS over the six axes of the
+accelerometer residual [m/s²]), ``"noise_std"`` (estimated accelerometer
+residual level [m/s²] and hand position noise [m], shape (2,)).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+from ..estimate import Estimate, option_names
+from ..exceptions import InputError
+from ..noise import ACCELEROMETER_NOISE, POSE_NOISE, AccelerometerNoise, PoseNoise
+from ..recording import Recording
+from .analytic import _check_initial, angles_from_swivel, wrist_from_hand
+from .swivel import VECTOR, circle_kernel, geometry
+from .swivel_grid import (
+    grid_basis,
+    grid_terms,
+    path_terms,
+    poe_poses,
+    rotate_about,
+    second_derivative,
+    shoulder_rotations,
+    transport_reference,
+)
+
+import os
+MODE = os.environ.get('ARMIK_MODE', 'grid')
+SWIVEL_MOTION = int(os.environ.get('ARMIK_SM', '1'))
+SWIVEL_WINDOW = int(os.environ.get('ARMIK_SW', '1'))
+__all__ = ["estimate", "RobustOptions"]
+
+#: Degrees of freedom of the Student-t likelihood of the six accelerometer axes.
+STUDENT_NU = 4.0
+
+#: Weight of a noise preset as a prior, in samples.
+PRIOR_WEIGHT = 50.0
+
+#: Soft joint-limit prior: standard deviation of a limit violation [rad].
+LIMIT_STD = 0.1
+
+#: Probability per block that the swivel jumps anywhere on the circle (re-acquisition).
+JUMP_PROBABILITY = 1e-3
+
+#: Typical fastest swivel rate of a human arm [rad/s] (random-walk width of the global stage).
+SWIVEL_RATE = 4.0
+
+#: Accelerometer error [m/s²] the derivative window may add (chosen from the hand position noise).
+DERIVATIVE_NOISE = 0.1
+
+#: Candidate derivative windows [s].
+WINDOWS = (0.05, 0.07, 0.1, 0.14, 0.2)
+
+#: Process noise densities of the swivel's acceleration tried by the smoother [rad²/s³].
+PROCESS_PSD = (0.3, 3.0, 30.0, 300.0, 3000.0)
+
+#: Half width [rad] and steps of the local grid of the local stage.
+LOCAL_SPAN = 0.15
+LOCAL_STEPS = 15
+
+#: A time step longer than this many median steps breaks the track into runs.
+GAP_FACTOR = 3.0
+
+
+class RobustOptions:
+    """Options of method ``robust`` (validated).
+
+    Args:
+        bins: Number of swivel angles of the global stage (≥ 12).
+        block: Block length of the global stage [s].
+        passes: Passes of the local stage (≥ 1).
+        accel_noise: Optional accelerometer preset (object or name), a prior on the residual level.
+        pose_noise: Optional hand-pose preset (object or name), a prior on the position noise.
+    """
+
+    def __init__(self, bins: int = 72, block: float = 0.02, passes: int = 3,
+                 accel_noise: AccelerometerNoise | str | None = None,
+                 pose_noise: PoseNoise | str | None = None) -> None:
+        if not isinstance(bins, (int, np.integer)) or isinstance(bins, bool) or bins < 12:
+            raise InputError(f"bins must be an integer >= 12, got {bins!r}")
+        if not (isinstance(block, (int, float)) and math.isfinite(block) and block > 0):
+            raise InputError(f"block must be a positive duration [s], got {block!r}")
+        if not isinstance(passes, (int, np.integer)) or isinstance(passes, bool) or passes < 1:
+            raise InputError(f"passes must be an integer >= 1, got {passes!r}")
+        self.bins = int(bins)
+        self.block = float(block)
+        self.passes = int(passes)
+        self.accel_prior = _accel_prior(accel_noise)
+        self.pose_prior = _pose_prior(pose_noise)
+
+
+def _preset(value, table: dict, name: str):
+    if isinstance(value, str):
+        if value not in table:
+            raise InputError(f"{name} {value!r} is not a preset; valid: {sorted(table)}")
+        return table[value]
+    return value
+
+
+def _accel_prior(noise) -> float | None:
+    """Per-axis standard deviation [m/s²] a preset implies (white noise and per-run errors)."""
+    noise = _preset(noise, ACCELEROMETER_NOISE, "accel_noise")
+    if noise is None:
+        return None
+    if not isinstance(noise, AccelerometerNoise):
+        raise InputError(f"accel_noise must be an AccelerometerNoise or a preset name, got {type(noise).__name__}")
+    g = 9.81
+    var = noise.density**2 * noise.bandwidth + noise.bias_std**2 + (noise.scale_error_std * g) ** 2
+    var += float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
+    return math.sqrt(var)
+
+
+def _pose_prior(noise) -> float | None:
+    noise = _preset(noise, POSE_NOISE, "pose_noise")
+    if noise is None:
+        return None
+    if not isinstance(noise, PoseNoise):
+        raise InputError(f"pose_noise must be a PoseNoise or a preset name, got {type(noise).__name__}")
+    return float(noise.position_std)
+
+
+def _runs(valid: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[int, int]]:
+    """Index ranges of consecutive valid samples without a long time step."""
+    runs = []
+    start = None
+    for i in range(valid.shape[0]):
+        if not valid[i]:
+            if start is not None:
+                runs.append((start, i))
+                start = None
+            continue
+        if start is None:
+            start = i
+        elif t[i] - t[i - 1] > GAP_FACTOR * dt:
+            runs.append((start, i))
+            start = i
+    if start is not None:
+        runs.append((start, valid.shape[0]))
+    return runs
+
+
+def _combine(data_var: float, n_data: int, prior_std: float | None) -> float:
+    """Variance from the data, with a preset as a prior worth :data:`PRIOR_WEIGHT` samples."""
+    if prior_std is None:
+        return data_var
+    return (n_data * data_var + PRIOR_WEIGHT * prior_std**2) / (n_data + PRIOR_WEIGHT)
+
+
+def _position_noise(w: np.ndarray, runs) -> tuple[float, int]:
+    """Noise std of the wrist positions [m] from fourth differences (robust), and the samples used."""
+    parts = []
+    for a, b in runs:
+        if b - a >= 8:
+            parts.append(np.diff(w[a:b], n=4, axis=0).ravel())
+    if not parts:
+        return 0.0, 0
+    d4 = np.concatenate(parts)
+    # fourth difference of white noise: variance 70 sigma²; MAD → sigma for a normal law
+    return float(1.4826 * np.median(np.abs(d4)) / math.sqrt(70.0)), d4.size // 3
+
+
+def _window(rate: float, pos_std: float, lever: float) -> int:
+    """Odd derivative window [samples]: the shortest whose noise stays under :data:`DERIVATIVE_NOISE`."""
+    from .swivel_grid import derivative_coefficients
+
+    dt = 1.0 / rate
+    best = None
+    for span in WINDOWS:
+        w = max(5, int(round(span * rate)) | 1)
+        gain = float(np.linalg.norm(derivative_coefficients(w, 3))) / (dt * dt)
+        best = w
+        if pos_std * lever * gain <= DERIVATIVE_NOISE:
+            break
+    return best
+
+
+def _circulant_log_transition(k: int, width: float) -> np.ndarray:
+    """Log transition matrix between the grid angles: wrapped normal of ``width`` [rad] plus a jump floor."""
+    step = 2.0 * math.pi / k
+    d = np.arange(k) * step
+    d = np.minimum(d, 2.0 * math.pi - d)
+    p = np.exp(-0.5 * (d / width) ** 2)
+    p /= p.sum()
+    p = (1.0 - JUMP_PROBABILITY) * p + JUMP_PROBABILITY / k
+    row = np.log(p)
+    idx = (np.arange(k)[None, :] - np.arange(k)[:, None]) % k
+    return row[idx]
+
+
+def _viterbi(ll: np.ndarray, gaps: np.ndarray, k: int, bin_width: float) -> np.ndarray:
+    """Most likely sequence of grid indices.
+
+    Args:
+        ll: Log-likelihood of every grid angle at every block, (blocks, k).
+        gaps: Time from the previous block [s], (blocks,).
+        k: Grid size.
+        bin_width: Grid spacing [rad].
+
+    Returns:
+        Grid index per block, (blocks,). The motion model is a wrapped normal
+        random walk of width ``max(0.75 bin, SWIVEL_RATE * gap)`` plus a jump
+        anywhere with probability :data:`JUMP_PROBABILITY`; transitions
+        within three widths are evaluated as a band (the rest of the normal
+        is below the jump floor).
+    """
+    nb = ll.shape[0]
+    back = np.empty((nb, k), dtype=np.int64)
+    cols = np.arange(k)
+    cache: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
+    log_jump = math.log(JUMP_PROBABILITY / k)
+    delta = ll[0] - ll[0].max()
+    for b in range(1, nb):
+        width = max(0.75 * bin_width, SWIVEL_RATE * gaps[b])
+        key = int(round(width / (0.25 * bin_width)))
+        band = cache.get(key)
+        if band is None:
+            wk = key * 0.25 * bin_width
+            half = min(k // 2, int(math.ceil(3.0 * wk / bin_width)))
+            offs = np.arange(-half, half + 1)
+            p = np.exp(-0.5 * (offs * bin_width / wk) ** 2)
+            p = (1.0 - JUMP_PROBABILITY) * p / p.sum() + JUMP_PROBABILITY / k
+            band = cache[key] = ((cols[:, None] + offs[None, :]) % k, np.log(p), half)
+        idx, logp, _ = band
+        scores = delta[idx] + logp  # (k, offsets): from idx[k, o] to k
+        o = np.argmax(scores, axis=1)
+        best = scores[cols, o]
+        src = idx[cols, o]
+        j = int(np.argmax(delta))
+        jump = delta[j] + log_jump
+        take = jump > best
+        back[b] = np.where(take, j, src)
+        delta = np.where(take, jump, best) + ll[b]
+        delta -= delta.max()
+    path = np.empty(nb, dtype=np.int64)
+    path[-1] = int(np.argmax(delta))
+    for b in range(nb - 1, 0, -1):
+        path[b - 1] = back[b, path[b]]
+    return path
+
+
+def _banded_smooth(z: np.ndarray, weight: np.ndarray, dt: float, psd: float) -> tuple[np.ndarray, float]:
+    """MAP angle under a white-acceleration prior, by a pentadiagonal solve (one run).
+
+    Minimises ``sum w_i (psi_i - z_i)² + sum (psi_{i+1} - 2 psi_i + psi_{i-1})² / tau``
+    with ``tau = 2/3 psd dt³`` (the variance of a second difference of the
+    prior over uniform steps ``dt``).
+
+    Returns:
+        (the smoothed angles [rad], the restricted log-likelihood of ``z`` for
+        this ``psd``, to compare process noises).
+    """
+    n = z.shape[0]
+    tau = 2.0 / 3.0 * psd * dt**3
+    w = np.where(np.isfinite(z) & (weight > 0), weight, 0.0)
+    zz = np.where(w > 0, z, 0.0)
+    if n < 3:
+        return np.where(w > 0, zz, np.nan), 0.0
+    # D^T D of the second difference, upper banded form (3, n)
+    diag = np.full(n, 6.0)
+    diag[[0, -1]] = 1.0
+    diag[[1, -2]] = 5.0
+    if n == 3:
+        diag[:] = [1.0, 4.0, 1.0]
+    off1 = np.full(n - 1, -4.0)
+    off1[[0, -1]] = -2.0
+    off2 = np.ones(n - 2)
+    ab = np.zeros((3, n))
+    ab[2] = diag / tau + w + 1e-12
+    ab[1, 1:] = off1 / tau
+    ab[0, 2:] = off2 / tau
+    try:
+        u = cholesky_banded(ab)
+    except np.linalg.LinAlgError:
+        return np.where(w > 0, zz, np.nan), -math.inf
+    rhs = w * zz
+    x = cho_solve_banded((u, False), rhs)
+    loglik = 0.5 * float(rhs @ x) - float(np.sum(np.log(u[2]))) - 0.5 * (n - 2) * math.log(tau)
+    loglik -= 0.5 * float(w @ (zz * zz))
+    return x, loglik
+
+
+def _rts(z: np.ndarray, var: np.ndarray, t: np.ndarray, psd: float, x0: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """RTS smoother of a scalar angle with a white-acceleration prior (one run).
+
+    Args:
+        z: Measurements [rad] (NaN: none), shape (n,).
+        var: Their variances [rad²] (inf: none), shape (n,).
+        t: Times [s], shape (n,).
+        psd: Process noise density of the acceleration [rad²/s³].
+        x0: Initial angle [rad] (its variance is large).
+
+    Returns:
+        (smoothed angle (n,), its variance (n,), log-likelihood of the innovations).
+    """
+    n = z.shape[0]
+    zl, vl, tl = z.tolist(), var.tolist(), t.tolist()
+    xf = [0.0] * n
+    vf = [0.0] * n
+    pf = [(0.0, 0.0, 0.0)] * n
+    pp = [(0.0, 0.0, 0.0)] * n
+    xs = [(0.0, 0.0)] * n
+    xp_ = [(0.0, 0.0)] * n
+    a, b = x0, 0.0
+    p00, p01, p11 = 10.0, 0.0, 100.0
+    loglik = 0.0
+    log2pi = math.log(2.0 * math.pi)
+    for i in range(n):
+        if i:
+            h = tl[i] - tl[i - 1]
+            a = a + h * b
+            q00, q01, q11 = psd * h**3 / 3.0, psd * h * h / 2.0, psd * h
+            p00, p01, p11 = p00 + 2 * h * p01 + h * h * p11 + q00, p01 + h * p11 + q01, p11 + q11
+        xp_[i] = (a, b)
+        pp[i] = (p00, p01, p11)
+        zi, ri = zl[i], vl[i]
+        if zi == zi and ri < math.inf:
+            s = p00 + ri
+            y = zi - a
+            k0, k1 = p00 / s, p01 / s
+            a, b = a + k0 * y, b + k1 * y
+            p00, p01, p11 = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+            loglik -= 0.5 * (log2pi + math.log(s) + y * y / s)
+        xs[i] = (a, b)
+        pf[i] = (p00, p01, p11)
+    out = np.empty(n)
+    out_v = np.empty(n)
+    sa, sb = xs[-1]
+    s00, s01, s11 = pf[-1]
+    out[-1], out_v[-1] = sa, s00
+    for i in range(n - 2, -1, -1):
+        h = tl[i + 1] - tl[i]
+        f00, f01, f11 = pf[i]
+        q00, q01, q11 = pp[i + 1]
+        det = q00 * q11 - q01 * q01
+        if det <= 0.0:
+            out[i], out_v[i] = xs[i][0], f00
+            sa, sb, s00, s01, s11 = xs[i][0], xs[i][1], f00, f01, f11
+            continue
+        # C = P_f F^T P_p^-1, F = [[1, h], [0, 1]]
+        m00, m01 = f00 + h * f01, f01
+        m10, m11 = f01 + h * f11, f11
+        i00, i01, i11 = q11 / det, -q01 / det, q00 / det
+        c00, c01 = m00 * i00 + m01 * i01, m00 * i01 + m01 * i11
+        c10, c11 = m10 * i00 + m11 * i01, m10 * i01 + m11 * i11
+        pa, pb = xp_[i + 1]
+        da, db = sa - pa, sb - pb
+        xa, xb = xs[i][0] + c00 * da + c01 * db, xs[i][1] + c10 * da + c11 * db
+        e00, e01, e11 = s00 - q00, s01 - q01, s11 - q11
+        n00 = f00 + c00 * (c00 * e00 + c01 * e01) + c01 * (c00 * e01 + c01 * e11)
+        n01 = f01 + c00 * (c10 * e00 + c11 * e01) + c01 * (c10 * e01 + c11 * e11)
+        n11 = f11 + c10 * (c10 * e00 + c11 * e01) + c11 * (c10 * e01 + c11 * e11)
+        sa, sb, s00, s01, s11 = xa, xb, n00, n01, n11
+        out[i], out_v[i] = xa, max(n00, 0.0)
+    return out, out_v, loglik
+
+
+def _sensor_geometry(arm):
+    """Per sensor: origin minus shoulder centre at q = 0 [m] and frame rotation at q = 0 (base frame)."""
+    data = arm.forward(np.zeros(7))
+    s = np.asarray(arm.shoulder_position, dtype=float)
+    out = []
+    for sensor in arm.accelerometers:
+        placement = data.oMf[sensor.frame_id]
+        out.append((np.array(placement.translation) - s, np.array(placement.rotation)))
+    return out
+
+
+class _Track:
+    """Per-sample quantities of a recording that do not depend on the swivel angle (base frame)."""
+
+    def __init__(self, arm, recording: Recording, initial: np.ndarray | None) -> None:
+        G = geometry(arm)
+        n = len(recording)
+        self.t = recording.t
+        self.valid = ~recording.missing
+        self.rot = recording.hand_rotation()
+        self.pos = recording.hand_position
+        self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], self.pos, np.nan), self.rot)
+        self.n = np.full((n, 3), np.nan)
+        lowest = np.full((n, 3), np.nan)
+        ci = np.flatnonzero(self.valid)
+        if ci.size:
+            wt = self.wrist[ci].T.copy()
+            circ = circle_kernel(VECTOR, G, wt[0], wt[1], wt[2])
+            self.n[ci] = np.column_stack(circ["n"])
+            lowest[ci] = np.column_stack(circ["xu"])
+        self.x_ref = transport_reference(self.n, lowest)
+        self.y_ref = np.cross(self.n, self.x_ref)
+        # the shoulder rotation does not depend on the decomposition chosen: no sequential choices needed
+        centre = np.broadcast_to(np.asarray(G.centre), (n, 7))
+        q0, _ = angles_from_swivel(arm, np.where(self.valid[:, None], self.wrist, np.nan), self.x_ref, self.rot,
+                                   previous=centre)  # fmt: skip
+        axes = np.array([np.asarray(b) for b in G.b[:3]])
+        s0 = shoulder_rotations(axes, np.nan_to_num(q0[:, :3]))
+        g = np.asarray(arm.gravity, dtype=float)
+        self.gravity = g
+        self.z, self.u = [], []
+        for (d, r0), f in zip(_sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
+            self.u.append(s0 @ d)
+            self.z.append(np.einsum("nij,jk,nk->ni", s0, r0, f))
+        dt = float(np.median(np.diff(self.t))) if n > 1 else 0.01
+        self.dt = dt
+        self.rate = 1.0 / dt
+        self.runs = _runs(self.valid, self.t, dt)
+        self.psd: list[float | None] = [None] * len(self.runs)
+
+
+def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
+    """Elbow directions [base frame] at swivel ``psi`` [rad] from the transported reference, (N, 3)."""
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    return c * tr.x_ref + s * tr.y_ref
+
+
+def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
+             block: float = 0.02, passes: int = 3, accel_noise=None, pose_noise=None) -> Estimate:
+    """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
+
+    Args:
+        arm: The arm model.
+        recording: Hand poses (base frame) and accelerometer readings (sensor frames).
+        initial: Optional configuration [rad], shape (7,): the reference for
+            the closed form's discrete choices at the first sample.
+        bins: Swivel angles of the global stage (default 72: 5°).
+        block: Block length of the global stage [s].
+        passes: Passes of the local stage.
+        accel_noise: Optional accelerometer preset (prior on the residual level).
+        pose_noise: Optional hand-pose preset (prior on the position noise).
+
+    Returns:
+        The estimate (see the module docstring for ``std`` and ``extra``).
+    """
+    t_start = time.perf_counter()
+    opts = RobustOptions(bins, block, passes, accel_noise, pose_noise)
+    init = _check_initial(arm, initial)
+    n = len(recording)
+    tr = _Track(arm, recording, init)
+    valid = tr.valid
+    k = opts.bins
+    grid = np.arange(k) * (2.0 * math.pi / k)
+    bin_width = 2.0 * math.pi / k
+    g = float(np.linalg.norm(tr.gravity))
+    psi = np.full(n, np.nan)
+    psi_var = np.full(n, np.nan)
+    sigma2 = float("nan")
+    pos_std = 0.0
+    if tr.runs:
+        # ---- noise of the hand position → derivative window
+        pos_std, n_pos = _position_noise(tr.wrist, tr.runs)
+        pos_std = math.sqrt(max(_combine(pos_std**2, n_pos, opts.pose_prior), 0.0))
+        lever = max(float(np.linalg.norm(d)) for d, _ in _sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
+        window = _window(tr.rate, pos_std, lever)
+        # ---- global stage
+        u2 = _motion_terms(tr, window)
+        wq = grid_terms(tr.z, u2, tr.n, tr.gravity)
+        sq = np.maximum(wq @ grid_basis(grid), 0.0)
+        ok = np.flatnonzero(valid & np.all(np.isfinite(sq), axis=1))
+        best = np.min(sq[ok], axis=1) if ok.size else np.array([1.0])
+        sigma2 = _combine(float(np.median(best)) / (6.0 * 0.891), ok.size, opts.accel_prior)
+        floor = (g * bin_width) ** 2
+        nll = 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (sigma2 + floor)))
+        nll[~np.isfinite(nll)] = 0.0
+        nll[~valid] = 0.0
+        # blocks
+        per = max(1, int(round(opts.block * tr.rate)))
+        starts = np.arange(0, n, per)
+        block_ll = -np.add.reduceat(nll, starts, axis=0)
+        block_ll += _limit_prior(arm, tr, starts, per, k)
+        tb = tr.t[starts]
+        gaps = np.concatenate([[0.0], np.diff(tb)])
+        path = _viterbi(block_ll, gaps, k, bin_width)
+        psi_blocks = np.unwrap(grid[path])
+        psi = np.repeat(psi_blocks, per)[:n]
+        # ---- local stage
+        for it in range(opts.passes):
+            if it == 0:
+                window, u2, wq = _select_window(tr, psi, window, u2, wq)
+            elif SWIVEL_MOTION:
+                wq = _select_swivel_motion(tr, psi, window, u2, wq)
+            psi, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, it == opts.passes - 1)
+    # ---- angles from the closed form
+    direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
+    wrist = np.where(valid[:, None], tr.wrist, np.nan)
+    q, status = angles_from_swivel(arm, wrist, direction, tr.rot, previous=init)
+    std = None
+    if np.any(np.isfinite(psi_var)):
+        eps = 1e-4
+        ref = np.where(np.isfinite(q), q, 0.0)
+        q_eps, _ = angles_from_swivel(arm, wrist, _directions(tr, np.where(np.isfinite(psi), psi + eps, 0.0)), tr.rot,
+                                      previous=ref)  # fmt: skip
+        dq = np.angle(np.exp(1j * (q_eps - q))) / eps
+        std = np.abs(dq) * np.sqrt(np.where(np.isfinite(psi_var), psi_var, np.nan))[:, None]
+    res_mm, res_deg = _hand_residual(arm, q, recording)
+    total = time.perf_counter() - t_start
+    return Estimate(
+        t=recording.t.copy(),
+        q=q,
+        status=status,
+        joint_names=arm.joint_names,
+        method="robust",
+        std=std,
+        timing={"total": total, "per_sample": total / max(n, 1)},
+        extra={
+            "swivel": psi,
+            "swivel_std": np.sqrt(psi_var),
+            "hand_residual_mm": res_mm,
+            "hand_residual_deg": res_deg,
+            "noise_std": np.array([math.sqrt(sigma2) if sigma2 == sigma2 else np.nan, pos_std]),
+        },
+    )
+
+
+def _motion_terms(tr: _Track, window: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per sensor, second time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s², base frame] (fit ``window`` samples)."""
+    out = []
+    for u in tr.u:
+        nu = np.cross(tr.n, u)
+        pu = np.einsum("ni,ni->n", tr.n, u)[:, None] * tr.n
+        d2 = second_derivative(np.hstack([u, nu, pu]), tr.runs, window, tr.dt)
+        out.append((d2[:, 0:3], d2[:, 3:6], d2[:, 6:9]))
+    return out
+
+
+def _residual_level(tr: _Track, wq: np.ndarray, psi: np.ndarray) -> float:
+    """Median squared accelerometer residual near the path [m²/s⁴] (to compare motion models)."""
+    _, res, _ = _local_measurement(wq, psi)
+    ok = tr.valid & np.isfinite(res)
+    return float(np.median(res[ok])) if np.any(ok) else math.inf
+
+
+def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
+    """The derivative window (no shorter than the noise allows) whose motion terms explain the accelerometers best.
+
+    The accelerometers see the upper arm's real motion; the hand pose may be
+    filtered or noisier than it looks, so the window is chosen by the data:
+    the one with the smallest median residual along the global stage's path.
+    """
+    best = (_residual_level(tr, wq, psi), window, u2, wq)
+    for span in WINDOWS:
+        w = max(5, int(round(span * tr.rate)) | 1)
+        if w <= window:
+            continue
+        u2w = _motion_terms(tr, w)
+        wqw = grid_terms(tr.z, u2w, tr.n, tr.gravity)
+        level = _residual_level(tr, wqw, psi)
+        if level < best[0]:
+            best = (level, w, u2w, wqw)
+    return best[1], best[2], best[3]
+
+
+def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq):
+    """Add the acceleration of the swivel's own motion along the path when it explains the data better."""
+    best = (_residual_level(tr, wq, psi), wq)
+    for factor in (1, 2, 3):
+        wqf = grid_terms(tr.z, u2, tr.n, tr.gravity, _swivel_motion(tr, u2, psi, window * factor))
+        level = _residual_level(tr, wqf, psi)
+        if level < best[0]:
+            best = (level, wqf)
+    return best[1]
+
+
+def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[np.ndarray]:
+    """Per sensor, the part of its acceleration due to the swivel's own motion along ``psi(t)`` [m/s², base frame]."""
+    c, s = np.cos(psi), np.sin(psi)
+    out = []
+    for u, (uu, nu, pu) in zip(tr.u, u2):
+        full = second_derivative(rotate_about(tr.n, u, c, s), tr.runs, window | 1, tr.dt)
+        const = c[:, None] * uu + s[:, None] * nu + (1.0 - c)[:, None] * pu
+        out.append(np.nan_to_num(full - const))
+    return out
+
+
+def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.ndarray:
+    """Soft joint-limit log-prior of every grid angle at every block, (blocks, k)."""
+    kl = 24 if k % 24 == 0 else k
+    every = max(1, int(round(0.04 / (per * tr.dt))))
+    sub = starts[::every]
+    idx = sub[tr.valid[sub]]
+    out = np.zeros((starts.shape[0], k))
+    if idx.size == 0:
+        return out
+    coarse = np.arange(kl) * (2.0 * math.pi / kl)
+    rows = np.repeat(idx, kl)
+    ang = np.tile(coarse, idx.size)
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    dirs = c * tr.x_ref[rows] + s * tr.y_ref[rows]
+    G = geometry(arm)
+    centre = np.broadcast_to(np.asarray(G.centre), (rows.size, 7))
+    q, _ = angles_from_swivel(arm, tr.wrist[rows], dirs, tr.rot[rows], previous=centre)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    viol = np.sum(np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0), axis=1)
+    viol = np.where(np.isfinite(viol), viol, 0.0).reshape(idx.size, kl)
+    lp = -0.5 * (viol / LIMIT_STD) ** 2
+    if kl != k:
+        fine = np.arange(k) * (2.0 * math.pi / k) / (2.0 * math.pi / kl)
+        i0 = np.floor(fine).astype(int) % kl
+        fr = fine - np.floor(fine)
+        lp = (1 - fr) * lp[:, i0] + fr * lp[:, (i0 + 1) % kl]
+    # each block takes the prior of the nearest evaluated block
+    pos = np.searchsorted(idx, starts)
+    left = np.clip(pos - 1, 0, idx.size - 1)
+    right = np.clip(pos, 0, idx.size - 1)
+    near = np.where(np.abs(idx[left] - starts) <= np.abs(idx[right] - starts), left, right)
+    return lp[near] * per
+
+
+def _local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum of each sample's squared accelerometer residual near ``psi`` (fine local grid, parabolic).
+
+    Args:
+        wq: Quadratic-form coefficients of :func:`~armik_pin.solvers.swivel_grid.grid_terms`, (N, 6).
+        psi: Current swivel angles [rad], (N,).
+
+    Returns:
+        (angle of the minimum [rad], squared residual there [m²/s⁴], half the curvature [m²/s⁴/rad²]), each (N,).
+    """
+    offs = np.linspace(-LOCAL_SPAN, LOCAL_SPAN, 2 * LOCAL_STEPS + 1)
+    ang = np.where(np.isfinite(psi), psi, 0.0)[:, None] + offs[None, :]
+    c, s = np.cos(ang), np.sin(ang)
+    f = (wq[:, 0:1] * c * c + wq[:, 1:2] * s * s + wq[:, 2:3] + 2 * wq[:, 3:4] * c * s
+         + 2 * wq[:, 4:5] * c + 2 * wq[:, 5:6] * s)  # fmt: skip
+    j = np.clip(np.argmin(f, axis=1), 1, offs.size - 2)
+    rows = np.arange(f.shape[0])
+    fm, f0, fp = f[rows, j - 1], f[rows, j], f[rows, j + 1]
+    h = offs[1] - offs[0]
+    curv = (fp - 2 * f0 + fm) / (h * h)
+    shift = np.clip(np.where(curv > 0, 0.5 * (fm - fp) / np.maximum(curv, 1e-300), 0.0), -h, h)
+    z = ang[rows, j] + shift
+    res = np.maximum(f0 - 0.5 * curv * shift * shift, 0.0)
+    return z, res, np.maximum(0.5 * curv, 0.0)
+
+
+def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions, final: bool):
+    """One pass of the local stage: a measurement of psi per sample near the path, then the smoother.
+
+    Returns:
+        (smoothed swivel [rad], its variance [rad²] (final pass; else NaN), residual variance [m²/s⁴]).
+    """
+    z, res, radius = _local_measurement(wq, psi)
+    ok = tr.valid & np.isfinite(res) & np.isfinite(z)
+    data_var = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else 1.0
+    sigma2 = _combine(data_var, int(ok.sum()), opts.accel_prior)
+    sigma2 = max(sigma2, 1e-10)
+    weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / sigma2)
+    var = np.where(ok & (radius > 0), sigma2 / np.maximum(weight * radius, 1e-300), np.inf)
+    z = np.where(ok, z, np.nan)
+    out = np.full(psi.shape, np.nan)
+    out_v = np.full(psi.shape, np.nan)
+    weight_z = np.where(np.isfinite(var), 1.0 / var, 0.0)
+    for r, (a, b) in enumerate(tr.runs):
+        if tr.psd[r] is None:  # the first pass: the process noise of most likelihood
+            best = max(PROCESS_PSD, key=lambda q: _banded_smooth(z[a:b], weight_z[a:b], tr.dt, q)[1])
+            tr.psd[r] = best
+        if final:
+            out[a:b], out_v[a:b], _ = _rts(z[a:b], var[a:b], tr.t[a:b], tr.psd[r], float(psi[a]))
+        else:
+            out[a:b] = _banded_smooth(z[a:b], weight_z[a:b], tr.dt, tr.psd[r])[0]
+    return out, out_v, sigma2
+
+
+def _hand_residual(arm, q: np.ndarray, recording: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """Hand position [mm] and orientation [deg] error of FK(q) against the measured hand pose (base frame)."""
+    axes, points, r0, p0 = _hand_chain(arm)
+    ok = np.all(np.isfinite(q), axis=1)
+    rot, pos = poe_poses(axes, points, np.where(ok[:, None], q, 0.0), r0, p0)
+    mm = 1e3 * np.linalg.norm(pos - recording.hand_position, axis=1)
+    err = np.einsum("nji,njk->nik", rot, recording.hand_rotation())
+    cos = np.clip(0.5 * (np.trace(err, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    deg = np.degrees(np.arccos(cos))
+    mm[~ok] = np.nan
+    deg[~ok] = np.nan
+    return mm, deg
+
+
+def _hand_chain(arm):
+    """Joint axes and axis points at q = 0, and the hand frame at q = 0 (base frame), from Pinocchio."""
+    points, axes = arm.joint_axes(np.zeros(7))
+    axes = np.array([a / np.linalg.norm(a) for a in axes])
+    hand = arm.hand_pose(np.zeros(7))
+    return axes, points, np.array(hand.rotation), np.array(hand.translation)
+
+
+ESTIMATE_OPTIONS = option_names(estimate, exclude=("arm", "recording", "initial"))
