@@ -103,6 +103,7 @@ __all__ = [
     "elbow_height",
     "estimate",
     "height_noise_gain",
+    "solve_swivel_sample",
     "swivel_circle",
     "wrist_from_hand",
 ]
@@ -1748,3 +1749,24 @@ def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_
             flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
     status = np.array([_status(int(f)) for f in range(64)])[flags]
     return q_out, status
+
+
+def solve_swivel_sample(G: Geometry, circ: dict, direction, rot, ref, singular_tolerance: float = SINGULAR_TOLERANCE):
+    """Closed-form angles of one sample for a given elbow direction (plain floats, streaming use).
+
+    The scalar twin of :func:`angles_from_swivel` (the same kernels and choices).
+
+    Args:
+        G: The arm's constants (:func:`~armik_pin.solvers.swivel.geometry`).
+        circ: The sample's swivel circle (``circle_kernel(SCALAR, G, *wrist)``, base frame).
+        direction: Elbow direction (3 floats, base frame; projected on the circle's plane).
+        rot: Hand rotation base ← hand, 9 floats row-major.
+        ref: Reference angles [rad] (7 floats) for the free choices (the previous sample's).
+        singular_tolerance: See :class:`AnalyticEstimator`.
+
+    Returns:
+        (q: 7-tuple [rad], shoulder singular: bool, distal singular: bool).
+    """
+    m = transport_kernel(SCALAR, circ, *direction)
+    sol = _solve_scalar(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, singular_tolerance)
+    return sol[0], bool(sol[4]), bool(sol[5])

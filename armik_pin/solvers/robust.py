@@ -62,6 +62,7 @@ residual level [m/s²] and hand position noise [m], shape (2,)).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -89,7 +90,7 @@ from .swivel_grid import (
 
 import os
 MODE = os.environ.get('ARMIK_MODE', 'grid')
-SWIVEL_MOTION = int(os.environ.get('ARMIK_SM', '1'))
+SWIVEL_MOTION = int(os.environ.get('ARMIK_SM', '0'))
 SWIVEL_WINDOW = int(os.environ.get('ARMIK_SW', '1'))
 __all__ = ["estimate", "RobustOptions"]
 
@@ -101,6 +102,12 @@ PRIOR_WEIGHT = 50.0
 
 #: Soft joint-limit prior: standard deviation of a limit violation [rad].
 LIMIT_STD = 0.1
+
+#: Swivel angles at which the closed form's limit violation is evaluated (interpolated between).
+LIMIT_BINS = 24
+
+#: Period [s] of the limit prior's evaluation in the offline global stage.
+LIMIT_PERIOD = 0.04
 
 #: Probability per block that the swivel jumps anywhere on the circle (re-acquisition).
 JUMP_PROBABILITY = 1e-3
@@ -117,9 +124,11 @@ WINDOWS = (0.05, 0.07, 0.1, 0.14, 0.2)
 #: Process noise densities of the swivel's acceleration tried by the smoother [rad²/s³].
 PROCESS_PSD = (0.3, 3.0, 30.0, 300.0, 3000.0)
 
-#: Half width [rad] and steps of the local grid of the local stage.
-LOCAL_SPAN = 0.15
-LOCAL_STEPS = 15
+#: The local stage's search: at most this far from the global path [rad], steps of at most
+#: :data:`LOCAL_STEP` [rad], :data:`LOCAL_NEWTON` Newton steps.
+LOCAL_SPAN = 0.3
+LOCAL_STEP = 0.1
+LOCAL_NEWTON = 4
 
 #: A time step longer than this many median steps breaks the track into runs.
 GAP_FACTOR = 3.0
@@ -136,7 +145,7 @@ class RobustOptions:
         pose_noise: Optional hand-pose preset (object or name), a prior on the position noise.
     """
 
-    def __init__(self, bins: int = 72, block: float = 0.02, passes: int = 3,
+    def __init__(self, bins: int = 72, block: float = 0.04, passes: int = 3,
                  accel_noise: AccelerometerNoise | str | None = None,
                  pose_noise: PoseNoise | str | None = None) -> None:
         if not isinstance(bins, (int, np.integer)) or isinstance(bins, bool) or bins < 12:
@@ -237,17 +246,53 @@ def _window(rate: float, pos_std: float, lever: float) -> int:
     return best
 
 
-def _circulant_log_transition(k: int, width: float) -> np.ndarray:
-    """Log transition matrix between the grid angles: wrapped normal of ``width`` [rad] plus a jump floor."""
-    step = 2.0 * math.pi / k
-    d = np.arange(k) * step
-    d = np.minimum(d, 2.0 * math.pi - d)
-    p = np.exp(-0.5 * (d / width) ** 2)
-    p /= p.sum()
-    p = (1.0 - JUMP_PROBABILITY) * p + JUMP_PROBABILITY / k
-    row = np.log(p)
-    idx = (np.arange(k)[None, :] - np.arange(k)[:, None]) % k
-    return row[idx]
+@functools.lru_cache(maxsize=256)
+def transition_band(k: int, key: int, bin_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Banded log transition of the global stage for a random-walk width of ``key / 4`` bins.
+
+    Returns:
+        (source index of every (target, offset), shape (k, offsets); the log
+        probability of each offset, shape (offsets,)): a wrapped normal of that
+        width, cut at three widths, mixed with a jump anywhere of probability
+        :data:`JUMP_PROBABILITY` (the jump beyond the band is added by
+        :func:`max_product_step`).
+    """
+    wk = max(key, 1) * 0.25 * bin_width
+    half = min(k // 2, int(math.ceil(3.0 * wk / bin_width)))
+    offs = np.arange(-half, half + 1)
+    p = np.exp(-0.5 * (offs * bin_width / wk) ** 2)
+    p = (1.0 - JUMP_PROBABILITY) * p / p.sum() + JUMP_PROBABILITY / k
+    idx = (np.arange(k)[:, None] + offs[None, :]) % k
+    idx.setflags(write=False)
+    return idx, np.log(p)
+
+
+def band_key(gap: float, bin_width: float) -> int:
+    """Cache key of :func:`transition_band` for a time ``gap`` [s] between blocks."""
+    return int(round(max(0.75 * bin_width, SWIVEL_RATE * gap) / (0.25 * bin_width)))
+
+
+def max_product_step(delta: np.ndarray, band: tuple[np.ndarray, np.ndarray], k: int) -> tuple[np.ndarray, np.ndarray]:
+    """One max-product step on the circle: best predecessor score and index of every grid angle.
+
+    Args:
+        delta: Log scores of the previous block, (k,).
+        band: From :func:`transition_band`.
+        k: Grid size.
+
+    Returns:
+        (scores before this block's likelihood (k,), predecessor index (k,)).
+    """
+    idx, logp = band
+    cols = np.arange(k)
+    scores = delta[idx] + logp
+    o = np.argmax(scores, axis=1)
+    best = scores[cols, o]
+    src = idx[cols, o]
+    j = int(np.argmax(delta))
+    jump = delta[j] + math.log(JUMP_PROBABILITY / k)
+    take = jump > best
+    return np.where(take, jump, best), np.where(take, j, src)
 
 
 def _viterbi(ll: np.ndarray, gaps: np.ndarray, k: int, bin_width: float) -> np.ndarray:
@@ -260,39 +305,14 @@ def _viterbi(ll: np.ndarray, gaps: np.ndarray, k: int, bin_width: float) -> np.n
         bin_width: Grid spacing [rad].
 
     Returns:
-        Grid index per block, (blocks,). The motion model is a wrapped normal
-        random walk of width ``max(0.75 bin, SWIVEL_RATE * gap)`` plus a jump
-        anywhere with probability :data:`JUMP_PROBABILITY`; transitions
-        within three widths are evaluated as a band (the rest of the normal
-        is below the jump floor).
+        Grid index per block, (blocks,). Motion model: see :func:`transition_band`.
     """
     nb = ll.shape[0]
     back = np.empty((nb, k), dtype=np.int64)
-    cols = np.arange(k)
-    cache: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
-    log_jump = math.log(JUMP_PROBABILITY / k)
     delta = ll[0] - ll[0].max()
     for b in range(1, nb):
-        width = max(0.75 * bin_width, SWIVEL_RATE * gaps[b])
-        key = int(round(width / (0.25 * bin_width)))
-        band = cache.get(key)
-        if band is None:
-            wk = key * 0.25 * bin_width
-            half = min(k // 2, int(math.ceil(3.0 * wk / bin_width)))
-            offs = np.arange(-half, half + 1)
-            p = np.exp(-0.5 * (offs * bin_width / wk) ** 2)
-            p = (1.0 - JUMP_PROBABILITY) * p / p.sum() + JUMP_PROBABILITY / k
-            band = cache[key] = ((cols[:, None] + offs[None, :]) % k, np.log(p), half)
-        idx, logp, _ = band
-        scores = delta[idx] + logp  # (k, offsets): from idx[k, o] to k
-        o = np.argmax(scores, axis=1)
-        best = scores[cols, o]
-        src = idx[cols, o]
-        j = int(np.argmax(delta))
-        jump = delta[j] + log_jump
-        take = jump > best
-        back[b] = np.where(take, j, src)
-        delta = np.where(take, jump, best) + ll[b]
+        pred, back[b] = max_product_step(delta, transition_band(k, band_key(gaps[b], bin_width), bin_width), k)
+        delta = pred + ll[b]
         delta -= delta.max()
     path = np.empty(nb, dtype=np.int64)
     path[-1] = int(np.argmax(delta))
@@ -417,7 +437,7 @@ def _rts(z: np.ndarray, var: np.ndarray, t: np.ndarray, psd: float, x0: float) -
     return out, out_v, loglik
 
 
-def _sensor_geometry(arm):
+def sensor_geometry(arm):
     """Per sensor: origin minus shoulder centre at q = 0 [m] and frame rotation at q = 0 (base frame)."""
     data = arm.forward(np.zeros(7))
     s = np.asarray(arm.shoulder_position, dtype=float)
@@ -458,7 +478,7 @@ class _Track:
         g = np.asarray(arm.gravity, dtype=float)
         self.gravity = g
         self.z, self.u = [], []
-        for (d, r0), f in zip(_sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
+        for (d, r0), f in zip(sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
             self.u.append(s0 @ d)
             self.z.append(np.einsum("nij,jk,nk->ni", s0, r0, f))
         dt = float(np.median(np.diff(self.t))) if n > 1 else 0.01
@@ -475,7 +495,7 @@ def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
 
 
 def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
-             block: float = 0.02, passes: int = 3, accel_noise=None, pose_noise=None) -> Estimate:
+             block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None) -> Estimate:
     """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
 
     Args:
@@ -510,7 +530,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         # ---- noise of the hand position → derivative window
         pos_std, n_pos = _position_noise(tr.wrist, tr.runs)
         pos_std = math.sqrt(max(_combine(pos_std**2, n_pos, opts.pose_prior), 0.0))
-        lever = max(float(np.linalg.norm(d)) for d, _ in _sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
+        lever = max(float(np.linalg.norm(d)) for d, _ in sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
         window = _window(tr.rate, pos_std, lever)
         # ---- global stage
         u2 = _motion_terms(tr, window)
@@ -534,11 +554,12 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         psi_blocks = np.unwrap(grid[path])
         psi = np.repeat(psi_blocks, per)[:n]
         # ---- local stage
+        factor = None
         for it in range(opts.passes):
             if it == 0:
                 window, u2, wq = _select_window(tr, psi, window, u2, wq)
             elif SWIVEL_MOTION:
-                wq = _select_swivel_motion(tr, psi, window, u2, wq)
+                factor, wq = _select_swivel_motion(tr, psi, window, u2, wq, factor)
             psi, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, it == opts.passes - 1)
     # ---- angles from the closed form
     direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
@@ -585,7 +606,7 @@ def _motion_terms(tr: _Track, window: int) -> list[tuple[np.ndarray, np.ndarray,
 
 def _residual_level(tr: _Track, wq: np.ndarray, psi: np.ndarray) -> float:
     """Median squared accelerometer residual near the path [m²/s⁴] (to compare motion models)."""
-    _, res, _ = _local_measurement(wq, psi)
+    _, res, _ = local_measurement(wq, psi)
     ok = tr.valid & np.isfinite(res)
     return float(np.median(res[ok])) if np.any(ok) else math.inf
 
@@ -610,15 +631,27 @@ def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
     return best[1], best[2], best[3]
 
 
-def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq):
-    """Add the acceleration of the swivel's own motion along the path when it explains the data better."""
-    best = (_residual_level(tr, wq, psi), wq)
-    for factor in (1, 2, 3):
-        wqf = grid_terms(tr.z, u2, tr.n, tr.gravity, _swivel_motion(tr, u2, psi, window * factor))
+def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq, factor: int | None):
+    """Add the acceleration of the swivel's own motion along the path when it explains the data better.
+
+    Its derivative window (``factor`` times the motion window, 0: not added)
+    is chosen on the first call by the median residual and kept after.
+
+    Returns:
+        (the factor, the quadratic-form coefficients to use).
+    """
+    def terms(f):
+        return wq if f == 0 else grid_terms(tr.z, u2, tr.n, tr.gravity, _swivel_motion(tr, u2, psi, window * f))
+
+    if factor is not None:
+        return factor, terms(factor)
+    best = (_residual_level(tr, wq, psi), 0, wq)
+    for f in (1, 2, 3):
+        wqf = terms(f)
         level = _residual_level(tr, wqf, psi)
         if level < best[0]:
-            best = (level, wqf)
-    return best[1]
+            best = (level, f, wqf)
+    return best[1], best[2]
 
 
 def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[np.ndarray]:
@@ -632,33 +665,53 @@ def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[np.ndar
     return out
 
 
+def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray, rot: np.ndarray,
+                    k: int) -> np.ndarray:
+    """Soft joint-limit log-prior of ``k`` swivel angles at given samples.
+
+    The closed form is evaluated at :data:`LIMIT_BINS` angles (or ``k`` when
+    it does not divide it) and interpolated on the circle; the prior is
+    ``-½ (violation / LIMIT_STD)²`` with the violation [rad] of the solution
+    the closed form picks (the smaller one).
+
+    Args:
+        arm: The arm model.
+        wrist: Wrist centres [m], (M, 3); x_ref, y_ref: swivel basis, (M, 3); rot: hand rotations, (M, 3, 3) (base frame).
+        k: Grid size.
+
+    Returns:
+        Log-prior, shape (M, k) (0 where the closed form has no solution).
+    """
+    m = wrist.shape[0]
+    kl = LIMIT_BINS if k % LIMIT_BINS == 0 else k
+    coarse = np.arange(kl) * (2.0 * math.pi / kl)
+    rows = np.repeat(np.arange(m), kl)
+    ang = np.tile(coarse, m)
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    dirs = c * x_ref[rows] + s * y_ref[rows]
+    centre = np.broadcast_to(np.asarray(geometry(arm).centre), (rows.size, 7))
+    q, _ = angles_from_swivel(arm, wrist[rows], dirs, rot[rows], previous=centre)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    viol = np.sum(np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0), axis=1)
+    viol = np.where(np.isfinite(viol), viol, 0.0).reshape(m, kl)
+    lp = -0.5 * (viol / LIMIT_STD) ** 2
+    if kl != k:
+        fine = np.arange(k) * (kl / k)
+        i0 = np.floor(fine).astype(int) % kl
+        fr = fine - np.floor(fine)
+        lp = (1 - fr) * lp[:, i0] + fr * lp[:, (i0 + 1) % kl]
+    return lp
+
+
 def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.ndarray:
-    """Soft joint-limit log-prior of every grid angle at every block, (blocks, k)."""
-    kl = 24 if k % 24 == 0 else k
-    every = max(1, int(round(0.04 / (per * tr.dt))))
+    """Limit log-prior of every grid angle at every block (evaluated every ~40 ms, nearest in time), (blocks, k)."""
+    every = max(1, int(round(LIMIT_PERIOD / (per * tr.dt))))
     sub = starts[::every]
     idx = sub[tr.valid[sub]]
     out = np.zeros((starts.shape[0], k))
     if idx.size == 0:
         return out
-    coarse = np.arange(kl) * (2.0 * math.pi / kl)
-    rows = np.repeat(idx, kl)
-    ang = np.tile(coarse, idx.size)
-    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    dirs = c * tr.x_ref[rows] + s * tr.y_ref[rows]
-    G = geometry(arm)
-    centre = np.broadcast_to(np.asarray(G.centre), (rows.size, 7))
-    q, _ = angles_from_swivel(arm, tr.wrist[rows], dirs, tr.rot[rows], previous=centre)
-    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
-    viol = np.sum(np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0), axis=1)
-    viol = np.where(np.isfinite(viol), viol, 0.0).reshape(idx.size, kl)
-    lp = -0.5 * (viol / LIMIT_STD) ** 2
-    if kl != k:
-        fine = np.arange(k) * (2.0 * math.pi / k) / (2.0 * math.pi / kl)
-        i0 = np.floor(fine).astype(int) % kl
-        fr = fine - np.floor(fine)
-        lp = (1 - fr) * lp[:, i0] + fr * lp[:, (i0 + 1) % kl]
-    # each block takes the prior of the nearest evaluated block
+    lp = limit_log_prior(arm, tr.wrist[idx], tr.x_ref[idx], tr.y_ref[idx], tr.rot[idx], k)
     pos = np.searchsorted(idx, starts)
     left = np.clip(pos - 1, 0, idx.size - 1)
     right = np.clip(pos, 0, idx.size - 1)
@@ -666,30 +719,35 @@ def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.nd
     return lp[near] * per
 
 
-def _local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum of each sample's squared accelerometer residual near ``psi`` (fine local grid, parabolic).
+def local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum of each sample's squared accelerometer residual near ``psi`` (Newton on the quadratic form).
+
+    ``f(psi) = W @ [C², S², 1, 2CS, 2C, 2S]``; Newton steps from ``psi``,
+    each at most :data:`LOCAL_STEP` [rad] and within :data:`LOCAL_SPAN` of
+    the start (a gradient step where the curvature is not positive).
 
     Args:
-        wq: Quadratic-form coefficients of :func:`~armik_pin.solvers.swivel_grid.grid_terms`, (N, 6).
-        psi: Current swivel angles [rad], (N,).
+        wq: Quadratic-form coefficients of :func:`~armik_pin.solvers.swivel_grid.grid_terms`, (N, 6) or (6,).
+        psi: Current swivel angles [rad], (N,) or scalar.
 
     Returns:
-        (angle of the minimum [rad], squared residual there [m²/s⁴], half the curvature [m²/s⁴/rad²]), each (N,).
+        (angle of the minimum [rad], squared residual there [m²/s⁴], half the curvature [m²/s⁴/rad²]).
     """
-    offs = np.linspace(-LOCAL_SPAN, LOCAL_SPAN, 2 * LOCAL_STEPS + 1)
-    ang = np.where(np.isfinite(psi), psi, 0.0)[:, None] + offs[None, :]
-    c, s = np.cos(ang), np.sin(ang)
-    f = (wq[:, 0:1] * c * c + wq[:, 1:2] * s * s + wq[:, 2:3] + 2 * wq[:, 3:4] * c * s
-         + 2 * wq[:, 4:5] * c + 2 * wq[:, 5:6] * s)  # fmt: skip
-    j = np.clip(np.argmin(f, axis=1), 1, offs.size - 2)
-    rows = np.arange(f.shape[0])
-    fm, f0, fp = f[rows, j - 1], f[rows, j], f[rows, j + 1]
-    h = offs[1] - offs[0]
-    curv = (fp - 2 * f0 + fm) / (h * h)
-    shift = np.clip(np.where(curv > 0, 0.5 * (fm - fp) / np.maximum(curv, 1e-300), 0.0), -h, h)
-    z = ang[rows, j] + shift
-    res = np.maximum(f0 - 0.5 * curv * shift * shift, 0.0)
-    return z, res, np.maximum(0.5 * curv, 0.0)
+    a1, a2, a3, a4, a5, a6 = (wq[..., i] for i in range(6))
+    start = np.where(np.isfinite(psi), psi, 0.0)
+    x = start
+    for _ in range(LOCAL_NEWTON):
+        c, s = np.cos(x), np.sin(x)
+        cc, ss, cs = c * c, s * s, c * s
+        d1 = 2.0 * ((a2 - a1) * cs + a4 * (cc - ss) - a5 * s + a6 * c)
+        d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
+        step = np.where(d2 > 0, -d1 / np.where(d2 > 0, d2, 1.0), -np.sign(d1) * LOCAL_STEP)
+        x = np.clip(x + np.clip(step, -LOCAL_STEP, LOCAL_STEP), start - LOCAL_SPAN, start + LOCAL_SPAN)
+    c, s = np.cos(x), np.sin(x)
+    cc, ss, cs = c * c, s * s, c * s
+    f = a1 * cc + a2 * ss + a3 + 2.0 * a4 * cs + 2.0 * a5 * c + 2.0 * a6 * s
+    d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
+    return x, np.maximum(f, 0.0), np.maximum(0.5 * d2, 0.0)
 
 
 def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions, final: bool):
@@ -698,7 +756,7 @@ def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions
     Returns:
         (smoothed swivel [rad], its variance [rad²] (final pass; else NaN), residual variance [m²/s⁴]).
     """
-    z, res, radius = _local_measurement(wq, psi)
+    z, res, radius = local_measurement(wq, psi)
     ok = tr.valid & np.isfinite(res) & np.isfinite(z)
     data_var = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else 1.0
     sigma2 = _combine(data_var, int(ok.sum()), opts.accel_prior)

@@ -1,0 +1,273 @@
+"""Streaming form of the default method: :class:`RobustEstimator`, one sample at a time.
+
+The same measurement model and global search as :func:`armik_pin.solvers.robust.estimate`
+(see that module), causal:
+
+* every sample, the squared accelerometer residual of every grid angle is
+  accumulated (:func:`~armik_pin.solvers.swivel_grid.grid_terms`, the motion
+  terms from a causal polynomial fit of the last ``window`` samples);
+* at the end of each block the grid's max-product scores are advanced
+  (:func:`~armik_pin.solvers.robust.max_product_step`: the forward half of
+  the offline Viterbi), with the soft joint-limit prior refreshed every
+  :data:`LIMIT_REFRESH` seconds;
+* a Kalman filter on ``(psi, psi')`` (white-acceleration prior) is updated
+  every sample with the local minimum of the residual near its prediction
+  (:func:`~armik_pin.solvers.robust.local_measurement`);
+* **switching**: when the grid's best angle stays more than
+  :data:`SWITCH_ANGLE` from the filter's for :data:`SWITCH_TIME`, the filter
+  is restarted there (``switches`` counts it) — a filter that followed a wrong
+  solution is pulled back by the global scores instead of staying lost;
+* a gap longer than :data:`RESTART_GAP` (missing samples or a time step)
+  restarts the track (re-acquisition from the grid).
+
+The accelerometer residual level is estimated online (exponential average
+of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
+the estimate is causal (no lag), so it is a little noisier than the offline
+one, which smooths both ways.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from ..exceptions import InputError
+from .analytic import SINGULAR_TOLERANCE, acc_floats, hand_pose_floats, solve_swivel_sample
+from .robust import (
+    STUDENT_NU,
+    RobustOptions,
+    band_key,
+    limit_log_prior,
+    local_measurement,
+    max_product_step,
+    sensor_geometry,
+    transition_band,
+)
+from .swivel import SCALAR, circle_kernel, geometry
+from .swivel_grid import derivative_coefficients, grid_basis, grid_terms, shoulder_rotations
+
+__all__ = ["RobustEstimator"]
+
+#: The filter is restarted at the grid's best angle after it disagrees by this much [rad] ...
+SWITCH_ANGLE = math.radians(20.0)
+#: ... for this long [s].
+SWITCH_TIME = 0.3
+#: A gap longer than this [s] restarts the track.
+RESTART_GAP = 0.5
+#: Time constant [s] of the online residual level.
+NOISE_TIME = 2.0
+#: Refresh period [s] of the joint-limit prior of the grid.
+LIMIT_REFRESH = 0.25
+#: Process noise density of the swivel's acceleration [rad²/s³] of the streaming filter.
+STREAM_PSD = 30.0
+#: Derivative window [s] of the motion terms (causal fit).
+STREAM_WINDOW = 0.07
+#: Residual level [m/s² per axis] assumed before any data (without a preset).
+START_LEVEL = 0.3
+
+
+class RobustEstimator:
+    """The default method, streaming (see the module docstring).
+
+    Args:
+        arm: The arm model.
+        rate: Nominal sampling rate [Hz] (``step``'s default time step is ``1 / rate``).
+        initial: Optional configuration [rad], (7,): the reference for the closed form's discrete choices.
+        bins: Grid size of the global search.
+        block: Block length of the grid update [s].
+        accel_noise: Optional accelerometer preset (object or name): the residual level's starting value.
+        pose_noise: Accepted for symmetry with the offline method (the streaming window is fixed).
+
+    Attributes:
+        switches: How many times the filter was restarted at the grid's best angle.
+        swivel: Current swivel estimate [rad] (from the transported reference direction), or NaN.
+        noise_std: Current residual level per accelerometer axis [m/s²].
+    """
+
+    def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.04,
+                 accel_noise=None, pose_noise=None) -> None:
+        if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
+            raise InputError(f"rate must be a positive number [Hz], got {rate!r}")
+        opts = RobustOptions(bins, block, 1, accel_noise, pose_noise)
+        self.arm = arm
+        self.rate = float(rate)
+        self._G = geometry(arm)
+        self._init = None if initial is None else tuple(float(x) for x in arm.check_q(initial, "initial"))
+        self._k = opts.bins
+        self._grid = np.arange(self._k) * (2.0 * math.pi / self._k)
+        self._basis = grid_basis(self._grid)
+        self._bin = 2.0 * math.pi / self._k
+        self._per = max(1, int(round(opts.block * self.rate)))
+        self._level0 = (opts.accel_prior if opts.accel_prior is not None else START_LEVEL) ** 2
+        self._window = max(5, int(round(STREAM_WINDOW * self.rate)) | 1)
+        self._coeff = np.asarray(derivative_coefficients(self._window, 3, self._window - 1)) * self.rate**2
+        self._sensors = sensor_geometry(arm)
+        self._axes = np.array([np.asarray(b) for b in self._G.b[:3]])
+        self._gravity = np.asarray(arm.gravity, dtype=float)
+        self._g = float(np.linalg.norm(self._gravity))
+        self.switches = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next sample starts afresh)."""
+        self._x_ref = None
+        self._q_prev = self._init if self._init is not None else self._G.centre
+        self._buf = np.zeros((self._window, 18))
+        self._nbuf = 0
+        self._delta = None
+        self._acc_ll = np.zeros(self._k)
+        self._in_block = 0
+        self._block_gap = 0.0
+        self._limit = np.zeros(self._k)
+        self._limit_age = math.inf
+        self._kf = None  # (psi, rate, p00, p01, p11)
+        self._disagree = 0.0
+        self._gap = 0.0
+        self._level = self._level0
+        self.swivel = float("nan")
+
+    @property
+    def noise_std(self) -> float:
+        """Current residual level per accelerometer axis [m/s²]."""
+        return math.sqrt(self._level)
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
+        """One sample.
+
+        Args:
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or ``(position [m], quaternion x, y, z, w)``).
+            acc_a: Specific force of sensor A in its frame [m/s²], (3,).
+            acc_b: Specific force of sensor B in its frame [m/s²], (3,).
+            dt: Time since the previous sample [s] (default ``1 / rate``); positive and finite.
+
+        Returns:
+            ``(q, status)``: angles [rad] (NaN when ``status`` is ``"missing"``)
+            and ``ok``, ``reach_clamped``, ``euler_singular`` or ``missing``.
+
+        Raises:
+            InputError: A malformed pose or reading, or a time step that is not positive and finite.
+        """
+        h = 1.0 / self.rate if dt is None else dt
+        if not (isinstance(h, (int, float, np.floating)) and math.isfinite(h) and h > 0):
+            raise InputError(f"dt must be a positive, finite time step [s], got {dt!r}")
+        h = float(h)
+        pos, rot = hand_pose_floats(hand_pose)
+        fa, fb = acc_floats(acc_a, "acc_a"), acc_floats(acc_b, "acc_b")
+        vals = list(pos) + list(rot) + fa + fb
+        self._gap += h
+        if not all(math.isfinite(v) and abs(v) < 1e12 for v in vals):
+            self._block_gap += h
+            return np.full(7, np.nan), "missing"
+        if self._gap > RESTART_GAP and self._x_ref is not None:
+            self.reset()
+        gap, self._gap = self._gap, 0.0
+        G = self._G
+        wh = G.wrist_in_hand
+        wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
+        circ = circle_kernel(SCALAR, G, *wrist)
+        n = np.array(circ["n"])
+        x_ref = self._transport(n, np.array(circ["xu"]))
+        q0, _, _ = solve_swivel_sample(G, circ, tuple(x_ref), rot, G.centre, SINGULAR_TOLERANCE)
+        s0 = shoulder_rotations(self._axes, np.array([q0[:3]]))[0]
+        row = np.empty(18)
+        z = []
+        for i, ((d, r0), f) in enumerate(zip(self._sensors, (fa, fb))):
+            u = s0 @ d
+            row[9 * i:9 * i + 3] = u
+            row[9 * i + 3:9 * i + 6] = np.cross(n, u)
+            row[9 * i + 6:9 * i + 9] = (n @ u) * n
+            z.append((s0 @ r0 @ np.asarray(f))[None])
+        self._buf = np.roll(self._buf, -1, axis=0)
+        self._buf[-1] = row
+        self._nbuf = min(self._nbuf + 1, self._window)
+        d2 = self._coeff @ self._buf if self._nbuf == self._window else np.zeros(18)
+        u2 = [(d2[None, 9 * i:9 * i + 3], d2[None, 9 * i + 3:9 * i + 6], d2[None, 9 * i + 6:9 * i + 9]) for i in range(2)]
+        wq = grid_terms(z, u2, n[None], self._gravity)[0]
+        # ---- global scores
+        sq = np.maximum(wq @ self._basis, 0.0)
+        floor = (self._g * self._bin) ** 2
+        self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + floor)))
+        self._limit_age += h
+        if self._limit_age >= LIMIT_REFRESH or self._delta is None:
+            self._limit = limit_log_prior(self.arm, np.array(wrist)[None], x_ref[None], np.cross(n, x_ref)[None],
+                                          np.array(rot).reshape(1, 3, 3), self._k)[0]  # fmt: skip
+            self._limit_age = 0.0
+        self._in_block += 1
+        self._block_gap += h
+        if self._delta is None:
+            self._delta = self._acc_ll + self._limit
+            self._delta -= self._delta.max()
+            self._acc_ll[:] = 0.0
+            self._in_block = 0
+            self._block_gap = 0.0
+        elif self._in_block >= self._per:
+            band = transition_band(self._k, band_key(self._block_gap, self._bin), self._bin)
+            pred, _ = max_product_step(self._delta, band, self._k)
+            self._delta = pred + self._acc_ll + self._limit * self._in_block
+            self._delta -= self._delta.max()
+            self._acc_ll[:] = 0.0
+            self._in_block = 0
+            self._block_gap = 0.0
+        best = float(self._grid[int(np.argmax(self._delta))])
+        # ---- local filter
+        if self._kf is None:
+            self._start(wq, best)
+        else:
+            self._predict(gap)
+            diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
+            self._disagree = self._disagree + gap if diff > SWITCH_ANGLE else 0.0
+            if self._disagree >= SWITCH_TIME:
+                self._start(wq, best)
+                self.switches += 1
+            else:
+                self._update(wq)
+        psi = self._kf[0]
+        self.swivel = psi
+        c, s = math.cos(psi), math.sin(psi)
+        y_ref = np.cross(n, x_ref)
+        direction = tuple(c * x_ref + s * y_ref)
+        q, ss, ds = solve_swivel_sample(G, circ, direction, rot, self._q_prev, SINGULAR_TOLERANCE)
+        self._q_prev = q
+        status = "reach_clamped" if circ["reach"] else ("euler_singular" if (ss or ds) else "ok")
+        return np.array(q), status
+
+    # ------------------------------------------------------------------ pieces
+    def _transport(self, n: np.ndarray, lowest: np.ndarray) -> np.ndarray:
+        if self._x_ref is None:
+            x = lowest
+        else:
+            p = self._x_ref - (self._x_ref @ n) * n
+            norm = float(np.linalg.norm(p))
+            x = p / norm if norm > 1e-6 else lowest
+        self._x_ref = x
+        return x
+
+    def _start(self, wq: np.ndarray, best: float) -> None:
+        z, _, _ = local_measurement(wq, np.float64(best))
+        self._kf = [float(z), 0.0, (2.0 * self._bin) ** 2, 0.0, 4.0]
+        self._disagree = 0.0
+
+    def _predict(self, h: float) -> None:
+        a, b, p00, p01, p11 = self._kf
+        q = STREAM_PSD
+        self._kf = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + q * h**3 / 3.0, p01 + h * p11 + q * h * h / 2.0,
+                    p11 + q * h]  # fmt: skip
+
+    def _update(self, wq: np.ndarray) -> None:
+        a, b, p00, p01, p11 = self._kf
+        z, res, radius = local_measurement(wq, np.float64(a))
+        z, res, radius = float(z), float(res), float(radius)
+        level = self._level
+        weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
+        # online residual level (robust: a residual counts at most 9 levels)
+        alpha = min(1.0, (1.0 / self.rate) / NOISE_TIME)
+        self._level = (1 - alpha) * level + alpha * min(res / 6.0 / 0.891, 9.0 * level)
+        if radius <= 0.0:
+            return
+        r = level / (weight * radius)
+        s = p00 + r
+        y = z - a
+        k0, k1 = p00 / s, p01 / s
+        self._kf = [a + k0 * y, b + k1 * y, p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01]
