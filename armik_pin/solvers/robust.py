@@ -79,19 +79,16 @@ from .analytic import _check_initial, angles_from_swivel, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
 from .swivel_grid import (
     grid_basis,
-    grid_terms,
-    path_terms,
+    local_minimum,
     poe_poses,
+    quadratic_form,
     rotate_about,
     second_derivative,
-    shoulder_rotations,
+    sensor_terms,
+    shoulder_rotation,
     transport_reference,
 )
 
-import os
-MODE = os.environ.get('ARMIK_MODE', 'grid')
-SWIVEL_MOTION = int(os.environ.get('ARMIK_SM', '0'))
-SWIVEL_WINDOW = int(os.environ.get('ARMIK_SW', '1'))
 __all__ = ["estimate", "RobustOptions"]
 
 #: Degrees of freedom of the Student-t likelihood of the six accelerometer axes.
@@ -143,11 +140,16 @@ class RobustOptions:
         passes: Passes of the local stage (≥ 1).
         accel_noise: Optional accelerometer preset (object or name), a prior on the residual level.
         pose_noise: Optional hand-pose preset (object or name), a prior on the position noise.
+        swivel_motion: Also model the acceleration of the swivel's own motion
+            along the estimated path (from the second pass; its window chosen
+            by the residual). Off by default: on the Vicon trial the path's
+            errors fed back through it (mean joint RMS 1.6° → 4.0°), while on
+            simulated reaches it gained about 0.2°.
     """
 
     def __init__(self, bins: int = 72, block: float = 0.04, passes: int = 3,
                  accel_noise: AccelerometerNoise | str | None = None,
-                 pose_noise: PoseNoise | str | None = None) -> None:
+                 pose_noise: PoseNoise | str | None = None, swivel_motion: bool = False) -> None:
         if not isinstance(bins, (int, np.integer)) or isinstance(bins, bool) or bins < 12:
             raise InputError(f"bins must be an integer >= 12, got {bins!r}")
         if not (isinstance(block, (int, float)) and math.isfinite(block) and block > 0):
@@ -159,6 +161,9 @@ class RobustOptions:
         self.passes = int(passes)
         self.accel_prior = _accel_prior(accel_noise)
         self.pose_prior = _pose_prior(pose_noise)
+        if not isinstance(swivel_motion, (bool, np.bool_)):
+            raise InputError(f"swivel_motion must be True or False, got {swivel_motion!r}")
+        self.swivel_motion = bool(swivel_motion)
 
 
 def _preset(value, table: dict, name: str):
@@ -437,50 +442,58 @@ def _rts(z: np.ndarray, var: np.ndarray, t: np.ndarray, psd: float, x0: float) -
     return out, out_v, loglik
 
 
-def sensor_geometry(arm):
-    """Per sensor: origin minus shoulder centre at q = 0 [m] and frame rotation at q = 0 (base frame)."""
+def sensor_geometry(arm) -> list[tuple[tuple[float, float, float], np.ndarray]]:
+    """Per sensor: origin minus shoulder centre at q = 0 [m] (3-tuple) and frame rotation at q = 0 (base frame)."""
     data = arm.forward(np.zeros(7))
     s = np.asarray(arm.shoulder_position, dtype=float)
     out = []
     for sensor in arm.accelerometers:
         placement = data.oMf[sensor.frame_id]
-        out.append((np.array(placement.translation) - s, np.array(placement.rotation)))
+        out.append((tuple(float(x) for x in np.array(placement.translation) - s), np.array(placement.rotation)))
     return out
 
 
-class _Track:
-    """Per-sample quantities of a recording that do not depend on the swivel angle (base frame)."""
+def _cols(a: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The columns of an (N, m) array as contiguous (N,) arrays."""
+    t = np.ascontiguousarray(a.T)
+    return tuple(t[i] for i in range(t.shape[0]))
 
-    def __init__(self, arm, recording: Recording, initial: np.ndarray | None) -> None:
+
+class _Track:
+    """Per-sample quantities of a recording that do not depend on the swivel angle (base frame).
+
+    ``n``, ``x_ref``, ``y_ref`` (N, 3) and their components ``nc``; per sensor
+    the components of ``u``, ``n × u``, ``(n·u) n`` (``terms``) and ``z``.
+    """
+
+    def __init__(self, arm, recording: Recording) -> None:
         G = geometry(arm)
         n = len(recording)
         self.t = recording.t
         self.valid = ~recording.missing
         self.rot = recording.hand_rotation()
-        self.pos = recording.hand_position
-        self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], self.pos, np.nan), self.rot)
+        self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], recording.hand_position, np.nan), self.rot)
         self.n = np.full((n, 3), np.nan)
         lowest = np.full((n, 3), np.nan)
         ci = np.flatnonzero(self.valid)
         if ci.size:
-            wt = self.wrist[ci].T.copy()
-            circ = circle_kernel(VECTOR, G, wt[0], wt[1], wt[2])
+            circ = circle_kernel(VECTOR, G, *_cols(self.wrist[ci]))
             self.n[ci] = np.column_stack(circ["n"])
             lowest[ci] = np.column_stack(circ["xu"])
         self.x_ref = transport_reference(self.n, lowest)
         self.y_ref = np.cross(self.n, self.x_ref)
         # the shoulder rotation does not depend on the decomposition chosen: no sequential choices needed
         centre = np.broadcast_to(np.asarray(G.centre), (n, 7))
-        q0, _ = angles_from_swivel(arm, np.where(self.valid[:, None], self.wrist, np.nan), self.x_ref, self.rot,
-                                   previous=centre)  # fmt: skip
-        axes = np.array([np.asarray(b) for b in G.b[:3]])
-        s0 = shoulder_rotations(axes, np.nan_to_num(q0[:, :3]))
-        g = np.asarray(arm.gravity, dtype=float)
-        self.gravity = g
-        self.z, self.u = [], []
+        q0, _ = angles_from_swivel(arm, self.wrist, self.x_ref, self.rot, previous=centre)
+        q0 = np.nan_to_num(q0)
+        s0 = shoulder_rotation(VECTOR, G.b[:3], q0[:, 0], q0[:, 1], q0[:, 2])
+        self.gravity = tuple(float(x) for x in arm.gravity)
+        self.nc = _cols(np.nan_to_num(self.n))
+        self.terms, self.z = [], []
         for (d, r0), f in zip(sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
-            self.u.append(s0 @ d)
-            self.z.append(np.einsum("nij,jk,nk->ni", s0, r0, f))
+            u, nu, pu, z = sensor_terms(s0, self.nc, d, _cols(f @ r0.T))
+            self.terms.append((u, nu, pu))
+            self.z.append(z)
         dt = float(np.median(np.diff(self.t))) if n > 1 else 0.01
         self.dt = dt
         self.rate = 1.0 / dt
@@ -495,7 +508,8 @@ def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
 
 
 def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
-             block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None) -> Estimate:
+             block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None,
+             swivel_motion: bool = False) -> Estimate:
     """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
 
     Args:
@@ -508,15 +522,16 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         passes: Passes of the local stage.
         accel_noise: Optional accelerometer preset (prior on the residual level).
         pose_noise: Optional hand-pose preset (prior on the position noise).
+        swivel_motion: See :class:`RobustOptions`.
 
     Returns:
         The estimate (see the module docstring for ``std`` and ``extra``).
     """
     t_start = time.perf_counter()
-    opts = RobustOptions(bins, block, passes, accel_noise, pose_noise)
+    opts = RobustOptions(bins, block, passes, accel_noise, pose_noise, swivel_motion)
     init = _check_initial(arm, initial)
     n = len(recording)
-    tr = _Track(arm, recording, init)
+    tr = _Track(arm, recording)
     valid = tr.valid
     k = opts.bins
     grid = np.arange(k) * (2.0 * math.pi / k)
@@ -530,11 +545,11 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         # ---- noise of the hand position → derivative window
         pos_std, n_pos = _position_noise(tr.wrist, tr.runs)
         pos_std = math.sqrt(max(_combine(pos_std**2, n_pos, opts.pose_prior), 0.0))
-        lever = max(float(np.linalg.norm(d)) for d, _ in sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
+        lever = max(math.hypot(*d) for d, _ in sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
         window = _window(tr.rate, pos_std, lever)
         # ---- global stage
         u2 = _motion_terms(tr, window)
-        wq = grid_terms(tr.z, u2, tr.n, tr.gravity)
+        wq = _form(tr, u2)
         sq = np.maximum(wq @ grid_basis(grid), 0.0)
         ok = np.flatnonzero(valid & np.all(np.isfinite(sq), axis=1))
         best = np.min(sq[ok], axis=1) if ok.size else np.array([1.0])
@@ -558,7 +573,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         for it in range(opts.passes):
             if it == 0:
                 window, u2, wq = _select_window(tr, psi, window, u2, wq)
-            elif SWIVEL_MOTION:
+            elif opts.swivel_motion:
                 factor, wq = _select_swivel_motion(tr, psi, window, u2, wq, factor)
             psi, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, it == opts.passes - 1)
     # ---- angles from the closed form
@@ -593,15 +608,28 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
     )
 
 
-def _motion_terms(tr: _Track, window: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _motion_terms(tr: _Track, window: int) -> list[tuple[tuple, tuple, tuple]]:
     """Per sensor, second time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s², base frame] (fit ``window`` samples)."""
     out = []
-    for u in tr.u:
-        nu = np.cross(tr.n, u)
-        pu = np.einsum("ni,ni->n", tr.n, u)[:, None] * tr.n
-        d2 = second_derivative(np.hstack([u, nu, pu]), tr.runs, window, tr.dt)
-        out.append((d2[:, 0:3], d2[:, 3:6], d2[:, 6:9]))
+    for u, nu, pu in tr.terms:
+        d2 = _cols(second_derivative(np.column_stack(u + nu + pu), tr.runs, window, tr.dt))
+        out.append((d2[0:3], d2[3:6], d2[6:9]))
     return out
+
+
+def _form(tr: _Track, u2, extra=None) -> np.ndarray:
+    """Quadratic-form coefficients of both sensors' constant-swivel residual, (N, 6) [m²/s⁴]."""
+    w = 0.0
+    for i, (z, (uu, nu2, pu2)) in enumerate(zip(tr.z, u2)):
+        wi = np.column_stack(quadratic_form(z, uu, nu2, pu2, tr.nc, tr.gravity, None if extra is None else extra[i]))
+        w = w + wi
+    return w
+
+
+def local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The local stage's search near ``psi`` on (N, 6) coefficients (see :func:`~armik_pin.solvers.swivel_grid.local_minimum`)."""
+    start = np.where(np.isfinite(psi), psi, 0.0)
+    return local_minimum(VECTOR, _cols(wq), start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
 
 
 def _residual_level(tr: _Track, wq: np.ndarray, psi: np.ndarray) -> float:
@@ -615,8 +643,9 @@ def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
     """The derivative window (no shorter than the noise allows) whose motion terms explain the accelerometers best.
 
     The accelerometers see the upper arm's real motion; the hand pose may be
-    filtered or noisier than it looks, so the window is chosen by the data:
-    the one with the smallest median residual along the global stage's path.
+    filtered, or noisier than its fourth differences show, so the window is
+    chosen by the data: the one with the smallest median residual along the
+    global stage's path.
     """
     best = (_residual_level(tr, wq, psi), window, u2, wq)
     for span in WINDOWS:
@@ -624,7 +653,7 @@ def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
         if w <= window:
             continue
         u2w = _motion_terms(tr, w)
-        wqw = grid_terms(tr.z, u2w, tr.n, tr.gravity)
+        wqw = _form(tr, u2w)
         level = _residual_level(tr, wqw, psi)
         if level < best[0]:
             best = (level, w, u2w, wqw)
@@ -641,7 +670,7 @@ def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq, fact
         (the factor, the quadratic-form coefficients to use).
     """
     def terms(f):
-        return wq if f == 0 else grid_terms(tr.z, u2, tr.n, tr.gravity, _swivel_motion(tr, u2, psi, window * f))
+        return wq if f == 0 else _form(tr, u2, _swivel_motion(tr, u2, psi, window * f))
 
     if factor is not None:
         return factor, terms(factor)
@@ -654,14 +683,14 @@ def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq, fact
     return best[1], best[2]
 
 
-def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[np.ndarray]:
+def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[tuple]:
     """Per sensor, the part of its acceleration due to the swivel's own motion along ``psi(t)`` [m/s², base frame]."""
     c, s = np.cos(psi), np.sin(psi)
     out = []
-    for u, (uu, nu, pu) in zip(tr.u, u2):
-        full = second_derivative(rotate_about(tr.n, u, c, s), tr.runs, window | 1, tr.dt)
-        const = c[:, None] * uu + s[:, None] * nu + (1.0 - c)[:, None] * pu
-        out.append(np.nan_to_num(full - const))
+    for (u, _, _), (uu, nu2, pu2) in zip(tr.terms, u2):
+        full = _cols(second_derivative(np.column_stack(rotate_about(tr.nc, u, c, s)), tr.runs, window | 1, tr.dt))
+        const = tuple(c * uu[i] + s * nu2[i] + (1.0 - c) * pu2[i] for i in range(3))
+        out.append(tuple(np.nan_to_num(full[i] - const[i]) for i in range(3)))
     return out
 
 
@@ -717,37 +746,6 @@ def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.nd
     right = np.clip(pos, 0, idx.size - 1)
     near = np.where(np.abs(idx[left] - starts) <= np.abs(idx[right] - starts), left, right)
     return lp[near] * per
-
-
-def local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum of each sample's squared accelerometer residual near ``psi`` (Newton on the quadratic form).
-
-    ``f(psi) = W @ [C², S², 1, 2CS, 2C, 2S]``; Newton steps from ``psi``,
-    each at most :data:`LOCAL_STEP` [rad] and within :data:`LOCAL_SPAN` of
-    the start (a gradient step where the curvature is not positive).
-
-    Args:
-        wq: Quadratic-form coefficients of :func:`~armik_pin.solvers.swivel_grid.grid_terms`, (N, 6) or (6,).
-        psi: Current swivel angles [rad], (N,) or scalar.
-
-    Returns:
-        (angle of the minimum [rad], squared residual there [m²/s⁴], half the curvature [m²/s⁴/rad²]).
-    """
-    a1, a2, a3, a4, a5, a6 = (wq[..., i] for i in range(6))
-    start = np.where(np.isfinite(psi), psi, 0.0)
-    x = start
-    for _ in range(LOCAL_NEWTON):
-        c, s = np.cos(x), np.sin(x)
-        cc, ss, cs = c * c, s * s, c * s
-        d1 = 2.0 * ((a2 - a1) * cs + a4 * (cc - ss) - a5 * s + a6 * c)
-        d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
-        step = np.where(d2 > 0, -d1 / np.where(d2 > 0, d2, 1.0), -np.sign(d1) * LOCAL_STEP)
-        x = np.clip(x + np.clip(step, -LOCAL_STEP, LOCAL_STEP), start - LOCAL_SPAN, start + LOCAL_SPAN)
-    c, s = np.cos(x), np.sin(x)
-    cc, ss, cs = c * c, s * s, c * s
-    f = a1 * cc + a2 * ss + a3 + 2.0 * a4 * cs + 2.0 * a5 * c + 2.0 * a6 * s
-    d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
-    return x, np.maximum(f, 0.0), np.maximum(0.5 * d2, 0.0)
 
 
 def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions, final: bool):

@@ -36,17 +36,27 @@ import numpy.typing as npt
 from ..exceptions import InputError
 from .analytic import SINGULAR_TOLERANCE, acc_floats, hand_pose_floats, solve_swivel_sample
 from .robust import (
+    LOCAL_NEWTON,
+    LOCAL_SPAN,
+    LOCAL_STEP,
     STUDENT_NU,
     RobustOptions,
     band_key,
     limit_log_prior,
-    local_measurement,
     max_product_step,
     sensor_geometry,
     transition_band,
 )
 from .swivel import SCALAR, circle_kernel, geometry
-from .swivel_grid import derivative_coefficients, grid_basis, grid_terms, shoulder_rotations
+from .swivel_grid import (
+    derivative_coefficients,
+    grid_basis,
+    local_minimum,
+    quadratic_form,
+    sensor_terms,
+    shoulder_rotation,
+    transport_step,
+)
 
 __all__ = ["RobustEstimator"]
 
@@ -102,11 +112,12 @@ class RobustEstimator:
         self._per = max(1, int(round(opts.block * self.rate)))
         self._level0 = (opts.accel_prior if opts.accel_prior is not None else START_LEVEL) ** 2
         self._window = max(5, int(round(STREAM_WINDOW * self.rate)) | 1)
-        self._coeff = np.asarray(derivative_coefficients(self._window, 3, self._window - 1)) * self.rate**2
-        self._sensors = sensor_geometry(arm)
-        self._axes = np.array([np.asarray(b) for b in self._G.b[:3]])
-        self._gravity = np.asarray(arm.gravity, dtype=float)
-        self._g = float(np.linalg.norm(self._gravity))
+        coeff = np.asarray(derivative_coefficients(self._window, 3, self._window - 1)) * self.rate**2
+        # ring buffer: row ptr is the newest, so the oldest is ptr + 1
+        self._coeffs = [np.roll(coeff, p + 1) for p in range(self._window)]
+        self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in sensor_geometry(arm)]
+        self._gravity = tuple(float(x) for x in arm.gravity)
+        self._g = float(np.linalg.norm(arm.gravity))
         self.switches = 0
         self.reset()
 
@@ -115,6 +126,8 @@ class RobustEstimator:
         self._x_ref = None
         self._q_prev = self._init if self._init is not None else self._G.centre
         self._buf = np.zeros((self._window, 18))
+        self._row = np.empty(18)
+        self._ptr = -1
         self._nbuf = 0
         self._delta = None
         self._acc_ll = np.zeros(self._k)
@@ -167,31 +180,40 @@ class RobustEstimator:
         wh = G.wrist_in_hand
         wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
         circ = circle_kernel(SCALAR, G, *wrist)
-        n = np.array(circ["n"])
-        x_ref = self._transport(n, np.array(circ["xu"]))
-        q0, _, _ = solve_swivel_sample(G, circ, tuple(x_ref), rot, G.centre, SINGULAR_TOLERANCE)
-        s0 = shoulder_rotations(self._axes, np.array([q0[:3]]))[0]
-        row = np.empty(18)
+        n = circ["n"]
+        x_ref = self._x_ref = transport_step(self._x_ref, n, circ["xu"])
+        q0, _, _ = solve_swivel_sample(G, circ, x_ref, rot, G.centre, SINGULAR_TOLERANCE)
+        s0 = shoulder_rotation(SCALAR, G.b[:3], q0[0], q0[1], q0[2])
+        row = self._row
         z = []
         for i, ((d, r0), f) in enumerate(zip(self._sensors, (fa, fb))):
-            u = s0 @ d
-            row[9 * i:9 * i + 3] = u
-            row[9 * i + 3:9 * i + 6] = np.cross(n, u)
-            row[9 * i + 6:9 * i + 9] = (n @ u) * n
-            z.append((s0 @ r0 @ np.asarray(f))[None])
-        self._buf = np.roll(self._buf, -1, axis=0)
-        self._buf[-1] = row
+            r0f = (r0[0] * f[0] + r0[1] * f[1] + r0[2] * f[2], r0[3] * f[0] + r0[4] * f[1] + r0[5] * f[2],
+                   r0[6] * f[0] + r0[7] * f[1] + r0[8] * f[2])  # fmt: skip
+            u, nu, pu, zi = sensor_terms(s0, n, d, r0f)
+            row[9 * i:9 * i + 9] = u + nu + pu
+            z.append(zi)
+        self._ptr = (self._ptr + 1) % self._window
+        self._buf[self._ptr] = row
         self._nbuf = min(self._nbuf + 1, self._window)
-        d2 = self._coeff @ self._buf if self._nbuf == self._window else np.zeros(18)
-        u2 = [(d2[None, 9 * i:9 * i + 3], d2[None, 9 * i + 3:9 * i + 6], d2[None, 9 * i + 6:9 * i + 9]) for i in range(2)]
-        wq = grid_terms(z, u2, n[None], self._gravity)[0]
+        if self._nbuf == self._window:
+            d2 = (self._coeffs[self._ptr] @ self._buf).tolist()
+        else:
+            d2 = [0.0] * 18
+        wq = [0.0] * 6
+        for i in range(2):
+            b = 9 * i
+            wi = quadratic_form(z[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], n, self._gravity)
+            for k in range(6):
+                wq[k] += wi[k]
+        self._wq = wq
         # ---- global scores
-        sq = np.maximum(wq @ self._basis, 0.0)
+        sq = np.maximum(np.array(wq) @ self._basis, 0.0)
         floor = (self._g * self._bin) ** 2
         self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + floor)))
         self._limit_age += h
         if self._limit_age >= LIMIT_REFRESH or self._delta is None:
-            self._limit = limit_log_prior(self.arm, np.array(wrist)[None], x_ref[None], np.cross(n, x_ref)[None],
+            y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+            self._limit = limit_log_prior(self.arm, np.array([wrist]), np.array([x_ref]), np.array([y]),
                                           np.array(rot).reshape(1, 3, 3), self._k)[0]  # fmt: skip
             self._limit_age = 0.0
         self._in_block += 1
@@ -226,26 +248,16 @@ class RobustEstimator:
         psi = self._kf[0]
         self.swivel = psi
         c, s = math.cos(psi), math.sin(psi)
-        y_ref = np.cross(n, x_ref)
-        direction = tuple(c * x_ref + s * y_ref)
+        y_ref = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+        direction = (c * x_ref[0] + s * y_ref[0], c * x_ref[1] + s * y_ref[1], c * x_ref[2] + s * y_ref[2])
         q, ss, ds = solve_swivel_sample(G, circ, direction, rot, self._q_prev, SINGULAR_TOLERANCE)
         self._q_prev = q
         status = "reach_clamped" if circ["reach"] else ("euler_singular" if (ss or ds) else "ok")
         return np.array(q), status
 
     # ------------------------------------------------------------------ pieces
-    def _transport(self, n: np.ndarray, lowest: np.ndarray) -> np.ndarray:
-        if self._x_ref is None:
-            x = lowest
-        else:
-            p = self._x_ref - (self._x_ref @ n) * n
-            norm = float(np.linalg.norm(p))
-            x = p / norm if norm > 1e-6 else lowest
-        self._x_ref = x
-        return x
-
-    def _start(self, wq: np.ndarray, best: float) -> None:
-        z, _, _ = local_measurement(wq, np.float64(best))
+    def _start(self, wq, best: float) -> None:
+        z, _, _ = local_minimum(SCALAR, wq, best, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         self._kf = [float(z), 0.0, (2.0 * self._bin) ** 2, 0.0, 4.0]
         self._disagree = 0.0
 
@@ -255,10 +267,9 @@ class RobustEstimator:
         self._kf = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + q * h**3 / 3.0, p01 + h * p11 + q * h * h / 2.0,
                     p11 + q * h]  # fmt: skip
 
-    def _update(self, wq: np.ndarray) -> None:
+    def _update(self, wq) -> None:
         a, b, p00, p01, p11 = self._kf
-        z, res, radius = local_measurement(wq, np.float64(a))
-        z, res, radius = float(z), float(res), float(radius)
+        z, res, radius = local_minimum(SCALAR, wq, a, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         level = self._level
         weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
         # online residual level (robust: a residual counts at most 9 levels)

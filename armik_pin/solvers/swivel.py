@@ -58,6 +58,8 @@ class _Scalar:
 
     vector = False
     sqrt = staticmethod(math.sqrt)
+    cos = staticmethod(math.cos)
+    sin = staticmethod(math.sin)
     atan2 = staticmethod(math.atan2)
     abs = staticmethod(abs)
 
@@ -97,6 +99,8 @@ class _Vector:
 
     vector = True
     sqrt = staticmethod(np.sqrt)
+    cos = staticmethod(np.cos)
+    sin = staticmethod(np.sin)
     atan2 = staticmethod(np.arctan2)
     abs = staticmethod(np.abs)
     maximum = staticmethod(np.maximum)

@@ -21,23 +21,23 @@ there).
 
 The residual of one accelerometer (measured specific force ``f`` in the
 sensor frame, sensor acceleration ``a`` and gravity ``g`` in the base
-frame), written in the base frame, is
-``r = Rot(n, psi) z - (a - g)`` with ``z = S0 R(0) f``. Two cases are used:
+frame), written in the base frame, is ``r = Rot(n, psi) z - (a - g)`` with
+``z = S0 R(0) f``. At constant swivel, ``a`` is the same combination of the
+second time derivatives of ``u``, ``n × u`` and ``(n·u) n`` as ``v`` is of
+them, so ``r = C alpha + S beta + gamma`` (``C = cos psi``, ``S = sin psi``)
+and ``|r|²`` is a quadratic form in ``(C, S, 1)`` with six coefficients per
+sample (:func:`quadratic_form`): the squared residual of every grid angle
+is one ``(N, 6) @ (6, K)`` product (:func:`grid_basis`), and its local
+minimum is a few Newton steps (:func:`local_minimum`). An acceleration that
+does not depend on the angle (``extra``: e.g. the swivel's own motion along
+a path) enters ``gamma``.
 
-* **Constant swivel** (the global grid, :func:`grid_terms`): ``a`` is the
-  second time derivative of ``v(psi)`` at constant ``psi``, i.e. the same
-  combination of the second derivatives of ``u``, ``n × u`` and
-  ``(n·u) n``. Then ``r = C alpha + S beta + gamma`` (``C = cos psi``,
-  ``S = sin psi``) and ``|r|²`` summed over both sensors is a quadratic
-  form in ``(C, S, 1)`` with six coefficients per sample: the squared
-  residual of every grid angle is one ``(N, 6) @ (6, K)`` product.
-* **A known path** (the local refinement, :func:`path_terms`): ``a`` is the
-  sensor acceleration along the current estimate of ``psi(t)``. Then
-  ``|r|² = c0 - 2 (A cos psi + B sin psi)``: the minimum over ``psi`` is
-  ``atan2(B, A)``, with curvature ``2 sqrt(A² + B²)``.
-
-Everything is in the base frame, in SI units, angles in radians. Arrays of
-samples have the sample index first.
+The kernels work on components with a backend ``xp`` —
+:data:`~armik_pin.solvers.swivel.SCALAR` (floats, the streaming estimator)
+or :data:`~armik_pin.solvers.swivel.VECTOR` (numpy arrays over samples, the
+batch estimator) — as :mod:`armik_pin.solvers.swivel` does, so both run the
+same formulas. Vectors are 3-tuples and matrices 9-tuples (row-major) of
+components. Everything is in the base frame, SI units, angles in radians.
 """
 
 from __future__ import annotations
@@ -49,54 +49,152 @@ import numpy as np
 from scipy.signal import savgol_coeffs
 
 __all__ = [
-    "cross",
     "derivative_coefficients",
-    "dot",
-    "grid_terms",
-    "path_terms",
+    "grid_basis",
+    "local_minimum",
     "poe_poses",
+    "quadratic_form",
     "rotate_about",
     "second_derivative",
-    "shoulder_rotations",
+    "sensor_terms",
+    "shoulder_rotation",
     "transport_reference",
 ]
 
 
-def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot product of (..., 3) arrays."""
-    return np.einsum("...i,...i->...", a, b)
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays."""
-    return np.cross(a, b)
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def rotate_about(n: np.ndarray, v: np.ndarray, c, s) -> np.ndarray:
-    """``Rot(n, psi) v`` (Rodrigues) with ``c = cos psi``, ``s = sin psi``; arrays broadcast, last axis 3."""
-    c = np.asarray(c)[..., None]
-    s = np.asarray(s)[..., None]
-    return c * v + s * np.cross(n, v) + (1.0 - c) * dot(n, v)[..., None] * n
+def _mat_vec(m, v):
+    return (m[0] * v[0] + m[1] * v[1] + m[2] * v[2], m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+            m[6] * v[0] + m[7] * v[1] + m[8] * v[2])  # fmt: skip
 
 
-def shoulder_rotations(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Rotation of the upper arm, ``Rot(b1, q1) Rot(b2, q2) Rot(b3, q3)``.
+def _mat_mat(a, b):
+    return tuple(
+        a[3 * i] * b[j] + a[3 * i + 1] * b[3 + j] + a[3 * i + 2] * b[6 + j] for i in range(3) for j in range(3)
+    )
+
+
+def axis_rotation(b, c, s):
+    """``Rot(b, angle)`` as 9 components, ``b`` a constant unit axis, ``c``/``s`` its angle's cos/sin."""
+    x, y, z = b
+    t = 1.0 - c
+    return (c + t * x * x, t * x * y - s * z, t * x * z + s * y,
+            t * x * y + s * z, c + t * y * y, t * y * z - s * x,
+            t * x * z - s * y, t * y * z + s * x, c + t * z * z)  # fmt: skip
+
+
+def shoulder_rotation(xp, axes, q1, q2, q3):
+    """Upper-arm rotation ``Rot(b1, q1) Rot(b2, q2) Rot(b3, q3)`` (9 components, base frame).
 
     Args:
-        axes: The first three joint axes at ``q = 0`` in the base frame, (3, 3) rows, unit.
-        q: Shoulder angles [rad], shape (N, 3).
+        xp: Backend.
+        axes: The first three joint axes at ``q = 0`` (3 unit 3-tuples, base frame).
+        q1, q2, q3: Shoulder angles [rad].
+    """
+    r = None
+    for b, q in zip(axes, (q1, q2, q3)):
+        rk = axis_rotation(b, xp.cos(q), xp.sin(q))
+        r = rk if r is None else _mat_mat(r, rk)
+    return r
+
+
+def rotate_about(n, v, c, s):
+    """``Rot(n, psi) v`` (Rodrigues) with ``c = cos psi``, ``s = sin psi`` (components)."""
+    k = _cross(n, v)
+    p = (1.0 - c) * _dot(n, v)
+    return (c * v[0] + s * k[0] + p * n[0], c * v[1] + s * k[1] + p * n[1], c * v[2] + s * k[2] + p * n[2])
+
+
+def sensor_terms(s0, n, d, r0f):
+    """A sensor's vectors at ``psi = 0`` (base frame).
+
+    Args:
+        s0: Shoulder rotation at ``psi = 0`` (9 components).
+        n: Unit shoulder-wrist direction.
+        d: Sensor origin minus shoulder centre at ``q = 0`` [m] (constant 3-tuple).
+        r0f: ``R(0) f``, the measured specific force turned by the sensor's frame at ``q = 0`` [m/s²].
 
     Returns:
-        Rotations (base frame, about the shoulder centre), shape (N, 3, 3).
+        ``(u, n × u, (n·u) n, z)`` [m, m, m, m/s²], each 3 components.
     """
-    out = np.broadcast_to(np.eye(3), (q.shape[0], 3, 3)).copy()
-    for k in range(3):
-        b = axes[k]
-        c, s = np.cos(q[:, k]), np.sin(q[:, k])
-        bx = np.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]])
-        rk = c[:, None, None] * np.eye(3) + s[:, None, None] * bx + (1.0 - c)[:, None, None] * np.outer(b, b)
-        out = out @ rk
-    return out
+    u = _mat_vec(s0, d)
+    nu = _cross(n, u)
+    dn = _dot(n, u)
+    return u, nu, (dn * n[0], dn * n[1], dn * n[2]), _mat_vec(s0, r0f)
+
+
+def quadratic_form(z, uu, nu2, pu2, n, gravity, extra=None):
+    """Coefficients of one sensor's constant-swivel squared residual.
+
+    Args:
+        z: ``S0 R(0) f`` [m/s²] (see :func:`sensor_terms`).
+        uu, nu2, pu2: Second time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s²].
+        n: Unit shoulder-wrist direction.
+        gravity: Gravity [m/s²] (constant 3-tuple).
+        extra: Optional acceleration [m/s²] added whatever the angle.
+
+    Returns:
+        6 coefficients ``w`` [m²/s⁴]: the squared residual at angle ``psi`` is
+        ``w · [C², S², 1, 2CS, 2C, 2S]``.
+    """
+    nz = _cross(n, z)
+    dz = _dot(n, z)
+    pz = (dz * n[0], dz * n[1], dz * n[2])
+    alpha = tuple(z[i] - uu[i] - pz[i] + pu2[i] for i in range(3))
+    beta = tuple(nz[i] - nu2[i] for i in range(3))
+    gamma = tuple(pz[i] - pu2[i] + gravity[i] for i in range(3))
+    if extra is not None:
+        gamma = tuple(gamma[i] - extra[i] for i in range(3))
+    return (_dot(alpha, alpha), _dot(beta, beta), _dot(gamma, gamma), _dot(alpha, beta), _dot(alpha, gamma),
+            _dot(beta, gamma))  # fmt: skip
+
+
+def grid_basis(psi: np.ndarray) -> np.ndarray:
+    """``[C², S², 1, 2CS, 2C, 2S]`` for the grid angles ``psi`` [rad], shape (6, K)."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack([c * c, s * s, np.ones_like(c), 2 * c * s, 2 * c, 2 * s])
+
+
+def local_minimum(xp, w, psi, span: float, step: float, iterations: int):
+    """Minimum of the quadratic form ``w`` near ``psi``: Newton steps, each at most ``step``, within ``span``.
+
+    Where the curvature is not positive the step is a gradient step of
+    length ``step``.
+
+    Args:
+        xp: Backend.
+        w: The 6 coefficients of :func:`quadratic_form` (summed over the sensors).
+        psi: Start [rad].
+        span: Largest distance from the start [rad].
+        step: Largest step [rad].
+        iterations: Newton steps.
+
+    Returns:
+        (angle [rad], squared residual there [m²/s⁴], half its curvature [m²/s⁴/rad²]).
+    """
+    a1, a2, a3, a4, a5, a6 = w
+    lo, hi = psi - span, psi + span
+    x = psi
+    for _ in range(iterations):
+        c, s = xp.cos(x), xp.sin(x)
+        cc, ss, cs = c * c, s * s, c * s
+        d1 = 2.0 * ((a2 - a1) * cs + a4 * (cc - ss) - a5 * s + a6 * c)
+        d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
+        newton = -d1 / xp.where(d2 > 0.0, d2, 1.0)
+        descent = xp.where(d1 > 0.0, -step, step)
+        x = xp.clip(x + xp.clip(xp.where(d2 > 0.0, newton, descent), -step, step), lo, hi)
+    c, s = xp.cos(x), xp.sin(x)
+    cc, ss, cs = c * c, s * s, c * s
+    f = a1 * cc + a2 * ss + a3 + 2.0 * a4 * cs + 2.0 * a5 * c + 2.0 * a6 * s
+    d2 = 2.0 * ((a2 - a1) * (cc - ss) - 4.0 * a4 * cs - a5 * c - a6 * s)
+    return x, xp.maximum(f, 0.0), xp.maximum(0.5 * d2, 0.0)
 
 
 def poe_poses(axes: np.ndarray, points: np.ndarray, q: np.ndarray, r0: np.ndarray,
@@ -120,10 +218,7 @@ def poe_poses(axes: np.ndarray, points: np.ndarray, q: np.ndarray, r0: np.ndarra
     rot = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     trans = np.zeros((n, 3))
     for k in range(axes.shape[0]):
-        b = axes[k]
-        c, s = np.cos(q[:, k]), np.sin(q[:, k])
-        bx = np.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]])
-        rk = c[:, None, None] * np.eye(3) + s[:, None, None] * bx + (1.0 - c)[:, None, None] * np.outer(b, b)
+        rk = np.array(axis_rotation(tuple(axes[k]), np.cos(q[:, k]), np.sin(q[:, k]))).T.reshape(n, 3, 3)
         tk = points[k] - rk @ points[k]
         trans = trans + np.einsum("nij,nj->ni", rot, tk)
         rot = rot @ rk
@@ -142,24 +237,32 @@ def transport_reference(n: np.ndarray, lowest: np.ndarray, start: np.ndarray | N
         Unit directions perpendicular to ``n``, shape (N, 3) (NaN in gaps).
     """
     out = np.full(n.shape, np.nan)
-    prev = None if start is None else np.asarray(start, dtype=float)
+    prev = None if start is None else tuple(float(x) for x in start)
     nl = n.tolist()
     ll = lowest.tolist()
     for i in range(n.shape[0]):
-        nx, ny, nz = nl[i]
-        if not (math.isfinite(nx) and math.isfinite(ny) and math.isfinite(nz)):
-            continue
-        if prev is None:
-            x = ll[i]
-        else:
-            px, py, pz = prev
-            dn = px * nx + py * ny + pz * nz
-            px, py, pz = px - dn * nx, py - dn * ny, pz - dn * nz
-            norm = math.sqrt(px * px + py * py + pz * pz)
-            x = [px / norm, py / norm, pz / norm] if norm > 1e-6 else ll[i]
-        out[i] = x
-        prev = x
+        prev = transport_step(prev, nl[i], ll[i])
+        if prev is not None:
+            out[i] = prev
     return out
+
+
+def transport_step(prev, n, lowest):
+    """One step of :func:`transport_reference` (floats): ``prev`` carried onto the plane normal to ``n``.
+
+    Returns ``lowest`` when there is no previous direction or it is along
+    ``n``; ``prev`` unchanged when ``n`` is not finite (a gap).
+    """
+    nx, ny, nz = n
+    if not (math.isfinite(nx) and math.isfinite(ny) and math.isfinite(nz)):
+        return prev
+    if prev is None:
+        return tuple(lowest)
+    px, py, pz = prev
+    dn = px * nx + py * ny + pz * nz
+    px, py, pz = px - dn * nx, py - dn * ny, pz - dn * nz
+    norm = math.sqrt(px * px + py * py + pz * pz)
+    return (px / norm, py / norm, pz / norm) if norm > 1e-6 else tuple(lowest)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -194,89 +297,14 @@ def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, d
         half = w // 2
         seg = x[a:b]
         res = np.empty_like(seg)
-        # interior: one correlation per column with the centred weights
         cw = derivative_coefficients(w, order)
         if n > 2 * half:
-            lo = half
-            hi = n - half
-            acc = np.zeros((hi - lo, seg.shape[1]))
+            acc = np.zeros((n - 2 * half, seg.shape[1]))
             for j in range(w):
-                acc += cw[j] * seg[j:j + hi - lo]
-            res[lo:hi] = acc
-        # edges: the same fit evaluated off-centre
+                acc += cw[j] * seg[j:j + n - 2 * half]
+            res[half:n - half] = acc
         for i in list(range(min(half, n))) + list(range(max(n - half, half), n)):
             start = min(max(i - half, 0), n - w)
-            coeffs = derivative_coefficients(w, order, pos=i - start)
-            res[i] = coeffs @ seg[start:start + w]
+            res[i] = derivative_coefficients(w, order, pos=i - start) @ seg[start:start + w]
         out[a:b] = res * inv
     return out
-
-
-def grid_terms(z: list[np.ndarray], u2: list[tuple[np.ndarray, np.ndarray, np.ndarray]], n: np.ndarray,
-               gravity: np.ndarray, extra: list[np.ndarray] | None = None) -> np.ndarray:
-    """Coefficients of the constant-swivel squared residual of both sensors.
-
-    Args:
-        z: Per sensor, ``S0 R(0) f`` (measured specific force turned into the
-            base frame as if ``psi = 0``) [m/s²], shape (N, 3).
-        u2: Per sensor, the second time derivatives of ``u``, ``n × u`` and
-            ``(n·u) n`` [m/s²], each (N, 3).
-        n: Unit shoulder-wrist directions, shape (N, 3).
-        gravity: Gravity in the base frame [m/s²], (3,).
-        extra: Per sensor, an acceleration [m/s²] added to the constant-swivel
-            one whatever the angle (e.g. the part due to the swivel's own
-            motion along a path), each (N, 3); ``None``: none.
-
-    Returns:
-        ``W`` of shape (N, 6) such that the squared residual at angle
-        ``psi`` is ``W @ [C², S², 1, 2CS, 2C, 2S]`` [m²/s⁴].
-    """
-    w = np.zeros((n.shape[0], 6))
-    for i, (zi, (uu, nu, pu)) in enumerate(zip(z, u2)):
-        nz = np.cross(n, zi)
-        pz = dot(n, zi)[:, None] * n
-        alpha = zi - uu - (pz - pu)
-        beta = nz - nu
-        gamma = pz - pu + gravity
-        if extra is not None:
-            gamma = gamma - extra[i]
-        w[:, 0] += dot(alpha, alpha)
-        w[:, 1] += dot(beta, beta)
-        w[:, 2] += dot(gamma, gamma)
-        w[:, 3] += dot(alpha, beta)
-        w[:, 4] += dot(alpha, gamma)
-        w[:, 5] += dot(beta, gamma)
-    return w
-
-
-def grid_basis(psi: np.ndarray) -> np.ndarray:
-    """``[C², S², 1, 2CS, 2C, 2S]`` for the grid angles ``psi`` [rad], shape (6, K)."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack([c * c, s * s, np.ones_like(c), 2 * c * s, 2 * c, 2 * s])
-
-
-def path_terms(z: list[np.ndarray], acc: list[np.ndarray], n: np.ndarray,
-               gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Coefficients of the squared residual of both sensors for given sensor accelerations.
-
-    Args:
-        z: Per sensor, ``S0 R(0) f`` [m/s²], shape (N, 3) (see :func:`grid_terms`).
-        acc: Per sensor, its acceleration in the base frame [m/s²], shape (N, 3).
-        n: Unit shoulder-wrist directions, shape (N, 3).
-        gravity: Gravity in the base frame [m/s²], (3,).
-
-    Returns:
-        ``(c0, A, B)``, each (N,): the squared residual is
-        ``c0 - 2 (A cos psi + B sin psi)`` [m²/s⁴].
-    """
-    c0 = np.zeros(n.shape[0])
-    big_a = np.zeros(n.shape[0])
-    big_b = np.zeros(n.shape[0])
-    for zi, ai in zip(z, acc):
-        x = ai - gravity
-        nz_ = dot(n, zi)
-        nx_ = dot(n, x)
-        c0 += dot(zi, zi) + dot(x, x) - 2.0 * nz_ * nx_
-        big_a += dot(zi, x) - nz_ * nx_
-        big_b += dot(np.cross(n, zi), x)
-    return c0, big_a, big_b
