@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
-from .estimate import Estimate, available_methods, estimate
+from .estimate import DEFAULT_METHOD, Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
@@ -53,9 +53,10 @@ from .simulate import (
     simulate_motion,
     simulate_session,
 )
-from .solvers.analytic import AnalyticEstimator, angles_from_elbow
+from .solvers.analytic import AnalyticEstimator, angles_from_elbow, angles_from_swivel
 from .solvers.ekf import EKFEstimator
 from .solvers.kalman import KalmanEstimator, SensorNoise
+from .solvers.robust_streaming import RobustEstimator
 
 __version__ = "0.1.0"
 
@@ -70,6 +71,7 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "DEFAULT_METHOD",
     "EKFEstimator",
     "ErrorReport",
     "Estimate",
@@ -99,6 +101,7 @@ __all__ = [
     "RefineWeights",
     "RefinedEstimator",
     "RefinementProblem",
+    "RobustEstimator",
     "ScoreFit",
     "SensorGeometryError",
     "SensorGeometryWarning",
@@ -113,6 +116,7 @@ __all__ = [
     "Trajectory",
     "add_noise",
     "angles_from_elbow",
+    "angles_from_swivel",
     "apply_accelerometer_noise",
     "available_methods",
     "compute_landmarks",

@@ -54,11 +54,12 @@ def _cmd_urdf(args) -> int:
 
 # ------------------------------------------------------------------- estimate
 def _add_estimate(sub) -> None:
-    from .estimate import available_methods
+    from .estimate import DEFAULT_METHOD, available_methods
 
     p = sub.add_parser("estimate", help="estimate joint angles of a recording (CSV or NPZ)")
     p.add_argument("recording", help="recording file (.csv or .npz)")
-    p.add_argument("--method", default="analytic", choices=available_methods())
+    p.add_argument("--method", default=DEFAULT_METHOD, choices=available_methods(),
+                   help=f"estimation method (default {DEFAULT_METHOD})")  # fmt: skip
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
     p.add_argument("--initial", default=None, help="starting configuration q1,...,q7 [rad]")
     p.add_argument("--with-std", action="store_true", help="add std_<joint> columns [rad] (filters only)")
@@ -327,7 +328,7 @@ def _add_view(sub) -> None:
     p.add_argument("recording", help="recording file (.csv or .npz)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--estimate", default=None, help="estimate CSV (from 'armik-pin estimate') to show")
-    src.add_argument("--method", default=None, help="estimate with this method (default: analytic)")
+    src.add_argument("--method", default=None, help="estimate with this method (default: robust)")
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
     p.add_argument("--host", default="127.0.0.1", help="loopback address to bind (only loopback is accepted)")
     p.add_argument("--port", type=int, default=None, help="web port (default: the first free one from 7000)")
@@ -354,7 +355,7 @@ def _view_inputs(args):
         if len(est) != len(rec) or not np.allclose(est.t, rec.t, rtol=0.0, atol=1e-9):
             raise InputError(f"{args.estimate}: its times do not match the {len(rec)} samples of {args.recording}")
         return arm, rec, est
-    method = args.method or "analytic"
+    method = args.method or "robust"
     if method not in available_methods():
         raise MethodNotFound(method, available_methods())
     return arm, rec, estimate(arm, rec, method=method)

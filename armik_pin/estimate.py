@@ -29,6 +29,10 @@ METHODS: dict[str, str] = {
     "smoother": "armik_pin.solvers.smoother",
 }
 
+#: The method :func:`estimate` and ``armik-pin estimate`` use when none is named: the swivel
+#: tracked over the whole circle with every accelerometer axis (:mod:`armik_pin.solvers.robust`).
+DEFAULT_METHOD = "robust"
+
 #: Per-sample status strings shared by every estimator.
 STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing", "gated")
 
@@ -93,7 +97,7 @@ def available_methods() -> list[str]:
 def estimate(
     arm: ArmModel,
     recording: Recording,
-    method: str = "analytic",
+    method: str = DEFAULT_METHOD,
     initial: npt.ArrayLike | None = None,
     **options,
 ) -> Estimate:
@@ -102,7 +106,7 @@ def estimate(
     Args:
         arm: The arm model.
         recording: Hand poses (base frame) and accelerometer readings (sensor frames).
-        method: One of :func:`available_methods`.
+        method: One of :func:`available_methods` (default :data:`DEFAULT_METHOD`).
         initial: Optional configuration hint [rad], shape (7,), used to pick
             the elbow branch (and to initialise filters).
         **options: Method-specific options (see each solver module).

@@ -51,8 +51,11 @@ worth :data:`PRIOR_WEIGHT` samples: a wrong one cannot make the estimate
 diverge.
 
 Statuses: those of the closed form (``ok``, ``reach_clamped``,
-``euler_singular``) and ``missing`` (non-finite input: NaN out; the
-swivel track continues through the gap). ``Estimate.extra``: ``"swivel"``
+``euler_singular``), ``missing`` (non-finite input: NaN out; the swivel
+track continues through the gap) and ``gated`` (an accelerometer reading
+beyond :data:`ACC_LIMIT` or far off the model, :data:`GATE`: the sample's
+angles come from its hand pose and the swivel track, without its
+accelerometers). ``Estimate.extra``: ``"swivel"``
 [rad] (from the transported reference direction), ``"swivel_std"`` [rad],
 ``"hand_residual_mm"`` and ``"hand_residual_deg"`` (FK of the estimate vs
 the measured hand pose), ``"accel_residual"`` (RMS over the six axes of the
@@ -73,7 +76,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 
 from ..estimate import Estimate, option_names
 from ..exceptions import InputError
-from ..noise import ACCELEROMETER_NOISE, POSE_NOISE, AccelerometerNoise, PoseNoise
+from ..noise import ACCELEROMETER_NOISE, ADXL202, POSE_NOISE, AccelerometerNoise, PoseNoise
 from ..recording import Recording
 from .analytic import _check_initial, angles_from_swivel, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
@@ -127,6 +130,15 @@ LOCAL_SPAN = 0.3
 LOCAL_STEP = 0.1
 LOCAL_NEWTON = 4
 
+#: Readings beyond this [m/s²] on any axis (about 1000 g) are taken as faulty: the sample keeps its
+#: hand pose and gets no accelerometer information (status ``gated``).
+ACC_LIMIT = 1e4
+
+#: A sample whose squared accelerometer residual exceeds this many times the residual level is
+#: reported ``gated`` (the chi-square quantile of 6 degrees of freedom at 1 - 1e-6); the
+#: heavy-tailed likelihood already gives it almost no weight.
+GATE = 40.1
+
 #: A time step longer than this many median steps breaks the track into runs.
 GAP_FACTOR = 3.0
 
@@ -160,6 +172,7 @@ class RobustOptions:
         self.block = float(block)
         self.passes = int(passes)
         self.accel_prior = _accel_prior(accel_noise)
+        self.calibration_var = _calibration_var(accel_noise)
         self.pose_prior = _pose_prior(pose_noise)
         if not isinstance(swivel_motion, (bool, np.bool_)):
             raise InputError(f"swivel_motion must be True or False, got {swivel_motion!r}")
@@ -185,6 +198,26 @@ def _accel_prior(noise) -> float | None:
     var = noise.density**2 * noise.bandwidth + noise.bias_std**2 + (noise.scale_error_std * g) ** 2
     var += float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
     return math.sqrt(var)
+
+
+def _calibration_var(noise) -> float:
+    """Variance [rad²] of the swivel from the accelerometers' calibration errors (constant over a session).
+
+    A per-axis bias, scale or misalignment error ``e`` [m/s²] tilts the
+    measured gravity by about ``e / g`` [rad]; the two sensors' errors are
+    independent, so their mean halves the variance. These errors shift the
+    whole estimate and leave no trace in the residuals, so they come from the
+    preset (default :data:`~armik_pin.noise.ADXL202`, the method's reference sensor).
+    """
+    noise = _preset(noise, ACCELEROMETER_NOISE, "accel_noise")
+    if noise is None:
+        noise = ADXL202
+    if not isinstance(noise, AccelerometerNoise):
+        return 0.0
+    g = 9.81
+    var = noise.bias_std**2 + (noise.scale_error_std * g) ** 2 + (noise.misalignment_std * g) ** 2
+    var += float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
+    return var / (g * g) / 2.0
 
 
 def _pose_prior(noise) -> float | None:
@@ -499,6 +532,10 @@ class _Track:
         self.rate = 1.0 / dt
         self.runs = _runs(self.valid, self.t, dt)
         self.psd: list[float | None] = [None] * len(self.runs)
+        # readings beyond any accelerometer's range carry no information (their samples keep the hand pose)
+        self.absurd = self.valid & ~(np.all(np.abs(recording.acc_a) < ACC_LIMIT, axis=1)
+                                     & np.all(np.abs(recording.acc_b) < ACC_LIMIT, axis=1))  # fmt: skip
+        self.gated = self.absurd.copy()
 
 
 def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
@@ -580,6 +617,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
     direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
     wrist = np.where(valid[:, None], tr.wrist, np.nan)
     q, status = angles_from_swivel(arm, wrist, direction, tr.rot, previous=init)
+    status[tr.gated & (status == "ok")] = "gated"
     std = None
     if np.any(np.isfinite(psi_var)):
         eps = 1e-4
@@ -618,11 +656,12 @@ def _motion_terms(tr: _Track, window: int) -> list[tuple[tuple, tuple, tuple]]:
 
 
 def _form(tr: _Track, u2, extra=None) -> np.ndarray:
-    """Quadratic-form coefficients of both sensors' constant-swivel residual, (N, 6) [m²/s⁴]."""
+    """Quadratic-form coefficients of both sensors' constant-swivel residual, (N, 6) [m²/s⁴] (0: no information)."""
     w = 0.0
     for i, (z, (uu, nu2, pu2)) in enumerate(zip(tr.z, u2)):
         wi = np.column_stack(quadratic_form(z, uu, nu2, pu2, tr.nc, tr.gravity, None if extra is None else extra[i]))
         w = w + wi
+    w[tr.absurd | ~np.all(np.isfinite(w), axis=1)] = 0.0
     return w
 
 
@@ -760,6 +799,8 @@ def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions
     sigma2 = _combine(data_var, int(ok.sum()), opts.accel_prior)
     sigma2 = max(sigma2, 1e-10)
     weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / sigma2)
+    if final:
+        tr.gated = tr.absurd | (ok & (res > GATE * sigma2))
     var = np.where(ok & (radius > 0), sigma2 / np.maximum(weight * radius, 1e-300), np.inf)
     z = np.where(ok, z, np.nan)
     out = np.full(psi.shape, np.nan)
@@ -771,9 +812,35 @@ def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions
             tr.psd[r] = best
         if final:
             out[a:b], out_v[a:b], _ = _rts(z[a:b], var[a:b], tr.t[a:b], tr.psd[r], float(psi[a]))
+            out_v[a:b] = out_v[a:b] * _correlation_time(z[a:b] - out[a:b], var[a:b]) + opts.calibration_var
         else:
             out[a:b] = _banded_smooth(z[a:b], weight_z[a:b], tr.dt, tr.psd[r])[0]
     return out, out_v, sigma2
+
+
+def _correlation_time(res: np.ndarray, var: np.ndarray, max_lag: int = 50) -> float:
+    """Integrated autocorrelation time [samples] of normalised residuals (1 for white ones).
+
+    The smoother's variance assumes independent measurement errors; errors
+    correlated over ``tau`` samples leave about ``tau`` times more variance
+    (the usual inflation for correlated noise; lags summed while the
+    autocorrelation stays above 0.05).
+    """
+    e = res / np.sqrt(var)
+    e = e[np.isfinite(e)]
+    if e.size < 10:
+        return 1.0
+    e = e - e.mean()
+    den = float(e @ e)
+    if den <= 0.0:
+        return 1.0
+    tau = 1.0
+    for k in range(1, min(max_lag, e.size // 2)):
+        rho = float(e[:-k] @ e[k:]) / den
+        if rho < 0.05:
+            break
+        tau += 2.0 * rho
+    return tau
 
 
 def _hand_residual(arm, q: np.ndarray, recording: Recording) -> tuple[np.ndarray, np.ndarray]:
