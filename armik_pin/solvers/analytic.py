@@ -1665,6 +1665,7 @@ def angles_from_swivel(
     hand_rotation: npt.ArrayLike,
     previous: npt.ArrayLike | None = None,
     singular_tolerance: float = SINGULAR_TOLERANCE,
+    limit_slack: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form joint angles for a given swivel direction of the elbow.
 
@@ -1681,22 +1682,28 @@ def angles_from_swivel(
         hand_rotation: Hand orientation base ← hand, shape (N, 3, 3).
         previous: As in :func:`angles_from_elbow`.
         singular_tolerance: See :class:`AnalyticEstimator`.
+        limit_slack: Violations of the joint limits by less than this [rad]
+            count as none in the discrete choices (so the solution nearest
+            ``previous`` wins over one that is inside the limits only because
+            the other overshoots a little); each range stays under a full turn.
 
     Returns:
         (q [rad] shape (N, 7), status (N,)) as in :func:`angles_from_elbow`.
     """
+    if not (isinstance(limit_slack, (int, float)) and math.isfinite(limit_slack) and limit_slack >= 0.0):
+        raise InputError(f"limit_slack must be a finite non-negative angle [rad], got {limit_slack!r}")
     return _angles_from_direction(arm, as_points(direction, "direction"), wrist, hand_rotation, previous,
-                                  singular_tolerance, "direction")  # fmt: skip
+                                  singular_tolerance, "direction", float(limit_slack))  # fmt: skip
 
 
-def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_tolerance, name):
+def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_tolerance, name, slack=0.0):
     """Common body of :func:`angles_from_elbow` and :func:`angles_from_swivel` (``d_all``: (N, 3))."""
     w = as_points(wrist, "wrist")
     n = d_all.shape[0]
     if w.shape[0] != n:
         raise InputError(f"wrist has {w.shape[0]} samples, {name} has {n}")
     r_all = _as_rotations(hand_rotation, n)
-    G = geometry(arm)
+    G = geometry(arm, slack)
     _Options(SWIVEL_TOLERANCE, singular_tolerance)  # validates singular_tolerance
     prev = None
     if previous is not None:

@@ -109,6 +109,11 @@ LIMIT_BINS = 24
 #: Period [s] of the limit prior's evaluation in the offline global stage.
 LIMIT_PERIOD = 0.04
 
+#: Limit violations below this [rad] do not decide the closed form's discrete choices of the
+#: estimate (continuity does): near a limit, a swivel error of a few degrees must not switch a
+#: three-axis group to its other decomposition (seen on fast throws: 170° jumps of q1 and q3).
+LIMIT_SLACK = math.radians(15.0)
+
 #: Probability per block that the swivel jumps anywhere on the circle (re-acquisition).
 JUMP_PROBABILITY = 1e-3
 
@@ -616,14 +621,14 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
     # ---- angles from the closed form
     direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
     wrist = np.where(valid[:, None], tr.wrist, np.nan)
-    q, status = angles_from_swivel(arm, wrist, direction, tr.rot, previous=init)
+    q, status = angles_from_swivel(arm, wrist, direction, tr.rot, previous=init, limit_slack=LIMIT_SLACK)
     status[tr.gated & (status == "ok")] = "gated"
     std = None
     if np.any(np.isfinite(psi_var)):
         eps = 1e-4
         ref = np.where(np.isfinite(q), q, 0.0)
         q_eps, _ = angles_from_swivel(arm, wrist, _directions(tr, np.where(np.isfinite(psi), psi + eps, 0.0)), tr.rot,
-                                      previous=ref)  # fmt: skip
+                                      previous=ref, limit_slack=LIMIT_SLACK)  # fmt: skip
         dq = np.angle(np.exp(1j * (q_eps - q))) / eps
         std = np.abs(dq) * np.sqrt(np.where(np.isfinite(psi_var), psi_var, np.nan))[:, None]
     res_mm, res_deg = _hand_residual(arm, q, recording)

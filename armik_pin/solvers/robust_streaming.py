@@ -36,6 +36,7 @@ import numpy.typing as npt
 from ..exceptions import InputError
 from .analytic import SINGULAR_TOLERANCE, acc_floats, hand_pose_floats, solve_swivel_sample
 from .robust import (
+    LIMIT_SLACK,
     LOCAL_NEWTON,
     LOCAL_SPAN,
     LOCAL_STEP,
@@ -104,6 +105,7 @@ class RobustEstimator:
         self.arm = arm
         self.rate = float(rate)
         self._G = geometry(arm)
+        self._G_slack = geometry(arm, LIMIT_SLACK)
         self._init = None if initial is None else tuple(float(x) for x in arm.check_q(initial, "initial"))
         self._k = opts.bins
         self._grid = np.arange(self._k) * (2.0 * math.pi / self._k)
@@ -250,7 +252,7 @@ class RobustEstimator:
         c, s = math.cos(psi), math.sin(psi)
         y_ref = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
         direction = (c * x_ref[0] + s * y_ref[0], c * x_ref[1] + s * y_ref[1], c * x_ref[2] + s * y_ref[2])
-        q, ss, ds = solve_swivel_sample(G, circ, direction, rot, self._q_prev, SINGULAR_TOLERANCE)
+        q, ss, ds = solve_swivel_sample(self._G_slack, circ, direction, rot, self._q_prev, SINGULAR_TOLERANCE)
         self._q_prev = q
         status = "reach_clamped" if circ["reach"] else ("euler_singular" if (ss or ds) else "ok")
         return np.array(q), status

@@ -136,7 +136,7 @@ class Geometry:
     at ``q = 0``). Built once per arm by :func:`geometry`.
     """
 
-    def __init__(self, arm) -> None:
+    def __init__(self, arm, slack: float = 0.0) -> None:
         q0 = np.zeros(7)
         _, axes = arm.joint_axes(q0)
         s = np.asarray(arm.shoulder_position, dtype=float)
@@ -181,8 +181,10 @@ class Geometry:
         self.shoulder_euler = EulerAxes(*self.b[0:3])
         # Distal Euler axes in the elbow basis (the distal target is built there).
         self.distal_euler = EulerAxes(*self.b_basis[4:7])
-        self.lower = tuple(float(x) for x in arm.lower)
-        self.upper = tuple(float(x) for x in arm.upper)
+        # ``slack`` [rad] widens every range (each kept under a full turn) for the discrete choices
+        widen = [min(slack, max(0.0, (2.0 * math.pi - 1e-6 - (hi - lo)) / 2.0)) for lo, hi in zip(arm.lower, arm.upper)]
+        self.lower = tuple(float(x) - w for x, w in zip(arm.lower, widen))
+        self.upper = tuple(float(x) + w for x, w in zip(arm.upper, widen))
         self.centre = tuple(0.5 * (lo + hi) for lo, hi in zip(self.lower, self.upper))
         self.wide = tuple(hi - lo >= 2.0 * math.pi - 1e-12 for lo, hi in zip(self.lower, self.upper))
         self.any_wide = any(self.wide)
@@ -237,12 +239,21 @@ class EulerAxes:
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def geometry(arm) -> Geometry:
-    """The closed-form constants of ``arm`` (computed once per model object)."""
-    g = _CACHE.get(arm)
+def geometry(arm, slack: float = 0.0) -> Geometry:
+    """The closed-form constants of ``arm`` (computed once per model object and ``slack``).
+
+    Args:
+        arm: The arm model.
+        slack: Widening [rad] of every joint range for the closed form's
+            discrete choices (0: the model's limits); a range is never widened
+            to a full turn.
+    """
+    per_arm = _CACHE.get(arm)
+    if per_arm is None:
+        per_arm = _CACHE[arm] = {}
+    g = per_arm.get(slack)
     if g is None:
-        g = Geometry(arm)
-        _CACHE[arm] = g
+        g = per_arm[slack] = Geometry(arm, slack)
     return g
 
 
