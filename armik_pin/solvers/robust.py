@@ -83,6 +83,7 @@ from .swivel import VECTOR, circle_kernel, geometry
 from .swivel_grid import (
     grid_basis,
     local_minimum,
+    moving_terms,
     poe_poses,
     quadratic_form,
     rotate_about,
@@ -611,12 +612,11 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         psi_blocks = np.unwrap(grid[path])
         psi = np.repeat(psi_blocks, per)[:n]
         # ---- local stage
-        factor = None
         for it in range(opts.passes):
             if it == 0:
                 window, u2, wq = _select_window(tr, psi, window, u2, wq)
             elif opts.swivel_motion:
-                factor, wq = _select_swivel_motion(tr, psi, window, u2, wq, factor)
+                wq = _form(tr, _moving(tr, u2, psi, window))
             psi, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, it == opts.passes - 1)
     # ---- angles from the closed form
     direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
@@ -657,6 +657,24 @@ def _motion_terms(tr: _Track, window: int) -> list[tuple[tuple, tuple, tuple]]:
     for u, nu, pu in tr.terms:
         d2 = _cols(second_derivative(np.column_stack(u + nu + pu), tr.runs, window, tr.dt))
         out.append((d2[0:3], d2[3:6], d2[6:9]))
+    return out
+
+
+def _moving(tr: _Track, u2, psi: np.ndarray, window: int):
+    """Motion terms of :func:`_motion_terms` with the swivel moving as ``psi(t)`` does (rate and acceleration of the path).
+
+    The path's rate and acceleration come from the same polynomial fits as
+    the motion terms, on the smoothed path; see
+    :func:`~armik_pin.solvers.swivel_grid.moving_terms`.
+    """
+    d = second_derivative(psi[:, None], tr.runs, window, tr.dt, deriv=1)[:, 0]
+    dd = second_derivative(psi[:, None], tr.runs, window, tr.dt)[:, 0]
+    d, dd = np.nan_to_num(d), np.nan_to_num(dd)
+    out = []
+    for (u, nu, pu), (uu, nu2, pu2) in zip(tr.terms, u2):
+        d1 = _cols(second_derivative(np.column_stack(u + nu + pu), tr.runs, window, tr.dt, deriv=1))
+        uu_m, nu_m = moving_terms(uu, nu2, u, nu, pu, d1[0:3], d1[3:6], d1[6:9], d, dd)
+        out.append((uu_m, nu_m, pu2))
     return out
 
 
@@ -702,40 +720,6 @@ def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
         if level < best[0]:
             best = (level, w, u2w, wqw)
     return best[1], best[2], best[3]
-
-
-def _select_swivel_motion(tr: _Track, psi: np.ndarray, window: int, u2, wq, factor: int | None):
-    """Add the acceleration of the swivel's own motion along the path when it explains the data better.
-
-    Its derivative window (``factor`` times the motion window, 0: not added)
-    is chosen on the first call by the median residual and kept after.
-
-    Returns:
-        (the factor, the quadratic-form coefficients to use).
-    """
-    def terms(f):
-        return wq if f == 0 else _form(tr, u2, _swivel_motion(tr, u2, psi, window * f))
-
-    if factor is not None:
-        return factor, terms(factor)
-    best = (_residual_level(tr, wq, psi), 0, wq)
-    for f in (1, 2, 3):
-        wqf = terms(f)
-        level = _residual_level(tr, wqf, psi)
-        if level < best[0]:
-            best = (level, f, wqf)
-    return best[1], best[2]
-
-
-def _swivel_motion(tr: _Track, u2, psi: np.ndarray, window: int) -> list[tuple]:
-    """Per sensor, the part of its acceleration due to the swivel's own motion along ``psi(t)`` [m/s², base frame]."""
-    c, s = np.cos(psi), np.sin(psi)
-    out = []
-    for (u, _, _), (uu, nu2, pu2) in zip(tr.terms, u2):
-        full = _cols(second_derivative(np.column_stack(rotate_about(tr.nc, u, c, s)), tr.runs, window | 1, tr.dt))
-        const = tuple(c * uu[i] + s * nu2[i] + (1.0 - c) * pu2[i] for i in range(3))
-        out.append(tuple(np.nan_to_num(full[i] - const[i]) for i in range(3)))
-    return out
 
 
 def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray, rot: np.ndarray,

@@ -52,6 +52,7 @@ __all__ = [
     "derivative_coefficients",
     "grid_basis",
     "local_minimum",
+    "moving_terms",
     "poe_poses",
     "quadratic_form",
     "rotate_about",
@@ -154,6 +155,31 @@ def quadratic_form(z, uu, nu2, pu2, n, gravity, extra=None):
         gamma = tuple(gamma[i] - extra[i] for i in range(3))
     return (_dot(alpha, alpha), _dot(beta, beta), _dot(gamma, gamma), _dot(alpha, beta), _dot(alpha, gamma),
             _dot(beta, gamma))  # fmt: skip
+
+
+def moving_terms(uu, nu2, u, nu, pu, u1, nu1, pu1, rate, accel):
+    """Second derivatives that make :func:`quadratic_form` model a swivel moving at ``rate`` and ``accel``.
+
+    Along ``psi(t)``, ``d²v/dt²`` adds to the constant-swivel acceleration
+    ``2 psi' dv/dpsi/dt + psi'' dv/dpsi + psi'² d²v/dpsi²`` with
+    ``n × v = C n×u + S ((n·u) n - u)`` and ``n × (n × v) = C ((n·u) n - u) - S n×u``
+    (``n`` held at the sample's value); all are again of the form ``C (.) + S (.)``,
+    so the residual stays a quadratic form in ``(C, S, 1)``.
+
+    Args:
+        uu, nu2: Second time derivatives of ``u`` and ``n × u`` [m/s²].
+        u, nu, pu: ``u``, ``n × u``, ``(n·u) n`` [m].
+        u1, nu1, pu1: Their first time derivatives [m/s].
+        rate: Swivel rate ``psi'`` [rad/s].
+        accel: Swivel acceleration ``psi''`` [rad/s²].
+
+    Returns:
+        The replacements of ``uu`` and ``nu2`` (``pu2`` is unchanged).
+    """
+    r2 = rate * rate
+    uu_m = tuple(uu[i] + 2.0 * rate * nu1[i] + accel * nu[i] + r2 * (pu[i] - u[i]) for i in range(3))
+    nu_m = tuple(nu2[i] + 2.0 * rate * (pu1[i] - u1[i]) + accel * (pu[i] - u[i]) - r2 * nu[i] for i in range(3))
+    return uu_m, nu_m
 
 
 def grid_basis(psi: np.ndarray) -> np.ndarray:
@@ -266,27 +292,29 @@ def transport_step(prev, n, lowest):
 
 
 @functools.lru_cache(maxsize=1024)
-def derivative_coefficients(window: int, order: int, pos: int | None = None) -> np.ndarray:
-    """Savitzky-Golay weights of the second derivative [1/sample²] at position ``pos`` of a window (read-only)."""
-    c = savgol_coeffs(window, order, deriv=2, pos=pos, use="dot")
+def derivative_coefficients(window: int, order: int, pos: int | None = None, deriv: int = 2) -> np.ndarray:
+    """Savitzky-Golay weights of the ``deriv``-th derivative [1/sample^deriv] at position ``pos`` of a window (read-only)."""
+    c = savgol_coeffs(window, order, deriv=deriv, pos=pos, use="dot")
     c.setflags(write=False)
     return c
 
 
-def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, dt: float) -> np.ndarray:
-    """Second time derivative of sampled signals by local polynomial fits, run by run.
+def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, dt: float,
+                      deriv: int = 2) -> np.ndarray:
+    """Second (or ``deriv``-th) time derivative of sampled signals by local polynomial fits, run by run.
 
     Args:
         x: Signals, shape (N, M), sampled every ``dt`` [s].
         runs: ``(start, stop)`` index ranges of gap-free samples.
         window: Odd fit window [samples] (shortened for short runs).
         dt: Sampling interval [s].
+        deriv: 1 or 2.
 
     Returns:
-        ``d²x/dt²``, shape (N, M) (zero on runs shorter than 4 samples, NaN outside the runs).
+        The derivative, shape (N, M) (zero on runs shorter than 4 samples, NaN outside the runs).
     """
     out = np.full(x.shape, np.nan)
-    inv = 1.0 / (dt * dt)
+    inv = 1.0 / dt**deriv
     for a, b in runs:
         n = b - a
         if n < 4:
@@ -297,7 +325,7 @@ def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, d
         half = w // 2
         seg = x[a:b]
         res = np.empty_like(seg)
-        cw = derivative_coefficients(w, order)
+        cw = derivative_coefficients(w, order, None, deriv)
         if n > 2 * half:
             acc = np.zeros((n - 2 * half, seg.shape[1]))
             for j in range(w):
@@ -305,6 +333,6 @@ def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, d
             res[half:n - half] = acc
         for i in list(range(min(half, n))) + list(range(max(n - half, half), n)):
             start = min(max(i - half, 0), n - w)
-            res[i] = derivative_coefficients(w, order, pos=i - start) @ seg[start:start + w]
+            res[i] = derivative_coefficients(w, order, i - start, deriv) @ seg[start:start + w]
         out[a:b] = res * inv
     return out
