@@ -80,6 +80,7 @@ from ..noise import ACCELEROMETER_NOISE, ADXL202, POSE_NOISE, AccelerometerNoise
 from ..recording import Recording
 from .analytic import _check_initial, angles_from_swivel, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
+from .swivel_path import refine_path
 from .swivel_grid import (
     grid_basis,
     local_minimum,
@@ -109,6 +110,9 @@ LIMIT_BINS = 24
 
 #: Period [s] of the limit prior's evaluation in the offline global stage.
 LIMIT_PERIOD = 0.04
+
+#: Gauss-Newton steps of the trajectory with the swivel's own motion (:mod:`~armik_pin.solvers.swivel_path`).
+PATH_ITERATIONS = 4
 
 #: Limit violations below this [rad] do not decide the closed form's discrete choices of the
 #: estimate (continuity does): near a limit, a swivel error of a few degrees must not switch a
@@ -158,16 +162,16 @@ class RobustOptions:
         passes: Passes of the local stage (≥ 1).
         accel_noise: Optional accelerometer preset (object or name), a prior on the residual level.
         pose_noise: Optional hand-pose preset (object or name), a prior on the position noise.
-        swivel_motion: Also model the acceleration of the swivel's own motion
-            along the estimated path (from the second pass; its window chosen
-            by the residual). Off by default: on the Vicon trial the path's
-            errors fed back through it (mean joint RMS 1.6° → 4.0°), while on
-            simulated reaches it gained about 0.2°.
+        swivel_motion: Model the accelerations of the swivel's own motion by
+            solving the whole trajectory (:mod:`~armik_pin.solvers.swivel_path`);
+            ``False`` keeps the constant-swivel local stage (faster; on the
+            Vicon trial of ``import-c3d`` 1.6° mean joint RMS instead of 0.7°,
+            on a simulated wheelchair push 1.5° instead of 0.4°).
     """
 
     def __init__(self, bins: int = 72, block: float = 0.04, passes: int = 3,
                  accel_noise: AccelerometerNoise | str | None = None,
-                 pose_noise: PoseNoise | str | None = None, swivel_motion: bool = False) -> None:
+                 pose_noise: PoseNoise | str | None = None, swivel_motion: bool = True) -> None:
         if not isinstance(bins, (int, np.integer)) or isinstance(bins, bool) or bins < 12:
             raise InputError(f"bins must be an integer >= 12, got {bins!r}")
         if not (isinstance(block, (int, float)) and math.isfinite(block) and block > 0):
@@ -552,7 +556,7 @@ def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
 
 def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
              block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None,
-             swivel_motion: bool = False) -> Estimate:
+             swivel_motion: bool = True) -> Estimate:
     """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
 
     Args:
@@ -612,12 +616,20 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         psi_blocks = np.unwrap(grid[path])
         psi = np.repeat(psi_blocks, per)[:n]
         # ---- local stage
-        for it in range(opts.passes):
-            if it == 0:
-                window, u2, wq = _select_window(tr, psi, window, u2, wq)
-            elif opts.swivel_motion:
-                wq = _form(tr, _moving(tr, u2, psi, window))
-            psi, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, it == opts.passes - 1)
+        window, u2, wq = _select_window(tr, psi, window, u2, wq)
+        for it in range(opts.passes - 1):
+            psi, _, sigma2 = _local_pass(tr, psi, wq, opts, False)
+        if opts.swivel_motion:
+            terms = [(t, _cols(second_derivative(np.column_stack(t[0] + t[1] + t[2]), tr.runs, window, tr.dt, 1)), d2)
+                     for t, d2 in zip(tr.terms, u2)]  # fmt: skip
+            terms = [(t, (d1[0:3], d1[3:6], d1[6:9]), d2) for t, d1, d2 in terms]
+            psi, sigma2 = refine_path(terms, tr.z, tr.nc, tr.gravity, psi, tr.runs, tr.dt, sigma2, tr.psd,
+                                      tr.valid & ~tr.absurd, STUDENT_NU, PATH_ITERATIONS)  # fmt: skip
+            wq = _form(tr, _moving(tr, u2, psi, window))
+        # the variance (and the gated samples) from one last local pass at the final path
+        psi_last, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, True)
+        if not opts.swivel_motion:
+            psi = psi_last
     # ---- angles from the closed form
     direction = _directions(tr, np.where(np.isfinite(psi), psi, 0.0))
     wrist = np.where(valid[:, None], tr.wrist, np.nan)

@@ -1,0 +1,185 @@
+"""Gauss-Newton on the whole swivel trajectory, with the swivel's own motion in the model (method ``robust``).
+
+The local stage of :mod:`armik_pin.solvers.robust` measures ``psi`` sample by
+sample with the sensor accelerations of a *constant* swivel. During fast
+motion the swivel itself moves, and the accelerometers see
+``2 psi' dv/dpsi/dt + psi'' dv/dpsi + psi'² d²v/dpsi²`` more
+(:func:`~armik_pin.solvers.swivel_grid.moving_terms`). Feeding a previous
+path's rate back into the model does not converge (the map from a path to
+the next is not a contraction: tried, the residual grew from pass to pass);
+so here ``psi'`` and ``psi''`` are linear functions of the unknown
+trajectory itself (local polynomial fits over :data:`HALF` samples each
+side) and the whole trajectory is solved by Gauss-Newton:
+
+    minimise  sum_t w_t |r_t(psi)|² / sigma²  +  sum_t (psi_{t+1} - 2 psi_t + psi_{t-1})² / tau
+
+with ``r_t`` the six accelerometer residuals of sample ``t`` (both sensors,
+base frame), ``w_t`` Student-t weights (iteratively re-weighted) and
+``tau = 2/3 psd dt³`` the white-acceleration prior of the smoother. Each
+residual depends on ``2 HALF + 1`` neighbouring angles, so the normal
+matrix is banded (half-bandwidth ``2 HALF``) and each step is one banded
+Cholesky solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+from .swivel_grid import derivative_coefficients
+
+__all__ = ["refine_path"]
+
+#: Half width [samples] of the polynomial fits that give the swivel's rate and acceleration.
+HALF = 2
+
+#: Largest change of the angle per Gauss-Newton step [rad], and in all [rad] (the constant-swivel
+#: estimate it starts from is within a few degrees; a larger change is a divergence, not a correction).
+MAX_STEP = 0.2
+MAX_CHANGE = 0.35
+
+#: Runs shorter than this many samples or seconds are left as they are.
+MIN_RUN_SAMPLES = 25
+MIN_RUN_TIME = 0.25
+
+
+def _stencils(runs, n: int, half: int):
+    """Start index and first/second-derivative weights [1/sample, 1/sample²] of every sample, (N,), (N, W), (N, W)."""
+    w = 2 * half + 1
+    start = np.zeros(n, dtype=np.int64)
+    c1 = np.zeros((n, w))
+    c2 = np.zeros((n, w))
+    for a, b in runs:
+        m = b - a
+        if m < w:
+            continue
+        idx = np.arange(a, b)
+        st = np.clip(idx - half, a, b - w)
+        start[a:b] = st
+        pos = idx - st
+        for p in np.unique(pos):
+            sel = idx[pos == p]
+            c1[sel] = derivative_coefficients(w, 2, int(p), 1)
+            c2[sel] = derivative_coefficients(w, 2, int(p), 2)
+    return start, c1, c2
+
+
+def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2: float, psd: list,
+                usable: np.ndarray, nu: float, iterations: int = 4) -> tuple[np.ndarray, float]:
+    """The swivel trajectory by Gauss-Newton with the moving-swivel model (see the module docstring).
+
+    Args:
+        terms: Per sensor, ``(u, n × u, (n·u) n)``, their first and their second
+            time derivatives: ``((u, nu, pu), (u1, nu1, pu1), (uu, nu2, pu2))``, components over samples (base frame).
+        z: Per sensor, ``S0 R(0) f`` [m/s²], components.
+        nc: Shoulder-wrist direction, components.
+        gravity: Gravity [m/s²], 3 floats.
+        psi: Starting trajectory [rad], (N,) (NaN outside the runs).
+        runs: Gap-free index ranges; each is solved on its own.
+        dt: Sampling interval [s].
+        sigma2: Residual variance per axis [m²/s⁴] (the weights' scale).
+        psd: Process noise density of each run [rad²/s³] (the prior).
+        usable: Samples whose accelerometers may be used, (N,) bool.
+        nu: Degrees of freedom of the Student-t weights.
+        iterations: Gauss-Newton steps.
+
+    Returns:
+        (the trajectory [rad], the residual variance per axis at the end [m²/s⁴]).
+    """
+    n = psi.shape[0]
+    half = HALF
+    w = 2 * half + 1
+    start, c1, c2 = _stencils(runs, n, half)
+    c1 = c1 / dt
+    c2 = c2 / (dt * dt)
+    x0 = np.where(np.isfinite(psi), psi, 0.0)
+    x = x0.copy()
+    cols = start[:, None] + np.arange(w)[None, :]
+    own = (np.arange(n) - start)[:, None] == np.arange(w)[None, :]
+    # short runs (between marker gaps, say) keep the constant-swivel estimate: their edges
+    # make the rate and acceleration fits ill-determined
+    long_runs = [(a, b) for a, b in runs if b - a >= max(MIN_RUN_SAMPLES, int(MIN_RUN_TIME / dt))]
+    in_run = np.zeros(n, dtype=bool)
+    for a, b in long_runs:
+        in_run[a:b] = True
+    use = usable & in_run
+    for _ in range(iterations):
+        xs = x[cols]
+        rate = np.sum(c1 * xs, axis=1)
+        accel = np.sum(c2 * xs, axis=1)
+        c, s = np.cos(x), np.sin(x)
+        r_rows, a_rows, b_rows, d_rows = [], [], [], []
+        for ((u, nu_, pu), (u1, nu1, pu1), (uu, nu2, pu2)), zi in zip(terms, z):
+            nx, ny, nz = nc
+            dz = nx * zi[0] + ny * zi[1] + nz * zi[2]
+            nzv = (ny * zi[2] - nz * zi[1], nz * zi[0] - nx * zi[2], nx * zi[1] - ny * zi[0])
+            for k in range(3):
+                pzk = dz * nc[k]
+                pmu = pu[k] - u[k]
+                uu_m = uu[k] + 2.0 * rate * nu1[k] + accel * nu_[k] + rate * rate * pmu
+                nu_m = nu2[k] + 2.0 * rate * (pu1[k] - u1[k]) + accel * pmu - rate * rate * nu_[k]
+                alpha = zi[k] - uu_m - pzk + pu2[k]
+                beta = nzv[k] - nu_m
+                gamma = pzk - pu2[k] + gravity[k]
+                r_rows.append(c * alpha + s * beta + gamma)
+                a_rows.append(-s * alpha + c * beta)
+                da_dr = -(2.0 * nu1[k] + 2.0 * rate * pmu)
+                db_dr = -(2.0 * (pu1[k] - u1[k]) - 2.0 * rate * nu_[k])
+                b_rows.append(c * da_dr + s * db_dr)
+                d_rows.append(-(c * nu_[k] + s * pmu))
+        r = np.column_stack(r_rows)
+        res = np.einsum("ij,ij->i", r, r)
+        ok = use & np.isfinite(res)
+        level = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else sigma2
+        sigma2 = max(min(sigma2, level) if _ == 0 else level, 1e-12)
+        wt = np.where(ok, (nu + 6.0) / (nu + np.where(ok, res, 0.0) / sigma2) / sigma2, 0.0)
+        r = np.where(ok[:, None], r, 0.0)
+        jac = (own[:, :, None] * np.column_stack(a_rows)[:, None, :]
+               + c1[:, :, None] * np.column_stack(b_rows)[:, None, :]
+               + c2[:, :, None] * np.column_stack(d_rows)[:, None, :])  # (N, W, 6)
+        jac = np.where(ok[:, None, None], jac, 0.0)
+        hess = np.einsum("t,tke,tle->tkl", wt, jac, jac)
+        grad_t = np.einsum("t,tke,te->tk", wt, jac, r)
+        new = x.copy()
+        for ri, (a, b) in enumerate(runs):
+            m = b - a
+            if not in_run[a]:
+                continue
+            tau = 2.0 / 3.0 * psd[ri] * dt**3
+            bw = 2 * half
+            ab = np.zeros((bw + 1, m))
+            gvec = np.zeros(m)
+            ca = cols[a:b] - a
+            hk = hess[a:b]
+            for k in range(w):
+                np.add.at(gvec, ca[:, k], grad_t[a:b, k])
+                for l in range(k, w):
+                    i, j = ca[:, k], ca[:, l]
+                    lo, hi = np.minimum(i, j), np.maximum(i, j)
+                    np.add.at(ab, (bw + lo - hi, hi), hk[:, k, l])
+            # prior: second differences
+            xr = x[a:b]
+            d2 = xr[:-2] - 2.0 * xr[1:-1] + xr[2:]
+            gp = np.zeros(m)
+            gp[:-2] += d2
+            gp[1:-1] -= 2.0 * d2
+            gp[2:] += d2
+            gvec += gp / tau
+            diag = np.full(m, 6.0)
+            diag[[0, -1]] = 1.0
+            diag[[1, -2]] = 5.0
+            off1 = np.full(m - 1, -4.0)
+            off1[[0, -1]] = -2.0
+            ab[bw] += diag / tau + 1e-9
+            ab[bw - 1, 1:] += off1 / tau
+            ab[bw - 2, 2:] += 1.0 / tau
+            try:
+                step = cho_solve_banded((cholesky_banded(ab), False), -gvec)
+            except np.linalg.LinAlgError:
+                continue
+            new[a:b] = xr + np.clip(step, -MAX_STEP, MAX_STEP)
+        x = np.clip(new, x0 - MAX_CHANGE, x0 + MAX_CHANGE)
+    out = np.where(np.isfinite(psi), x, np.nan)
+    return out, sigma2
