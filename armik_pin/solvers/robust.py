@@ -106,10 +106,10 @@ PRIOR_WEIGHT = 50.0
 LIMIT_STD = 0.1
 
 #: Swivel angles at which the closed form's limit violation is evaluated (interpolated between).
-LIMIT_BINS = 24
+LIMIT_BINS = 18
 
 #: Period [s] of the limit prior's evaluation in the offline global stage.
-LIMIT_PERIOD = 0.04
+LIMIT_PERIOD = 0.08
 
 #: Gauss-Newton steps of the trajectory with the swivel's own motion (:mod:`~armik_pin.solvers.swivel_path`).
 PATH_ITERATIONS = 4
@@ -532,8 +532,13 @@ class _Track:
         s0 = shoulder_rotation(VECTOR, G.b[:3], q0[:, 0], q0[:, 1], q0[:, 2])
         self.gravity = tuple(float(x) for x in arm.gravity)
         self.nc = _cols(np.nan_to_num(self.n))
+        # readings beyond any accelerometer's range carry no information (their samples keep the hand pose)
+        self.absurd = self.valid & ~(np.all(np.abs(recording.acc_a) < ACC_LIMIT, axis=1)
+                                     & np.all(np.abs(recording.acc_b) < ACC_LIMIT, axis=1))  # fmt: skip
+        self.gated = self.absurd.copy()
         self.terms, self.z = [], []
         for (d, r0), f in zip(sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
+            f = np.where(self.absurd[:, None], 0.0, f)
             u, nu, pu, z = sensor_terms(s0, self.nc, d, _cols(f @ r0.T))
             self.terms.append((u, nu, pu))
             self.z.append(z)
@@ -542,10 +547,6 @@ class _Track:
         self.rate = 1.0 / dt
         self.runs = _runs(self.valid, self.t, dt)
         self.psd: list[float | None] = [None] * len(self.runs)
-        # readings beyond any accelerometer's range carry no information (their samples keep the hand pose)
-        self.absurd = self.valid & ~(np.all(np.abs(recording.acc_a) < ACC_LIMIT, axis=1)
-                                     & np.all(np.abs(recording.acc_b) < ACC_LIMIT, axis=1))  # fmt: skip
-        self.gated = self.absurd.copy()
 
 
 def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:

@@ -140,8 +140,9 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
                + c1[:, :, None] * np.column_stack(b_rows)[:, None, :]
                + c2[:, :, None] * np.column_stack(d_rows)[:, None, :])  # (N, W, 6)
         jac = np.where(ok[:, None, None], jac, 0.0)
-        hess = np.einsum("t,tke,tle->tkl", wt, jac, jac)
-        grad_t = np.einsum("t,tke,te->tk", wt, jac, r)
+        wj = jac * wt[:, None, None]
+        hess = wj @ jac.transpose(0, 2, 1)
+        grad_t = (wj @ r[:, :, None])[:, :, 0]
         new = x.copy()
         for ri, (a, b) in enumerate(runs):
             m = b - a
