@@ -207,3 +207,40 @@ class MissingSamplesWarning(UserWarning):
         self.count = int(count)
         self.rows = list(rows)
         super().__init__(message)
+
+
+class FunctionalFitError(RecordingError):
+    """A functional joint centre (sphere fit, SCoRE, hinge axis) gives an
+    implausible arm: a segment length outside the anthropometric band, or
+    two functional methods that disagree.
+
+    Attributes:
+        segment: ``"upper arm"`` or ``"forearm"``.
+        length: The length the fit gives [m].
+        expected: The anthropometric (or other method's) value [m].
+    """
+
+    def __init__(self, message: str, path: str | None = None, segment: str = "", length: float = float("nan"),
+                 expected: float = float("nan")) -> None:  # fmt: skip
+        self.segment = segment
+        self.length = float(length)
+        self.expected = float(expected)
+        super().__init__(message, path=path)
+
+
+class MocapWarning(UserWarning):
+    """An optical-capture import succeeded with something the user should check.
+
+    Attributes:
+        topic: ``"limits"`` (a joint limit widened or capped), ``"segment"``
+            (skin-marker spread of a segment length above 1 cm) or
+            ``"shoulder"`` (the shoulder moved more than 2 cm relative to the thorax).
+        name: The joint or segment concerned.
+        value: The amount (limits: [deg] widened; segment: sd [m]; shoulder: RMS [m]).
+    """
+
+    def __init__(self, message: str, topic: str = "", name: str = "", value: float = float("nan")) -> None:
+        self.topic = topic
+        self.name = name
+        self.value = float(value)
+        super().__init__(message)

@@ -48,7 +48,7 @@ accelerometer noise model of :mod:`armik_pin.noise`
 
 from __future__ import annotations
 
-import math
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -57,10 +57,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .anthropometry import FOREARM_FRACTION, HAND_FRACTION, ArmParameters, generate_urdf
-from .c3d import MarkerData, gap_runs, read_c3d
-from .exceptions import InputError, RecordingError
+from .c3d import MarkerData, gap_runs
+from .exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
-from .markers import Landmarks, MarkerMap, compute_landmarks, describe_gaps, load_marker_map
+from .joint_ranges import continuous_decomposition, orthogonal_groups, widen_limits
+from .markers import Landmarks, MarkerMap, complete_landmarks, compute_landmarks, describe_gaps, load_marker_map
 from .model import ArmModel
 from .noise import AccelerometerNoise
 from .recording import Recording, quaternion_from_rotation
@@ -79,32 +80,15 @@ GRAVITY = 9.81
 #: Margin [deg] added beyond the observed reference range when the subject's
 #: joint limits are widened.
 LIMIT_MARGIN_DEG = 5.0
-
-
-def _widened_limits(params: ArmParameters, joint_names, q: np.ndarray) -> tuple[dict, dict]:
-    """Joint limits [deg] covering the observed angles [rad] plus the margin.
-
-    Returns:
-        (all limits by joint, the widened ones only: name → (old, new)).
-    """
-    limits = dict(params.limits_deg)
-    widened = {}
-    if q.size == 0:
-        return limits, widened
-    with np.errstate(all="ignore"):
-        lo = np.degrees(np.nanmin(q, axis=0))
-        hi = np.degrees(np.nanmax(q, axis=0))
-    for i, name in enumerate(joint_names):
-        a, b = limits[name]
-        na, nb = a, b
-        if np.isfinite(lo[i]) and lo[i] < a:
-            na = float(math.floor(lo[i] - LIMIT_MARGIN_DEG))
-        if np.isfinite(hi[i]) and hi[i] > b:
-            nb = float(math.ceil(hi[i] + LIMIT_MARGIN_DEG))
-        if (na, nb) != (a, b):
-            limits[name] = (na, nb)
-            widened[name] = ((a, b), (na, nb))
-    return limits, widened
+#: Band around the anthropometric segment length a functional centre must
+#: give (fraction, ±): Winter's (2009) fractions of body height vary by
+#: about ±10 % between adults, twice that is clearly a failed fit.
+ANTHROPOMETRIC_TOLERANCE = 0.20
+#: A segment length whose sd over the trial exceeds this warns [m]
+#: (skin-marker spread: rigid segments keep their length within millimetres).
+SEGMENT_SD_WARNING = 0.01
+#: A shoulder that moves more than this RMS relative to the thorax warns [m].
+SHOULDER_MOTION_WARNING = 0.02
 
 
 @dataclass
@@ -191,6 +175,10 @@ class MocapImport:
         cutoff: Low-pass cut-off used [Hz].
         moving_shoulder: Whether the shoulder translation was added.
         report: Human-readable lines describing the import.
+        shoulder_motion: (RMS, max) shoulder displacement relative to the
+            thorax (or base) frame [m], from the acromion marker, or ``None``.
+        limit_changes: Joint name → :class:`armik_pin.joint_ranges.LimitChange`.
+        elbow_fit: :class:`armik_pin.joint_centres.ElbowFit` of a lateral-only elbow, or ``None``.
     """
 
     recording: Recording
@@ -208,6 +196,9 @@ class MocapImport:
     cutoff: float
     moving_shoulder: bool
     report: list[str] = field(default_factory=list)
+    shoulder_motion: tuple[float, float] | None = None
+    limit_changes: dict = field(default_factory=dict)
+    elbow_fit: object | None = None
 
 
 def _lowpass(x: np.ndarray, rate: float, cutoff: float, order: int) -> np.ndarray:
@@ -283,6 +274,10 @@ def synthesize_accelerometers(
     return out, ~ok
 
 
+def _widen(params: ArmParameters, arm: ArmModel, q: np.ndarray, groups) -> dict:
+    return widen_limits(params.limits_deg, arm.joint_names, q, groups, LIMIT_MARGIN_DEG)
+
+
 def _noise_name(noise) -> str:
     from .noise import ACCELEROMETER_NOISE
 
@@ -356,6 +351,40 @@ def _sensor_poses(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return pos, rot
 
 
+def _anthropometric_check(scaling: SubjectScaling, mmap: MarkerMap, functional: list[str], fit_text: str,
+                          src) -> tuple[float, str]:  # fmt: skip
+    """Check functional centres against Winter's segment fractions; return (height [m], how it was obtained)."""
+    from .anthropometry import UPPER_ARM_FRACTION
+
+    ua, fa = scaling.upper_arm.median, scaling.forearm.median
+    tol = ANTHROPOMETRIC_TOLERANCE
+    if mmap.height is not None:
+        height, how = mmap.height, "given in the marker map"
+        checks = [("upper arm", ua, UPPER_ARM_FRACTION * height), ("forearm", fa, FOREARM_FRACTION * height)]
+    else:
+        # The segment not found functionally scales the other.
+        if "upper arm" in functional and "forearm" in functional:
+            return float("nan"), "unknown (give height = ... in the marker map to check the functional centres)"
+        if "upper arm" in functional:
+            height, how = fa / FOREARM_FRACTION, f"estimated from the forearm ({fa * 100:.1f} cm / {FOREARM_FRACTION})"
+            checks = [("upper arm", ua, UPPER_ARM_FRACTION * height)]
+        else:
+            height, how = ua / UPPER_ARM_FRACTION, f"estimated from the upper arm ({ua * 100:.1f} cm / {UPPER_ARM_FRACTION})"
+            checks = [("forearm", fa, FOREARM_FRACTION * height)]
+    for seg, got, want in checks:
+        if seg not in functional:
+            continue
+        if not (abs(got - want) <= tol * want):
+            raise FunctionalFitError(
+                f"the functional {'shoulder' if seg == 'upper arm' else 'elbow'} centre gives an {seg} of "
+                f"{got * 100:.1f} cm, outside +-{tol * 100:.0f} % of the {want * 100:.1f} cm expected for a height of "
+                f"{height:.2f} m ({how}; Winter 2009): the functional fit is not reliable on this trial ({fit_text}). "
+                f"Move the joint through a wider range in the trial, or use a marker-based centre (for the shoulder: "
+                f"[shoulder] method = \"marker\", marker = <acromion>, offset = [0, 0, -0.06])",
+                path=src, segment=seg, length=got, expected=want)  # fmt: skip
+    return height, how
+
+
 def import_c3d(
     path: str | Path | MarkerData,
     marker_map: str | Path | MarkerMap,
@@ -366,11 +395,14 @@ def import_c3d(
     cutoff: float = CUTOFF_HZ,
     acc_fractions: tuple[float, float] = (0.25, 0.80),
     widen_limits: bool = True,
+    static: str | Path | MarkerData | None = None,
+    frames: tuple[int | None, int | None] | None = None,
+    side: str | None = None,
 ) -> MocapImport:
-    """Import a C3D trial as a recording of the subject arm.
+    """Import a C3D or TRC trial as a recording of the subject arm.
 
     Args:
-        path: The C3D file (or markers already read).
+        path: The C3D or TRC file (or markers already read).
         marker_map: The marker map TOML (or a loaded map).
         fill_gap: Fill marker gaps of at most this many samples with a cubic
             spline (flagged in :attr:`MocapImport.filled` and the report).
@@ -390,44 +422,113 @@ def import_c3d(
         widen_limits: Widen the subject model's joint limits (AAOS normal
             ranges) to the reference angles observed in the trial plus
             :data:`LIMIT_MARGIN_DEG`, so the estimators' limits do not clip
-            the subject's real motion (reported); never narrowed.
+            the subject's real motion; never narrowed below the AAOS ranges,
+            never so far that two decompositions of one rotation both fit
+            (:mod:`armik_pin.joint_ranges`); warned (:class:`MocapWarning`) and reported.
+        static: Static trial (C3D/TRC file or markers) calibrating a hand
+            cluster (``[hand] cluster``): it must show the cluster and the
+            anatomical hand markers.
+        frames: ``(start, stop)`` 0-based frame indices (stop exclusive,
+            either ``None``) to cut the trial to.
+        side: ``"right"`` or ``"left"``, overriding the marker map's side.
 
     Returns:
         The import (recording, subject model, scaling, report).
 
     Raises:
-        RecordingError: Bad C3D file, unknown labels, markers missing too often.
+        RecordingError: Bad marker file, unknown labels, markers missing too
+            often, one marker for two roles.
+        FunctionalFitError: A functional centre gives a segment length
+            outside the anthropometric band (or SCoRE and the sphere fit disagree).
         SetupError: Bad marker map.
     """
-    markers = path if isinstance(path, MarkerData) else read_c3d(path)
-    mmap = marker_map if isinstance(marker_map, MarkerMap) else load_marker_map(marker_map)
-    lm = compute_landmarks(markers, mmap, fill_gap=fill_gap)
-    n = len(markers)
-    report = [f"C3D {markers.source}: {n} frames at {markers.rate:g} Hz, units {markers.units}"]
+    from .trc import read_markers, select_frames
 
-    # --- shoulder centre (thorax frame, origin at the sternal notch) ----------
+    markers = path if isinstance(path, MarkerData) else read_markers(path)
+    if frames is not None:
+        markers = select_frames(markers, *frames)
+    if isinstance(marker_map, MarkerMap):
+        mmap = marker_map if side is None else replace(marker_map, side=side)
+    else:
+        mmap = load_marker_map(marker_map, side=side)
+    static_markers = None
+    if static is not None:
+        static_markers = static if isinstance(static, MarkerData) else read_markers(static)
+    lm = compute_landmarks(markers, mmap, fill_gap=fill_gap, static=static_markers)
+    n = len(markers)
+    src = markers.source
+    report = [f"marker file {src}: {n} frames at {markers.rate:g} Hz, units {markers.units}"]
+    if frames is not None:
+        report.append(f"frames {frames[0]}:{frames[1]} of the file (first frame number {markers.first_frame})")
+    report.append(lm.frame_description)
+
+    # --- shoulder centre (base frame, before the mid-sagittal shift) ---------
     fit = None
     acromion = lm.shoulder_marker
     per_frame = None  # per-frame shoulder centre, when the method gives one
+    functional: list[str] = []
+    fit_text = ""
     if mmap.shoulder_method == "functional":
-        fit = fit_sphere(lm.elbow)
+        try:
+            fit = fit_sphere(lm.sphere_points)
+        except InputError as exc:
+            raise FunctionalFitError(f"functional shoulder centre: {exc}", path=src, segment="upper arm") from None
         shoulder_fixed = fit.centre
-        report.append(
-            f"shoulder centre: functional sphere fit of the elbow centre over {fit.n_used} frames, "
-            f"radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
-        )
+        what = "elbow centre" if lm.elbow_lateral is None else f"lateral epicondyle marker {mmap.elbow['lateral']}"
+        fit_text = f"sphere fit of the {what}: radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
+        report.append(f"shoulder centre: functional {fit_text}, {fit.n_used} frames")
+        functional.append("upper arm")
     elif mmap.shoulder_method == "score":
-        fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
+        try:
+            fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
+        except InputError as exc:
+            raise FunctionalFitError(f"SCoRE shoulder centre: {exc}", path=src, segment="upper arm") from None
         shoulder_fixed = fit.centre_parent
         per_frame = fit.trajectory(lm.cluster_rotation, lm.cluster_origin)
-        report.append(
-            f"shoulder centre: SCoRE of the upper-arm cluster {list(mmap.shoulder_cluster)} over {fit.n_used} "
-            f"frames, RMS residual {fit.rms * 1000:.2f} mm"
-        )
+        fit_text = f"SCoRE of the upper-arm cluster {list(mmap.shoulder_cluster)}: RMS residual {fit.rms * 1000:.2f} mm"
+        report.append(f"shoulder centre: {fit_text}, {fit.n_used} frames")
+        functional.append("upper arm")
     else:
         per_frame = acromion
         shoulder_fixed = np.nanmedian(acromion, axis=0)
         report.append(f"shoulder centre: marker {mmap.shoulder_marker} + offset {mmap.shoulder_offset.tolist()} m")
+    if lm.pending:
+        complete_landmarks(lm, mmap, shoulder_fixed if per_frame is None else per_frame)
+        report.append(lm.elbow_fit.describe())
+        if mmap.elbow_axis == "functional" and mmap.elbow_width is None:
+            functional.append("forearm")
+            fit_text += f"; elbow: {lm.elbow_fit.describe()}"
+    if mmap.one_styloid_wrist:
+        role, name = next(iter(mmap.wrist.items()))
+        report.append(
+            f"wrist centre: {role} styloid {name} + {mmap.wrist_width / 2 * 100:.2f} cm (half the width "
+            f"{mmap.wrist_width * 100:.1f} cm), chord in the plane of the elbow centre and {mmap.wrist_plane}"
+        )
+    if lm.hand_calibration:
+        report.append(lm.hand_calibration)
+    # SCoRE against the sphere fit, when the map has an upper-arm cluster for both.
+    if (mmap.shoulder_method == "functional" and len(mmap.shoulder_cluster) >= 3 and lm.elbow_lateral is None
+            and all(mmap.label(c) in lm.points for c in mmap.shoulder_cluster)):
+        from .markers import cluster_frames
+
+        cl = np.stack([lm.points[mmap.label(c)] for c in mmap.shoulder_cluster], axis=1)
+        try:
+            other = fit_score(*cluster_frames(cl))
+        except InputError:
+            other = None
+        if other is not None:
+            ua_sphere = float(np.nanmedian(np.linalg.norm(lm.elbow - shoulder_fixed, axis=1)))
+            ua_score = float(np.nanmedian(np.linalg.norm(lm.elbow - other.centre_parent, axis=1)))
+            report.append(
+                f"check: SCoRE of the cluster gives an upper arm of {ua_score * 100:.2f} cm (sphere fit "
+                f"{ua_sphere * 100:.2f} cm), centres {np.linalg.norm(other.centre_parent - shoulder_fixed) * 100:.2f} cm apart"
+            )
+            if abs(ua_sphere - ua_score) > ANTHROPOMETRIC_TOLERANCE * ua_score:
+                raise FunctionalFitError(
+                    f"the functional shoulder centre gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the "
+                    f"upper-arm cluster {ua_score * 100:.1f} cm: they differ by more than "
+                    f"{ANTHROPOMETRIC_TOLERANCE * 100:.0f} %, so neither can be trusted on this trial ({fit_text})",
+                    path=src, segment="upper arm", length=ua_sphere, expected=ua_score)  # fmt: skip
     # Shoulder translation relative to the thorax: from the per-frame centre,
     # else (sphere fit) the acromion marker's displacement from its median.
     disp_t = np.zeros((n, 3))
@@ -442,21 +543,37 @@ def import_c3d(
         raise RecordingError(
             "moving_shoulder needs a per-frame shoulder centre: method 'score' or 'marker', or an acromion marker "
             "in the marker map ([shoulder] marker = ...)",
-            path=markers.source,
+            path=src,
         )
 
-    lateral = -1.0 if mmap.side == "right" else 1.0
-    if shoulder_fixed[1] * lateral <= 0.0:
-        raise RecordingError(
-            f"the shoulder centre is {abs(shoulder_fixed[1]) * 100:.1f} cm to the subject's "
-            f"{'left' if shoulder_fixed[1] > 0 else 'right'} of the sternum (thorax frame y = "
-            f"{shoulder_fixed[1]:.3f} m, y to the left) but the marker map says side = {mmap.side!r}; "
-            f"check the side and the thorax markers",
-            path=markers.source,
-        )
     # Upper arm: from the per-frame shoulder centre when the method gives one,
-    # else from the fixed functional centre (the sphere's radius).
+    # else from the fixed functional centre.
     scaling = _scale(lm, mmap, shoulder_fixed[None, :] if per_frame is None else per_frame, shoulder_fixed)
+    height, height_how = (float("nan"), "")
+    if functional:
+        height, height_how = _anthropometric_check(scaling, mmap, functional, fit_text, src)
+    if mmap.thorax_frame == "isb":
+        lateral = -1.0 if mmap.side == "right" else 1.0
+        if shoulder_fixed[1] * lateral <= 0.0:
+            raise RecordingError(
+                f"the shoulder centre is {abs(shoulder_fixed[1]) * 100:.1f} cm to the subject's "
+                f"{'left' if shoulder_fixed[1] > 0 else 'right'} of the sternum (thorax frame y = "
+                f"{shoulder_fixed[1]:.3f} m, y to the left) but the marker map says side = {mmap.side!r}; "
+                f"check the side and the thorax markers",
+                path=src,
+            )
+    else:
+        if mmap.shoulder_width is not None:
+            width, how = mmap.shoulder_width, "given in the marker map"
+        else:
+            from .anthropometry import SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
+
+            h = height if np.isfinite(height) else scaling.upper_arm.median / UPPER_ARM_FRACTION
+            width, how = SHOULDER_WIDTH_FRACTION * h, f"{SHOULDER_WIDTH_FRACTION} x height {h:.2f} m (Winter 2009)"
+        scaling = replace(scaling, shoulder_width=float(width))
+        lm.assumptions.append(f"shoulder width {width * 100:.1f} cm ({how}) places the mid-sagittal plane")
+    if np.isfinite(height):
+        report.append(f"subject height {height:.2f} m ({height_how}) for the anthropometric check")
     params = ArmParameters(
         upper_arm=scaling.upper_arm.median,
         forearm=scaling.forearm.median,
@@ -468,11 +585,13 @@ def import_c3d(
     )
     xml = generate_urdf(params)
     gravity = np.array([0.0, 0.0, -GRAVITY])
-    if mmap.up == "thorax":
+    if mmap.up == "thorax" or mmap.thorax_frame == "markers":
         up_base = np.nanmedian(np.einsum("nji,j->ni", lm.thorax_rotation, mmap.lab_up), axis=0)
         gravity = -GRAVITY * up_base / np.linalg.norm(up_base)
     arm = ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None)
     base_origin = shoulder_fixed - arm.shoulder_position
+    if mmap.thorax_frame != "isb":
+        scaling.shoulder_in_thorax = np.asarray(shoulder_fixed, dtype=float).copy()
 
     # --- landmarks in the base frame -------------------------------------------
     elbow = lm.elbow - base_origin
@@ -487,14 +606,18 @@ def import_c3d(
     # stays NaN there.
     rh_any = np.where(ok_rot[:, None, None], rh, np.eye(3))
     q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
-    widened = {}
+    # One decomposition per three-axis group, chosen with continuity.
+    groups = orthogonal_groups(arm)
+    lower = np.radians([params.limits_deg[j][0] for j in arm.joint_names])
+    upper = np.radians([params.limits_deg[j][1] for j in arm.joint_names])
+    q_all, choice = continuous_decomposition(q_all, groups, lower, upper, arm.joint_names)
+    changes = {}
     if widen_limits:
-        limits, widened = _widened_limits(params, arm.joint_names, q_all[~lm.missing])
-        if widened:
-            params = replace(params, limits_deg=limits)
+        changes = _widen(params, arm, q_all[~lm.missing], groups)
+        if any(c.new != c.old for c in changes.values()):
+            params = replace(params, limits_deg={j: changes[j].new for j in arm.joint_names})
             xml = generate_urdf(params)
             arm = ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None)
-            q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
     arm_ok = (
         np.all(np.isfinite(elbow), axis=1)
         & np.all(np.isfinite(wrist), axis=1)
@@ -553,33 +676,75 @@ def import_c3d(
     shoulder_disp = shift if moving_shoulder else np.zeros((n, 3))
 
     # --- report ------------------------------------------------------------------
-    report.append(f"upper arm (shoulder centre - elbow centre): {scaling.upper_arm}")
-    report.append(f"forearm (elbow centre - wrist centre): {scaling.forearm}")
-    report.append(f"wrist centre - metacarpal midpoint: {scaling.metacarpals}")
+    segs = [("upper arm", "shoulder centre - elbow centre", scaling.upper_arm),
+            ("forearm", "elbow centre - wrist centre", scaling.forearm),
+            ("hand", "wrist centre - metacarpal midpoint", scaling.metacarpals)]  # fmt: skip
+    for seg, what, spread in segs:
+        report.append(f"{seg} ({what}): {spread}")
+        if spread is not None and spread.std > SEGMENT_SD_WARNING:
+            msg = (f"{src}: the {seg} length ({what}) varies with sd {spread.std * 100:.2f} cm over the trial (more "
+                   f"than {SEGMENT_SD_WARNING * 100:g} cm): skin-marker spread or a misplaced marker; the reference "
+                   f"angles of this segment are less certain")  # fmt: skip
+            report.append("warning: " + msg.split(": ", 1)[1])
+            warnings.warn(MocapWarning(msg, topic="segment", name=seg, value=spread.std), stacklevel=2)
     report.append(
         f"hand length {scaling.hand * 100:.2f} cm ({scaling.hand_source}); model hand frame "
         f"{(np.round(-arm.wrist_in_hand * 100, 2) + 0.0).tolist()} cm from the wrist centre, in hand axes"
     )
-    for name, (old_lim, new_lim) in widened.items():
-        report.append(
-            f"joint limits of {name} widened from {old_lim[0]:g}..{old_lim[1]:g} deg to "
-            f"{new_lim[0]:g}..{new_lim[1]:g} deg (observed reference range + {LIMIT_MARGIN_DEG:g} deg)"
-        )
+    for key, k in choice.switched.items():
+        flips = choice.input_flips.get(key, 0)
+        if k or flips:
+            report.append(
+                f"reference decomposition of {key}: chosen with continuity ({k} samples take the other "
+                f"decomposition than the closed form's limit-based pick, which switched {flips} times)"
+            )
+    for name, ch in changes.items():
+        if ch.new == ch.old and not ch.capped:
+            continue
+        text = (f"joint limits of {name} widened from {ch.old[0]:g}..{ch.old[1]:g} deg to {ch.new[0]:g}..{ch.new[1]:g} "
+                f"deg (observed reference range + {LIMIT_MARGIN_DEG:g} deg: {ch.wanted[0]:g}..{ch.wanted[1]:g} deg)")
+        if ch.capped:
+            text += f"; {ch.capped}: {ch.outside} reference samples stay outside the limits"
+        report.append(text)
+        warnings.warn(MocapWarning(f"{src}: {text}", topic="limits", name=name,
+                                   value=(ch.old[0] - ch.new[0]) + (ch.new[1] - ch.old[1])), stacklevel=2)  # fmt: skip
+    frame_name = "thorax frame" if mmap.thorax_frame == "isb" else "base frame (before the mid-sagittal shift)"
     report.append(
-        f"shoulder centre in the thorax frame {np.round(shoulder_fixed * 100, 2).tolist()} cm; "
+        f"shoulder centre in the {frame_name} {np.round(shoulder_fixed * 100, 2).tolist()} cm; "
         f"shoulder width {scaling.shoulder_width * 100:.2f} cm"
     )
     tilt = np.degrees(lm.trunk_tilt[np.isfinite(lm.trunk_tilt)])
     if tilt.size:
         report.append(f"trunk tilt from the vertical: median {np.median(tilt):.1f} deg, max {tilt.max():.1f} deg")
-    if moving_source is not None:
-        d = np.linalg.norm(disp_t, axis=1)
+    # Shoulder displacement relative to the thorax, from the acromion marker
+    # (else from the per-frame centre).
+    disp_src, disp = None, None
+    if acromion is not None:
+        disp_src, disp = f"acromion marker {mmap.shoulder_marker}", acromion - np.nanmedian(acromion, axis=0)
+    elif moving_source is not None:
+        disp_src, disp = moving_source, disp_t
+    shoulder_motion = None
+    if disp is not None:
+        d = np.linalg.norm(disp, axis=1)
         d = d[np.isfinite(d)]
         if d.size:
+            rms = float(np.sqrt(np.mean(d**2)))
+            shoulder_motion = (rms, float(d.max()))
+            rel = "the thorax" if mmap.thorax_frame == "isb" else "the base frame"
             report.append(
-                f"shoulder translation relative to the thorax ({moving_source}): RMS {np.sqrt(np.mean(d**2)) * 100:.2f} cm, "
-                f"max {d.max() * 100:.2f} cm ({'added' if moving_shoulder else 'not added: fixed shoulder'})"
+                f"shoulder displacement relative to {rel} ({disp_src}): RMS {rms * 100:.2f} cm, max {d.max() * 100:.2f} cm "
+                f"({'added' if moving_shoulder else 'not added: fixed shoulder'})"
             )
+            if rms > SHOULDER_MOTION_WARNING:
+                msg = (f"{src}: the shoulder moves relative to {rel} by {rms * 100:.2f} cm RMS (max {d.max() * 100:.2f} "
+                       f"cm, from the {disp_src}), more than {SHOULDER_MOTION_WARNING * 100:g} cm: the estimators "
+                       f"assume a fixed shoulder (try --moving-shoulder to test against it)")  # fmt: skip
+                report.append("warning: " + msg.split(": ", 1)[1])
+                warnings.warn(MocapWarning(msg, topic="shoulder", name="shoulder", value=rms), stacklevel=2)
+    else:
+        report.append("shoulder displacement: unknown (no acromion marker: [shoulder] marker = ...)")
+    for text in lm.assumptions:
+        report.append(f"assumption: {text}")
     report.append(
         f"accelerometers: Butterworth order {FILTER_ORDER} low-pass at {cutoff:g} Hz, forward-backward; "
         f"noise {_noise_name(noise)}"
@@ -617,6 +782,9 @@ def import_c3d(
         cutoff=cutoff,
         moving_shoulder=moving_shoulder,
         report=report,
+        shoulder_motion=shoulder_motion,
+        limit_changes=changes,
+        elbow_fit=lm.elbow_fit,
     )
 
 
