@@ -191,8 +191,15 @@ def _add_import_c3d(sub) -> None:
         "import-c3d",
         help="optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers",
     )
-    p.add_argument("c3d", help="C3D file (markers; units from POINT:UNITS)")
-    p.add_argument("--markers", required=True, help="marker map TOML, or the name of a shipped map (pyomeca_right_arm)")
+    p.add_argument("c3d", help="marker file: C3D (units from POINT:UNITS) or OpenSim TRC (.trc)")
+    p.add_argument(
+        "--markers", required=True,
+        help="marker map TOML, or the name of a shipped map (pyomeca_right_arm, bioptim_exo_right_arm, "
+        "plugin_gait_upper_limb, chair_hand_cluster)",
+    )
+    p.add_argument("--static", default=None, help="static trial (C3D/TRC) calibrating a hand cluster ([hand] cluster)")
+    p.add_argument("--frames", default=None, metavar="A:B", help="cut the trial to frames A:B (0-based, B exclusive)")
+    p.add_argument("--side", choices=["right", "left"], default=None, help="override the marker map's side")
     p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
     p.add_argument("--urdf-out", default=None, help="write the subject URDF here")
     p.add_argument(
@@ -218,6 +225,11 @@ def _cmd_import_c3d(args) -> int:
     from .noise import ACCELEROMETER_NOISE
 
     noise = None if args.noise == "none" else ACCELEROMETER_NOISE[args.noise]
+    frames = None
+    if args.frames is not None:
+        from .trc import parse_frames
+
+        frames = parse_frames(args.frames)
     result = import_c3d(
         args.c3d,
         args.markers,
@@ -226,6 +238,9 @@ def _cmd_import_c3d(args) -> int:
         noise=noise,
         seed=args.seed,
         cutoff=CUTOFF_HZ if args.cutoff is None else args.cutoff,
+        static=args.static,
+        frames=frames,
+        side=args.side,
     )
     write_recording(result.recording, args.output)
     urdf_out = args.urdf_out

@@ -211,7 +211,7 @@ def _vector(value, path: str, key: str) -> np.ndarray:
 
 
 #: Marker maps shipped with the package (``armik_pin/data/<name>.toml``), by name.
-SHIPPED_MARKER_MAPS = ("pyomeca_right_arm",)
+SHIPPED_MARKER_MAPS = ("bioptim_exo_right_arm", "chair_hand_cluster", "plugin_gait_upper_limb", "pyomeca_right_arm")
 
 
 def shipped_marker_map(name: str) -> Path:
@@ -813,7 +813,8 @@ def _hand_template(static: MarkerData, mmap: MarkerMap, fill_gap: int) -> tuple[
         raise RecordingError(
             "the static calibration needs the wrist centre without the shoulder centre: give both styloids, or a "
             "medial epicondyle marker", path=src)  # fmt: skip
-    cl = np.stack([lm.points[mmap.label(c)] for c in mmap.hand_cluster], axis=1)
+    cl = np.stack([_to_thorax(lm.thorax_rotation, lm.thorax_origin, static.marker(mmap.label(c)))
+                   for c in mmap.hand_cluster], axis=1)  # fmt: skip
     rh = lm.hand_rotation
     local = np.einsum("nji,nkj->nki", rh, cl - lm.wrist[:, None, :])
     mid = np.einsum("nji,nj->ni", rh, lm.metacarpal_mid - lm.wrist)

@@ -666,4 +666,4 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     assert shipped_marker_map("pyomeca_right_arm") == SHIPPED_MAP.resolve()
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
-    assert SHIPPED_MARKER_MAPS == ("pyomeca_right_arm",)
+    assert "pyomeca_right_arm" in SHIPPED_MARKER_MAPS
