@@ -9,10 +9,12 @@ from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    FunctionalFitError,
     InputError,
     JointNotFound,
     MethodNotFound,
     MissingSamplesWarning,
+    MocapWarning,
     ModelError,
     NoiseModelWarning,
     NotSRSError,
@@ -24,6 +26,7 @@ from .exceptions import (
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import ErrorReport, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
@@ -42,6 +45,7 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
+from .trc import read_markers, read_trc, write_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,
@@ -71,9 +75,12 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "EKFEstimator",
+    "ElbowFit",
     "ErrorReport",
     "Estimate",
     "FrameNotFound",
+    "FunctionalFitError",
+    "HingeFit",
     "InputError",
     "JointNotFound",
     "KalmanEstimator",
@@ -84,6 +91,7 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "MocapImport",
+    "MocapWarning",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
@@ -118,6 +126,7 @@ __all__ = [
     "compute_landmarks",
     "error_report",
     "estimate",
+    "fit_hinge",
     "fit_score",
     "fit_sphere",
     "generate_urdf",
@@ -129,7 +138,9 @@ __all__ = [
     "off_axis_placements",
     "read_c3d",
     "read_estimate",
+    "read_markers",
     "read_recording",
+    "read_trc",
     "recording_from_trajectory",
     "simulate_motion",
     "simulate_session",
@@ -138,6 +149,7 @@ __all__ = [
     "validate_recording",
     "write_estimate",
     "write_recording",
+    "write_trc",
 ]
 
 #: Names imported on first use (they load CasADi).

@@ -233,10 +233,13 @@ class MocapWarning(UserWarning):
 
     Attributes:
         topic: ``"limits"`` (a joint limit widened or capped), ``"segment"``
-            (skin-marker spread of a segment length above 1 cm) or
-            ``"shoulder"`` (the shoulder moved more than 2 cm relative to the thorax).
+            (skin-marker spread of a segment length above 1 cm),
+            ``"shoulder"`` (the shoulder moved more than 2 cm relative to the
+            thorax, or the sphere fit and SCoRE disagree by more than 10 %) or
+            ``"thorax"`` (the thorax markers are far from upright).
         name: The joint or segment concerned.
-        value: The amount (limits: [deg] widened; segment: sd [m]; shoulder: RMS [m]).
+        value: The amount (limits: [deg] widened; segment: sd [m]; shoulder:
+            RMS [m] or the upper-arm difference [m]; thorax: tilt [deg]).
     """
 
     def __init__(self, message: str, topic: str = "", name: str = "", value: float = float("nan")) -> None:

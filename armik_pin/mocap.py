@@ -84,6 +84,12 @@ LIMIT_MARGIN_DEG = 5.0
 #: give (fraction, ±): Winter's (2009) fractions of body height vary by
 #: about ±10 % between adults, twice that is clearly a failed fit.
 ANTHROPOMETRIC_TOLERANCE = 0.20
+#: Sphere fit and SCoRE upper arms further apart than this fraction warn
+#: (beyond :data:`ANTHROPOMETRIC_TOLERANCE` they are an error).
+SCORE_DISAGREEMENT_WARNING = 0.10
+#: A median trunk tilt above this [deg] warns that the ISB thorax markers
+#: may not be on a thorax (e.g. chair markers named IJ/PX/C7/T8).
+TRUNK_TILT_WARNING_DEG = 45.0
 #: A segment length whose sd over the trial exceeds this warns [m]
 #: (skin-marker spread: rigid segments keep their length within millimetres).
 SEGMENT_SD_WARNING = 0.01
@@ -523,6 +529,13 @@ def import_c3d(
                 f"check: SCoRE of the cluster gives an upper arm of {ua_score * 100:.2f} cm (sphere fit "
                 f"{ua_sphere * 100:.2f} cm), centres {np.linalg.norm(other.centre_parent - shoulder_fixed) * 100:.2f} cm apart"
             )
+            if SCORE_DISAGREEMENT_WARNING * ua_score < abs(ua_sphere - ua_score) <= ANTHROPOMETRIC_TOLERANCE * ua_score:
+                msg = (f"{src}: the sphere fit gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the cluster "
+                       f"{ua_score * 100:.1f} cm ({abs(ua_sphere / ua_score - 1) * 100:.0f} % apart, more than "
+                       f"{SCORE_DISAGREEMENT_WARNING * 100:.0f} %): the functional shoulder centre is uncertain")  # fmt: skip
+                report.append("warning: " + msg.split(": ", 1)[1])
+                warnings.warn(MocapWarning(msg, topic="shoulder", name="upper arm", value=ua_sphere - ua_score),
+                              stacklevel=2)  # fmt: skip
             if abs(ua_sphere - ua_score) > ANTHROPOMETRIC_TOLERANCE * ua_score:
                 raise FunctionalFitError(
                     f"the functional shoulder centre gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the "
@@ -716,6 +729,13 @@ def import_c3d(
     tilt = np.degrees(lm.trunk_tilt[np.isfinite(lm.trunk_tilt)])
     if tilt.size:
         report.append(f"trunk tilt from the vertical: median {np.median(tilt):.1f} deg, max {tilt.max():.1f} deg")
+        if np.median(tilt) > TRUNK_TILT_WARNING_DEG:
+            msg = (f"{src}: the ISB thorax markers give a trunk tilted {np.median(tilt):.1f} deg from the vertical "
+                   f"(median): are they on the thorax? Markers on a chair, table or robot base belong in "
+                   f"[thorax] frame = \"markers\", markers = [...]")  # fmt: skip
+            report.append("warning: " + msg.split(": ", 1)[1])
+            warnings.warn(MocapWarning(msg, topic="thorax", name="trunk tilt", value=float(np.median(tilt))),
+                          stacklevel=2)  # fmt: skip
     # Shoulder displacement relative to the thorax, from the acromion marker
     # (else from the per-frame centre).
     disp_src, disp = None, None

@@ -653,3 +653,20 @@ def test_bad_inputs_raise_our_errors(tmp_path):
         select_frames(md, 20, 30)
     cut = select_frames(md, 2, -2)
     assert len(cut) == 6 and cut.t[0] == 0.0 and cut.first_frame == 2
+
+
+def test_thorax_markers_far_from_upright_warn(sim_arm, traj, tmp_path):
+    # The whole subject pitched 60 deg forward in the laboratory (e.g. chair
+    # markers passed off as IJ/PX/C7/T8 give such frames): imported, with a
+    # warning that names the remedy.
+    import pinocchio as pin
+
+    pts = place_markers(sim_arm, traj.q)
+    rot = pin.exp3(np.array([0.0, math.radians(60.0), 0.0]))
+    md = marker_data(pts, traj.t, ISB_NAMES)
+    md.positions[:] = np.einsum("ij,nkj->nki", rot, md.positions)
+    with pytest.warns(MocapWarning) as rec:
+        res = import_c3d(md, write_map(tmp_path, "isb", ISB_MAP), noise=None)
+    msgs = [w.message for w in rec if isinstance(w.message, MocapWarning) and w.message.topic == "thorax"]
+    assert msgs and msgs[0].value == pytest.approx(60.0, abs=1e-6) and 'frame = "markers"' in str(msgs[0])
+    assert any("trunk tilt from the vertical: median 60.0 deg" in line for line in res.report)
