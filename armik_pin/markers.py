@@ -1,9 +1,22 @@
 """Marker maps (TOML) and the anatomical landmarks they define.
 
-A marker map names which C3D labels give the thorax frame, the shoulder,
-elbow and wrist centres and the hand frame (see ``armik_pin/data/pyomeca_right_arm.toml``
-and the README). :func:`compute_landmarks` turns markers into landmarks
-expressed in the **thorax frame** defined here.
+A marker map names which C3D/TRC labels give the base frame, the shoulder,
+elbow and wrist centres and the hand frame (see the maps in
+``armik_pin/data/`` and the README's worked examples). :func:`compute_landmarks`
+turns markers into landmarks expressed in the **base frame**: the thorax
+frame defined below (``[thorax] frame = "isb"``, the default), the
+laboratory axes (``frame = "lab"``, a named ``vertical`` and ``forward``), or
+the frame of three or more markers on a fixed object (``frame = "markers"``:
+a chair, a table, a robot base; its axes are the named vertical and forward
+at the middle frame, and it moves with the object).
+
+Layouts with fewer markers: a lateral-only elbow (the centre from the
+lateral marker and the flexion axis, :mod:`armik_pin.joint_centres`; it
+needs the shoulder centre first, so such landmarks are completed by
+:func:`complete_landmarks`), one styloid and a width (Plug-in-Gait chord),
+a hand cluster calibrated on a static trial, or one hand marker (the hand's
+third axis from the forearm's radio-ulnar direction). One marker may not
+serve two roles.
 
 Thorax frame (after the ISB recommendation, Wu et al., J. Biomech. 38
 (2005) 981–992, with the axes renamed to the armik-pin base convention

@@ -1,7 +1,8 @@
 """Optical motion capture → :class:`~armik_pin.recording.Recording`.
 
-:func:`import_c3d` reads a C3D trial (:mod:`armik_pin.c3d`), computes the
-landmarks of a marker map in the thorax frame (:mod:`armik_pin.markers`),
+:func:`import_c3d` reads a C3D or TRC trial (:mod:`armik_pin.c3d`,
+:mod:`armik_pin.trc`), computes the landmarks of a marker map in the thorax
+(or other base) frame (:mod:`armik_pin.markers`),
 locates the shoulder centre (functionally by a sphere fit,
 :mod:`armik_pin.functional`, or from a marker), scales a subject arm to the
 trial, and builds a recording whose hand pose comes from the markers, whose
@@ -27,6 +28,15 @@ lengths that vary a little with soft-tissue artefact still give a
 consistent configuration; a wrist beyond the model's reach is flagged
 ``reach_clamped``). The hand pose columns are the marker hand frame with the
 origin placed so the model's wrist centre is the measured one.
+
+Checks (errors and :class:`~armik_pin.exceptions.MocapWarning`): a
+functional centre must give a segment within :data:`ANTHROPOMETRIC_TOLERANCE`
+of Winter's height-scaled length (:class:`~armik_pin.exceptions.FunctionalFitError`);
+the reference decomposition of each three-axis group is chosen with
+continuity and the limits are widened to it only as far as
+:mod:`armik_pin.joint_ranges` allows (warned); a segment-length sd above
+:data:`SEGMENT_SD_WARNING` and a shoulder displacement (acromion, relative
+to the thorax) above :data:`SHOULDER_MOTION_WARNING` RMS warn.
 
 Accelerometer synthesis: the upper-arm pose is the model's, at the
 reference shoulder angles (direction towards the elbow, rotation about it

@@ -670,3 +670,17 @@ def test_thorax_markers_far_from_upright_warn(sim_arm, traj, tmp_path):
     msgs = [w.message for w in rec if isinstance(w.message, MocapWarning) and w.message.topic == "thorax"]
     assert msgs and msgs[0].value == pytest.approx(60.0, abs=1e-6) and 'frame = "markers"' in str(msgs[0])
     assert any("trunk tilt from the vertical: median 60.0 deg" in line for line in res.report)
+
+
+def test_readme_marker_maps_load(tmp_path):
+    import re
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("### Marker layouts") :]
+    section = section[: section.index("\n## ")]
+    blocks = re.findall(r"```toml\n(.*?)```", section, re.S)
+    assert len(blocks) == 3
+    maps = [load_marker_map(write_map(tmp_path, f"readme{i}", b)) for i, b in enumerate(blocks)]
+    assert maps[0].thorax_frame == "isb" and not maps[0].lateral_only_elbow
+    assert maps[1].lateral_only_elbow and maps[1].elbow_axis == "functional" and maps[1].hand_marker == "RFIN"
+    assert maps[2].thorax_frame == "markers" and len(maps[2].hand_cluster) == 3
