@@ -594,7 +594,10 @@ def import_c3d(
             h = height if np.isfinite(height) else scaling.upper_arm.median / UPPER_ARM_FRACTION
             width, how = SHOULDER_WIDTH_FRACTION * h, f"{SHOULDER_WIDTH_FRACTION} x height {h:.2f} m (Winter 2009)"
         scaling = replace(scaling, shoulder_width=float(width))
-        lm.assumptions.append(f"shoulder width {width * 100:.1f} cm ({how}) places the mid-sagittal plane")
+        lm.assumptions.append(
+            f"shoulder width {width * 100:.1f} cm ({how}) places the mid-sagittal plane; without a sternum marker "
+            f"the side ({mmap.side}) is taken from the marker map unchecked"
+        )
     if np.isfinite(height):
         report.append(f"subject height {height:.2f} m ({height_how}) for the anthropometric check")
     params = ArmParameters(
@@ -701,7 +704,9 @@ def import_c3d(
     # --- report ------------------------------------------------------------------
     segs = [("upper arm", "shoulder centre - elbow centre", scaling.upper_arm),
             ("forearm", "elbow centre - wrist centre", scaling.forearm),
-            ("hand", "wrist centre - metacarpal midpoint", scaling.metacarpals)]  # fmt: skip
+            ("hand", f"wrist centre - {mmap.hand_marker}" if mmap.hand_marker else
+             "wrist centre - metacarpal midpoint" + (" carried by the cluster" if mmap.hand_cluster else ""),
+             scaling.metacarpals)]  # fmt: skip
     for seg, what, spread in segs:
         report.append(f"{seg} ({what}): {spread}")
         if spread is not None and spread.std > SEGMENT_SD_WARNING:
