@@ -4,17 +4,28 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
 (see that module), causal:
 
 * every sample, the squared accelerometer residual of every grid angle is
-  accumulated (:func:`~armik_pin.solvers.swivel_grid.grid_terms`, the motion
-  terms from a causal polynomial fit of the last ``window`` samples);
+  accumulated (:func:`~armik_pin.solvers.swivel_grid.quadratic_form`, constant
+  swivel). The motion terms come from a polynomial fit over the last
+  :data:`STREAM_WINDOW` seconds evaluated at its centre, where the fit's
+  derivatives are accurate (at the newest sample they lag and are noisier:
+  on the throws and reaches of the benchmark, 0.9° mean joint RMS against
+  1.8° with 0.5 mm hand-pose noise); so the measurement refers to the sample
+  half a window back;
 * at the end of each block the grid's max-product scores are advanced
   (:func:`~armik_pin.solvers.robust.max_product_step`: the forward half of
   the offline Viterbi), with the soft joint-limit prior refreshed every
   :data:`LIMIT_REFRESH` seconds;
 * a Kalman filter on ``(psi, psi')`` (white-acceleration prior) is updated
-  every sample with the local minimum of the residual near its prediction
-  (:func:`~armik_pin.solvers.robust.local_measurement`);
+  every sample with the local minimum of that sample's residual near its
+  prediction (:func:`~armik_pin.solvers.swivel_grid.local_minimum`), and the
+  output is its state extrapolated to the current sample (``psi + lag psi'``)
+  on the current sample's circle, so the angles reproduce the current hand
+  pose and carry no delay. Feeding the filter's own rate into the motion
+  terms (as the offline trajectory solve does) was tried and made the filter
+  unstable (the rate ran away to 10 rad/s on a fast reach);
 * **switching**: when the grid's best angle stays more than
-  :data:`SWITCH_ANGLE` from the filter's for :data:`SWITCH_TIME`, the filter
+  :data:`SWITCH_ANGLE` from the filter's, with a score better by
+  :data:`SWITCH_MARGIN`, for :data:`SWITCH_TIME`, the filter
   is restarted there (``switches`` counts it) — a filter that followed a wrong
   solution is pulled back by the global scores instead of staying lost;
 * a gap longer than :data:`RESTART_GAP` (missing samples or a time step)
@@ -22,8 +33,8 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
 
 The accelerometer residual level is estimated online (exponential average
 of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
-the estimate is causal (no lag), so it is a little noisier than the offline
-one, which smooths both ways.
+the estimate is causal, so it is noisier than the offline one, which solves
+the whole trajectory with the swivel's own motion modelled.
 """
 
 from __future__ import annotations
@@ -65,6 +76,8 @@ __all__ = ["RobustEstimator"]
 SWITCH_ANGLE = math.radians(20.0)
 #: ... for this long [s].
 SWITCH_TIME = 0.3
+#: ... while its score beats the filter's angle by this much (log-likelihood).
+SWITCH_MARGIN = 20.0
 #: A gap longer than this [s] restarts the track.
 RESTART_GAP = 0.5
 #: Time constant [s] of the online residual level.
@@ -114,7 +127,8 @@ class RobustEstimator:
         self._per = max(1, int(round(opts.block * self.rate)))
         self._level0 = (opts.accel_prior if opts.accel_prior is not None else START_LEVEL) ** 2
         self._window = max(5, int(round(STREAM_WINDOW * self.rate)) | 1)
-        coeff = np.asarray(derivative_coefficients(self._window, 3, self._window - 1)) * self.rate**2
+        self._half = self._window // 2
+        coeff = np.asarray(derivative_coefficients(self._window, 3, self._half)) * self.rate**2
         # ring buffer: row ptr is the newest, so the oldest is ptr + 1
         self._coeffs = [np.roll(coeff, p + 1) for p in range(self._window)]
         self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in sensor_geometry(arm)]
@@ -128,7 +142,7 @@ class RobustEstimator:
         self._x_ref = None
         self._q_prev = self._init if self._init is not None else self._G.centre
         self._buf = np.zeros((self._window, 18))
-        self._row = np.empty(18)
+        self._hist = [None] * self._window
         self._ptr = -1
         self._nbuf = 0
         self._delta = None
@@ -186,28 +200,35 @@ class RobustEstimator:
         x_ref = self._x_ref = transport_step(self._x_ref, n, circ["xu"])
         q0, _, _ = solve_swivel_sample(G, circ, x_ref, rot, G.centre, SINGULAR_TOLERANCE)
         s0 = shoulder_rotation(SCALAR, G.b[:3], q0[0], q0[1], q0[2])
-        row = self._row
+        row = [0.0] * 18
         z = []
         for i, ((d, r0), f) in enumerate(zip(self._sensors, (fa, fb))):
             r0f = (r0[0] * f[0] + r0[1] * f[1] + r0[2] * f[2], r0[3] * f[0] + r0[4] * f[1] + r0[5] * f[2],
                    r0[6] * f[0] + r0[7] * f[1] + r0[8] * f[2])  # fmt: skip
             u, nu, pu, zi = sensor_terms(s0, n, d, r0f)
-            row[9 * i:9 * i + 9] = u + nu + pu
+            row[9 * i:9 * i + 9] = list(u + nu + pu)
             z.append(zi)
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
+        self._hist[self._ptr] = (z, n, row, gap)
         self._nbuf = min(self._nbuf + 1, self._window)
+        # The measurement is taken at the window's centre (``lag`` samples back), where the
+        # polynomial fit's derivatives are accurate; the output is extrapolated to now.
         if self._nbuf == self._window:
+            centre = (self._ptr - self._half) % self._window
             d2 = (self._coeffs[self._ptr] @ self._buf).tolist()
+            zm, nm, _, gapm = self._hist[centre]
+            lag_time = sum(self._hist[(centre + k) % self._window][3] for k in range(1, self._half + 1))
         else:
             d2 = [0.0] * 18
+            zm, nm, gapm = z, n, gap
+            lag_time = 0.0
         wq = [0.0] * 6
         for i in range(2):
             b = 9 * i
-            wi = quadratic_form(z[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], n, self._gravity)
+            wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
             for k in range(6):
                 wq[k] += wi[k]
-        self._wq = wq
         # ---- global scores
         sq = np.maximum(np.array(wq) @ self._basis, 0.0)
         floor = (self._g * self._bin) ** 2
@@ -235,19 +256,22 @@ class RobustEstimator:
             self._in_block = 0
             self._block_gap = 0.0
         best = float(self._grid[int(np.argmax(self._delta))])
-        # ---- local filter
+        # ---- local filter (at the measurement sample)
         if self._kf is None:
             self._start(wq, best)
         else:
-            self._predict(gap)
+            self._predict(gapm)
             diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
-            self._disagree = self._disagree + gap if diff > SWITCH_ANGLE else 0.0
+            here = int(round(self._kf[0] / self._bin)) % self._k
+            margin = float(self._delta.max() - self._delta[here])
+            far = diff > SWITCH_ANGLE and margin > SWITCH_MARGIN
+            self._disagree = self._disagree + gapm if far else 0.0
             if self._disagree >= SWITCH_TIME:
                 self._start(wq, best)
                 self.switches += 1
             else:
                 self._update(wq)
-        psi = self._kf[0]
+        psi = self._kf[0] + lag_time * self._kf[1]
         self.swivel = psi
         c, s = math.cos(psi), math.sin(psi)
         y_ref = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
