@@ -67,11 +67,11 @@ def _add_estimate(sub) -> None:
 
     p.add_argument(
         "--noise", choices=list(ACCELEROMETER_NOISE), default=None,
-        help="accelerometer noise model the filters assume (kalman, smoother, ekf; default adxl202)",
+        help="accelerometer noise model the filters assume (kalman, smoother, ekf; default adxl202; a prior for robust)",
     )  # fmt: skip
     p.add_argument(
         "--pose-noise", choices=list(POSE_NOISE), default=None,
-        help="hand-pose noise model the filters assume (kalman, smoother, ekf; default encoders)",
+        help="hand-pose noise model the filters assume (kalman, smoother, ekf; default encoders; a prior for robust)",
     )  # fmt: skip
     p.add_argument("-o", "--output", default="-", help="output CSV ('-' for standard output)")
 
@@ -97,6 +97,7 @@ NOISE_MODEL_OPTIONS = {
     "kalman": ("accel_noise", "pose_noise"),
     "refined": ("pose_noise",),
     "refined_window": ("accel_noise", "pose_noise"),
+    "robust": ("accel_noise", "pose_noise"),
     "smoother": ("accel_noise", "pose_noise"),
 }
 
