@@ -102,7 +102,9 @@ __all__ = [
     "elbow_candidates",
     "elbow_height",
     "estimate",
+    "elbow_bend",
     "height_noise_gain",
+    "shoulder_rotation_for",
     "solve_swivel_sample",
     "swivel_circle",
     "wrist_from_hand",
@@ -444,14 +446,14 @@ def _pick_scalar(group, off: int, a, b, ref, need_dist: bool):
     return ra, va, _sqdist3_scalar(off, ra, ref), tie
 
 
-def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True):
-    """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
+def _local_triad(xp, G: Geometry, c4, s4m, sigma):
+    """The shoulder-wrist triad at ``q = 0`` for an elbow angle, in the elbow basis.
 
     Returns:
-        (q (7-tuple), violation, squared distance to ``ref``, tie, shoulder
-        singular, distal singular).
+        (s4, yh, zh, n0, m0, k0): the signed sine of the in-plane forearm
+        angle, two constants of the triad, and its columns: ``n0`` along
+        shoulder → wrist, ``m0`` towards the elbow, ``k0 = n0 × m0``.
     """
-    lo, hi, wide = G.lower, G.upper, G.wide
     lu, rf = G.l_u, G.r_f
     s4 = sigma * s4m
     px = lu + rf * c4
@@ -467,6 +469,58 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     n0 = (px * dinv, qq * yh * dinv, qq * zh * dinv)
     m0 = (qq * dinv, -px * yh * dinv, -px * zh * dinv)
     k0 = (0.0, zh, -yh)
+    return s4, yh, zh, n0, m0, k0
+
+
+def shoulder_rotation_for(xp, G: Geometry, n, m, c4, s4m, sigma):
+    """The upper arm's rotation (from ``q = 0``, base frame) for a wrist direction, elbow direction and bend.
+
+    ``S = W Lᵀ Eᵀ`` with ``W = [n, m, n × m]`` (measured), ``L`` the same
+    triad at ``q = 0`` in the elbow basis (:func:`_local_triad`) and ``E``
+    the elbow basis: the rotation the closed form decomposes into the three
+    shoulder angles, without decomposing it.
+
+    Args:
+        xp: Backend.
+        G: The arm's constants.
+        n: Unit shoulder → wrist direction (components).
+        m: Unit elbow direction from the circle's centre, perpendicular to ``n``.
+        c4, s4m: Cosine and |sine| of the in-plane forearm angle (``circle_kernel``'s ``c4``, ``s4``).
+        sigma: Elbow bend, ±1.
+
+    Returns:
+        9 components, row-major.
+    """
+    _, _, _, n0, m0, k0 = _local_triad(xp, G, c4, s4m, sigma)
+    nx, ny, nz = n
+    mx, my, mz = m
+    k = (ny * mz - nz * my, nz * mx - nx * mz, nx * my - ny * mx)
+    w = (n, m, k)
+    mm = [[w[0][i] * n0[j] + w[1][i] * m0[j] + w[2][i] * k0[j] for j in range(3)] for i in range(3)]
+    e = G.basis_rows
+    return tuple(mm[i][0] * e[j][0] + mm[i][1] * e[j][1] + mm[i][2] * e[j][2] for i in range(3) for j in range(3))
+
+
+def elbow_bend(xp, G: Geometry, c4, s4m, ref4):
+    """The elbow bend (±1) the closed form picks: the smaller limit violation of the elbow angle, then nearer ``ref4``."""
+    vp = _q4_violation(xp, G, c4, s4m, 1.0, ref4)
+    vm = _q4_violation(xp, G, c4, s4m, -1.0, ref4)
+    qp = xp.atan2(s4m, c4) - G.phi0
+    qm = xp.atan2(-s4m, c4) - G.phi0
+    tie = xp.abs(vp - vm) <= TIE_TOLERANCE
+    nearer = xp.where(xp.abs(qp - ref4) <= xp.abs(qm - ref4), 1.0, -1.0)
+    return xp.where(tie, nearer, xp.where(vp < vm, 1.0, -1.0))
+
+
+def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True):
+    """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
+
+    Returns:
+        (q (7-tuple), violation, squared distance to ``ref``, tie, shoulder
+        singular, distal singular).
+    """
+    lo, hi, wide = G.lower, G.upper, G.wide
+    s4, yh, zh, n0, m0, k0 = _local_triad(xp, G, c4, s4m, sigma)
     nx, ny, nz = n
     mx, my, mz = m
     kx, ky, kz = ny * mz - nz * my, nz * mx - nx * mz, nx * my - ny * mx

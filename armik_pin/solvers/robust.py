@@ -78,7 +78,7 @@ from ..estimate import Estimate, option_names
 from ..exceptions import InputError
 from ..noise import ACCELEROMETER_NOISE, ADXL202, POSE_NOISE, AccelerometerNoise, PoseNoise
 from ..recording import Recording
-from .analytic import _check_initial, angles_from_swivel, wrist_from_hand
+from .analytic import _check_initial, angles_from_swivel, elbow_bend, shoulder_rotation_for, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
 from .swivel_path import refine_path
 from .swivel_grid import (
@@ -90,7 +90,6 @@ from .swivel_grid import (
     rotate_about,
     second_derivative,
     sensor_terms,
-    shoulder_rotation,
     transport_reference,
 )
 
@@ -358,8 +357,9 @@ def _viterbi(ll: np.ndarray, gaps: np.ndarray, k: int, bin_width: float) -> np.n
     nb = ll.shape[0]
     back = np.empty((nb, k), dtype=np.int64)
     delta = ll[0] - ll[0].max()
+    keys = np.rint(np.maximum(0.75 * bin_width, SWIVEL_RATE * np.asarray(gaps)) / (0.25 * bin_width)).astype(int).tolist()
     for b in range(1, nb):
-        pred, back[b] = max_product_step(delta, transition_band(k, band_key(gaps[b], bin_width), bin_width), k)
+        pred, back[b] = max_product_step(delta, transition_band(k, keys[b], bin_width), k)
         delta = pred + ll[b]
         delta -= delta.max()
     path = np.empty(nb, dtype=np.int64)
@@ -518,18 +518,20 @@ class _Track:
         self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], recording.hand_position, np.nan), self.rot)
         self.n = np.full((n, 3), np.nan)
         lowest = np.full((n, 3), np.nan)
+        c4 = np.ones(n)
+        s4 = np.zeros(n)
         ci = np.flatnonzero(self.valid)
         if ci.size:
             circ = circle_kernel(VECTOR, G, *_cols(self.wrist[ci]))
             self.n[ci] = np.column_stack(circ["n"])
             lowest[ci] = np.column_stack(circ["xu"])
+            c4[ci], s4[ci] = circ["c4"], circ["s4"]
         self.x_ref = transport_reference(self.n, lowest)
         self.y_ref = np.cross(self.n, self.x_ref)
-        # the shoulder rotation does not depend on the decomposition chosen: no sequential choices needed
-        centre = np.broadcast_to(np.asarray(G.centre), (n, 7))
-        q0, _ = angles_from_swivel(arm, self.wrist, self.x_ref, self.rot, previous=centre)
-        q0 = np.nan_to_num(q0)
-        s0 = shoulder_rotation(VECTOR, G.b[:3], q0[:, 0], q0[:, 1], q0[:, 2])
+        # the upper arm's rotation at psi = 0, with the elbow bend the estimate's closed form picks
+        sigma = elbow_bend(VECTOR, geometry(arm, LIMIT_SLACK), c4, s4, G.centre[3])
+        s0 = shoulder_rotation_for(VECTOR, G, _cols(np.nan_to_num(self.n)), _cols(np.nan_to_num(self.x_ref)), c4, s4,
+                                   sigma)  # fmt: skip
         self.gravity = tuple(float(x) for x in arm.gravity)
         self.nc = _cols(np.nan_to_num(self.n))
         # readings beyond any accelerometer's range carry no information (their samples keep the hand pose)

@@ -45,7 +45,14 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InputError
-from .analytic import SINGULAR_TOLERANCE, acc_floats, hand_pose_floats, solve_swivel_sample
+from .analytic import (
+    SINGULAR_TOLERANCE,
+    acc_floats,
+    elbow_bend,
+    hand_pose_floats,
+    shoulder_rotation_for,
+    solve_swivel_sample,
+)
 from .robust import (
     LIMIT_SLACK,
     LOCAL_NEWTON,
@@ -66,7 +73,6 @@ from .swivel_grid import (
     local_minimum,
     quadratic_form,
     sensor_terms,
-    shoulder_rotation,
     transport_step,
 )
 
@@ -198,8 +204,8 @@ class RobustEstimator:
         circ = circle_kernel(SCALAR, G, *wrist)
         n = circ["n"]
         x_ref = self._x_ref = transport_step(self._x_ref, n, circ["xu"])
-        q0, _, _ = solve_swivel_sample(G, circ, x_ref, rot, G.centre, SINGULAR_TOLERANCE)
-        s0 = shoulder_rotation(SCALAR, G.b[:3], q0[0], q0[1], q0[2])
+        sigma = elbow_bend(SCALAR, self._G_slack, circ["c4"], circ["s4"], self._q_prev[3])
+        s0 = shoulder_rotation_for(SCALAR, G, n, x_ref, circ["c4"], circ["s4"], sigma)
         row = [0.0] * 18
         z = []
         for i, ((d, r0), f) in enumerate(zip(self._sensors, (fa, fb))):
