@@ -339,3 +339,39 @@ def test_options_are_checked(arm):
             stream.step(pose, rec.acc_a[0], rec.acc_b[0], dt=dt)
     with pytest.raises(InputError, match="rate"):
         ap.RobustEstimator(arm, rate=0.0)
+
+
+# ------------------------------------------------------------- real trials
+def _shared_data():
+    import os
+    from pathlib import Path
+
+    env = os.environ.get("ARMIK_SHARED_DATA")
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+REAL_TRIALS = {
+    "pyomeca_vicon": ("pyomeca_markers_analogs.c3d", "pyomeca_right_arm"),
+    "bioptim_drinking": ("bioptim_exo_drinking.c3d", "bioptim_exo_right_arm"),
+    "bioptim_armpit": ("bioptim_exo_armpit.c3d", "bioptim_exo_right_arm"),
+}
+
+
+@pytest.mark.parametrize("trial", sorted(REAL_TRIALS))
+def test_real_trials_meet_the_issue_targets(trial):
+    """Real arm motion (accelerometers synthesised from it, ADXL202 noise): ≤ 1.5° mean joint RMS and ≤ 0.5 cm
+    elbow RMS with the default presets and with the optical preset (the issue's targets)."""
+    from armik_pin.mocap import import_c3d
+
+    name, marker_map = REAL_TRIALS[trial]
+    path = _shared_data() / name
+    if not path.is_file():
+        pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
+    res = import_c3d(path, marker_map, noise=ap.ADXL202, seed=0)
+    arm, rec = res.arm, res.recording
+    ref = rec.reference_array(arm.joint_names)
+    for preset in (None, "optical"):
+        est = ap.estimate(arm, rec, pose_noise=preset)
+        rep = ap.error_report(est.q, ref, arm)
+        assert rep.mean_rms_deg <= 1.5, (preset, rep.rms_deg)
+        assert rep.elbow_rms_cm <= 0.5, preset
