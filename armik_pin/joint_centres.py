@@ -7,14 +7,15 @@ an offset whose direction comes from the segments' motion or geometry:
 * :func:`functional_elbow` — the elbow flexion axis from the motion of the
   forearm relative to the upper arm: in a humerus technical frame (the
   shoulder centre, the lateral epicondyle marker and at least one more
-  upper-arm marker) the wrist centre, which lies on the forearm's long
-  axis, turns on a circle about the flexion axis (pronation turns the
-  forearm about that long axis and does not move it). A least-squares
-  plane and circle fit (:func:`fit_hinge`) gives the axis (the plane's
-  normal) and the elbow centre (the circle's centre, where the forearm axis
-  meets the flexion axis). With an elbow width the centre is instead the
-  lateral marker moved half the width along the axis, and the distance to
-  the circle centre is the reported residual.
+  upper-arm marker) the flexion axis is fixed, and in every frame it is the
+  normal of the plane of the upper arm and the forearm; their mean,
+  weighted by the sine of the flexion, is the functional axis (a mean
+  hinge axis: the spread of the per-frame normals is reported). The elbow
+  centre is the lateral marker moved half the elbow width along it, or
+  without a width the centre of the circle the wrist centre (on the
+  forearm's long axis: pronation does not move it) describes in that frame
+  (:func:`fit_hinge`, less precise); the distance between the width-based
+  centre and the circle's about the axis is the reported residual.
 * :func:`plane_axis_elbow` — without upper-arm markers: the flexion axis is
   the normal of the plane through the shoulder, elbow and wrist centres
   (the upper arm and forearm of an S-R-S arm both lie in the plane normal
@@ -42,6 +43,10 @@ from .exceptions import InputError
 #: Smallest elbow flexion [rad] at which the shoulder-elbow-wrist plane
 #: defines the flexion axis (:func:`plane_axis_elbow`).
 MIN_PLANE_FLEXION = np.radians(15.0)
+#: Largest plausible distance from the lateral epicondyle marker to the
+#: elbow centre [m] (half an adult elbow's width, 3-5 cm, plus a marker
+#: radius and a margin): a functional circle centre further away is refused.
+MAX_LATERAL_DISTANCE = 0.07
 #: Smallest spread of the wrist centre's circle (standard deviation of its
 #: angle about the axis) [rad] for a functional elbow axis.
 MIN_HINGE_ARC = np.radians(10.0)
@@ -90,16 +95,17 @@ class HingeFit:
         return float(np.hypot(self.plane_rms, self.radial_rms))
 
 
-def fit_hinge(points: npt.ArrayLike) -> HingeFit:
+def fit_hinge(points: npt.ArrayLike, axis: npt.ArrayLike | None = None) -> HingeFit:
     """Least-squares circle through points that turn about one axis.
 
-    The plane is the total-least-squares plane (its normal is the axis);
-    the circle in that plane is the algebraic (Kåsa) fit refined by
-    Gauss–Newton on the geometric residual.
+    The plane is the total-least-squares plane (its normal is the axis),
+    or the plane normal to a given axis; the circle in that plane is the
+    algebraic (Kåsa) fit refined by Gauss–Newton on the geometric residual.
 
     Args:
         points: Points [m], shape (N, 3), in a frame where the axis is fixed;
             rows with a NaN are skipped.
+        axis: The axis direction when known (unit not required), or ``None``.
 
     Returns:
         The fit.
@@ -114,9 +120,15 @@ def fit_hinge(points: npt.ArrayLike) -> HingeFit:
     if n < 10:
         raise InputError(f"a hinge (circle) fit needs at least 10 finite points, got {n}")
     mean = p.mean(axis=0)
-    _, sv, vt = np.linalg.svd(p - mean, full_matrices=False)
-    axis = vt[2]
-    e1, e2 = vt[0], vt[1]
+    if axis is None:
+        _, sv, vt = np.linalg.svd(p - mean, full_matrices=False)
+        axis, e1, e2 = vt[2], vt[0], vt[1]
+    else:
+        axis = np.asarray(axis, dtype=float).reshape(3)
+        axis = axis / np.linalg.norm(axis)
+        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
     q = p - mean
     h = q @ axis
     xy = np.column_stack([q @ e1, q @ e2])
@@ -178,6 +190,9 @@ class ElbowFit:
             functional circle centre [m], or ``None``.
         undefined: Frames where the centre could not be computed (plane
             method, elbow nearly straight), (N,) bool.
+        axis_spread: RMS angle of the per-frame plane normals about the
+            functional axis, weighted by the sine of the flexion [deg], or ``None``.
+        lateral_distance: Distance from the lateral marker to the centre [m], or ``None``.
     """
 
     method: str
@@ -186,14 +201,17 @@ class ElbowFit:
     centre_local: np.ndarray | None
     width_residual: float | None
     undefined: np.ndarray
+    axis_spread: float | None = None
+    lateral_distance: float | None = None
 
     def describe(self) -> str:
         """One report line."""
         if self.method == "functional":
             h = self.hinge
             text = (
-                f"elbow centre: functional flexion axis (circle of the wrist centre in the humerus technical frame, "
-                f"{h.n_used} frames, arc sd {np.degrees(h.arc):.0f} deg, radius {h.radius * 100:.2f} cm, RMS residual "
+                f"elbow centre: functional flexion axis (mean normal of the upper arm-forearm plane in the humerus "
+                f"technical frame, {h.n_used} frames, normals within {self.axis_spread:.1f} deg RMS; wrist circle about "
+                f"it: arc sd {np.degrees(h.arc):.0f} deg, radius {h.radius * 100:.2f} cm, RMS residual "
                 f"{h.rms * 1000:.2f} mm)"
             )
             if self.width is not None:
@@ -218,8 +236,23 @@ def functional_elbow(
     wrist: npt.ArrayLike,
     side: str,
     width: float | None = None,
+    iterations: int = 20,
 ) -> tuple[np.ndarray, ElbowFit]:
-    """Elbow centre from the lateral epicondyle and the functional flexion axis.
+    """Elbow centre from the lateral epicondyle and the functional (mean) flexion axis.
+
+    The axis, fixed in the humerus technical frame (shoulder centre, lateral
+    marker, upper-arm markers), is the mean over the trial of the normal to
+    the plane of the upper arm and the forearm (shoulder, elbow and wrist
+    centres), each frame weighted by the sine of its flexion (the normal is
+    the flexion axis of a hinge; near full extension it is undefined and
+    weighs nothing). With a width the centre is the lateral marker + half
+    the width along the axis, and since the normals use that centre the two
+    are iterated. Without a width the axis and the centre are those of the
+    circle the wrist centre describes in the technical frame
+    (:func:`fit_hinge`): exact on exact markers, but it carries the technical
+    frame's noise over the forearm's length (on the real trials in
+    ``../shared/data``: 4-17 cm from the epicondyle midpoint, against 1-2 cm
+    with a width), so give the width.
 
     Args:
         shoulder: Shoulder centre [m], (N, 3) or (3,).
@@ -227,9 +260,8 @@ def functional_elbow(
         upper_arm: Other upper-arm markers [m], (N, K >= 1, 3).
         wrist: Wrist centre [m], (N, 3).
         side: ``"right"`` or ``"left"`` (orients the axis medially).
-        width: Distance between the epicondyle marker centres [m]: the
-            centre is then half of it from the lateral marker along the
-            axis; ``None``: the circle centre.
+        width: Distance between the epicondyle marker centres [m], or ``None``.
+        iterations: Most iterations of the axis and the centre.
 
     Returns:
         (elbow centres [m] (N, 3), NaN where the technical frame is not
@@ -247,25 +279,49 @@ def functional_elbow(
     if ua.ndim != 3 or ua.shape[0] != n or ua.shape[2] != 3 or ua.shape[1] < 1:
         raise InputError(f"upper_arm must have shape ({n}, K >= 1, 3) [m], got {ua.shape}")
     w = _points(wrist, "wrist")
-    pts = np.concatenate([s[:, None, :], lat[:, None, :], ua], axis=1)
-    rot, org = cluster_frames(pts)
+    rot, org = cluster_frames(np.concatenate([s[:, None, :], lat[:, None, :], ua], axis=1))
     local = lambda x: np.einsum("nji,nj->ni", rot, x - org)  # noqa: E731
-    hinge = fit_hinge(local(w))
-    lat_l = local(lat)
-    # Orient the axis medially: (S - E) x (W - E) in the technical frame.
-    cr = np.cross(local(s) - hinge.centre, local(w) - hinge.centre) * medial_sign(side)
-    sgn = np.sign(np.nansum(cr @ hinge.axis))
-    axis = hinge.axis * (sgn if sgn != 0 else 1.0)
-    hinge.axis = axis
-    if width is None:
-        c_local = hinge.centre
-        residual = None
-    else:
-        c_local = np.nanmedian(lat_l, axis=0) + 0.5 * width * axis
-        residual = float(np.linalg.norm(c_local - hinge.centre))
+    lat_l = np.nanmedian(local(lat), axis=0)
+    sgn = medial_sign(side)
+    e = lat.copy()
+    axis = None
+    hinge = None
+    for _ in range(iterations if width is not None else 1):
+        normal = np.einsum("nji,nj->ni", rot, np.cross(s - e, w - e)) * sgn  # medial, |.| ~ sin(flexion)
+        ok = np.all(np.isfinite(normal), axis=1)
+        if not ok.any():
+            raise InputError("no frame shows the shoulder, elbow and wrist centres with the technical frame")
+        total = normal[ok].sum(axis=0)
+        if np.linalg.norm(total) < 1e-12:
+            raise InputError("the elbow never flexes: the flexion axis is undefined")
+        new = total / np.linalg.norm(total)
+        done = axis is not None and np.linalg.norm(new - axis) < 1e-13
+        axis = new
+        if width is None:
+            # No width: the circle of the wrist centre gives both the axis
+            # (its plane's normal) and the centre.
+            hinge = fit_hinge(local(w))
+            axis = hinge.axis * (1.0 if hinge.axis @ axis >= 0 else -1.0)
+            hinge.axis = axis
+            c_local = hinge.centre
+            break
+        # The plane normals need the centre: iterate.
+        hinge = fit_hinge(local(w), axis=axis)
+        c_local = lat_l + 0.5 * width * axis
+        e = np.einsum("nij,j->ni", rot, c_local) + org
+        if done:
+            break
+    residual = None if width is None else float(np.linalg.norm(c_local - hinge.centre))
     centres = np.einsum("nij,j->ni", rot, c_local) + org
+    # Spread of the per-frame plane normals (through the final centre) about the axis.
+    normal = np.einsum("nji,nj->ni", rot, np.cross(s - centres, w - centres)) * sgn
+    ok = np.all(np.isfinite(normal), axis=1) & (np.linalg.norm(normal, axis=1) > 0)
+    unit = normal[ok] / np.linalg.norm(normal[ok], axis=1, keepdims=True)
+    weights = np.linalg.norm(normal[ok], axis=1)
+    spread = float(np.degrees(np.sqrt(np.average(np.arccos(np.clip(unit @ axis, -1.0, 1.0)) ** 2, weights=weights))))
     undefined = ~np.all(np.isfinite(centres), axis=1)
-    return centres, ElbowFit("functional", hinge, width, c_local, residual, undefined)
+    return centres, ElbowFit("functional", hinge, width, c_local, residual, undefined, spread,
+                             float(np.linalg.norm(c_local - lat_l)))  # fmt: skip
 
 
 def plane_axis_elbow(

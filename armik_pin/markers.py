@@ -53,7 +53,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .c3d import MarkerData, fill_gaps, gap_runs
-from .exceptions import InputError, RecordingError, SetupError
+from .exceptions import FunctionalFitError, InputError, RecordingError, SetupError
 
 try:  # Python >= 3.11
     import tomllib
@@ -562,6 +562,7 @@ class Landmarks:
             centre (:func:`complete_landmarks`).
         hand_template: Hand cluster calibration (marker coordinates in the
             hand frame [m] (K, 3), metacarpal midpoint in it [m] (3,)), or ``None``.
+        source: The marker file, for messages.
     """
 
     t: np.ndarray
@@ -588,6 +589,7 @@ class Landmarks:
     hand_calibration: str | None = None
     pending: bool = False
     hand_template: tuple | None = None
+    source: str | None = None
 
     @property
     def sphere_points(self) -> np.ndarray:
@@ -956,6 +958,7 @@ def compute_landmarks(
         frame_description=frame_text,
         assumptions=assumptions,
         hand_calibration=calib_text,
+        source=src,
     )
     if marker_map.shoulder_marker and marker_map.label(marker_map.shoulder_marker) in pts:
         lm.shoulder_marker = pts[marker_map.label(marker_map.shoulder_marker)] + marker_map.shoulder_offset
@@ -998,7 +1001,7 @@ def complete_landmarks(lm: Landmarks, marker_map: MarkerMap, shoulder: npt.Array
     Raises:
         RecordingError: The lateral-only elbow axis cannot be found.
     """
-    from .joint_centres import functional_elbow, plane_axis_elbow
+    from .joint_centres import MAX_LATERAL_DISTANCE, functional_elbow, plane_axis_elbow
 
     mm = marker_map
     p = lm.points
@@ -1016,6 +1019,14 @@ def complete_landmarks(lm: Landmarks, marker_map: MarkerMap, shoulder: npt.Array
             if mm.elbow_axis == "functional":
                 ua = np.stack([p[lab(c)] for c in mm.upper_arm_markers], axis=1)
                 lm.elbow, lm.elbow_fit = functional_elbow(s, lm.elbow_lateral, ua, lm.wrist, mm.side, mm.elbow_width)
+                dist = lm.elbow_fit.lateral_distance
+                if mm.elbow_width is None and dist > MAX_LATERAL_DISTANCE:
+                    raise FunctionalFitError(
+                        f"the functional elbow centre (circle of the wrist centre in the humerus technical frame, "
+                        f"RMS residual {lm.elbow_fit.hinge.rms * 1000:.1f} mm) is {dist * 100:.1f} cm from the lateral "
+                        f"epicondyle marker {mm.elbow['lateral']}, more than the {MAX_LATERAL_DISTANCE * 100:.0f} cm an "
+                        f"elbow allows: the fit is not reliable on this trial; give the elbow width ([elbow] width = ...)",
+                        path=lm.source, segment="forearm", length=dist, expected=MAX_LATERAL_DISTANCE)  # fmt: skip
             else:
                 wr = lm.wrist
                 if mm.one_styloid_wrist:
@@ -1027,7 +1038,7 @@ def complete_landmarks(lm: Landmarks, marker_map: MarkerMap, shoulder: npt.Array
                         wr = _wrist_centre(lm, mm)
                 lm.elbow, lm.elbow_fit = plane_axis_elbow(s, lm.elbow_lateral, wr, mm.side, mm.elbow_width)
         except InputError as exc:
-            raise RecordingError(f"lateral-only elbow ({mm.elbow['lateral']}): {exc}", path=None) from None
+            raise RecordingError(f"lateral-only elbow ({mm.elbow['lateral']}): {exc}", path=lm.source) from None
         if mm.one_styloid_wrist:
             lm.wrist = _wrist_centre(lm, mm)
     lm.pending = False

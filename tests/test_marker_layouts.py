@@ -684,3 +684,35 @@ def test_readme_marker_maps_load(tmp_path):
     assert maps[0].thorax_frame == "isb" and not maps[0].lateral_only_elbow
     assert maps[1].lateral_only_elbow and maps[1].elbow_axis == "functional" and maps[1].hand_marker == "RFIN"
     assert maps[2].thorax_frame == "markers" and len(maps[2].hand_cluster) == 3
+
+
+REAL_TRIALS = [("pyomeca_markers_analogs", "pyomeca_right_arm", "ARMl"), ("bioptim_exo_drinking", "bioptim_exo_right_arm", "ARM"),
+               ("bioptim_exo_armpit", "bioptim_exo_right_arm", "ARM")]  # fmt: skip
+
+
+@pytest.mark.parametrize("trial,map_name,upa", REAL_TRIALS)
+def test_real_lateral_only_elbow_against_both_epicondyles(trial, map_name, upa):
+    """Drop the medial epicondyle of a real trial: the lateral marker + half
+    the measured epicondyle width along the functional axis (one upper-arm
+    skin marker for the technical frame) lands near the epicondyle midpoint."""
+    from dataclasses import replace
+
+    from armik_pin.c3d import read_c3d
+
+    path = _shared_data() / f"{trial}.c3d"
+    if not path.is_file():
+        pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
+    mm = load_marker_map(map_name)
+    full = _import(path, mm, noise=None)
+    md = read_c3d(path)
+    lat, med = (md.marker(mm.label(mm.elbow[r])) for r in ("lateral", "medial"))
+    width = float(np.nanmedian(np.linalg.norm(lat - med, axis=1)))
+    lateral_only = replace(mm, elbow={"lateral": mm.elbow["lateral"]}, elbow_axis="functional", elbow_width=width,
+                           upper_arm_markers=(upa,))  # fmt: skip
+    res = _import(md, lateral_only, noise=None)
+    d = np.linalg.norm(res.landmarks.elbow - full.landmarks.elbow, axis=1)
+    # Measured 1.1-1.8 cm RMS on these three trials: the skin marker's
+    # wobble turns the technical frame by ~10-20 deg (the normals' spread in
+    # the report), i.e. +-1-1.5 cm at half the elbow's width.
+    assert np.sqrt(np.nanmean(d**2)) < 0.025
+    assert res.elbow_fit.axis_spread < 30.0
