@@ -11,9 +11,10 @@ arbitrary, and a reference that flips between them jumps by half a turn.
 
 * :func:`continuous_decomposition` chooses, for a measured reference, the
   sequence of decompositions with the smallest sum of squared jumps between
-  samples (Viterbi over the two per sample), with a small preference for
-  the one inside the default limits, then unwraps each angle and shifts it
-  by whole turns towards its range.
+  samples (Viterbi over the two per sample, across gaps from the last
+  sample before them), with a small preference for the one inside the
+  default limits, then unwraps each angle and shifts it by whole turns:
+  the first run towards its range, later runs to continue the one before.
 * :func:`widen_limits` widens the limits to the observed reference plus a
   margin, but never so far that both decompositions of one rotation fit:
   no range reaches :data:`MAX_RANGE_DEG`, and in each group at least one of
@@ -115,16 +116,16 @@ def continuous_decomposition(
     """A reference with one continuous decomposition per group.
 
     Args:
-        q: Reference angles [rad], (N, 7), NaN where missing (each run of
-            finite samples is treated on its own).
+        q: Reference angles [rad], (N, 7), NaN where missing.
         groups: Orthogonal three-axis groups (:func:`orthogonal_groups`).
         lower: Default lower limits [rad], (7,).
         upper: Default upper limits [rad], (7,).
         joint_names: Names for the report (default ``q0..q6``).
 
     Returns:
-        (angles [rad] (N, 7): the same rotations, continuous, each run shifted
-        by whole turns so its median is nearest the range's centre; what changed).
+        (angles [rad] (N, 7): the same rotations, continuous; the first run of
+        finite samples shifted by whole turns so its median is nearest the
+        range's centre, later runs so they continue the one before; what changed).
     """
     q = np.array(q, dtype=float)
     if q.ndim != 2 or q.shape[1] != 7:
@@ -141,11 +142,14 @@ def continuous_decomposition(
         alt = alternative_decomposition(q, g)
         switched = 0
         flips = 0
+        last = None  # the previous run's last chosen angles: continuity across a gap
         for a, b in gap_runs(ok):
             cand = np.stack([q[a:b][:, gi], alt[a:b][:, gi]], axis=1)  # (m, 2, 3)
             m = b - a
             unary = VIOLATION_WEIGHT * _violation(cand, lo[gi], hi[gi])  # (m, 2)
             cost = unary[0].copy()
+            if last is not None:
+                cost += np.sum(_wrap(cand[0] - last) ** 2, axis=1)
             back = np.zeros((m, 2), dtype=np.int64)
             for k in range(1, m):
                 d = _wrap(cand[k][None, :, :] - cand[k - 1][:, None, :])  # (prev, cur, 3)
@@ -162,9 +166,13 @@ def continuous_decomposition(
             d_cross = np.sum(_wrap(cand[1:, 1] - cand[:-1, 0]) ** 2, axis=1)
             flips += int(np.sum(d_cross < d_same))
             chosen = np.unwrap(chosen, axis=0)
-            mid = 0.5 * (lo[gi] + hi[gi])
-            turns = np.round((np.median(chosen, axis=0) - mid) / (2.0 * math.pi))
+            if last is None:
+                mid = 0.5 * (lo[gi] + hi[gi])
+                turns = np.round((np.median(chosen, axis=0) - mid) / (2.0 * math.pi))
+            else:
+                turns = np.round((chosen[0] - last) / (2.0 * math.pi))
             out[a:b, gi] = chosen - 2.0 * math.pi * turns
+            last = out[b - 1, gi]
             switched += int(np.sum(path == 1))
         choice.switched[key] = switched
         choice.input_flips[key] = flips

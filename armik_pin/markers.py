@@ -815,8 +815,9 @@ def _hand_template(static: MarkerData, mmap: MarkerMap, fill_gap: int) -> tuple[
     from dataclasses import replace
 
     src = static.source
-    smap = replace(mmap, hand_cluster=(), hand_tip=None, shoulder_method="marker" if mmap.shoulder_marker else
-                   "functional")  # fmt: skip
+    # Only the wrist centre and the hand matter here: no shoulder markers needed.
+    smap = replace(mmap, hand_cluster=(), hand_tip=None, shoulder_method="functional", shoulder_marker=None,
+                   shoulder_cluster=())  # fmt: skip
     missing = [smap.label(v) for v in smap.hand.values() if smap.label(v) not in static.labels]
     missing += [smap.label(c) for c in mmap.hand_cluster if smap.label(c) not in static.labels]
     if missing:
@@ -825,9 +826,13 @@ def _hand_template(static: MarkerData, mmap: MarkerMap, fill_gap: int) -> tuple[
             f"(its labels are {list(static.labels)})", path=src)  # fmt: skip
     lm = compute_landmarks(static, smap, fill_gap=fill_gap)
     if lm.pending:
-        raise RecordingError(
-            "the static calibration needs the wrist centre without the shoulder centre: give both styloids, or a "
-            "medial epicondyle marker", path=src)  # fmt: skip
+        if smap.one_styloid_wrist:
+            raise RecordingError(
+                "the static calibration needs the wrist centre without the shoulder centre: give both styloids, or "
+                "a medial epicondyle marker", path=src)  # fmt: skip
+        p = lm.points
+        lm.hand_rotation = hand_frames(lm.wrist, p[smap.label(smap.hand["radial"])], p[smap.label(smap.hand["ulnar"])])
+        lm.metacarpal_mid = (p[smap.label(smap.hand["radial"])] + p[smap.label(smap.hand["ulnar"])]) / 2.0
     cl = np.stack([_to_thorax(lm.thorax_rotation, lm.thorax_origin, static.marker(mmap.label(c)))
                    for c in mmap.hand_cluster], axis=1)  # fmt: skip
     rh = lm.hand_rotation

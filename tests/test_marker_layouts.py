@@ -207,6 +207,8 @@ ulnar = "MCP5"
 length = 0.18
 """
 CHAIR_NAMES = ("CH1", "CH2", "CH3", "CH4", "ACRO", "EPICl", "EPICm", "STYLr", "STYLu", "H1", "H2", "H3", "H4")
+#: The static trial shows the metacarpals too, and needs no shoulder marker.
+STATIC_NAMES = tuple(k for k in CHAIR_NAMES if k != "ACRO") + ("MCP2", "MCP5")
 
 
 def _pig_data(pts, t):
@@ -304,7 +306,7 @@ def _static_trial(arm: ArmModel, seed: int) -> MarkerData:
     q0 = np.array([0.3, 0.25, 0.1, 1.2, 0.3, 0.1, 0.05])
     t = np.arange(60) / RATE
     pts = skin_noise(place_markers(arm, np.tile(q0, (60, 1))), t, seed=seed, drift=0.0005, white=0.0003)
-    return marker_data(pts, t, (*CHAIR_NAMES, "MCP2", "MCP5"))
+    return marker_data(pts, t, STATIC_NAMES)
 
 
 def test_chair_frame_with_hand_cluster_and_static(sim_arm, traj, tmp_path):
@@ -332,7 +334,7 @@ def test_chair_frame_with_hand_cluster_and_static(sim_arm, traj, tmp_path):
 def _static_exact(arm):
     q0 = np.array([0.3, 0.25, 0.1, 1.2, 0.3, 0.1, 0.05])
     t = np.arange(20) / RATE
-    return marker_data(place_markers(arm, np.tile(q0, (20, 1))), t, (*CHAIR_NAMES, "MCP2", "MCP5"))
+    return marker_data(place_markers(arm, np.tile(q0, (20, 1))), t, STATIC_NAMES)
 
 
 def test_lab_frame_exact(sim_arm, traj, tmp_path):
@@ -716,3 +718,23 @@ def test_real_lateral_only_elbow_against_both_epicondyles(trial, map_name, upa):
     # the report), i.e. +-1-1.5 cm at half the elbow's width.
     assert np.sqrt(np.nanmean(d**2)) < 0.025
     assert res.elbow_fit.axis_spread < 30.0
+
+
+def test_decomposition_continues_across_a_gap(sim_arm):
+    # A gap, and after it the input starts in the other decomposition and a
+    # full turn away: the output continues the rotation from before the gap.
+    t = np.linspace(0, 2, 200)
+    q = np.zeros((200, 7))
+    q[:, 0] = 0.5 + 0.3 * np.sin(t)
+    q[:, 1] = 0.4 + 0.2 * np.cos(t)
+    q[:, 2] = -0.3 + 0.2 * np.sin(2 * t)
+    q[:, 3] = 1.0
+    inp = q.copy()
+    inp[90:100] = np.nan
+    inp[100:] = alternative_decomposition(q[100:], (0, 1, 2))
+    inp[100:, 0] += 2 * np.pi
+    lo = np.radians([v[0] for v in SIM.limits_deg.values()])
+    hi = np.radians([v[1] for v in SIM.limits_deg.values()])
+    out, _ = continuous_decomposition(inp, orthogonal_groups(sim_arm), lo, hi)
+    ok = np.all(np.isfinite(inp), axis=1)
+    assert np.max(np.abs(out[ok] - q[ok])) < 1e-12 and np.all(np.isnan(out[~ok]))
