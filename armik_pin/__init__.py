@@ -25,7 +25,7 @@ from .exceptions import (
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import ErrorReport, ErrorStats, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -72,6 +72,7 @@ __all__ = [
     "ArmikError",
     "EKFEstimator",
     "ErrorReport",
+    "ErrorStats",
     "Estimate",
     "FrameNotFound",
     "InputError",

@@ -258,7 +258,10 @@ PUBLISHED_MEAN_JOINT_RMS_DEG = 3.5
 
 
 def _add_validate(sub) -> None:
-    p = sub.add_parser("validate", help="per-joint RMS [deg] and elbow RMS [cm] of each method against ref_ columns")
+    p = sub.add_parser(
+        "validate",
+        help="per-joint RMS [deg], elbow RMS [cm], segment orientation and hand-pose errors of each method against ref_ columns",
+    )
     p.add_argument("recording", help="recording with ref_<joint> columns (.csv or .npz)")
     p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
     p.add_argument("--setup", default=None, help="setup TOML (the subject model); default: the shipped arm")
@@ -300,7 +303,7 @@ def _cmd_validate(args) -> int:
         t0 = time.perf_counter()
         est = estimate(arm, rec, method=m, **options)
         times[m] = time.perf_counter() - t0
-        reports[m] = error_report(est.q, q_ref, arm)
+        reports[m] = error_report(est.q, q_ref, arm, hand_pose=rec)
         statuses[m] = est.status_counts()
     width = max(12, *(len(m) + 2 for m in methods))
     label = max(len("elbow position RMS [cm]"), *(len(j) for j in arm.joint_names)) + 2
@@ -310,6 +313,18 @@ def _cmd_validate(args) -> int:
         print(f"{j:<{label}}" + "".join(f"{reports[m].rms_deg[i]:>{width}.2f}" for m in methods))
     print(f"{'mean joint RMS [deg]':<{label}}" + "".join(f"{reports[m].mean_rms_deg:>{width}.2f}" for m in methods))
     print(f"{'elbow position RMS [cm]':<{label}}" + "".join(f"{reports[m].elbow_rms_cm:>{width}.2f}" for m in methods))
+    print(f"{'samples >20 deg off [%]':<{label}}"
+          + "".join(f"{100.0 * reports[m].far_off_fraction:>{width}.2f}" for m in methods))  # fmt: skip
+    print("segment orientation error, geodesic (independent of the Euler decomposition)")
+    for seg, name in (("upper_arm", "upper arm"), ("forearm", "forearm"), ("hand", "hand")):
+        for stat in ("rms", "max"):
+            row = f"{name} {stat} [deg]"
+            print(f"{row:<{label}}" + "".join(f"{getattr(reports[m].orientation_deg[seg], stat):>{width}.2f}" for m in methods))
+    print("hand-pose residual: forward kinematics of the estimate vs the measured hand pose")
+    for attr, unit in (("hand_residual_mm", "mm"), ("hand_residual_deg", "deg")):
+        for stat in ("rms", "max"):
+            row = f"residual {stat} [{unit}]"
+            print(f"{row:<{label}}" + "".join(f"{getattr(getattr(reports[m], attr), stat):>{width}.2f}" for m in methods))
     print(f"{'samples used':<{label}}" + "".join(f"{reports[m].n_used:>{width}d}" for m in methods))
     print(f"{'time [s]':<{label}}" + "".join(f"{times[m]:>{width}.2f}" for m in methods))
     for m in methods:

@@ -1,11 +1,20 @@
-"""Error metrics of an estimate against reference angles.
+"""Error metrics of an estimate against reference angles and the measured hand pose.
 
 Angle errors are wrapped to (-pi, pi] before squaring, so a 2π difference is
 no error. Samples where either side is NaN are excluded and counted.
+
+Beside the per-joint errors, which depend on how each three-axis group is
+decomposed into angles, :func:`error_report` gives errors that do not: the
+geodesic angle between the estimated and the reference orientation of each
+segment (upper arm, forearm, hand; see
+:meth:`armik_pin.model.ArmModel.segment_rotations`), the elbow position
+error, and the residual of the estimate against the measured hand pose
+(forward kinematics of the estimate vs the pose in the recording).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,11 +22,47 @@ import numpy.typing as npt
 
 from .exceptions import InputError
 from .model import ArmModel, angle_wrap
+from .recording import Recording, rotation_from_quaternion
+
+#: A joint more than this far off the reference (wrapped) makes a sample "far off" [deg].
+FAR_OFF_DEG = 20.0
+
+#: Segments whose orientation errors are reported, proximal to distal.
+SEGMENTS = ("upper_arm", "forearm", "hand")
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Summary of a non-negative per-sample error.
+
+    Attributes:
+        rms: Root mean square (unit of the owning field).
+        median: Median.
+        max: Largest value.
+    """
+
+    rms: float
+    median: float
+    max: float
+
+    @classmethod
+    def of(cls, values: npt.ArrayLike) -> ErrorStats:
+        """The statistics of per-sample errors, shape (N,) (NaN statistics for N = 0)."""
+        v = np.asarray(values, dtype=float).reshape(-1)
+        if v.size == 0:
+            return cls.missing()
+        return cls(float(np.sqrt(np.mean(v**2))), float(np.median(v)), float(np.max(v)))
+
+    @classmethod
+    def missing(cls) -> ErrorStats:
+        """All statistics NaN: the error was not computed."""
+        nan = float("nan")
+        return cls(nan, nan, nan)
 
 
 @dataclass
 class ErrorReport:
-    """Per-joint RMS angle error and elbow position error of one estimate.
+    """Errors of one estimate against a reference (and the measured hand pose).
 
     Attributes:
         joint_names: Joint names.
@@ -27,6 +72,20 @@ class ErrorReport:
             positions (in the base frame) [cm], or NaN when not computed.
         n_used: Samples used.
         n_excluded: Samples excluded because either side was NaN.
+        far_off_fraction: Fraction (0-1) of the used samples with any joint
+            more than ``far_off_deg`` off the reference (wrapped).
+        far_off_deg: That threshold [deg].
+        orientation_deg: Segment name (:data:`SEGMENTS`) → geodesic angle
+            between estimated and reference segment orientation [deg]
+            (RMS, median, max over the used samples); empty without an arm.
+        hand_residual_mm: Distance between the hand-frame origin of the
+            estimate (forward kinematics) and the measured one, base frame
+            [mm]; NaN statistics without a measured hand pose.
+        hand_residual_deg: Geodesic angle between the estimate's hand
+            orientation and the measured one [deg]; NaN statistics without
+            a measured hand pose.
+        n_residual: Samples in the hand-pose residual (estimate and
+            measured pose finite; the reference is not needed).
     """
 
     joint_names: tuple[str, ...]
@@ -35,6 +94,24 @@ class ErrorReport:
     elbow_rms_cm: float
     n_used: int
     n_excluded: int
+    far_off_fraction: float = float("nan")
+    far_off_deg: float = FAR_OFF_DEG
+    orientation_deg: dict[str, ErrorStats] | None = None
+    hand_residual_mm: ErrorStats = ErrorStats.missing()
+    hand_residual_deg: ErrorStats = ErrorStats.missing()
+    n_residual: int = 0
+
+    def orientation_rms_deg(self, segment: str) -> float:
+        """RMS geodesic orientation error of one segment [deg] (NaN when not computed).
+
+        Raises:
+            InputError: ``segment`` is not one of :data:`SEGMENTS`.
+        """
+        if segment not in SEGMENTS:
+            raise InputError(f"unknown segment {segment!r}; valid: {list(SEGMENTS)}")
+        if not self.orientation_deg:
+            return float("nan")
+        return self.orientation_deg[segment].rms
 
 
 def angle_error(q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> np.ndarray:
@@ -46,31 +123,134 @@ def angle_error(q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> np.ndarray:
     return angle_wrap(q_est - q_ref)
 
 
-def error_report(q_est: npt.ArrayLike, q_ref: npt.ArrayLike, arm: ArmModel | None = None) -> ErrorReport:
-    """RMS errors of estimated angles against a reference.
+def rotation_angle(r_a: npt.ArrayLike, r_b: npt.ArrayLike) -> np.ndarray:
+    """Geodesic angle between rotations, ``|log(R_aᵀ R_b)|`` [rad], in [0, π].
+
+    Computed as ``atan2(|vee(E − Eᵀ)| / 2, (tr E − 1) / 2)`` with
+    ``E = R_aᵀ R_b``, accurate for small and for large angles.
+
+    Args:
+        r_a: Rotations, shape (N, 3, 3) (or (3, 3)).
+        r_b: Rotations, same shape.
+
+    Returns:
+        Angles [rad], shape (N,) (or ()).
+    """
+    a = np.asarray(r_a, dtype=float)
+    b = np.asarray(r_b, dtype=float)
+    if a.shape != b.shape or a.shape[-2:] != (3, 3):
+        raise InputError(f"rotations must both have shape (N, 3, 3), got {a.shape} and {b.shape}")
+    e = np.swapaxes(a, -1, -2) @ b
+    cos = 0.5 * (np.trace(e, axis1=-2, axis2=-1) - 1.0)
+    w = np.stack([e[..., 2, 1] - e[..., 1, 2], e[..., 0, 2] - e[..., 2, 0], e[..., 1, 0] - e[..., 0, 1]], axis=-1)
+    sin = 0.5 * np.linalg.norm(w, axis=-1)
+    return np.arctan2(sin, cos)
+
+
+def _measured_pose(hand_pose: Recording | tuple, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(position (N, 3) [m], rotation (N, 3, 3))`` from a Recording or a pair."""
+    if isinstance(hand_pose, Recording):
+        p, r = hand_pose.hand_position, hand_pose.hand_rotation()
+    else:
+        try:
+            p, r = hand_pose
+        except (TypeError, ValueError):
+            raise InputError(
+                "hand_pose must be a Recording or a (position (N, 3) [m], rotation (N, 3, 3) or "
+                f"quaternion (N, 4) x, y, z, w) pair, got {type(hand_pose).__name__}"
+            ) from None
+        p = np.asarray(p, dtype=float)
+        r = np.asarray(r, dtype=float)
+        if r.ndim == 2 and r.shape[1] == 4:
+            r = rotation_from_quaternion(r)
+    if p.shape != (n, 3) or r.shape != (n, 3, 3):
+        raise InputError(
+            f"measured hand pose must have positions ({n}, 3) [m] and rotations ({n}, 3, 3) "
+            f"(or quaternions ({n}, 4)) like the estimate, got {p.shape} and {r.shape}"
+        )
+    return p, r
+
+
+def error_report(
+    q_est: npt.ArrayLike,
+    q_ref: npt.ArrayLike,
+    arm: ArmModel | None = None,
+    hand_pose: Recording | tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+    far_off_deg: float = FAR_OFF_DEG,
+) -> ErrorReport:
+    """Errors of estimated angles against a reference.
 
     Args:
         q_est: Estimated angles [rad], shape (N, 7).
         q_ref: Reference angles [rad], shape (N, 7).
-        arm: When given, also the elbow position error (forward kinematics of
-            both configurations, base frame).
+        arm: When given, also the elbow position error and the segment
+            orientation errors (forward kinematics of both configurations,
+            base frame).
+        hand_pose: The measured hand pose, to report the estimate's residual
+            against it: the :class:`~armik_pin.recording.Recording` the
+            estimate was made from, or a pair ``(position, rotation)`` with
+            positions in the base frame [m], shape (N, 3), and base←hand
+            rotations, shape (N, 3, 3) (or quaternions x, y, z, w, shape
+            (N, 4)). Needs ``arm``.
+        far_off_deg: Threshold of the far-off fraction [deg].
 
     Returns:
         The report.
+
+    Raises:
+        InputError: Shapes differ, no sample has both sides, or
+            ``hand_pose`` is given without ``arm``.
     """
     err = angle_error(q_est, q_ref)
     if err.ndim != 2 or err.shape[1] != 7:
         raise InputError(f"angles must have shape (N, 7), got {err.shape}")
+    if not (math.isfinite(far_off_deg) and far_off_deg > 0):
+        raise InputError(f"far_off_deg must be a positive angle [deg], got {far_off_deg!r}")
     ok = np.all(np.isfinite(err), axis=1)
     n_used = int(ok.sum())
     if n_used == 0:
         raise InputError("no sample has both an estimate and a reference")
     rms = np.degrees(np.sqrt(np.mean(err[ok] ** 2, axis=0)))
+    far = float(np.mean(np.any(np.abs(err[ok]) > math.radians(far_off_deg), axis=1)))
     elbow = float("nan")
+    orientation = None
+    residual_mm = residual_deg = ErrorStats.missing()
+    n_residual = 0
+    q_all = np.asarray(q_est, dtype=float)
+    if hand_pose is not None and arm is None:
+        raise InputError("the hand-pose residual needs the arm model: pass arm= with hand_pose=")
     if arm is not None:
-        q_est = np.asarray(q_est, dtype=float)[ok]
-        q_ref = np.asarray(q_ref, dtype=float)[ok]
-        d = [np.linalg.norm(arm.elbow_position(a) - arm.elbow_position(b)) for a, b in zip(q_est, q_ref)]
+        q_e = q_all[ok]
+        q_r = np.asarray(q_ref, dtype=float)[ok]
+        d = np.linalg.norm(arm.elbow_positions(q_e) - arm.elbow_positions(q_r), axis=1)
         elbow = float(100.0 * np.sqrt(np.mean(np.square(d))))
+        seg_e = arm.segment_rotations(q_e)
+        seg_r = arm.segment_rotations(q_r)
+        orientation = {s: ErrorStats.of(np.degrees(rotation_angle(seg_e[s], seg_r[s]))) for s in SEGMENTS}
+    if hand_pose is not None:
+        p_meas, r_meas = _measured_pose(hand_pose, q_all.shape[0])
+        use = (
+            np.all(np.isfinite(q_all), axis=1)
+            & np.all(np.isfinite(p_meas), axis=1)
+            & np.all(np.isfinite(r_meas), axis=(1, 2))
+        )
+        n_residual = int(use.sum())
+        if n_residual:
+            p_fk, r_fk = arm.hand_poses(q_all[use])
+            residual_mm = ErrorStats.of(1000.0 * np.linalg.norm(p_fk - p_meas[use], axis=1))
+            residual_deg = ErrorStats.of(np.degrees(rotation_angle(r_fk, r_meas[use])))
     names = arm.joint_names if arm is not None else tuple(f"q{i + 1}" for i in range(7))
-    return ErrorReport(names, rms, float(rms.mean()), elbow, n_used, int((~ok).sum()))
+    return ErrorReport(
+        names,
+        rms,
+        float(rms.mean()),
+        elbow,
+        n_used,
+        int((~ok).sum()),
+        far_off_fraction=far,
+        far_off_deg=float(far_off_deg),
+        orientation_deg=orientation,
+        hand_residual_mm=residual_mm,
+        hand_residual_deg=residual_deg,
+        n_residual=n_residual,
+    )

@@ -510,6 +510,83 @@ class ArmModel:
         dirs = np.array([data.oMi[j].rotation @ a for j, a in zip(self._joint_ids, self._axes_local)])
         return pts, dirs
 
+    def batch_forward(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Placements of the seven joint frames for many configurations at once.
+
+        The recursion of ``pinocchio.forwardKinematics``
+        (``oMi[j] = oMi[parent(j)] · jointPlacements[j] · exp(axis_j q_j)``),
+        vectorised over samples with NumPy; NaN rows give NaN placements.
+
+        Args:
+            q: Joint angles [rad], shape (N, 7) or (7,).
+
+        Returns:
+            ``(rotations, positions)``: base←joint rotations, shape (N, 7, 3, 3),
+            and joint-frame origins in the base frame [m], shape (N, 7, 3).
+        """
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            q = q[None]
+        if q.ndim != 2 or q.shape[1] != 7:
+            raise InputError(f"q must have shape (N, 7) (one angle per joint {list(self.joint_names)}), got {q.shape}")
+        n = q.shape[0]
+        rots = np.empty((n, 7, 3, 3))
+        pos = np.empty((n, 7, 3))
+        r_parent = np.broadcast_to(np.eye(3), (n, 3, 3))
+        p_parent = np.zeros((n, 3))
+        for k, jid in enumerate(self._joint_ids):
+            placement = self.model.jointPlacements[jid]
+            p_parent = p_parent + r_parent @ placement.translation
+            u = self._axes_local[k]
+            c, s = np.cos(q[:, k]), np.sin(q[:, k])
+            # Rodrigues for a unit axis: R = c I + s [u]x + (1 - c) u u^T.
+            ux = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+            rj = c[:, None, None] * np.eye(3) + s[:, None, None] * ux + (1.0 - c)[:, None, None] * np.outer(u, u)
+            r_parent = (r_parent @ placement.rotation) @ rj
+            rots[:, k] = r_parent
+            pos[:, k] = p_parent
+        return rots, pos
+
+    def segment_rotations(self, q: npt.ArrayLike) -> dict[str, np.ndarray]:
+        """Orientations of the three arm segments for many configurations.
+
+        The segments follow from the model's chain, not from frame names:
+
+        * ``"upper_arm"``: the frame of the third joint (the last shoulder
+          joint), which every upper-arm link is fixed to;
+        * ``"forearm"``: the frame of the fifth joint (moved by elbow flexion
+          and pronation-supination: the radius side that carries the hand);
+        * ``"hand"``: the measured hand frame (:attr:`hand_frame`).
+
+        Args:
+            q: Joint angles [rad], shape (N, 7) or (7,).
+
+        Returns:
+            Segment name → base←segment rotations, shape (N, 3, 3).
+        """
+        rots, _ = self.batch_forward(q)
+        hand = self.model.frames[self.hand_frame_id].placement.rotation
+        return {"upper_arm": rots[:, 2], "forearm": rots[:, 4], "hand": rots[:, 6] @ hand}
+
+    def hand_poses(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Hand-frame poses for many configurations.
+
+        Args:
+            q: Joint angles [rad], shape (N, 7) or (7,).
+
+        Returns:
+            ``(positions, rotations)``: hand-frame origins in the base frame
+            [m], shape (N, 3), and base←hand rotations, shape (N, 3, 3).
+        """
+        rots, pos = self.batch_forward(q)
+        m = self.model.frames[self.hand_frame_id].placement
+        return pos[:, 6] + rots[:, 6] @ m.translation, rots[:, 6] @ m.rotation
+
+    def elbow_positions(self, q: npt.ArrayLike) -> np.ndarray:
+        """Elbow points (as :meth:`elbow_position`) for many configurations, base frame [m], shape (N, 3)."""
+        rots, pos = self.batch_forward(q)
+        return pos[:, 2] + rots[:, 2] @ self.elbow_in_upper_arm
+
     @property
     def joint_axes_local(self) -> np.ndarray:
         """Each joint's axis in its own joint frame (unit vectors), shape (7, 3)."""

@@ -90,18 +90,7 @@ class Recording:
 
     def hand_rotation(self) -> np.ndarray:
         """Hand orientations base←hand as rotation matrices, shape (N, 3, 3) (NaN where missing)."""
-        x, y, z, w = (self.hand_quaternion[:, i] for i in range(4))
-        r = np.empty((len(self), 3, 3))
-        r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-        r[:, 0, 1] = 2 * (x * y - z * w)
-        r[:, 0, 2] = 2 * (x * z + y * w)
-        r[:, 1, 0] = 2 * (x * y + z * w)
-        r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-        r[:, 1, 2] = 2 * (y * z - x * w)
-        r[:, 2, 0] = 2 * (x * z - y * w)
-        r[:, 2, 1] = 2 * (y * z + x * w)
-        r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-        return r
+        return rotation_from_quaternion(self.hand_quaternion)
 
     def reference_array(self, joint_names: tuple[str, ...] | list[str]) -> np.ndarray | None:
         """Reference angles [rad] in the order of ``joint_names``, shape (N, 7).
@@ -161,6 +150,25 @@ class Recording:
             reference={k: v[start:stop] for k, v in self.reference.items()},
             source=self.source,
         )
+
+
+def rotation_from_quaternion(quat: npt.ArrayLike) -> np.ndarray:
+    """Rotation matrices from unit quaternions (x, y, z, w), shape (N, 4) → (N, 3, 3) (NaN rows stay NaN)."""
+    q = np.asarray(quat, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 4:
+        raise InputError(f"quaternions must have shape (N, 4) (x, y, z, w), got {q.shape}")
+    x, y, z, w = (q[:, i] for i in range(4))
+    r = np.empty((q.shape[0], 3, 3))
+    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    r[:, 0, 1] = 2 * (x * y - z * w)
+    r[:, 0, 2] = 2 * (x * z + y * w)
+    r[:, 1, 0] = 2 * (x * y + z * w)
+    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    r[:, 1, 2] = 2 * (y * z - x * w)
+    r[:, 2, 0] = 2 * (x * z - y * w)
+    r[:, 2, 1] = 2 * (y * z + x * w)
+    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
 
 
 def quaternion_from_rotation(rot: npt.ArrayLike) -> np.ndarray:
