@@ -587,6 +587,11 @@ class ArmModel:
         rots, pos = self.batch_forward(q)
         return pos[:, 2] + rots[:, 2] @ self.elbow_in_upper_arm
 
+    def wrist_positions(self, q: npt.ArrayLike) -> np.ndarray:
+        """Wrist centres (as :meth:`wrist_position`) for many configurations, base frame [m], shape (N, 3)."""
+        rots, pos = self.batch_forward(q)
+        return pos[:, 6] + rots[:, 6] @ self.wrist_in_last
+
     @property
     def joint_axes_local(self) -> np.ndarray:
         """Each joint's axis in its own joint frame (unit vectors), shape (7, 3)."""

@@ -9,9 +9,10 @@ Building blocks:
   joins because every segment starts and ends at rest);
 * :func:`via_point_motion` — minimum-jerk reaches through via-points (the
   arm stops at each one; a repeated via-point is a hold);
-* :func:`task_motion` / :func:`task_trajectory` — named rehabilitation tasks
-  (:data:`TASKS`) with realistic durations and speeds, deterministic under a
-  seed.
+* :func:`task_motion` / :func:`task_trajectory` — named tasks
+  (:data:`TASKS`: five rehabilitation tasks and two fast ones, an overhead
+  throw and wheelchair propulsion, :data:`FAST_TASKS`) with realistic
+  durations and speeds, deterministic under a seed.
 
 Poses of the tasks are given in the joint convention of the shipped arm
 (:data:`armik_pin.anthropometry.JOINT_NAMES`: positive = shoulder flexion,
@@ -40,8 +41,21 @@ from .exceptions import InputError
 #: Distance [rad] (5°) every task keeps from each joint limit.
 LIMIT_MARGIN = math.radians(5.0)
 
-#: Names of the rehabilitation tasks of :func:`task_trajectory`.
-TASKS = ("reach_forward", "hand_to_mouth", "lateral_raise", "circle_drawing", "random_reaches")
+#: Names of the tasks of :func:`task_trajectory`: five rehabilitation tasks
+#: and two fast ones (:data:`FAST_TASKS`).
+TASKS = (
+    "reach_forward",
+    "hand_to_mouth",
+    "lateral_raise",
+    "circle_drawing",
+    "random_reaches",
+    "overhead_throw",
+    "wheelchair_push",
+)
+
+#: The fast tasks: an overhead throw (peak wrist speed about 9 m/s) and
+#: cyclic wheelchair propulsion at :data:`PUSH_FREQUENCY`.
+FAST_TASKS = ("overhead_throw", "wheelchair_push")
 
 
 # --------------------------------------------------------------- primitives
@@ -404,6 +418,23 @@ TASK_POSES = {
     "circle_center": _deg(55, 22, 10, 60, 0, 0, 0),
     "circle_cos": _deg(14, 0, 0, 0, 0, 0, 0),
     "circle_sin": _deg(0, 14, 0, 0, 0, 0, 0),
+    # Overhead throw, cocked ("late cocking"): upper arm raised sideways to
+    # 68° (the trunk's lateral tilt, absent from the model, gives the rest of
+    # the elevation), externally rotated to 80°, elbow flexed 100°, wrist
+    # extended; the hand is above and behind the shoulder.
+    "throw_cocked": _deg(20, 68, -80, 100, 0, -30, 0),
+    # ... follow-through: arm forward and down across the body, internally
+    # rotated, elbow nearly extended, forearm pronated, wrist flexed.
+    "throw_follow": _deg(75, 20, 40, 30, 45, 35, -10),
+    # Wheelchair propulsion: centre and amplitudes of the joint-space loop of
+    # one push cycle (phase 0: hand contact on the rim just in front of the
+    # shoulder, extended shoulder and flexed elbow; phase π: release, hand
+    # 20 cm further forward and the elbow extended; the recovery returns
+    # lower and more abducted). The hand stays 33-40 cm below and 10-22 cm
+    # lateral of the shoulder.
+    "push_center": _deg(0, 25, 5, 72, 10, -10, 0),
+    "push_cos": _deg(-25, 0, 0, 30, 0, -10, 0),
+    "push_sin": _deg(0, 6, 8, -8, 5, 5, 0),
 }
 
 #: Comfortable box of random via-points [deg], intersected with the limits.
@@ -435,6 +466,31 @@ _DEFAULT_REPS = {"reach_forward": 2, "hand_to_mouth": 2, "lateral_raise": 1, "ci
 
 #: Circle drawing: approach [s], one loop [s], ramp [s], return [s], holds [s].
 _CIRCLE_TIMING = {"hold": 0.5, "approach": 1.0, "loop": 2.5, "ramp": 0.6, "return": 1.0}
+
+#: Overhead throw: phases (pose, duration [s]) of one throw; ``None`` is the
+#: fast move, whose duration follows from :data:`THROW_WRIST_SPEED`.
+_THROW_PHASES = (("rest", 0.5), ("throw_cocked", 1.0), ("throw_cocked", 0.25), ("throw_follow", None),
+                 ("throw_follow", 0.3), ("rest", 1.2), ("rest", 0.4))  # fmt: skip
+
+#: Peak speed of the wrist centre in the throw [m/s] (nominal; each throw
+#: draws ×U(0.95, 1.1) under the seed). Amateur overhead throws and serves
+#: reach 8-12 m/s at the wrist, elite ones more.
+THROW_WRIST_SPEED = 9.0
+
+#: Shortest and longest duration of the throw's fast move [s] (cocked pose
+#: to follow-through; the speed target is met inside these bounds on any
+#: adult-sized arm).
+THROW_DURATION_RANGE = (0.1, 0.6)
+
+#: Default number of throws.
+_THROW_REPS = 2
+
+#: Push frequency of ``wheelchair_push`` [Hz] (everyday propulsion: about 1 push per second).
+PUSH_FREQUENCY = 1.0
+
+#: Wheelchair push: holds [s], approach and return [s], ramp of the loop [s], default pushes.
+_PUSH_TIMING = {"hold": 0.5, "approach": 0.8, "return": 0.8, "ramp": 0.5}
+_PUSH_REPS = 6
 
 #: Default duration of ``random_reaches`` [s].
 _RANDOM_DURATION = 10.0
@@ -524,6 +580,97 @@ def _circle_motion(arm, duration: float | None, rng: np.random.Generator) -> Mot
     return Motion(segs)
 
 
+def _wrist_path_speed(arm, q0: np.ndarray, q1: np.ndarray, n: int = 400) -> float:
+    """Largest |d wrist / dτ| [m] of the minimum-jerk move ``q0 → q1`` over
+    normalised time τ ∈ [0, 1] (forward kinematics, central differences);
+    the peak wrist speed of the move lasting ``T`` seconds is this over ``T``."""
+    tau = np.linspace(0.0, 1.0, n + 1)
+    q, _, _ = minimum_jerk(q0, q1, tau)
+    w = arm.wrist_positions(q)
+    return float(np.max(np.linalg.norm(np.gradient(w, tau, axis=0), axis=1)))
+
+
+def _throw_motion(arm, duration: float | None, rng: np.random.Generator) -> Motion:
+    reps = _THROW_REPS
+    slow_nominal = sum(d for _, d in _THROW_PHASES if d is not None)
+    if duration is not None:
+        reps = max(1, int(round(duration / (slow_nominal + 0.2))))
+    start = _pose(arm, "rest", rng)
+    waypoints, durations, fast = [start], [], []
+    for _ in range(reps):
+        cocked, follow = _pose(arm, "throw_cocked", rng), _pose(arm, "throw_follow", rng)
+        poses = {"rest": start, "throw_cocked": cocked, "throw_follow": follow}
+        speed = THROW_WRIST_SPEED * rng.uniform(0.95, 1.1)
+        for name, d in _THROW_PHASES:
+            waypoints.append(poses[name])
+            if d is None:
+                t_fast = float(np.clip(_wrist_path_speed(arm, cocked, follow) / speed, *THROW_DURATION_RANGE))
+                fast.append(len(durations))
+                durations.append(t_fast)
+            else:
+                durations.append(d * rng.uniform(1.0 - _TIME_JITTER, 1.0 + _TIME_JITTER))
+    durations = np.array(durations)
+    if duration is not None:
+        is_fast = np.zeros(durations.shape[0], dtype=bool)
+        is_fast[fast] = True
+        t_fast = durations[is_fast].sum()
+        if duration - t_fast >= 0.5 * duration:
+            # Keep the fast moves (their speed) and fit the slow phases.
+            durations[~is_fast] *= (duration - t_fast) / durations[~is_fast].sum()
+        else:
+            durations *= duration / durations.sum()
+    return via_point_motion(np.array(waypoints), durations)
+
+
+def _push_motion(arm, duration: float | None, rng: np.random.Generator) -> Motion:
+    lo, hi = _limits(arm)
+    tm = dict(_PUSH_TIMING)
+    fixed = 2 * tm["hold"] + tm["approach"] + tm["return"]
+    period = 1.0 / PUSH_FREQUENCY
+    extra_hold = 0.0
+    if duration is None:
+        turns = float(_PUSH_REPS)
+    else:
+        # Short sessions shrink the approach, return and holds (at most 35 % of
+        # the session); the pushes keep their frequency, the time left after
+        # the last whole push is added to the final hold.
+        scale = min(1.0, 0.35 * duration / fixed)
+        for k in ("hold", "approach", "return"):
+            tm[k] *= scale
+        loop_time = duration - scale * fixed
+        tm["ramp"] = min(tm["ramp"], 0.25 * loop_time)
+        turns = (loop_time - tm["ramp"]) / period
+        if turns >= 1.0:
+            whole = math.floor(turns + 1e-9)
+            extra_hold = (turns - whole) * period
+            turns = float(whole)
+    jit = rng.uniform(-_POSE_JITTER, _POSE_JITTER, 7)
+    center = TASK_POSES["push_center"] + jit
+    amp_a = TASK_POSES["push_cos"] * rng.uniform(0.85, 1.15)
+    amp_b = TASK_POSES["push_sin"] * rng.uniform(0.85, 1.15)
+    # Keep the loop inside the limits: shrink it where the range is too
+    # small, then shift its centre.
+    radius = np.hypot(amp_a, amp_b)
+    shrink = np.where(radius > 0, np.minimum(1.0, (hi - lo) / np.maximum(2.0 * radius, 1e-300)), 1.0)
+    amp_a, amp_b = amp_a * shrink, amp_b * shrink
+    radius = np.hypot(amp_a, amp_b)
+    center = np.clip(center, lo + radius, hi - radius)
+    rest = _pose(arm, "rest", rng)
+    loop = CircleSegment(0.0, turns * period + tm["ramp"], center, amp_a, amp_b, turns=turns, ramp=tm["ramp"])
+    t = 0.0
+    segs = [MinimumJerkSegment(t, tm["hold"], rest, rest)]
+    t += tm["hold"]
+    segs.append(MinimumJerkSegment(t, tm["approach"], rest, loop.start))
+    t += tm["approach"]
+    loop = CircleSegment(t, loop.duration, center, amp_a, amp_b, turns=turns, ramp=tm["ramp"])
+    segs.append(loop)
+    t += loop.duration
+    segs.append(MinimumJerkSegment(t, tm["return"], loop.end, rest))
+    t += tm["return"]
+    segs.append(MinimumJerkSegment(t, tm["hold"] + extra_hold, rest, rest))
+    return Motion(segs)
+
+
 def _random_pose(arm, rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     up = np.asarray(arm.up, dtype=float)
     shoulder = np.asarray(arm.shoulder_position, dtype=float)
@@ -561,10 +708,11 @@ def _random_motion(arm, duration: float | None, rng: np.random.Generator) -> Mot
 
 
 def task_motion(arm, task: str = "reach_forward", duration: float | None = None, seed: int = 0) -> Motion:
-    """A named rehabilitation task as a :class:`Motion` (evaluable at any time).
+    """A named task as a :class:`Motion` (evaluable at any time).
 
-    Tasks (nominal timing; speeds as in healthy adults, peak hand speed
-    about 0.6–1.2 m/s on the shipped arm):
+    Tasks (nominal timing; speeds as in healthy adults; the five
+    rehabilitation tasks have peak hand speeds of about 0.6–1.2 m/s on the
+    shipped arm, the two fast ones are described last):
 
     * ``reach_forward``: from the rest pose (hand on a table) reach forward
       to shoulder height with the elbow nearly straight in 1.2 s, hold
@@ -585,6 +733,28 @@ def task_motion(arm, task: str = "reach_forward", duration: float | None = None,
       shoulder-wrist line at least 25° from vertical, each lasting
       0.7–2.5 s depending on the distance, with 0.2–0.6 s holds, the
       timing scaled so the last hold ends at the duration (10 s).
+    * ``overhead_throw`` (fast): from the rest pose wind up in 1.0 s to the
+      cocked pose (upper arm raised sideways 68°, externally rotated 80°,
+      elbow flexed 100°, hand above and behind the shoulder), hold 0.25 s,
+      throw to the follow-through (arm forward and down across the body,
+      internally rotated 40°, elbow at 30°, forearm pronated, wrist flexed)
+      in one minimum-jerk move whose duration is computed from the arm's
+      forward kinematics so that the wrist centre peaks at
+      :data:`THROW_WRIST_SPEED` (9 m/s, ×U(0.95, 1.1) per throw; about
+      0.17 s on the shipped arm, within :data:`THROW_DURATION_RANGE`), hold
+      0.3 s, return in 1.2 s; 2 throws (about 8 s). With ``duration`` the
+      slow phases are scaled, the throws keep their speed.
+    * ``wheelchair_push`` (fast, cyclic): from the rest pose approach the rim in 0.8 s, then push at
+      exactly :data:`PUSH_FREQUENCY` (1 Hz): a joint-space loop (shoulder
+      flexion -25°…+25° and elbow 102°…42° in phase, abduction and rotation
+      in quadrature for the lower recovery path) that brings the hand along
+      the rim from contact to release and back, with 0.5 s ramps; return in
+      0.8 s; 6 pushes (about 9.1 s). With ``duration`` the number of whole
+      pushes that fits (after approach, return and holds, at most 35 % of
+      the session), the rest added to the final hold.
+
+    Poses are given in the shipped arm's convention and clipped into the
+    limits of other arms; the throw's speed is computed on the arm itself.
 
     Every task starts and ends with a hold at the rest pose (0.5 s).
     Every pose is varied by up to ±4° per joint and every phase duration by
@@ -610,6 +780,10 @@ def task_motion(arm, task: str = "reach_forward", duration: float | None = None,
         return _cyclic_motion(arm, task, duration, rng)
     if task == "circle_drawing":
         return _circle_motion(arm, duration, rng)
+    if task == "overhead_throw":
+        return _throw_motion(arm, duration, rng)
+    if task == "wheelchair_push":
+        return _push_motion(arm, duration, rng)
     return _random_motion(arm, duration, rng)
 
 

@@ -48,6 +48,7 @@ def test_batch_forward_matches_pinocchio(tmp_path, variant):
     seg = arm.segment_rotations(q)
     hp, hr = arm.hand_poses(q)
     elbow = arm.elbow_positions(q)
+    wrist = arm.wrist_positions(q)
     ids = arm.joint_ids
     for k in range(q.shape[0]):
         data = arm.forward(q[k])
@@ -61,6 +62,7 @@ def test_batch_forward_matches_pinocchio(tmp_path, variant):
         np.testing.assert_allclose(hr[k], data.oMf[arm.hand_frame_id].rotation, atol=1e-12)
         np.testing.assert_allclose(hp[k], data.oMf[arm.hand_frame_id].translation, atol=1e-12)
         np.testing.assert_allclose(elbow[k], arm.elbow_position(q[k]), atol=1e-12)
+        np.testing.assert_allclose(wrist[k], arm.wrist_position(q[k]), atol=1e-12)
 
 
 def test_batch_forward_rejects_bad_shape(arm):

@@ -298,10 +298,13 @@ def test_task_derivatives_are_exact(arm, task):
     # Central differences of the analytic q (v) and v (a) at interior times.
     # Truncation h²/6 max|third derivative of the differenced signal| (q''' for
     # v, q'''' for a), estimated by central differences of a with step H;
-    # plus rounding 4 eps max|signal| / h; all times a safety factor 2.
+    # plus rounding 4 eps max|signal| / h; all times a safety factor 2. The
+    # truncation grows as h² / T⁴ for a move of duration T, so h shrinks as T²
+    # for moves shorter than 0.5 s (the fast tasks).
     motion = task_motion(arm, task, seed=1)
     rng = np.random.default_rng(12)
-    h, big_h = 1e-5, 1e-3
+    shortest = min(s.duration for s in motion.segments if not np.array_equal(s.start, s.end))
+    h, big_h = 1e-5 * min(1.0, (shortest / 0.5) ** 2), 1e-3
     t = _interior_times(motion, 40, rng, 3 * big_h)
     q, v, a = motion.evaluate(t)
     qp, vp, ap = motion.evaluate(t + h)
@@ -315,10 +318,12 @@ def test_task_derivatives_are_exact(arm, task):
     assert np.max(np.abs((qp - qm) / (2 * h) - v)) < tol_v
     assert np.max(np.abs((vp - vm) / (2 * h) - a)) < tol_a
     assert tol_v < 1e-7 and tol_a < 1e-6
-    # C² at every join: position, velocity and acceleration are continuous.
+    # C² at every join: position, velocity and acceleration are continuous
+    # (probed 1e-11 s either side: the throw's jerk, ~2e4 rad/s³, moves the
+    # acceleration by < 1e-6 rad/s² over that span).
     for s in motion.segments[1:]:
-        left_ = motion.evaluate([s.t0 - 1e-9])
-        right = motion.evaluate([s.t0 + 1e-9])
+        left_ = motion.evaluate([s.t0 - 1e-11])
+        right = motion.evaluate([s.t0 + 1e-11])
         for x, y in zip(left_, right):
             np.testing.assert_allclose(x, y, atol=1e-6)
 
