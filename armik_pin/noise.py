@@ -349,6 +349,12 @@ NOISELESS_ACC = AccelerometerNoise()
 #: orientation fitted to markers a few cm apart.
 OPTICAL_TRACKER = PoseNoise(position_std=0.2e-3, orientation_std=math.radians(0.3))
 
+#: A noisy hand tracker: 1 mm per axis (1.7 mm RMS in 3-D) and 0.5° per axis
+#: (about 0.9° RMS), e.g. a hand marker cluster with soft-tissue artefact, a
+#: consumer VR / inertial-optical tracker, or a low-cost camera setup. The
+#: robustness benchmark's "1 mm / 0.5°" condition.
+NOISY_TRACKER = PoseNoise(position_std=1e-3, orientation_std=math.radians(0.5))
+
 #: A robot or haptic device holding the hand, pose from joint encoders:
 #: 0.03 mm and 0.03° per axis (about 0.05 mm and 0.05° RMS).
 ROBOT_ENCODERS = PoseNoise(position_std=0.03e-3, orientation_std=math.radians(0.03))
@@ -360,4 +366,4 @@ NOISELESS_POSE = PoseNoise()
 ACCELEROMETER_NOISE = {"adxl202": ADXL202, "adxl202-white": ADXL202_WHITE, "none": NOISELESS_ACC}
 
 #: Hand-pose presets by CLI name.
-POSE_NOISE = {"encoders": ROBOT_ENCODERS, "optical": OPTICAL_TRACKER, "none": NOISELESS_POSE}
+POSE_NOISE = {"encoders": ROBOT_ENCODERS, "optical": OPTICAL_TRACKER, "noisy-tracker": NOISY_TRACKER, "none": NOISELESS_POSE}
