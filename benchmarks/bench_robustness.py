@@ -39,10 +39,12 @@ the elbow position RMS [cm], the geodesic orientation RMS of the upper arm,
 forearm and hand [deg] (independent of the Euler decomposition), the hand
 pose residual against the measured pose (RMS, mm and deg), the percentage
 of samples with any joint more than 20° off (a sample the method left NaN
-counts as off), the median time per sample [µs] (wall time of
-:func:`armik_pin.estimate.estimate` over the samples, after a warm-up run)
-and its ratio to one ``pinocchio.framesForwardKinematics`` call measured in
-the same run, and the sessions where the method raised or warned. RMS
+counts as off), the median time per sample [µs] (CPU time of the
+process in :func:`armik_pin.estimate.estimate`, set-up included, over the
+samples, after a warm-up run; the machines are shared, so wall time would
+count other jobs) and its ratio to one ``pinocchio.framesForwardKinematics`` call measured in
+the same run, the method's own per-sample figure
+(``Estimate.timing["per_sample"]``), and the sessions where the method raised or warned. RMS
 values are pooled over the samples of all sessions of the condition. The
 second table checks the ratios and targets of issue 11 per session.
 
@@ -178,6 +180,7 @@ class Result:
     residual: tuple[float, float] = (float("nan"), float("nan"))
     far: int = 0
     seconds: float = float("nan")
+    own: float = float("nan")
     warned: bool = False
     error: str | None = None
 
@@ -233,13 +236,15 @@ def run_session(bench: Bench, method: str, s: Session) -> Result:
     q_ref = rec.reference_array(arm.joint_names)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
             est = estimate(arm, rec, method=method, **_options(method, s.condition))
-        except ArmikError as exc:
-            res.error = f"{type(exc).__name__}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - a failure is a result of the benchmark, reported
+            kind = "" if isinstance(exc, ArmikError) else " (not an ArmikError)"
+            res.error = f"{type(exc).__name__}{kind}: {exc}"
             return res
-        res.seconds = time.perf_counter() - t0
+        res.seconds = time.process_time() - t0
+        res.own = float(est.timing.get("per_sample", float("nan")))
     res.warned = bool(caught)
     rep = error_report(est.q, q_ref, arm, hand_pose=rec)
     res.mean_deg = rep.mean_rms_deg
@@ -282,6 +287,7 @@ class Row:
     residual: tuple[float, float]
     far_pct: float
     us: float
+    own_us: float
     failed: int
     warned: int
 
@@ -305,6 +311,7 @@ def aggregate(results: list[Result]) -> Row:
         residual=tuple(_pooled(results, lambda r, i=i: r.residual[i]) for i in range(2)),
         far_pct=100.0 * far / max(n_all, 1),
         us=float(np.median([1e6 * r.seconds / r.n for r in ok])) if ok else float("nan"),
+        own_us=float(np.median([1e6 * r.own for r in ok])) if ok else float("nan"),
         failed=sum(r.error is not None for r in results),
         warned=sum(r.warned for r in results),
     )
@@ -312,11 +319,11 @@ def aggregate(results: list[Result]) -> Row:
 
 HEADER = (
     f"{'condition':<13}{'method':<10}{'n':>4}{'mean':>7}{'worst':>7}{'elbow':>7}{'u-arm':>7}{'f-arm':>7}"
-    f"{'hand':>7}{'res':>7}{'res':>7}{'>20°':>7}{'µs/':>8}{'x FK':>7}{'fail':>5}{'warn':>5}  worst session"
+    f"{'hand':>7}{'res':>7}{'res':>7}{'>20°':>7}{'µs/':>8}{'x FK':>7}{'own':>7}{'fail':>5}{'warn':>5}  worst session"
 )
 UNITS = (
     f"{'':<13}{'':<10}{'':>4}{'[deg]':>7}{'[deg]':>7}{'[cm]':>7}{'[deg]':>7}{'[deg]':>7}"
-    f"{'[deg]':>7}{'[mm]':>7}{'[deg]':>7}{'[%]':>7}{'sample':>8}{'':>7}{'':>5}{'':>5}"
+    f"{'[deg]':>7}{'[mm]':>7}{'[deg]':>7}{'[%]':>7}{'sample':>8}{'':>7}{'[µs]':>7}{'':>5}{'':>5}"
 )
 
 
@@ -324,7 +331,7 @@ def format_row(group: str, method: str, row: Row, fk: float) -> str:
     return (
         f"{group:<13}{method:<10}{row.sessions:>4}{row.mean:7.2f}{row.worst:7.2f}{row.elbow:7.2f}"
         f"{row.orient[0]:7.2f}{row.orient[1]:7.2f}{row.orient[2]:7.2f}{row.residual[0]:7.2f}{row.residual[1]:7.2f}"
-        f"{row.far_pct:7.2f}{row.us:8.1f}{row.us / fk:7.0f}{row.failed:>5}{row.warned:>5}  {row.worst_label}"
+        f"{row.far_pct:7.2f}{row.us:8.1f}{row.us / fk:7.0f}{row.own_us:7.1f}{row.failed:>5}{row.warned:>5}  {row.worst_label}"
     )
 
 
@@ -454,6 +461,8 @@ def main(argv: list[str] | None = None) -> int:
     print("n: sessions; mean/worst: mean joint RMS over sessions / of the worst session; elbow, u-arm (upper arm),")
     print("f-arm (forearm), hand: RMS over all samples (orientations geodesic); res: hand-pose residual vs the measured")
     print("pose (RMS); >20°: samples with any joint more than 20° off (NaN counts); µs/sample: median over sessions")
+    print("of the CPU time of estimate() (set-up included) over the samples, x FK its ratio to one")
+    print("framesForwardKinematics call; own: the method's own per-sample figure (its wall time, Estimate.timing['per_sample'])")
     print(HEADER)
     print(UNITS)
     for g in groups:
