@@ -462,7 +462,8 @@ def main(argv: list[str] | None = None) -> int:
     print("f-arm (forearm), hand: RMS over all samples (orientations geodesic); res: hand-pose residual vs the measured")
     print("pose (RMS); >20°: samples with any joint more than 20° off (NaN counts); µs/sample: median over sessions")
     print("of the CPU time of estimate() (set-up included) over the samples, x FK its ratio to one")
-    print("framesForwardKinematics call; own: the method's own per-sample figure (its wall time, Estimate.timing['per_sample'])")
+    print("framesForwardKinematics call; own: the method's own per-sample figure (its wall time,")
+    print("Estimate.timing['per_sample'])")
     print(HEADER)
     print(UNITS)
     for g in groups:
