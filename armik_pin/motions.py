@@ -656,13 +656,15 @@ def _push_motion(arm, duration: float | None, rng: np.random.Generator) -> Motio
     radius = np.hypot(amp_a, amp_b)
     center = np.clip(center, lo + radius, hi - radius)
     rest = _pose(arm, "rest", rng)
-    loop = CircleSegment(0.0, turns * period + tm["ramp"], center, amp_a, amp_b, turns=turns, ramp=tm["ramp"])
     t = 0.0
     segs = [MinimumJerkSegment(t, tm["hold"], rest, rest)]
     t += tm["hold"]
-    segs.append(MinimumJerkSegment(t, tm["approach"], rest, loop.start))
+    # The loop starts (and, after whole pushes, ends) at c + A: hand contact.
+    segs.append(MinimumJerkSegment(t, tm["approach"], rest, center + amp_a))
     t += tm["approach"]
-    loop = CircleSegment(t, loop.duration, center, amp_a, amp_b, turns=turns, ramp=tm["ramp"])
+    # A constant phase rate of 2π f between the ramps: φ covers 2π turns in
+    # turns / f + ramp seconds (see CircleSegment).
+    loop = CircleSegment(t, turns * period + tm["ramp"], center, amp_a, amp_b, turns=turns, ramp=tm["ramp"])
     segs.append(loop)
     t += loop.duration
     segs.append(MinimumJerkSegment(t, tm["return"], loop.end, rest))
