@@ -77,7 +77,7 @@ class ErrorReport:
         far_off_deg: That threshold [deg].
         orientation_deg: Segment name (:data:`SEGMENTS`) → geodesic angle
             between estimated and reference segment orientation [deg]
-            (RMS, median, max over the used samples); empty without an arm.
+            (RMS, median, max over the used samples); ``None`` without an arm.
         hand_residual_mm: Distance between the hand-frame origin of the
             estimate (forward kinematics) and the measured one, base frame
             [mm]; NaN statistics without a measured hand pose.
@@ -100,18 +100,6 @@ class ErrorReport:
     hand_residual_mm: ErrorStats = ErrorStats.missing()
     hand_residual_deg: ErrorStats = ErrorStats.missing()
     n_residual: int = 0
-
-    def orientation_rms_deg(self, segment: str) -> float:
-        """RMS geodesic orientation error of one segment [deg] (NaN when not computed).
-
-        Raises:
-            InputError: ``segment`` is not one of :data:`SEGMENTS`.
-        """
-        if segment not in SEGMENTS:
-            raise InputError(f"unknown segment {segment!r}; valid: {list(SEGMENTS)}")
-        if not self.orientation_deg:
-            return float("nan")
-        return self.orientation_deg[segment].rms
 
 
 def angle_error(q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> np.ndarray:
