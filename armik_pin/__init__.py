@@ -9,10 +9,12 @@ from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    FunctionalFitError,
     InputError,
     JointNotFound,
     MethodNotFound,
     MissingSamplesWarning,
+    MocapWarning,
     ModelError,
     NoiseModelWarning,
     NotSRSError,
@@ -24,6 +26,7 @@ from .exceptions import (
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import ErrorReport, ErrorStats, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
@@ -43,6 +46,7 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
+from .trc import read_markers, read_trc, write_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,
@@ -72,10 +76,13 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "EKFEstimator",
+    "ElbowFit",
     "ErrorReport",
     "ErrorStats",
     "Estimate",
     "FrameNotFound",
+    "FunctionalFitError",
+    "HingeFit",
     "InputError",
     "JointNotFound",
     "KalmanEstimator",
@@ -86,6 +93,7 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "MocapImport",
+    "MocapWarning",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
@@ -121,6 +129,7 @@ __all__ = [
     "compute_landmarks",
     "error_report",
     "estimate",
+    "fit_hinge",
     "fit_score",
     "fit_sphere",
     "generate_urdf",
@@ -132,7 +141,9 @@ __all__ = [
     "off_axis_placements",
     "read_c3d",
     "read_estimate",
+    "read_markers",
     "read_recording",
+    "read_trc",
     "recording_from_trajectory",
     "simulate_motion",
     "simulate_session",
@@ -141,6 +152,7 @@ __all__ = [
     "validate_recording",
     "write_estimate",
     "write_recording",
+    "write_trc",
 ]
 
 #: Names imported on first use (they load CasADi).
