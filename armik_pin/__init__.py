@@ -28,7 +28,7 @@ from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import ErrorReport, ErrorStats, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -38,6 +38,7 @@ from .noise import (
     ADXL202_WHITE,
     NOISELESS_ACC,
     NOISELESS_POSE,
+    NOISY_TRACKER,
     OPTICAL_TRACKER,
     POSE_NOISE,
     ROBOT_ENCODERS,
@@ -77,6 +78,7 @@ __all__ = [
     "EKFEstimator",
     "ElbowFit",
     "ErrorReport",
+    "ErrorStats",
     "Estimate",
     "FrameNotFound",
     "FunctionalFitError",
@@ -96,6 +98,7 @@ __all__ = [
     "Motion",
     "NOISELESS_ACC",
     "NOISELESS_POSE",
+    "NOISY_TRACKER",
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
