@@ -717,17 +717,20 @@ def _residual_level(tr: _Track, wq: np.ndarray, psi: np.ndarray) -> float:
 
 
 def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
-    """The derivative window (no shorter than the noise allows) whose motion terms explain the accelerometers best.
+    """The derivative window whose motion terms explain the accelerometers best.
 
     The accelerometers see the upper arm's real motion; the hand pose may be
-    filtered, or noisier than its fourth differences show, so the window is
-    chosen by the data: the one with the smallest median residual along the
-    global stage's path.
+    filtered, or noisier than its fourth differences show, and a long window
+    trades the noise for a bias in fast motion, so the window is chosen by the
+    data: the one with the smallest median residual along the global stage's
+    path (the noise-based window of :func:`_window` only starts the global
+    stage; on a 1 kHz throw with 1 mm hand-pose noise it was the longest
+    candidate, 0.2 s, and the residual chose 0.1 s: 3.9° → see the benchmark).
     """
     best = (_residual_level(tr, wq, psi), window, u2, wq)
     for span in WINDOWS:
         w = max(5, int(round(span * tr.rate)) | 1)
-        if w <= window:
+        if w == window:
             continue
         u2w = _motion_terms(tr, w)
         wqw = _form(tr, u2w)

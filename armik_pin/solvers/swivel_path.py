@@ -8,16 +8,16 @@ motion the swivel itself moves, and the accelerometers see
 path's rate back into the model does not converge (the map from a path to
 the next is not a contraction: tried, the residual grew from pass to pass);
 so here ``psi'`` and ``psi''`` are linear functions of the unknown
-trajectory itself (local polynomial fits over :data:`HALF` samples each
-side) and the whole trajectory is solved by Gauss-Newton:
+trajectory itself (local polynomial fits over ``h`` samples each
+side, :data:`HALF_TIME`) and the whole trajectory is solved by Gauss-Newton:
 
     minimise  sum_t w_t |r_t(psi)|² / sigma²  +  sum_t (psi_{t+1} - 2 psi_t + psi_{t-1})² / tau
 
 with ``r_t`` the six accelerometer residuals of sample ``t`` (both sensors,
 base frame), ``w_t`` Student-t weights (iteratively re-weighted) and
 ``tau = 2/3 psd dt³`` the white-acceleration prior of the smoother. Each
-residual depends on ``2 HALF + 1`` neighbouring angles, so the normal
-matrix is banded (half-bandwidth ``2 HALF``) and each step is one banded
+residual depends on ``2 h + 1`` neighbouring angles, so the normal
+matrix is banded (half-bandwidth ``2 h``) and each step is one banded
 Cholesky solve.
 """
 
@@ -32,8 +32,11 @@ from .swivel_grid import derivative_coefficients
 
 __all__ = ["refine_path"]
 
-#: Half width [samples] of the polynomial fits that give the swivel's rate and acceleration.
-HALF = 2
+#: Half width of the polynomial fits that give the swivel's rate and acceleration: this long [s],
+#: at least :data:`HALF_MIN` and at most :data:`HALF_MAX` samples (the normal matrix's bandwidth).
+HALF_TIME = 0.1
+HALF_MIN = 2
+HALF_MAX = 10
 
 #: Largest change of the angle per Gauss-Newton step [rad], and in all [rad] (the constant-swivel
 #: estimate it starts from is within a few degrees; a larger change is a divergence, not a correction).
@@ -89,7 +92,7 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
         (the trajectory [rad], the residual variance per axis at the end [m²/s⁴]).
     """
     n = psi.shape[0]
-    half = HALF
+    half = int(min(HALF_MAX, max(HALF_MIN, round(HALF_TIME / dt))))
     w = 2 * half + 1
     start, c1, c2 = _stencils(runs, n, half)
     c1 = c1 / dt
