@@ -48,7 +48,7 @@ class DemoResult:
         reports: Method → error report against the true angles.
         timing: Method → estimation wall time [s], plus ``"total"``.
         table: The Markdown RMS table.
-        viewer_method: The method shown in the viewer (lowest mean RMS).
+        viewer_method: The method shown in the viewer (the default method, else the lowest mean RMS).
     """
 
     out_dir: Path
@@ -128,7 +128,7 @@ def run_demo(
         MethodNotFound: A named method does not exist.
         InputError: No method is available.
     """
-    from .estimate import available_methods, estimate
+    from .estimate import DEFAULT_METHOD, available_methods, estimate
     from .exceptions import MethodNotFound
     from .io import write_estimate, write_recording
     from .model import ArmModel
@@ -190,7 +190,8 @@ def run_demo(
     for name, fig in figures.items():
         files[name] = plots.save_figure(fig, out / f"{name}.png")
 
-    viewer_method = min(reports, key=lambda m: reports[m].mean_rms_deg)
+    # the default method when it ran (what a newcomer's own data will get), else the most accurate
+    viewer_method = DEFAULT_METHOD if DEFAULT_METHOD in reports else min(reports, key=lambda m: reports[m].mean_rms_deg)
     progress.step(f"writing the 3-D viewer (reference and {viewer_method})")
     vis = static_visualizer()
     info = build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])

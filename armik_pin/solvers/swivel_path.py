@@ -99,7 +99,8 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
     c2 = c2 / (dt * dt)
     x0 = np.where(np.isfinite(psi), psi, 0.0)
     x = x0.copy()
-    cols = start[:, None] + np.arange(w)[None, :]
+    # (samples outside a long enough run are not solved; their columns are only kept in range)
+    cols = np.minimum(start[:, None] + np.arange(w)[None, :], n - 1)
     own = (np.arange(n) - start)[:, None] == np.arange(w)[None, :]
     # short runs (between marker gaps, say) keep the constant-swivel estimate: their edges
     # make the rate and acceleration fits ill-determined
@@ -108,6 +109,7 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
     for a, b in long_runs:
         in_run[a:b] = True
     use = usable & in_run
+    ku, lu = np.triu_indices(w)
     for _ in range(iterations):
         xs = x[cols]
         rate = np.sum(c1 * xs, axis=1)
@@ -153,16 +155,11 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
                 continue
             tau = 2.0 / 3.0 * psd[ri] * dt**3
             bw = 2 * half
-            ab = np.zeros((bw + 1, m))
-            gvec = np.zeros(m)
             ca = cols[a:b] - a
-            hk = hess[a:b]
-            for k in range(w):
-                np.add.at(gvec, ca[:, k], grad_t[a:b, k])
-                for l in range(k, w):
-                    i, j = ca[:, k], ca[:, l]
-                    lo, hi = np.minimum(i, j), np.maximum(i, j)
-                    np.add.at(ab, (bw + lo - hi, hi), hk[:, k, l])
+            # upper banded storage ab[bw + i - j, j] = H[i, j] (i <= j): the pairs k <= l of each sample's columns
+            flat = ((bw + ca[:, ku] - ca[:, lu]) * m + ca[:, lu]).ravel()
+            ab = np.bincount(flat, weights=hess[a:b][:, ku, lu].ravel(), minlength=(bw + 1) * m).reshape(bw + 1, m)
+            gvec = np.bincount(ca.ravel(), weights=grad_t[a:b].ravel(), minlength=m)
             # prior: second differences
             xr = x[a:b]
             d2 = xr[:-2] - 2.0 * xr[1:-1] + xr[2:]
