@@ -113,6 +113,9 @@ LIMIT_PERIOD = 0.08
 #: Gauss-Newton steps of the trajectory with the swivel's own motion (:mod:`~armik_pin.solvers.swivel_path`).
 PATH_ITERATIONS = 4
 
+#: Longest lag [s] summed in the measurements' correlation time.
+CORRELATION_SPAN = 0.1
+
 #: Limit violations below this [rad] do not decide the closed form's discrete choices of the
 #: estimate (continuity does): near a limit, a swivel error of a few degrees must not switch a
 #: three-axis group to its other decomposition (seen on fast throws: 170° jumps of q1 and q3).
@@ -549,6 +552,7 @@ class _Track:
         self.rate = 1.0 / dt
         self.runs = _runs(self.valid, self.t, dt)
         self.psd: list[float | None] = [None] * len(self.runs)
+        self.tau: list[float] = [1.0] * len(self.runs)
 
 
 def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
@@ -812,16 +816,28 @@ def _local_pass(tr: _Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions
     z = np.where(ok, z, np.nan)
     out = np.full(psi.shape, np.nan)
     out_v = np.full(psi.shape, np.nan)
-    weight_z = np.where(np.isfinite(var), 1.0 / var, 0.0)
+    max_lag = int(min(200, max(10, CORRELATION_SPAN * tr.rate)))
     for r, (a, b) in enumerate(tr.runs):
-        if tr.psd[r] is None:  # the first pass: the process noise of most likelihood
-            best = max(PROCESS_PSD, key=lambda q: _banded_smooth(z[a:b], weight_z[a:b], tr.dt, q)[1])
-            tr.psd[r] = best
+        zr, vr = z[a:b], var[a:b]
+        if tr.psd[r] is None:
+            # The first pass: the process noise of most likelihood, then again with the measurements
+            # de-weighted by their correlation time (errors correlated over tau samples carry about
+            # 1/tau of the information white ones would; at 1 kHz the sensor's 80 Hz noise and the
+            # motion model's errors are correlated over many samples, and a smoother that takes them
+            # as white follows them).
+            tau = 1.0
+            for _ in range(2):
+                wr = np.where(np.isfinite(vr), 1.0 / (vr * tau), 0.0)
+                best = max(PROCESS_PSD, key=lambda q: _banded_smooth(zr, wr, tr.dt, q)[1])
+                sm = _banded_smooth(zr, wr, tr.dt, best)[0]
+                tau = _correlation_time(zr - sm, vr, max_lag)
+            tr.psd[r], tr.tau[r] = best, tau
+        tau = tr.tau[r]
         if final:
-            out[a:b], out_v[a:b], _ = _rts(z[a:b], var[a:b], tr.t[a:b], tr.psd[r], float(psi[a]))
-            out_v[a:b] = out_v[a:b] * _correlation_time(z[a:b] - out[a:b], var[a:b]) + opts.calibration_var
+            out[a:b], out_v[a:b], _ = _rts(zr, vr * tau, tr.t[a:b], tr.psd[r], float(psi[a]))
+            out_v[a:b] = out_v[a:b] + opts.calibration_var
         else:
-            out[a:b] = _banded_smooth(z[a:b], weight_z[a:b], tr.dt, tr.psd[r])[0]
+            out[a:b] = _banded_smooth(zr, np.where(np.isfinite(vr), 1.0 / (vr * tau), 0.0), tr.dt, tr.psd[r])[0]
     return out, out_v, sigma2
 
 

@@ -153,7 +153,7 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
             m = b - a
             if not in_run[a]:
                 continue
-            tau = 2.0 / 3.0 * psd[ri] * dt**3
+            tau_p = 2.0 / 3.0 * psd[ri] * dt**3
             bw = 2 * half
             ca = cols[a:b] - a
             # upper banded storage ab[bw + i - j, j] = H[i, j] (i <= j): the pairs k <= l of each sample's columns
@@ -167,15 +167,15 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
             gp[:-2] += d2
             gp[1:-1] -= 2.0 * d2
             gp[2:] += d2
-            gvec += gp / tau
+            gvec += gp / tau_p
             diag = np.full(m, 6.0)
             diag[[0, -1]] = 1.0
             diag[[1, -2]] = 5.0
             off1 = np.full(m - 1, -4.0)
             off1[[0, -1]] = -2.0
-            ab[bw] += diag / tau + 1e-9
-            ab[bw - 1, 1:] += off1 / tau
-            ab[bw - 2, 2:] += 1.0 / tau
+            ab[bw] += diag / tau_p + 1e-9
+            ab[bw - 1, 1:] += off1 / tau_p
+            ab[bw - 2, 2:] += 1.0 / tau_p
             try:
                 step = cho_solve_banded((cholesky_banded(ab), False), -gvec)
             except np.linalg.LinAlgError:
