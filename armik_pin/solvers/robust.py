@@ -21,19 +21,23 @@ the joint limits rule out the mirror in most poses. So:
    measurement model of both accelerometers at their real placement
    (gravity and the motion of the upper arm at constant swivel, see
    :mod:`armik_pin.solvers.swivel_grid`) with a heavy-tailed (Student-t)
-   likelihood, plus a soft joint-limit prior; samples are grouped in blocks
-   of about 20 ms. A random-walk motion model with a small probability of
-   a jump links the blocks (a hidden Markov model on the circle), and the
-   most likely sequence of angles is found by Viterbi. Both elbow
-   candidates of the paper and every other angle are hypotheses here; a
-   wrong stretch cannot persist when the data disagree, and after a gap the
-   jump term re-acquires.
-2. **Local stage (precision).** Along that sequence, the sensor
-   accelerations are computed from the path itself (so swivel motion is
-   modelled), each sample's accelerometer residual gives a measurement of
-   ``psi`` in closed form (its squared residual is a sinusoid in ``psi``),
-   and a Rauch-Tung-Striebel smoother with a white-acceleration prior on
-   ``(psi, psi')`` smooths it; three passes.
+   likelihood, plus a soft joint-limit prior (:func:`limit_log_prior`);
+   samples are grouped in blocks of ``block`` seconds. A random-walk motion
+   model with a small probability of a jump links the blocks (a hidden
+   Markov model on the circle), and the most likely sequence is found by
+   Viterbi. Both elbow candidates of the paper and every other angle are
+   hypotheses here; a wrong stretch cannot persist when the data disagree,
+   and after a gap the jump term re-acquires.
+2. **Local stage (precision).** Near that sequence each sample's squared
+   residual (a quadratic form in ``cos psi``, ``sin psi``) is minimised by a
+   few Newton steps, giving a measurement of ``psi`` and its variance; a
+   smoother with a white-acceleration prior smooths them, its process noise
+   chosen by maximum (restricted) likelihood with the measurements
+   de-weighted by their correlation time. The derivative window of the
+   motion terms is chosen by the residual. Then the whole trajectory is
+   solved by Gauss-Newton with the swivel's own motion in the model
+   (:mod:`armik_pin.solvers.swivel_path`), and a last
+   Rauch-Tung-Striebel pass gives the variance.
 3. **Discrete choices of the closed form** (each three-axis group's two
    decompositions, the elbow bend): the one with the smaller limit
    violation, on a tie (both inside the limits) the one nearest the
@@ -45,7 +49,8 @@ Noise levels come from the data: the hand position's noise from its
 fourth differences, the accelerometer residual level (sensor noise plus
 everything the model does not capture) from the residuals themselves
 (robust scale, re-estimated at each pass), and the swivel's motion
-bandwidth by maximum likelihood over a grid of process noises. A preset
+bandwidth by maximum likelihood over a grid of process noises
+(:data:`PROCESS_PSD`). A preset
 (``accel_noise``, ``pose_noise``), when given, only enters as a prior
 worth :data:`PRIOR_WEIGHT` samples: a wrong one cannot make the estimate
 diverge.
@@ -58,9 +63,8 @@ angles come from its hand pose and the swivel track, without its
 accelerometers). ``Estimate.extra``: ``"swivel"``
 [rad] (from the transported reference direction), ``"swivel_std"`` [rad],
 ``"hand_residual_mm"`` and ``"hand_residual_deg"`` (FK of the estimate vs
-the measured hand pose), ``"accel_residual"`` (RMS over the six axes of the
-accelerometer residual [m/s²]), ``"noise_std"`` (estimated accelerometer
-residual level [m/s²] and hand position noise [m], shape (2,)).
+the measured hand pose), ``"noise_std"`` (estimated accelerometer residual
+level per axis [m/s²] and hand position noise [m], shape (2,)).
 """
 
 from __future__ import annotations
