@@ -710,7 +710,8 @@ def _ref_elbow(arm, q) -> tuple[float, float, float]:
 class _Sample:
     """Everything one sample computes (scalars)."""
 
-    __slots__ = ("q", "status", "flags", "elbow", "m", "cands", "branch", "swivel", "psi", "height", "wrist", "circ")
+    __slots__ = ("q", "status", "flags", "elbow", "m", "cands", "branch", "swivel", "psi", "height", "wrist", "circ",
+                 "acc")
 
 
 def _status(flags: int) -> str:
@@ -1167,6 +1168,7 @@ class AnalyticEstimator:
                     self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
                     lambda: self._hint_side(held), self.hint_elbow(ref),
                 )  # fmt: skip
+        out.acc = (fa, fb)
         self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
         self._prev_e = out.elbow
         self._prev_m = out.m
@@ -1176,6 +1178,67 @@ class AnalyticEstimator:
         self.branch = out.branch
         self.swivel = out.swivel
         self.height = out.height
+        self.last = out
+        return out.q, out.status
+
+    def mirror_last(self, hand_pose, hint) -> tuple[tuple[float, ...], str]:
+        """Solve the last sample again with its other elbow candidate, and continue from it.
+
+        For a filter whose branch test (:mod:`armik_pin.solvers.mirror`)
+        found that the readings favour the mirror candidate: the same
+        circle, the other candidate, the seven angles chosen as in
+        :meth:`step` with ``hint`` (limit violation, then distance to the
+        hint); the state (:attr:`last`, the elbow history) then continues
+        from the mirror.
+
+        Args:
+            hand_pose: The last sample's hand pose (as given to :meth:`step`).
+            hint: Configuration hint [rad] (7 floats) for the free choices.
+
+        Returns:
+            ``(q, status)``: the angles [rad] (tuple of 7 floats) and status.
+
+        Raises:
+            InputError: The last sample has no chosen candidate (missing, or its swivel held).
+        """
+        last = self.last
+        if last is None or last.branch < 0:
+            raise InputError("the last sample has no elbow candidate to mirror (missing, or its swivel was held)")
+        _, rot = hand_pose_floats(hand_pose)
+        other = 1 - last.branch
+        circ = last.circ
+        cx, cy, cz = circ["c"]
+        rho = circ["rho"]
+        e = last.cands[other]
+        m = ((e[0] - cx) / rho, (e[1] - cy) / rho, (e[2] - cz) / rho)
+        ref = tuple(float(x) for x in hint)
+        sol = _solve_scalar(self._g, circ["n"], m, circ["c4"], circ["s4"], rot, ref, self._opts.singular_tolerance)
+        flags = last.flags & (FLAG_REACH | FLAG_HEIGHT)
+        if sol[4]:
+            flags |= FLAG_SHOULDER_SINGULAR
+        if sol[5]:
+            flags |= FLAG_DISTAL_SINGULAR
+        out = _Sample()
+        out.q = tuple(sol[0])
+        out.flags = flags
+        out.status = _STATUS_OF_FLAGS[flags]
+        out.m = m
+        out.elbow = e
+        out.cands = last.cands
+        out.branch = other
+        out.swivel = out.psi = -last.psi
+        out.height = last.height
+        out.wrist = last.wrist
+        out.circ = circ
+        out.acc = last.acc
+        if self._hist:
+            self._hist = self._hist[:-1] + [(self._hist[-1][0], e)]
+        self._prev_e = e
+        self._prev_m = m
+        self._prev_q = out.q
+        self.elbow = e
+        self.branch = other
+        self.swivel = out.swivel
         self.last = out
         return out.q, out.status
 

@@ -72,6 +72,27 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    the swivel-driven joints, much more for the elbow, which the hand pose
    fixes).
 
+**Elbow branch.** The closed form leaves two elbow candidates (mirror
+images across the vertical plane through the shoulder-wrist line) and the
+filter keeps the one its prediction hints at. Where they merge (top or
+bottom of the swivel circle, a clamped height) the prediction cannot tell
+them apart, and the filter could leave on the mirror side and stay there
+while the arm rests (reach_forward with the default presets: 9.7° mean
+joint RMS against the closed form's 3.6°). A sequential test on the other
+axes of the same two accelerometers (:mod:`armik_pin.solvers.mirror`;
+the height still comes from the radial axes only, as in the paper) checks
+the filter's candidate against its mirror at every sample; when the
+readings favour the mirror persistently the filter restarts there
+(``Estimate.extra["mirror_switch"]``, :attr:`KalmanEstimator.branch_switches`;
+``mirror_test=False`` gives the filter without it).
+
+**Gaps and time steps.** A time step must be positive and finite
+(:meth:`KalmanEstimator.step` raises :class:`~armik_pin.exceptions.InputError`
+naming the sample, and the state is unchanged). After a gap without an
+update longer than :func:`restart_gap` (a time jump, or a run of missing
+samples) the motion prior predicts nothing, and the filter restarts from
+the next usable sample's closed form (``Estimate.extra["restart"]``).
+
 The same motion prior (``s`` per joint) is used by the EKF
 (:mod:`armik_pin.solvers.ekf`); the RTS smoother
 (:mod:`armik_pin.solvers.smoother`) runs backwards over this filter.
@@ -569,6 +590,35 @@ def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarr
     else:
         raise InputError(f"order must be 2 or 3, got {order!r}")
     return f, q1
+
+
+def restart_gap(settings: FilterSettings) -> float:
+    """Time [s] without an update after which :class:`KalmanEstimator` restarts from the closed form.
+
+    Over a gap ``Δ`` the motion prior alone spreads the predicted angle by a
+    variance ``s Δ⁵/20`` (white jerk) or ``s Δ³/3`` (constant velocity),
+    ``s`` the largest joint density; once that reaches :data:`MAX_VARIANCE`
+    (a 1 rad std) the prediction says nothing about the angle, nor about
+    the elbow branch it would hint at. (Defaults: 0.49 s, white jerk.)
+    """
+    s = float(np.max(settings.psd))
+    if settings.order == 3:
+        return (20.0 * MAX_VARIANCE / s) ** 0.2
+    return (3.0 * MAX_VARIANCE / s) ** (1.0 / 3.0)
+
+
+def _check_dt(dt, index: int) -> float:
+    """A time step [s] given to a streaming ``step``: positive and finite, else :class:`InputError`."""
+    try:
+        t = float(dt)
+    except (TypeError, ValueError):
+        t = math.nan
+    if not (t > 0.0 and t < math.inf):
+        raise InputError(
+            f"sample {index} (counting from 0 since the last reset): dt must be a positive finite time step [s], "
+            f"got {dt!r}; the estimator's state is unchanged"
+        )
+    return t
 
 
 def _check_rate(rate: float) -> float:
@@ -1102,10 +1152,22 @@ class KalmanEstimator:
         jit: Run the hinted closed form compiled (see
             :class:`armik_pin.solvers.analytic.AnalyticEstimator`; ``None``:
             when a C compiler is on the ``PATH``).
+        mirror_test: Check the elbow branch against its mirror with the
+            accelerometers' transverse axes and switch when they disagree
+            persistently (:mod:`armik_pin.solvers.mirror`); ``False``: the
+            prediction alone keeps the branch.
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).
         prediction: ``(mean, cov)`` of the last prediction step, or ``None``.
+        event: What the last :meth:`step` did besides a filter update:
+            ``"start"`` (first filtered sample), ``"restart"`` (after a gap
+            longer than :attr:`restart_gap`), ``"mirror"`` (switched to the
+            mirror elbow and restarted there), or ``None``.
+        branch_switches: Number of switches to the mirror elbow since the last reset.
+        restarts: Number of restarts after a gap since the last reset.
+        restart_gap: Time [s] without an update after which the filter
+            restarts (:func:`restart_gap`).
     """
 
     def __init__(
@@ -1125,8 +1187,10 @@ class KalmanEstimator:
         accel_noise=None,
         pose_noise=None,
         jit: bool | None = None,
+        mirror_test: bool = True,
     ) -> None:
         from .analytic import AnalyticEstimator
+        from .mirror import MirrorTest
 
         self.arm = arm
         self.rate = _check_rate(rate)
@@ -1149,12 +1213,23 @@ class KalmanEstimator:
         self._initial_std = float(initial_std)
         if not (math.isfinite(self._initial_std) and self._initial_std > 0.0):
             raise InputError(f"initial_std must be a positive angle [rad], got {initial_std!r}")
+        if not isinstance(mirror_test, bool):
+            raise InputError(f"mirror_test must be True or False, got {mirror_test!r}")
+        self._mirror = MirrorTest(arm, settings.noise.accel_std) if mirror_test else None
+        self.restart_gap = restart_gap(settings)
         self.reset()
 
     def reset(self) -> None:
         """Forget all state (closed form and filter)."""
         self._analytic = self._analytic_cls(self.arm, initial=self._initial, jit=self._jit)
         self._analytic.compile_hinted()  # now, not at the first sample of a control loop
+        if self._mirror is not None:
+            self._mirror.reset()
+        self._count = 0
+        self._gap = 0.0
+        self.branch_switches = 0
+        self.restarts = 0
+        self.event = None
         self._cache = None
         if self.settings.per_sample:
             self._cache = _VarianceCache(self.settings.covariance_model(self.arm), self._data)
@@ -1239,11 +1314,13 @@ class KalmanEstimator:
             raise InputError(
                 f"q_meas must be finite for status {status!r} (got {z.tolist()}); give NaN angles status 'missing'"
             )
+        step = 1.0 / self.rate if dt is None else _check_dt(dt, self._count)
+        self._count += 1
         self._z = tuple(z.tolist())
         f = self.filter
         if not f.started:
             return (f.angles, status) if self._start(z, status, None) else (z.copy(), status)
-        f.predict(1.0 / self.rate if dt is None else float(dt))
+        f.predict(step)
         if self.record:
             self.prediction = (f.mean, f.cov)
         if status in UPDATE_STATUSES:
@@ -1263,14 +1340,44 @@ class KalmanEstimator:
         Returns:
             ``(q, status)``: filtered angles [rad] and the closed-form status
             (``q`` is the closed form itself before the filter starts).
+
+        Raises:
+            InputError: ``dt`` is not a positive finite number (the message
+                names the sample; the state is unchanged), or the sample is
+                malformed.
         """
         f = self.filter
         an = self._analytic
+        k = self._count
+        if dt is None:
+            step = 1.0 / self.rate
+        else:
+            step = _check_dt(dt, k)
+        self._count = k + 1
+        self.event = None
+        if f.started and self._gap + step > self.restart_gap:
+            # A gap (in time, or of samples without an update) over which the motion
+            # prior predicts nothing: restart from this sample's closed form, hinted
+            # by the last estimate (where the arm was, not where it was heading).
+            hint = f.angles_floats()
+            z, status = an._step(hand_pose, acc_a, acc_b, hint)
+            self._z = z
+            if status not in UPDATE_STATUSES:
+                self._gap += step
+                return np.array(hint), status
+            self._gap = 0.0
+            f.reset()
+            self._start(z, status, an.last)
+            self.restarts += 1
+            self.event = "restart"
+            return f.angles, status
         if not f.started:
             z, status = an._step(hand_pose, acc_a, acc_b, None)
             self._z = z
-            return (f.angles, status) if self._start(z, status, an.last) else (np.array(z), status)
-        step = 1.0 / self.rate if dt is None else float(dt)
+            if self._start(z, status, an.last):
+                self.event = "start"
+                return f.angles, status
+            return np.array(z), status
         # The prediction in two halves (the same numbers as f.predict): the means
         # now, the covariance fused with the update (every path below completes it).
         previous, predicted = f._predict_mean(step)
@@ -1287,6 +1394,22 @@ class KalmanEstimator:
                 f._predict_cov()
             raise
         self._z = z
+        if status not in UPDATE_STATUSES:
+            self._gap += step
+        else:
+            self._gap = 0.0
+            sample = an.last
+            if self._mirror is not None and sample.branch >= 0 and self._mirror.update(sample, *sample.acc, step):
+                # The readings' transverse axes have favoured the mirror candidate for
+                # a while (mirror.py): restart the filter there.
+                z, status = an.mirror_last(hand_pose, predicted)
+                self._z = z
+                if not self.record:
+                    f._predict_cov()
+                f.initialise(z, self._variance(z, an.last))
+                self.branch_switches += 1
+                self.event = "mirror"
+                return f.angles, status
         cache = self._cache
         if status not in UPDATE_STATUSES or self.record or (cache is not None and an.last.branch < 0):
             if not self.record:
@@ -1334,6 +1457,10 @@ class FilterRun:
         first: Index of the first filtered sample (N when never started).
         settings: The noise levels used.
         per_sample: Mean time of one :meth:`KalmanEstimator.step` [s].
+        restart: Whether the filter (re)started at each sample, (N,): its
+            first sample, a restart after a gap, a switch to the mirror
+            elbow (the smoother does not smooth across them); ``None``: only at ``first``.
+        mirror: Whether the filter switched to the mirror elbow at each sample, (N,).
     """
 
     q: np.ndarray
@@ -1348,6 +1475,8 @@ class FilterRun:
     first: int
     settings: FilterSettings
     per_sample: float
+    restart: np.ndarray | None = None
+    mirror: np.ndarray | None = None
 
 
 def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> FilterRun:
@@ -1378,6 +1507,8 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
     mf = np.full((n, 7, order), np.nan)
     cf = np.full((n, 7, order, order), np.nan)
     first = n
+    restart = np.zeros(n, dtype=bool)
+    mirror = np.zeros(n, dtype=bool)
     pos, quat = recording.hand_position, recording.hand_quaternion
     t0 = time.perf_counter()
     kf.record = True
@@ -1385,6 +1516,9 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         kf.prediction = None
         q[k], status[k] = kf.step((pos[k], quat[k]), recording.acc_a[k], recording.acc_b[k], dt[k] if k else None)
         closed[k] = kf._z
+        if kf.event is not None:
+            restart[k] = True
+            mirror[k] = kf.event == "mirror"
         f = kf.filter
         if not f.started:
             continue
@@ -1397,7 +1531,8 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         mf[k], cf[k] = f.mean, f.cov
         std[k] = f.std
     per_sample = (time.perf_counter() - t0) / max(n, 1)
-    return FilterRun(q, std, np.asarray(status, dtype=str), closed, mp, cp, mf, cf, dt, first, kf.settings, per_sample)
+    return FilterRun(q, std, np.asarray(status, dtype=str), closed, mp, cp, mf, cf, dt, first, kf.settings, per_sample,
+                     restart, mirror)  # fmt: skip
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
@@ -1428,5 +1563,5 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="kalman",
         std=run.std,
         timing={"total": total, "per_sample": run.per_sample},
-        extra={"closed_form": run.closed_form},
+        extra={"closed_form": run.closed_form, "mirror_switch": run.mirror, "restart": run.restart},
     )

@@ -45,7 +45,10 @@ def smooth(run) -> tuple[np.ndarray, np.ndarray]:
     cs = run.cov_filt.copy()
     order = run.settings.order
     cache: dict[float, np.ndarray] = {}
+    restart = run.restart
     for k in range(n - 2, run.first - 1, -1):
+        if restart is not None and restart[k + 1]:
+            continue  # the filter restarted at k + 1: sample k ends a segment (its filtered state)
         dt = float(run.dt[k + 1])
         if dt not in cache:
             cache[dt] = white_jerk_matrices(dt, order)[0]
@@ -101,5 +104,5 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="smoother",
         std=std,
         timing={"total": total, "per_sample": total / len(recording)},
-        extra={"closed_form": run.closed_form, "filtered": run.q},
+        extra={"closed_form": run.closed_form, "filtered": run.q, "mirror_switch": run.mirror, "restart": run.restart},
     )
