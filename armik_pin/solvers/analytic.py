@@ -39,8 +39,9 @@ smaller limit violation wins; on a tie (e.g. both inside the limits) the one
 nearest the reference — the previous estimate, else ``initial``, else the
 limits' centre.
 
-Statuses (first that applies): ``missing`` (non-finite input: NaN out, the
-state is kept so the next valid sample continues), ``reach_clamped`` (wrist
+Statuses (first that applies): ``missing`` (non-finite or implausible
+input, see :func:`plausible_sample`: NaN out, the state is kept so the
+next valid sample continues), ``reach_clamped`` (wrist
 out of the elbow's reach: clamped along the shoulder-wrist line),
 ``swivel_unobservable`` (half vertical range of the circle below
 ``swivel_tolerance``: shoulder-wrist line near vertical or arm straight —
@@ -691,6 +692,60 @@ def _take(idx, n, m, c4, s4m, rot, ref):
     return sub(n), sub(m), c4[idx], s4m[idx], sub(rot), sub(ref)
 
 
+def _rotation(axis, angle: float) -> np.ndarray:
+    """Rotation matrix about unit ``axis`` by ``angle`` [rad] (Rodrigues)."""
+    k = np.asarray(axis, dtype=float)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+def decompositions(G: Geometry, q) -> list[tuple[float, ...]]:
+    """Every configuration with the same arm pose as ``q`` from the other solution of each three-axis group.
+
+    The shoulder rotation ``Rot(b1, q1) Rot(b2, q2) Rot(b3, q3)`` and the
+    distal one ``Rot(b5, q5) Rot(b6, q6) Rot(b7, q7)`` (product-of-exponentials
+    axes at ``q = 0``) each have two angle triples (:func:`_euler`); this
+    returns ``q`` itself first, then the combinations with the other triple
+    of either or both groups whose angles, wrapped into their ranges, are
+    inside the joint limits (within :data:`TIE_TOLERANCE`). At a singular
+    group both triples describe the same rotation and are kept only if they
+    differ.
+
+    Args:
+        G: The arm's closed-form constants (:func:`armik_pin.solvers.swivel.geometry`).
+        q: Configuration [rad] (7,).
+
+    Returns:
+        One to four configurations [rad] (tuples of 7 floats).
+    """
+    q = tuple(float(x) for x in q)
+    lo, hi, wide = G.lower, G.upper, G.wide
+    b = [np.asarray(x, dtype=float) for x in G.b]
+    groups = []
+    for off, axes, euler in ((0, b[0:3], G.shoulder_euler), (4, b[4:7], None)):
+        r = _rotation(axes[0], q[off]) @ _rotation(axes[1], q[off + 1]) @ _rotation(axes[2], q[off + 2])
+        if euler is None:  # distal group: its axes are given in the elbow basis
+            basis = np.asarray(G.basis, dtype=float)
+            r = basis.T @ r @ basis
+            euler = G.distal_euler
+        a1 = np.asarray(euler.a1, dtype=float)
+        a3 = np.asarray(euler.a3, dtype=float)
+        u, x = r @ a3, r.T @ a1
+        options = [q[off : off + 3]]
+        for sol in _euler(SCALAR, euler, *u.tolist(), *x.tolist())[:2]:
+            reps, viol = [], 0.0
+            for j in range(3):
+                rj, vj = _wrap(SCALAR, sol[j], lo[off + j], hi[off + j], wide[off + j], q[off + j])
+                reps.append(rj)
+                viol += vj
+            d = max(abs((a - c + _PI) % _TWO_PI - _PI) for a, c in zip(reps, q[off : off + 3]))
+            if viol <= TIE_TOLERANCE and d > 1e-6:
+                options.append(tuple(reps))
+                break  # one is q's own triple (to rounding), the other is the alternative
+        groups.append(options)
+    return [(*s, q[3], *d) for s in groups[0] for d in groups[1]]
+
+
 # ------------------------------------------------------------- streaming state
 class _Options:
     def __init__(self, swivel_tolerance: float = SWIVEL_TOLERANCE, singular_tolerance: float = SINGULAR_TOLERANCE):
@@ -915,7 +970,8 @@ def hand_pose_floats(hand_pose):
     Args:
         hand_pose: A ``pinocchio.SE3`` or ``(position (3,) [m], quaternion
             (4,) x, y, z, w)``; a visibly non-unit quaternion is normalised,
-            a non-finite one gives NaN (a missing sample).
+            a non-finite one or one whose squared norm is outside
+            :data:`QUATERNION_NORM` gives a NaN rotation (a missing sample).
 
     Raises:
         InputError: Not a pose, wrong lengths, or a zero quaternion.
@@ -934,6 +990,11 @@ def hand_pose_floats(hand_pose):
     if len(p) != 3:
         raise InputError(f"hand position must have 3 components [m], got {len(p)}")
     nrm2 = x * x + y * y + z * z + w * w
+    if nrm2 != 0.0 and not QUATERNION_NORM[0] <= nrm2 <= QUATERNION_NORM[1]:
+        # non-finite, absurd (±1e100: normalising would give an arbitrary axis) or
+        # overflowing (±1e300: x/inf = 0 would give the identity): no usable rotation,
+        # a missing sample
+        return p, (math.nan,) * 9
     if nrm2 == 0.0:
         raise InputError("hand quaternion is zero; it must be a unit quaternion (x, y, z, w)")
     if abs(nrm2 - 1.0) > 1e-9 and nrm2 > 0.0:
@@ -946,6 +1007,73 @@ def hand_pose_floats(hand_pose):
         2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
         2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
     )  # fmt: skip
+
+
+#: Largest plausible magnitude of one specific-force component [m/s²]
+#: (1000 g): no accelerometer strapped to a human arm reads more (shock-rated
+#: MEMS sensors saturate at a few hundred g); a larger reading is a corrupted
+#: sample, treated like a non-finite one (an outlier, never used).
+MAX_SPECIFIC_FORCE = 1.0e4
+
+#: Largest plausible distance [m] of the hand from the shoulder centre along
+#: any base axis (a kilometre: far beyond any laboratory, small enough that
+#: squared distances stay exact in double precision); farther is a corrupted sample.
+MAX_HAND_DISTANCE = 1.0e3
+
+
+#: Range of the squared norm of a hand quaternion that is a rotation (norm
+#: 0.5 to 2; within it a non-unit quaternion is normalised): outside, the
+#: sample is corrupted (a tracker reports unit quaternions).
+QUATERNION_NORM = (0.25, 4.0)
+
+
+def plausible_sample(p, rot, fa, fb, shoulder) -> bool:
+    """Whether one sample's values are finite and physically possible (plain floats).
+
+    Args:
+        p: Hand position in the base frame [m] (3 floats).
+        rot: Hand rotation, row-major (9 floats).
+        fa: Specific force of sensor A [m/s²] (3 floats).
+        fb: Specific force of sensor B [m/s²] (3 floats).
+        shoulder: Shoulder centre in the base frame [m] (3 floats).
+
+    Returns:
+        ``False`` when a value is NaN or infinite, a specific-force
+        component exceeds :data:`MAX_SPECIFIC_FORCE` in magnitude, or the
+        hand is more than :data:`MAX_HAND_DISTANCE` from the shoulder along
+        an axis (a quaternion whose squared norm is outside
+        :data:`QUATERNION_NORM` has a NaN rotation, see
+        :func:`hand_pose_floats`): the estimators treat such a sample as
+        missing (an outlier).
+    """
+    total = sum(p) + sum(rot) + sum(fa) + sum(fb)
+    if not math.isfinite(total):
+        return False
+    fm, dm = MAX_SPECIFIC_FORCE, MAX_HAND_DISTANCE
+    for x in fa:
+        if not -fm <= x <= fm:
+            return False
+    for x in fb:
+        if not -fm <= x <= fm:
+            return False
+    for x, s in zip(p, shoulder):
+        if not -dm <= x - s <= dm:
+            return False
+    return True
+
+
+def plausible_rows(recording: Recording, shoulder) -> np.ndarray:
+    """:func:`plausible_sample` of every row of a recording, (N,) bool (vectorised)."""
+    fm, dm = MAX_SPECIFIC_FORCE, MAX_HAND_DISTANCE
+    ok = _valid_rows(recording)
+    with np.errstate(invalid="ignore"):
+        for a in (recording.acc_a, recording.acc_b):
+            ok &= np.all(np.abs(a) <= fm, axis=1)
+        ok &= np.all(np.abs(recording.hand_position - np.asarray(shoulder, dtype=float)) <= dm, axis=1)
+        with np.errstate(over="ignore"):
+            n2 = np.sum(recording.hand_quaternion**2, axis=1)  # see hand_pose_floats
+        ok &= (n2 >= QUATERNION_NORM[0]) & (n2 <= QUATERNION_NORM[1])
+    return ok
 
 
 def acc_floats(a, name: str) -> list[float]:
@@ -1122,7 +1250,8 @@ class AnalyticEstimator:
                 from this one.
 
         Returns:
-            (q [rad] shape (7,), status). A non-finite input gives NaN angles
+            (q [rad] shape (7,), status). A non-finite or implausible input
+            (:func:`plausible_sample`) gives NaN angles
             and ``"missing"`` and leaves the state unchanged.
 
         Samples are taken as equally spaced in time: every call, a missing
@@ -1140,10 +1269,9 @@ class AnalyticEstimator:
         p, rot = hand_pose_floats(hand_pose)
         fa = acc_floats(acc_a, "acc_a")
         fb = acc_floats(acc_b, "acc_b")
-        total = sum(p) + sum(rot) + sum(fa) + sum(fb)
         k = self._count
         self._count = k + 1
-        if not math.isfinite(total):
+        if not plausible_sample(p, rot, fa, fb, self._g.s):
             self.last = None
             return self._nan, "missing"
         hist = self._hist
@@ -1397,7 +1525,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     if independent and (init is None or init.ndim == 1):
         init = np.broadcast_to(np.array(G.centre) if init is None else init, (n, 7))
     per_sample = init is not None and init.ndim == 2
-    valid = _valid_rows(recording)
+    valid = plausible_rows(recording, G.s)
     rot_all = recording.hand_rotation()
     pos = recording.hand_position
     fa, fb = recording.acc_a, recording.acc_b

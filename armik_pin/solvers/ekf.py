@@ -93,10 +93,35 @@ Per-sample status (``Estimate.status``):
   means the noise model does not fit the data: :func:`estimate` warns
   (:class:`~armik_pin.exceptions.NoiseModelWarning`, with the preset to try).
 
-Gaps: after more than ``max_gated`` missing samples in a row the filter
+Divergence (``reacquire``, default on): the normalised innovations squared
+of both blocks are summed over windows of :data:`CONSISTENCY_WINDOW`; a
+window far above its chi-square band (:data:`CONSISTENCY_PROBABILITY`)
+means the filter may have lost the solution (the mirror elbow, after a
+wrong preset let it drift), and the closed form's discrete hypotheses at
+that sample are scored against the accelerometers
+(:meth:`EKFEstimator._best_hypothesis`); when one fits clearly better than
+the state, the filter restarts there (zero rates, the closed form's
+covariance, the adaptive noise forgotten). ``Estimate.extra["reinit"]``
+marks those samples, :attr:`EKFEstimator.reinitialisations` counts them.
+
+Outliers: a sample with a non-finite value is ``"missing"`` (prediction
+only); a finite block no sensor can produce (a specific-force component
+above :data:`~armik_pin.solvers.analytic.MAX_SPECIFIC_FORCE`, a hand farther
+than :data:`~armik_pin.solvers.analytic.MAX_HAND_DISTANCE` from the
+shoulder) is left out like a gated one (status ``"gated"``), and an update
+that fails numerically leaves the prediction as the state (both blocks
+gated): the state never turns NaN.
+
+Time steps: ``dt`` must be positive and finite (:meth:`EKFEstimator.step`
+raises :class:`~armik_pin.exceptions.InputError` naming the sample, the
+state unchanged).
+
+Gaps: after more than ``max_gated`` missing samples in a row, or a gap
+without an update longer than :attr:`EKFEstimator.restart_gap` (the time
+over which the white-jerk prior's angle variance reaches 1 rad²), the filter
 restarts from the closed form at the next complete sample (hinted by its
-prediction), as at the start: the white-jerk extrapolation over such a gap
-is no better than a lost lock (on the Vicon trial of ``armik-pin
+last estimate), as at the start: the white-jerk extrapolation over such a
+gap is no better than a lost lock (on the Vicon trial of ``armik-pin
 import-c3d`` a 0.3 s marker gap left the prediction tens of degrees off, and
 the gate then rejected both blocks).
 
@@ -126,6 +151,7 @@ from .analytic import acc_floats, hand_pose_floats
 from .kalman import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
+    MAX_VARIANCE,
     MOVEMENT_AMPLITUDE,
     MOVEMENT_DURATION,
     SensorNoise,
@@ -294,6 +320,42 @@ def _residual(
     return res, h
 
 
+#: Length [s] of the windows over which the innovation sequence is checked
+#: for consistency: the sum of the normalised innovations squared of both
+#: blocks (12 degrees of freedom a sample) over a window is chi-square with
+#: ``12 n`` degrees of freedom when the filter is right; far above its band
+#: (:data:`CONSISTENCY_PROBABILITY`) the filter has lost the solution (or the
+#: noise model is wrong), and it checks the closed form's discrete
+#: hypotheses (:meth:`EKFEstimator._best_hypothesis`).
+CONSISTENCY_WINDOW = 0.25
+
+#: Upper-tail probability of the consistency band (a right filter leaves it
+#: once in 10,000 windows).
+CONSISTENCY_PROBABILITY = 0.9999
+
+#: Cap of one sample's NIS in the window sum (one glitch cannot fail a window alone).
+CONSISTENCY_CAP = 1000.0
+
+#: Score margin (sum of squared residuals over the preset variances, i.e.
+#: twice a log-likelihood ratio) by which a hypothesis must beat the current
+#: solution to replace it: odds of e^10 ≈ 22,000 to 1.
+HYPOTHESIS_MARGIN = 20.0
+
+
+def chi2_upper(dof: int, probability: float) -> float:
+    """Upper quantile of the chi-square distribution with ``dof`` degrees of freedom.
+
+    Wilson–Hilferty: ``dof (1 - 2/(9 dof) + z √(2/(9 dof)))³`` with ``z`` the
+    normal quantile of ``probability`` (relative error below 1e-3 for
+    ``dof >= 12`` in the upper tail).
+    """
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(float(probability))
+    c = 2.0 / (9.0 * dof)
+    return dof * (1.0 - c + z * math.sqrt(c)) ** 3
+
+
 def chi2_quantile_6dof(probability: float) -> float:
     """Quantile of the chi-square distribution with 6 degrees of freedom.
 
@@ -347,6 +409,9 @@ class EKFEstimator:
             accepted unconditionally until it passes the gate again.
         adaptive_noise: Time constant [s] of the adaptive measurement noise
             (see the module docstring), ``None`` for the presets as given.
+        reacquire: Check the innovations' consistency and re-initialise
+            from the most likely closed-form hypothesis when the filter is
+            lost (see the module docstring).
         iterations: Most Gauss-Newton iterations of the update (iterated
             EKF); 1 is the plain EKF.
         relinearise: An update that moves an angle by more than this [rad]
@@ -389,9 +454,11 @@ class EKFEstimator:
         pose_noise=None,
         jit: bool | None = None,
         adaptive_noise: float | None = ADAPTIVE_TIME,
+        reacquire: bool = True,
     ) -> None:
         from .analytic import AnalyticEstimator
         from .kalman import _check_rate
+        from .mirror import MirrorTest
 
         self.arm = arm
         self.rate = _check_rate(rate)
@@ -423,7 +490,14 @@ class EKFEstimator:
             raise InputError(f"iterations must be a positive integer, got {iterations!r}")
         self.iterations = iterations
         self.relinearise = float(relinearise)
+        if not isinstance(reacquire, bool):
+            raise InputError(f"reacquire must be True or False, got {reacquire!r}")
+        self.reacquire = reacquire
+        self._window_size = max(2, int(round(CONSISTENCY_WINDOW * self.rate)))
+        self.restart_gap = (20.0 * MAX_VARIANCE / float(np.max(self.jerk_density))) ** 0.2
+        self._shoulder = np.asarray(arm.shoulder_position, dtype=float)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
+        self._mirror = MirrorTest(arm, self.noise.accel_std)
         self._analytic.compile_hinted()  # restarts after a gap solve hinted: no stall in a loop
         self._data = arm.model.createData()
         self._prior = np.concatenate(
@@ -450,7 +524,15 @@ class EKFEstimator:
         self.P = None
         self._gated_run = [0, 0]
         self._missing_run = 0
+        self._gap = 0.0
+        self._count = 0
+        self._window = [0.0, 0]
+        self._last_consistent = None
+        self.event = None
+        self.reinitialisations = 0
+        self.restarts = 0
         self.last_gated = (False, False)
+        self.last_nis = [math.nan, math.nan]
         self.r_eff = self.r_diag.copy()
         self._excess = np.zeros(3)  # EWMA of the innovation power beyond H P Hᵀ, per group
         if self._initial_state is not None:
@@ -514,43 +596,70 @@ class EKFEstimator:
 
         Returns:
             ``(q, status)``: angles [rad] and ``"ok"``, ``"missing"`` or ``"gated"``
-            (or the closed-form status of the initialising sample).
+            (or the closed-form status of an initialising sample).
+
+        Raises:
+            InputError: ``dt`` is not a positive finite number (the message
+                names the sample; the state is unchanged), or the sample is
+                malformed.
         """
+        from .analytic import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
+        from .kalman import _check_dt
+
+        k = self._count
+        step_dt = 1.0 / self.rate if dt is None else _check_dt(dt, k)
         p, r = hand_pose_floats(hand_pose)
         pos, rot = np.array(p, dtype=float), np.array(r, dtype=float).reshape(3, 3)
         acc = np.array(acc_floats(acc_a, "acc_a") + acc_floats(acc_b, "acc_b"))
+        self._count = k + 1
+        self.event = None
         complete = bool(np.isfinite(pos).all() and np.isfinite(rot).all() and np.isfinite(acc).all())
+        # A finite block no sensor can produce is an outlier: excluded like a gated one.
+        bad = (
+            complete and not bool(np.all(np.abs(pos - self._shoulder) <= MAX_HAND_DISTANCE)),
+            complete and not bool(np.all(np.abs(acc) <= MAX_SPECIFIC_FORCE)),
+        )
+        if bad[0] and bad[1]:
+            complete = False
         self.last_gated = (False, False)
-        restart = self.x is not None and complete and self._missing_run > self.max_gated
+        self.last_nis = [math.nan, math.nan]
+        usable = complete and not (bad[0] or bad[1])
+        restart = self.x is not None and usable and (
+            self._missing_run > self.max_gated or self._gap + step_dt > self.restart_gap
+        )
         if self.x is None or restart:
-            if not complete:
+            if not usable:
+                if self.x is not None:
+                    self._gap += step_dt
+                    self._missing_run += 1
+                    return self.x[:7].copy(), "missing"
                 return np.full(7, np.nan), "missing"
             if restart:
-                # After a gap of more than max_gated samples the white-jerk
-                # extrapolation is no better than a lost lock: restart from the
-                # closed form, hinted by the prediction (elbow branch, held swivel).
-                f, _ = self._matrices(1.0 / self.rate if dt is None else float(dt))
-                hint = np.clip((f @ self.x)[:7], self.arm.lower, self.arm.upper)
+                # After a gap of more than max_gated samples (or longer than restart_gap)
+                # the white-jerk extrapolation is no better than a lost lock: restart
+                # from the closed form, hinted by the last estimate (elbow branch, held
+                # swivel).
+                hint = np.clip(self.x[:7], self.arm.lower, self.arm.upper)
                 q0, status = self._analytic.step(hand_pose, acc_a, acc_b, hint=hint)
                 self._gated_run = [0, 0]
+                self.restarts += 1
+                self.event = "restart"
             else:
                 q0, status = self._analytic.step(hand_pose, acc_a, acc_b)
-            self._missing_run = 0
-            self.x = np.concatenate([q0, np.zeros(14)])
-            self._project()
-            # Angle covariance: the closed form's own, propagated from the sensor
-            # noise at q0 (mostly along the swivel direction), capped where singular.
-            self.P = np.diag(self._prior)
-            self.P[:7, :7] = closed_form_covariance(self.arm, self.x[:7], self.noise, self._data)
+                self.event = "start"
+            self._start(q0)
             return self.x[:7].copy(), status
-        f, qn = self._matrices(1.0 / self.rate if dt is None else float(dt))
+        f, qn = self._matrices(step_dt)
+        x_prior, p_prior = self.x, self.P
         self.x = f @ self.x
         self.P = f @ self.P @ self._FT + qn
         if not complete:
             self._project()
             self._missing_run += 1
+            self._gap += step_dt
             return self.x[:7].copy(), "missing"
         self._missing_run = 0
+        self._gap = 0.0
         res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
         ph = self.P @ h.T
         s = h @ ph
@@ -559,10 +668,15 @@ class EKFEstimator:
         use = _ALL12
         gated = [False, False]
         for b, sl in enumerate(_BLOCKS):
+            if bad[b]:
+                gated[b] = True
+                use = use & ~_BLOCK_MASKS[b]
+                continue
             # Normalised innovation squared of the block: |L⁻¹ y|² with S_bb = L Lᵀ.
             chol, info = _dpotrf(s[sl, sl], lower=1)
             z, info2 = _dtrtrs(chol, res[sl], lower=1)
             d2 = float(z @ z) if info == 0 and info2 == 0 else math.inf
+            self.last_nis[b] = d2
             if d2 <= self.gate:
                 self._gated_run[b] = 0
             elif self._gated_run[b] < self.max_gated:
@@ -572,14 +686,128 @@ class EKFEstimator:
             # else: the block has been rejected max_gated times in a row, so it is
             # no glitch: it is accepted (and the run is kept) until it passes the gate
             # again, so the filter re-acquires instead of rejecting 10 of every 11.
-        if self.adaptive_noise is not None:
-            self._adapt(res, hph, s[_DIAG12], 1.0 / self.rate if dt is None else float(dt))
+        if self.reacquire and not (bad[0] or bad[1]) and self._consistency(self.last_nis[0] + self.last_nis[1]):
+            best = self._best_hypothesis(hand_pose, acc_a, acc_b, pos, rot, acc)
+            if best is not None:
+                # the innovations that raised the adaptive noise came from the lost solution
+                self._start(np.asarray(best), forget_noise=True)
+                self.reinitialisations += 1
+                self.event = "reinit"
+                return self.x[:7].copy(), "ok"
+        if self.adaptive_noise is not None and not (bad[0] or bad[1]):
+            self._adapt(res, hph, s[_DIAG12], step_dt)
         if use.any():
-            self._correct(use, res, h, ph, s, pos, rot, acc)
+            try:
+                self._correct(use, res, h, ph, s, pos, rot, acc)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                self.x, self.P = None, None
+            if self.x is None or not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
+                # The update failed numerically (an absurd reading the gate let through
+                # after max_gated rejections): the sample is an outlier, the state is
+                # the prediction.
+                self.x = f @ x_prior
+                self.P = f @ p_prior @ self._FT + qn
+                gated = [True, True]
         self.P = 0.5 * (self.P + self.P.T)
         self._project()
         self.last_gated = (gated[0], gated[1])
         return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
+
+    def _start(self, q0, forget_noise: bool = False) -> None:
+        """(Re)start at angles ``q0`` [rad] at rest, with the closed form's covariance and a
+        fresh consistency window (``forget_noise``: the adaptive noise too)."""
+        self.x = np.concatenate([np.asarray(q0, dtype=float), np.zeros(14)])
+        self._project()
+        # Angle covariance: the closed form's own, propagated from the sensor
+        # noise at q0 (mostly along the swivel direction), capped where singular.
+        self.P = np.diag(self._prior)
+        self.P[:7, :7] = closed_form_covariance(self.arm, self.x[:7], self.noise, self._data)
+        self._missing_run = 0
+        self._gap = 0.0
+        self._window = [0.0, 0]
+        if forget_noise:
+            self._excess[:] = 0.0
+            self.r_eff = self.r_diag.copy()
+            self._gated_run = [0, 0]
+
+    def _consistency(self, nis: float) -> bool:
+        """Add one sample's NIS (both blocks, 12 degrees of freedom) to the consistency window;
+        whether the window just closed far above its chi-square band (see :data:`CONSISTENCY_WINDOW`)."""
+        w = self._window
+        w[0] += nis if nis < CONSISTENCY_CAP else CONSISTENCY_CAP
+        w[1] += 1
+        if w[1] < self._window_size:
+            return False
+        total, count = w
+        self._window = [0.0, 0]
+        if total > chi2_upper(12 * count, CONSISTENCY_PROBABILITY):
+            return True
+        self._last_consistent = self.x[:7].copy()
+        return False
+
+    def _best_hypothesis(self, hand_pose, acc_a, acc_b, pos, rot, acc):
+        """The most likely discrete solution at this sample, when it is not the current one.
+
+        Hypotheses: both elbow candidates of the closed form at the measured
+        height (hinted by the current angles), each with the other solution
+        of either three-axis group where it fits the limits
+        (:func:`~armik_pin.solvers.analytic.decompositions`). They all fit
+        the hand pose exactly (by construction) and differ in the upper
+        arm's orientation, which all six accelerometer axes measure: the
+        combination of the two sensors that cancels the centripetal and
+        tangential terms (:meth:`armik_pin.solvers.mirror.MirrorTest.gravity_term`,
+        ``Γ = Sᵀ(-g)``, noise ``σ_γ`` per axis) is compared with each
+        hypothesis' and the current state's own ``Sᵀ(-g)``: ``|Γ - Sᵀ(-g)|² / σ_γ²``.
+        (Scoring with the filter's dynamic accelerometer model needs joint
+        rates, and those of a lost filter are as wrong as its angles: on
+        human.urdf the true candidate then scored worse than the lost state.)
+        The best candidate replaces the state when it scores better by more
+        than :data:`HYPOTHESIS_MARGIN`, in the decomposition nearest the
+        state at the end of the last consistent window (the decompositions
+        of one pose fit every measurement alike: continuity decides, from
+        before the filter was lost).
+
+        Returns:
+            The best configuration [rad] (7,), or ``None`` (keep the state).
+        """
+        from .analytic import _rotation, decompositions
+
+        an = self._analytic
+        q = np.clip(self.x[:7], self.arm.lower, self.arm.upper)
+        hint = tuple(float(v) for v in q)
+        z, status = an._step(hand_pose, acc_a, acc_b, hint)
+        if status == "missing":
+            return None
+        elbows = [z]
+        if an.last is not None and an.last.branch >= 0:
+            elbows.append(an.mirror_last(hand_pose, hint)[0])
+        G = an._g
+        gamma = self._mirror.gravity_term(acc[:3], acc[3:])
+        down = -np.asarray(self.arm.gravity, dtype=float)
+        b = [np.asarray(v, dtype=float) for v in G.b[:3]]
+
+        def score(qq):
+            s = _rotation(b[0], qq[0]) @ _rotation(b[1], qq[1]) @ _rotation(b[2], qq[2])
+            d = gamma - s.T @ down
+            return float(d @ d) / self._mirror.variance
+
+        def nearest(options, ref):
+            d = [float(np.sum(((np.asarray(o) - ref + math.pi) % (2.0 * math.pi) - math.pi) ** 2)) for o in options]
+            return options[int(np.argmin(d))]
+
+        own = score(q)
+        best, best_cost = None, math.inf
+        for e in elbows:
+            cost = score(e)
+            if cost < best_cost:
+                best, best_cost = decompositions(G, e), cost
+        if not own - best_cost > HYPOTHESIS_MARGIN:
+            return None
+        # The decompositions of one pose fit every measurement alike: continuity decides,
+        # from the last state the consistency test passed (the current one is lost).
+        ref = q if self._last_consistent is None else self._last_consistent
+        return np.array(nearest(best, ref))
+        return np.array(hyps[best])
 
     def _adapt(self, res: np.ndarray, hph: np.ndarray, s_diag: np.ndarray, dt: float) -> None:
         """Covariance matching of the measurement noise (see :data:`ADAPTIVE_TIME`).
@@ -731,6 +959,7 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     status = np.empty(n, dtype=object)
     gp = np.zeros(n, dtype=bool)
     ga = np.zeros(n, dtype=bool)
+    events = np.full(n, "", dtype=object)
     t = recording.t
     t1 = time.perf_counter()
     for k in range(n):
@@ -741,6 +970,8 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
             vel[k] = ekf.x[7:14]
             noise_std[k] = ekf.noise_std
         gp[k], ga[k] = ekf.last_gated
+        if ekf.event is not None:
+            events[k] = ekf.event
     loop = time.perf_counter() - t1
     _warn_noise_model(ekf, gp, ga, noise_std, int(np.sum(~recording.missing)), recording.source)
     return Estimate(
@@ -751,5 +982,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="ekf",
         std=std,
         timing={"total": setup + loop, "setup": setup, "per_sample": loop / n},
-        extra={"gated_pose": gp, "gated_accel": ga, "velocity": vel, "noise_std": noise_std},
+        extra={"gated_pose": gp, "gated_accel": ga, "velocity": vel, "noise_std": noise_std,
+               "reinit": events == "reinit", "restart": events == "restart"},  # fmt: skip
     )

@@ -141,6 +141,20 @@ class MirrorTest:
         self._cap_rate = float(evidence) / float(persistence)  # λ_max per second
         self.reset()
 
+    @property
+    def variance(self) -> float:
+        """Variance [(m/s²)²] of each axis of the gravity term ``Γ`` (``σ_γ²``)."""
+        return self._var
+
+    def gravity_term(self, acc_a, acc_b) -> np.ndarray:
+        """``Γ = Sᵀ(-g)`` [m/s²] (3,) measured, in the base frame at ``q = 0`` (see the module).
+
+        Args:
+            acc_a: Specific force of sensor A in its frame [m/s²] (3,).
+            acc_b: Specific force of sensor B in its frame [m/s²] (3,).
+        """
+        return np.asarray(self._ma) @ np.asarray(acc_a, dtype=float) + np.asarray(self._mb) @ np.asarray(acc_b, dtype=float)
+
     def reset(self) -> None:
         """Forget the evidence gathered so far."""
         self.score = 0.0
