@@ -342,20 +342,6 @@ CONSISTENCY_CAP = 1000.0
 HYPOTHESIS_MARGIN = 20.0
 
 
-def chi2_upper(dof: int, probability: float) -> float:
-    """Upper quantile of the chi-square distribution with ``dof`` degrees of freedom.
-
-    Wilson–Hilferty: ``dof (1 - 2/(9 dof) + z √(2/(9 dof)))³`` with ``z`` the
-    normal quantile of ``probability`` (relative error below 1e-3 for
-    ``dof >= 12`` in the upper tail).
-    """
-    from statistics import NormalDist
-
-    z = NormalDist().inv_cdf(float(probability))
-    c = 2.0 / (9.0 * dof)
-    return dof * (1.0 - c + z * math.sqrt(c)) ** 3
-
-
 def chi2_quantile_6dof(probability: float) -> float:
     """Quantile of the chi-square distribution with 6 degrees of freedom.
 
@@ -494,6 +480,10 @@ class EKFEstimator:
             raise InputError(f"reacquire must be True or False, got {reacquire!r}")
         self.reacquire = reacquire
         self._window_size = max(2, int(round(CONSISTENCY_WINDOW * self.rate)))
+        from scipy.stats import chi2
+
+        # upper quantile of the window's NIS sum (12 degrees of freedom a sample)
+        self._window_threshold = float(chi2.ppf(CONSISTENCY_PROBABILITY, 12 * self._window_size))
         self.restart_gap = (20.0 * MAX_VARIANCE / float(np.max(self.jerk_density))) ** 0.2
         self._shoulder = np.asarray(arm.shoulder_position, dtype=float)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
@@ -740,7 +730,7 @@ class EKFEstimator:
             return False
         total, count = w
         self._window = [0.0, 0]
-        if total > chi2_upper(12 * count, CONSISTENCY_PROBABILITY):
+        if total > self._window_threshold:
             return True
         self._last_consistent = self.x[:7].copy()
         return False

@@ -1461,6 +1461,7 @@ class FilterRun:
             first sample, a restart after a gap, a switch to the mirror
             elbow (the smoother does not smooth across them); ``None``: only at ``first``.
         mirror: Whether the filter switched to the mirror elbow at each sample, (N,).
+        gap_restart: Whether it restarted after a gap at each sample, (N,).
     """
 
     q: np.ndarray
@@ -1477,6 +1478,7 @@ class FilterRun:
     per_sample: float
     restart: np.ndarray | None = None
     mirror: np.ndarray | None = None
+    gap_restart: np.ndarray | None = None
 
 
 def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> FilterRun:
@@ -1507,8 +1509,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
     mf = np.full((n, 7, order), np.nan)
     cf = np.full((n, 7, order, order), np.nan)
     first = n
-    restart = np.zeros(n, dtype=bool)
-    mirror = np.zeros(n, dtype=bool)
+    events = np.full(n, "", dtype=object)
     pos, quat = recording.hand_position, recording.hand_quaternion
     t0 = time.perf_counter()
     kf.record = True
@@ -1517,8 +1518,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         q[k], status[k] = kf.step((pos[k], quat[k]), recording.acc_a[k], recording.acc_b[k], dt[k] if k else None)
         closed[k] = kf._z
         if kf.event is not None:
-            restart[k] = True
-            mirror[k] = kf.event == "mirror"
+            events[k] = kf.event
         f = kf.filter
         if not f.started:
             continue
@@ -1532,7 +1532,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         std[k] = f.std
     per_sample = (time.perf_counter() - t0) / max(n, 1)
     return FilterRun(q, std, np.asarray(status, dtype=str), closed, mp, cp, mf, cf, dt, first, kf.settings, per_sample,
-                     restart, mirror)  # fmt: skip
+                     events != "", events == "mirror", events == "restart")  # fmt: skip
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
@@ -1550,7 +1550,9 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
 
     Returns:
         The estimate with ``std`` [rad] per sample and joint; ``extra``
-        holds ``"closed_form"`` (the closed-form angles that were filtered, (N, 7)).
+        holds ``"closed_form"`` (the closed-form angles that were filtered, (N, 7)),
+        ``"mirror_switch"`` (bool (N,): the filter switched to the mirror elbow
+        there) and ``"restart"`` (bool (N,): it restarted after a gap there).
     """
     t0 = time.perf_counter()
     run = run_filter(arm, recording, initial=initial, **options)
@@ -1563,5 +1565,5 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="kalman",
         std=run.std,
         timing={"total": total, "per_sample": run.per_sample},
-        extra={"closed_form": run.closed_form, "mirror_switch": run.mirror, "restart": run.restart},
+        extra={"closed_form": run.closed_form, "mirror_switch": run.mirror, "restart": run.gap_restart},
     )

@@ -79,7 +79,9 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
 
     Returns:
         The estimate with the smoothed ``std`` [rad]; ``extra`` holds
-        ``"closed_form"`` and ``"filtered"`` angles (N, 7).
+        ``"closed_form"`` and ``"filtered"`` angles (N, 7), and the forward
+        filter's ``"mirror_switch"`` and ``"restart"`` (bool (N,); the backward
+        pass does not cross either).
     """
     t0 = time.perf_counter()
     run = run_filter(arm, recording, initial=initial, **options)
@@ -104,5 +106,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="smoother",
         std=std,
         timing={"total": total, "per_sample": total / len(recording)},
-        extra={"closed_form": run.closed_form, "filtered": run.q, "mirror_switch": run.mirror, "restart": run.restart},
+        extra={"closed_form": run.closed_form, "filtered": run.q, "mirror_switch": run.mirror,
+               "restart": run.gap_restart},  # fmt: skip
     )
