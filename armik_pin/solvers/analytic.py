@@ -1046,20 +1046,29 @@ def plausible_sample(p, rot, fa, fb, shoulder) -> bool:
         :func:`hand_pose_floats`): the estimators treat such a sample as
         missing (an outlier).
     """
-    total = sum(p) + sum(rot) + sum(fa) + sum(fb)
-    if not math.isfinite(total):
-        return False
+    f = fa + fb
     fm, dm = MAX_SPECIFIC_FORCE, MAX_HAND_DISTANCE
-    for x in fa:
-        if not -fm <= x <= fm:
-            return False
-    for x in fb:
-        if not -fm <= x <= fm:
-            return False
-    for x, s in zip(p, shoulder):
-        if not -dm <= x - s <= dm:
-            return False
-    return True
+    # (plausible_acc and plausible_position inlined: the streaming step's hot path)
+    return (
+        math.isfinite(sum(p) + sum(rot) + sum(f))
+        and max(f) <= fm
+        and min(f) >= -fm
+        and abs(p[0] - shoulder[0]) <= dm
+        and abs(p[1] - shoulder[1]) <= dm
+        and abs(p[2] - shoulder[2]) <= dm
+    )
+
+
+def plausible_acc(fa, fb) -> bool:
+    """Whether finite specific forces ``fa``, ``fb`` [m/s²] (3 floats each) are within :data:`MAX_SPECIFIC_FORCE`."""
+    f = fa + fb
+    return max(f) <= MAX_SPECIFIC_FORCE and min(f) >= -MAX_SPECIFIC_FORCE
+
+
+def plausible_position(p, shoulder) -> bool:
+    """Whether a finite hand position ``p`` [m] is within :data:`MAX_HAND_DISTANCE` of ``shoulder`` on every axis."""
+    dm = MAX_HAND_DISTANCE
+    return abs(p[0] - shoulder[0]) <= dm and abs(p[1] - shoulder[1]) <= dm and abs(p[2] - shoulder[2]) <= dm
 
 
 def plausible_rows(recording: Recording, shoulder) -> np.ndarray:

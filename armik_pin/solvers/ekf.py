@@ -147,7 +147,7 @@ from ..estimate import Estimate, option_names
 from ..exceptions import InputError, NoiseModelWarning
 from ..model import ArmModel
 from ..recording import Recording
-from .analytic import acc_floats, hand_pose_floats
+from .analytic import acc_floats, hand_pose_floats, plausible_acc, plausible_position
 from .kalman import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
@@ -155,6 +155,7 @@ from .kalman import (
     MOVEMENT_AMPLITUDE,
     MOVEMENT_DURATION,
     SensorNoise,
+    _check_dt,
     closed_form_covariance,
     measurement_variance,
     motion_psd,
@@ -485,7 +486,7 @@ class EKFEstimator:
         # upper quantile of the window's NIS sum (12 degrees of freedom a sample)
         self._window_threshold = float(chi2.ppf(CONSISTENCY_PROBABILITY, 12 * self._window_size))
         self.restart_gap = (20.0 * MAX_VARIANCE / float(np.max(self.jerk_density))) ** 0.2
-        self._shoulder = np.asarray(arm.shoulder_position, dtype=float)
+        self._shoulder = tuple(float(v) for v in arm.shoulder_position)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         self._mirror = MirrorTest(arm, self.noise.accel_std)
         self._analytic.compile_hinted()  # restarts after a gap solve hinted: no stall in a loop
@@ -593,21 +594,19 @@ class EKFEstimator:
                 names the sample; the state is unchanged), or the sample is
                 malformed.
         """
-        from .analytic import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
-        from .kalman import _check_dt
-
         k = self._count
         step_dt = 1.0 / self.rate if dt is None else _check_dt(dt, k)
         p, r = hand_pose_floats(hand_pose)
+        fa, fb = acc_floats(acc_a, "acc_a"), acc_floats(acc_b, "acc_b")
         pos, rot = np.array(p, dtype=float), np.array(r, dtype=float).reshape(3, 3)
-        acc = np.array(acc_floats(acc_a, "acc_a") + acc_floats(acc_b, "acc_b"))
+        acc = np.array(fa + fb)
         self._count = k + 1
         self.event = None
-        complete = bool(np.isfinite(pos).all() and np.isfinite(rot).all() and np.isfinite(acc).all())
+        complete = math.isfinite(sum(p) + sum(r) + sum(fa) + sum(fb))
         # A finite block no sensor can produce is an outlier: excluded like a gated one.
         bad = (
-            complete and not bool(np.all(np.abs(pos - self._shoulder) <= MAX_HAND_DISTANCE)),
-            complete and not bool(np.all(np.abs(acc) <= MAX_SPECIFIC_FORCE)),
+            complete and not plausible_position(p, self._shoulder),
+            complete and not plausible_acc(fa, fb),
         )
         if bad[0] and bad[1]:
             complete = False
@@ -691,7 +690,7 @@ class EKFEstimator:
                 self._correct(use, res, h, ph, s, pos, rot, acc)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                 self.x, self.P = None, None
-            if self.x is None or not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
+            if self.x is None or not math.isfinite(float(self.x.sum()) + float(self.P.sum())):
                 # The update failed numerically (an absurd reading the gate let through
                 # after max_gated rejections): the sample is an outlier, the state is
                 # the prediction.

@@ -129,8 +129,8 @@ class MirrorTest:
         self._ma = tuple(tuple(float(x) for x in row) for row in ma)
         self._mb = tuple(tuple(float(x) for x in row) for row in mb)
         basis = np.asarray(G.basis, dtype=float)
-        self._e2 = tuple(float(x) for x in basis[:, 1])
-        self._b4 = tuple(float(x) for x in basis[:, 2])
+        self._b4_rows = tuple(float(x) for x in np.concatenate([ma.T @ basis[:, 2], mb.T @ basis[:, 2]]))
+        self._e2_rows = tuple(float(x) for x in np.concatenate([ma.T @ basis[:, 1], mb.T @ basis[:, 1]]))
         self._planar = G.planar
         self._rf, self._a, self._phi0 = G.r_f, G.a, G.phi0
         self._g = G.g
@@ -178,22 +178,20 @@ class MirrorTest:
     def components(self, sample, acc_a, acc_b) -> tuple[float, float]:
         """``(γ, c)`` [m/s²] of one sample: the measured gravity term along ``κ`` and the chosen
         candidate's prediction of it (its mirror predicts ``-c``); arguments as :meth:`log_ratio`."""
-        ma, mb = self._ma, self._mb
         fa0, fa1, fa2 = acc_a
         fb0, fb1, fb2 = acc_b
-        gx = ma[0][0] * fa0 + ma[0][1] * fa1 + ma[0][2] * fa2 + mb[0][0] * fb0 + mb[0][1] * fb1 + mb[0][2] * fb2
-        gy = ma[1][0] * fa0 + ma[1][1] * fa1 + ma[1][2] * fa2 + mb[1][0] * fb0 + mb[1][1] * fb1 + mb[1][2] * fb2
-        gz = ma[2][0] * fa0 + ma[2][1] * fa1 + ma[2][2] * fa2 + mb[2][0] * fb0 + mb[2][1] * fb1 + mb[2][2] * fb2
+        # Γ·b4 and Γ·e2 straight from the readings (rows of b4ᵀ M_a, b4ᵀ M_b, ...)
+        a0, a1, a2, b0, b1, b2 = self._b4_rows
+        g4 = a0 * fa0 + a1 * fa1 + a2 * fa2 + b0 * fb0 + b1 * fb1 + b2 * fb2
         # κ = E k0 for the chosen elbow bend (sign of sin of the elbow angle in the elbow basis)
         sigma = 1.0 if math.sin(sample.q[3] + self._phi0) >= 0.0 else -1.0
-        b4 = self._b4
         if self._planar:
-            gamma = -sigma * (gx * b4[0] + gy * b4[1] + gz * b4[2])
+            gamma = -sigma * g4
         else:
+            a0, a1, a2, b0, b1, b2 = self._e2_rows
+            g2 = a0 * fa0 + a1 * fa1 + a2 * fa2 + b0 * fb0 + b1 * fb1 + b2 * fb2
             py = self._rf * sigma * sample.circ["s4"]
-            qq = math.sqrt(py * py + self._a * self._a)
-            e2 = self._e2
-            gamma = (self._a * (gx * e2[0] + gy * e2[1] + gz * e2[2]) - py * (gx * b4[0] + gy * b4[1] + gz * b4[2])) / qq
+            gamma = (self._a * g2 - py * g4) / math.sqrt(py * py + self._a * self._a)
         nx, ny, nz = sample.circ["n"]
         mx, my, mz = sample.m
         ux, uy, uz = self._up
