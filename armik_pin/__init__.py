@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .crlb import crlb
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
@@ -25,7 +26,7 @@ from .exceptions import (
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import BoundReport, ErrorReport, bound_report, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -70,6 +71,7 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "BoundReport",
     "EKFEstimator",
     "ErrorReport",
     "Estimate",
@@ -115,7 +117,9 @@ __all__ = [
     "angles_from_elbow",
     "apply_accelerometer_noise",
     "available_methods",
+    "bound_report",
     "compute_landmarks",
+    "crlb",
     "error_report",
     "estimate",
     "fit_score",

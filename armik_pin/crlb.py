@@ -52,9 +52,11 @@ from .model import ArmModel
 INFORMATION = ("paper", "full")
 
 #: Eigenvalue of the Fisher information, relative to its largest, at or below
-#: which a direction counts as unobserved (its joints get ``inf``); 1e-14 is
-#: about the rounding of a 7×7 ``HᵀH`` in double precision.
-SINGULAR_TOLERANCE = 1e-14
+#: which a direction counts as unobserved (its joints get ``inf``): its
+#: standard deviation would be a million times the best-observed direction's
+#: (e.g. 0.001° → 1000°), and rounding of ``HᵀH`` (~1e-16 of the largest
+#: eigenvalue times the condition number) stays well below it.
+SINGULAR_TOLERANCE = 1e-12
 
 #: Share of a unit null direction (squared component) above which a joint is
 #: affected by it.
@@ -162,7 +164,8 @@ class BoundModel:
             inv, ok = _dpotri(c, lower=1)
             if ok == 0:
                 d = np.diagonal(inv)
-                if d.min() > 0.0:
+                # d_j <= 1/λ_min and λ_max <= trace: a well-conditioned result passes.
+                if d.min() > 0.0 and d.max() * np.trace(info) * SINGULAR_TOLERANCE < 1.0:
                     return np.sqrt(d)
         w, v = np.linalg.eigh(info)
         floor = SINGULAR_TOLERANCE * max(w[-1], 0.0)

@@ -28,6 +28,13 @@ METHODS: dict[str, str] = {
     "smoother": "armik_pin.solvers.smoother",
 }
 
+#: Filters whose estimates carry ``extra["crlb"]``: method → information set of
+#: :func:`armik_pin.crlb.crlb` matching the measurements the method uses (the
+#: closed-form filters see the hand pose and the elbow height, the EKF all
+#: accelerometer axes). A method module may also declare it itself with a
+#: module constant ``BOUND_INFORMATION = "paper"`` or ``"full"``.
+FILTER_BOUNDS: dict[str, str] = {"ekf": "full", "kalman": "paper", "smoother": "paper"}
+
 #: Per-sample status strings shared by every estimator.
 STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing", "gated")
 
@@ -107,7 +114,12 @@ def estimate(
         **options: Method-specific options (see each solver module).
 
     Returns:
-        The estimate.
+        The estimate. For the filters (:data:`FILTER_BOUNDS`) ``extra["crlb"]``
+        holds the per-sample Cramér–Rao bound [rad], shape (N, 7), at the
+        estimated angles, at rest, for the sensor noise the method assumes
+        (its ``noise`` option, or ``accel_noise``/``pose_noise``, or the
+        default presets); NaN where the sample has no estimate, ``inf`` for
+        a joint the sample cannot observe.
 
     Raises:
         MethodNotFound: Unknown method (the message lists the valid ones).
@@ -120,4 +132,19 @@ def estimate(
     unknown = sorted(set(options) - set(valid))
     if unknown:
         raise InputError(f"unknown option(s) {unknown} of method {method!r}; valid: {valid}")
-    return module.estimate(arm, recording, initial=initial, **options)
+    est = module.estimate(arm, recording, initial=initial, **options)
+    information = getattr(module, "BOUND_INFORMATION", FILTER_BOUNDS.get(method))
+    if information is not None:
+        est.extra["crlb"] = _bound(arm, est, information, options)
+    return est
+
+
+def _bound(arm: ArmModel, est: Estimate, information: str, options: dict) -> np.ndarray:
+    """``extra["crlb"]`` of a filter's estimate (see :func:`estimate`)."""
+    from .crlb import crlb_along
+    from .solvers.kalman import SensorNoise
+
+    noise = options.get("noise")
+    if not isinstance(noise, SensorNoise):
+        noise = SensorNoise.from_models(options.get("accel_noise"), options.get("pose_noise"))
+    return crlb_along(arm, est.q, noise, information)

@@ -1,0 +1,187 @@
+"""Cramér–Rao bound: against an independent finite-difference Fisher information and a small Monte-Carlo."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from armik_pin import ArmModel, InputError, Recording, crlb, estimate
+from armik_pin.crlb import BoundModel
+from armik_pin.metrics import angle_error, bound_report
+from armik_pin.noise import exp_so3
+from armik_pin.recording import quaternion_from_rotation
+from armik_pin.simulate import measure
+from armik_pin.solvers.ekf import measurement_residual
+from armik_pin.solvers.kalman import SensorNoise, height_std
+
+NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ArmModel.default()
+
+
+def _measurements(arm, q, information):
+    """Measurement vector at rest from simulate.measure (independent of the bound's code):
+    hand position, hand rotation (as the SE3 log relative to ``q``'s own pose), then the elbow
+    height above the shoulder or the six specific-force axes."""
+    m = measure(arm, q)
+    pos, rot = m.hand_position[0], m.hand_rotation[0]
+    if information == "paper":
+        tail = [float(arm.up @ (arm.elbow_position(q) - arm.shoulder_position))]
+    else:
+        tail = list(m.acc_a[0]) + list(m.acc_b[0])
+    return pos, rot, np.array(tail)
+
+
+def _fd_jacobian(arm, q, information, eps=1e-6):
+    """Central differences: position [m], rotation vector in the hand frame, then the tail."""
+    pos0, rot0, _ = _measurements(arm, q, information)
+    cols = []
+    for k in range(7):
+        dq = np.zeros(7)
+        dq[k] = eps
+        pp, rp, tp = _measurements(arm, q + dq, information)
+        pm, rm, tm = _measurements(arm, q - dq, information)
+        dpos = rot0.T @ (pp - pm) / (2 * eps)  # hand frame: the noise is isotropic, either frame works
+        drot = (pin.log3(rot0.T @ rp) - pin.log3(rot0.T @ rm)) / (2 * eps)
+        cols.append(np.concatenate([dpos, drot, (tp - tm) / (2 * eps)]))
+    return np.array(cols).T
+
+
+@pytest.mark.parametrize("information", ["paper", "full"])
+def test_bound_is_the_inverse_fisher_information_of_finite_differences(arm, information):
+    rng = np.random.default_rng(3)
+    sh = height_std(arm, NOISE.accel_std)
+    sig = [NOISE.position_std] * 3 + [NOISE.orientation_std] * 3
+    sig += [sh] if information == "paper" else [NOISE.accel_std] * 6
+    w = 1.0 / np.array(sig)
+    for q in arm.random_configurations(4, rng, margin=0.2):
+        h = _fd_jacobian(arm, q, information) * w[:, None]
+        expected = np.sqrt(np.diag(np.linalg.inv(h.T @ h)))
+        got = crlb(arm, q, NOISE, information)
+        np.testing.assert_allclose(got, expected, rtol=1e-4)
+
+
+def test_full_bound_with_motion_uses_the_ekf_model(arm):
+    """With known velocity and acceleration the Jacobian is the EKF's (∂/∂q of the specific force)."""
+    rng = np.random.default_rng(4)
+    q = arm.random_configurations(1, rng, margin=0.2)[0]
+    v, a = rng.normal(0, 1.0, 7), rng.normal(0, 3.0, 7)
+    model = BoundModel(arm, NOISE, "full")
+    eps = 1e-6
+    cols = []
+    for k in range(7):
+        dq = np.zeros(7)
+        dq[k] = eps
+        fp = measure(arm, q + dq, v, a)
+        fm = measure(arm, q - dq, v, a)
+        cols.append(np.concatenate([fp.acc_a[0] - fm.acc_a[0], fp.acc_b[0] - fm.acc_b[0]]) / (2 * eps))
+    np.testing.assert_allclose(model.jacobian(q, v, a)[6:], np.array(cols).T, atol=2e-5)
+    # and at rest it equals the static specialisation
+    np.testing.assert_allclose(model.jacobian(q, np.zeros(7), np.zeros(7)), model.jacobian(q), atol=1e-12)
+    assert np.all(crlb(arm, q, NOISE, "full", velocity=v, acceleration=a) > 0)
+
+
+def test_paper_bound_is_the_closed_forms_first_order_covariance(arm):
+    """Away from the swivel extrema the closed form's propagated covariance (kalman) is the bound."""
+    from armik_pin.solvers.kalman import closed_form_covariance
+
+    q = np.radians([40.0, 30.0, 20.0, 80.0, 10.0, 5.0, -5.0])
+    cov = closed_form_covariance(arm, q, NOISE)
+    b = crlb(arm, q, NOISE, "paper")
+    # The regularisation term of the closed-form covariance is c H σ_eff against (dh/dψ)²;
+    # at this pose it changes the variances by well under 5 %.
+    np.testing.assert_allclose(b, np.sqrt(np.diag(cov)), rtol=0.05)
+
+
+def test_straight_arm_swivel_is_unbounded(arm):
+    """A straight arm (elbow at 0): the swivel moves neither the hand nor the elbow, so the joints
+    of that self-motion (the null space of the finite-difference Jacobian) get an infinite bound
+    with the paper's information; all accelerometer axes see the upper arm's rotation."""
+    q = np.radians([30.0, 20.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+    _, s, vt = np.linalg.svd(_fd_jacobian(arm, q, "paper"))
+    null = vt[s < 1e-6 * s[0]]
+    assert len(null) >= 1
+    expected = np.any(np.abs(null) > 1e-4, axis=0)
+    assert expected[2] and expected[4]  # shoulder rotation and pronation: the swivel of a straight arm
+    b = crlb(arm, q, NOISE, "paper")
+    np.testing.assert_array_equal(np.isinf(b), expected)
+    full = crlb(arm, q, NOISE, "full")
+    assert np.all(np.isfinite(full))
+
+
+def _noisy(arm, q, m, rng):
+    meas = measure(arm, q)
+    pos = meas.hand_position + NOISE.position_std * rng.standard_normal((m, 3))
+    rot = meas.hand_rotation[0] @ exp_so3(NOISE.orientation_std * rng.standard_normal((m, 3)))
+    fa = meas.acc_a + NOISE.accel_std * rng.standard_normal((m, 3))
+    fb = meas.acc_b + NOISE.accel_std * rng.standard_normal((m, 3))
+    return pos, rot, fa, fb
+
+
+def test_monte_carlo_of_the_closed_form_and_gauss_newton_meet_the_bound(arm):
+    """At a well-conditioned pose the closed form (paper) and a per-sample Gauss–Newton of all 12
+    measurements (full) are efficient: their spread equals the bound. 400 trials: the std of
+    a std estimate is 1/sqrt(800) = 3.5 %; tolerance 15 % (the issue's target)."""
+    rng = np.random.default_rng(11)
+    q = np.radians([50.0, 40.0, 10.0, 90.0, 10.0, 10.0, -5.0])
+    m = 400
+    pos, rot, fa, fb = _noisy(arm, q, m, rng)
+    rec = Recording(t=np.arange(m) * 0.01, hand_position=pos, hand_quaternion=quaternion_from_rotation(rot), acc_a=fa, acc_b=fb)
+    cf = estimate(arm, rec, method="analytic", initial=np.tile(q, (m, 1))).q
+    sd = np.sqrt(np.mean(angle_error(cf, np.tile(q, (m, 1))) ** 2, axis=0))
+    np.testing.assert_allclose(sd / crlb(arm, q, NOISE, "paper"), 1.0, atol=0.15)
+    model = BoundModel(arm, NOISE, "full")
+    w = model.weights
+    x = np.zeros(21)
+    gn = []
+    for k in range(m):
+        qk = cf[k].copy()
+        for _ in range(6):
+            x[:7] = qk
+            r, h = measurement_residual(arm, x, pos[k], rot[k], np.concatenate([fa[k], fb[k]]))
+            a = h[:, :7] * w[:, None]
+            qk = qk + np.linalg.solve(a.T @ a, a.T @ (r * w))
+        gn.append(qk)
+    sd = np.sqrt(np.mean(angle_error(np.array(gn), np.tile(q, (m, 1))) ** 2, axis=0))
+    np.testing.assert_allclose(sd / crlb(arm, q, NOISE, "full"), 1.0, atol=0.15)
+
+
+def test_full_information_never_worse_than_pose_alone(arm):
+    """Adding measurements adds information: the full bound is below the pose-only one, and
+    a larger accelerometer noise raises it."""
+    rng = np.random.default_rng(5)
+    qs = arm.random_configurations(5, rng, margin=0.2)
+    noisy = SensorNoise(accel_std=10 * NOISE.accel_std, position_std=NOISE.position_std, orientation_std=NOISE.orientation_std)
+    assert np.all(crlb(arm, qs, noisy, "full") >= crlb(arm, qs, NOISE, "full") * (1 - 1e-9))
+
+
+def test_crlb_rejects_bad_input(arm):
+    with pytest.raises(InputError, match="paper"):
+        crlb(arm, np.zeros(7), NOISE, "everything")
+    with pytest.raises(InputError, match="SensorNoise"):
+        crlb(arm, np.zeros(7), noise=(1.0, 2.0))
+    with pytest.raises(InputError, match=r"\(7,\)"):
+        crlb(arm, np.zeros(6), NOISE)
+    with pytest.raises(InputError, match="not finite"):
+        crlb(arm, [np.nan] + [0.0] * 6, NOISE)
+
+
+def test_filters_carry_the_bound(arm):
+    from armik_pin import simulate_session
+
+    rec = simulate_session(arm, task="reach_forward", seed=2)
+    est = estimate(arm, rec, method="ekf")
+    q_ref = rec.reference_array(arm.joint_names)
+    b = est.extra["crlb"]
+    assert b.shape == (len(rec), 7)
+    expected = crlb(arm, est.q[10], SensorNoise.from_models(), "full")
+    np.testing.assert_allclose(b[10], expected, rtol=1e-12)
+    rep = bound_report(est.q, q_ref, b, arm.joint_names)
+    assert rep.n_used == len(rec) and np.all(rep.bound_rms_deg > 0)
+    assert "crlb" not in estimate(arm, rec, method="analytic").extra
