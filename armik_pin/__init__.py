@@ -24,6 +24,7 @@ from .exceptions import (
     SolverError,
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
+from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import BoundReport, ErrorReport, bound_report, error_report
@@ -76,7 +77,9 @@ __all__ = [
     "ErrorReport",
     "Estimate",
     "FrameNotFound",
+    "ISB_NAMES",
     "InputError",
+    "IsbAngles",
     "JointNotFound",
     "KalmanEstimator",
     "Landmarks",
@@ -126,6 +129,7 @@ __all__ = [
     "fit_sphere",
     "generate_urdf",
     "import_c3d",
+    "isb_angles",
     "load_marker_map",
     "load_setup",
     "measure",
