@@ -72,7 +72,17 @@ def _add_estimate(sub) -> None:
         "--pose-noise", choices=list(POSE_NOISE), default=None,
         help="hand-pose noise model the filters assume (kalman, smoother, ekf; default encoders)",
     )  # fmt: skip
-    p.add_argument("-o", "--output", default="-", help="output CSV ('-' for standard output)")
+    p.add_argument(
+        "-o", "--output", default="-",
+        help="output by extension: .csv ('-' for standard output), .npz (every array of the estimate), "
+        ".mot/.sto (OpenSim Storage, degrees), .trc (virtual anatomical markers, m)",
+    )  # fmt: skip
+    p.add_argument("--angles", choices=["joints", "isb"], default="joints",
+                   help="angles written to .csv/.mot/.sto: the model's joints or the ISB angles (Wu 2005); .npz gets both")  # fmt: skip
+    p.add_argument("--coordinates", default=None,
+                   help="coordinate map TOML (or a shipped name: mobl_arms) naming the OpenSim coordinates of .mot/.sto")  # fmt: skip
+    p.add_argument("--trc-axes", choices=["base", "opensim"], default="base",
+                   help=".trc marker axes: the model's base frame, or OpenSim's (x anterior, y up, z right)")  # fmt: skip
 
 
 def _parse_initial(text: str | None):
@@ -121,21 +131,74 @@ def _noise_options(method: str, noise: str | None, pose_noise: str | None) -> di
     return options
 
 
+def _write_estimate_output(est, arm, args) -> str:
+    """Write ``est`` to ``args.output`` in the format of its extension; returns a note for the summary."""
+    import numpy as np
+
+    from .io import ESTIMATE_FORMATS, write_estimate
+
+    out = args.output
+    suffix = ".csv" if out == "-" else Path(out).suffix.lower()
+    if suffix not in ESTIMATE_FORMATS:
+        raise ArmikError(f"-o {out}: unknown estimate format {suffix or '(no extension)'!r}; valid: {list(ESTIMATE_FORMATS)}")
+    if args.coordinates is not None and suffix not in (".mot", ".sto"):
+        raise ArmikError(f"--coordinates: only for .mot/.sto output, not {suffix}")
+    if args.with_std and suffix not in (".csv", ".npz"):
+        raise ArmikError(f"--with-std: only for .csv output (.npz always has std), not {suffix}")
+    if args.angles == "isb" and suffix == ".trc":
+        raise ArmikError("--angles: .trc holds marker positions, not angles")
+    if suffix == ".csv":
+        if args.angles == "isb":
+            from .io import write_isb_csv
+            from .isb import isb_angles
+
+            isb = isb_angles(arm, est.q)
+            write_isb_csv(est, isb, out)
+            return f", ISB angles (gimbal lock on {int(isb.gimbal_lock.sum())} samples)"
+        write_estimate(est, out, with_std=args.with_std)
+        return ""
+    if suffix == ".npz":
+        from .io import write_estimate_npz
+        from .isb import isb_angles
+
+        isb = isb_angles(arm, est.q)
+        est.extra["isb_angles"] = isb.angles
+        est.extra["isb_gimbal_lock"] = isb.gimbal_lock
+        write_estimate_npz(est, out)
+        return f", arrays {['t', 'q', 'status', 'std'] if est.std is not None else ['t', 'q', 'status']} + extra {sorted(est.extra)}"
+    if suffix == ".trc":
+        from .io import write_estimate_trc
+        from .isb import VIRTUAL_MARKERS
+
+        write_estimate_trc(est, out, arm, axes=args.trc_axes)
+        return f", markers {list(VIRTUAL_MARKERS)} ({args.trc_axes} axes, m)"
+    from .coordinates import load_coordinate_map
+    from .io import write_estimate_storage
+
+    cmap = load_coordinate_map(args.coordinates) if args.coordinates is not None else None
+    if cmap is not None and cmap.angles == "joints":
+        cmap.check_sources(arm.joint_names)
+    write_estimate_storage(est, out, arm, angles=args.angles, coordinate_map=cmap)
+    missing = int(np.sum(~np.all(np.isfinite(est.q), axis=1)))
+    note = f", OpenSim Storage in degrees, columns {cmap.names if cmap else args.angles}"
+    return note + (f"; {missing} samples without an estimate written as nan" if missing else "")
+
+
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, validate_recording, write_estimate
+    from .io import read_recording, validate_recording
 
     options = _noise_options(args.method, args.noise, args.pose_noise)
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
     est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
-    write_estimate(est, args.output, with_std=args.with_std)
+    note = _write_estimate_output(est, arm, args)
     counts = est.status_counts()
     if args.output != "-":
-        print(f"wrote {args.output}: {len(est)} samples, method {est.method}, status {counts}")
+        print(f"wrote {args.output}: {len(est)} samples, method {est.method}, status {counts}{note}")
     else:
-        print(f"# {len(est)} samples, method {est.method}, status {counts}", file=sys.stderr)
+        print(f"# {len(est)} samples, method {est.method}, status {counts}{note}", file=sys.stderr)
     return 0
 
 

@@ -549,3 +549,272 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
         method=method if method is not None else f"file:{Path(path).name}",
         std=data[:, 8:15] if with_std else None,
     )
+
+
+# ------------------------------------------------- estimates: NPZ, OpenSim, TRC
+#: Keys of an estimate NPZ besides ``timing_<name>`` and ``extra_<name>``.
+ESTIMATE_NPZ_KEYS = ("t", "q", "status", "joint_names", "method", "std", "elbow_height")
+
+
+def write_estimate_npz(est, path: str | Path) -> None:
+    """Write every array of an estimate as NPZ (uncompressed, no pickled objects).
+
+    Keys: ``t`` [s] (N,), ``q`` [rad] (N, 7), ``status`` (N,) strings,
+    ``joint_names`` (7,) strings, ``method`` (0-d string), ``std`` [rad]
+    (N, 7) and ``elbow_height`` [m] (N,) when the estimate has them,
+    ``timing_<name>`` [s] (0-d) per timing entry and ``extra_<name>`` per
+    method-specific array (units as the method documents them).
+
+    Args:
+        est: The :class:`~armik_pin.estimate.Estimate`.
+        path: Output file (``.npz``).
+
+    Raises:
+        InputError: An ``extra`` entry is not a numeric, boolean or string array.
+        RecordingError: The file cannot be written.
+    """
+    arrays = {
+        "t": np.asarray(est.t, dtype=float),
+        "q": np.asarray(est.q, dtype=float),
+        "status": np.asarray([str(s) for s in np.asarray(est.status).tolist()], dtype=str),
+        "joint_names": np.asarray(list(est.joint_names), dtype=str),
+        "method": np.asarray(str(est.method), dtype=str),
+    }
+    if est.std is not None:
+        arrays["std"] = np.asarray(est.std, dtype=float)
+    if est.elbow_height is not None:
+        arrays["elbow_height"] = np.asarray(est.elbow_height, dtype=float)
+    for k, v in est.timing.items():
+        arrays[f"timing_{k}"] = np.asarray(float(v))
+    for k, v in est.extra.items():
+        a = np.asarray(v)
+        if a.dtype == object:
+            try:
+                a = a.astype(str) if all(isinstance(x, str) for x in a.ravel()) else a.astype(float)
+            except (TypeError, ValueError):
+                raise InputError(f"Estimate.extra[{k!r}] is not a numeric, boolean or string array (dtype object)") from None
+        arrays[f"extra_{k}"] = a
+    try:
+        with open(path, "wb") as f:
+            np.savez(f, **arrays)
+    except OSError as exc:
+        raise RecordingError(f"cannot write the file: {exc}", path=str(path)) from None
+
+
+def read_estimate_npz(path: str | Path) -> Estimate:
+    """Read an estimate NPZ written by :func:`write_estimate_npz`.
+
+    Raises:
+        RecordingError: Not an NPZ file, or a required key missing or of the wrong shape.
+    """
+    from .estimate import Estimate
+
+    p = str(path)
+    if not Path(path).is_file():
+        raise RecordingError("file does not exist", path=p)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        raise RecordingError(f"not an estimate NPZ file ({exc})", path=p) from None
+    for k in ("t", "q", "status", "joint_names", "method"):
+        if k not in arrays:
+            raise RecordingError(f"key missing; an estimate NPZ has {list(ESTIMATE_NPZ_KEYS)}", path=p, column=k)
+    n = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+    if n < 1 or arrays["q"].shape != (n, len(arrays["joint_names"])) or arrays["status"].shape != (n,):
+        raise RecordingError(
+            f"shapes do not match: t {arrays['t'].shape}, q {arrays['q'].shape}, status {arrays['status'].shape}", path=p
+        )
+    return Estimate(
+        t=arrays["t"].astype(float),
+        q=arrays["q"].astype(float),
+        status=arrays["status"].astype(str),
+        joint_names=tuple(str(j) for j in arrays["joint_names"]),
+        method=str(arrays["method"]),
+        std=arrays.get("std"),
+        elbow_height=arrays.get("elbow_height"),
+        timing={k[len("timing_"):]: float(v) for k, v in arrays.items() if k.startswith("timing_")},
+        extra={k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")},
+    )
+
+
+def _storage_float(x: float) -> str:
+    return "nan" if math.isnan(x) else repr(float(x))
+
+
+def write_storage(
+    path: str | Path, t, names: Sequence[str], values, name: str = "armik-pin", in_degrees: bool = True,
+) -> None:  # fmt: skip
+    """Write an OpenSim Storage file (``.sto`` / ``.mot``, version 1).
+
+    Layout (OpenSim's Storage format): a first line with the name, then
+    ``version=1``, ``nRows=<N>``, ``nColumns=<columns including time>``,
+    ``inDegrees=yes|no``, ``endheader``; then one tab-separated line of
+    column labels starting with ``time`` and ``N`` tab-separated rows.
+
+    Args:
+        path: Output file.
+        t: Times [s], shape (N,).
+        names: Column labels (no white space), one per column of ``values``.
+        values: Values, shape (N, len(names)) (degrees for angles when ``in_degrees``).
+        name: The first header line.
+        in_degrees: The ``inDegrees`` flag.
+    """
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if v.shape != (t.shape[0], len(names)):
+        raise InputError(f"values must have shape ({t.shape[0]}, {len(names)}), got {v.shape}")
+    for label in names:
+        if not label or any(ch.isspace() for ch in label):
+            raise InputError(f"column label {label!r} is empty or contains white space")
+    lines = [name.replace("\n", " "), "version=1", f"nRows={t.shape[0]}", f"nColumns={len(names) + 1}",
+             f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(["time", *names])]  # fmt: skip
+    for ti, row in zip(t.tolist(), v.tolist()):
+        lines.append("\t".join([repr(float(ti))] + [_storage_float(x) for x in row]))
+    out, close = _open_out(path)
+    try:
+        out.write("\n".join(lines) + "\n")
+    finally:
+        if close:
+            out.close()
+
+
+def estimate_angle_table(est, arm=None, angles: str = "joints", coordinate_map=None) -> tuple[list[str], np.ndarray]:
+    """Columns of an estimate for OpenSim: names and values [deg].
+
+    Args:
+        est: The estimate.
+        arm: The arm model (needed for ISB angles).
+        angles: ``"joints"`` (the estimate's joint angles) or ``"isb"``
+            (:func:`armik_pin.isb_angles` of them); ignored with a map.
+        coordinate_map: A :class:`~armik_pin.coordinates.CoordinateMap`: its
+            OpenSim coordinates from its angle set, instead.
+
+    Returns:
+        ``(names, values)``: column names and values [deg], shape (N, columns).
+    """
+    from .coordinates import ANGLE_SETS
+
+    which = coordinate_map.angles if coordinate_map is not None else angles
+    if which not in ANGLE_SETS:
+        raise InputError(f"angles {which!r} is not one of {list(ANGLE_SETS)}")
+    if which == "isb":
+        if arm is None:
+            raise InputError("ISB angles need the arm model (arm=...)")
+        from .isb import ISB_NAMES, isb_angles
+
+        names, rad = list(ISB_NAMES), isb_angles(arm, est.q).angles
+    else:
+        names, rad = list(est.joint_names), np.asarray(est.q, dtype=float)
+    if coordinate_map is None:
+        return names, np.degrees(rad)
+    return coordinate_map.names, coordinate_map.apply(names, rad)
+
+
+def write_estimate_storage(est, path: str | Path, arm=None, angles: str = "joints", coordinate_map=None) -> None:
+    """Write an estimate as an OpenSim Storage file (``.mot`` or ``.sto``), angles in degrees.
+
+    Args:
+        est: The estimate.
+        path: Output file.
+        arm: The arm model (for ISB angles).
+        angles: ``"joints"`` or ``"isb"`` (see :func:`estimate_angle_table`).
+        coordinate_map: Optional :class:`~armik_pin.coordinates.CoordinateMap`.
+    """
+    names, values = estimate_angle_table(est, arm, angles, coordinate_map)
+    label = f"armik-pin {est.method}" + (f" -> {coordinate_map.model}" if coordinate_map is not None and coordinate_map.model else "")
+    write_storage(path, est.t, names, values, name=label, in_degrees=True)
+
+
+def write_trc(path: str | Path, t, markers: dict, rate: float | None = None, units: str = "m") -> None:
+    """Write marker trajectories as a TRC file (Motion Analysis / OpenSim, ``PathFileType 4``).
+
+    Layout: ``PathFileType	4	(X/Y/Z)	<file>``; the line ``DataRate CameraRate
+    NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame
+    OrigNumFrames`` and its values; ``Frame#	Time	<marker>			...``;
+    ``		X1	Y1	Z1	X2...``; a blank line; then one row per frame
+    (frame number from 1, time [s], x y z per marker; a missing marker is
+    left empty). Tab-separated.
+
+    Args:
+        path: Output file.
+        t: Times [s], shape (N,).
+        markers: Marker name → positions, each (N, 3) in ``units``.
+        rate: Data rate [Hz] (default: from the median time step).
+        units: ``"m"`` or ``"mm"``.
+    """
+    t = np.asarray(t, dtype=float)
+    n = t.shape[0]
+    if units not in ("m", "mm"):
+        raise InputError(f"units must be 'm' or 'mm', got {units!r}")
+    names = list(markers)
+    pos = [np.asarray(markers[m], dtype=float) for m in names]
+    for m, p in zip(names, pos):
+        if p.shape != (n, 3):
+            raise InputError(f"marker {m!r} must have shape ({n}, 3), got {p.shape}")
+        if not m or any(ch.isspace() for ch in m):
+            raise InputError(f"marker name {m!r} is empty or contains white space")
+    if rate is None:
+        rate = float(1.0 / np.median(np.diff(t))) if n > 1 else 100.0
+    fname = Path(str(path)).name
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{fname}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{rate:.6f}\t{rate:.6f}\t{n}\t{len(names)}\t{units}\t{rate:.6f}\t1\t{n}",
+        "\t".join(["Frame#", "Time"] + [f"{m}\t\t" for m in names]).rstrip("\t"),
+        "\t".join(["", ""] + [f"{a}{k + 1}" for k in range(len(names)) for a in "XYZ"]),
+        "",
+    ]
+    block = np.hstack(pos) if pos else np.zeros((n, 0))
+    for i in range(n):
+        cells = [str(i + 1), repr(float(t[i]))]
+        for k in range(len(names)):
+            xyz = block[i, 3 * k : 3 * k + 3]
+            cells += ["", "", ""] if not np.all(np.isfinite(xyz)) else [repr(float(x)) for x in xyz]
+        lines.append("\t".join(cells))
+    out, close = _open_out(path)
+    try:
+        out.write("\n".join(lines) + "\n")
+    finally:
+        if close:
+            out.close()
+
+
+def write_estimate_trc(est, path: str | Path, arm, axes: str = "base") -> None:
+    """Write the estimate's virtual anatomical markers (:func:`armik_pin.isb.virtual_markers`) as TRC [m].
+
+    Args:
+        est: The estimate.
+        path: Output file.
+        arm: The arm model.
+        axes: ``"base"`` (the model's base frame) or ``"opensim"`` (the ISB
+            thorax axes — x anterior, y up, z right — OpenSim's ground
+            convention, from the base origin).
+    """
+    from .isb import virtual_markers
+
+    write_trc(path, est.t, virtual_markers(arm, est.q, axes=axes), units="m")
+
+
+def write_isb_csv(est, isb, path: str | Path) -> None:
+    """Write ISB angles of an estimate as CSV: ``t``, the seven ISB angles [rad], ``gimbal_lock`` (0/1), ``status``.
+
+    Args:
+        est: The estimate (times and status).
+        isb: Its :class:`~armik_pin.isb.IsbAngles`.
+        path: Output file, or ``"-"`` for standard output.
+    """
+    out, close = _open_out(path)
+    try:
+        out.write(",".join([TIME_COLUMN, *isb.names, "gimbal_lock", "status"]) + "\n")
+        status = [str(s) for s in np.asarray(est.status).tolist()]
+        for i, (ti, row) in enumerate(zip(np.asarray(est.t, dtype=float).tolist(), np.asarray(isb.angles).tolist())):
+            cells = [_format_float(ti)] + [_format_float(v) for v in row] + [str(int(bool(isb.gimbal_lock[i]))), status[i]]
+            out.write(",".join(cells) + "\n")
+    finally:
+        if close:
+            out.close()
+
+
+#: Estimate output formats of ``armik-pin estimate -o`` by extension.
+ESTIMATE_FORMATS = (".csv", ".mot", ".npz", ".sto", ".trc")

@@ -284,3 +284,64 @@ def isb_angles(
     if single:
         return IsbAngles(out[0], lock[0], model.side, extra={"carrying_angle": carrying[0], "wrist_axial": twist[0]})
     return IsbAngles(out, lock, model.side, extra={"carrying_angle": carrying, "wrist_axial": twist})
+
+
+#: Half the distance between the humeral epicondyles [m] of the virtual
+#: elbow markers (adult elbow width about 6–7 cm), and between the radial and
+#: ulnar styloids [m] of the virtual wrist markers (wrist width about 5–6 cm).
+EPICONDYLE_HALF_WIDTH = 0.032
+STYLOID_HALF_WIDTH = 0.027
+
+#: Names of the virtual markers of :func:`virtual_markers`.
+VIRTUAL_MARKERS = (
+    "shoulder", "elbow", "wrist", "hand", "elbow_lateral", "elbow_medial", "wrist_radial", "wrist_ulnar",
+)  # fmt: skip
+
+
+def virtual_markers(arm: ArmModel, q: npt.ArrayLike, thorax=None, side: str | None = None, axes: str = "base") -> dict:
+    """Virtual anatomical markers of configurations, for OpenSim's inverse kinematics.
+
+    ``shoulder`` (gleno-humeral centre), ``elbow`` (elbow point), ``wrist``
+    (wrist centre), ``hand`` (origin of the hand frame), ``elbow_lateral`` /
+    ``elbow_medial`` (epicondyles: the elbow point ± :data:`EPICONDYLE_HALF_WIDTH`
+    along the humerus's lateral axis ``Z_h``), ``wrist_radial`` /
+    ``wrist_ulnar`` (styloids: the wrist centre ± :data:`STYLOID_HALF_WIDTH`
+    along the forearm's radial axis ``Z_f``), the axes of :func:`isb_angles`.
+
+    Args:
+        arm: The arm model.
+        q: Joint angles [rad], shape (N, 7); NaN rows give NaN markers.
+        thorax: As in :func:`isb_angles`.
+        side: As in :func:`isb_angles`.
+        axes: ``"base"``: positions in the base frame; ``"opensim"``: in the
+            ISB thorax axes (x anterior, y up, z right, OpenSim's ground
+            convention) from the thorax origin (the base origin by default).
+
+    Returns:
+        Marker name → positions [m], each shape (N, 3), in :data:`VIRTUAL_MARKERS` order.
+    """
+    if axes not in ("base", "opensim"):
+        raise InputError(f"axes {axes!r} is not one of ['base', 'opensim']")
+    model = IsbModel(arm, thorax, side)
+    qs = np.asarray(q, dtype=float)
+    if qs.ndim != 2 or qs.shape[1] != 7:
+        raise InputError(f"q must have shape (N, 7) [rad], got {qs.shape}")
+    n = qs.shape[0]
+    out = {m: np.full((n, 3), np.nan) for m in VIRTUAL_MARKERS}
+    back = model.to_thorax.T  # mirrored thorax coordinates → base axes (orthogonal)
+    ids = arm.joint_ids
+    for k in np.flatnonzero(np.all(np.isfinite(qs), axis=1)):
+        h, f, _ = model.rotations(qs[k])
+        data = arm.forward(qs[k])
+        e = data.oMi[ids[2]].act(arm.elbow_in_upper_arm)
+        w = data.oMi[ids[6]].act(arm.wrist_in_last)
+        lateral = back @ h[:, 2]
+        radial = back @ f[:, 2]
+        pts = {
+            "shoulder": arm.shoulder_position, "elbow": e, "wrist": w, "hand": data.oMf[arm.hand_frame_id].translation,
+            "elbow_lateral": e + EPICONDYLE_HALF_WIDTH * lateral, "elbow_medial": e - EPICONDYLE_HALF_WIDTH * lateral,
+            "wrist_radial": w + STYLOID_HALF_WIDTH * radial, "wrist_ulnar": w - STYLOID_HALF_WIDTH * radial,
+        }  # fmt: skip
+        for m, p in pts.items():
+            out[m][k] = p if axes == "base" else model.rt.T @ (p - model.origin)
+    return out
