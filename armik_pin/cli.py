@@ -353,7 +353,7 @@ def _cmd_validate(args) -> int:
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
-    reports, times, statuses = {}, {}, {}
+    reports, times, statuses, ests = {}, {}, {}, {}
     for m in methods:
         # Presets go to the methods that use them (the others take none).
         keys = NOISE_MODEL_OPTIONS.get(m, ())
@@ -365,6 +365,7 @@ def _cmd_validate(args) -> int:
         times[m] = time.perf_counter() - t0
         reports[m] = error_report(est.q, q_ref, arm)
         statuses[m] = est.status_counts()
+        ests[m] = est
     width = max(12, *(len(m) + 2 for m in methods))
     label = max(len("elbow position RMS [cm]"), *(len(j) for j in arm.joint_names)) + 2
     print(f"{rec.source}: {len(rec)} samples; RMS error of each method against the ref_ columns")
@@ -377,11 +378,67 @@ def _cmd_validate(args) -> int:
     print(f"{'time [s]':<{label}}" + "".join(f"{times[m]:>{width}.2f}" for m in methods))
     for m in methods:
         print(f"status {m}: {statuses[m]}")
+    _print_bounds(arm, q_ref, ests, args, label, width)
     print(
         f"published (one accelerometer, end-effector robot): about {PUBLISHED_MEAN_JOINT_RMS_DEG} deg mean joint RMS, "
         f"about {PUBLISHED_ELBOW_RMS_CM} cm elbow RMS"
     )
     return 0
+
+
+def _method_information(method: str) -> str:
+    """Information set of :func:`armik_pin.crlb` matching what a method measures."""
+    import importlib
+
+    from .estimate import FILTER_BOUNDS, METHODS
+
+    module = importlib.import_module(METHODS[method])
+    info = getattr(module, "BOUND_INFORMATION", FILTER_BOUNDS.get(method))
+    if info is None:
+        # the closed form and its refinement see the hand pose and the elbow height
+        info = "paper" if method in ("analytic", "refined") else "full"
+    return info
+
+
+def _print_bounds(arm, q_ref, ests: dict, args, label: int, width: int) -> None:
+    """Per-joint Cramér–Rao bound at the reference angles beside each method's error (``validate``)."""
+    import numpy as np
+
+    from .crlb import crlb_along
+    from .metrics import bound_report
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .solvers.kalman import SensorNoise
+
+    noise = SensorNoise.from_models(
+        ACCELEROMETER_NOISE[args.noise] if args.noise else None, POSE_NOISE[args.pose_noise] if args.pose_noise else None
+    )
+    bounds = {info: crlb_along(arm, q_ref, noise, info) for info in ("paper", "full")}
+    print(
+        f"Cramer-Rao bound at the reference angles (per sample; noise {args.noise or 'adxl202'} / "
+        f"{args.pose_noise or 'encoders'}): median [deg]; paper = hand pose + elbow height, full = + all accelerometer axes"
+    )
+    print(f"{'joint':<{label}}" + "".join(f"{m:>{width}}" for m in ests) + f"{'bound paper':>{width}}{'bound full':>{width}}")
+    med = {k: np.degrees(np.nanmedian(b, axis=0)) for k, b in bounds.items()}
+    rms = {m: np.degrees(np.sqrt(np.nanmean(np.square(_wrapped(e.q, q_ref)), axis=0))) for m, e in ests.items()}
+    for i, j in enumerate(arm.joint_names):
+        print(f"{j:<{label}}" + "".join(f"{rms[m][i]:>{width}.3f}" for m in ests)
+              + f"{med['paper'][i]:>{width}.3f}{med['full'][i]:>{width}.3f}")  # fmt: skip
+    ratios, infos = [], []
+    for m, e in ests.items():
+        info = _method_information(m)
+        rep = bound_report(e.q, q_ref, bounds[info], arm.joint_names)
+        ratios.append(float(np.mean(rep.normalised_rms)))
+        infos.append(info)
+    print(f"{'error / bound (RMS)':<{label}}" + "".join(f"{r:>{width}.2f}" for r in ratios))
+    print(f"{'  against the bound':<{label}}" + "".join(f"{i:>{width}}" for i in infos))
+    print("  (RMS over samples and mean over joints of error / per-sample bound; 1 = an efficient per-sample "
+          "estimator, below 1 = a motion prior adds information)")  # fmt: skip
+
+
+def _wrapped(q, q_ref):
+    from .metrics import angle_error
+
+    return angle_error(q, q_ref)
 
 
 # ----------------------------------------------------------------------- view
