@@ -551,6 +551,90 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+# -------------------------------------------------------------- observability
+def _add_observability(sub) -> None:
+    from .motions import TASKS
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p = sub.add_parser(
+        "observability",
+        help="will a set-up work? Cramer-Rao bound over the workspace, a task and sensor placements (figures)",
+    )
+    p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
+    p.add_argument("--task", choices=list(TASKS), default="reach_forward", help="task of the trajectory and placement maps")
+    p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise (default adxl202)")
+    p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise (default encoders)")
+    p.add_argument("--samples", type=int, default=20000, help="random configurations of the workspace map (default 20000)")
+    p.add_argument("--fractions", default=None,
+                   help="sensor distances of the placement map, fractions of the upper arm (default 0.1,0.2,...,0.9)")  # fmt: skip
+    p.add_argument("--offsets", default=None, help="off-axis mounts of the placement map [cm] (default 0,2,4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the configurations and of the task (default 0)")
+    p.add_argument("-o", "--output", required=True, help="report folder (created)")
+
+
+def _float_list(text: str, flag: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ArmikError(f"{flag} {text!r}: expected comma-separated numbers") from None
+
+
+def _cmd_observability(args) -> int:
+    import math
+
+    import numpy as np
+
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .observability import placement_map, task_bounds, workspace_map
+    from .solvers.kalman import SensorNoise
+    from .viz.observability import placement_figure, task_figure, workspace_figure
+    from .viz.plots import save_figure
+
+    if args.seed < 0:
+        raise ArmikError(f"--seed {args.seed}: must be a non-negative integer")
+    if args.samples < 100:
+        raise ArmikError(f"--samples {args.samples}: at least 100 configurations")
+    arm = _load_arm(args.setup)
+    noise = SensorNoise.from_models(ACCELEROMETER_NOISE[args.noise], POSE_NOISE[args.pose_noise])
+    out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ArmikError(f"-o {args.output}: cannot create the folder ({exc})") from None
+    deg = math.degrees
+    print(f"noise per axis: accelerometers {noise.accel_std:.4g} m/s^2, hand position {noise.position_std * 1e3:.3g} mm, "
+          f"orientation {deg(noise.orientation_std):.3g} deg ({args.noise} / {args.pose_noise})")  # fmt: skip
+    ws = workspace_map(arm, noise, n=args.samples, seed=args.seed)
+    save_figure(workspace_figure(ws), out / "workspace.png")
+    for info in ("paper", "full"):
+        vals = np.concatenate([ws.median_std[info][p].ravel() for p in ws.planes])
+        vals = vals[np.isfinite(vals)]
+        if vals.size:
+            print(f"workspace, {info}: swivel bound median {deg(np.median(vals)):.3f} deg over the bins, "
+                  f"90th percentile {deg(np.percentile(vals, 90)):.3f} deg")  # fmt: skip
+    tb = task_bounds(arm, noise, args.task, seed=args.seed)
+    save_figure(task_figure(tb, arm.joint_names), out / "task.png")
+    for info in ("paper", "full"):
+        med = np.degrees(np.median(tb.bound[info], axis=0))
+        print(f"task {args.task}, {info}: median bound per joint [deg] " + " ".join(f"{x:.3f}" for x in med))
+    from .observability import PLACEMENT_FRACTIONS, PLACEMENT_OFFSETS
+
+    fractions = _float_list(args.fractions, "--fractions") if args.fractions else PLACEMENT_FRACTIONS
+    offsets = [x / 100.0 for x in _float_list(args.offsets, "--offsets")] if args.offsets else PLACEMENT_OFFSETS
+    pm = placement_map(arm, noise, args.task, seed=args.seed, fractions=fractions, offsets=offsets)
+    save_figure(placement_figure(pm), out / "placement.png")
+    lu = arm.upper_arm_length
+    cur = [a.distance for a in arm.accelerometers]
+    for info, label in (("paper", "closed form / kalman / smoother"), ("full", "ekf (all accelerometer axes)")):
+        fa, fb, off, err = pm.best[info]
+        print(f"recommended placement for {label}: sensor A {fa * lu * 100:.1f} cm and sensor B {fb * lu * 100:.1f} cm "
+              f"from the shoulder ({fa:.1f} and {fb:.1f} of the upper arm), {off * 100:.0f} cm off the axis: expected "
+              f"error {deg(err):.3f} deg RMS over the task; the current sensors ({cur[0] * 100:.1f} and "
+              f"{cur[1] * 100:.1f} cm): {deg(pm.current[info]):.3f} deg")  # fmt: skip
+    print(f"wrote {out / 'workspace.png'}, {out / 'task.png'}, {out / 'placement.png'}")
+    return 0
+
+
 # ----------------------------------------------------------------------- demo
 def _add_demo(sub) -> None:
     from .report import DEFAULT_DEMO_DIR
@@ -584,6 +668,7 @@ _COMMANDS = [
     ("validate", _add_validate, _cmd_validate),
     ("view", _add_view, _cmd_view),
     ("plot", _add_plot, _cmd_plot),
+    ("observability", _add_observability, _cmd_observability),
     ("demo", _add_demo, _cmd_demo),
 ]
 

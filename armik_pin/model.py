@@ -138,6 +138,7 @@ class ArmModel:
         self._full_model = full_model
         where = str(urdf_path) if urdf_path is not None else "the built-in arm"
         self._where = where
+        self._srs_tolerance = srs_tolerance
 
         gravity = np.asarray(gravity, dtype=float).reshape(-1)
         if gravity.shape != (3,) or not np.all(np.isfinite(gravity)) or np.linalg.norm(gravity) < 1e-6:
@@ -387,6 +388,21 @@ class ArmModel:
 
         setup = load_setup(toml_path)
         return setup.build_model()
+
+    def with_accelerometers(self, accelerometers: list) -> ArmModel:
+        """The same arm with other accelerometers (e.g. to compare sensor placements).
+
+        Args:
+            accelerometers: Two items, as in :meth:`from_urdf` (frame names of
+                the URDF or :class:`AccelerometerPlacement`).
+
+        Returns:
+            A new model (same URDF, joints, hand frame and gravity).
+        """
+        return ArmModel(
+            self._full_model, self.urdf_xml, self.urdf_path, list(self.joint_names), self.hand_frame, self.gravity,
+            accelerometers, self._srs_tolerance,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ helpers
     def _axis_local(self, jid: int) -> np.ndarray:

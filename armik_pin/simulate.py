@@ -365,7 +365,7 @@ def add_noise(
 
 
 # -------------------------------------------------------------- placements
-def _link_of(arm: ArmModel, frame_id: int) -> pin.Frame:
+def link_of(arm: ArmModel, frame_id: int) -> pin.Frame:
     """The link (BODY frame) a frame is fixed to: the first BODY frame up the
     frame tree whose parent is a moving joint's frame."""
     frames = arm.model.frames
@@ -413,7 +413,7 @@ def off_axis_placements(
         if norm < 1e-9:
             raise InputError(f"direction {d.tolist()} is along the upper-arm axis of sensor {acc.name!r}")
         frame = arm.model.frames[acc.frame_id]
-        link = _link_of(arm, acc.frame_id)
+        link = link_of(arm, acc.frame_id)
         m = link.placement.inverse() * frame.placement * pin.SE3(np.eye(3), offset * perp / norm)
         out.append(
             AccelerometerPlacement(
