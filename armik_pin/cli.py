@@ -161,11 +161,15 @@ def _write_estimate_output(est, arm, args) -> str:
         from .io import write_estimate_npz
         from .isb import isb_angles
 
-        isb = isb_angles(arm, est.q)
-        est.extra["isb_angles"] = isb.angles
-        est.extra["isb_gimbal_lock"] = isb.gimbal_lock
+        note = ""
+        try:
+            isb = isb_angles(arm, est.q)
+            est.extra["isb_angles"] = isb.angles
+            est.extra["isb_gimbal_lock"] = isb.gimbal_lock
+        except ArmikError as exc:  # e.g. the side of the arm cannot be told: the rest is still written
+            note = f"; no ISB angles ({exc})"
         write_estimate_npz(est, out)
-        return f", arrays {['t', 'q', 'status', 'std'] if est.std is not None else ['t', 'q', 'status']} + extra {sorted(est.extra)}"
+        return note + f", arrays {['t', 'q', 'status', 'std'] if est.std is not None else ['t', 'q', 'status']} + extra {sorted(est.extra)}"
     if suffix == ".trc":
         from .io import write_estimate_trc
         from .isb import VIRTUAL_MARKERS

@@ -37,6 +37,7 @@ closed form (paper) and of a per-sample Gauss–Newton fit (full).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -175,6 +176,12 @@ class BoundModel:
         return np.sqrt(var)
 
 
+@functools.lru_cache(maxsize=8)
+def _cached_model(arm: ArmModel, noise, information: str) -> BoundModel:
+    """The :class:`BoundModel` of recent calls of :func:`crlb` (its constants are built once)."""
+    return BoundModel(arm, noise, information)
+
+
 def crlb(
     arm: ArmModel,
     q: npt.ArrayLike,
@@ -206,7 +213,9 @@ def crlb(
         InputError: Bad shapes, non-finite angles, unknown ``information``
             (the message lists the valid ones) or a noise of the wrong type.
     """
-    model = BoundModel(arm, noise, information)
+    if information not in INFORMATION:
+        raise InputError(f"information {information!r} is not one of {list(INFORMATION)}")
+    model = _cached_model(arm, _default_noise(noise), information)
     qa = np.asarray(q, dtype=float)
     single = qa.ndim == 1
     qs = np.atleast_2d(qa)

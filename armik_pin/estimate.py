@@ -119,7 +119,7 @@ def estimate(
         estimated angles, at rest, for the sensor noise the method assumes
         (its ``noise`` option, or ``accel_noise``/``pose_noise``, or the
         default presets); NaN where the sample has no estimate, ``inf`` for
-        a joint the sample cannot observe.
+        a joint the sample cannot observe (its cost in ``timing["crlb"]`` [s]).
 
     Raises:
         MethodNotFound: Unknown method (the message lists the valid ones).
@@ -135,7 +135,11 @@ def estimate(
     est = module.estimate(arm, recording, initial=initial, **options)
     information = getattr(module, "BOUND_INFORMATION", FILTER_BOUNDS.get(method))
     if information is not None:
+        import time
+
+        t0 = time.perf_counter()
         est.extra["crlb"] = _bound(arm, est, information, options)
+        est.timing["crlb"] = time.perf_counter() - t0
     return est
 
 

@@ -19,7 +19,7 @@ Tables:
    issue's noise: median and 90th percentile per joint.
 4. An estimator (``--method``, default ``robust`` if registered, else
    ``ekf``) on the simulated tasks with the default noise presets: RMS error
-   beside the full-information bound at the true angles, their ratio, worst
+   beside the full-information bound at the true angles (at rest), their ratio, worst
    joint and share of samples more than 3 bounds off.
 
 Run: ``python benchmarks/bench_crlb.py [--poses 200] [--trials 200]``.
@@ -160,20 +160,19 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-tasks", action="store_true")
     args = parser.parse_args(argv)
     arm = ArmModel.default()
-    deg = math.degrees
 
     print(f"1. Monte-Carlo / bound at {args.poses} random static poses, {args.trials} noisy samples each, "
           f"shipped arm, noise 1 mm / 0.5 deg / 0.0176 m/s^2 per axis (seed {args.seed})")  # fmt: skip
     mc = monte_carlo(arm, ISSUE_NOISE, args.poses, args.trials, args.seed)
-    print(f"{'information':<12}{'estimator':<22}{'median ratio':>13}{'p10':>7}{'p90':>7}{'worst joint med':>16}"
+    print(f"{'information':<12}{'estimator':<24}{'median ratio':>13}{'p10':>7}{'p90':>7}{'worst joint (median)':>30}"
           f"{'|r-1|>15%':>10}{'unbounded':>10}")  # fmt: skip
     for name, label in (("paper", "closed form"), ("full", "Gauss-Newton (12 meas.)")):
         r = mc["ratios"][name]
         per_joint = np.median(r, axis=0)
         worst = int(np.argmax(np.abs(per_joint - 1.0)))
         far = float(np.mean(np.abs(r - 1.0) > 0.15))
-        print(f"{name:<12}{label:<22}{np.median(r):>13.3f}{np.percentile(r, 10):>7.2f}{np.percentile(r, 90):>7.2f}"
-              f"{arm.joint_names[worst][:10] + f' {per_joint[worst]:.3f}':>16}{100 * far:>9.0f}%{mc['unbounded'][name]:>10d}")  # fmt: skip
+        print(f"{name:<12}{label:<24}{np.median(r):>13.3f}{np.percentile(r, 10):>7.2f}{np.percentile(r, 90):>7.2f}"
+              f"{arm.joint_names[worst] + f' {per_joint[worst]:.3f}':>30}{100 * far:>9.0f}%{mc['unbounded'][name]:>10d}")  # fmt: skip
     for name in ("paper", "full"):
         print(f"   {name} median ratio per joint: " + " ".join(f"{x:.3f}" for x in np.median(mc["ratios"][name], axis=0)))
     print(f"   ({mc['seconds']:.1f} s)")
@@ -210,16 +209,16 @@ def main(argv=None) -> int:
     noise = SensorNoise.from_models()
     print(f"\n4. Method {method!r} on the simulated tasks (ADXL202 + robot encoders), error vs the full-information "
           f"bound at the true angles [deg]")  # fmt: skip
-    print(f"{'task':<16}{'mean RMS':>9}{'mean bound':>11}{'ratio':>7}{'worst joint ratio':>26}{'>3 bounds':>10}")
+    print(f"{'task':<16}{'mean RMS':>9}{'mean bound':>11}{'ratio':>7}{'err/bound RMS':>14}{'worst joint ratio':>26}{'>3 bounds':>10}")
     worst_task = (None, -1.0)
     for k, task in enumerate(TASKS):
         rec = simulate_session(arm, task=task, seed=k)
         q_ref = rec.reference_array(arm.joint_names)
         est = estimate(arm, rec, method=method)
-        bound = crlb_true = np.full(q_ref.shape, np.nan)
+        bound = np.full(q_ref.shape, np.nan)
         model = BoundModel(arm, noise, "full")
         for i in range(len(rec)):
-            crlb_true[i] = model.std(q_ref[i])
+            bound[i] = model.std(q_ref[i])
         rep = bound_report(est.q, q_ref, bound, arm.joint_names)
         e = np.abs(angle_error(est.q, q_ref))
         far = float(np.mean(np.any(e > 3.0 * bound, axis=1)))
@@ -227,10 +226,11 @@ def main(argv=None) -> int:
         wj = int(np.argmax(rep.ratio))
         if ratio > worst_task[1]:
             worst_task = (task, ratio)
-        print(f"{task:<16}{np.mean(rep.rms_deg):>9.3f}{np.mean(rep.bound_rms_deg):>11.3f}{ratio:>7.2f}"
+        print(f"{task:<16}{np.mean(rep.rms_deg):>9.3f}{np.mean(rep.bound_rms_deg):>11.3f}{ratio:>7.2f}{np.mean(rep.normalised_rms):>14.2f}"
               f"{arm.joint_names[wj] + f' {rep.ratio[wj]:.2f}':>26}{100 * far:>9.1f}%")  # fmt: skip
-    print(f"worst task: {worst_task[0]} (ratio {worst_task[1]:.2f}); ratio = mean joint RMS error / mean joint RMS bound")
-    _ = deg
+    print(f"worst task: {worst_task[0]} (ratio {worst_task[1]:.2f}); ratio = mean joint RMS error / mean joint RMS bound; "
+          "err/bound RMS = RMS over samples of error / per-sample bound, mean over joints; >3 bounds = share of samples "
+          "with some joint more than 3 bounds off")  # fmt: skip
     return 0
 
 

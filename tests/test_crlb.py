@@ -152,13 +152,16 @@ def test_monte_carlo_of_the_closed_form_and_gauss_newton_meet_the_bound(arm):
     np.testing.assert_allclose(sd / crlb(arm, q, NOISE, "full"), 1.0, atol=0.15)
 
 
-def test_full_information_never_worse_than_pose_alone(arm):
-    """Adding measurements adds information: the full bound is below the pose-only one, and
-    a larger accelerometer noise raises it."""
+def test_full_information_contains_the_papers(arm):
+    """At rest the elbow height is a linear function of the two axial readings (h = l_u G / |g|),
+    which the full information holds with the rest: the full bound is never above the paper's.
+    And a noisier accelerometer raises the full bound."""
     rng = np.random.default_rng(5)
-    qs = arm.random_configurations(5, rng, margin=0.2)
+    qs = arm.random_configurations(8, rng, margin=0.2)
+    full = crlb(arm, qs, NOISE, "full")
+    assert np.all(full <= crlb(arm, qs, NOISE, "paper") * (1 + 1e-9))
     noisy = SensorNoise(accel_std=10 * NOISE.accel_std, position_std=NOISE.position_std, orientation_std=NOISE.orientation_std)
-    assert np.all(crlb(arm, qs, noisy, "full") >= crlb(arm, qs, NOISE, "full") * (1 - 1e-9))
+    assert np.all(crlb(arm, qs, noisy, "full") >= full * (1 - 1e-9))
 
 
 def test_crlb_rejects_bad_input(arm):

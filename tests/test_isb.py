@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from urdf_variants import all_variants, left, whole_body
+from urdf_variants import all_variants, whole_body
 
 from armik_pin import ArmModel, ModelError, isb_angles
 
