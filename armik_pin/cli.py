@@ -635,6 +635,9 @@ def _cmd_observability(args) -> int:
               f"from the shoulder ({fa:.1f} and {fb:.1f} of the upper arm), {off * 100:.0f} cm off the axis: expected "
               f"error {deg(err):.3f} deg RMS over the task; the current sensors ({cur[0] * 100:.1f} and "
               f"{cur[1] * 100:.1f} cm): {deg(pm.current[info]):.3f} deg")  # fmt: skip
+        e = pm.error[info][np.isfinite(pm.error[info])]
+        print(f"  over the placements tried the expected error spans {deg(e.min()):.3f}-{deg(e.max()):.3f} deg"
+              + (" (the placement barely matters)" if e.max() < 1.05 * e.min() else ""))  # fmt: skip
     print(f"wrote {out / 'workspace.png'}, {out / 'task.png'}, {out / 'placement.png'}")
     return 0
 
