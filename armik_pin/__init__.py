@@ -10,10 +10,12 @@ from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    FunctionalFitError,
     InputError,
     JointNotFound,
     MethodNotFound,
     MissingSamplesWarning,
+    MocapWarning,
     ModelError,
     NoiseModelWarning,
     NotSRSError,
@@ -26,6 +28,7 @@ from .exceptions import (
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import BoundReport, ErrorReport, bound_report, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
@@ -44,6 +47,7 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
+from .trc import read_markers, read_trc, write_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,
@@ -74,9 +78,12 @@ __all__ = [
     "ArmikError",
     "BoundReport",
     "EKFEstimator",
+    "ElbowFit",
     "ErrorReport",
     "Estimate",
     "FrameNotFound",
+    "FunctionalFitError",
+    "HingeFit",
     "ISB_NAMES",
     "InputError",
     "IsbAngles",
@@ -89,6 +96,7 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "MocapImport",
+    "MocapWarning",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
@@ -125,6 +133,7 @@ __all__ = [
     "crlb",
     "error_report",
     "estimate",
+    "fit_hinge",
     "fit_score",
     "fit_sphere",
     "generate_urdf",
@@ -137,7 +146,9 @@ __all__ = [
     "off_axis_placements",
     "read_c3d",
     "read_estimate",
+    "read_markers",
     "read_recording",
+    "read_trc",
     "recording_from_trajectory",
     "simulate_motion",
     "simulate_session",
@@ -146,6 +157,7 @@ __all__ = [
     "validate_recording",
     "write_estimate",
     "write_recording",
+    "write_trc",
 ]
 
 #: Names imported on first use (they load CasADi).
