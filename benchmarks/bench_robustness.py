@@ -49,9 +49,11 @@ values are pooled over the samples of all sessions of the condition. The
 second table checks the ratios and targets of issue 11 per session.
 
 Run: ``python benchmarks/bench_robustness.py [--quick] [--methods analytic,kalman,...]``
-(the full default run of the four present methods takes about 10-15 minutes
-on two shared cores; ``--quick`` one seed of four tasks and 4 random sessions,
-about a minute).
+(the full default run of ``analytic``, ``kalman``, ``smoother`` and ``ekf``:
+292 sessions, 226 000 samples per method, about 5 minutes of CPU time; on
+two cores shared with several other jobs it took 27 minutes of wall time.
+``--quick``: one seed of four tasks and 4 random sessions, 40 sessions and
+33 000 samples per method, 42 s of CPU).
 """
 
 from __future__ import annotations
@@ -422,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     groups = [c.name for c in CONDITIONS] + (["random"] if n_random else [])
     bench = Bench(args.duration, args.duration_1k)
     fk_start = fk_us(bench.arm(0.0))
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     warm_up(bench, methods)
     samples = sum(
         len(sample_times(args.duration_1k if s.condition.rate >= 1000 else args.duration, s.condition.rate))
@@ -473,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
         every = [r for g in groups for r in results[m][g]]
         print(format_row("ALL", m, aggregate(every), fk))
     print_checks(methods, results, groups)
-    print(f"\n(total {elapsed:.0f} s, of which simulation {t_sim:.0f} s)")
+    cpu = time.process_time() - cpu_start
+    print(f"\n(total {elapsed:.0f} s wall, {cpu:.0f} s CPU of this process; simulation {t_sim:.0f} s wall)")
     return 0
 
 
