@@ -72,7 +72,17 @@ def _add_estimate(sub) -> None:
         "--pose-noise", choices=list(POSE_NOISE), default=None,
         help="hand-pose noise model the filters assume (kalman, smoother, ekf; default encoders)",
     )  # fmt: skip
-    p.add_argument("-o", "--output", default="-", help="output CSV ('-' for standard output)")
+    p.add_argument(
+        "-o", "--output", default="-",
+        help="output by extension: .csv ('-' for standard output), .npz (every array of the estimate), "
+        ".mot/.sto (OpenSim Storage, degrees), .trc (virtual anatomical markers, m)",
+    )  # fmt: skip
+    p.add_argument("--angles", choices=["joints", "isb"], default="joints",
+                   help="angles written to .csv/.mot/.sto: the model's joints or the ISB angles (Wu 2005); .npz gets both")  # fmt: skip
+    p.add_argument("--coordinates", default=None,
+                   help="coordinate map TOML (or a shipped name: mobl_arms) naming the OpenSim coordinates of .mot/.sto")  # fmt: skip
+    p.add_argument("--trc-axes", choices=["base", "opensim"], default="base",
+                   help=".trc marker axes: the model's base frame, or OpenSim's (x anterior, y up, z right)")  # fmt: skip
 
 
 def _parse_initial(text: str | None):
@@ -121,21 +131,78 @@ def _noise_options(method: str, noise: str | None, pose_noise: str | None) -> di
     return options
 
 
+def _write_estimate_output(est, arm, args) -> str:
+    """Write ``est`` to ``args.output`` in the format of its extension; returns a note for the summary."""
+    import numpy as np
+
+    from .io import ESTIMATE_FORMATS, write_estimate
+
+    out = args.output
+    suffix = ".csv" if out == "-" else Path(out).suffix.lower()
+    if suffix not in ESTIMATE_FORMATS:
+        raise ArmikError(f"-o {out}: unknown estimate format {suffix or '(no extension)'!r}; valid: {list(ESTIMATE_FORMATS)}")
+    if args.coordinates is not None and suffix not in (".mot", ".sto"):
+        raise ArmikError(f"--coordinates: only for .mot/.sto output, not {suffix}")
+    if args.with_std and suffix not in (".csv", ".npz"):
+        raise ArmikError(f"--with-std: only for .csv output (.npz always has std), not {suffix}")
+    if args.angles == "isb" and suffix == ".trc":
+        raise ArmikError("--angles: .trc holds marker positions, not angles")
+    if suffix == ".csv":
+        if args.angles == "isb":
+            from .io import write_isb_csv
+            from .isb import isb_angles
+
+            isb = isb_angles(arm, est.q)
+            write_isb_csv(est, isb, out)
+            return f", ISB angles (gimbal lock on {int(isb.gimbal_lock.sum())} samples)"
+        write_estimate(est, out, with_std=args.with_std)
+        return ""
+    if suffix == ".npz":
+        from .io import write_estimate_npz
+        from .isb import isb_angles
+
+        note = ""
+        try:
+            isb = isb_angles(arm, est.q)
+            est.extra["isb_angles"] = isb.angles
+            est.extra["isb_gimbal_lock"] = isb.gimbal_lock
+        except ArmikError as exc:  # e.g. the side of the arm cannot be told: the rest is still written
+            note = f"; no ISB angles ({exc})"
+        write_estimate_npz(est, out)
+        return note + f", arrays {['t', 'q', 'status', 'std'] if est.std is not None else ['t', 'q', 'status']} + extra {sorted(est.extra)}"
+    if suffix == ".trc":
+        from .io import write_estimate_trc
+        from .isb import VIRTUAL_MARKERS
+
+        write_estimate_trc(est, out, arm, axes=args.trc_axes)
+        return f", markers {list(VIRTUAL_MARKERS)} ({args.trc_axes} axes, m)"
+    from .coordinates import load_coordinate_map
+    from .io import write_estimate_storage
+
+    cmap = load_coordinate_map(args.coordinates) if args.coordinates is not None else None
+    if cmap is not None and cmap.angles == "joints":
+        cmap.check_sources(arm.joint_names)
+    write_estimate_storage(est, out, arm, angles=args.angles, coordinate_map=cmap)
+    missing = int(np.sum(~np.all(np.isfinite(est.q), axis=1)))
+    note = f", OpenSim Storage in degrees, columns {cmap.names if cmap else args.angles}"
+    return note + (f"; {missing} samples without an estimate written as nan" if missing else "")
+
+
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, validate_recording, write_estimate
+    from .io import read_recording, validate_recording
 
     options = _noise_options(args.method, args.noise, args.pose_noise)
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
     est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
-    write_estimate(est, args.output, with_std=args.with_std)
+    note = _write_estimate_output(est, arm, args)
     counts = est.status_counts()
     if args.output != "-":
-        print(f"wrote {args.output}: {len(est)} samples, method {est.method}, status {counts}")
+        print(f"wrote {args.output}: {len(est)} samples, method {est.method}, status {counts}{note}")
     else:
-        print(f"# {len(est)} samples, method {est.method}, status {counts}", file=sys.stderr)
+        print(f"# {len(est)} samples, method {est.method}, status {counts}{note}", file=sys.stderr)
     return 0
 
 
@@ -191,8 +258,15 @@ def _add_import_c3d(sub) -> None:
         "import-c3d",
         help="optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers",
     )
-    p.add_argument("c3d", help="C3D file (markers; units from POINT:UNITS)")
-    p.add_argument("--markers", required=True, help="marker map TOML, or the name of a shipped map (pyomeca_right_arm)")
+    p.add_argument("c3d", help="marker file: C3D (units from POINT:UNITS) or OpenSim TRC (.trc)")
+    p.add_argument(
+        "--markers", required=True,
+        help="marker map TOML, or the name of a shipped map (pyomeca_right_arm, bioptim_exo_right_arm, "
+        "plugin_gait_upper_limb, chair_hand_cluster)",
+    )
+    p.add_argument("--static", default=None, help="static trial (C3D/TRC) calibrating a hand cluster ([hand] cluster)")
+    p.add_argument("--frames", default=None, metavar="A:B", help="cut the trial to frames A:B (0-based, B exclusive)")
+    p.add_argument("--side", choices=["right", "left"], default=None, help="override the marker map's side")
     p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
     p.add_argument("--urdf-out", default=None, help="write the subject URDF here")
     p.add_argument(
@@ -218,6 +292,11 @@ def _cmd_import_c3d(args) -> int:
     from .noise import ACCELEROMETER_NOISE
 
     noise = None if args.noise == "none" else ACCELEROMETER_NOISE[args.noise]
+    frames = None
+    if args.frames is not None:
+        from .trc import parse_frames
+
+        frames = parse_frames(args.frames)
     result = import_c3d(
         args.c3d,
         args.markers,
@@ -226,6 +305,9 @@ def _cmd_import_c3d(args) -> int:
         noise=noise,
         seed=args.seed,
         cutoff=CUTOFF_HZ if args.cutoff is None else args.cutoff,
+        static=args.static,
+        frames=frames,
+        side=args.side,
     )
     write_recording(result.recording, args.output)
     urdf_out = args.urdf_out
@@ -258,7 +340,10 @@ PUBLISHED_MEAN_JOINT_RMS_DEG = 3.5
 
 
 def _add_validate(sub) -> None:
-    p = sub.add_parser("validate", help="per-joint RMS [deg] and elbow RMS [cm] of each method against ref_ columns")
+    p = sub.add_parser(
+        "validate",
+        help="per-joint RMS [deg], elbow RMS [cm], segment orientation and hand-pose errors of each method against ref_ columns",
+    )
     p.add_argument("recording", help="recording with ref_<joint> columns (.csv or .npz)")
     p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
     p.add_argument("--setup", default=None, help="setup TOML (the subject model); default: the shipped arm")
@@ -290,7 +375,7 @@ def _cmd_validate(args) -> int:
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
-    reports, times, statuses = {}, {}, {}
+    reports, times, statuses, ests = {}, {}, {}, {}
     for m in methods:
         # Presets go to the methods that use them (the others take none).
         keys = NOISE_MODEL_OPTIONS.get(m, ())
@@ -300,8 +385,9 @@ def _cmd_validate(args) -> int:
         t0 = time.perf_counter()
         est = estimate(arm, rec, method=m, **options)
         times[m] = time.perf_counter() - t0
-        reports[m] = error_report(est.q, q_ref, arm)
+        reports[m] = error_report(est.q, q_ref, arm, hand_pose=rec)
         statuses[m] = est.status_counts()
+        ests[m] = est
     width = max(12, *(len(m) + 2 for m in methods))
     label = max(len("elbow position RMS [cm]"), *(len(j) for j in arm.joint_names)) + 2
     print(f"{rec.source}: {len(rec)} samples; RMS error of each method against the ref_ columns")
@@ -310,15 +396,83 @@ def _cmd_validate(args) -> int:
         print(f"{j:<{label}}" + "".join(f"{reports[m].rms_deg[i]:>{width}.2f}" for m in methods))
     print(f"{'mean joint RMS [deg]':<{label}}" + "".join(f"{reports[m].mean_rms_deg:>{width}.2f}" for m in methods))
     print(f"{'elbow position RMS [cm]':<{label}}" + "".join(f"{reports[m].elbow_rms_cm:>{width}.2f}" for m in methods))
+    print(f"{'samples >20 deg off [%]':<{label}}"
+          + "".join(f"{100.0 * reports[m].far_off_fraction:>{width}.2f}" for m in methods))  # fmt: skip
+    print("segment orientation error, geodesic (independent of the Euler decomposition)")
+    for seg, name in (("upper_arm", "upper arm"), ("forearm", "forearm"), ("hand", "hand")):
+        for stat in ("rms", "max"):
+            row = f"{name} {stat} [deg]"
+            print(f"{row:<{label}}" + "".join(f"{getattr(reports[m].orientation_deg[seg], stat):>{width}.2f}" for m in methods))
+    print("hand-pose residual: forward kinematics of the estimate vs the measured hand pose")
+    for attr, unit in (("hand_residual_mm", "mm"), ("hand_residual_deg", "deg")):
+        for stat in ("rms", "max"):
+            row = f"residual {stat} [{unit}]"
+            print(f"{row:<{label}}" + "".join(f"{getattr(getattr(reports[m], attr), stat):>{width}.2f}" for m in methods))
     print(f"{'samples used':<{label}}" + "".join(f"{reports[m].n_used:>{width}d}" for m in methods))
     print(f"{'time [s]':<{label}}" + "".join(f"{times[m]:>{width}.2f}" for m in methods))
     for m in methods:
         print(f"status {m}: {statuses[m]}")
+    _print_bounds(arm, q_ref, ests, args, label, width)
     print(
         f"published (one accelerometer, end-effector robot): about {PUBLISHED_MEAN_JOINT_RMS_DEG} deg mean joint RMS, "
         f"about {PUBLISHED_ELBOW_RMS_CM} cm elbow RMS"
     )
     return 0
+
+
+def _method_information(method: str) -> str:
+    """Information set of :func:`armik_pin.crlb` matching what a method measures."""
+    import importlib
+
+    from .estimate import FILTER_BOUNDS, METHODS
+
+    module = importlib.import_module(METHODS[method])
+    info = getattr(module, "BOUND_INFORMATION", FILTER_BOUNDS.get(method))
+    if info is None:
+        # the closed form and its refinement see the hand pose and the elbow height
+        info = "paper" if method in ("analytic", "refined") else "full"
+    return info
+
+
+def _print_bounds(arm, q_ref, ests: dict, args, label: int, width: int) -> None:
+    """Per-joint Cramér–Rao bound at the reference angles beside each method's error (``validate``)."""
+    import numpy as np
+
+    from .crlb import crlb_along
+    from .metrics import bound_report
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .solvers.kalman import SensorNoise
+
+    noise = SensorNoise.from_models(
+        ACCELEROMETER_NOISE[args.noise] if args.noise else None, POSE_NOISE[args.pose_noise] if args.pose_noise else None
+    )
+    bounds = {info: crlb_along(arm, q_ref, noise, info) for info in ("paper", "full")}
+    print(
+        f"Cramer-Rao bound at the reference angles (per sample; noise {args.noise or 'adxl202'} / "
+        f"{args.pose_noise or 'encoders'}): median [deg]; paper = hand pose + elbow height, full = + all accelerometer axes"
+    )
+    print(f"{'joint':<{label}}" + "".join(f"{m:>{width}}" for m in ests) + f"{'bound paper':>{width}}{'bound full':>{width}}")
+    med = {k: np.degrees(np.nanmedian(b, axis=0)) for k, b in bounds.items()}
+    rms = {m: np.degrees(np.sqrt(np.nanmean(np.square(_wrapped(e.q, q_ref)), axis=0))) for m, e in ests.items()}
+    for i, j in enumerate(arm.joint_names):
+        print(f"{j:<{label}}" + "".join(f"{rms[m][i]:>{width}.3f}" for m in ests)
+              + f"{med['paper'][i]:>{width}.3f}{med['full'][i]:>{width}.3f}")  # fmt: skip
+    ratios, infos = [], []
+    for m, e in ests.items():
+        info = _method_information(m)
+        rep = bound_report(e.q, q_ref, bounds[info], arm.joint_names)
+        ratios.append(float(np.mean(rep.normalised_rms)))
+        infos.append(info)
+    print(f"{'error / bound (RMS)':<{label}}" + "".join(f"{r:>{width}.2f}" for r in ratios))
+    print(f"{'  against the bound':<{label}}" + "".join(f"{i:>{width}}" for i in infos))
+    print("  (RMS over samples and mean over joints of error / per-sample bound; 1 = an efficient per-sample "
+          "estimator, below 1 = a motion prior adds information)")  # fmt: skip
+
+
+def _wrapped(q, q_ref):
+    from .metrics import angle_error
+
+    return angle_error(q, q_ref)
 
 
 # ----------------------------------------------------------------------- view
@@ -431,6 +585,93 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+# -------------------------------------------------------------- observability
+def _add_observability(sub) -> None:
+    from .motions import TASKS
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p = sub.add_parser(
+        "observability",
+        help="will a set-up work? Cramer-Rao bound over the workspace, a task and sensor placements (figures)",
+    )
+    p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
+    p.add_argument("--task", choices=list(TASKS), default="reach_forward", help="task of the trajectory and placement maps")
+    p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise (default adxl202)")
+    p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise (default encoders)")
+    p.add_argument("--samples", type=int, default=20000, help="random configurations of the workspace map (default 20000)")
+    p.add_argument("--fractions", default=None,
+                   help="sensor distances of the placement map, fractions of the upper arm (default 0.1,0.2,...,0.9)")  # fmt: skip
+    p.add_argument("--offsets", default=None, help="off-axis mounts of the placement map [cm] (default 0,2,4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the configurations and of the task (default 0)")
+    p.add_argument("-o", "--output", required=True, help="report folder (created)")
+
+
+def _float_list(text: str, flag: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ArmikError(f"{flag} {text!r}: expected comma-separated numbers") from None
+
+
+def _cmd_observability(args) -> int:
+    import math
+
+    import numpy as np
+
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .observability import placement_map, task_bounds, workspace_map
+    from .solvers.kalman import SensorNoise
+    from .viz.observability import placement_figure, task_figure, workspace_figure
+    from .viz.plots import save_figure
+
+    if args.seed < 0:
+        raise ArmikError(f"--seed {args.seed}: must be a non-negative integer")
+    if args.samples < 100:
+        raise ArmikError(f"--samples {args.samples}: at least 100 configurations")
+    arm = _load_arm(args.setup)
+    noise = SensorNoise.from_models(ACCELEROMETER_NOISE[args.noise], POSE_NOISE[args.pose_noise])
+    out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ArmikError(f"-o {args.output}: cannot create the folder ({exc})") from None
+    deg = math.degrees
+    print(f"noise per axis: accelerometers {noise.accel_std:.4g} m/s^2, hand position {noise.position_std * 1e3:.3g} mm, "
+          f"orientation {deg(noise.orientation_std):.3g} deg ({args.noise} / {args.pose_noise})")  # fmt: skip
+    ws = workspace_map(arm, noise, n=args.samples, seed=args.seed)
+    save_figure(workspace_figure(ws), out / "workspace.png")
+    for info in ("paper", "full"):
+        vals = np.concatenate([ws.median_std[info][p].ravel() for p in ws.planes])
+        vals = vals[np.isfinite(vals)]
+        if vals.size:
+            print(f"workspace, {info}: swivel bound median {deg(np.median(vals)):.3f} deg over the bins, "
+                  f"90th percentile {deg(np.percentile(vals, 90)):.3f} deg")  # fmt: skip
+    tb = task_bounds(arm, noise, args.task, seed=args.seed)
+    save_figure(task_figure(tb, arm.joint_names), out / "task.png")
+    for info in ("paper", "full"):
+        med = np.degrees(np.median(tb.bound[info], axis=0))
+        print(f"task {args.task}, {info}: median bound per joint [deg] " + " ".join(f"{x:.3f}" for x in med))
+    from .observability import PLACEMENT_FRACTIONS, PLACEMENT_OFFSETS
+
+    fractions = _float_list(args.fractions, "--fractions") if args.fractions else PLACEMENT_FRACTIONS
+    offsets = [x / 100.0 for x in _float_list(args.offsets, "--offsets")] if args.offsets else PLACEMENT_OFFSETS
+    pm = placement_map(arm, noise, args.task, seed=args.seed, fractions=fractions, offsets=offsets)
+    save_figure(placement_figure(pm), out / "placement.png")
+    lu = arm.upper_arm_length
+    cur = [a.distance for a in arm.accelerometers]
+    for info, label in (("paper", "closed form / kalman / smoother"), ("full", "ekf (all accelerometer axes)")):
+        fa, fb, off, err = pm.best[info]
+        print(f"recommended placement for {label}: sensor A {fa * lu * 100:.1f} cm and sensor B {fb * lu * 100:.1f} cm "
+              f"from the shoulder ({fa:.1f} and {fb:.1f} of the upper arm), {off * 100:.0f} cm off the axis: expected "
+              f"error {deg(err):.3f} deg RMS over the task; the current sensors ({cur[0] * 100:.1f} and "
+              f"{cur[1] * 100:.1f} cm): {deg(pm.current[info]):.3f} deg")  # fmt: skip
+        e = pm.error[info][np.isfinite(pm.error[info])]
+        print(f"  over the placements tried the expected error spans {deg(e.min()):.3f}-{deg(e.max()):.3f} deg"
+              + (" (the placement barely matters)" if e.max() < 1.05 * e.min() else ""))  # fmt: skip
+    print(f"wrote {out / 'workspace.png'}, {out / 'task.png'}, {out / 'placement.png'}")
+    return 0
+
+
 # ----------------------------------------------------------------------- demo
 def _add_demo(sub) -> None:
     from .report import DEFAULT_DEMO_DIR
@@ -464,6 +705,7 @@ _COMMANDS = [
     ("validate", _add_validate, _cmd_validate),
     ("view", _add_view, _cmd_view),
     ("plot", _add_plot, _cmd_plot),
+    ("observability", _add_observability, _cmd_observability),
     ("demo", _add_demo, _cmd_demo),
 ]
 
