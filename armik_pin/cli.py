@@ -81,8 +81,17 @@ def _add_estimate(sub) -> None:
                    help="angles written to .csv/.mot/.sto: the model's joints or the ISB angles (Wu 2005); .npz gets both")  # fmt: skip
     p.add_argument("--coordinates", default=None,
                    help="coordinate map TOML (or a shipped name: mobl_arms) naming the OpenSim coordinates of .mot/.sto")  # fmt: skip
+    _add_anatomy_options(p)
     p.add_argument("--trc-axes", choices=["base", "opensim"], default="base",
                    help=".trc marker axes: the model's base frame, or OpenSim's (x anterior, y up, z right)")  # fmt: skip
+
+
+def _add_anatomy_options(p) -> None:
+    p.add_argument("--thorax", default=None,
+                   help="thorax frame of the model (x forward, y left, z up) for ISB angles, markers and planes; "
+                   "default: the base frame, made upright")  # fmt: skip
+    p.add_argument("--side", choices=["right", "left"], default=None,
+                   help="arm side (default: from the shoulder's side of the thorax)")  # fmt: skip
 
 
 def _parse_initial(text: str | None):
@@ -152,7 +161,7 @@ def _write_estimate_output(est, arm, args) -> str:
             from .io import write_isb_csv
             from .isb import isb_angles
 
-            isb = isb_angles(arm, est.q)
+            isb = isb_angles(arm, est.q, thorax=args.thorax, side=args.side)
             write_isb_csv(est, isb, out)
             return f", ISB angles (gimbal lock on {int(isb.gimbal_lock.sum())} samples)"
         write_estimate(est, out, with_std=args.with_std)
@@ -163,7 +172,7 @@ def _write_estimate_output(est, arm, args) -> str:
 
         note = ""
         try:
-            isb = isb_angles(arm, est.q)
+            isb = isb_angles(arm, est.q, thorax=args.thorax, side=args.side)
             est.extra["isb_angles"] = isb.angles
             est.extra["isb_gimbal_lock"] = isb.gimbal_lock
         except ArmikError as exc:  # e.g. the side of the arm cannot be told: the rest is still written
@@ -174,7 +183,7 @@ def _write_estimate_output(est, arm, args) -> str:
         from .io import write_estimate_trc
         from .isb import VIRTUAL_MARKERS
 
-        write_estimate_trc(est, out, arm, axes=args.trc_axes)
+        write_estimate_trc(est, out, arm, axes=args.trc_axes, thorax=args.thorax, side=args.side)
         return f", markers {list(VIRTUAL_MARKERS)} ({args.trc_axes} axes, m)"
     from .coordinates import load_coordinate_map
     from .io import write_estimate_storage
@@ -182,7 +191,7 @@ def _write_estimate_output(est, arm, args) -> str:
     cmap = load_coordinate_map(args.coordinates) if args.coordinates is not None else None
     if cmap is not None and cmap.angles == "joints":
         cmap.check_sources(arm.joint_names)
-    write_estimate_storage(est, out, arm, angles=args.angles, coordinate_map=cmap)
+    write_estimate_storage(est, out, arm, angles=args.angles, coordinate_map=cmap, thorax=args.thorax, side=args.side)
     missing = int(np.sum(~np.all(np.isfinite(est.q), axis=1)))
     note = f", OpenSim Storage in degrees, columns {cmap.names if cmap else args.angles}"
     return note + (f"; {missing} samples without an estimate written as nan" if missing else "")
@@ -598,6 +607,7 @@ def _add_observability(sub) -> None:
     p.add_argument("--task", choices=list(TASKS), default="reach_forward", help="task of the trajectory and placement maps")
     p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise (default adxl202)")
     p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise (default encoders)")
+    _add_anatomy_options(p)
     p.add_argument("--samples", type=int, default=20000, help="random configurations of the workspace map (default 20000)")
     p.add_argument("--fractions", default=None,
                    help="sensor distances of the placement map, fractions of the upper arm (default 0.1,0.2,...,0.9)")  # fmt: skip
@@ -638,7 +648,7 @@ def _cmd_observability(args) -> int:
     deg = math.degrees
     print(f"noise per axis: accelerometers {noise.accel_std:.4g} m/s^2, hand position {noise.position_std * 1e3:.3g} mm, "
           f"orientation {deg(noise.orientation_std):.3g} deg ({args.noise} / {args.pose_noise})")  # fmt: skip
-    ws = workspace_map(arm, noise, n=args.samples, seed=args.seed)
+    ws = workspace_map(arm, noise, n=args.samples, seed=args.seed, thorax=args.thorax)
     save_figure(workspace_figure(ws), out / "workspace.png")
     for info in ("paper", "full"):
         vals = np.concatenate([ws.median_std[info][p].ravel() for p in ws.planes])
@@ -655,7 +665,8 @@ def _cmd_observability(args) -> int:
 
     fractions = _float_list(args.fractions, "--fractions") if args.fractions else PLACEMENT_FRACTIONS
     offsets = [x / 100.0 for x in _float_list(args.offsets, "--offsets")] if args.offsets else PLACEMENT_OFFSETS
-    pm = placement_map(arm, noise, args.task, seed=args.seed, fractions=fractions, offsets=offsets)
+    pm = placement_map(arm, noise, args.task, seed=args.seed, fractions=fractions, offsets=offsets,
+                       thorax=args.thorax, side=args.side)  # fmt: skip
     save_figure(placement_figure(pm), out / "placement.png")
     lu = arm.upper_arm_length
     cur = [a.distance for a in arm.accelerometers]

@@ -679,7 +679,9 @@ def write_storage(
             out.close()
 
 
-def estimate_angle_table(est, arm=None, angles: str = "joints", coordinate_map=None) -> tuple[list[str], np.ndarray]:
+def estimate_angle_table(
+    est, arm=None, angles: str = "joints", coordinate_map=None, thorax=None, side: str | None = None
+) -> tuple[list[str], np.ndarray]:
     """Columns of an estimate for OpenSim: names and values [deg].
 
     Args:
@@ -689,6 +691,8 @@ def estimate_angle_table(est, arm=None, angles: str = "joints", coordinate_map=N
             (:func:`armik_pin.isb_angles` of them); ignored with a map.
         coordinate_map: A :class:`~armik_pin.coordinates.CoordinateMap`: its
             OpenSim coordinates from its angle set, instead.
+        thorax: Thorax frame of the ISB angles (see :func:`armik_pin.isb_angles`).
+        side: ``"right"``/``"left"`` for the ISB angles (``None``: inferred).
 
     Returns:
         ``(names, values)``: column names and values [deg], shape (N, columns).
@@ -703,7 +707,7 @@ def estimate_angle_table(est, arm=None, angles: str = "joints", coordinate_map=N
             raise InputError("ISB angles need the arm model (arm=...)")
         from .isb import ISB_NAMES, isb_angles
 
-        names, rad = list(ISB_NAMES), isb_angles(arm, est.q).angles
+        names, rad = list(ISB_NAMES), isb_angles(arm, est.q, thorax=thorax, side=side).angles
     else:
         names, rad = list(est.joint_names), np.asarray(est.q, dtype=float)
     if coordinate_map is None:
@@ -711,7 +715,9 @@ def estimate_angle_table(est, arm=None, angles: str = "joints", coordinate_map=N
     return coordinate_map.names, coordinate_map.apply(names, rad)
 
 
-def write_estimate_storage(est, path: str | Path, arm=None, angles: str = "joints", coordinate_map=None) -> None:
+def write_estimate_storage(
+    est, path: str | Path, arm=None, angles: str = "joints", coordinate_map=None, thorax=None, side: str | None = None
+) -> None:
     """Write an estimate as an OpenSim Storage file (``.mot`` or ``.sto``), angles in degrees.
 
     Args:
@@ -720,8 +726,10 @@ def write_estimate_storage(est, path: str | Path, arm=None, angles: str = "joint
         arm: The arm model (for ISB angles).
         angles: ``"joints"`` or ``"isb"`` (see :func:`estimate_angle_table`).
         coordinate_map: Optional :class:`~armik_pin.coordinates.CoordinateMap`.
+        thorax: Thorax frame of the ISB angles (see :func:`armik_pin.isb_angles`).
+        side: ``"right"``/``"left"`` for the ISB angles (``None``: inferred).
     """
-    names, values = estimate_angle_table(est, arm, angles, coordinate_map)
+    names, values = estimate_angle_table(est, arm, angles, coordinate_map, thorax, side)
     label = f"armik-pin {est.method}" + (f" -> {coordinate_map.model}" if coordinate_map is not None and coordinate_map.model else "")
     write_storage(path, est.t, names, values, name=label, in_degrees=True)
 
@@ -780,7 +788,7 @@ def write_trc(path: str | Path, t, markers: dict, rate: float | None = None, uni
             out.close()
 
 
-def write_estimate_trc(est, path: str | Path, arm, axes: str = "base") -> None:
+def write_estimate_trc(est, path: str | Path, arm, axes: str = "base", thorax=None, side: str | None = None) -> None:
     """Write the estimate's virtual anatomical markers (:func:`armik_pin.isb.virtual_markers`) as TRC [m].
 
     Args:
@@ -790,10 +798,12 @@ def write_estimate_trc(est, path: str | Path, arm, axes: str = "base") -> None:
         axes: ``"base"`` (the model's base frame) or ``"opensim"`` (the ISB
             thorax axes — x anterior, y up, z right — OpenSim's ground
             convention, from the base origin).
+        thorax: Thorax frame (see :func:`armik_pin.isb_angles`).
+        side: ``"right"``/``"left"`` (``None``: inferred).
     """
     from .isb import virtual_markers
 
-    write_trc(path, est.t, virtual_markers(arm, est.q, axes=axes), units="m")
+    write_trc(path, est.t, virtual_markers(arm, est.q, thorax=thorax, side=side, axes=axes), units="m")
 
 
 def write_isb_csv(est, isb, path: str | Path) -> None:

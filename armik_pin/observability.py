@@ -143,7 +143,9 @@ class WorkspaceMap:
     n_samples: int
 
 
-def workspace_map(arm: ArmModel, noise=None, n: int = 20000, seed: int = 0, bins: int = 16, slab: float = SLAB) -> WorkspaceMap:
+def workspace_map(
+    arm: ArmModel, noise=None, n: int = 20000, seed: int = 0, bins: int = 16, slab: float = SLAB, thorax=None
+) -> WorkspaceMap:
     """The swivel bound over the workspace (see the module doc).
 
     Args:
@@ -153,12 +155,14 @@ def workspace_map(arm: ArmModel, noise=None, n: int = 20000, seed: int = 0, bins
         seed: Seed.
         bins: Bins per axis.
         slab: Half-thickness [m] of each plane's slab.
+        thorax: Thorax frame giving the planes (see :func:`armik_pin.isb_angles`;
+            ``None``: the base frame's x made horizontal is anterior).
     """
     from .isb import thorax_rotation
 
     if n < 1 or bins < 2 or not slab > 0:
         raise InputError(f"n >= 1, bins >= 2 and slab > 0 expected, got n={n}, bins={bins}, slab={slab}")
-    rt, _ = thorax_rotation(arm)
+    rt, _ = thorax_rotation(arm, thorax)
     models = {info: BoundModel(arm, noise, info) for info in ("paper", "full")}
     qs = arm.random_configurations(n, np.random.default_rng(seed))
     data = arm.model.createData()
@@ -265,14 +269,19 @@ class PlacementMap:
     notes: list[str] = field(default_factory=list)
 
 
-def _placements(arm: ArmModel, fa: float, fb: float, offset: float) -> list[AccelerometerPlacement]:
+def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None, side=None) -> list[AccelerometerPlacement]:
     """Sensors A and B at fractions ``fa``, ``fb`` of the upper arm, ``offset`` [m] lateral of its axis,
     oriented as the arm's sensor A."""
     from .isb import IsbModel
     from .simulate import link_of
 
     mid = np.clip(0.5 * (arm.lower + arm.upper), arm.lower, arm.upper)
-    isb = IsbModel(arm, side=None) if _side_known(arm) else IsbModel(arm, side="right")
+    from .exceptions import ModelError
+
+    try:
+        isb = IsbModel(arm, thorax, side)
+    except ModelError:  # the side cannot be told: "lateral" is then the thorax's right
+        isb = IsbModel(arm, thorax, "right")
     h, _, _ = isb.rotations(mid)
     lateral = isb.to_thorax.T @ h[:, 2]
     data = arm.forward(mid)
@@ -286,13 +295,6 @@ def _placements(arm: ArmModel, fa: float, fb: float, offset: float) -> list[Acce
         p = o_link.actInv(s + f * (e - s) + offset * lateral)
         out.append(AccelerometerPlacement(name, link.name, tuple(float(x) for x in p), rpy))
     return out
-
-
-def _side_known(arm: ArmModel) -> bool:
-    from .isb import SIDE_DISTANCE, thorax_rotation
-
-    rt, origin = thorax_rotation(arm)
-    return abs(float((arm.shoulder_position - origin) @ rt[:, 2])) >= SIDE_DISTANCE
 
 
 def _expected_errors(arm: ArmModel, noise, traj, stride: int) -> dict[str, float]:
@@ -328,6 +330,8 @@ def placement_map(
     offsets: npt.ArrayLike = PLACEMENT_OFFSETS,
     rate: float = 50.0,
     samples: int = 40,
+    thorax=None,
+    side: str | None = None,
 ) -> PlacementMap:
     """Expected error over a task for each sensor placement (see the module doc).
 
@@ -341,6 +345,8 @@ def placement_map(
         rate: Sampling rate [Hz] of the simulated task.
         samples: About how many samples of the task the covariance and bound are evaluated at
             (evenly spaced; the bias uses every sample).
+        thorax: Thorax frame for the lateral direction (see :func:`armik_pin.isb_angles`).
+        side: ``"right"``/``"left"`` (``None``: inferred, else the thorax's right).
     """
     from .motions import task_trajectory
 
@@ -358,7 +364,7 @@ def placement_map(
             for j, fb in enumerate(fr):
                 if fa >= fb:
                     continue
-                candidate = arm.with_accelerometers(_placements(arm, float(fa), float(fb), float(d)))
+                candidate = arm.with_accelerometers(_placements(arm, float(fa), float(fb), float(d), thorax, side))
                 for info, value in _expected_errors(candidate, noise, traj, stride).items():
                     err[info][o, i, j] = value
     best = {}

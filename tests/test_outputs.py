@@ -237,3 +237,29 @@ def test_coordinate_map_errors(arm, tmp_path):
     np.testing.assert_allclose(cmap.apply(arm.joint_names, q), [[-math.degrees(1.0) + 5.0]])
     with pytest.raises(SetupError, match=r"does not exist \(shipped maps: \[.mobl_arms.\]\)"):
         load_coordinate_map("nope")
+
+
+def test_mot_isb_with_a_thorax_frame_of_another_urdf(arm, tmp_path):
+    """The combined variant (y up, rerooted, unaligned joints, hand moved): with --thorax thorax the
+    ISB columns equal the shipped arm's at the same angles."""
+    from urdf_variants import combined
+
+    from armik_pin.simulate import recording_from_trajectory
+
+    variant = combined(tmp_path)
+    other = ArmModel.from_urdf(variant.path, **variant.kwargs)
+    q = 0.5 * (arm.lower + arm.upper) + 0.2 * np.sin(np.outer(np.arange(50) * 0.02, [1.1, 1.7, 1.3, 0.9, 2.3, 1.9, 1.5]))
+    rec = recording_from_trajectory(other, np.arange(50) * 0.01, q)
+    write_recording(rec, tmp_path / "c.csv")
+    g = [float(x) for x in other.gravity]
+    (tmp_path / "c.toml").write_text(
+        f'[model]\nurdf = "{variant.path.name}"\nhand_frame = "hand"\ngravity = [{g[0]!r}, {g[1]!r}, {g[2]!r}]\n'
+        '\n[[accelerometer]]\nframe = "acc_a"\n\n[[accelerometer]]\nframe = "acc_b"\n'
+    )
+    init = ",".join(repr(float(x)) for x in q[0])
+    args = ["estimate", str(tmp_path / "c.csv"), "--setup", str(tmp_path / "c.toml"), "--initial", init,
+            "--angles", "isb", "-o", str(tmp_path / "c.mot")]  # fmt: skip
+    assert main(args + ["--thorax", "thorax"]) == 0
+    _, _, labels, data = parse_storage((tmp_path / "c.mot").read_text())
+    np.testing.assert_allclose(data[:, 1:], np.degrees(isb_angles(arm, q).angles), atol=1e-6)
+    assert main(args + ["--thorax", "no_such_frame"]) == 2
