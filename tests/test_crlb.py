@@ -176,15 +176,21 @@ def test_crlb_rejects_bad_input(arm):
 
 
 def test_filters_carry_the_bound(arm):
+    """kalman and smoother: the paper bound at their own estimate; ekf: the full bound."""
+    import warnings
+
     from armik_pin import simulate_session
 
-    rec = simulate_session(arm, task="reach_forward", seed=2)
-    est = estimate(arm, rec, method="ekf")
+    rec = simulate_session(arm, task="reach_forward", duration=2.0, seed=2)
     q_ref = rec.reference_array(arm.joint_names)
-    b = est.extra["crlb"]
-    assert b.shape == (len(rec), 7)
-    expected = crlb(arm, est.q[10], SensorNoise.from_models(), "full")
-    np.testing.assert_allclose(b[10], expected, rtol=1e-12)
-    rep = bound_report(est.q, q_ref, b, arm.joint_names)
-    assert rep.n_used == len(rec) and np.all(rep.bound_rms_deg > 0)
+    for method, information in (("kalman", "paper"), ("smoother", "paper"), ("ekf", "full")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the EKF's start-up transient on a 2 s session; not what is tested
+            est = estimate(arm, rec, method=method)
+        b = est.extra["crlb"]
+        assert b.shape == (len(rec), 7) and est.timing["crlb"] > 0
+        expected = crlb(arm, est.q[10], SensorNoise.from_models(), information)
+        np.testing.assert_allclose(b[10], expected, rtol=1e-12)
+        rep = bound_report(est.q, q_ref, b, arm.joint_names)
+        assert rep.n_used == len(rec) and np.all(rep.bound_rms_deg > 0)
     assert "crlb" not in estimate(arm, rec, method="analytic").extra

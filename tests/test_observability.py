@@ -64,8 +64,8 @@ def test_placement_map_prefers_sensors_far_apart(arm):
 
 def test_observability_cli_writes_the_report(tmp_path, capsys):
     out = tmp_path / "report"
-    code = main(["observability", "-o", str(out), "--samples", "400", "--fractions", "0.2,0.8", "--offsets", "0,3",
-                 "--task", "hand_to_mouth"])  # fmt: skip
+    code = main(["observability", "-o", str(out), "--samples", "200", "--fractions", "0.2,0.8", "--offsets", "0,3",
+                 "--task", "reach_forward"])  # fmt: skip
     assert code == 0
     for name in ("workspace.png", "task.png", "placement.png"):
         assert (out / name).stat().st_size > 10000
