@@ -21,8 +21,8 @@ arbitrary, and a reference that flips between them jumps by half a turn.
   the first and third ranges stays narrower than
   ``180° − DECOMPOSITION_MARGIN_DEG``, or the middle one stays
   ``DECOMPOSITION_MARGIN_DEG / 2`` away from ±90°. The elbow's lower limit
-  stays above ``−DECOMPOSITION_MARGIN_DEG / 2`` (a negative flexion fits
-  the other elbow bend too). Samples left outside are counted.
+  stays above :data:`ELBOW_LOWEST_DEG` (a negative flexion fits the other
+  elbow bend too). Samples left outside are counted.
 
 Angles in radians inside, limits in degrees (as in
 :class:`armik_pin.anthropometry.ArmParameters`).
@@ -40,9 +40,12 @@ from .c3d import gap_runs
 from .exceptions import InputError
 
 #: Margin [deg] kept from a range where two decompositions both fit.
-DECOMPOSITION_MARGIN_DEG = 10.0
-#: No joint range reaches this width [deg] (a full turn less two margins).
-MAX_RANGE_DEG = 360.0 - 2.0 * DECOMPOSITION_MARGIN_DEG
+DECOMPOSITION_MARGIN_DEG = 5.0
+#: No joint range reaches this width [deg] (a full turn less 10 deg at each end).
+MAX_RANGE_DEG = 340.0
+#: The elbow's lower limit is never widened below this [deg] (with a
+#: negative flexion range both elbow bends fit the smaller flexions).
+ELBOW_LOWEST_DEG = -5.0
 #: Weight of a sample's limit violation [1/rad] against a squared jump
 #: [rad²] in the decomposition choice: a half-turn flip of two angles costs
 #: about 2π², so a decomposition is left only when the other stays inside
@@ -257,8 +260,8 @@ def widen_limits(
         if want[1] - want[0] >= MAX_RANGE_DEG:
             new = _window(x, MAX_RANGE_DEG - 1.0, (a, b), want)
             why = f"kept under {MAX_RANGE_DEG:g} deg (a full turn less the margin)"
-        if i == 3 and new[0] < min(a, -m / 2):
-            new = (min(a, -m / 2), new[1])
+        if i == 3 and new[0] < min(a, ELBOW_LOWEST_DEG):
+            new = (min(a, ELBOW_LOWEST_DEG), new[1])
             why = f"lower limit kept at {new[0]:g} deg (a negative flexion fits the other elbow bend too)"
         out[name] = LimitChange((a, b), new, want, 0, why)
     for g in groups:
@@ -271,7 +274,7 @@ def widen_limits(
         for pos, k in enumerate(gn):
             ch = out[k]
             if pos in (0, 2):
-                width = 180.0 - m - 1.0
+                width = 180.0 - m
                 if ch.old[1] - ch.old[0] > width:
                     continue
                 new = _window(data[k], width, ch.old, ch.new)
@@ -309,6 +312,7 @@ def widen_limits(
 
 __all__ = [
     "DECOMPOSITION_MARGIN_DEG",
+    "ELBOW_LOWEST_DEG",
     "MAX_RANGE_DEG",
     "DecompositionChoice",
     "LimitChange",

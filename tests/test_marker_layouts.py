@@ -581,7 +581,7 @@ def test_widening_warns_reports_and_is_capped(sim_arm, tmp_path):
     assert np.max(np.abs(res.recording.reference_array(res.arm.joint_names) - q)) < 1e-6
     # Far beyond: the flexion range (240 deg) and abduction through 90 deg
     # already allow half a turn, so the rotation range must stay under
-    # 180 - 10 deg: capped, warned, and the samples left outside counted.
+    # 180 deg minus the margin: capped, warned, and the samples left outside counted.
     t, q = trial(-120.0)
     with pytest.warns(MocapWarning, match="two decompositions .* cannot both fit"):
         res = import_c3d(marker_data(place_markers(sim_arm, q), t, ISB_NAMES), mp, noise=None)
