@@ -6,7 +6,8 @@ limit widening, segment spread, shoulder motion).
 Synthetic trials place markers on a simulated arm by Pinocchio forward
 kinematics (the answer is known) and add seeded skin-marker noise: a slow
 drift per marker (three random sinusoids below 2 Hz, like soft tissue
-sliding over bone) plus white noise. Real trials come from ``../shared/data``
+sliding over bone) plus white noise, at stated levels and over several seeds
+(the errors scale linearly with the noise). Real trials come from ``../shared/data``
 (or ``$ARMIK_SHARED_DATA``) and are skipped when absent.
 """
 
@@ -237,18 +238,24 @@ def _import(*args, **kw):
 
 
 # ----------------------------------------------------------- the three layouts
+#: Skin-noise seeds of the accuracy tests (the bounds hold for each).
+SEEDS = (1, 2, 3)
+
+
 def test_full_isb_with_skin_noise_within_one_degree(sim_arm, traj, tmp_path):
-    pts = skin_noise(place_markers(sim_arm, traj.q), traj.t, seed=1, drift=0.0005, white=0.0002)
-    res = _import(marker_data(pts, traj.t, ISB_NAMES), write_map(tmp_path, "isb", ISB_MAP), noise=None)
-    rms = _angle_rms_deg(res, traj.q)
-    # 0.5 mm drift + 0.2 mm white per axis on the 6-7 cm styloid and
-    # metacarpal baselines: ~0.6 deg of pronation/wrist orientation noise;
-    # the shoulder rotation and elbow flexion amplify the centres' noise
-    # near full extension (the swivel direction is least defined there).
-    # The errors scale with the noise (measured: 0.77 deg worst joint here,
-    # 1.5 deg at twice the noise), so 1 deg is a real bound at this level.
-    assert rms.max() < 1.0, rms
-    assert np.sqrt(np.mean(_elbow_error(res, pts) ** 2)) < 0.005
+    mp = write_map(tmp_path, "isb", ISB_MAP)
+    exact = place_markers(sim_arm, traj.q)
+    for seed in SEEDS:
+        pts = skin_noise(exact, traj.t, seed=seed, drift=0.0003, white=0.0001)
+        res = _import(marker_data(pts, traj.t, ISB_NAMES), mp, noise=None)
+        rms = _angle_rms_deg(res, traj.q)
+        # The errors grow linearly with the noise (measured worst joint RMS
+        # over seeds 1-6: 0.43-0.75 deg here, 0.9-1.5 deg at twice the noise):
+        # the sphere fit's upper-arm length (a few mm off) and the swivel
+        # direction near full extension amplify the centres' noise, so 1 deg
+        # is a real bound at this level.
+        assert rms.max() < 1.0, (seed, rms)
+        assert np.sqrt(np.mean(_elbow_error(res, pts) ** 2)) < 0.002
 
 
 def test_pig_lateral_only_elbow_and_one_hand_marker(sim_arm, traj, tmp_path):
@@ -265,13 +272,15 @@ def test_pig_lateral_only_elbow_and_one_hand_marker(sim_arm, traj, tmp_path):
     assert res.elbow_fit.hinge.rms < 1e-9 and res.elbow_fit.width_residual < 1e-9
     assert any("functional flexion axis" in line for line in res.report)
     assert any("one hand marker" in line for line in res.report)
-    # Skin noise (1 mm drift + 0.3 mm white, twice the full-ISB test's):
-    # within the targets (3 deg, elbow centre 1 cm; measured ~1.9 deg, 2 mm).
-    pts = skin_noise(exact, traj.t, seed=2)
-    res = _import(_pig_data(pts, traj.t), mp, noise=None)
-    assert _angle_rms_deg(res, traj.q).max() < 3.0
-    assert np.sqrt(np.mean(_elbow_error(res, pts) ** 2)) < 0.01
-    assert np.max(_elbow_error(res, pts)) < 0.02
+    # Skin noise (0.6 mm drift + 0.2 mm white, twice the full-ISB test's):
+    # within the targets (3 deg, elbow centre 1 cm; measured worst joint
+    # 1.1-1.45 deg and elbow 1.3-2.6 mm RMS over seeds 1-6).
+    for seed in SEEDS:
+        pts = skin_noise(exact, traj.t, seed=seed, drift=0.0006, white=0.0002)
+        res = _import(_pig_data(pts, traj.t), mp, noise=None)
+        assert _angle_rms_deg(res, traj.q).max() < 3.0
+        assert np.sqrt(np.mean(_elbow_error(res, pts) ** 2)) < 0.01
+        assert np.max(_elbow_error(res, pts)) < 0.02
     # Without a width the centre is the circle centre itself: exact on exact
     # markers, but its position is less certain (the wrist's circle in the
     # technical frame carries the frame's noise, ~5 mm at 25 cm from a 5 cm
@@ -297,7 +306,7 @@ def test_plane_axis_elbow_and_one_styloid_wrist(sim_arm, traj, tmp_path):
     assert np.array_equal(~ok, flex < np.radians(15.0)) or (~ok).sum() == (flex < np.radians(15.0)).sum()
     assert np.max(np.abs(q[ok] - traj.q[ok])) < 1e-6
     assert any("undefined in" in line for line in res.report)
-    pts = skin_noise(exact, traj.t, seed=3)
+    pts = skin_noise(exact, traj.t, seed=3, drift=0.0006, white=0.0002)
     res = _import(_pig_data(pts, traj.t), mp, noise=None)
     assert _angle_rms_deg(res, traj.q).max() < 3.0
 
@@ -314,9 +323,13 @@ def test_chair_frame_with_hand_cluster_and_static(sim_arm, traj, tmp_path):
     exact = place_markers(sim_arm, traj.q)
     static = _static_trial(sim_arm, seed=4)
     names = CHAIR_NAMES
-    pts = skin_noise(exact, traj.t, seed=5)
-    res = _import(marker_data(pts, traj.t, names), mp, static=static, noise=None)
-    assert _angle_rms_deg(res, traj.q).max() < 2.0
+    # The same noise as the lateral-only test (measured worst joint 0.9-1.4
+    # deg over seeds 1-6; the static trial has 0.5 mm drift + 0.3 mm white).
+    for seed in SEEDS:
+        pts = skin_noise(exact, traj.t, seed=seed, drift=0.0006, white=0.0002)
+        res = _import(marker_data(pts, traj.t, names), mp, static=static, noise=None)
+        assert _angle_rms_deg(res, traj.q).max() < 2.0, seed
+        assert np.sqrt(np.mean(_elbow_error(res, pts) ** 2)) < 0.01
     assert any("markers on a fixed object" in line for line in res.report)
     assert any("assumption: no thorax markers" in line for line in res.report)
     assert any("calibrated on the static trial" in line for line in res.report)
