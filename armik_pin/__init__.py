@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .crlb import crlb
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
@@ -25,10 +26,11 @@ from .exceptions import (
     SolverError,
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
+from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, ErrorStats, error_report
+from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -75,6 +77,7 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "BoundReport",
     "EKFEstimator",
     "ElbowFit",
     "ErrorReport",
@@ -83,7 +86,9 @@ __all__ = [
     "FrameNotFound",
     "FunctionalFitError",
     "HingeFit",
+    "ISB_NAMES",
     "InputError",
+    "IsbAngles",
     "JointNotFound",
     "KalmanEstimator",
     "Landmarks",
@@ -126,7 +131,9 @@ __all__ = [
     "angles_from_elbow",
     "apply_accelerometer_noise",
     "available_methods",
+    "bound_report",
     "compute_landmarks",
+    "crlb",
     "error_report",
     "estimate",
     "fit_hinge",
@@ -134,6 +141,7 @@ __all__ = [
     "fit_sphere",
     "generate_urdf",
     "import_c3d",
+    "isb_angles",
     "load_marker_map",
     "load_setup",
     "measure",
