@@ -194,3 +194,23 @@ def test_filters_carry_the_bound(arm):
         rep = bound_report(est.q, q_ref, b, arm.joint_names)
         assert rep.n_used == len(rec) and np.all(rep.bound_rms_deg > 0)
     assert "crlb" not in estimate(arm, rec, method="analytic").extra
+
+
+def test_validate_prints_the_bound_beside_the_errors(arm, tmp_path, capsys):
+    from armik_pin import simulate_session
+    from armik_pin.cli import main
+    from armik_pin.crlb import crlb_along
+    from armik_pin.io import write_recording
+
+    rec = simulate_session(arm, task="circle_drawing", duration=2.0, seed=4)
+    write_recording(rec, tmp_path / "r.csv")
+    assert main(["validate", str(tmp_path / "r.csv"), "--methods", "analytic,kalman"]) == 0
+    out = capsys.readouterr().out
+    lines = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines() if ln.strip()}
+    q_ref = rec.reference_array(arm.joint_names)
+    paper = np.degrees(np.nanmedian(crlb_along(arm, q_ref, SensorNoise.from_models(), "paper"), axis=0))
+    full = np.degrees(np.nanmedian(crlb_along(arm, q_ref, SensorNoise.from_models(), "full"), axis=0))
+    # the bound table: joint, analytic, kalman, bound paper, bound full (3 decimals)
+    row = [ln for ln in out.splitlines() if ln.startswith("elbow_flexion") and len(ln.split()) == 5][0].split()
+    assert float(row[3]) == pytest.approx(paper[3], abs=6e-4) and float(row[4]) == pytest.approx(full[3], abs=6e-4)
+    assert "error / bound (RMS)" in out and lines["against"] == ["the", "bound", "paper", "paper"]
