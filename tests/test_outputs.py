@@ -257,8 +257,9 @@ def test_mot_isb_with_a_thorax_frame_of_another_urdf(arm, tmp_path):
         '\n[[accelerometer]]\nframe = "acc_a"\n\n[[accelerometer]]\nframe = "acc_b"\n'
     )
     init = ",".join(repr(float(x)) for x in q[0])
+    # the closed form: exact on these noise-free samples (the default method smooths over the motion)
     args = ["estimate", str(tmp_path / "c.csv"), "--setup", str(tmp_path / "c.toml"), "--initial", init,
-            "--angles", "isb", "-o", str(tmp_path / "c.mot")]  # fmt: skip
+            "--method", "analytic", "--angles", "isb", "-o", str(tmp_path / "c.mot")]  # fmt: skip
     assert main(args + ["--thorax", "thorax"]) == 0
     _, _, labels, data = parse_storage((tmp_path / "c.mot").read_text())
     np.testing.assert_allclose(data[:, 1:], np.degrees(isb_angles(arm, q).angles), atol=1e-6)
