@@ -418,6 +418,21 @@ class EKFEstimator:
             likewise (default ``ROBOT_ENCODERS``).
         jit: Compile the hinted closed form of the restarts (see
             :class:`armik_pin.solvers.analytic.AnalyticEstimator`).
+
+    Attributes:
+        x: State ``(q, q̇, q̈)`` (21,) [rad, rad/s, rad/s²] (``None`` before the first sample).
+        P: Its covariance (21, 21).
+        event: What the last :meth:`step` did besides an update: ``"start"``,
+            ``"restart"`` (after a gap), ``"reinit"`` (re-initialised from a
+            closed-form hypothesis, see ``reacquire``) or ``None``.
+        reinitialisations: Number of re-initialisations since the last reset.
+        restarts: Number of restarts after a gap since the last reset.
+        restart_gap: Time [s] without an update after which the filter
+            restarts (the white-jerk prior's angle variance reaches 1 rad²).
+        last_gated: Whether the hand-pose and accelerometer blocks were left
+            out at the last sample.
+        last_nis: Their normalised innovations squared at the last sample
+            (NaN where not computed).
     """
 
     def __init__(
