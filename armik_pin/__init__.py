@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .device import DeviceModel, InverseResult
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
@@ -42,11 +43,12 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
-from .setup import Setup, load_setup
+from .setup import DeviceSetup, Setup, load_setup
 from .simulate import (
     Measurements,
     add_noise,
     apply_accelerometer_noise,
+    device_recording,
     measure,
     off_axis_placements,
     recording_from_trajectory,
@@ -70,11 +72,14 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "DeviceModel",
+    "DeviceSetup",
     "EKFEstimator",
     "ErrorReport",
     "Estimate",
     "FrameNotFound",
     "InputError",
+    "InverseResult",
     "JointNotFound",
     "KalmanEstimator",
     "Landmarks",
@@ -116,6 +121,7 @@ __all__ = [
     "apply_accelerometer_noise",
     "available_methods",
     "compute_landmarks",
+    "device_recording",
     "error_report",
     "estimate",
     "fit_score",

@@ -22,6 +22,22 @@ def _load_arm(setup: str | None):
     return ArmModel.from_setup(setup) if setup else ArmModel.default()
 
 
+def _load_inputs(setup: str | None, recording: str):
+    """Arm and recording of a command: ``hand_*`` or, with the setup's ``[device]``, ``dev_*`` columns."""
+    from .io import read_recording, validate_recording
+
+    if not setup:
+        arm = _load_arm(None)
+        rec = read_recording(recording)
+        validate_recording(rec, arm)
+        return arm, rec
+    from .setup import load_setup
+
+    s = load_setup(setup)
+    arm = s.build_model()
+    return arm, s.read_recording(recording, arm=arm)
+
+
 # ----------------------------------------------------------------------- urdf
 def _add_urdf(sub) -> None:
     p = sub.add_parser("urdf", help="write a human arm URDF scaled to a subject")
@@ -123,12 +139,10 @@ def _noise_options(method: str, noise: str | None, pose_noise: str | None) -> di
 
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, validate_recording, write_estimate
+    from .io import write_estimate
 
     options = _noise_options(args.method, args.noise, args.pose_noise)
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
     write_estimate(est, args.output, with_std=args.with_std)
     counts = est.status_counts()
@@ -176,11 +190,26 @@ def _cmd_simulate(args) -> int:
         pose_noise=POSE_NOISE[args.pose_noise],
         seed=args.seed,
     )
+    device_text = ""
+    if args.setup:
+        from .setup import load_setup
+        from .simulate import device_recording
+
+        device = load_setup(args.setup).build_device()
+        if device is not None:
+            rec, ik = device_recording(rec, device)
+            device_text = (
+                f"; device encoders dev_* ({device.n_joints} joints), IK residual max "
+                f"{ik.max_position_residual:.2e} m, {ik.max_orientation_residual:.2e} rad"
+            )
     write_recording(rec, args.output)
-    if args.output != "-":
+    out = sys.stderr if args.output == "-" else sys.stdout
+    if args.output != "-" or device_text:
         print(
             f"wrote {args.output}: task {args.task}, {len(rec)} samples at {args.rate:g} Hz "
             f"({rec.t[-1]:.2f} s), accelerometer noise {args.noise}, pose noise {args.pose_noise}, seed {args.seed}"
+            + device_text,
+            file=out,
         )
     return 0
 
@@ -275,7 +304,6 @@ def _cmd_validate(args) -> int:
 
     from .estimate import available_methods, estimate
     from .exceptions import MethodNotFound, RecordingError
-    from .io import read_recording, validate_recording
     from .metrics import error_report
 
     methods = available_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -284,9 +312,7 @@ def _cmd_validate(args) -> int:
             raise MethodNotFound(m, available_methods())
     if not methods:
         raise ArmikError("--methods: no method given")
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
@@ -342,11 +368,8 @@ def _view_inputs(args):
 
     from .estimate import available_methods, estimate
     from .exceptions import InputError, MethodNotFound
-    from .io import read_recording, validate_recording
 
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     if args.estimate is not None:
         from .io import read_estimate
 
@@ -409,7 +432,6 @@ def _add_plot(sub) -> None:
 def _cmd_plot(args) -> int:
     from .estimate import available_methods, estimate
     from .exceptions import MethodNotFound
-    from .io import read_recording, validate_recording
     from .viz.plots import FORMATS, save_figure, session_figure
 
     if Path(args.output).suffix.lower() not in FORMATS:
@@ -420,9 +442,7 @@ def _cmd_plot(args) -> int:
     for m in methods:
         if m not in available_methods():
             raise MethodNotFound(m, available_methods())
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     estimates = [estimate(arm, rec, method=m) for m in methods]
     q_ref = rec.reference_array(arm.joint_names)
     fig = session_figure(rec.t, estimates, q_ref, arm.joint_names)

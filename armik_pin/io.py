@@ -8,7 +8,12 @@ Recording CSV: one header row, then one row per sample, SI units::
 ``t`` [s] strictly increasing; ``hand_x..z`` [m] hand-frame origin in the
 base frame; ``hand_qx..qw`` unit quaternion base←hand (x, y, z, w order);
 ``acc_a_*``, ``acc_b_*`` [m/s²] specific force in each sensor's own frame;
-optional ``ref_<joint name>`` [rad] reference angles. An empty cell or
+optional ``ref_<joint name>`` [rad] reference angles. Instead of the seven
+``hand_*`` columns a recording may carry one ``dev_<joint>`` column per
+joint of the set-up's ``[device]`` (encoder readings, rad or m): the hand
+pose is then the device's forward kinematics and the grasp
+(:class:`~armik_pin.device.DeviceModel`; pass ``device=`` to the readers).
+An empty cell or
 ``nan`` in a measurement column is a missing sample: kept as NaN, flagged in
 :attr:`Recording.missing` and reported with a :class:`MissingSamplesWarning`.
 NPZ holds the same names as keys, each a 1-D float array of length N.
@@ -53,6 +58,10 @@ MEASUREMENT_COLUMNS = HAND_POSITION_COLUMNS + HAND_QUATERNION_COLUMNS + ACC_A_CO
 REQUIRED_COLUMNS = (TIME_COLUMN,) + MEASUREMENT_COLUMNS
 #: Prefix of the optional reference-angle columns [rad].
 REFERENCE_PREFIX = "ref_"
+#: Prefix of the device encoder columns [rad or m] (instead of ``hand_*``).
+DEVICE_PREFIX = "dev_"
+#: The hand-pose columns a device recording replaces.
+HAND_COLUMNS = HAND_POSITION_COLUMNS + HAND_QUATERNION_COLUMNS
 #: Largest allowed deviation of a hand quaternion's norm from 1.
 QUATERNION_TOLERANCE = 1e-6
 #: How many rows a missing-sample warning lists.
@@ -65,34 +74,105 @@ def _valid_columns_text() -> str:
     return "[" + ", ".join(REQUIRED_COLUMNS) + ", ref_<joint name>...]"
 
 
-def _check_columns(names: list[str], path: str, what: str = "column") -> list[str]:
-    """Validate header names; returns the reference joint names in order."""
+def _check_columns(names: list[str], path: str, what: str = "column", device=None) -> tuple[list[str], list[str]]:
+    """Validate header names; returns the reference and the device joint names in order.
+
+    ``device`` (a :class:`~armik_pin.device.DeviceModel` or ``None``) makes
+    ``dev_<joint>`` columns valid in place of the ``hand_*`` ones.
+    """
     seen: set[str] = set()
     refs: list[str] = []
+    devs: list[str] = []
+    row = 1 if what == "column" else None
     for name in names:
         if name in seen:
-            raise RecordingError(f"duplicate {what} {name!r}", path=path, row=1 if what == "column" else None, column=name)
+            raise RecordingError(f"duplicate {what} {name!r}", path=path, row=row, column=name)
         seen.add(name)
         if name in REQUIRED_COLUMNS:
             continue
         if name.startswith(REFERENCE_PREFIX) and len(name) > len(REFERENCE_PREFIX):
             refs.append(name[len(REFERENCE_PREFIX) :])
             continue
+        if name.startswith(DEVICE_PREFIX) and len(name) > len(DEVICE_PREFIX):
+            devs.append(name[len(DEVICE_PREFIX) :])
+            continue
         raise RecordingError(
-            f"unknown {what} {name!r}; valid {what}s are {_valid_columns_text()}",
+            f"unknown {what} {name!r}; valid {what}s are {_valid_columns_text()} (or dev_<device joint> "
+            "instead of hand_*)",
             path=path,
-            row=1 if what == "column" else None,
+            row=row,
             column=name,
         )
-    missing = [c for c in REQUIRED_COLUMNS if c not in seen]
+    if devs:
+        _check_device_columns(devs, seen, path, what, row, device)
+        required = [c for c in REQUIRED_COLUMNS if c not in HAND_COLUMNS]
+    else:
+        required = list(REQUIRED_COLUMNS)
+    missing = [c for c in required if c not in seen]
     if missing:
         raise RecordingError(
             f"missing {what}s {missing}; a recording needs {_valid_columns_text()}",
             path=path,
-            row=1 if what == "column" else None,
+            row=row,
             column=missing[0],
         )
-    return refs
+    return refs, devs
+
+
+def _check_device_columns(devs: list[str], seen: set[str], path: str, what: str, row, device) -> None:
+    """``dev_*`` columns: a device is given, none is mixed with ``hand_*``, none missing or extra."""
+    first = DEVICE_PREFIX + devs[0]
+    hand = [c for c in HAND_COLUMNS if c in seen]
+    if hand:
+        raise RecordingError(
+            f"{what}s dev_* (device encoders) and {hand} (hand pose) are mixed; give either the hand pose "
+            f"{list(HAND_COLUMNS)} or one dev_<joint> per device joint",
+            path=path,
+            row=row,
+            column=first,
+        )
+    if device is None:
+        raise RecordingError(
+            f"{what} {first!r} is a device encoder reading: the hand pose needs the set-up's [device] "
+            "(armik-pin ... --setup setup.toml; read_recording(path, device=setup.build_device()))",
+            path=path,
+            row=row,
+            column=first,
+        )
+    valid = list(device.joint_names)
+    extra = [j for j in devs if j not in valid]
+    if extra:
+        raise RecordingError(
+            f"{what}s {[DEVICE_PREFIX + j for j in extra]} name no device joint; valid are "
+            f"{[DEVICE_PREFIX + j for j in valid]}",
+            path=path,
+            row=row,
+            column=DEVICE_PREFIX + extra[0],
+        )
+    absent = [j for j in valid if j not in devs]
+    if absent:
+        raise RecordingError(
+            f"device {what}s {[DEVICE_PREFIX + j for j in absent]} missing; the device has joints {valid}",
+            path=path,
+            row=row,
+            column=DEVICE_PREFIX + absent[0],
+        )
+
+
+def _device_hand_columns(columns: dict[str, np.ndarray], device) -> None:
+    """Add the ``hand_*`` columns computed from the ``dev_*`` ones (in place)."""
+    from .recording import quaternion_from_rotation
+
+    enc = np.column_stack([columns[DEVICE_PREFIX + j] for j in device.joint_names])
+    pos, rot = device.hand_poses(enc)
+    ok = np.all(np.isfinite(pos), axis=1)
+    quat = np.full((len(pos), 4), np.nan)
+    if ok.any():
+        quat[ok] = quaternion_from_rotation(rot[ok])
+    for i, c in enumerate(HAND_POSITION_COLUMNS):
+        columns[c] = pos[:, i]
+    for i, c in enumerate(HAND_QUATERNION_COLUMNS):
+        columns[c] = quat[:, i]
 
 
 def _validate_values(
@@ -179,7 +259,7 @@ def _caller_level() -> int:
     return level
 
 
-def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str) -> Recording:
+def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str, devs: list[str] = ()) -> Recording:
     return Recording(
         t=columns[TIME_COLUMN],
         hand_position=np.column_stack([columns[c] for c in HAND_POSITION_COLUMNS]),
@@ -188,6 +268,7 @@ def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str) 
         acc_b=np.column_stack([columns[c] for c in ACC_B_COLUMNS]),
         reference={j: columns[REFERENCE_PREFIX + j] for j in refs},
         source=path,
+        device={j: columns[DEVICE_PREFIX + j] for j in devs},
     )
 
 
@@ -202,11 +283,14 @@ def _parse_cell(text: str, path: str, line: int, column: str) -> float:
         raise RecordingError(f"cell {text!r} is not a number", path=path, row=line, column=column) from None
 
 
-def read_csv(path: str | Path) -> Recording:
+def read_csv(path: str | Path, device=None) -> Recording:
     """Read a recording CSV (format in the module docstring and the README).
 
     Args:
         path: The CSV file.
+        device: The set-up's :class:`~armik_pin.device.DeviceModel`, needed
+            for ``dev_<joint>`` columns (the hand pose is its forward
+            kinematics).
 
     Returns:
         The recording; missing samples are NaN and flagged in
@@ -235,7 +319,7 @@ def read_csv(path: str | Path) -> Recording:
             raise RecordingError(
                 f"header cell {k + 1} is empty; valid columns are {_valid_columns_text()}", path=p, row=header_line
             )
-    refs = _check_columns(names, p)
+    refs, devs = _check_columns(names, p, device=device)
     width = len(names)
     values: list[list[float]] = []
     lines: list[int] = []
@@ -261,8 +345,10 @@ def read_csv(path: str | Path) -> Recording:
     data = np.array(values, dtype=float)
     rows = np.array(lines)
     columns = {name: data[:, k].copy() for k, name in enumerate(names)}
+    if devs:
+        _device_hand_columns(columns, device)
     missing = _validate_values(columns, rows, p, "row")
-    rec = _make_recording(columns, refs, p)
+    rec = _make_recording(columns, refs, p, devs)
     _warn_missing(missing, rows, p, "row")
     return rec
 
@@ -278,10 +364,17 @@ def _write_rows(out, header: list[str], columns: list[np.ndarray]) -> None:
 
 
 def _recording_columns(rec: Recording) -> tuple[list[str], list[np.ndarray]]:
-    names = list(REQUIRED_COLUMNS)
+    # A device recording is written with its encoders in place of the hand
+    # pose (the hand pose is their forward kinematics, recomputed on reading).
+    names = [TIME_COLUMN] + ([] if rec.device else list(HAND_COLUMNS))
     cols = [rec.t]
-    cols += [rec.hand_position[:, i] for i in range(3)]
-    cols += [rec.hand_quaternion[:, i] for i in range(4)]
+    if not rec.device:
+        cols += [rec.hand_position[:, i] for i in range(3)]
+        cols += [rec.hand_quaternion[:, i] for i in range(4)]
+    for j, v in rec.device.items():
+        names.append(DEVICE_PREFIX + j)
+        cols.append(v)
+    names += list(ACC_A_COLUMNS + ACC_B_COLUMNS)
     cols += [rec.acc_a[:, i] for i in range(3)]
     cols += [rec.acc_b[:, i] for i in range(3)]
     for j, v in rec.reference.items():
@@ -316,11 +409,12 @@ def write_csv(rec: Recording, path: str | Path) -> None:
 
 
 # ------------------------------------------------------------------------ NPZ
-def read_npz(path: str | Path) -> Recording:
+def read_npz(path: str | Path, device=None) -> Recording:
     """Read a recording NPZ: the CSV column names as keys, each a 1-D float array.
 
     Args:
         path: The NPZ file.
+        device: As in :func:`read_csv` (for ``dev_<joint>`` keys).
 
     Returns:
         The recording (missing samples flagged and warned as for CSV; rows
@@ -336,7 +430,7 @@ def read_npz(path: str | Path) -> Recording:
     try:
         with np.load(path, allow_pickle=False) as npz:
             keys = list(npz.files)
-            _check_columns(keys, p, what="key")
+            _, devs = _check_columns(keys, p, what="key", device=device)
             arrays = {}
             for k in keys:
                 try:
@@ -363,9 +457,11 @@ def read_npz(path: str | Path) -> Recording:
     if n == 0:
         raise RecordingError("the recording has no samples", path=p, column=TIME_COLUMN)
     rows = np.arange(1, n + 1)
+    if devs:
+        _device_hand_columns(columns, device)
     missing = _validate_values(columns, rows, p, "sample")
     refs = [k[len(REFERENCE_PREFIX) :] for k in keys if k.startswith(REFERENCE_PREFIX)]
-    rec = _make_recording(columns, refs, p)
+    rec = _make_recording(columns, refs, p, devs)
     _warn_missing(missing, rows, p, "sample")
     return rec
 
@@ -400,11 +496,14 @@ def _suffix(path: str | Path, table: dict) -> str:
     return suffix
 
 
-def read_recording(path: str | Path) -> Recording:
+def read_recording(path: str | Path, device=None) -> Recording:
     """Read a recording, CSV or NPZ by the file extension.
 
     Args:
         path: A ``.csv`` or ``.npz`` file (formats in the README).
+        device: The set-up's :class:`~armik_pin.device.DeviceModel`, for
+            ``dev_<joint>`` columns (see also
+            :meth:`armik_pin.setup.Setup.read_recording`).
 
     Returns:
         The recording (missing samples kept as NaN, flagged and warned).
@@ -412,7 +511,7 @@ def read_recording(path: str | Path) -> Recording:
     Raises:
         RecordingError: Unknown extension or malformed file.
     """
-    return _READERS[_suffix(path, _READERS)](path)
+    return _READERS[_suffix(path, _READERS)](path, device=device)
 
 
 def write_recording(rec: Recording, path: str | Path) -> None:

@@ -82,6 +82,37 @@ def _rpy_se3(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)), np.asarray(xyz, dtype=float))
 
 
+def lock_values(full_model: pin.Model, q_ref: np.ndarray, locked: dict, others: list[str], joints: list[str],
+                where: str, chain: str = "one of the 7 arm joints") -> dict[str, float]:  # fmt: skip
+    """Write locked joints' values into ``q_ref`` (in place) and return them validated.
+
+    Args:
+        full_model: The URDF's full Pinocchio model.
+        q_ref: Its configuration to write into (neutral elsewhere).
+        locked: Joint name -> value [rad or m].
+        others: The joints that may be locked (the model's non-chain joints).
+        joints: The chain's joints (named in the error when locked).
+        where: The file, for messages.
+        chain: What ``joints`` are, for messages.
+    """
+    for j, v in locked.items():
+        if j in joints:
+            raise ModelError(f"joint {j!r} is {chain} and cannot be locked (in {where})")
+        if j not in others:
+            raise JointNotFound(j, others, f"{where} (the joints that can be locked)")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ModelError(f"locked value of joint {j!r} must be a finite number [rad or m], got {v!r} (in {where})")
+        jid = full_model.getJointId(j)
+        iq, nq = full_model.idx_qs[jid], full_model.nqs[jid]
+        if nq == 1:
+            q_ref[iq] = float(v)
+        elif nq == 2:
+            q_ref[iq], q_ref[iq + 1] = math.cos(v), math.sin(v)
+        else:
+            raise ModelError(f"joint {j!r} has {nq} coordinates; only 1-DoF joints can be locked (in {where})")
+    return {j: float(v) for j, v in locked.items()}
+
+
 def _intersect_lines(points: list[np.ndarray], dirs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares point nearest to lines, and each line's distance to it [m]."""
     a = np.zeros((3, 3))
@@ -132,6 +163,7 @@ class ArmModel:
         gravity: npt.ArrayLike,
         accelerometers: list | None,
         srs_tolerance: float = SRS_TOLERANCE,
+        locked: dict[str, float] | None = None,
     ) -> None:
         self.urdf_xml = urdf_xml
         self.urdf_path = urdf_path
@@ -174,6 +206,8 @@ class ArmModel:
                 )
         lock = [full_model.getJointId(j) for j in all_joints if j not in joints]
         q_ref = pin.neutral(full_model)
+        self.locked = lock_values(full_model, q_ref, dict(locked or {}), [j for j in all_joints if j not in joints],
+                                   joints, where)  # fmt: skip
         self._lock_ids = lock
         self._q_ref = q_ref
         model = pin.buildReducedModel(full_model, lock, q_ref) if lock else pin.Model(full_model)
@@ -340,6 +374,7 @@ class ArmModel:
         gravity: npt.ArrayLike = (0.0, 0.0, -9.81),
         accelerometers: list | None = None,
         srs_tolerance: float = SRS_TOLERANCE,
+        locked: dict[str, float] | None = None,
     ) -> ArmModel:
         """Load an arm from a URDF file.
 
@@ -355,6 +390,8 @@ class ArmModel:
                 ``None`` means the frames ``acc_a`` and ``acc_b``.
             srs_tolerance: Largest distance [m] by which the shoulder (wrist)
                 axes may miss a common point.
+            locked: Values [rad or m] of non-arm joints (e.g. the trunk
+                posture of a whole-body model); the others stay neutral.
 
         Returns:
             The arm model.
@@ -370,7 +407,7 @@ class ArmModel:
             full = pin.buildModelFromXML(xml)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}") from None
-        return cls(full, xml, path.resolve(), joints, hand_frame, gravity, accelerometers, srs_tolerance)
+        return cls(full, xml, path.resolve(), joints, hand_frame, gravity, accelerometers, srs_tolerance, locked)
 
     @classmethod
     def from_setup(cls, toml_path: str | Path) -> ArmModel:

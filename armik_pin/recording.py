@@ -28,6 +28,10 @@ class Recording:
         acc_b: Specific force of accelerometer B in its own frame [m/s²], shape (N, 3).
         reference: Optional reference joint angles [rad], by joint name, each shape (N,).
         source: File the recording came from (for messages), if any.
+        device: Encoder readings of the device holding the hand [rad or m],
+            by device joint name, each shape (N,) (``dev_<joint>`` columns;
+            empty for a hand-pose recording). The hand pose fields are then
+            the device's forward kinematics and the grasp.
     """
 
     t: np.ndarray
@@ -37,6 +41,7 @@ class Recording:
     acc_b: np.ndarray
     reference: dict[str, np.ndarray] = field(default_factory=dict)
     source: str | None = None
+    device: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -53,6 +58,13 @@ class Recording:
                 raise RecordingError(f"reference {k!r} must have shape ({n},), got {v.shape}", path=self.source)
             ref[k] = v
         self.reference = ref
+        dev = {}
+        for k, v in dict(self.device).items():
+            v = np.asarray(v, dtype=float).reshape(-1)
+            if v.shape != (n,):
+                raise RecordingError(f"device joint {k!r} must have shape ({n},), got {v.shape}", path=self.source)
+            dev[k] = v
+        self.device = dev
         if n == 0:
             raise RecordingError("the recording has no samples", path=self.source)
         if not np.all(np.isfinite(self.t)):
@@ -160,7 +172,23 @@ class Recording:
             acc_b=self.acc_b[start:stop],
             reference={k: v[start:stop] for k, v in self.reference.items()},
             source=self.source,
+            device={k: v[start:stop] for k, v in self.device.items()},
         )
+
+    def device_array(self, joint_names: tuple[str, ...] | list[str]) -> np.ndarray:
+        """Encoder readings [rad or m] in the order of ``joint_names``, shape (N, n).
+
+        Raises:
+            RecordingError: The recording has no readings of some joint.
+        """
+        missing = [j for j in joint_names if j not in self.device]
+        if missing:
+            raise RecordingError(
+                f"device columns {['dev_' + j for j in missing]} missing; the recording has "
+                f"{sorted('dev_' + k for k in self.device)}",
+                path=self.source,
+            )
+        return np.column_stack([self.device[j] for j in joint_names])
 
 
 def quaternion_from_rotation(rot: npt.ArrayLike) -> np.ndarray:

@@ -18,15 +18,31 @@ Example::
     [[accelerometer]]              # the second is B
     frame = "acc_b"                # or: an existing URDF frame
 
+    [model]
+    locked = { trunk_flexion = 0.2 }  # [rad or m] non-arm joints (default: neutral)
+
+    [device]                       # optional: the robot/exoskeleton holding the hand
+    urdf = "panda.urdf"            # relative to this file; omit for a combined URDF
+                                   # (the device chain in [model] urdf)
+    joints = ["panda_joint1", ...] # the encoder columns dev_<joint> of recordings
+    tool_frame = "panda_hand"      # the device frame that holds the handle
+    base_xyz = [0.55, -0.25, -0.05]  # [m] device URDF root in the arm's base frame
+    base_rpy = [0.0, 0.0, 3.14159]   # [rad]
+    grasp_xyz = [0.0, 0.0, 0.10]     # [m] the arm's hand frame in tool_frame
+    grasp_rpy = [0.0, 0.0, 0.0]      # [rad]
+    locked = { panda_finger_joint1 = 0.02 }  # other device joints (default: neutral)
+
 Every key is optional; no ``[[accelerometer]]`` table means the URDF frames
-``acc_a`` and ``acc_b``; otherwise there must be exactly two.
+``acc_a`` and ``acc_b``; otherwise there must be exactly two. With a
+``[device]``, recordings may carry ``dev_<joint>`` encoder columns instead
+of the ``hand_*`` ones (:meth:`Setup.read_recording`).
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .exceptions import SetupError
@@ -37,13 +53,52 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-_TOP_KEYS = ("model", "accelerometer")
-_MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity")
+_TOP_KEYS = ("model", "accelerometer", "device")
+_MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity", "locked")
+_DEVICE_KEYS = ("urdf", "joints", "tool_frame", "base_xyz", "base_rpy", "grasp_xyz", "grasp_rpy", "locked")
 _PLACEMENT_KEYS = ("name", "parent", "xyz", "rpy")
 _FRAME_KEYS = ("frame",)
 
 #: Gravity [m/s²] in the base frame when the setup does not give one.
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+@dataclass(frozen=True)
+class DeviceSetup:
+    """The ``[device]`` table of a setup.
+
+    Attributes:
+        urdf: The device URDF (resolved); the arm's URDF for a combined file.
+        joints: The device joints (encoder columns ``dev_<joint>``).
+        tool_frame: Device frame holding the handle.
+        base_xyz: Device URDF root in the arm's base frame [m].
+        base_rpy: Its orientation, URDF roll-pitch-yaw [rad].
+        grasp_xyz: The arm's hand frame in ``tool_frame`` [m].
+        grasp_rpy: Its orientation [rad].
+        locked: Values of the other joints of the device URDF [rad or m].
+    """
+
+    urdf: Path
+    joints: tuple[str, ...]
+    tool_frame: str
+    base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    grasp_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    grasp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    locked: dict[str, float] = field(default_factory=dict)
+
+    def build(self):
+        """The :class:`~armik_pin.device.DeviceModel` of this table."""
+        from .device import DeviceModel, se3_from_xyz_rpy
+
+        return DeviceModel.from_urdf(
+            self.urdf,
+            self.joints,
+            self.tool_frame,
+            base=se3_from_xyz_rpy(self.base_xyz, self.base_rpy),
+            grasp=se3_from_xyz_rpy(self.grasp_xyz, self.grasp_rpy),
+            locked=self.locked,
+        )
 
 
 @dataclass(frozen=True)
@@ -58,6 +113,8 @@ class Setup:
         gravity: Gravity in the base frame [m/s²].
         accelerometers: Two entries (A, B): a URDF frame name or an
             :class:`AccelerometerPlacement`; ``None`` means ``acc_a``, ``acc_b``.
+        locked: Values [rad or m] of the arm URDF's non-arm joints.
+        device: The ``[device]`` table, or ``None``.
     """
 
     path: Path | None = None
@@ -66,6 +123,46 @@ class Setup:
     hand_frame: str = "hand"
     gravity: tuple[float, float, float] = DEFAULT_GRAVITY
     accelerometers: tuple[str | AccelerometerPlacement, ...] | None = None
+    locked: dict[str, float] = field(default_factory=dict)
+    device: DeviceSetup | None = None
+
+    def build_device(self):
+        """The device of the ``[device]`` table (``None`` without one).
+
+        Returns:
+            A :class:`~armik_pin.device.DeviceModel` or ``None``.
+
+        Raises:
+            ModelError: Unknown device joints or frames (listing the valid
+                ones), a tool frame the joints do not move.
+        """
+        return None if self.device is None else self.device.build()
+
+    def read_recording(self, path: str | Path, arm: ArmModel | None = None):
+        """Read a recording for this set-up: ``hand_*`` or ``dev_<joint>`` columns.
+
+        With ``dev_*`` columns the hand pose is the device's forward
+        kinematics and the grasp (:meth:`DeviceModel.hand_poses`); the
+        poses are then checked against the arm's reach
+        (:meth:`DeviceModel.check_reach`).
+
+        Args:
+            path: The CSV or NPZ file.
+            arm: The arm (built from the set-up when ``None``).
+
+        Returns:
+            The :class:`~armik_pin.recording.Recording` (its ``device``
+            dict holds the encoder readings).
+        """
+        from .io import read_recording, validate_recording
+
+        device = self.build_device()
+        rec = read_recording(path, device=device)
+        arm = self.build_model() if arm is None else arm
+        validate_recording(rec, arm)
+        if device is not None and rec.device:
+            device.check_reach(arm, rec.hand_position, rec.hand_rotation(), where=str(path))
+        return rec
 
     def build_model(self) -> ArmModel:
         """The arm model this setup describes.
@@ -79,18 +176,22 @@ class Setup:
         """
         accs = list(self.accelerometers) if self.accelerometers is not None else None
         joints = list(self.joints) if self.joints is not None else None
+        locked = dict(self.locked) or None
         if self.urdf is None:
             import pinocchio as pin
 
             from .anthropometry import generate_urdf
 
-            if joints is None and self.hand_frame == "hand" and tuple(self.gravity) == DEFAULT_GRAVITY:
+            if joints is None and self.hand_frame == "hand" and tuple(self.gravity) == DEFAULT_GRAVITY and not locked:
                 return ArmModel.default(accelerometers=accs)
             xml = generate_urdf()
-            return ArmModel(pin.buildModelFromXML(xml), xml, None, joints, self.hand_frame, self.gravity, accs)
+            return ArmModel(
+                pin.buildModelFromXML(xml), xml, None, joints, self.hand_frame, self.gravity, accs, locked=locked
+            )
         return ArmModel.from_urdf(
-            self.urdf, joints=joints, hand_frame=self.hand_frame, gravity=self.gravity, accelerometers=accs
-        )
+            self.urdf, joints=joints, hand_frame=self.hand_frame, gravity=self.gravity, accelerometers=accs,
+            locked=locked,
+        )  # fmt: skip
 
 
 def _choices(valid) -> str:
@@ -157,6 +258,70 @@ def _accelerometer(entry, index: int, path: str):
     )
 
 
+def _urdf_path(value, folder: Path, p: str | None, key: str) -> Path:
+    text = _string(value, p, key)
+    if text.startswith("package://"):
+        from .packages import package_dirs, resolve_package_uri
+
+        dirs = package_dirs(folder / "setup.toml")
+        found = resolve_package_uri(text, dirs)
+        if found is None:
+            raise SetupError(f"URDF {text!r} not found in the package folders {dirs} (set ROS_PACKAGE_PATH)", path=p,
+                             key=key)  # fmt: skip
+        return found.resolve()
+    urdf = Path(text).expanduser()
+    if not urdf.is_absolute():
+        urdf = folder / urdf
+    if not urdf.is_file():
+        raise SetupError(f"URDF file {str(urdf)!r} does not exist", path=p, key=key)
+    return urdf.resolve()
+
+
+def _names(value, p: str | None, key: str, what: str) -> tuple[str, ...]:
+    if not (isinstance(value, list) and value and all(isinstance(x, str) and x for x in value)):
+        raise SetupError(f"must be a non-empty list of {what} names, got {value!r}", path=p, key=key)
+    return tuple(value)
+
+
+def _locked(value, p: str | None, key: str) -> dict[str, float]:
+    if not isinstance(value, dict):
+        raise SetupError(f"must be an inline table {{ joint = value }} [rad or m], got {value!r}", path=p, key=key)
+    out = {}
+    for j, v in value.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SetupError(f"must be a finite number [rad or m], got {v!r}", path=p, key=f"{key}.{j}")
+        out[j] = float(v)
+    return out
+
+
+def _device(table, folder: Path, p: str | None, model_urdf: Path | None) -> DeviceSetup:
+    if not isinstance(table, dict):
+        raise SetupError("must be a table [device]", path=p, key="device")
+    _check_keys(table, _DEVICE_KEYS, p, "device.")
+    for k in ("joints", "tool_frame"):
+        if k not in table:
+            raise SetupError("missing; a [device] needs joints and tool_frame", path=p, key=f"device.{k}")
+    if "urdf" in table:
+        urdf = _urdf_path(table["urdf"], folder, p, "device.urdf")
+    elif model_urdf is not None:
+        urdf = model_urdf
+    else:
+        raise SetupError(
+            "missing: give the device URDF (or a combined URDF in [model] urdf that holds the device chain)",
+            path=p,
+            key="device.urdf",
+        )
+    vec = {k: _vector3(table[k], p, f"device.{k}", "[m]" if k.endswith("xyz") else "[rad]")
+           for k in ("base_xyz", "base_rpy", "grasp_xyz", "grasp_rpy") if k in table}  # fmt: skip
+    return DeviceSetup(
+        urdf=urdf,
+        joints=_names(table["joints"], p, "device.joints", "device joint"),
+        tool_frame=_string(table["tool_frame"], p, "device.tool_frame"),
+        locked=_locked(table.get("locked", {}), p, "device.locked"),
+        **vec,
+    )
+
+
 def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
     """Validate a setup already parsed from TOML.
 
@@ -181,12 +346,7 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
     _check_keys(model, _MODEL_KEYS, p, "model.")
     urdf = None
     if "urdf" in model:
-        text = _string(model["urdf"], p, "model.urdf")
-        urdf = Path(text).expanduser()
-        if not urdf.is_absolute():
-            urdf = folder / urdf
-        if not urdf.is_file():
-            raise SetupError(f"URDF file {str(urdf)!r} does not exist", path=p, key="model.urdf")
+        urdf = _urdf_path(model["urdf"], folder, p, "model.urdf")
     joints = None
     if "joints" in model:
         j = model["joints"]
@@ -199,6 +359,10 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
     gravity = _vector3(model["gravity"], p, "model.gravity", "[m/s²]") if "gravity" in model else DEFAULT_GRAVITY
     if math.sqrt(sum(g * g for g in gravity)) < 1e-6:
         raise SetupError("gravity must not be zero", path=p, key="model.gravity")
+    locked = _locked(model["locked"], p, "model.locked") if "locked" in model else {}
+    device = None
+    if "device" in data:
+        device = _device(data["device"], folder, p, None if urdf is None else urdf.resolve())
     accs = None
     if "accelerometer" in data:
         tables = data["accelerometer"]
@@ -219,6 +383,8 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
         hand_frame=hand,
         gravity=gravity,
         accelerometers=accs,
+        locked=locked,
+        device=device,
     )
 
 

@@ -15,11 +15,14 @@ sensor frame, in m/s². At rest an axis pointing straight up reads +|g|.
 * :func:`add_noise` — the noise models applied to an existing exact
   recording (e.g. synthesised from motion capture);
 * :func:`off_axis_placements` — the model's sensors moved off the
-  shoulder-elbow line, for ``ArmModel.default(accelerometers=...)``.
+  shoulder-elbow line, for ``ArmModel.default(accelerometers=...)``;
+* :func:`device_recording` — a recording's hand poses turned into the
+  encoder readings of the device holding the hand (its inverse kinematics).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -362,6 +365,67 @@ def add_noise(
         reference={k: v.copy() for k, v in recording.reference.items()},
         source=recording.source,
     )
+
+
+# ------------------------------------------------------------------ device
+#: Largest inverse-kinematics residual (position [m], orientation [rad]) of
+#: :func:`device_recording` before a sample counts as out of the device's reach.
+DEVICE_REACH_TOLERANCE = 1e-7
+
+
+def device_recording(recording: Recording, device, initial: npt.ArrayLike | None = None):
+    """The recording as the device would give it: encoders instead of the hand pose.
+
+    Each sample's hand pose (base frame) is reached by the device's inverse
+    kinematics (:meth:`~armik_pin.device.DeviceModel.inverse`, warm-started
+    from the previous sample); the returned recording carries the encoders
+    in ``device`` and, as hand pose, their forward kinematics (what a reader
+    of its ``dev_*`` columns computes), so it differs from the input pose by
+    the IK residual only.
+
+    Args:
+        recording: A recording with hand poses.
+        device: The :class:`~armik_pin.device.DeviceModel`.
+        initial: Encoders [rad or m] to start the first sample from.
+
+    Returns:
+        ``(recording, result)``: the device recording and the
+        :class:`~armik_pin.device.InverseResult` (encoders, residuals).
+
+    Raises:
+        InputError: The device cannot reach some hand pose (residual above
+            :data:`DEVICE_REACH_TOLERANCE`); names the first sample.
+    """
+    result = device.inverse(
+        recording.hand_position, recording.hand_rotation(), initial=initial, stop_above=DEVICE_REACH_TOLERANCE
+    )
+    bad = np.isfinite(result.position_residual) & (
+        (result.position_residual > DEVICE_REACH_TOLERANCE) | (result.orientation_residual > DEVICE_REACH_TOLERANCE)
+    )
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(
+            f"the device {list(device.joint_names)} cannot reach the hand pose of sample {k + 1} (t = "
+            f"{recording.t[k]:.3f} s): best residual {result.position_residual[k] * 1000:.3f} mm, "
+            f"{math.degrees(result.orientation_residual[k]):.4f} deg (check [device] base_xyz/base_rpy, "
+            "grasp_xyz/grasp_rpy and the joint limits)"
+        )
+    pos, rot = device.hand_poses(result.encoders)
+    ok = np.all(np.isfinite(pos), axis=1)
+    quat = np.full((len(recording), 4), np.nan)
+    if ok.any():
+        quat[ok] = quaternion_from_rotation(rot[ok])
+    out = Recording(
+        t=recording.t.copy(),
+        hand_position=pos,
+        hand_quaternion=quat,
+        acc_a=recording.acc_a.copy(),
+        acc_b=recording.acc_b.copy(),
+        reference={k: v.copy() for k, v in recording.reference.items()},
+        source=recording.source,
+        device={j: result.encoders[:, i].copy() for i, j in enumerate(device.joint_names)},
+    )
+    return out, result
 
 
 # -------------------------------------------------------------- placements
