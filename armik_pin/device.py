@@ -35,7 +35,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .exceptions import FrameNotFound, InputError, JointNotFound, ModelError
-from .model import _rpy_se3, lock_values
+from .model import _rpy_se3, load_urdf, lock_values
 
 #: Name of the frame added to the device model at the arm's hand.
 HAND_FRAME = "armik_hand"
@@ -239,15 +239,8 @@ class DeviceModel:
             ModelError: The file cannot be parsed, or a joint or frame is
                 unknown (listing the valid ones) or does not move the tool.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise ModelError(f"device URDF file {str(path)!r} does not exist")
-        xml = path.read_text()
-        try:
-            full = pin.buildModelFromXML(xml)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot parse device URDF {str(path)!r}: {exc}") from None
-        return cls(full, xml, path.resolve(), joints, tool_frame, base, grasp, locked)
+        full, xml, resolved = load_urdf(path, "device URDF")
+        return cls(full, xml, resolved, joints, tool_frame, base, grasp, locked)
 
     def with_placements(self, base: pin.SE3 | None = None, grasp: pin.SE3 | None = None) -> DeviceModel:
         """A copy with another base and/or grasp (``None`` keeps the current one)."""

@@ -82,6 +82,31 @@ def _rpy_se3(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)), np.asarray(xyz, dtype=float))
 
 
+def load_urdf(path: str | Path, what: str = "URDF") -> tuple[pin.Model, str, Path]:
+    """Parse a URDF file into a Pinocchio model.
+
+    Args:
+        path: The file.
+        what: What it is, for messages (``"URDF"``, ``"device URDF"``).
+
+    Returns:
+        ``(model, xml text, resolved path)``.
+
+    Raises:
+        ModelError: The file does not exist or cannot be parsed (keeps
+            Pinocchio's message).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"{what} file {str(path)!r} does not exist")
+    xml = path.read_text()
+    try:
+        full = pin.buildModelFromXML(xml)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"cannot parse {what} {str(path)!r}: {exc}") from None
+    return full, xml, path.resolve()
+
+
 def lock_values(full_model: pin.Model, q_ref: np.ndarray, locked: dict, others: list[str], joints: list[str],
                 where: str, chain: str = "one of the 7 arm joints") -> dict[str, float]:  # fmt: skip
     """Write locked joints' values into ``q_ref`` (in place) and return them validated.
@@ -399,15 +424,8 @@ class ArmModel:
         Raises:
             ModelError: The file cannot be parsed or is not an S-R-S arm.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise ModelError(f"URDF file {str(path)!r} does not exist")
-        xml = path.read_text()
-        try:
-            full = pin.buildModelFromXML(xml)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}") from None
-        return cls(full, xml, path.resolve(), joints, hand_frame, gravity, accelerometers, srs_tolerance, locked)
+        full, xml, resolved = load_urdf(path)
+        return cls(full, xml, resolved, joints, hand_frame, gravity, accelerometers, srs_tolerance, locked)
 
     @classmethod
     def from_setup(cls, toml_path: str | Path) -> ArmModel:

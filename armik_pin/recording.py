@@ -127,14 +127,7 @@ class Recording:
         """
         if not self.reference:
             return None
-        missing = [j for j in joint_names if j not in self.reference]
-        if missing:
-            raise RecordingError(
-                f"reference columns {['ref_' + j for j in missing]} missing; the recording has "
-                f"{sorted('ref_' + k for k in self.reference)}",
-                path=self.source,
-            )
-        return np.column_stack([self.reference[j] for j in joint_names])
+        return self._stack(self.reference, "ref_", "reference", joint_names)
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Recording:
@@ -181,14 +174,17 @@ class Recording:
         Raises:
             RecordingError: The recording has no readings of some joint.
         """
-        missing = [j for j in joint_names if j not in self.device]
+        return self._stack(self.device, "dev_", "device", joint_names)
+
+    def _stack(self, table: dict[str, np.ndarray], prefix: str, what: str, names) -> np.ndarray:
+        missing = [j for j in names if j not in table]
         if missing:
             raise RecordingError(
-                f"device columns {['dev_' + j for j in missing]} missing; the recording has "
-                f"{sorted('dev_' + k for k in self.device)}",
+                f"{what} columns {[prefix + j for j in missing]} missing; the recording has "
+                f"{sorted(prefix + k for k in table)}",
                 path=self.source,
             )
-        return np.column_stack([self.device[j] for j in joint_names])
+        return np.column_stack([table[j] for j in names])
 
 
 def quaternion_from_rotation(rot: npt.ArrayLike) -> np.ndarray:
