@@ -29,7 +29,7 @@ from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
 from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import ErrorReport, ErrorStats, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -39,6 +39,7 @@ from .noise import (
     ADXL202_WHITE,
     NOISELESS_ACC,
     NOISELESS_POSE,
+    NOISY_TRACKER,
     OPTICAL_TRACKER,
     POSE_NOISE,
     ROBOT_ENCODERS,
@@ -81,6 +82,7 @@ __all__ = [
     "EKFEstimator",
     "ElbowFit",
     "ErrorReport",
+    "ErrorStats",
     "Estimate",
     "FrameNotFound",
     "FunctionalFitError",
@@ -101,6 +103,7 @@ __all__ = [
     "Motion",
     "NOISELESS_ACC",
     "NOISELESS_POSE",
+    "NOISY_TRACKER",
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
