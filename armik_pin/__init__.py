@@ -5,11 +5,13 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .calibrate import CalibrationResult, calibrate
 from .crlb import crlb
 from .device import DeviceModel, InverseResult
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
+    CalibrationError,
     FrameNotFound,
     FunctionalFitError,
     InputError,
@@ -80,6 +82,8 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "BoundReport",
+    "CalibrationError",
+    "CalibrationResult",
     "DeviceModel",
     "DeviceSetup",
     "EKFEstimator",
@@ -137,6 +141,7 @@ __all__ = [
     "apply_accelerometer_noise",
     "available_methods",
     "bound_report",
+    "calibrate",
     "compute_landmarks",
     "crlb",
     "device_recording",

@@ -582,6 +582,42 @@ def _cmd_view(args) -> int:
     raise ArmikError("the viewer server stopped unexpectedly")
 
 
+# ------------------------------------------------------------------ calibrate
+def _add_calibrate(sub) -> None:
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p = sub.add_parser("calibrate", help="calibrate the set-up (device base, grasp, shoulder, lengths, sensors) from a session")
+    p.add_argument("recording", help="calibration session (.csv or .npz; hand_* or dev_* columns)")
+    p.add_argument("--setup", required=True, help="setup TOML to calibrate")
+    p.add_argument("-o", "--output", required=True, help="calibrated setup TOML to write (a scaled URDF beside it when lengths change)")
+    p.add_argument(
+        "--free", default=None,
+        help="comma-separated groups (base, grasp, shoulder, lengths, sensors, sensor_errors) and/or parameter names "
+        "(e.g. base_x); default: the identifiable base translation and tilts, the wrist centre in the tool frame, lengths",
+    )  # fmt: skip
+    p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise model (weights)")
+    p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise model (weights)")
+
+
+def _cmd_calibrate(args) -> int:
+    from .calibrate import CalibrationError, calibrate, write_calibrated_setup
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .setup import load_setup
+
+    setup = load_setup(args.setup)
+    try:
+        result = calibrate(setup, args.recording, free=args.free, accel_noise=ACCELEROMETER_NOISE[args.noise],
+                           pose_noise=POSE_NOISE[args.pose_noise])  # fmt: skip
+    except CalibrationError as exc:
+        if exc.result is not None:
+            print("\n".join(exc.result.report()))
+        raise
+    print("\n".join(result.report()))
+    files = write_calibrated_setup(result, setup, args.output)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 # ----------------------------------------------------------------------- plot
 def _add_plot(sub) -> None:
     p = sub.add_parser("plot", help="Fig. 3-style angle, error and RMS plots of several methods (PNG, SVG, PDF)")
@@ -733,6 +769,7 @@ _COMMANDS = [
     ("estimate", _add_estimate, _cmd_estimate),
     ("import-c3d", _add_import_c3d, _cmd_import_c3d),
     ("validate", _add_validate, _cmd_validate),
+    ("calibrate", _add_calibrate, _cmd_calibrate),
     ("view", _add_view, _cmd_view),
     ("plot", _add_plot, _cmd_plot),
     ("observability", _add_observability, _cmd_observability),

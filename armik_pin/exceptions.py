@@ -247,3 +247,18 @@ class MocapWarning(UserWarning):
         self.name = name
         self.value = float(value)
         super().__init__(message)
+
+
+class CalibrationError(ArmikError):
+    """The calibration cannot give a trustworthy set-up.
+
+    Attributes:
+        parameters: The parameters at fault (not identifiable or not converged).
+        result: The :class:`~armik_pin.calibrate.CalibrationResult` as far as it got (``None``
+            when the fit could not start).
+    """
+
+    def __init__(self, message: str, parameters=(), result=None) -> None:
+        self.parameters = list(parameters)
+        self.result = result
+        super().__init__(message)

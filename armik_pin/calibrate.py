@@ -1,0 +1,893 @@
+"""Set-up calibration: the device base, the grasp, the shoulder centre, the
+segment lengths and the sensors' placement from one session.
+
+Nonlinear least squares over the whole session (CasADi for the residuals
+and their exact Jacobians, a sparse Levenberg-Marquardt with SciPy's sparse
+LU for the steps). Unknowns: the joint trajectory ``q_k`` (7 per sample) and
+the free set-up parameters θ. Residuals of every sample ``k``:
+
+* hand pose: ``FK_hand(q_k; θ)`` against ``B(θ) · M_k · G(θ)`` with ``M_k``
+  the device's tool pose (its FK of the encoders, device root frame) or the
+  recorded hand pose; position over ``σ_p`` and rotation (log map) over
+  ``σ_r`` of the pose noise model;
+* accelerometers, all six axes: the specific force predicted at each
+  sensor, ``R_sᵀ (a_s − g)`` with ``a_s`` the central second difference of
+  the sensor's position over ``q_{k−1}, q_k, q_{k+1}`` (uneven steps
+  allowed), against the readings, over the sensor noise's standard deviation
+  (white noise and per-run bias together).
+
+Parameters (groups of ``free``):
+
+* ``base`` (6): device base correction, translation [m] and rotation vector
+  [rad] about the shoulder centre, both in the arm's base frame;
+* ``grasp`` (6): grasp correction in the tool frame: the wrist centre's
+  translation [m] and a rotation about the wrist centre [rad];
+* ``shoulder`` (3): shoulder centre translation in the base frame [m]
+  (moves the first arm joint);
+* ``lengths`` (2): upper-arm length (moves the elbow joint along the upper
+  arm) and forearm length (moves the wrist joints along the pronation axis) [m];
+* ``sensors`` (4): each accelerometer's shift along the upper arm [m] and
+  rotation about it [rad].
+
+After convergence the marginal covariance of θ (Schur complement of the
+trajectory block, scaled by the residual variance) gives each parameter's
+standard deviation and the correlations; eigen-directions of the scaled
+information matrix with almost no information are reported as not
+identifiable, with the motion that would identify them, and raise
+:class:`CalibrationError` naming the parameters.
+
+Lengths in metres, angles in radians (printed in mm and degrees).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from .exceptions import CalibrationError, InputError
+from .model import ArmModel
+from .noise import ADXL202, ROBOT_ENCODERS, AccelerometerNoise, PoseNoise
+from .recording import Recording
+
+#: The parameter groups, in the order of the parameter vector.
+GROUPS = ("base", "grasp", "shoulder", "lengths", "sensors", "sensor_errors")
+
+#: Parameter names by group, and their units ("m" or "rad").
+PARAMETERS = {
+    "base": [("base_x", "m"), ("base_y", "m"), ("base_z", "m"), ("base_rx", "rad"), ("base_ry", "rad"), ("base_rz", "rad")],
+    "grasp": [("grasp_x", "m"), ("grasp_y", "m"), ("grasp_z", "m"), ("grasp_rx", "rad"), ("grasp_ry", "rad"),
+              ("grasp_rz", "rad")],
+    "shoulder": [("shoulder_x", "m"), ("shoulder_y", "m"), ("shoulder_z", "m")],
+    "lengths": [("upper_arm_length", "m"), ("forearm_length", "m")],
+    "sensors": [("acc_a_along", "m"), ("acc_b_along", "m"), ("acc_a_about", "rad"), ("acc_b_about", "rad")],
+    # Per-run errors of each accelerometer (its noise model's bias, misalignment
+    # and scale factor): reading = (1 + s) ∘ (exp(μ)ᵀ f) + b, in the sensor frame.
+    "sensor_errors": [(f"{a}_{k}_{x}", u) for a in ("acc_a", "acc_b")
+                      for k, u in (("bias", "m/s2"), ("misalign", "rad"), ("scale", "1")) for x in "xyz"],
+}  # fmt: skip
+_NAMES = [n for g in GROUPS for n, _ in PARAMETERS[g]]
+_UNITS = [u for g in GROUPS for _, u in PARAMETERS[g]]
+_GROUP_OF = [g for g in GROUPS for _ in PARAMETERS[g]]
+#: Length of the full parameter vector.
+N_THETA = len(_NAMES)
+_ERR0 = _NAMES.index("acc_a_bias_x")
+#: Typical size of each kind of parameter for the identifiability test (1 mm, 0.1 deg).
+_SCALE = {"m": 1e-3, "rad": math.radians(0.1), "m/s2": 0.01, "1": 1e-3}
+#: Motion that identifies each group (printed for non-identifiable parameters).
+MOTION_HINTS = {
+    "base": "raise and lower the arm in several directions and rotate the hand (varied upper-arm tilts); "
+    "a turn of the device base about the vertical through the shoulder is invisible to accelerometers, so "
+    "free the shoulder or the base, not both",
+    "grasp": "rotate the hand about all three axes (pronation, wrist flexion and deviation) while moving the elbow; "
+    "a rotation of the grasp about the wrist centre only changes wrist angles and is not seen by upper-arm sensors",
+    "shoulder": "move the elbow through large shoulder angles in several planes",
+    "lengths": "flex and extend the elbow with the upper arm at different tilts",
+    "sensors": "fast shoulder rotations and arm swings (centripetal and tangential accelerations); a rotation "
+    "about the arm of a sensor on the shoulder-elbow line is the same as its misalignment",
+    "sensor_errors": "hold the upper arm still in several orientations (hanging, forward, sideways, up) with "
+    "the forearm in different planes",
+}
+#: Largest ratio between the smallest and largest scaled eigenvalue before a
+#: direction counts as not identifiable.
+IDENTIFIABILITY_RATIO = 1e-8
+#: Correlations printed above this magnitude.
+CORRELATION_THRESHOLD = 0.9
+
+
+@dataclass
+class CalibrationResult:
+    """What :func:`calibrate` found.
+
+    Attributes:
+        names: Free parameter names.
+        units: ``"m"`` or ``"rad"`` per parameter.
+        correction: Estimated correction of each parameter (from the
+            given set-up) [m or rad].
+        std: Its standard deviation [m or rad].
+        correlation: Correlation matrix of the corrections.
+        unidentifiable: ``(parameter names, motion hint)`` of each direction
+            the session cannot identify.
+        arm: The calibrated arm model.
+        device: The calibrated device (``None`` without one).
+        q: The joint trajectory of the fit [rad], shape (N, 7).
+        iterations: Levenberg-Marquardt iterations.
+        converged: Whether the step and gradient tests were met.
+        cost: Final cost (half the sum of squared normalised residuals).
+        rms: RMS of the normalised residuals, by block (``pose``, ``acc``).
+        timing: Wall-clock [s] (``build``, ``solve``, ``covariance``, ``total``).
+        changes: Set-up values after calibration, by key (for the writer).
+        information: Eigenvalues of the information matrix of the
+            corrections scaled to 1 mm / 0.1 deg (ascending), and
+        directions: its eigenvectors (columns), in the order of ``names``.
+    """
+
+    names: list[str]
+    units: list[str]
+    correction: np.ndarray
+    std: np.ndarray
+    correlation: np.ndarray
+    unidentifiable: list[tuple[list[str], str]]
+    arm: ArmModel
+    device: object
+    q: np.ndarray
+    iterations: int
+    converged: bool
+    cost: float
+    rms: dict[str, float]
+    timing: dict[str, float] = field(default_factory=dict)
+    changes: dict = field(default_factory=dict)
+    information: np.ndarray | None = None
+    directions: np.ndarray | None = None
+
+    def correlations(self, threshold: float = CORRELATION_THRESHOLD) -> list[tuple[str, str, float]]:
+        """Pairs of parameters whose correlation exceeds ``threshold`` in magnitude."""
+        out = []
+        n = len(self.names)
+        for i in range(n):
+            for j in range(i + 1, n):
+                c = float(self.correlation[i, j])
+                if abs(c) > threshold:
+                    out.append((self.names[i], self.names[j], c))
+        return out
+
+    def report(self) -> list[str]:
+        """The parameters with their standard deviation, correlations and non-identifiable directions."""
+        lines = [f"{'parameter':<18}{'correction':>14}{'std':>12}  unit"]
+        shown = {"m": (1e3, "mm"), "rad": (180.0 / math.pi, "deg"), "m/s2": (1.0, "m/s2"), "1": (100.0, "%")}
+        for name, unit, c, s in zip(self.names, self.units, self.correction, self.std):
+            k, u = shown[unit]
+            lines.append(f"{name:<18}{c * k:>14.4f}{s * k:>12.4f}  {u}")
+        corr = self.correlations()
+        lines.append("correlations above 0.9: " + (", ".join(f"{a}~{b} {c:+.3f}" for a, b, c in corr) if corr else "none"))
+        if self.unidentifiable:
+            for names, hint in self.unidentifiable:
+                lines.append(f"not identifiable: {names}; would need: {hint}")
+        else:
+            lines.append("not identifiable: none")
+        lines.append(
+            f"{self.iterations} iterations, {'converged' if self.converged else 'NOT converged'}, residual RMS "
+            f"pose {self.rms['pose']:.3f}, accelerometers {self.rms['acc']:.3f} (in noise standard deviations), "
+            f"{self.timing.get('total', float('nan')):.1f} s"
+        )
+        return lines
+
+
+# ------------------------------------------------------------------ model
+def _skew(v):
+    import casadi as ca
+
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0))
+
+
+def _exp3(w):
+    """Rotation of a rotation vector [rad] (CasADi, smooth at zero)."""
+    import casadi as ca
+
+    th2 = ca.dot(w, w)
+    th = ca.sqrt(th2 + 1e-300)
+    a = ca.if_else(th2 < 1e-12, 1 - th2 / 6, ca.sin(th) / th)
+    b = ca.if_else(th2 < 1e-12, 0.5 - th2 / 24, (1 - ca.cos(th)) / th2)
+    k = _skew(w)
+    return ca.DM.eye(3) + a * k + b * (k @ k)
+
+
+def _rot_axis(u: np.ndarray, angle):
+    import casadi as ca
+
+    k = ca.DM(np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]]))
+    return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+
+
+class _Geometry:
+    """Where each parameter acts in the reduced arm model (constants from the model)."""
+
+    def __init__(self, arm: ArmModel) -> None:
+        model = arm.model
+        ids = list(arm.joint_ids)
+        if model.parents[ids[0]] != 0:
+            raise InputError("the first arm joint must hang from the base frame in the reduced model")
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        o3, o5 = data.oMi[ids[2]], data.oMi[ids[4]]
+        elbow = o3.act(arm.elbow_in_upper_arm)
+        self.u_upper = o3.rotation.T @ ((elbow - arm.shoulder_position) / arm.upper_arm_length)  # joint-3 frame
+        self.shoulder_in_3 = o3.actInv(arm.shoulder_position)
+        a5 = arm.joint_axes_local[4]  # joint-5 frame
+        wrist = data.oMi[ids[6]].act(arm.wrist_in_last)
+        if a5 @ (o5.rotation.T @ (wrist - elbow)) < 0:
+            a5 = -a5
+        self.u_forearm = a5
+        self.ids = ids
+
+
+def _fk_builder(arm: ArmModel, geom: _Geometry):
+    """CasADi FK of the hand and both sensors as a function of q and θ (:data:`N_THETA` parameters)."""
+    import casadi as ca
+
+    from .solvers.symbolic import joint_rotation
+
+    model = arm.model
+    q = ca.SX.sym("q", 7)
+    th = ca.SX.sym("theta", N_THETA)
+    ds, dlu, dlf = th[12:15], th[15], th[16]
+    rots = {0: ca.DM.eye(3)}
+    poss = {0: ca.DM.zeros(3)}
+    for k, jid in enumerate(geom.ids):
+        pl = model.jointPlacements[jid]
+        t = ca.DM(pl.translation)
+        if k == 0:
+            t = t + ds
+        elif k == 3:
+            t = t + dlu * ca.DM(geom.u_upper)
+        elif k == 5:
+            t = t + dlf * ca.DM(geom.u_forearm)
+        parent = model.parents[jid]
+        poss[jid] = rots[parent] @ t + poss[parent]
+        rots[jid] = rots[parent] @ ca.DM(pl.rotation) @ joint_rotation(model.joints[jid], q[k], model.names[jid])
+    hf = model.frames[arm.hand_frame_id]
+    r_hand = rots[hf.parentJoint] @ ca.DM(hf.placement.rotation)
+    p_hand = rots[hf.parentJoint] @ ca.DM(hf.placement.translation) + poss[hf.parentJoint]
+    j3 = geom.ids[2]
+    sensors = []
+    for i, acc in enumerate(arm.accelerometers):
+        f = model.frames[acc.frame_id]
+        along, about = th[17 + i], th[19 + i]
+        rot_u = _rot_axis(geom.u_upper, about)
+        c = ca.DM(geom.shoulder_in_3)
+        p_local = rot_u @ (ca.DM(f.placement.translation) - c) + c + along * ca.DM(geom.u_upper)
+        r_local = rot_u @ ca.DM(f.placement.rotation)
+        sensors.append((rots[j3] @ r_local, rots[j3] @ p_local + poss[j3]))
+    return q, th, (r_hand, p_hand), sensors
+
+
+def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float, sig_a: float, free_idx):
+    """CasADi functions of one sample: residuals (12) and their Jacobians.
+
+    ``R(qm, q0, qp, θ, meas, fixed) -> r`` and ``J(...) -> (r, dr/dqm,
+    dr/dq0, dr/dqp, dr/dθ_free)``; ``meas`` holds the tool pose M (rotation
+    column-major, translation), both sensors' readings, the two time steps
+    and the pose/accelerometer weights; ``fixed`` the given base and grasp,
+    the shoulder centre (base rotations turn about it) and the wrist centre
+    in the tool frame (grasp rotations turn about it).
+    """
+    import casadi as ca
+
+    from .solvers.symbolic import log3
+
+    q, th, (r_hand, p_hand), sensors = _fk_builder(arm, geom)
+    sens_pos = ca.Function("sp", [q, th], [s[1] for s in sensors])
+    sens_rot = ca.Function("sr", [q, th], [s[0] for s in sensors])
+    hand = ca.Function("hand", [q, th], [r_hand, p_hand])
+    qm, q0, qp = ca.SX.sym("qm", 7), ca.SX.sym("q0", 7), ca.SX.sym("qp", 7)
+    meas = ca.SX.sym("meas", 22)
+    fixed = ca.SX.sym("fixed", 30)
+    m_rot = ca.reshape(meas[0:9], 3, 3)
+    m_pos = meas[9:12]
+    h1, h2, w_pose, w_acc = meas[18], meas[19], meas[20], meas[21]
+    base_r, base_t = ca.reshape(fixed[0:9], 3, 3), fixed[9:12]
+    grasp_r, grasp_t = ca.reshape(fixed[12:21], 3, 3), fixed[21:24]
+    centre, wrist_t = fixed[24:27], fixed[27:30]
+    eb, eg = _exp3(th[3:6]), _exp3(th[9:12])
+    r_b = eb @ base_r
+    t_b = eb @ (base_t - centre) + centre + th[0:3]
+    r_g = eg @ grasp_r
+    t_g = eg @ (grasp_t - wrist_t) + wrist_t + th[6:9]
+    meas_rot = r_b @ m_rot @ r_g
+    meas_pos = r_b @ (m_rot @ t_g + m_pos) + t_b
+    rh, ph = hand(q0, th)
+    res = [ca.vertcat((ph - meas_pos) / sig_p, log3(meas_rot.T @ rh) / sig_r) * w_pose]
+    g = ca.DM(arm.gravity)
+    sm, s0, sp = sens_pos(qm, th), sens_pos(q0, th), sens_pos(qp, th)
+    srot = sens_rot(q0, th)
+    for i in range(2):
+        acc = 2.0 * ((sp[i] - s0[i]) / h2 - (s0[i] - sm[i]) / h1) / (h1 + h2)
+        e0 = _ERR0 + 9 * i
+        f_true = srot[i].T @ (acc - g)
+        f_read = (1 + th[e0 + 6 : e0 + 9]) * (_exp3(th[e0 + 3 : e0 + 6]).T @ f_true) + th[e0 : e0 + 3]
+        res.append((f_read - meas[12 + 3 * i : 15 + 3 * i]) / sig_a * w_acc)
+    r = ca.vertcat(*res)
+    args = [qm, q0, qp, th, meas, fixed]
+    th_free = ca.vertcat(*[th[int(i)] for i in free_idx]) if len(free_idx) else ca.SX(0, 1)
+    res_fun = ca.Function("calib_r", args, [r])
+    jac_fun = ca.Function(
+        "calib_j", args, [r, ca.jacobian(r, qm), ca.jacobian(r, q0), ca.jacobian(r, qp), ca.jacobian(r, th_free)]
+    )
+    return res_fun, jac_fun
+
+
+# ------------------------------------------------------------------ solve
+def default_free(arm: ArmModel, device) -> tuple[str, ...]:
+    """The identifiable parameters calibrated by default.
+
+    With a device: the base translation, its two rotations about the base
+    axes farthest from the vertical (the turn about the vertical through the
+    shoulder is invisible to accelerometers), the wrist centre in the tool
+    frame (``grasp_x..z``; the grasp's rotation about the wrist centre only
+    changes wrist angles) and both lengths. Without a device: the lengths.
+    """
+    if device is None:
+        return ("upper_arm_length", "forearm_length", *(n for n, _ in PARAMETERS["sensor_errors"]))
+    tilt = np.abs(np.asarray(arm.up, dtype=float))
+    keep = [("base_rx", "base_ry", "base_rz")[i] for i in np.argsort(tilt)[:2]]
+    return ("base_x", "base_y", "base_z", *sorted(keep), "grasp_x", "grasp_y", "grasp_z", "upper_arm_length",
+            "forearm_length", *(n for n, _ in PARAMETERS["sensor_errors"]))  # fmt: skip
+
+
+def _as_free(free) -> tuple[str, ...]:
+    """Parameter names from groups and/or names (a list or a comma-separated string)."""
+    if isinstance(free, str):
+        free = [x.strip() for x in free.split(",") if x.strip()]
+    out: list[str] = []
+    for item in free:
+        names = [n for n, _ in PARAMETERS[item]] if item in PARAMETERS else [item] if item in _NAMES else None
+        if names is None:
+            raise InputError(f"unknown calibration parameter or group {item!r}; valid groups are {list(GROUPS)}, "
+                             f"parameters {_NAMES}")  # fmt: skip
+        out += [n for n in names if n not in out]
+    if not out:
+        raise InputError(f"no calibration parameter given; valid groups are {list(GROUPS)}")
+    return tuple(sorted(out, key=_NAMES.index))
+
+
+def calibrate(
+    arm_or_setup,
+    recording: Recording | str | Path,
+    free=None,
+    device=None,
+    accel_noise: AccelerometerNoise = ADXL202,
+    pose_noise: PoseNoise = ROBOT_ENCODERS,
+    max_iterations: int = 40,
+    init_method: str = "kalman",
+    jit: bool | None = None,
+) -> CalibrationResult:
+    """Calibrate the set-up from one session (see the module docstring).
+
+    Args:
+        arm_or_setup: A :class:`~armik_pin.setup.Setup` (its arm and
+            device), a setup TOML path, or an :class:`ArmModel`.
+        recording: The session (a :class:`Recording` or a file; ``dev_*``
+            columns need the set-up's device).
+        free: Groups (:data:`GROUPS`) and/or parameter names
+            (:data:`PARAMETERS`) to estimate, a list or a comma-separated
+            string; default :func:`default_free` (the identifiable ones).
+        device: The :class:`~armik_pin.device.DeviceModel` when
+            ``arm_or_setup`` is an arm.
+        accel_noise: Accelerometer noise model (weights of the accelerometer residuals).
+        pose_noise: Hand-pose noise model (weights of the pose residuals).
+        max_iterations: Levenberg-Marquardt iterations.
+        init_method: Estimator of the starting joint trajectory.
+        jit: Compile the residual functions with the C compiler (``None``:
+            when one is on the ``PATH``; see :mod:`armik_pin.solvers.jit`).
+
+    Returns:
+        The calibration (parameters, standard deviations, calibrated models).
+
+    Raises:
+        CalibrationError: The fit does not converge, or some parameters
+            are not identifiable from the session (names them and the motion
+            that would identify them).
+        InputError: An unknown group, or base/grasp without a device.
+    """
+    import casadi as ca
+    import scipy.sparse as sp
+    
+    t_start = time.perf_counter()
+    setup = None
+    if isinstance(arm_or_setup, (str, Path)):
+        from .setup import load_setup
+
+        arm_or_setup = load_setup(arm_or_setup)
+    if isinstance(arm_or_setup, ArmModel):
+        arm = arm_or_setup
+    else:
+        setup = arm_or_setup
+        arm = setup.build_model()
+        if device is None:
+            device = setup.build_device()
+    if isinstance(recording, (str, Path)):
+        if setup is not None:
+            recording = setup.read_recording(recording, arm=arm)
+        else:
+            from .io import read_recording
+
+            recording = read_recording(recording, device=device)
+    names_free = _as_free(free) if free is not None else default_free(arm, device)
+    groups = sorted({_GROUP_OF[_NAMES.index(x)] for x in names_free}, key=GROUPS.index)
+    if device is None and ({"base", "grasp"} & set(groups)):
+        raise InputError(
+            f"calibration parameters {[x for x in names_free if x.startswith(('base', 'grasp'))]} need a [device] "
+            "in the set-up (the base and grasp of the device holding the hand)"
+        )
+    rec = recording
+    n = len(rec)
+    if n < 10:
+        raise InputError(f"the calibration session has {n} samples; it needs a few seconds of varied motion")
+    # Measured tool poses M_k (device root frame) or hand poses.
+    if device is not None and rec.device:
+        bare = device.with_placements(base=pin.SE3.Identity(), grasp=pin.SE3.Identity())
+        m_pos, m_rot = bare.hand_poses(rec.device_array(device.joint_names))
+        base0, grasp0 = device.base, device.grasp
+    elif device is not None:
+        # Hand poses given: M = base⁻¹ · hand · grasp⁻¹ under the current set-up.
+        base0, grasp0 = device.base, device.grasp
+        hp, hr = rec.hand_position, rec.hand_rotation()
+        m_pos = np.full((n, 3), np.nan)
+        m_rot = np.full((n, 3, 3), np.nan)
+        for k in range(n):
+            if np.all(np.isfinite(hp[k])):
+                m = base0.inverse() * pin.SE3(hr[k], hp[k]) * grasp0.inverse()
+                m_pos[k], m_rot[k] = m.translation, m.rotation
+    else:
+        base0 = grasp0 = pin.SE3.Identity()
+        m_pos, m_rot = rec.hand_position, rec.hand_rotation()
+    missing = rec.missing | ~np.all(np.isfinite(m_pos), axis=1)
+    m_pos = np.where(missing[:, None], 0.0, m_pos)
+    m_rot = np.where(missing[:, None, None], np.eye(3), m_rot)
+    # Initial trajectory: the Kalman filter with the given set-up (it follows
+    # the elbow branch the accelerometers' dynamics support; the closed form
+    # alone can start on the mirror elbow, a local minimum of the fit).
+    import warnings
+
+    from .estimate import estimate as run_estimate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # noise-model warnings of the start: the fit is judged below
+        q = run_estimate(arm, rec, method=init_method).q.copy()
+    bad = ~np.all(np.isfinite(q), axis=1)
+    if bad.all():
+        raise CalibrationError("the closed form gives no configuration on any sample; check the set-up")
+    good = np.flatnonzero(~bad)
+    for j in range(7):
+        q[bad, j] = np.interp(np.flatnonzero(bad), good, q[good, j])
+    geom = _Geometry(arm)
+    free_idx = np.array([_NAMES.index(x) for x in names_free], dtype=int)
+    nt = len(free_idx)
+    sig_p = max(pose_noise.position_std, 1e-4)
+    sig_r = max(pose_noise.orientation_std, math.radians(0.05))
+    sig_a = math.sqrt(accel_noise.white_std**2 + accel_noise.bias_std**2 + 1e-4)
+    res_fun, jac_fun = _sample_functions(arm, geom, sig_p, sig_r, sig_a, free_idx)
+    from .solvers.jit import compile_function
+
+    res_fun, _ = compile_function(res_fun, jit, "the calibration residual")
+    jac_fun, compiled = compile_function(jac_fun, jit, "the calibration Jacobian")
+    h = np.diff(rec.t)
+    h1 = np.concatenate([[h[0]], h])
+    h2 = np.concatenate([h, [h[-1]]])
+    w_pose = (~missing).astype(float)
+    w_acc = np.zeros(n)
+    w_acc[1:-1] = (~missing[1:-1] & ~missing[:-2] & ~missing[2:]).astype(float)
+    meas = np.column_stack([m_rot.transpose(0, 2, 1).reshape(n, 9), m_pos, rec.acc_a, rec.acc_b, h1, h2, w_pose, w_acc])
+    meas = np.where(np.isfinite(meas), meas, 0.0).T.copy()
+    wrist_t = grasp0.act(arm.wrist_in_hand)
+    # casadi reshape is column-major: R.T flattened row-major is R column-major.
+    fixed = np.concatenate([base0.rotation.T.reshape(-1), base0.translation, grasp0.rotation.T.reshape(-1),
+                            grasp0.translation, arm.shoulder_position, wrist_t])  # fmt: skip
+    fixed_n = np.tile(fixed[:, None], (1, n))
+    threads = 2
+    res_map = res_fun.map(n, "thread", threads)
+    jac_map = jac_fun.map(n, "thread", threads)
+    theta = np.zeros(N_THETA)
+    t_build = time.perf_counter()
+    nq = 7 * n
+    band = 20  # q_k couples with q_{k±2} through the central differences
+    rows = np.arange(12 * n).reshape(n, 12)
+    q_rows = np.repeat(rows.reshape(-1), 7)
+    col_base = (7 * np.arange(n))[:, None, None] + np.arange(7)[None, None, :] + np.zeros((1, 12, 1), int)
+
+    def args(q, th):
+        qm = np.vstack([q[:1], q[:-1]])
+        qp = np.vstack([q[1:], q[-1:]])
+        return qm.T, q.T, qp.T, np.tile(th[:, None], (1, n)), meas, fixed_n
+
+    def residual(q, th):
+        return np.asarray(res_map(*args(q, th))).T.reshape(-1)
+
+    def linearise(q, th):
+        out = jac_map(*args(q, th))
+        r = np.asarray(out[0]).T.reshape(-1)
+        data, cols = [], []
+        for b, shift in ((1, -1), (2, 0), (3, 1)):
+            jb = np.asarray(out[b]).reshape(12, n, 7).transpose(1, 0, 2)
+            cols.append((col_base + 7 * shift).clip(0, nq - 1) if shift else col_base)
+            data.append(jb)
+        # Boundary samples: their qm/qp blocks have zero weight; keep them in range.
+        cols[0][0] = col_base[0]
+        cols[2][-1] = col_base[-1]
+        jq = sp.csr_matrix(
+            (np.concatenate([d.reshape(-1) for d in data]), (np.tile(q_rows, 3), np.concatenate([c.reshape(-1) for c in cols]))),
+            shape=(12 * n, nq),
+        )
+        jt = np.asarray(out[4]).reshape(12, n, nt).transpose(1, 0, 2).reshape(12 * n, nt) if nt else np.zeros((12 * n, 0))
+        return r, jq, jt
+
+    def normal(r, jq, jt):
+        aqq = (jq.T @ jq).tocsr()
+        ab = np.zeros((band + 1, nq))
+        for o in range(band + 1):
+            d = aqq.diagonal(-o)
+            ab[o, : nq - o] = d
+        aqt = np.asarray(jq.T @ jt)
+        att = jt.T @ jt
+        return ab, aqt, att, jq.T @ r, jt.T @ r
+
+    def solve(ab, aqt, att, gq, gt, lam):
+        from scipy.linalg import cho_solve_banded, cholesky_banded
+
+        abl = ab.copy()
+        abl[0] += lam * np.maximum(ab[0], 1e-9) + 1e-12
+        chol = cholesky_banded(abl, lower=True)
+        rhs = np.column_stack([gq, aqt])
+        x = cho_solve_banded((chol, True), rhs)
+        xg, xt = x[:, 0], x[:, 1:]
+        if nt:
+            s_mat = att + np.diag(lam * np.maximum(np.diag(att), 1e-9)) - aqt.T @ xt
+            dt = np.linalg.solve(s_mat, -gt + aqt.T @ xg)
+        else:
+            dt = np.zeros(0)
+        dq = -xg - xt @ dt
+        return dq, dt
+
+    r, jq, jt = linearise(q, theta)
+    if not np.all(np.isfinite(r)):
+        raise CalibrationError("the residuals are not finite at the start; check the recording and the set-up")
+    cost = 0.5 * float(r @ r)
+    lam = 1e-3
+    converged = False
+    it = 0
+    scale = np.array([_SCALE[_UNITS[i]] for i in free_idx])
+    for it in range(1, max_iterations + 1):
+        ab, aqt, att, gq, gt = normal(r, jq, jt)
+        accepted = False
+        for _ in range(10):
+            dq, dt = solve(ab, aqt, att, gq, gt, lam)
+            q_new = q + dq.reshape(n, 7)
+            th_new = theta.copy()
+            th_new[free_idx] += dt
+            r_new = residual(q_new, th_new)
+            c_new = 0.5 * float(r_new @ r_new) if np.all(np.isfinite(r_new)) else math.inf
+            if c_new < cost:
+                rel = (cost - c_new) / max(cost, 1e-300)
+                q, theta, cost = q_new, th_new, c_new
+                lam = max(lam / 10.0, 1e-9)
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            converged = True  # no step lowers the cost: a minimum (to rounding)
+            break
+        r, jq, jt = linearise(q, theta)
+        step_size = float((np.abs(dt) / scale).max()) if nt else 0.0
+        if rel < 1e-9 or (step_size < 1e-3 and rel < 1e-6) or step_size < 1e-5 or cost < 1e-12 * n:
+            converged = True
+            break
+    t_solve = time.perf_counter()
+    # Marginal covariance of θ: Schur complement of the trajectory block,
+    # scaled by the residual variance per degree of freedom.
+    n_res = int(np.count_nonzero(w_pose)) * 6 + int(np.count_nonzero(w_acc)) * 6
+    s2 = 2.0 * cost / max(1, n_res - nq - nt)
+    ab, aqt, att, gq, gt = normal(r, jq, jt)
+    from scipy.linalg import cho_solve_banded, cholesky_banded
+
+    abl = ab.copy()
+    abl[0] += 1e-12
+    xt = cho_solve_banded((cholesky_banded(abl, lower=True), True), aqt) if nt else np.zeros((nq, 0))
+    schur = att - aqt.T @ xt
+    info_scaled = schur * np.outer(scale, scale)
+    w, v = np.linalg.eigh(0.5 * (info_scaled + info_scaled.T))
+    unident = []
+    top = max(float(w.max()), 1e-300) if nt else 1.0
+    for k in np.flatnonzero(w < IDENTIFIABILITY_RATIO * top):
+        vec = v[:, k]
+        involved = np.flatnonzero(np.abs(vec) > 0.3)
+        names = [_NAMES[free_idx[i]] for i in involved]
+        gs = sorted({_GROUP_OF[free_idx[i]] for i in involved}, key=GROUPS.index)
+        unident.append((names, "; ".join(MOTION_HINTS[g] for g in gs)))
+    cov = np.linalg.pinv(schur) * s2
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.nan_to_num(cov / np.outer(std, std))
+    t_cov = time.perf_counter()
+    result = CalibrationResult(
+        names=list(names_free),
+        units=[_UNITS[i] for i in free_idx],
+        correction=theta[free_idx].copy(),
+        std=std,
+        correlation=corr,
+        unidentifiable=unident,
+        arm=arm,
+        device=device,
+        q=q,
+        iterations=it,
+        converged=bool(converged),
+        cost=cost,
+        rms=_block_rms(r, n, w_pose, w_acc),
+        information=w,
+        directions=v,
+        timing={"build": t_build - t_start, "solve": t_solve - t_build, "covariance": t_cov - t_solve,
+                "total": t_cov - t_start, "samples": float(n)},  # fmt: skip
+    )
+    _apply(result, theta, arm, device, geom, base0, grasp0)
+    if unident:
+        flat = sorted({x for names_, _ in unident for x in names_}, key=_NAMES.index)
+        hints = sorted({h for _, h in unident})
+        raise CalibrationError(
+            f"parameters {flat} are not identifiable from this session (would need: {' | '.join(hints)}); "
+            "fix them (leave them out of free=) or record that motion",
+            flat,
+            result,
+        )
+    if not converged:
+        raise CalibrationError(
+            f"the calibration did not converge in {it} iterations (parameters {list(names_free)}); check the "
+            "set-up's starting values and the recording",
+            list(names_free),
+            result,
+        )
+    return result
+
+
+def _block_rms(r: np.ndarray, n: int, w_pose: np.ndarray, w_acc: np.ndarray) -> dict[str, float]:
+    rr = r.reshape(n, 12)
+    pose = rr[w_pose > 0, :6]
+    acc = rr[w_acc > 0, 6:]
+    return {
+        "pose": float(np.sqrt(np.mean(pose**2))) if pose.size else float("nan"),
+        "acc": float(np.sqrt(np.mean(acc**2))) if acc.size else float("nan"),
+    }
+
+
+# ------------------------------------------------------------------ results
+def _exp(w: np.ndarray) -> np.ndarray:
+    return pin.exp3(np.asarray(w, dtype=float))
+
+
+def corrected_placements(theta_base, theta_grasp, base0: pin.SE3, grasp0: pin.SE3, shoulder, wrist_in_tool):
+    """Base and grasp after a correction (the calibration's parametrisation).
+
+    Args:
+        theta_base: ``(dx, dy, dz [m], rx, ry, rz [rad])``: rotation vector
+            about the shoulder centre and translation, in the arm's base frame.
+        theta_grasp: The same for the grasp, in the tool frame, the
+            rotation about the wrist centre.
+        base0: Base before the correction.
+        grasp0: Grasp before the correction.
+        shoulder: Shoulder centre in the arm's base frame [m].
+        wrist_in_tool: Wrist centre in the tool frame under ``grasp0`` [m].
+    """
+    tb, tg = np.asarray(theta_base, dtype=float), np.asarray(theta_grasp, dtype=float)
+    eb, eg = _exp(tb[3:]), _exp(tg[3:])
+    c, w = np.asarray(shoulder, dtype=float), np.asarray(wrist_in_tool, dtype=float)
+    base = pin.SE3(eb @ base0.rotation, eb @ (base0.translation - c) + c + tb[:3])
+    grasp = pin.SE3(eg @ grasp0.rotation, eg @ (grasp0.translation - w) + w + tg[:3])
+    return base, grasp
+
+
+def _apply(result: CalibrationResult, theta, arm, device, geom, base0, grasp0) -> None:
+    """The calibrated arm (URDF edits) and device from θ, and the setup values."""
+    changes: dict = {}
+    if device is not None:
+        base, grasp = corrected_placements(theta[0:6], theta[6:12], base0, grasp0, arm.shoulder_position,
+                                           grasp0.act(arm.wrist_in_hand))  # fmt: skip
+        result.device = device.with_placements(base=base, grasp=grasp)
+        changes["base"] = base
+        changes["grasp"] = grasp
+    xml = None
+    if np.any(theta[12:17] != 0.0):
+        xml = _edited_urdf(arm, geom, theta[12:15], theta[15], theta[16])
+        changes["urdf_xml"] = xml
+    placements = None
+    misalign = [theta[_ERR0 + 9 * i + 3 : _ERR0 + 9 * i + 6] for i in range(2)]
+    if np.any(theta[17:21] != 0.0) or np.any(np.array(misalign) != 0.0):
+        placements = _sensor_placements(arm, geom, theta[17:19], theta[19:21], misalign)
+        changes["accelerometers"] = placements
+    # Bias and scale errors are reported only: the estimators take no sensor
+    # error model, the set-up file has no key for them.
+    result.changes = changes
+    if xml is not None or placements is not None:
+        result.arm = _rebuild_arm(arm, xml, placements)
+
+
+def _sensor_placements(arm: ArmModel, geom, along, about, misalign):
+    from .model import AccelerometerPlacement
+    from .simulate import link_of
+
+    out = []
+    for i, acc in enumerate(arm.accelerometers):
+        f = arm.model.frames[acc.frame_id]
+        u = geom.u_upper
+        rot_u = pin.AngleAxis(float(about[i]), u).toRotationMatrix()
+        c = geom.shoulder_in_3
+        p = rot_u @ (f.placement.translation - c) + c + along[i] * u
+        r = rot_u @ f.placement.rotation @ _exp(misalign[i])
+        link = link_of(arm, acc.frame_id)
+        m = link.placement.inverse() * pin.SE3(r, p)
+        name = acc.name if acc.name not in _urdf_link_names(arm) else f"{acc.name}_calibrated"
+        out.append(
+            AccelerometerPlacement(
+                name=name,
+                parent=link.name,
+                xyz=tuple(float(x) for x in m.translation),
+                rpy=tuple(float(x) for x in pin.rpy.matrixToRpy(m.rotation)),
+            )
+        )
+    return out
+
+
+def _urdf_link_names(arm: ArmModel) -> set[str]:
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(arm.urdf_xml.encode("utf-8"))
+    return {el.get("name") for el in root.iter("link")} | {el.get("name") for el in root.iter("joint")}
+
+
+def _edited_urdf(arm: ArmModel, geom, d_shoulder, d_upper, d_forearm) -> str:
+    """The arm's URDF with the first, elbow and second wrist joints' origins moved."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(arm.urdf_xml.encode("utf-8"))
+    model = arm.model
+    joints = {el.get("name"): el for el in root.iter("joint")}
+    for k, delta in ((0, d_shoulder), (3, d_upper * geom.u_upper), (5, d_forearm * geom.u_forearm)):
+        name = arm.joint_names[k]
+        el = joints[name]
+        origin = el.find("origin")
+        if origin is None:
+            origin = ET.SubElement(el, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+        xyz = np.array([float(x) for x in (origin.get("xyz") or "0 0 0").split()])
+        rpy = np.array([float(x) for x in (origin.get("rpy") or "0 0 0").split()])
+        o = pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz)
+        # jointPlacements = (parent joint frame -> parent link) * origin; delta is in the parent joint frame.
+        to_link = model.jointPlacements[geom.ids[k]] * o.inverse()
+        xyz = xyz + to_link.rotation.T @ np.asarray(delta, dtype=float)
+        origin.set("xyz", " ".join(repr(float(x)) for x in xyz))
+    return ET.tostring(root, encoding="unicode")
+
+
+def edited_arm(arm: ArmModel, shoulder: npt.ArrayLike = (0.0, 0.0, 0.0), upper_arm: float = 0.0,
+               forearm: float = 0.0) -> ArmModel:  # fmt: skip
+    """The arm with its shoulder centre moved and segments lengthened, as the calibration edits it.
+
+    Args:
+        arm: The arm model.
+        shoulder: Shoulder centre translation in the base frame [m].
+        upper_arm: Upper-arm length change [m] (the elbow joint moves along the upper arm).
+        forearm: Forearm length change [m] (the wrist joints move along the pronation axis).
+
+    Returns:
+        A new :class:`ArmModel` (sensors and hand frame where they were on their links).
+    """
+    xml = _edited_urdf(arm, _Geometry(arm), np.asarray(shoulder, dtype=float), float(upper_arm), float(forearm))
+    return _rebuild_arm(arm, xml, None)
+
+
+def _rebuild_arm(arm: ArmModel, xml: str | None, placements) -> ArmModel:
+    accs = placements
+    if accs is None:
+        accs = [_placement_or_name(arm, a) for a in arm.accelerometers]
+    text = xml if xml is not None else arm.urdf_xml
+    return ArmModel(
+        pin.buildModelFromXML(text), text, arm.urdf_path, list(arm.joint_names), arm.hand_frame, arm.gravity,
+        accs, locked=dict(arm.locked) or None,
+    )  # fmt: skip
+
+
+def _placement_or_name(arm: ArmModel, acc):
+    from .model import AccelerometerPlacement
+    from .simulate import link_of
+
+    if acc.name in _urdf_link_names(arm):
+        return acc.name
+    f = arm.model.frames[acc.frame_id]
+    link = link_of(arm, acc.frame_id)
+    m = link.placement.inverse() * f.placement
+    return AccelerometerPlacement(acc.name, link.name, tuple(m.translation), tuple(pin.rpy.matrixToRpy(m.rotation)))
+
+
+def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -> list[Path]:
+    """Write the calibrated set-up (and the edited URDF next to it when the arm changed).
+
+    Args:
+        result: From :func:`calibrate`.
+        setup: The :class:`~armik_pin.setup.Setup` calibrated (its other keys are kept).
+        path: The TOML to write; the URDF goes to ``<stem>.urdf`` beside it.
+
+    Returns:
+        The files written.
+    """
+    from .device import xyz_rpy_from_se3
+    from .model import AccelerometerPlacement
+
+    path = Path(path)
+    folder = path.resolve().parent
+    written = []
+    lines = [f"# Calibrated by armik-pin calibrate ({', '.join(result.names)})"]
+
+    def rel(p: Path) -> str:
+        try:
+            return Path(p).resolve().relative_to(folder).as_posix()
+        except ValueError:
+            return Path(p).resolve().as_posix()
+
+    lines.append("[model]")
+    if "urdf_xml" in result.changes:
+        urdf_out = path.with_suffix(".urdf")
+        urdf_out.write_text(result.changes["urdf_xml"])
+        written.append(urdf_out)
+        lines.append(f'urdf = "{rel(urdf_out)}"')
+    elif setup.urdf is not None:
+        lines.append(f'urdf = "{rel(setup.urdf)}"')
+    elif setup.urdf is None:
+        from .anthropometry import generate_urdf
+
+        urdf_out = path.with_suffix(".urdf")
+        urdf_out.write_text(generate_urdf())
+        written.append(urdf_out)
+        lines.append(f'urdf = "{rel(urdf_out)}"')
+    lines.append("joints = [" + ", ".join(f'"{j}"' for j in result.arm.joint_names) + "]")
+    lines.append(f'hand_frame = "{setup.hand_frame}"')
+    lines.append("gravity = [" + ", ".join(repr(float(g)) for g in setup.gravity) + "]")
+    if setup.locked:
+        lines.append("locked = { " + ", ".join(f"{k} = {float(v)!r}" for k, v in setup.locked.items()) + " }")
+    accs = result.changes.get("accelerometers")
+    if accs is None and setup.accelerometers is not None:
+        accs = list(setup.accelerometers)
+    for a in accs or []:
+        lines.append("")
+        lines.append("[[accelerometer]]")
+        if isinstance(a, AccelerometerPlacement):
+            lines.append(f'name = "{a.name}"')
+            lines.append(f'parent = "{a.parent}"')
+            lines.append("xyz = [" + ", ".join(repr(float(x)) for x in a.xyz) + "]")
+            lines.append("rpy = [" + ", ".join(repr(float(x)) for x in a.rpy) + "]")
+        else:
+            lines.append(f'frame = "{a}"')
+    if setup.device is not None:
+        d = setup.device
+        dev = result.device
+        bxyz, brpy = xyz_rpy_from_se3(dev.base)
+        gxyz, grpy = xyz_rpy_from_se3(dev.grasp)
+        lines += ["", "[device]", f'urdf = "{rel(d.urdf)}"', "joints = [" + ", ".join(f'"{j}"' for j in d.joints) + "]",
+                  f'tool_frame = "{d.tool_frame}"']  # fmt: skip
+        for key, vals in (("base_xyz", bxyz), ("base_rpy", brpy), ("grasp_xyz", gxyz), ("grasp_rpy", grpy)):
+            lines.append(f"{key} = [" + ", ".join(repr(float(x)) for x in vals) + "]")
+        if d.locked:
+            lines.append("locked = { " + ", ".join(f"{k} = {float(v)!r}" for k, v in d.locked.items()) + " }")
+    path.write_text("\n".join(lines) + "\n")
+    written.insert(0, path)
+    return written
+
+
+def perturbed_device(device, arm: ArmModel, base_error: npt.ArrayLike, grasp_error: npt.ArrayLike):
+    """A device with its base and grasp moved by 6-vectors ``(dx, dy, dz [m], rx, ry, rz [rad])``.
+
+    The calibration's parametrisation (:func:`corrected_placements`).
+    """
+    base, grasp = corrected_placements(base_error, grasp_error, device.base, device.grasp, arm.shoulder_position,
+                                       device.grasp.act(arm.wrist_in_hand))  # fmt: skip
+    return device.with_placements(base=base, grasp=grasp)
