@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--quick", action="store_true", help="10 s sessions, exoskeleton only")
+    ap.add_argument("--noise", choices=["adxl202", "adxl202-white", "both"], default="adxl202")
+    ap.add_argument("--method", default="ekf", help="estimator of the RMS columns (default ekf)")
     args = ap.parse_args(argv)
     dur = 10.0 if args.quick else args.duration
     arm = ArmModel.default()
@@ -108,15 +110,17 @@ def main(argv=None) -> int:
     header = (f"{'device':<12}{'noise':<14}{'free':<22}{'base mm':>8}{'base deg':>9}{'wrist mm':>9}{'l_u mm':>8}"
               f"{'l_f mm':>8}{'RMS cal':>8}{'RMS true':>9}{'RMS wrong':>10}{'cal/true':>9}{'time s':>8}"
               f"{'x FK':>10}  note")  # fmt: skip
+    print(f"RMS columns: mean joint RMS [deg] of method {args.method!r} against the true angles")
     print(header)
     rows = []
     for name, (dev, task, e0) in devs.items():
         if args.quick and name != "exoskeleton":
             continue
-        for noise_name, noise in (("adxl202", ADXL202), ("adxl202-white", ADXL202_WHITE)):
+        noises = [("adxl202", ADXL202), ("adxl202-white", ADXL202_WHITE)]
+        for noise_name, noise in [x for x in noises if args.noise in (x[0], "both")]:
             rec = simulate_session(arm, task, duration=dur, accel_noise=noise, pose_noise=ROBOT_ENCODERS, seed=7)
             drec, ik = device_recording(rec, dev, initial=e0)
-            rms_true = mean_rms(arm, drec)
+            rms_true = mean_rms(arm, drec, args.method)
             rng = np.random.default_rng(11)
             tilt = _unit(np.r_[rng.normal(size=2), 0.0])
             yaw = _unit(rng.normal(size=3))
@@ -134,7 +138,7 @@ def main(argv=None) -> int:
 
                 wrec = Recording(drec.t, pos, quaternion_from_rotation(rot), drec.acc_a, drec.acc_b,
                                  reference=drec.reference, device=drec.device)  # fmt: skip
-                rms_wrong = mean_rms(wrong_arm, wrec)
+                rms_wrong = mean_rms(wrong_arm, wrec, args.method)
                 from armik_pin.calibrate import default_free
 
                 free = list(default_free(wrong_arm, wrong_dev))
@@ -158,7 +162,7 @@ def main(argv=None) -> int:
                 pos, rot = cd.hand_poses(drec.device_array(dev.joint_names))
                 crec = Recording(drec.t, pos, quaternion_from_rotation(rot), drec.acc_a, drec.acc_b,
                                  reference=drec.reference)  # fmt: skip
-                rms_cal = mean_rms(res.arm, crec)
+                rms_cal = mean_rms(res.arm, crec, args.method)
                 print(f"{name:<12}{noise_name:<14}{free_name:<22}{b_mm:>8.2f}{b_deg:>9.3f}{w_mm:>9.2f}{lu:>8.2f}"
                       f"{lf:>8.2f}{rms_cal:>8.2f}{rms_true:>9.2f}{rms_wrong:>10.2f}{rms_cal / rms_true:>9.2f}"
                       f"{t_cal:>8.1f}{t_cal / t_fk:>10.2e}  {note}; {res.iterations} it", flush=True)  # fmt: skip
