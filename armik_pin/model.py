@@ -222,11 +222,18 @@ class ArmModel:
             pts.append(m.translation.copy())
             dirs.append(m.rotation @ self._axis_local(jid))
         self._axes_local = [self._axis_local(j) for j in ids]
+        # Independence of each group's axes at generic configurations inside the
+        # limits (a z-y-z group is singular at q = 0 yet a valid spherical joint).
+        generic = []
+        for frac in (0.3819660112501051, 0.7236067977499789):
+            pin.forwardKinematics(model, self.data, self.lower + frac * (self.upper - self.lower))
+            generic.append([self.data.oMi[jid].rotation @ self._axis_local(jid) for jid in ids])
+        pin.forwardKinematics(model, self.data, q0)
         for group, label in (((0, 1, 2), "shoulder"), ((4, 5, 6), "wrist")):
             x, dist = _intersect_lines([pts[i] for i in group], [dirs[i] for i in group])
             names = [joints[i] for i in group]
-            d3 = np.array([dirs[i] for i in group])
-            if abs(np.linalg.det(d3)) < 1e-6:
+            det = max(abs(np.linalg.det(np.array([g[i] for i in group]))) for g in generic)
+            if det < 1e-6:
                 raise NotSRSError(
                     f"the {label} axes of joints {names} in {where} are coplanar or parallel; a spherical "
                     f"{label} needs three independent axes",
