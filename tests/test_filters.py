@@ -396,9 +396,21 @@ def test_ekf_respects_joint_limits(arm):
     # preset's 0.03 mm: the gate rejects them and says so.)
     with pytest.warns(NoiseModelWarning, match="hand pose"):
         est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
-    assert np.all(est.q >= arm.lower) and np.all(est.q <= arm.upper)
-    # It is pinned at the limit for part of the time (the projection is active).
-    assert np.any(est.q[:, 3] == arm.lower[3])
+    # (The angles are inside the limits by construction: the projection clips them. What the
+    # projection must also do is set the velocity pointing further out to zero, so the
+    # prediction does not push the state through the stop again at every sample.)
+    at_lower = est.q <= arm.lower
+    at_upper = est.q >= arm.upper
+    vel = est.extra["velocity"]
+    assert at_lower[:, 3].sum() > 50  # pinned at the stop for a good part of the time
+    assert np.all(vel[at_lower] >= 0.0) and np.all(vel[at_upper] <= 0.0)
+    # The transient of the start (5° beyond the stop, the hand pose gated while the estimate
+    # is pinned; the elbow wanders up to ~35° in the first 0.2 s, see the report of issue 16)
+    # is over after 0.3 s: every joint within 3° of the truth (the steady error of this noise
+    # level is below 1°, see test_filters_improve_in_the_expected_order's session).
+    ref = rec.reference_array(arm.joint_names)
+    late = rec.t >= 0.3
+    assert np.degrees(np.abs(est.q[late] - ref[late])).max() < 3.0
 
 
 # -------------------------------------------------------------------- CLI
@@ -491,6 +503,38 @@ def test_kalman_stays_in_the_limits_through_a_straight_arm_hold(arm):
     late = t > 0.45
     assert np.abs(est.q[late, 3] - arm.lower[3]).max() < math.radians(1.0)
     assert np.abs(est.q[late] - q[late]).max() < math.radians(1.0)
+
+
+def test_kalman_holds_the_swivel_of_a_straight_arm(arm):
+    """The paper's rule, the Kalman filter's zero-rate pseudo-measurement: while the arm is straight
+    the swivel (here shoulder rotation against pronation) cannot be seen, so it is held — the
+    estimate does not carry the rate it had just before (shoulder rotation +40° and pronation
+    -30° in 0.3 s while the elbow extends) through the straight stretch."""
+    from armik_pin.simulate import recording_from_trajectory
+
+    n, dt = 150, 0.01
+    t = np.arange(n) * dt
+    q = np.tile(np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0]), (n, 1))
+    s = np.clip(t / 0.4, 0.0, 1.0)
+    q[:, 3] = np.radians(70.0) * (1.0 - (10 * s**3 - 15 * s**4 + 6 * s**5))  # straight at 0.4 s
+    q[:, 2] += np.radians(40.0) * np.minimum(t, 0.3) / 0.3
+    q[:, 4] -= np.radians(30.0) * np.minimum(t, 0.3) / 0.3
+    v = np.gradient(q, dt, axis=0)
+    rec = recording_from_trajectory(arm, t, q, v, np.gradient(v, dt, axis=0))
+    pos = rec.hand_position.copy()
+    s0 = np.asarray(arm.shoulder_position)
+    hold = t > 0.45
+    d = pos[hold] - s0
+    pos[hold] = s0 + d * (1.0 + 0.005 / np.linalg.norm(d, axis=1))[:, None]  # 5 mm beyond reach
+    rec = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    est = estimate(arm, rec, method="kalman")
+    held = np.isin(est.status, ["reach_clamped", "swivel_unobservable"])
+    assert held[hold].all()
+    first = int(np.flatnonzero(hold)[0])
+    # through the straight stretch shoulder rotation and pronation stay where they were
+    # (without the pseudo-measurement they run on by 20°, then drift back by 15°)
+    drift = np.degrees(np.abs(est.q[first:, [2, 4]] - est.q[first, [2, 4]])).max()
+    assert drift < 2.0, drift
 
 
 def test_ekf_reacquires_after_a_persistent_hand_pose_offset(arm, session, results):
