@@ -8,7 +8,8 @@ live server page), waits until the scene is built, and asks the page's own
 JavaScript how many meshes meshcat holds under each arm's path; both must
 equal the number of visual geometry objects of the URDF. The animation's
 duration must equal the recording's. A screenshot of each page is saved in
-``test-artifacts/``.
+the folder named by the environment variable ``ARMIK_TEST_ARTIFACTS``, else in
+a fresh temporary folder (printed with ``pytest -s``), never in the repository.
 """
 
 from __future__ import annotations
@@ -34,7 +35,20 @@ from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene
 from armik_pin.viz.server import ViewerServer
 from armik_pin.viz.static import static_visualizer, write_static_html
 
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+_ARTIFACTS: list[Path] = []
+
+
+def artifact(name: str) -> Path:
+    """Where a screenshot goes: ``$ARMIK_TEST_ARTIFACTS/name``, else a temporary folder (one per run)."""
+    if not _ARTIFACTS:
+        env = os.environ.get("ARMIK_TEST_ARTIFACTS")
+        folder = Path(env) if env else Path(tempfile.mkdtemp(prefix="armik-pin-test-artifacts-"))
+        folder.mkdir(parents=True, exist_ok=True)
+        print(f"test artifacts (screenshots) in {folder}")
+        _ARTIFACTS.append(folder)
+    return _ARTIFACTS[0] / name
+
+
 #: Flags of every run: headless, no sandbox (containers), no GPU, and no
 #: background traffic of the browser itself.
 FLAGS = (
@@ -302,10 +316,10 @@ def _check_pixels(browser: Chromium, session: str, rec, name: str) -> None:
     """Each arm alone adds pixels of its own colour to the scene without arms
     (which has orange sensor boxes and a blue triad axis of its own)."""
     t_mid = 0.5 * (rec.t[-1] - rec.t[0])
-    both = _pixels(browser, session, t_mid, True, True, ARTIFACTS / f"{name}.png")
-    ref = _pixels(browser, session, t_mid, True, False, ARTIFACTS / f"{name}_reference_only.png")
-    est = _pixels(browser, session, t_mid, False, True, ARTIFACTS / f"{name}_estimate_only.png")
-    none = _pixels(browser, session, t_mid, False, False, ARTIFACTS / f"{name}_no_arm.png")
+    both = _pixels(browser, session, t_mid, True, True, artifact(f"{name}.png"))
+    ref = _pixels(browser, session, t_mid, True, False, artifact(f"{name}_reference_only.png"))
+    est = _pixels(browser, session, t_mid, False, True, artifact(f"{name}_estimate_only.png"))
+    none = _pixels(browser, session, t_mid, False, False, artifact(f"{name}_no_arm.png"))
     assert _skin(ref) - _skin(none) > 2000, f"reference arm: {_skin(ref)} skin pixels, {_skin(none)} without arms"
     assert _blue(est) - _blue(none) > 2000, f"estimated arm: {_blue(est)} blue pixels, {_blue(none)} without arms"
     # together (where they coincide the opaque reference may hide the translucent estimate)
@@ -360,4 +374,4 @@ def test_live_view_page_follows_updates(browser):
             pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
             js = "viewer.scene_tree.find(%s).object.position.toArray()" % _path_js(f"{root}/visuals/hand_link_0")
             np.testing.assert_allclose(browser.evaluate(session, js), gdata.oMg[gid].translation, atol=1e-5)
-        browser.screenshot(session, ARTIFACTS / "live_view.png")
+        browser.screenshot(session, artifact("live_view.png"))
