@@ -327,3 +327,52 @@ def test_jit_writes_nothing_in_the_working_directory(tmp_path, monkeypatch):
     compiled, ok = compile_function(fun, True, "the probe")
     assert ok and list(tmp_path.iterdir()) == []
     np.testing.assert_allclose(np.array(compiled([0.3, -1.2])), np.array(fun([0.3, -1.2])), rtol=0, atol=1e-15)
+
+
+def _kkt_residuals(problem, arm, q, pos, rot, h, prev):
+    """First-order optimality of one refined sample, checked without the solver: the cost gradient
+    by central differences of ``problem.cost``, the height gradient by CasADi on the symbolic
+    model; the multiplier of the height from the free joints (least squares). Returns the
+    stationarity residual of the free joints and the signed residuals of the joints at a limit
+    (>= 0 at a lower limit, <= 0 at an upper one for a minimum), relative to |gradient|."""
+    eps = 1e-7
+    grad = np.empty(7)
+    for j in range(7):
+        e = np.zeros(7)
+        e[j] = eps
+        cp = problem.cost(q[None] + e, pos[None], rot[None], prev[None])[0]
+        cm = problem.cost(q[None] - e, pos[None], rot[None], prev[None])[0]
+        grad[j] = (cp - cm) / (2 * eps)
+    fh = ca.Function("fh", [problem.sym.q], [ca.gradient(problem.sym.elbow_height_expr, problem.sym.q)])
+    a = np.asarray(fh(q)).ravel()
+    lower = q <= arm.lower + 1e-9
+    upper = q >= arm.upper - 1e-9
+    free = ~(lower | upper)
+    af = float(a[free] @ a[free])
+    lam = -float(a[free] @ grad[free]) / af if af > 1e-16 else 0.0
+    r = (grad + lam * a) / max(np.abs(grad).max(), 1.0)
+    return r[free], r[lower], r[upper]
+
+
+def test_refined_limit_solutions_meet_the_kkt_conditions(narrow, problem):
+    """Every refined solution the solver calls converged, with joints at a limit, is a constrained
+    minimum (first order): the free joints stationary, the multipliers of the active limits of the
+    right sign. (A first version stopped, "converged", at its start point whenever the QP step
+    predicted no decrease because of negative curvature: costs up to 6x the minimum's.)"""
+    rng = np.random.default_rng(15)
+    q_true = outside_configurations(narrow, 16, rng)
+    rec = static_recording(narrow, q_true)
+    seed = analytic.estimate(narrow, rec, initial=q_true)
+    pos, rot, h = rec.hand_position, rec.hand_rotation(), seed.elbow_height
+    prev = np.clip(seed.q, narrow.lower, narrow.upper)
+    res = problem.solve(seed.q, pos, rot, h, q_prev=prev)
+    assert res.converged.sum() >= len(q_true) // 2
+    active = 0
+    for k in np.flatnonzero(res.converged):
+        free, lower, upper = _kkt_residuals(problem, narrow, res.q[k], pos[k], rot[k], h[k], prev[k])
+        active += len(lower) + len(upper)
+        # central differences of a cost ~1e9: truncation and rounding ~1e-6 of |gradient|
+        if len(free):
+            assert np.abs(free).max() < 1e-5, (k, free)
+        assert np.all(lower > -1e-5) and np.all(upper < 1e-5), (k, lower, upper)
+    assert active >= 8  # the limits really are active

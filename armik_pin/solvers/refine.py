@@ -626,7 +626,9 @@ class RefinementProblem:
         step_size = ca.mmax(ca.fabs(dq))
         c_new = ca.if_else(accept, c_t, c)
         level = 4e-15 * ca.fabs(merit) + 1e-16 * nu_new
-        tiny = ca.logic_or(ca.logic_or(step_size <= 1e-10, ca.logic_and(accept, actual <= level)), predicted <= level)
+        # (A predicted decrease well below zero is negative curvature, not convergence: μ grows.)
+        flat = ca.logic_and(predicted <= level, predicted >= -level)
+        tiny = ca.logic_or(ca.logic_or(step_size <= 1e-10, ca.logic_and(accept, actual <= level)), flat)
         stalled = mu_new >= 1e15
         done = ca.logic_or(ca.logic_or(ca.logic_and(tiny, ca.fabs(c_new) <= 1e-12), stalled), step_size <= 1e-14)
         converged = ca.logic_and(ca.logic_and(done, 1 - stalled), ca.fabs(c_new) <= 1e-9)
