@@ -181,11 +181,60 @@ def test_every_filter_reports_a_std(arm, session, results):
         assert np.all(np.isfinite(est.std[1:])) and np.all(est.std[1:] > 0)
     # The smoother's covariance is never larger than the filter's (it adds information).
     assert np.all(results["smoother"].std <= results["kalman"].std * (1 + 1e-9) + 1e-15)
-    # EKF std is honest to within a factor: the RMS error per joint is of the order of the mean std.
-    err = np.sqrt(np.mean((results["ekf"].q - ref) ** 2, axis=0))
-    ratio = err / np.mean(results["ekf"].std, axis=0)
-    assert np.all((ratio > 0.1) & (ratio < 10.0))
+    # (whether the EKF's std is honest is test_ekf_std_is_consistent_with_its_errors's)
 
+
+def _white_jerk_path(arm, q0, psd, n, dt, rng):
+    """A sample path of the filters' own motion model: per joint a white-jerk integrator chain of
+    density ``psd`` [rad²/s⁵], discretised exactly (white_jerk_matrices), from rest at ``q0``."""
+    from armik_pin.solvers.kalman import white_jerk_matrices
+
+    f, q1 = white_jerk_matrices(dt, 3)
+    chol = np.linalg.cholesky(psd * q1)
+    x = np.zeros((7, 3))
+    x[:, 0] = q0
+    out = np.empty((n, 7, 3))
+    for k in range(n):
+        if k:
+            x = x @ f.T + rng.standard_normal((7, 3)) @ chol.T
+        out[k] = x
+    return out[:, :, 0], out[:, :, 1], out[:, :, 2]
+
+
+def test_ekf_std_is_consistent_with_its_errors(arm):
+    """Normalised estimation error: on data drawn from the EKF's own models (white-jerk motion of the
+    filter's density, white Gaussian hand-pose and accelerometer noise of the filter's levels; no
+    gate, no adaptation), the error of each joint divided by the reported std is standard normal.
+    Over M independent runs (the last sample of each, 1.2 s in: past the start's transient, during
+    which the std is still the conservative prior's) the sum of squared z-scores of a joint is
+    chi-square with M degrees of freedom: it must lie in the central 1 - 1e-3/7 band (every joint;
+    a std off by a factor 1.5 either way falls outside it for M = 60)."""
+    from scipy.stats import chi2
+
+    from armik_pin.noise import exp_so3
+
+    sp, sr, sa = OPTICAL_TRACKER.position_std, OPTICAL_TRACKER.orientation_std, ADXL202_WHITE.white_std
+    noise = SensorNoise(sa, sp, sr)
+    psd, dt, n, runs = 0.2, 0.01, 120, 60
+    rng = np.random.default_rng(31)
+    q0 = np.radians([40.0, 30.0, 20.0, 70.0, 10.0, 5.0, 0.0])
+    ekf = EKFEstimator(arm, rate=1.0 / dt, noise=noise, jerk_density=psd, gate_probability=None, adaptive_noise=None)
+    z2 = np.zeros(7)
+    for run in range(runs):
+        q, v, a = _white_jerk_path(arm, q0, psd, n, dt, rng)
+        assert arm.within_limits(q).all()
+        m = measure(arm, q, v, a)
+        pos = m.hand_position + sp * rng.standard_normal((n, 3))
+        rot = m.hand_rotation @ exp_so3(sr * rng.standard_normal((n, 3)))
+        acc_a = m.acc_a + sa * rng.standard_normal((n, 3))
+        acc_b = m.acc_b + sa * rng.standard_normal((n, 3))
+        ekf.reset()
+        for k in range(n):
+            qk, _ = ekf.step(pin.SE3(rot[k], pos[k]), acc_a[k], acc_b[k], dt)
+        z2 += ((qk - q[-1]) / ekf.std) ** 2
+    alpha = 1e-3 / 7
+    lo, hi = chi2.ppf(alpha / 2, runs), chi2.ppf(1 - alpha / 2, runs)
+    assert np.all((z2 > lo) & (z2 < hi)), (z2 / runs, lo / runs, hi / runs)
 
 def test_rts_smoother_equals_the_batch_least_squares_solution():
     """RTS over the joint filter = the exact MAP of the linear-Gaussian model over the whole
