@@ -667,3 +667,162 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
     assert SHIPPED_MARKER_MAPS == ("pyomeca_right_arm",)
+
+
+# ------------------------------------------------ independent reference (numerical IK)
+#: Levenberg–Marquardt run to the rounding floor (the forward-difference Jacobian only sets the
+#: convergence rate; the solution is where the residuals vanish).
+_LM = {"method": "lm", "jac": "2-point", "xtol": 1e-14, "ftol": 1e-14, "gtol": 1e-14}
+#: Sum of squared residuals [m², rad²] below which a frame is solved (residuals ~3e-9).
+_SOLVED = 1e-17
+
+def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
+    """Joint angles solved by numerical inverse kinematics on the subject model, sharing no code
+    with the estimators (and so with :func:`armik_pin.solvers.analytic.angles_from_elbow`):
+    Pinocchio forward kinematics and SciPy's Levenberg–Marquardt on the defining equations of the
+    reference — the model's wrist centre at the measured one [m], its hand rotation the measured
+    one (log map [rad]), and its elbow in the measured elbow's swivel direction about the
+    shoulder–wrist line (angle [rad]). Each frame starts from the previous solved frame's solution;
+    the first frame after a gap, or one whose solution leaves the limits (the two branches of a
+    straight arm meet there), from 12 seeded starts, keeping the exact solution inside the limits
+    nearest their centre. Only the frames ``use`` are solved. Returns (angles (N, 7), NaN where
+    missing or not solved; final costs)."""
+    from scipy.optimize import least_squares
+
+    model, data = arm.model, arm.model.createData()
+    ids = arm.joint_ids
+    s = np.asarray(arm.shoulder_position)
+    e_local, w_local = arm.elbow_in_upper_arm, arm.wrist_in_last
+    hid = arm.hand_frame_id
+    n = len(elbow)
+    out = np.full((n, 7), np.nan)
+    cost = np.full(n, np.nan)
+    centre = 0.5 * (arm.lower + arm.upper)
+    rng = np.random.default_rng(rng_seed)
+    starts = [centre] + list(rng.uniform(arm.lower, arm.upper, size=(11, 7)))
+
+    def residual(q, e_m, w_m, r_m):
+        pin.framesForwardKinematics(model, data, q)
+        w = data.oMi[ids[6]].act(w_local)
+        e = data.oMi[ids[2]].act(e_local)
+        nrm = (w_m - s) / np.linalg.norm(w_m - s)
+        um = (e_m - s) - ((e_m - s) @ nrm) * nrm
+        u = (e - s) - ((e - s) @ nrm) * nrm
+        swivel = math.atan2(np.cross(u, um) @ nrm, u @ um)
+        rot = pin.log3(r_m.T @ data.oMf[hid].rotation)
+        return np.concatenate([w - w_m, rot, [swivel]])
+
+    def multistart(e_m, w_m, r_m):
+        best, dist = None, math.inf
+        for q0 in starts:
+            sol = least_squares(residual, q0, args=(e_m, w_m, r_m), **_LM)
+            q = arm.lower + np.mod(sol.x - arm.lower, 2 * np.pi)  # the 2π representative in the range
+            if 2 * sol.cost < _SOLVED and arm.within_limits(q, tol=1e-9):
+                d = np.linalg.norm(q - centre)
+                if d < dist:
+                    best, dist = q, d
+        return best
+
+    prev = None
+    for k in range(n):
+        e_m, w_m, r_m = elbow[k], wrist[k], hand_rotation[k]
+        if not (np.all(np.isfinite(e_m)) and np.all(np.isfinite(w_m)) and np.all(np.isfinite(r_m))):
+            prev = None
+            continue
+        if use is not None and not use[k]:
+            continue
+        best = None
+        if prev is not None:
+            sol = least_squares(residual, prev, args=(e_m, w_m, r_m), **_LM)
+            if 2 * sol.cost < _SOLVED and arm.within_limits(sol.x, tol=1e-9):
+                best = sol.x
+        if best is None:
+            best = multistart(e_m, w_m, r_m)
+        if best is not None:
+            out[k] = best
+            cost[k] = float(np.sum(residual(best, e_m, w_m, r_m) ** 2))
+            prev = best
+    return out, cost
+
+
+def _reference_vs_ik(res, every=1):
+    lm, arm = res.landmarks, res.arm
+    sl = slice(None, None, every)
+    elbow = (lm.elbow - res.base_origin)[sl]
+    wrist = (lm.wrist - res.base_origin)[sl]
+    q_ref = res.recording.reference_array(arm.joint_names)[sl]
+    ok = (res.reference_status[sl] == "ok") & np.all(np.isfinite(q_ref), axis=1)
+    q_ik, _ = _ik_angles(arm, elbow, wrist, lm.hand_rotation[sl], use=ok)
+    solved = ok & np.all(np.isfinite(q_ik), axis=1)
+    return np.angle(np.exp(1j * (q_ik - q_ref)))[solved], ok, solved
+
+
+def test_synthetic_reference_equals_numerical_ik(sim_arm, traj, tmp_path):
+    """The import's reference angles on a synthetic trial are the numerical IK's (and the truth)."""
+    labels, xyz = synthetic_markers(sim_arm, traj.q[::3], traj.t[::3])
+    res = import_c3d(_marker_data(labels, xyz, traj.t[::3]), _write_map(tmp_path))
+    diff, ok, solved = _reference_vs_ik(res)
+    assert ok.mean() > 0.99 and solved.sum() == ok.sum()
+    # both solve the same equations; the IK's residuals (~3e-9 m, rad) over the Jacobian's
+    # smallest singular value (~0.05 m/rad near a bent elbow) bound its angle error by ~1e-7 rad
+    assert np.abs(diff).max() < 1e-6
+
+
+@needs_real
+def test_real_trial_reference_equals_numerical_ik(real_import):
+    """On the real trial the reference angles solve the defining equations as found by an
+    independent numerical IK on the subject model (every fourth frame, each IK started from the
+    previous one's solution)."""
+    diff, ok, solved = _reference_vs_ik(real_import, every=4)
+    assert ok.sum() > 100
+    assert solved.sum() >= 0.99 * ok.sum()
+    assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))
+
+
+#: Marker map of the two bioptim_exo trials (see the README of the shared data: the sphere fit of
+#: their limited arc is wrong, so the acromion marker 6 cm down gives the shoulder centre).
+BIOPTIM_MAP = """
+side = "right"
+prefix = ""
+max_missing_fraction = 0.5
+[thorax]
+ij = "MAN"
+px = "XYP"
+c7 = "C7"
+t8 = "T10"
+up = "lab"
+lab_up = [0.0, 0.0, 1.0]
+[shoulder]
+method = "marker"
+marker = "SCAP_AC"
+offset = [0.0, 0.0, -0.06]
+[elbow]
+lateral = "EPI_lat"
+medial = "EPI_med"
+[wrist]
+radial = "RADIUS"
+ulnar = "ULNA"
+[hand]
+radial = "MET2"
+ulnar = "MET5"
+"""
+
+
+@pytest.mark.parametrize("trial", ["bioptim_exo_drinking.c3d", "bioptim_exo_armpit.c3d"])
+def test_bioptim_trials_reference_equals_numerical_ik(trial, tmp_path):
+    """The two bioptim_exo trials (another laboratory, marker set and subject): the reference
+    angles are the independent numerical IK's too."""
+    import warnings
+
+    path = _shared_data() / trial
+    if not path.is_file():
+        pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
+    mmap = tmp_path / "bioptim.toml"
+    mmap.write_text(BIOPTIM_MAP)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = import_c3d(path, mmap)
+    diff, ok, solved = _reference_vs_ik(res, every=4)
+    assert ok.sum() > 80
+    assert solved.sum() >= 0.99 * ok.sum()
+    assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))
