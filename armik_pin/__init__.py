@@ -9,10 +9,12 @@ from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    FunctionalFitError,
     InputError,
     JointNotFound,
     MethodNotFound,
     MissingSamplesWarning,
+    MocapWarning,
     ModelError,
     NoiseModelWarning,
     NotSRSError,
@@ -24,8 +26,9 @@ from .exceptions import (
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import ErrorReport, ErrorStats, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -35,6 +38,7 @@ from .noise import (
     ADXL202_WHITE,
     NOISELESS_ACC,
     NOISELESS_POSE,
+    NOISY_TRACKER,
     OPTICAL_TRACKER,
     POSE_NOISE,
     ROBOT_ENCODERS,
@@ -42,6 +46,7 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
+from .trc import read_markers, read_trc, write_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,
@@ -71,9 +76,13 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "EKFEstimator",
+    "ElbowFit",
     "ErrorReport",
+    "ErrorStats",
     "Estimate",
     "FrameNotFound",
+    "FunctionalFitError",
+    "HingeFit",
     "InputError",
     "JointNotFound",
     "KalmanEstimator",
@@ -84,10 +93,12 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "MocapImport",
+    "MocapWarning",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
     "NOISELESS_POSE",
+    "NOISY_TRACKER",
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
@@ -118,6 +129,7 @@ __all__ = [
     "compute_landmarks",
     "error_report",
     "estimate",
+    "fit_hinge",
     "fit_score",
     "fit_sphere",
     "generate_urdf",
@@ -129,7 +141,9 @@ __all__ = [
     "off_axis_placements",
     "read_c3d",
     "read_estimate",
+    "read_markers",
     "read_recording",
+    "read_trc",
     "recording_from_trajectory",
     "simulate_motion",
     "simulate_session",
@@ -138,6 +152,7 @@ __all__ = [
     "validate_recording",
     "write_estimate",
     "write_recording",
+    "write_trc",
 ]
 
 #: Names imported on first use (they load CasADi).

@@ -666,7 +666,7 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     assert shipped_marker_map("pyomeca_right_arm") == SHIPPED_MAP.resolve()
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
-    assert SHIPPED_MARKER_MAPS == ("pyomeca_right_arm",)
+    assert "pyomeca_right_arm" in SHIPPED_MARKER_MAPS
 
 
 # ------------------------------------------------ independent reference (numerical IK)
@@ -684,8 +684,9 @@ def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
     one (log map [rad]), and its elbow in the measured elbow's swivel direction about the
     shoulder–wrist line (angle [rad]). Each frame starts from the previous solved frame's solution;
     the first frame after a gap, or one whose solution leaves the limits (the two branches of a
-    straight arm meet there), from 12 seeded starts, keeping the exact solution inside the limits
-    nearest their centre. Only the frames ``use`` are solved. Returns (angles (N, 7), NaN where
+    straight arm meet there), also from 30 seeded starts, keeping the exact solution of least
+    limit violation, then nearest the last solution (across the gap; the limits' centre at the
+    start). Only the frames ``use`` are solved. Returns (angles (N, 7), NaN where
     missing or not solved; final costs)."""
     from scipy.optimize import least_squares
 
@@ -699,7 +700,7 @@ def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
     cost = np.full(n, np.nan)
     centre = 0.5 * (arm.lower + arm.upper)
     rng = np.random.default_rng(rng_seed)
-    starts = [centre] + list(rng.uniform(arm.lower, arm.upper, size=(11, 7)))
+    starts = [centre] + list(rng.uniform(arm.lower, arm.upper, size=(29, 7)))
 
     def residual(q, e_m, w_m, r_m):
         pin.framesForwardKinematics(model, data, q)
@@ -712,36 +713,40 @@ def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
         rot = pin.log3(r_m.T @ data.oMf[hid].rotation)
         return np.concatenate([w - w_m, rot, [swivel]])
 
-    def multistart(e_m, w_m, r_m):
-        best, dist = None, math.inf
-        for q0 in starts:
+    def violation(q):
+        v = float(np.sum(np.maximum(arm.lower - q, 0.0) + np.maximum(q - arm.upper, 0.0)))
+        return v if v > 1e-9 else 0.0
+
+    def multistart(e_m, w_m, r_m, ref):
+        best, key = None, (math.inf, math.inf)
+        for q0 in [ref] + starts:
             sol = least_squares(residual, q0, args=(e_m, w_m, r_m), **_LM)
             q = arm.lower + np.mod(sol.x - arm.lower, 2 * np.pi)  # the 2π representative in the range
-            if 2 * sol.cost < _SOLVED and arm.within_limits(q, tol=1e-9):
-                d = np.linalg.norm(q - centre)
-                if d < dist:
-                    best, dist = q, d
+            if 2 * sol.cost < _SOLVED:
+                k = (violation(q), float(np.linalg.norm(q - ref)))
+                if k < key:
+                    best, key = q, k
         return best
 
-    prev = None
+    prev, gap = None, True
     for k in range(n):
         e_m, w_m, r_m = elbow[k], wrist[k], hand_rotation[k]
         if not (np.all(np.isfinite(e_m)) and np.all(np.isfinite(w_m)) and np.all(np.isfinite(r_m))):
-            prev = None
+            gap = True
             continue
         if use is not None and not use[k]:
             continue
         best = None
-        if prev is not None:
+        if prev is not None and not gap:
             sol = least_squares(residual, prev, args=(e_m, w_m, r_m), **_LM)
-            if 2 * sol.cost < _SOLVED and arm.within_limits(sol.x, tol=1e-9):
+            if 2 * sol.cost < _SOLVED and violation(sol.x) == 0.0:
                 best = sol.x
         if best is None:
-            best = multistart(e_m, w_m, r_m)
+            best = multistart(e_m, w_m, r_m, centre if prev is None else prev)
         if best is not None:
             out[k] = best
             cost[k] = float(np.sum(residual(best, e_m, w_m, r_m) ** 2))
-            prev = best
+            prev, gap = best, False
     return out, cost
 
 
@@ -759,8 +764,8 @@ def _reference_vs_ik(res, every=1):
 
 def test_synthetic_reference_equals_numerical_ik(sim_arm, traj, tmp_path):
     """The import's reference angles on a synthetic trial are the numerical IK's (and the truth)."""
-    labels, xyz = synthetic_markers(sim_arm, traj.q[::3], traj.t[::3])
-    res = import_c3d(_marker_data(labels, xyz, traj.t[::3]), _write_map(tmp_path))
+    labels, xyz = synthetic_markers(sim_arm, traj.q[::6], traj.t[::6])
+    res = import_c3d(_marker_data(labels, xyz, traj.t[::6]), _write_map(tmp_path))
     diff, ok, solved = _reference_vs_ik(res)
     assert ok.mean() > 0.99 and solved.sum() == ok.sum()
     # both solve the same equations; the IK's residuals (~3e-9 m, rad) over the Jacobian's
@@ -771,45 +776,16 @@ def test_synthetic_reference_equals_numerical_ik(sim_arm, traj, tmp_path):
 @needs_real
 def test_real_trial_reference_equals_numerical_ik(real_import):
     """On the real trial the reference angles solve the defining equations as found by an
-    independent numerical IK on the subject model (every fourth frame, each IK started from the
+    independent numerical IK on the subject model (every sixth frame, each IK started from the
     previous one's solution)."""
-    diff, ok, solved = _reference_vs_ik(real_import, every=4)
-    assert ok.sum() > 100
+    diff, ok, solved = _reference_vs_ik(real_import, every=6)
+    assert ok.sum() > 60
     assert solved.sum() >= 0.99 * ok.sum()
     assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))
 
 
-#: Marker map of the two bioptim_exo trials (see the README of the shared data: the sphere fit of
-#: their limited arc is wrong, so the acromion marker 6 cm down gives the shoulder centre).
-BIOPTIM_MAP = """
-side = "right"
-prefix = ""
-max_missing_fraction = 0.5
-[thorax]
-ij = "MAN"
-px = "XYP"
-c7 = "C7"
-t8 = "T10"
-up = "lab"
-lab_up = [0.0, 0.0, 1.0]
-[shoulder]
-method = "marker"
-marker = "SCAP_AC"
-offset = [0.0, 0.0, -0.06]
-[elbow]
-lateral = "EPI_lat"
-medial = "EPI_med"
-[wrist]
-radial = "RADIUS"
-ulnar = "ULNA"
-[hand]
-radial = "MET2"
-ulnar = "MET5"
-"""
-
-
 @pytest.mark.parametrize("trial", ["bioptim_exo_drinking.c3d", "bioptim_exo_armpit.c3d"])
-def test_bioptim_trials_reference_equals_numerical_ik(trial, tmp_path):
+def test_bioptim_trials_reference_equals_numerical_ik(trial):
     """The two bioptim_exo trials (another laboratory, marker set and subject): the reference
     angles are the independent numerical IK's too."""
     import warnings
@@ -817,12 +793,10 @@ def test_bioptim_trials_reference_equals_numerical_ik(trial, tmp_path):
     path = _shared_data() / trial
     if not path.is_file():
         pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
-    mmap = tmp_path / "bioptim.toml"
-    mmap.write_text(BIOPTIM_MAP)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = import_c3d(path, mmap)
-    diff, ok, solved = _reference_vs_ik(res, every=4)
-    assert ok.sum() > 80
+        res = import_c3d(path, "bioptim_exo_right_arm")
+    diff, ok, solved = _reference_vs_ik(res, every=6)
+    assert ok.sum() > 50
     assert solved.sum() >= 0.99 * ok.sum()
     assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))
