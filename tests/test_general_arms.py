@@ -309,6 +309,7 @@ def test_every_method_exact_on_a_held_pose(general_arms, key):
         ("kalman", noiseless),
         ("smoother", noiseless),
         ("ekf", {**noiseless, "gate_probability": None, "adaptive_noise": None}),
+        ("robust", {}),
     ]
     if key == DESIGNS[0]:
         methods.append(("refined", {}))
