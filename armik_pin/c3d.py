@@ -8,10 +8,24 @@ convention for "invalid") or whose coordinates are all exactly zero (what
 some exporters write for a gap) is a gap. Gaps are never interpolated here;
 :func:`fill_gaps` fills short ones on request and says which samples it
 filled.
+
+A corrupted C3D file must never crash or hang the caller: before ``ezc3d``
+sees a file, :func:`check_c3d_structure` walks its header and parameter
+section in Python (every group and parameter inside the section, offsets
+moving forward, sizes that fit, the ``POINT`` parameters present, the data
+section as long as the header declares), and ``ezc3d`` then parses it in a
+child process with a time limit (:data:`PARSE_TIMEOUT`): a segmentation
+fault, an abort or a hang of the parser becomes a :class:`RecordingError`
+naming the file.
 """
 
 from __future__ import annotations
 
+import os
+import struct
+import sys
+import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +39,16 @@ UNIT_SCALE = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 #: Byte 2 of every C3D file (the parameter-section key, ``0x50``).
 _C3D_KEY = 0x50
+
+#: Longest time [s] ``ezc3d`` may take to parse one file before it is stopped
+#: (the three real trials of the test data take under 0.1 s).
+PARSE_TIMEOUT = 60.0
+
+#: Processor types of byte 4 of the parameter section: 84 Intel, 85 DEC, 86 MIPS.
+_PROCESSORS = {84: "<", 85: "<", 86: ">"}
+
+#: Parameter data types: 1-byte characters, bytes, 16-bit integers, 32-bit floats.
+_PARAM_TYPES = {-1: 1, 1: 1, 2: 2, 4: 4}
 
 
 @dataclass
@@ -82,33 +106,326 @@ def _text(param: dict, default: str = "") -> str:
     return str(value).strip()
 
 
-def _declared_frames(path: Path, head: bytes) -> int | None:
-    """Frame count the raw file header declares (``None`` when unknown).
+def _dec_float(raw: bytes) -> float:
+    """A 32-bit DEC (VAX F) float stored as C3D processor type 85 writes it."""
+    swapped = raw[2:4] + raw[0:2]
+    value = struct.unpack("<f", swapped)[0] / 4.0
+    return value
 
-    ``ezc3d`` rewrites its header copy to the frames it could read, so the
-    512-byte header is decoded here: words 4 and 5 are the first and last
-    frame (16-bit, byte order from the processor type stored in byte 4 of
-    the parameter section: 84 Intel, 85 DEC little-endian, 86 MIPS big-endian).
-    A last frame of 65535 means the count overflowed the header (long
-    trials); then it is unknown here.
+
+@dataclass(frozen=True)
+class C3DLayout:
+    """What the header and the parameter section of a C3D file declare.
+
+    Attributes:
+        parameter_block: First 512-byte block of the parameter section (1-based).
+        parameter_blocks: Blocks in the parameter section.
+        processor: Processor type (84 Intel, 85 DEC, 86 MIPS).
+        points: 3D points per frame (header word 2).
+        analogs: Analog values per frame (header word 3).
+        frames: Frames the header declares, or ``None`` when its 16-bit
+            frame count overflowed.
+        data_block: First block of the data section (1-based).
+        float_data: ``True`` when the data are 32-bit floats (negative scale).
+        parameters: Every parameter as ``"GROUP:NAME"`` → (type, dimensions).
     """
-    block = head[0]
-    if block < 1:
-        return None
-    with path.open("rb") as fh:
-        fh.seek(512 * (block - 1))
-        params = fh.read(4)
-    if len(params) < 4 or params[3] not in (84, 85, 86):
-        return None
-    order = "big" if params[3] == 86 else "little"
-    first = int.from_bytes(head[6:8], order)
-    last = int.from_bytes(head[8:10], order)
-    if last >= 65535 or last < first:
-        return None
-    return last - first + 1
+
+    parameter_block: int
+    parameter_blocks: int
+    processor: int
+    points: int
+    analogs: int
+    frames: int | None
+    data_block: int
+    float_data: bool
+    parameters: dict[str, tuple[int, tuple[int, ...]]]
 
 
-def read_c3d(path: str | Path) -> MarkerData:
+def check_c3d_structure(path: str | Path, data: bytes | None = None) -> C3DLayout:
+    """Validate the header and the parameter section of a C3D file (no ``ezc3d``).
+
+    Args:
+        path: The C3D file (named in messages).
+        data: Its content, if already read.
+
+    Returns:
+        The layout the file declares.
+
+    Raises:
+        RecordingError: The header or a parameter is inconsistent (the
+            message names the file, the byte offset and what is wrong).
+    """
+    src = str(path)
+    if data is None:
+        data = Path(path).read_bytes()
+    size = len(data)
+
+    def fail(message: str, offset: int | None = None) -> RecordingError:
+        where = f" (byte {offset})" if offset is not None else ""
+        return RecordingError(f"corrupted C3D file: {message}{where}", path=src)
+
+    if size < 512 or data[1] != _C3D_KEY:
+        raise RecordingError(
+            "not a C3D file (a C3D file starts with a 512-byte header whose second byte is 0x50)", path=src
+        )
+    pblock = data[0]
+    if pblock < 2:
+        raise fail(f"the header says the parameter section starts in block {pblock}; it must be 2 or later", 0)
+    start = 512 * (pblock - 1)
+    if start + 4 > size:
+        raise fail(f"the parameter section (block {pblock}) lies beyond the end of the file ({size} bytes)", 0)
+    nblocks, processor = data[start + 2], data[start + 3]
+    if processor not in _PROCESSORS:
+        raise fail(f"processor type {processor} is not 84 (Intel), 85 (DEC) or 86 (MIPS)", start + 3)
+    if nblocks < 1:
+        raise fail("the parameter section has 0 blocks", start + 2)
+    end = start + 512 * nblocks
+    if end > size:
+        raise fail(f"the parameter section declares {nblocks} blocks and ends past the end of the file ({size} bytes)", start + 2)
+    order = _PROCESSORS[processor]
+    i16 = struct.Struct(order + "h")
+    u16 = struct.Struct(order + "H")
+    header = data[:512]
+    points = u16.unpack_from(header, 2)[0]
+    analogs = u16.unpack_from(header, 4)[0]
+    first, last = u16.unpack_from(header, 6)[0], u16.unpack_from(header, 8)[0]
+    raw_scale = header[12:16]
+    scale = _dec_float(raw_scale) if processor == 85 else struct.unpack(order + "f", raw_scale)[0]
+    data_block = u16.unpack_from(header, 16)[0]
+    if data_block < pblock + nblocks:
+        raise fail(
+            f"the data section starts in block {data_block}, inside the header or the parameter section "
+            f"(blocks 1 to {pblock + nblocks - 1})",
+            16,
+        )
+    groups: dict[int, str] = {}
+    params: dict[tuple[int, str], tuple[int, tuple[int, ...], int]] = {}
+    pos = start + 4
+    while True:
+        if pos + 2 > end:
+            raise fail("the parameter section ends inside a group or parameter entry", pos)
+        nchar = struct.unpack_from("b", data, pos)[0]
+        gid = struct.unpack_from("b", data, pos + 1)[0]
+        if nchar == 0:
+            break
+        name_end = pos + 2 + abs(nchar)
+        if name_end + 2 > end:
+            raise fail("a group or parameter name runs past the end of the parameter section", pos)
+        name_raw = data[pos + 2 : name_end]
+        if gid == 0 or not all(32 < c < 127 for c in name_raw):
+            raise fail(f"entry {name_raw!r} is not a valid group or parameter (name or id {gid})", pos)
+        name = name_raw.decode("ascii").upper()
+        offset = i16.unpack_from(data, name_end)[0]
+        body = name_end + 2
+        if gid < 0:
+            if -gid in groups:
+                raise fail(f"group id {-gid} is used by {groups[-gid]!r} and {name!r}", pos)
+            groups[-gid] = name
+            if body + 1 > end:
+                raise fail(f"group {name!r} runs past the end of the parameter section", pos)
+            entry_end = body + 1 + data[body]
+        else:
+            if body + 2 > end:
+                raise fail(f"parameter {name!r} runs past the end of the parameter section", pos)
+            kind = struct.unpack_from("b", data, body)[0]
+            ndims = data[body + 1]
+            if kind not in _PARAM_TYPES:
+                raise fail(f"parameter {name!r} has data type {kind}; valid types are -1, 1, 2 and 4", body)
+            if ndims > 7:
+                raise fail(f"parameter {name!r} has {ndims} dimensions; at most 7 are allowed", body + 1)
+            dims = tuple(data[body + 2 : body + 2 + ndims])
+            count = 1
+            for d in dims:
+                count *= d
+            values = body + 2 + ndims
+            desc = values + _PARAM_TYPES[kind] * count
+            if desc + 1 > end:
+                raise fail(f"parameter {name!r} (dimensions {list(dims)}) runs past the end of the parameter section", pos)
+            entry_end = desc + 1 + data[desc]
+            params[(gid, name)] = (kind, dims, values)
+        if entry_end > end:
+            raise fail(f"{name!r} runs past the end of the parameter section", pos)
+        if offset == 0:
+            break
+        nxt = name_end + offset
+        if offset < 0 or nxt < entry_end:
+            raise fail(f"{name!r} points to the next entry at byte {nxt}, inside or before itself (offset {offset})", name_end)
+        if nxt > end:
+            raise fail(f"{name!r} points to the next entry at byte {nxt}, past the parameter section (ends at {end})", name_end)
+        pos = nxt
+    named: dict[str, tuple[int, tuple[int, ...]]] = {}
+    values_at: dict[str, int] = {}
+    for (gid, name), (kind, dims, at) in params.items():
+        if gid not in groups:
+            raise fail(f"parameter {name!r} belongs to group id {gid}, which does not exist")
+        named[f"{groups[gid]}:{name}"] = (kind, dims)
+        values_at[f"{groups[gid]}:{name}"] = at
+    if "POINT" not in groups.values():
+        raise fail("there is no POINT group")
+    for key in ("POINT:USED", "POINT:RATE"):
+        if key not in named:
+            raise fail(f"parameter {key} is missing")
+    kind, dims = named["POINT:USED"]
+    if kind != 2 or (dims and dims != (1,)):
+        raise fail("POINT:USED must be one 16-bit integer")
+    used = u16.unpack_from(data, values_at["POINT:USED"])[0]
+    if used != points:
+        raise fail(f"POINT:USED is {used} but the header says {points} points per frame", 2)
+    if points > 0 and "POINT:LABELS" not in named:
+        raise fail("parameter POINT:LABELS is missing")
+    frames = None if last >= 65535 or last < first else last - first + 1
+    word = 4 if scale < 0 else 2
+    frame_bytes = (4 * points + analogs) * word
+    if frames is not None:
+        need = 512 * (data_block - 1) + frames * frame_bytes
+        if need > size:
+            have = max(0, (size - 512 * (data_block - 1)) // frame_bytes) if frame_bytes else 0
+            raise RecordingError(
+                f"the file is truncated: its header declares {frames} frames ({need} bytes), it holds {have} "
+                f"({size} bytes)",
+                path=src,
+            )
+    return C3DLayout(
+        parameter_block=pblock,
+        parameter_blocks=nblocks,
+        processor=processor,
+        points=points,
+        analogs=analogs,
+        frames=frames,
+        data_block=data_block,
+        float_data=scale < 0,
+        parameters=named,
+    )
+
+
+def _ezc3d_extract(src: str) -> dict:
+    """Parse with ezc3d and keep what :func:`read_c3d` uses (plain values and arrays)."""
+    import ezc3d
+
+    c3d = ezc3d.c3d(src)
+    params = c3d["parameters"]
+    point = params.get("POINT", {})
+    labels = [str(x) for x in point.get("LABELS", {}).get("value", [])]
+    k = 2
+    while f"LABELS{k}" in point:
+        labels.extend(str(x) for x in point[f"LABELS{k}"]["value"])
+        k += 1
+    out = {
+        "labels": np.array(labels, dtype=str),
+        "label_count": np.array(len(point.get("LABELS", {}).get("value", []))),
+        "units": np.array(_text(point.get("UNITS", {}), "")),
+        "rate": np.array(float(c3d["header"]["points"]["frame_rate"])),
+        "first_frame": np.array(int(c3d["header"]["points"].get("first_frame", 0))),
+        "points": np.asarray(c3d["data"]["points"], dtype=float),
+    }
+    residuals = c3d["data"].get("meta_points", {}).get("residuals")
+    if residuals is not None:
+        out["residuals"] = np.asarray(residuals, dtype=float)
+    return out
+
+
+def run_guarded(fn, args: tuple, timeout: float, what: str, path: str) -> dict:
+    """Run ``fn(*args)`` (returning a dict of arrays) in a forked child with a time limit.
+
+    A crash (signal), a Python error or running past ``timeout`` in the child
+    raises :class:`RecordingError` naming ``path``; the parent never runs
+    the parser itself. Without ``os.fork`` (Windows) ``fn`` runs in-process.
+
+    Args:
+        fn: The function; its result must be a dict of numpy arrays.
+        args: Its arguments.
+        timeout: Longest run time [s].
+        what: What the child does, for messages (e.g. ``"ezc3d"``).
+        path: The file at fault, for messages.
+
+    Returns:
+        ``fn``'s result.
+
+    Raises:
+        RecordingError: The child crashed, failed or timed out.
+    """
+    if not hasattr(os, "fork"):  # pragma: no cover - Windows
+        try:
+            return fn(*args)
+        except (RuntimeError, ValueError, OSError, IndexError) as exc:
+            raise RecordingError(f"{what} cannot parse the file: {exc}", path=path) from None
+    tmp = tempfile.mkdtemp(prefix="armik_c3d_")
+    result = os.path.join(tmp, "result.npz")
+    error = os.path.join(tmp, "error.txt")
+    log = os.path.join(tmp, "stderr.txt")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - child (coverage does not follow forks)
+        code = 1
+        try:
+            fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            os.dup2(fd, 2)
+            os.dup2(fd, 1)
+            try:
+                out = fn(*args)
+                with open(result, "wb") as fh:
+                    np.savez(fh, **out)
+                code = 0
+            except BaseException as exc:  # noqa: BLE001 - reported to the parent
+                with open(error, "w", encoding="utf-8") as fh:
+                    fh.write(f"{type(exc).__name__}: {exc}")
+        finally:
+            os._exit(code)
+    try:
+        deadline = time.monotonic() + timeout
+        delay = 0.001
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                break
+            if time.monotonic() > deadline:
+                import signal
+
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                raise RecordingError(
+                    f"{what} did not finish parsing the file within {timeout:g} s (stopped); the file is "
+                    "probably corrupted",
+                    path=path,
+                )
+            time.sleep(delay)
+            delay = min(0.05, delay * 2)
+        if os.WIFSIGNALED(status):
+            import signal
+
+            sig = os.WTERMSIG(status)
+            try:
+                name = signal.Signals(sig).name
+            except ValueError:
+                name = str(sig)
+            raise RecordingError(f"{what} crashed ({name}) while parsing the file; the file is corrupted", path=path)
+        if os.WEXITSTATUS(status) != 0:
+            message = ""
+            if os.path.exists(error):
+                with open(error, encoding="utf-8", errors="replace") as fh:
+                    message = fh.read().strip()
+            if not message and os.path.exists(log):
+                with open(log, encoding="utf-8", errors="replace") as fh:
+                    lines = [ln.strip() for ln in fh.read().splitlines() if ln.strip()]
+                message = lines[-1] if lines else ""
+            message = " ".join(message.split())
+            raise RecordingError(f"{what} cannot parse the file: {message or 'it failed without a message'}", path=path)
+        with np.load(result, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    finally:
+        for name in (result, error, log):
+            try:
+                os.remove(name)
+            except OSError:
+                pass
+        try:
+            os.rmdir(tmp)
+        except OSError:
+            pass
+
+
+def read_c3d(path: str | Path, timeout: float = PARSE_TIMEOUT) -> MarkerData:
     """Read every 3D point of a C3D file.
 
     Args:
@@ -126,60 +443,47 @@ def read_c3d(path: str | Path) -> MarkerData:
     src = str(path)
     if not path.is_file():
         raise RecordingError("file does not exist", path=src)
-    with path.open("rb") as fh:
-        head = fh.read(512)
-    if len(head) < 512 or head[1] != _C3D_KEY:
-        raise RecordingError(
-            "not a C3D file (a C3D file starts with a 512-byte header whose second byte is 0x50)", path=src
-        )
-    import ezc3d
-
     try:
-        c3d = ezc3d.c3d(src)
-    except (RuntimeError, ValueError, OSError, IndexError) as exc:
-        raise RecordingError(f"cannot parse the C3D file: {exc}", path=src) from None
-    params = c3d["parameters"]
-    point = params.get("POINT", {})
-    labels = tuple(str(x) for x in point.get("LABELS", {}).get("value", []))
-    data = np.asarray(c3d["data"]["points"], dtype=float)
-    if data.ndim != 3 or data.shape[1] == 0 or data.shape[2] == 0 or not labels:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise RecordingError(f"cannot read the file: {exc}", path=src) from None
+    layout = check_c3d_structure(src, raw)
+    del raw
+    got = run_guarded(_ezc3d_extract, (src,), timeout, "ezc3d", src)
+    labels = tuple(str(x) for x in got["labels"].tolist())
+    data = got["points"]
+    if data.ndim != 3 or data.shape[0] < 3 or data.shape[1] == 0 or data.shape[2] == 0 or not labels:
         raise RecordingError("the C3D file has no 3D points (POINT:USED is 0 or no frames)", path=src)
-    if len(labels) < data.shape[1]:
-        # Labels beyond 255 points live in LABELS2, LABELS3, ... (C3D convention).
-        extra = []
-        k = 2
-        while f"LABELS{k}" in point and len(labels) + len(extra) < data.shape[1]:
-            extra.extend(str(x) for x in point[f"LABELS{k}"]["value"])
-            k += 1
-        labels = labels + tuple(extra)
     if len(labels) < data.shape[1]:
         raise RecordingError(
             f"the C3D file has {data.shape[1]} points but only {len(labels)} labels", path=src
         )
     labels = labels[: data.shape[1]]
-    units = _text(point.get("UNITS", {}), "")
+    units = str(got["units"])
     if units not in UNIT_SCALE:
         raise RecordingError(
             f"POINT:UNITS is {units!r}; expected one of {sorted(UNIT_SCALE)}", path=src, column="POINT:UNITS"
         )
-    rate = float(c3d["header"]["points"]["frame_rate"])
+    rate = float(got["rate"])
     if not (np.isfinite(rate) and rate > 0):
         raise RecordingError(f"point rate {rate!r} Hz is not positive", path=src, column="POINT:RATE")
-    declared = _declared_frames(path, head)
+    declared = layout.frames
     if declared is not None and data.shape[2] < declared:
         raise RecordingError(
             f"the file is truncated: its header declares {declared} frames, it holds {data.shape[2]}", path=src
         )
+    if not np.all(np.isfinite(data[:3]) | np.isnan(data[:3])):
+        raise RecordingError("the C3D file holds infinite point coordinates", path=src)
     xyz = data[:3].transpose(2, 1, 0) * UNIT_SCALE[units]  # (N, M, 3)
     gap = ~np.all(np.isfinite(xyz), axis=2) | np.all(xyz == 0.0, axis=2)
-    residuals = c3d["data"].get("meta_points", {}).get("residuals")
+    residuals = got.get("residuals")
     if residuals is not None:
         res = np.asarray(residuals, dtype=float)
         if res.ndim == 3 and res.shape[1:] == data.shape[1:]:
             gap |= (res[0] < 0).T
     xyz[gap] = np.nan
     n = xyz.shape[0]
-    first = int(c3d["header"]["points"].get("first_frame", 0))
+    first = int(got["first_frame"])
     return MarkerData(
         labels=labels,
         positions=xyz,

@@ -22,9 +22,11 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
+import struct
 import sys
 import warnings
 import zipfile
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,7 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .exceptions import InputError, JointNotFound, MissingSamplesWarning, RecordingError
-from .recording import Recording
+from .recording import QUATERNION_TOLERANCE, Recording
 
 if TYPE_CHECKING:
     from .estimate import Estimate
@@ -53,8 +55,6 @@ MEASUREMENT_COLUMNS = HAND_POSITION_COLUMNS + HAND_QUATERNION_COLUMNS + ACC_A_CO
 REQUIRED_COLUMNS = (TIME_COLUMN,) + MEASUREMENT_COLUMNS
 #: Prefix of the optional reference-angle columns [rad].
 REFERENCE_PREFIX = "ref_"
-#: Largest allowed deviation of a hand quaternion's norm from 1.
-QUATERNION_TOLERANCE = 1e-6
 #: How many rows a missing-sample warning lists.
 _LIST_ROWS = 10
 
@@ -192,21 +192,110 @@ def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str) 
 
 
 # ------------------------------------------------------------------------ CSV
+#: Longest CSV cell accepted [characters] (Python's csv module limit).
+MAX_CELL_CHARS = 131_072
+
+#: Characters a number cell may hold (plain ASCII decimal / scientific
+#: notation, ``nan``/``inf`` spelled out): Python's float() also accepts
+#: ``1_0`` (as 10) and non-ASCII digits, which a recording must not.
+_NUMBER_CHARS = frozenset("0123456789+-.eEnNaAiIfFtTyY \t\r")
+
+
 def _parse_cell(text: str, path: str, line: int, column: str) -> float:
     s = text.strip()
     if s == "":
         return math.nan
+    if not set(s) <= _NUMBER_CHARS:
+        raise RecordingError(
+            f"cell {text[:40]!r}{'...' if len(text) > 40 else ''} is not a number (write plain decimal numbers "
+            "such as 0.25 or -1.5e-3)",
+            path=path,
+            row=line,
+            column=column,
+        )
     try:
         return float(s)
     except ValueError:
-        raise RecordingError(f"cell {text!r} is not a number", path=path, row=line, column=column) from None
+        raise RecordingError(
+            f"cell {text[:40]!r}{'...' if len(text) > 40 else ''} is not a number", path=path, row=line, column=column
+        ) from None
+
+
+def _read_csv_text(path: str | Path) -> str:
+    p = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise RecordingError("file does not exist", path=p) from None
+    except IsADirectoryError:
+        raise RecordingError("is a directory, not a file", path=p) from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read the file: {exc.strerror or exc}", path=p) from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise RecordingError(
+            f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} is not valid UTF-8 "
+            "(save the file as UTF-8 or ASCII)",
+            path=p,
+            row=line,
+        ) from None
+
+
+def _csv_records(text: str, path: str):
+    """(first line number, cells) of each CSV record; parse errors name the row."""
+    reader = csv.reader(_io.StringIO(text), strict=True)
+    start = 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            reason = str(exc)
+            if "field larger than field limit" in reason:
+                reason = f"a cell is longer than {MAX_CELL_CHARS} characters"
+            elif "unexpected end of data" in reason or "EOF" in reason:
+                reason = "a quote (\") opened in this row is never closed"
+            elif "expected after" in reason:
+                reason = f"a quoted cell must be followed by a comma ({reason})"
+            raise RecordingError(f"cannot parse the CSV: {reason}", path=path, row=start) from None
+        yield start, row
+        start = reader.line_num + 1
+
+
+def _check_delimiter(names: list[str], path: str, line: int) -> None:
+    """A one-column header holding ';' or tabs is a file with another delimiter: say so."""
+    if len(names) != 1:
+        return
+    for delim, label in ((";", "semicolons (';')"), ("\t", "tabs"), ("|", "'|'")):
+        if names[0].count(delim) >= 2:
+            raise RecordingError(
+                f"the header is separated by {label}, not commas; armik-pin reads comma-separated values with "
+                "'.' as the decimal mark (in a spreadsheet, export as CSV with ',' as the list separator)",
+                path=path,
+                row=line,
+            )
+
+
+def _csv_header(text: str, p: str, valid: str):
+    """The stripped header names, its line, and the records after it."""
+    records = _csv_records(text, p)
+    try:
+        header_line, header = next(records)
+    except StopIteration:
+        raise RecordingError(f"the file is empty; it needs a header row {valid} and samples", path=p) from None
+    names = [h.strip() for h in header]
+    _check_delimiter(names, p, header_line)
+    return names, header_line, records
 
 
 def read_csv(path: str | Path) -> Recording:
     """Read a recording CSV (format in the module docstring and the README).
 
     Args:
-        path: The CSV file.
+        path: The CSV file (UTF-8 or ASCII, ``,``-separated, ``.`` decimals).
 
     Returns:
         The recording; missing samples are NaN and flagged in
@@ -218,18 +307,10 @@ def read_csv(path: str | Path) -> Recording:
             the file, the row — its line number — and the column).
     """
     p = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise RecordingError("file does not exist", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
+    text = _read_csv_text(path)
     if text.strip() == "":
         raise RecordingError(f"the file is empty; it needs a header row {_valid_columns_text()} and samples", path=p)
-    reader = csv.reader(_io.StringIO(text))
-    header = next(reader)
-    header_line = reader.line_num
-    names = [h.strip() for h in header]
+    names, header_line, records = _csv_header(text, p, _valid_columns_text())
     for k, name in enumerate(names):
         if name == "":
             raise RecordingError(
@@ -240,8 +321,7 @@ def read_csv(path: str | Path) -> Recording:
     values: list[list[float]] = []
     lines: list[int] = []
     blank_at: int | None = None
-    for row in reader:
-        line = reader.line_num
+    for line, row in records:
         if not row or (len(row) == 1 and row[0].strip() == ""):
             if blank_at is None:
                 blank_at = line
@@ -251,6 +331,9 @@ def read_csv(path: str | Path) -> Recording:
         if len(row) != width:
             raise RecordingError(f"row has {len(row)} cells, the header has {width}", path=p, row=line)
         try:
+            joined = "".join(row)
+            if "_" in joined or not joined.isascii():
+                raise ValueError  # float() reads '1_0' and non-ASCII digits: check each cell
             vals = [float(c) if c.strip() else math.nan for c in row]
         except ValueError:
             vals = [_parse_cell(c, p, line, names[k]) for k, c in enumerate(row)]
@@ -334,6 +417,19 @@ def read_npz(path: str | Path) -> Recording:
     if not Path(path).is_file():
         raise RecordingError("file does not exist", path=p)
     try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise RecordingError(f"cannot read the file: {exc.strerror or exc}", path=p) from None
+    if magic == b"\x93NUMPY":
+        raise RecordingError(
+            "this is a single NumPy array (.npy), not an NPZ archive; save the columns with "
+            "numpy.savez(path, t=..., hand_x=..., ...)",
+            path=p,
+        )
+    if not magic.startswith(b"PK"):
+        raise RecordingError("not an NPZ file (an NPZ file is a zip archive of .npy arrays)", path=p)
+    try:
         with np.load(path, allow_pickle=False) as npz:
             keys = list(npz.files)
             _check_columns(keys, p, what="key")
@@ -343,10 +439,12 @@ def read_npz(path: str | Path) -> Recording:
                     arrays[k] = npz[k]
                 except ValueError as exc:
                     raise RecordingError(f"array cannot be read without pickle ({exc})", path=p, column=k) from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
-    except ValueError as exc:
-        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
+    except RecordingError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, KeyError, TypeError, struct.error,
+            NotImplementedError, RuntimeError, UnicodeDecodeError) as exc:  # fmt: skip
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise RecordingError(f"not an NPZ file, or a damaged one ({reason})", path=p) from None
     n = None
     columns: dict[str, np.ndarray] = {}
     for k in [TIME_COLUMN] + [k for k in keys if k != TIME_COLUMN]:
@@ -502,18 +600,8 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
             row of the wrong width (the message names file, row and column).
     """
     p = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise RecordingError("file does not exist", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
-    reader = csv.reader(_io.StringIO(text))
-    try:
-        names = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise RecordingError("the file is empty; expected a header row", path=p) from None
-    header_line = reader.line_num
+    text = _read_csv_text(path)
+    names, header_line, records = _csv_header(text, p, str([TIME_COLUMN, *joint_names, "status"]))
     std_names = ["std_" + j for j in joint_names]
     valid = [TIME_COLUMN, *joint_names, "status", *std_names]
     for name in names:
@@ -528,8 +616,7 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
     numeric = [TIME_COLUMN, *joint_names] + (std_names if with_std else [])
     index = {n: k for k, n in enumerate(names)}
     values, status = [], []
-    for row in reader:
-        line = reader.line_num
+    for line, row in records:
         if not row:
             continue
         if len(row) != len(names):

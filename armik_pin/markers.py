@@ -42,11 +42,6 @@ import numpy.typing as npt
 from .c3d import MarkerData, fill_gaps, gap_runs
 from .exceptions import InputError, RecordingError, SetupError
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 #: Shoulder-centre methods of a marker map.
 SHOULDER_METHODS = ("functional", "marker", "score")
 
@@ -176,10 +171,9 @@ def load_marker_map(path: str | Path) -> MarkerMap:
     src = str(path)
     if not path.is_file():
         raise SetupError(f"marker map file does not exist (shipped maps: {list(SHIPPED_MARKER_MAPS)})", path=src)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SetupError(f"not valid TOML: {exc}", path=src) from None
+    from .textfile import parse_toml, read_text
+
+    doc = parse_toml(read_text(path, lambda m: SetupError(m, path=src), "marker map file"), lambda m: SetupError(m, path=src))
     known = {"side", "prefix", "max_missing_fraction", "thorax", "shoulder", "elbow", "wrist", "hand"}
     for k in doc:
         if k not in known:

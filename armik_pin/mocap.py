@@ -457,15 +457,24 @@ def import_c3d(
     # Upper arm: from the per-frame shoulder centre when the method gives one,
     # else from the fixed functional centre (the sphere's radius).
     scaling = _scale(lm, mmap, shoulder_fixed[None, :] if per_frame is None else per_frame, shoulder_fixed)
-    params = ArmParameters(
-        upper_arm=scaling.upper_arm.median,
-        forearm=scaling.forearm.median,
-        hand=scaling.hand,
-        shoulder_width=scaling.shoulder_width,
-        side=mmap.side,
-        acc_a_fraction=acc_fractions[0],
-        acc_b_fraction=acc_fractions[1],
-    )
+    try:
+        params = ArmParameters(
+            upper_arm=scaling.upper_arm.median,
+            forearm=scaling.forearm.median,
+            hand=scaling.hand,
+            shoulder_width=scaling.shoulder_width,
+            side=mmap.side,
+            acc_a_fraction=acc_fractions[0],
+            acc_b_fraction=acc_fractions[1],
+        )
+    except InputError as exc:
+        # Absurd marker coordinates (wrong units, a corrupted file) give
+        # segment lengths no human arm has: say which file.
+        raise RecordingError(
+            f"the segment lengths measured from the markers are not those of a human arm ({exc}); check the "
+            f"marker coordinates and POINT:UNITS ({markers.units})",
+            path=markers.source,
+        ) from None
     xml = generate_urdf(params)
     gravity = np.array([0.0, 0.0, -GRAVITY])
     if mmap.up == "thorax":

@@ -36,6 +36,32 @@ _REVOLUTE_SHORTNAMES = (
 )
 
 
+def build_pinocchio_model(xml: str, where: str) -> pin.Model:
+    """A Pinocchio model from URDF text; a parse error names ``where`` and keeps urdfdom's reason.
+
+    urdfdom prints its reasons (``link 'upper_arm' is not unique``) on the
+    process's standard error; they are captured into the message instead.
+
+    Args:
+        xml: The URDF text.
+        where: The file (or description) for messages.
+
+    Raises:
+        ModelError: The text is not a valid URDF model.
+    """
+    from .textfile import native_stderr_captured
+
+    try:
+        with native_stderr_captured() as printed:
+            model = pin.buildModelFromXML(xml)
+    except (RuntimeError, ValueError) as exc:
+        reasons = [ln[len("Error:") :].strip() if ln.startswith("Error:") else ln for ln in printed]
+        reasons = [r for r in reasons if r and not (r.startswith("at line ") and " in " in r)]
+        detail = "; ".join(dict.fromkeys(reasons)) or str(exc).strip()
+        raise ModelError(f"cannot parse URDF {where}: {detail}") from None
+    return model
+
+
 @dataclass(frozen=True)
 class AccelerometerPlacement:
     """An accelerometer added to the model by placement.
@@ -365,11 +391,10 @@ class ArmModel:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"URDF file {str(path)!r} does not exist")
-        xml = path.read_text()
-        try:
-            full = pin.buildModelFromXML(xml)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}") from None
+        from .textfile import read_text
+
+        xml = read_text(path, lambda m: ModelError(f"{path}: {m}"), "URDF file")
+        full = build_pinocchio_model(xml, repr(str(path)))
         return cls(full, xml, path.resolve(), joints, hand_frame, gravity, accelerometers, srs_tolerance)
 
     @classmethod

@@ -15,6 +15,9 @@ import numpy.typing as npt
 
 from .exceptions import InputError, RecordingError
 
+#: Largest allowed deviation of a hand quaternion's norm from 1.
+QUATERNION_TOLERANCE = 1e-6
+
 
 @dataclass
 class Recording:
@@ -66,6 +69,22 @@ class Recording:
                 path=self.source,
                 row=row,
                 column="t",
+            )
+        # Every method needs unit quaternions: a zero or scaled one (a
+        # recording built in code) is refused here, once, naming the sample.
+        quat = self.hand_quaternion
+        known = np.all(np.isfinite(quat), axis=1)
+        norm = np.linalg.norm(np.where(known[:, None], quat, 0.0), axis=1)
+        off = known & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)
+        if off.any():
+            k = int(np.flatnonzero(off)[0])
+            raise RecordingError(
+                f"hand quaternion {quat[k].tolist()} of sample {k + 1} (index {k}) has norm {norm[k]:.6g}, not 1 "
+                f"within {QUATERNION_TOLERANCE:g} (a unit quaternion base←hand in x, y, z, w order; NaN for a "
+                f"missing sample); {int(off.sum())} of {n} samples are off",
+                path=self.source,
+                row=k + 1,
+                column="hand_quaternion",
             )
 
     def __len__(self) -> int:

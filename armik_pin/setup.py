@@ -25,17 +25,12 @@ Every key is optional; no ``[[accelerometer]]`` table means the URDF frames
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from .exceptions import SetupError
 from .model import AccelerometerPlacement, ArmModel
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 _TOP_KEYS = ("model", "accelerometer")
 _MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity")
@@ -235,17 +230,9 @@ def load_setup(path: str | Path) -> Setup:
         SetupError: The file is missing, is not valid TOML (keeps the
             parser's message with the line) or is malformed.
     """
+    from .textfile import parse_toml, read_text
+
     p = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise SetupError("setup file does not exist", path=p) from None
-    except OSError as exc:
-        raise SetupError(f"cannot read the setup file: {exc}", path=p) from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SetupError(f"not UTF-8 text: {exc}", path=p) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SetupError(f"invalid TOML: {exc}", path=p) from None
+    text = read_text(path, lambda m: SetupError(m, path=p), "setup file")
+    data = parse_toml(text, lambda m: SetupError(m, path=p))
     return parse_setup(data, path)

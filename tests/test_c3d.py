@@ -527,7 +527,7 @@ def test_bad_marker_map(tmp_path):
         load_marker_map(_write_map(tmp_path, text=good.replace('method = "functional"', 'method = "guess"')))
     with pytest.raises(SetupError, match="elbow.medial"):
         load_marker_map(_write_map(tmp_path, text=good.replace('medial = "EPICm"\n', "")))
-    with pytest.raises(SetupError, match="not valid TOML"):
+    with pytest.raises(SetupError, match="invalid TOML"):
         load_marker_map(_write_map(tmp_path, text="side = \n"))
     with pytest.raises(SetupError, match="does not exist"):
         load_marker_map(tmp_path / "absent.toml")
