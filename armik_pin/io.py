@@ -430,7 +430,7 @@ def read_npz(path: str | Path) -> Recording:
     if not magic.startswith(b"PK"):
         raise RecordingError("not an NPZ file (an NPZ file is a zip archive of .npy arrays)", path=p)
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
             keys = list(npz.files)
             _check_columns(keys, p, what="key")
             arrays = {}

@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .exceptions import SetupError
+from .exceptions import ArmikError, SetupError
 from .model import AccelerometerPlacement, ArmModel
 
 
@@ -72,6 +72,15 @@ class Setup:
             ModelError: The URDF, joints, frames or links do not fit (the
                 message lists what exists).
         """
+        try:
+            return self._build_model()
+        except ArmikError as exc:
+            # Name the setup file too: its keys chose the joints and frames at fault.
+            if self.path is not None and str(self.path) not in str(exc):
+                exc.args = (f"{exc} (setup {self.path})",) + exc.args[1:]
+            raise
+
+    def _build_model(self) -> ArmModel:
         accs = list(self.accelerometers) if self.accelerometers is not None else None
         joints = list(self.joints) if self.joints is not None else None
         if self.urdf is None:

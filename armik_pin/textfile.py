@@ -147,13 +147,13 @@ def native_stderr_captured() -> Iterator[list[str]]:
     lines dropped) when the block exits.
     """
     lines: list[str] = []
+    fd = 2  # what C++ writes to, whatever sys.stderr is in Python
     try:
-        fd = sys.stderr.fileno()
-    except (AttributeError, OSError, ValueError):  # pragma: no cover - no real stderr
+        saved = os.dup(fd)
+    except OSError:  # pragma: no cover - no standard error at all
         yield lines
         return
     sys.stderr.flush()
-    saved = os.dup(fd)
     with tempfile.TemporaryFile() as tmp:
         os.dup2(tmp.fileno(), fd)
         try:

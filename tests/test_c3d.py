@@ -667,3 +667,13 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
     assert SHIPPED_MARKER_MAPS == ("pyomeca_right_arm",)
+
+
+def test_absurd_marker_coordinates_name_the_file(sim_arm, traj, tmp_path):
+    # A segment 1e35 m long (a corrupted or mis-scaled file): the error names the file.
+    labels, xyz = synthetic_markers(sim_arm, traj.q[:60], traj.t[:60])
+    xyz[:, labels.index("Sim:EPICl")] *= 1e35
+    path = tmp_path / "absurd.c3d"
+    write_c3d(path, labels, xyz)
+    with pytest.raises(RecordingError, match=r"absurd\.c3d: the segment lengths measured from the markers"):
+        import_c3d(path, _write_map(tmp_path))
