@@ -356,6 +356,14 @@ def _sensor_poses(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return pos, rot
 
 
+def _of_file(source: str | None, fn, *args):
+    """``fn(*args)``; an :class:`InputError` about the data becomes a RecordingError naming the file."""
+    try:
+        return fn(*args)
+    except InputError as exc:
+        raise RecordingError(str(exc), path=source) from None
+
+
 def import_c3d(
     path: str | Path | MarkerData,
     marker_map: str | Path | MarkerMap,
@@ -410,14 +418,14 @@ def import_c3d(
     acromion = lm.shoulder_marker
     per_frame = None  # per-frame shoulder centre, when the method gives one
     if mmap.shoulder_method == "functional":
-        fit = fit_sphere(lm.elbow)
+        fit = _of_file(markers.source, fit_sphere, lm.elbow)
         shoulder_fixed = fit.centre
         report.append(
             f"shoulder centre: functional sphere fit of the elbow centre over {fit.n_used} frames, "
             f"radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
         )
     elif mmap.shoulder_method == "score":
-        fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
+        fit = _of_file(markers.source, fit_score, lm.cluster_rotation, lm.cluster_origin)
         shoulder_fixed = fit.centre_parent
         per_frame = fit.trajectory(lm.cluster_rotation, lm.cluster_origin)
         report.append(
