@@ -150,6 +150,12 @@ class ArmParameters:
         Returns:
             The parameters.
         """
+        from .checks import as_number
+
+        height = as_number(height, "height")
+        for name, value in (("upper_arm", upper_arm), ("forearm", forearm), ("hand", hand)):
+            if value is not None:
+                as_number(value, name)
         if not (math.isfinite(height) and 0.5 < height < 2.6):
             raise InputError(f"height = {height!r} m: must be in (0.5, 2.6) m")
         return cls(

@@ -113,11 +113,84 @@ def estimate(
         MethodNotFound: Unknown method (the message lists the valid ones).
         InputError: An option the method does not have (the message lists its options).
     """
-    if method not in METHODS:
-        raise MethodNotFound(method, METHODS)
+    if not isinstance(method, str) or method not in METHODS:
+        raise MethodNotFound(method if isinstance(method, str) else repr(method), METHODS)
+    if not isinstance(arm, ArmModel):
+        raise InputError(f"arm must be an ArmModel, got {type(arm).__name__}")
+    if not isinstance(recording, Recording):
+        raise InputError(f"recording must be a Recording (see armik_pin.read_recording), got {type(recording).__name__}")
+    if initial is not None:
+        initial = arm.check_q(initial, "initial")
     module = importlib.import_module(METHODS[method])
     valid = sorted(module.ESTIMATE_OPTIONS)
     unknown = sorted(set(options) - set(valid))
     if unknown:
         raise InputError(f"unknown option(s) {unknown} of method {method!r}; valid: {valid}")
+    check_option_types(_option_defaults(module), options, method)
     return module.estimate(arm, recording, initial=initial, **options)
+
+
+def _option_defaults(module) -> dict:
+    """Default value of each option of a solver module.
+
+    From its ``ESTIMATE_OPTIONS`` when that is a dict, the signature of its
+    ``estimate`` and of the estimator classes (``*Estimator``) of the solver
+    modules it is built on (itself and those it imports functions from, e.g.
+    ``smoother`` runs ``kalman``'s filter with its options).
+    """
+    import inspect
+    import sys
+
+    defaults: dict = {}
+    modules = {module.__name__}
+    for obj in vars(module).values():
+        owner = getattr(obj, "__module__", None)
+        if callable(obj) and isinstance(owner, str) and owner.startswith("armik_pin.solvers."):
+            modules.add(owner)
+    sources = [module.estimate] + [
+        obj.__init__
+        for m in sorted(modules)
+        for name, obj in vars(sys.modules[m]).items()
+        if inspect.isclass(obj) and name.endswith("Estimator") and obj.__module__ == m
+    ]
+    for fn in sources:
+        for p in inspect.signature(fn).parameters.values():
+            if p.default is not inspect.Parameter.empty:
+                defaults.setdefault(p.name, p.default)
+    if isinstance(module.ESTIMATE_OPTIONS, dict):
+        defaults.update(module.ESTIMATE_OPTIONS)
+    return defaults
+
+
+def check_option_types(defaults: dict, options: dict, method: str) -> None:
+    """Refuse an option whose default is a number (or bool) but whose value is not.
+
+    The default tells the type: a number default wants a real number, a
+    ``bool`` default a ``bool`` (options whose default is ``None`` or an
+    object are checked by the method itself).
+
+    Args:
+        defaults: Option name -> default value.
+        options: The options given.
+        method: The method's name, for messages.
+
+    Raises:
+        InputError: Names the option, the method, the value and the expected type.
+    """
+    import numbers
+
+    for key, value in options.items():
+        default = defaults.get(key)
+        if default is None:
+            continue
+        if isinstance(default, bool):
+            ok, want = isinstance(value, (bool, np.bool_)), "True or False"
+        elif isinstance(default, numbers.Real):
+            ok = value is None or (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)))
+            if isinstance(default, numbers.Integral) and ok and value is not None and float(value) != int(value):
+                ok = False
+            want = "an integer" if isinstance(default, numbers.Integral) else "a number"
+        else:
+            continue
+        if not ok:
+            raise InputError(f"option {key}={value!r} of method {method!r} must be {want} (default {default!r})")

@@ -489,6 +489,8 @@ _WRITERS = {".csv": write_csv, ".npz": write_npz}
 
 
 def _suffix(path: str | Path, table: dict) -> str:
+    if not isinstance(path, (str, Path)):
+        raise InputError(f"path must be a file name (str or Path), got {type(path).__name__} {path!r}")
     suffix = Path(path).suffix.lower()
     if suffix not in table:
         raise RecordingError(

@@ -62,7 +62,6 @@ from .exceptions import InputError, RecordingError
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .markers import Landmarks, MarkerMap, compute_landmarks, describe_gaps, load_marker_map
 from .model import ArmModel
-from .noise import AccelerometerNoise
 from .recording import Recording, quaternion_from_rotation
 
 #: Default low-pass cut-off of the accelerometer synthesis [Hz] (Winter 2009,
@@ -544,8 +543,9 @@ def import_c3d(
         g_in = arm.gravity
     errors = None
     if noise is not None:
-        if not isinstance(noise, AccelerometerNoise):
-            raise InputError(f"noise must be an armik_pin.noise.AccelerometerNoise, got {type(noise).__name__}")
+        from .noise import as_accelerometer_noise
+
+        noise = as_accelerometer_noise(noise, "noise")
         if noise.rate is not None and abs(noise.rate - markers.rate) > 1e-9 * markers.rate:
             raise InputError(
                 f"the accelerometer noise model samples at {noise.rate:g} Hz; the C3D file at {markers.rate:g} Hz "

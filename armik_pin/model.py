@@ -121,6 +121,44 @@ def _intersect_lines(points: list[np.ndarray], dirs: list[np.ndarray]) -> tuple[
     return x, dist
 
 
+_PLACEMENT_FIELDS = ("name", "parent", "xyz", "rpy")
+
+
+def _placement(spec, label: str) -> AccelerometerPlacement:
+    """An accelerometer given as a placement or a dict of its fields, checked.
+
+    Raises:
+        ModelError: Another type, unknown or missing fields, or bad values
+            (names accelerometer A or B and lists the valid fields).
+    """
+    what = f"accelerometer {label}"
+    if isinstance(spec, dict):
+        unknown = sorted(str(k) for k in spec if k not in _PLACEMENT_FIELDS)
+        if unknown:
+            raise ModelError(f"{what}: unknown field(s) {unknown}; valid fields are {list(_PLACEMENT_FIELDS)}")
+        missing = [k for k in ("name", "parent") if k not in spec]
+        if missing:
+            raise ModelError(f"{what}: missing field(s) {missing}; an accelerometer needs name and parent (xyz, rpy optional)")
+        spec = AccelerometerPlacement(**spec)
+    if not isinstance(spec, AccelerometerPlacement):
+        raise ModelError(
+            f"{what} must be a frame name (str), an AccelerometerPlacement or a dict with fields "
+            f"{list(_PLACEMENT_FIELDS)}, got {type(spec).__name__} {spec!r}"
+        )
+    for key in ("name", "parent"):
+        value = getattr(spec, key)
+        if not isinstance(value, str) or not value:
+            raise ModelError(f"{what}: {key} must be a non-empty string, got {value!r}")
+    for key, unit in (("xyz", "m"), ("rpy", "rad")):
+        try:
+            v = np.asarray(getattr(spec, key), dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            v = np.array([])
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ModelError(f"{what}: {key} must be 3 finite numbers [{unit}], got {getattr(spec, key)!r}")
+    return spec
+
+
 class ArmModel:
     """A 7-DoF S-R-S arm in Pinocchio with its derived geometry.
 
@@ -165,7 +203,9 @@ class ArmModel:
         where = str(urdf_path) if urdf_path is not None else "the built-in arm"
         self._where = where
 
-        gravity = np.asarray(gravity, dtype=float).reshape(-1)
+        from .checks import as_float_array
+
+        gravity = as_float_array(gravity, "gravity").reshape(-1)
         if gravity.shape != (3,) or not np.all(np.isfinite(gravity)) or np.linalg.norm(gravity) < 1e-6:
             raise InputError(f"gravity must be a finite non-zero 3-vector in the base frame [m/s²], got {gravity!r}")
         self.gravity = gravity
@@ -303,17 +343,19 @@ class ArmModel:
         # --- accelerometers -----------------------------------------------------
         if accelerometers is None:
             accelerometers = ["acc_a", "acc_b"]
+        if isinstance(accelerometers, (str, dict, AccelerometerPlacement)) or not hasattr(accelerometers, "__iter__"):
+            raise ModelError(
+                f"accelerometers must be a list of two items (A, B), each a frame name, an AccelerometerPlacement "
+                f"or a dict, got {type(accelerometers).__name__} {accelerometers!r}"
+            )
         accelerometers = list(accelerometers)
         if len(accelerometers) != 2:
             raise ModelError(f"the method needs exactly two accelerometers, got {len(accelerometers)}")
         sensor_ids = []
-        for acc in accelerometers:
-            if isinstance(acc, str):
-                sensor_ids.append(self.frame_id(acc))
-            else:
-                if isinstance(acc, dict):
-                    acc = AccelerometerPlacement(**acc)
-                sensor_ids.append(self._add_frame(acc))
+        for k, acc in enumerate(accelerometers):
+            sensor_ids.append(
+                self.frame_id(acc) if isinstance(acc, str) else self._add_frame(_placement(acc, "AB"[k]))
+            )
         self.data = self.model.createData()
         self._frame_names = [f.name for f in self.model.frames]
         sensors = []
@@ -388,9 +430,11 @@ class ArmModel:
         Raises:
             ModelError: The file cannot be parsed or is not an S-R-S arm.
         """
+        if not isinstance(path, (str, Path)):
+            raise InputError(f"path must be a URDF file name (str or Path), got {type(path).__name__} {path!r}")
         path = Path(path)
         if not path.is_file():
-            raise ModelError(f"URDF file {str(path)!r} does not exist")
+            raise ModelError(f"URDF file {str(path)!r} does not exist" + (" (it is a directory)" if path.is_dir() else ""))
         from .textfile import read_text
 
         xml = read_text(path, lambda m: ModelError(f"{path}: {m}"), "URDF file")
@@ -466,7 +510,9 @@ class ArmModel:
         Returns:
             ``q`` as a float array of shape (7,).
         """
-        q = np.asarray(q, dtype=float)
+        from .checks import as_float_array
+
+        q = as_float_array(q, name)
         if q.shape != (7,):
             raise InputError(f"{name} must have shape (7,) (one angle per joint {list(self.joint_names)}), got {q.shape}")
         if not np.all(np.isfinite(q)):

@@ -56,6 +56,8 @@ def _nonneg(value, name: str, allow_inf: bool = False) -> float:
 def _check_rate(rate) -> float | None:
     if rate is None:
         return None
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
+        raise InputError(f"rate must be a positive number of samples per second or None, got {rate!r}")
     r = float(rate)
     if not (math.isfinite(r) and r > 0.0):
         raise InputError(f"rate must be a positive number of samples per second or None, got {rate!r}")
@@ -361,3 +363,42 @@ ACCELEROMETER_NOISE = {"adxl202": ADXL202, "adxl202-white": ADXL202_WHITE, "none
 
 #: Hand-pose presets by CLI name.
 POSE_NOISE = {"encoders": ROBOT_ENCODERS, "optical": OPTICAL_TRACKER, "none": NOISELESS_POSE}
+
+
+def _preset(spec, presets: dict, cls: type, name: str):
+    if isinstance(spec, cls):
+        return spec
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key in presets:
+            return presets[key]
+        raise InputError(f"{name}={spec!r} is not a preset; valid names are {sorted(presets)} (or pass a {cls.__name__} instance)")
+    raise InputError(
+        f"{name} must be a {cls.__name__} or a preset name {sorted(presets)}, got {type(spec).__name__} {spec!r}"
+    )
+
+
+def as_accelerometer_noise(spec, name: str = "accel_noise") -> AccelerometerNoise:
+    """An accelerometer error model from itself or a preset name of :data:`ACCELEROMETER_NOISE`.
+
+    Args:
+        spec: An :class:`AccelerometerNoise` or a name (``"adxl202"``, ...).
+        name: The argument's name, for messages.
+
+    Raises:
+        InputError: Neither (the message lists the preset names).
+    """
+    return _preset(spec, ACCELEROMETER_NOISE, AccelerometerNoise, name)
+
+
+def as_pose_noise(spec, name: str = "pose_noise") -> PoseNoise:
+    """A hand-pose error model from itself or a preset name of :data:`POSE_NOISE`.
+
+    Args:
+        spec: A :class:`PoseNoise` or a name (``"encoders"``, ``"optical"``, ``"none"``).
+        name: The argument's name, for messages.
+
+    Raises:
+        InputError: Neither (the message lists the preset names).
+    """
+    return _preset(spec, POSE_NOISE, PoseNoise, name)

@@ -42,16 +42,28 @@ class Recording:
     source: str | None = None
 
     def __post_init__(self) -> None:
-        self.t = np.asarray(self.t, dtype=float).reshape(-1)
+        from .checks import as_float_array
+
+        def error(message: str) -> RecordingError:
+            return RecordingError(message, path=self.source)
+
+        self.t = as_float_array(self.t, "t", error).reshape(-1)
         n = self.t.shape[0]
         for name, width in (("hand_position", 3), ("hand_quaternion", 4), ("acc_a", 3), ("acc_b", 3)):
-            arr = np.asarray(getattr(self, name), dtype=float)
+            arr = as_float_array(getattr(self, name), name, error)
             if arr.shape != (n, width):
                 raise RecordingError(f"{name} must have shape ({n}, {width}), got {arr.shape}", path=self.source)
             setattr(self, name, arr)
         ref = {}
+        if not isinstance(self.reference, dict):
+            raise RecordingError(
+                f"reference must be a dict joint name -> angles [rad], got {type(self.reference).__name__}",
+                path=self.source,
+            )
         for k, v in dict(self.reference).items():
-            v = np.asarray(v, dtype=float).reshape(-1)
+            if not isinstance(k, str):
+                raise RecordingError(f"reference keys must be joint names (str), got {k!r}", path=self.source)
+            v = as_float_array(v, f"reference {k!r}", error).reshape(-1)
             if v.shape != (n,):
                 raise RecordingError(f"reference {k!r} must have shape ({n},), got {v.shape}", path=self.source)
             ref[k] = v

@@ -241,6 +241,8 @@ def load_setup(path: str | Path) -> Setup:
     """
     from .textfile import parse_toml, read_text
 
+    if not isinstance(path, (str, Path)):
+        raise SetupError(f"path must be a setup file name (str or Path), got {type(path).__name__} {path!r}")
     p = str(path)
     text = read_text(path, lambda m: SetupError(m, path=p), "setup file")
     data = parse_toml(text, lambda m: SetupError(m, path=p))

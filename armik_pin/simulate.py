@@ -163,11 +163,11 @@ def recording_from_trajectory(
 
 
 # ------------------------------------------------------------------ noise
-def _check_noise(accel_noise, pose_noise) -> None:
-    if not isinstance(accel_noise, AccelerometerNoise):
-        raise InputError(f"accel_noise must be an AccelerometerNoise, got {type(accel_noise).__name__}")
-    if not isinstance(pose_noise, PoseNoise):
-        raise InputError(f"pose_noise must be a PoseNoise, got {type(pose_noise).__name__}")
+def _check_noise(accel_noise, pose_noise) -> tuple[AccelerometerNoise, PoseNoise]:
+    """The two error models, preset names resolved (:func:`armik_pin.noise.as_accelerometer_noise`)."""
+    from .noise import as_accelerometer_noise, as_pose_noise
+
+    return as_accelerometer_noise(accel_noise), as_pose_noise(pose_noise)
 
 
 def _rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -213,7 +213,7 @@ def simulate_motion(
     Returns:
         The recording, ``reference`` = true angles [rad].
     """
-    _check_noise(accel_noise, pose_noise)
+    accel_noise, pose_noise = _check_noise(accel_noise, pose_noise)
     rng_acc, rng_pose = _rngs(seed)
     t = np.asarray(t, dtype=float).reshape(-1)
     if t.shape[0] == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
@@ -271,6 +271,12 @@ def simulate_session(
     Returns:
         The recording with the true angles as reference.
     """
+    from .checks import as_number
+
+    _rngs(seed)  # checks the seed before the motion uses it
+    rate = as_number(rate, "rate")
+    if duration is not None:
+        duration = as_number(duration, "duration")
     motion = task_motion(arm, task, duration, seed)
     t = sample_times(motion.duration if duration is None else duration, rate)
     return simulate_motion(arm, motion, t, accel_noise=accel_noise, pose_noise=pose_noise, seed=seed)
@@ -303,8 +309,9 @@ def apply_accelerometer_noise(
     Returns:
         The readings [m/s²], shape (N, 3).
     """
-    if not isinstance(noise, AccelerometerNoise):
-        raise InputError(f"noise must be an AccelerometerNoise, got {type(noise).__name__}")
+    from .noise import as_accelerometer_noise
+
+    noise = as_accelerometer_noise(noise, "noise")
     f = np.asarray(specific_force, dtype=float)
     if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0:
         raise InputError(f"specific force must have shape (N, 3) [m/s²] with N >= 1, got {f.shape}")
@@ -344,7 +351,7 @@ def add_noise(
     Returns:
         A new recording (reference and source kept).
     """
-    _check_noise(accel_noise, pose_noise)
+    accel_noise, pose_noise = _check_noise(accel_noise, pose_noise)
     rng_acc, rng_pose = _rngs(seed)
     t = recording.t
     t_pose = sensor_times(t, pose_noise.rate)

@@ -282,3 +282,79 @@ def test_recording_refuses_zero_quaternion_naming_the_sample(rec):
         Recording(rec.t, rec.hand_position, quat, rec.acc_a, rec.acc_b)
     quat[4] = np.nan  # a missing sample stays allowed
     assert Recording(rec.t, rec.hand_position, quat, rec.acc_a, rec.acc_b).missing[4]
+
+
+# -------------------------------------------------------------- API arguments
+def test_preset_names_are_accepted_wherever_a_preset_is(arm, rec):
+    from armik_pin.noise import ADXL202, OPTICAL_TRACKER, as_accelerometer_noise, as_pose_noise
+    from armik_pin.solvers.kalman import KalmanEstimator, SensorNoise
+
+    assert as_accelerometer_noise("adxl202") is ADXL202 and as_pose_noise("optical") is OPTICAL_TRACKER
+    assert SensorNoise.from_models("adxl202", "optical") == SensorNoise.from_models(ADXL202, OPTICAL_TRACKER)
+    by_name = estimate(arm, rec, method="kalman", accel_noise="adxl202", pose_noise="optical")
+    by_object = estimate(arm, rec, method="kalman", accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER)
+    np.testing.assert_array_equal(by_name.q, by_object.q)
+    a = simulate_session(arm, duration=0.2, accel_noise="adxl202", pose_noise="optical", seed=4)
+    b = simulate_session(arm, duration=0.2, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=4)
+    np.testing.assert_array_equal(a.acc_a, b.acc_a)
+    KalmanEstimator(arm, accel_noise="none", pose_noise="encoders")
+    with pytest.raises(InputError, match=r"accel_noise='adxl999' is not a preset; valid names are \['adxl202'"):
+        estimate(arm, rec, method="kalman", accel_noise="adxl999")
+    with pytest.raises(InputError, match=r"pose_noise must .*PoseNoise.*got 3"):
+        estimate(arm, rec, method="refined", pose_noise=3)
+
+
+def test_rate_that_is_not_a_number_is_refused(arm):
+    from armik_pin.solvers.ekf import EKFEstimator
+    from armik_pin.solvers.kalman import KalmanEstimator
+
+    for cls in (KalmanEstimator, EKFEstimator):
+        with pytest.raises(InputError, match=r"rate must be a positive sampling rate \[Hz\].*'fast'"):
+            cls(arm, rate="fast")
+    with pytest.raises(InputError, match="rate must be a number"):
+        simulate_session(arm, rate="fast")
+
+
+@pytest.mark.parametrize(
+    ("spec", "fragment"),
+    [
+        ([{"bad": 1}, "acc_b"], r"accelerometer A: unknown field\(s\) \['bad'\]; valid fields are \['name', 'parent'"),
+        ([3, "acc_b"], "accelerometer A must be a frame name.*got int 3"),
+        (["acc_a", {"name": "x"}], r"accelerometer B: missing field\(s\) \['parent'\]"),
+        (["acc_a", {"name": "x", "parent": "upper_arm", "xyz": [0, 0]}], r"accelerometer B: xyz must be 3 finite numbers \[m\]"),
+        ("acc_a", "must be a list of two items"),
+    ],
+)
+def test_accelerometer_spec_is_validated(spec, fragment):
+    with pytest.raises(ModelError, match=fragment):
+        ArmModel.default(accelerometers=spec)
+
+
+def test_api_calls_with_wrong_types_raise_our_errors(arm, rec):
+    from armik_pin import ArmikError, ArmParameters, read_recording
+
+    bad_calls = [
+        lambda: estimate(None, rec),
+        lambda: estimate(arm, "rec.csv"),
+        lambda: estimate(arm, rec, method=3),
+        lambda: estimate(arm, rec, initial="abc"),
+        lambda: estimate(arm, rec, method="refined", max_iter="x"),
+        lambda: estimate(arm, rec, method="refined_window", window=2.5),
+        lambda: estimate(arm, rec, method="smoother", initial_std="x"),
+        lambda: estimate(arm, rec, method="kalman", movement_amplitude="x"),
+        lambda: simulate_session(arm, seed="x"),
+        lambda: Recording("abc", rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b),
+        lambda: Recording(rec.t, object(), rec.hand_quaternion, rec.acc_a, rec.acc_b),
+        lambda: Recording(rec.t, rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b, reference=5),
+        lambda: Recording(rec.t, rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b, reference={"a": "x"}),
+        lambda: ArmModel.from_urdf(None),
+        lambda: ArmModel.from_urdf(REPO / "urdf"),
+        lambda: ArmModel.from_urdf(REPO / "urdf" / "human_arm.urdf", gravity="down"),
+        lambda: arm.hand_pose("x"),
+        lambda: read_recording(None),
+        lambda: load_setup(None),
+        lambda: ArmParameters.from_height("tall"),
+    ]
+    for k, call in enumerate(bad_calls):
+        with pytest.raises(ArmikError):
+            call()

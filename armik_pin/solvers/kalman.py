@@ -186,10 +186,10 @@ class SensorNoise:
         Returns:
             The per-sample standard deviations.
         """
-        from ..noise import ADXL202, ROBOT_ENCODERS, STANDARD_GRAVITY
+        from ..noise import ADXL202, ROBOT_ENCODERS, STANDARD_GRAVITY, as_accelerometer_noise, as_pose_noise
 
-        a = ADXL202 if accel_noise is None else accel_noise
-        p = ROBOT_ENCODERS if pose_noise is None else pose_noise
+        a = ADXL202 if accel_noise is None else as_accelerometer_noise(accel_noise)
+        p = ROBOT_ENCODERS if pose_noise is None else as_pose_noise(pose_noise)
         g2 = STANDARD_GRAVITY**2
         var = (
             a.white_std**2
@@ -572,6 +572,8 @@ def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarr
 
 
 def _check_rate(rate: float) -> float:
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
+        raise InputError(f"rate must be a positive sampling rate [Hz] (a number), got {type(rate).__name__} {rate!r}")
     rate = float(rate)
     if not (math.isfinite(rate) and rate > 0.0):
         raise InputError(f"rate must be a positive sampling rate [Hz], got {rate!r}")

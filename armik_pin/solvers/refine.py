@@ -156,6 +156,10 @@ class RefineWeights:
             from ..noise import ROBOT_ENCODERS
 
             pose_noise = ROBOT_ENCODERS
+        elif isinstance(pose_noise, str):
+            from ..noise import as_pose_noise
+
+            pose_noise = as_pose_noise(pose_noise)
         try:
             ps, os_ = float(pose_noise.position_std), float(pose_noise.orientation_std)
         except AttributeError:

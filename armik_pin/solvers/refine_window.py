@@ -79,6 +79,10 @@ def height_std(arm: ArmModel, accel_noise=None) -> float:
         from ..noise import ADXL202
 
         accel_noise = ADXL202
+    elif isinstance(accel_noise, str):
+        from ..noise import as_accelerometer_noise
+
+        accel_noise = as_accelerometer_noise(accel_noise)
     try:
         sigma = math.hypot(float(accel_noise.white_std), float(accel_noise.bias_std))
     except AttributeError:
