@@ -16,6 +16,7 @@ from .exceptions import (
     ModelError,
     NoiseModelWarning,
     NotSRSError,
+    OutputError,
     RecordingError,
     SensorGeometryError,
     SensorGeometryWarning,
@@ -40,6 +41,8 @@ from .noise import (
     ROBOT_ENCODERS,
     AccelerometerNoise,
     PoseNoise,
+    as_accelerometer_noise,
+    as_pose_noise,
 )
 from .recording import Recording
 from .setup import Setup, load_setup
@@ -91,6 +94,7 @@ __all__ = [
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
+    "OutputError",
     "POSE_NOISE",
     "PoseNoise",
     "ROBOT_ENCODERS",
@@ -114,6 +118,8 @@ __all__ = [
     "add_noise",
     "angles_from_elbow",
     "apply_accelerometer_noise",
+    "as_accelerometer_noise",
+    "as_pose_noise",
     "available_methods",
     "compute_landmarks",
     "error_report",

@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .exceptions import ArmikError
+from .exceptions import ArmikError, OutputError
 
 
 def _load_arm(setup: str | None):
@@ -22,14 +22,50 @@ def _load_arm(setup: str | None):
     return ArmModel.from_setup(setup) if setup else ArmModel.default()
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: ...)`` to an option's help unless the text already gives it."""
+
+    def _get_help_string(self, action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "default" not in text
+            and default is not None
+            and default is not False
+            and default is not argparse.SUPPRESS
+            and default != []
+            and action.option_strings
+            and action.nargs != 0
+            and not action.required
+        ):
+            text += f" (default: {default})"
+        return text
+
+
+def _parser(sub, name: str, help: str):
+    """A subcommand parser whose page starts with its one-line description."""
+    return sub.add_parser(name, help=help, description=help[0].upper() + help[1:] + ".", formatter_class=_HelpFormatter)
+
+
+def _status_text(counts: dict[str, int]) -> str:
+    """Status counts as text: ``ok 598, missing 2``."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def _progress(total: int):
+    from .report import Progress
+
+    return Progress(total)
+
+
 # ----------------------------------------------------------------------- urdf
 def _add_urdf(sub) -> None:
-    p = sub.add_parser("urdf", help="write a human arm URDF scaled to a subject")
+    p = _parser(sub, "urdf", "write a human arm URDF scaled to a subject")
     p.add_argument("--height", type=float, default=None, help="body height [m] (Winter 2009 fractions); default 1.75")
-    p.add_argument("--side", choices=["right", "left"], default="right")
-    p.add_argument("--upper-arm", type=float, default=None, help="shoulder to elbow centre [m] (overrides --height)")
-    p.add_argument("--forearm", type=float, default=None, help="elbow to wrist centre [m] (overrides --height)")
-    p.add_argument("--hand", type=float, default=None, help="wrist centre to fingertip [m] (overrides --height)")
+    p.add_argument("--side", choices=["right", "left"], default="right", help="which arm")
+    p.add_argument("--upper-arm", type=float, default=None, help="shoulder to elbow centre [m] (overrides --height; default: from --height)")
+    p.add_argument("--forearm", type=float, default=None, help="elbow to wrist centre [m] (overrides --height; default: from --height)")
+    p.add_argument("--hand", type=float, default=None, help="wrist centre to fingertip [m] (overrides --height; default: from --height)")
     p.add_argument("-o", "--output", default="-", help="output file ('-' for standard output)")
 
 
@@ -47,7 +83,9 @@ def _cmd_urdf(args) -> int:
     if args.output == "-":
         sys.stdout.write(text)
     else:
-        Path(args.output).write_text(text)
+        from .io import write_text_file
+
+        write_text_file(args.output, text, "-o")
         print(f"wrote {args.output} ({params.side} arm, upper arm {params.upper_arm:.4f} m, forearm {params.forearm:.4f} m)")
     return 0
 
@@ -56,11 +94,12 @@ def _cmd_urdf(args) -> int:
 def _add_estimate(sub) -> None:
     from .estimate import available_methods
 
-    p = sub.add_parser("estimate", help="estimate joint angles of a recording (CSV or NPZ)")
+    p = _parser(sub, "estimate", "estimate joint angles of a recording (CSV or NPZ)")
     p.add_argument("recording", help="recording file (.csv or .npz)")
-    p.add_argument("--method", default="analytic", choices=available_methods())
+    p.add_argument("--method", default="analytic", choices=available_methods(), help="estimation method")
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
-    p.add_argument("--initial", default=None, help="starting configuration q1,...,q7 [rad]")
+    p.add_argument("--initial", default=None, help=_INITIAL_HELP)
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help=_OPTION_HELP)
     p.add_argument("--with-std", action="store_true", help="add std_<joint> columns [rad] (filters only)")
     from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
@@ -75,7 +114,18 @@ def _add_estimate(sub) -> None:
     p.add_argument("-o", "--output", default="-", help="output CSV ('-' for standard output)")
 
 
-def _parse_initial(text: str | None):
+_INITIAL_HELP = (
+    "starting configuration q1,...,q7 [rad], comma-separated (negative first value: --initial -0.5,0.3,...); "
+    "default: none (the closed form picks the elbow branch)"
+)
+_OPTION_HELP = (
+    "a method option, repeatable: --option gate_probability=none (values: numbers, true/false, none, or text); "
+    "see each method's ESTIMATE_OPTIONS (default: the method's own defaults)"
+)
+
+
+def _parse_initial(text: str | None, arm=None):
+    """``--initial`` as 7 angles [rad]; warns when outside the arm's limits."""
     import numpy as np
 
     if text is None:
@@ -86,7 +136,58 @@ def _parse_initial(text: str | None):
         raise ArmikError(f"--initial {text!r}: expected 7 comma-separated angles in radians") from None
     if len(values) != 7 or not all(np.isfinite(values)):
         raise ArmikError(f"--initial {text!r}: expected 7 finite comma-separated angles in radians, got {len(values)}")
-    return np.array(values)
+    q = np.array(values)
+    if arm is not None:
+        out = [
+            f"{j} {q[i]:.3g} not in [{arm.lower[i]:.3g}, {arm.upper[i]:.3g}]"
+            for i, j in enumerate(arm.joint_names)
+            if not arm.lower[i] <= q[i] <= arm.upper[i]
+        ]
+        if out:
+            import warnings
+
+            warnings.warn(f"--initial is outside the joint limits [rad]: {'; '.join(out)}", UserWarning, stacklevel=2)
+    return q
+
+
+def _option_value(text: str):
+    low = text.strip().lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text.strip()
+
+
+def _parse_options(items: list[str], methods: list[str]) -> dict[str, dict]:
+    """``--option KEY=VALUE`` items → per-method option dicts.
+
+    Each option goes to the methods that have it; one that none of
+    ``methods`` has is an error listing what they take.
+    """
+    import importlib
+
+    from .estimate import METHODS
+
+    valid = {m: set(importlib.import_module(METHODS[m]).ESTIMATE_OPTIONS) for m in methods}
+    per_method: dict[str, dict] = {m: {} for m in methods}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ArmikError(f"--option {item!r}: expected KEY=VALUE (e.g. gate_probability=none)")
+        users = [m for m in methods if key in valid[m]]
+        if not users:
+            listing = "; ".join(f"{m}: {', '.join(sorted(valid[m])) or '(none)'}" for m in methods)
+            raise ArmikError(f"--option {key}: no selected method has this option ({listing})")
+        for m in users:
+            per_method[m][key] = _option_value(value)
+    return per_method
 
 
 #: Sensor-noise options each method takes: ``accel_noise`` (``--noise``) and/or
@@ -123,15 +224,18 @@ def _noise_options(method: str, noise: str | None, pose_noise: str | None) -> di
 
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, validate_recording, write_estimate
+    from .io import check_output_file, read_recording, validate_recording, write_estimate
 
     options = _noise_options(args.method, args.noise, args.pose_noise)
+    options.update(_parse_options(args.option, [args.method])[args.method])
+    if args.output != "-":
+        check_output_file(args.output, "-o")
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
-    est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
+    est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial, arm), **options)
     write_estimate(est, args.output, with_std=args.with_std)
-    counts = est.status_counts()
+    counts = _status_text(est.status_counts())
     if args.output != "-":
         print(f"wrote {args.output}: {len(est)} samples, method {est.method}, status {counts}")
     else:
@@ -144,8 +248,8 @@ def _add_simulate(sub) -> None:
     from .motions import TASKS
     from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
-    p = sub.add_parser("simulate", help="write a simulated recording of a rehabilitation task (CSV or NPZ)")
-    p.add_argument("--task", choices=list(TASKS), default="reach_forward")
+    p = _parser(sub, "simulate", "write a simulated recording of a rehabilitation task (CSV or NPZ)")
+    p.add_argument("--task", choices=list(TASKS), default="reach_forward", help="the simulated task")
     p.add_argument("--duration", type=float, default=None, help="duration [s] (default: the task's nominal length)")
     p.add_argument("--rate", type=float, default=100.0, help="sampling rate [Hz] (default 100)")
     p.add_argument(
@@ -166,6 +270,10 @@ def _cmd_simulate(args) -> int:
 
     if args.seed < 0:
         raise ArmikError(f"--seed {args.seed}: must be a non-negative integer")
+    if args.output != "-":
+        from .io import check_output_file
+
+        check_output_file(args.output, "-o")
     arm = _load_arm(args.setup)
     rec = simulate_session(
         arm,
@@ -187,16 +295,15 @@ def _cmd_simulate(args) -> int:
 
 # ----------------------------------------------------------------- import-c3d
 def _add_import_c3d(sub) -> None:
-    p = sub.add_parser(
-        "import-c3d",
-        help="optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers",
+    p = _parser(
+        sub, "import-c3d", "optical motion capture (C3D) -> recording with reference angles and synthesised accelerometers"
     )
     p.add_argument("c3d", help="C3D file (markers; units from POINT:UNITS)")
     p.add_argument("--markers", required=True, help="marker map TOML, or the name of a shipped map (pyomeca_right_arm)")
     p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
-    p.add_argument("--urdf-out", default=None, help="write the subject URDF here")
+    p.add_argument("--urdf-out", default=None, help="write the subject URDF here (default: not written, or next to --setup-out)")
     p.add_argument(
-        "--setup-out", default=None, help="write a setup TOML for the subject here (URDF next to it unless --urdf-out)"
+        "--setup-out", default=None, help="write a setup TOML for the subject here (URDF next to it unless --urdf-out; default: not written)"
     )
     p.add_argument("--fill-gaps", type=int, default=0, metavar="N", help="fill marker gaps <= N samples (cubic spline; reported)")
     p.add_argument("--moving-shoulder", action="store_true", help="add the real trunk motion and shoulder translation to the accelerometers")
@@ -204,9 +311,9 @@ def _add_import_c3d(sub) -> None:
         "--noise", choices=["adxl202", "adxl202-white", "none"], default="adxl202",
         help="accelerometer noise model (armik_pin.noise presets; default adxl202)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the accelerometer noise")
+    p.add_argument("--seed", type=int, default=0, help="seed of the accelerometer noise (default 0)")
     p.add_argument("--cutoff", type=float, default=None, help="low-pass cut-off of the synthesis [Hz] (default 6)")
-    p.add_argument("--report", default=None, help="also write the import report (text) to this file")
+    p.add_argument("--report", default=None, help="also write the import report (text) to this file (default: printed only)")
 
 
 def _cmd_import_c3d(args) -> int:
@@ -215,7 +322,15 @@ def _cmd_import_c3d(args) -> int:
 
     if args.fill_gaps < 0:
         raise ArmikError(f"--fill-gaps {args.fill_gaps}: must be a non-negative number of samples")
+    from .io import check_output_file, write_text_file
     from .noise import ACCELEROMETER_NOISE
+
+    urdf_out = args.urdf_out
+    if args.setup_out and not urdf_out:
+        urdf_out = str(Path(args.setup_out).with_suffix(".urdf"))
+    for flag, out in (("-o", args.output), ("--urdf-out", urdf_out), ("--setup-out", args.setup_out), ("--report", args.report)):
+        if out and out != "-":
+            check_output_file(out, flag)
 
     noise = None if args.noise == "none" else ACCELEROMETER_NOISE[args.noise]
     result = import_c3d(
@@ -228,11 +343,8 @@ def _cmd_import_c3d(args) -> int:
         cutoff=CUTOFF_HZ if args.cutoff is None else args.cutoff,
     )
     write_recording(result.recording, args.output)
-    urdf_out = args.urdf_out
-    if args.setup_out and not urdf_out:
-        urdf_out = str(Path(args.setup_out).with_suffix(".urdf"))
     if urdf_out:
-        Path(urdf_out).write_text(result.urdf_xml)
+        write_text_file(urdf_out, result.urdf_xml, "--urdf-out")
     if args.setup_out:
         setup_dir = Path(args.setup_out).resolve().parent
         urdf_path = Path(urdf_out).resolve()
@@ -240,13 +352,13 @@ def _cmd_import_c3d(args) -> int:
             rel = urdf_path.relative_to(setup_dir).as_posix()
         except ValueError:
             rel = urdf_path.as_posix()
-        Path(args.setup_out).write_text(setup_text(result, rel))
+        write_text_file(args.setup_out, setup_text(result, rel), "--setup-out")
     out = sys.stderr if args.output == "-" else sys.stdout
     lines = list(result.report)
     lines.append(f"wrote {args.output}" + (f", {urdf_out}" if urdf_out else "") + (f", {args.setup_out}" if args.setup_out else ""))
     print("\n".join(lines), file=out)
     if args.report:
-        Path(args.report).write_text("\n".join(result.report) + "\n")
+        write_text_file(args.report, "\n".join(result.report) + "\n", "--report")
     return 0
 
 
@@ -257,17 +369,46 @@ PUBLISHED_ELBOW_RMS_CM = 2.0
 PUBLISHED_MEAN_JOINT_RMS_DEG = 3.5
 
 
+def _noise_users(key: str) -> str:
+    return ", ".join(sorted(m for m, keys in NOISE_MODEL_OPTIONS.items() if key in keys))
+
+
 def _add_validate(sub) -> None:
-    p = sub.add_parser("validate", help="per-joint RMS [deg] and elbow RMS [cm] of each method against ref_ columns")
+    p = _parser(sub, "validate", "per-joint RMS [deg] and elbow RMS [cm] of each method against ref_ columns")
     p.add_argument("recording", help="recording with ref_<joint> columns (.csv or .npz)")
     p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
     p.add_argument("--setup", default=None, help="setup TOML (the subject model); default: the shipped arm")
+    p.add_argument("--initial", default=None, help=_INITIAL_HELP)
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help=_OPTION_HELP + "; each goes to every selected method that has it")  # fmt: skip
     from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
     p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default=None,
-                   help="accelerometer noise model the filters assume (kalman, smoother, ekf only)")  # fmt: skip
+                   help=f"accelerometer noise model assumed by {_noise_users('accel_noise')} "
+                   "(default: each method's own, adxl202)")  # fmt: skip
     p.add_argument("--pose-noise", choices=list(POSE_NOISE), default=None,
-                   help="hand-pose noise model the filters assume (kalman, smoother, ekf only)")  # fmt: skip
+                   help=f"hand-pose noise model assumed by {_noise_users('pose_noise')} "
+                   "(default: each method's own, encoders)")  # fmt: skip
+
+
+def _check_overlap(rec, q_ref, est) -> None:
+    """Refuse when no sample has both an estimate and a reference (names the file and why)."""
+    import numpy as np
+
+    from .exceptions import RecordingError
+
+    ref_ok = np.all(np.isfinite(q_ref), axis=1)
+    est_ok = np.all(np.isfinite(est.q), axis=1)
+    if np.any(ref_ok & est_ok):
+        return
+    n = len(rec)
+    if not ref_ok.any():
+        why = f"the ref_ columns are NaN (or partly NaN) in all {n} samples"
+    elif not est_ok.any():
+        why = f"method {est.method!r} gives no estimate on any of the {n} samples (status {_status_text(est.status_counts())})"
+    else:
+        why = f"the {int(ref_ok.sum())} samples with a reference are the ones without an estimate"
+    raise RecordingError(f"no sample has both an estimate and a reference: {why}", path=rec.source)
 
 
 def _cmd_validate(args) -> int:
@@ -284,24 +425,31 @@ def _cmd_validate(args) -> int:
             raise MethodNotFound(m, available_methods())
     if not methods:
         raise ArmikError("--methods: no method given")
+    extra = _parse_options(args.option, methods)
     arm = _load_arm(args.setup)
+    initial = _parse_initial(args.initial, arm)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
     reports, times, statuses = {}, {}, {}
+    progress = _progress(len(methods))
     for m in methods:
         # Presets go to the methods that use them (the others take none).
         keys = NOISE_MODEL_OPTIONS.get(m, ())
         options = _noise_options(
             m, args.noise if "accel_noise" in keys else None, args.pose_noise if "pose_noise" in keys else None
         )
+        options.update(extra[m])
+        progress.step(f"estimating with {m}")
         t0 = time.perf_counter()
-        est = estimate(arm, rec, method=m, **options)
+        est = estimate(arm, rec, method=m, initial=initial, **options)
         times[m] = time.perf_counter() - t0
+        _check_overlap(rec, q_ref, est)
         reports[m] = error_report(est.q, q_ref, arm)
         statuses[m] = est.status_counts()
+    progress.finish()
     width = max(12, *(len(m) + 2 for m in methods))
     label = max(len("elbow position RMS [cm]"), *(len(j) for j in arm.joint_names)) + 2
     print(f"{rec.source}: {len(rec)} samples; RMS error of each method against the ref_ columns")
@@ -313,7 +461,7 @@ def _cmd_validate(args) -> int:
     print(f"{'samples used':<{label}}" + "".join(f"{reports[m].n_used:>{width}d}" for m in methods))
     print(f"{'time [s]':<{label}}" + "".join(f"{times[m]:>{width}.2f}" for m in methods))
     for m in methods:
-        print(f"status {m}: {statuses[m]}")
+        print(f"status {m}: {_status_text(statuses[m])}")
     print(
         f"published (one accelerometer, end-effector robot): about {PUBLISHED_MEAN_JOINT_RMS_DEG} deg mean joint RMS, "
         f"about {PUBLISHED_ELBOW_RMS_CM} cm elbow RMS"
@@ -323,16 +471,16 @@ def _cmd_validate(args) -> int:
 
 # ----------------------------------------------------------------------- view
 def _add_view(sub) -> None:
-    p = sub.add_parser("view", help="3-D viewer of a recording and its estimate (meshcat, 127.0.0.1 only)")
+    p = _parser(sub, "view", "3-D viewer of a recording and its estimate (meshcat, 127.0.0.1 only)")
     p.add_argument("recording", help="recording file (.csv or .npz)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--estimate", default=None, help="estimate CSV (from 'armik-pin estimate') to show")
+    src.add_argument("--estimate", default=None, help="estimate CSV (from 'armik-pin estimate') to show (default: estimate with --method)")
     src.add_argument("--method", default=None, help="estimate with this method (default: analytic)")
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
     p.add_argument("--host", default="127.0.0.1", help="loopback address to bind (only loopback is accepted)")
     p.add_argument("--port", type=int, default=None, help="web port (default: the first free one from 7000)")
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
-    p.add_argument("--html", default=None, help="write the scene as one static HTML file instead of serving it")
+    p.add_argument("--html", default=None, help="write the scene as one static HTML file instead of serving it (default: serve it)")
     p.add_argument("--fps", type=float, default=30.0, help="largest animation frame rate [1/s] (default 30)")
 
 
@@ -368,6 +516,10 @@ def _cmd_view(args) -> int:
     from .viz.server import ViewerServer, check_loopback
 
     check_loopback(args.host)
+    if args.html is not None:
+        from .io import check_output_file
+
+        check_output_file(args.html, "--html")
     arm, rec, est = _view_inputs(args)
     if args.html is not None:
         from .viz.static import static_visualizer, write_static_html
@@ -399,7 +551,7 @@ def _cmd_view(args) -> int:
 
 # ----------------------------------------------------------------------- plot
 def _add_plot(sub) -> None:
-    p = sub.add_parser("plot", help="Fig. 3-style angle, error and RMS plots of several methods (PNG, SVG, PDF)")
+    p = _parser(sub, "plot", "Fig. 3-style angle, error and RMS plots of several methods (PNG, SVG, PDF)")
     p.add_argument("recording", help="recording file (.csv or .npz)")
     p.add_argument("--methods", default=None, help="comma-separated methods (default: every available method)")
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
@@ -414,6 +566,9 @@ def _cmd_plot(args) -> int:
 
     if Path(args.output).suffix.lower() not in FORMATS:
         raise ArmikError(f"-o {args.output}: the extension must be one of {list(FORMATS)}")
+    from .io import check_output_file
+
+    check_output_file(args.output, "-o")
     methods = available_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
         raise ArmikError("--methods: no method given")
@@ -423,10 +578,18 @@ def _cmd_plot(args) -> int:
     arm = _load_arm(args.setup)
     rec = read_recording(args.recording)
     validate_recording(rec, arm)
-    estimates = [estimate(arm, rec, method=m) for m in methods]
     q_ref = rec.reference_array(arm.joint_names)
+    progress = _progress(len(methods) + 1)
+    estimates = []
+    for m in methods:
+        progress.step(f"estimating with {m}")
+        estimates.append(estimate(arm, rec, method=m))
+        if q_ref is not None:
+            _check_overlap(rec, q_ref, estimates[-1])
+    progress.step("plotting")
     fig = session_figure(rec.t, estimates, q_ref, arm.joint_names)
     save_figure(fig, args.output)
+    progress.finish()
     print(f"wrote {args.output}: {len(fig.axes)} panels, methods {', '.join(methods)}" + ("" if q_ref is not None else " (no reference)"))
     return 0
 
@@ -435,7 +598,7 @@ def _cmd_plot(args) -> int:
 def _add_demo(sub) -> None:
     from .report import DEFAULT_DEMO_DIR
 
-    p = sub.add_parser("demo", help="simulate a session, run every method, write RMS table, plots and a 3-D viewer")
+    p = _parser(sub, "demo", "simulate a session, run every method, write RMS table, plots and a 3-D viewer")
     p.add_argument("--out", default=DEFAULT_DEMO_DIR, help=f"output folder (default {DEFAULT_DEMO_DIR}/)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated motion and noise (default 0)")
 
@@ -470,20 +633,64 @@ _COMMANDS = [
 
 def get_argument_parser() -> argparse.ArgumentParser:
     """The argument parser of ``armik-pin`` with every subcommand."""
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="armik-pin",
         description="Human arm joint angles from hand pose and two upper-arm accelerometers.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"armik-pin {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for _, add, _ in _COMMANDS:
         add(sub)
     return parser
 
 
+#: Options whose value may start with '-' (a negative first angle).
+_NEGATIVE_VALUE_OPTIONS = ("--initial",)
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--initial -0.5,0.3`` → ``--initial=-0.5,0.3`` (argparse takes ``-0.5,...`` for an option)."""
+    import re
+
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _NEGATIVE_VALUE_OPTIONS and i + 1 < len(argv) and re.match(r"^-[0-9.]", argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``armik-pin: warning: ...`` on one line, without the Python source location."""
+    text = " ".join(str(message).split())
+    print(f"armik-pin: warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Args:
+        argv: The arguments (default ``sys.argv[1:]``). Run as the program
+            (``argv`` None), warnings print as one line ``armik-pin: warning: ...``.
+    """
+    import warnings
+
+    if argv is None:
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return _main(sys.argv[1:])
+    return _main(list(argv))
+
+
+def _main(argv: list[str]) -> int:
     parser = get_argument_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(argv))
     handlers = {name: cmd for name, _, cmd in _COMMANDS}
     try:
         return handlers[args.command](args)

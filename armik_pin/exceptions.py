@@ -112,6 +112,19 @@ class SetupError(ArmikError):
         super().__init__(f"{prefix}: {message}" if prefix else message)
 
 
+class OutputError(ArmikError):
+    """An output file or folder cannot be written (missing folder, a folder
+    where a file is wanted, no permission).
+
+    Attributes:
+        path: The output path.
+    """
+
+    def __init__(self, message: str, path: str | None = None) -> None:
+        self.path = None if path is None else str(path)
+        super().__init__(message if self.path is None or self.path in message else f"{self.path}: {message}")
+
+
 class MethodNotFound(ArmikError):
     """An estimation method name is not known.
 

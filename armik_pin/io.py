@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .exceptions import InputError, JointNotFound, MissingSamplesWarning, RecordingError
+from .exceptions import InputError, JointNotFound, MissingSamplesWarning, OutputError, RecordingError
 from .recording import QUATERNION_TOLERANCE, Recording
 
 if TYPE_CHECKING:
@@ -638,3 +638,64 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
         method=method if method is not None else f"file:{Path(path).name}",
         std=data[:, 8:15] if with_std else None,
     )
+
+
+# ----------------------------------------------------------------- outputs
+def check_output_file(path: str | Path, what: str = "output") -> Path:
+    """Check, before any work, that a file can be written at ``path``.
+
+    Args:
+        path: The output file.
+        what: The option or argument that named it (``"-o"``), for messages.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        OutputError: Its folder does not exist or is not a folder, ``path``
+            is a folder, or the folder is not writable.
+    """
+    p = Path(path)
+    label = f"{what} {str(path)!r}" if what else repr(str(path))
+    if p.is_dir():
+        raise OutputError(f"{label} is a folder; give a file name", path=str(path))
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise OutputError(f"{label}: the folder {str(parent)!r} does not exist (create it first)", path=str(path))
+    if not parent.is_dir():
+        raise OutputError(f"{label}: {str(parent)!r} is not a folder", path=str(path))
+    import os
+
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise OutputError(f"{label}: no permission to write there", path=str(path))
+    return p
+
+
+def make_output_folder(path: str | Path, what: str = "output folder") -> Path:
+    """Create an output folder (and its parents) or say why it cannot be.
+
+    Raises:
+        OutputError: ``path`` exists and is not a folder, or cannot be created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{what} {str(path)!r} exists and is a file, not a folder", path=str(path))
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {what} {str(path)!r}: {exc.strerror or exc}", path=str(path)) from None
+    import os
+
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {str(path)!r}: no permission to write there", path=str(path))
+    return p
+
+
+def write_text_file(path: str | Path, text: str, what: str = "output") -> Path:
+    """Write a UTF-8 text file; an OS error becomes :class:`OutputError` naming it."""
+    p = check_output_file(path, what)
+    try:
+        p.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise OutputError(f"cannot write {what} {str(path)!r}: {exc.strerror or exc}", path=str(path)) from None
+    return p

@@ -145,8 +145,9 @@ def run_demo(
             raise MethodNotFound(m, all_methods)
     if not methods:
         raise InputError("no estimation method is available")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from .io import make_output_folder
+
+    out = make_output_folder(out_dir, "--out folder")
     progress = Progress(len(methods) + 3, stream)
     t_start = time.perf_counter()
     files: dict[str, Path] = {}

@@ -221,5 +221,12 @@ def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"figure file {str(path)!r}: extension must be one of {list(FORMATS)}")
-    fig.savefig(path, dpi=dpi)
+    from ..exceptions import OutputError
+    from ..io import check_output_file
+
+    check_output_file(path, "figure file")
+    try:
+        fig.savefig(path, dpi=dpi)
+    except OSError as exc:
+        raise OutputError(f"cannot write the figure: {exc.strerror or exc}", path=str(path)) from None
     return path

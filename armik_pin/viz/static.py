@@ -152,5 +152,7 @@ def write_static_html(vis, path: str | Path, title: str = "armik-pin", legend: l
         The path written.
     """
     path = Path(path)
-    path.write_text(vis.window.get_scene(title=title, legend=legend), encoding="utf-8")
+    from ..io import write_text_file
+
+    write_text_file(path, vis.window.get_scene(title=title, legend=legend), "viewer file")
     return path
