@@ -84,6 +84,7 @@ def test_negative_initial_and_limit_warning(arm, rec_path, tmp_path, capsys):
         assert main(["estimate", str(rec_path), "--initial", ",".join(map(str, bad)), "-o", str(a)]) == 0
 
 
+@pytest.mark.filterwarnings("ignore::armik_pin.NoiseModelWarning")
 def test_validate_takes_initial_and_method_options(arm, rec_path, capsys):
     code = main(["validate", str(rec_path), "--methods", "analytic,ekf", "--option", "gate_probability=none",
                  "--initial", ",".join(map(str, 0.5 * (arm.lower + arm.upper)))])  # fmt: skip
