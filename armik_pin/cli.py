@@ -195,7 +195,7 @@ def _parse_options(items: list[str], methods: list[str]) -> dict[str, dict]:
 NOISE_MODEL_OPTIONS = {
     "ekf": ("accel_noise", "pose_noise"),
     "kalman": ("accel_noise", "pose_noise"),
-    "refined": ("pose_noise",),
+    "refined": ("accel_noise", "pose_noise"),
     "refined_window": ("accel_noise", "pose_noise"),
     "smoother": ("accel_noise", "pose_noise"),
 }

@@ -120,7 +120,14 @@ def estimate(
     if not isinstance(recording, Recording):
         raise InputError(f"recording must be a Recording (see armik_pin.read_recording), got {type(recording).__name__}")
     if initial is not None:
-        initial = arm.check_q(initial, "initial")
+        from .checks import as_float_array
+
+        hint = as_float_array(initial, "initial")
+        if hint.shape not in ((7,), (len(recording), 7)):
+            raise InputError(
+                f"initial must have shape (7,) or ({len(recording)}, 7) (angles [rad] of {list(arm.joint_names)}), "
+                f"got {hint.shape}"
+            )
     module = importlib.import_module(METHODS[method])
     valid = sorted(module.ESTIMATE_OPTIONS)
     unknown = sorted(set(options) - set(valid))

@@ -175,7 +175,12 @@ def test_refined_method_on_limit_violations(narrow):
     assert narrow.within_limits(est.q).all()
     assert est.extra["refined"].all()
     assert np.all(est.status == "ok")
-    assert np.abs(est.extra["height_residual"]).max() <= HEIGHT_TOL
+    # the height is a band of 3 sigma of the (default ADXL202) height noise around the measurement
+    band = float(est.extra["height_band"])
+    np.testing.assert_allclose(band, 3.0 * refine.height_band_std(narrow, "adxl202"), rtol=1e-12)
+    assert np.abs(est.extra["height_residual"]).max() <= band + HEIGHT_TOL
+    exact = ap.estimate(narrow, rec, method="refined", initial=q_true, height_band=0.0)
+    assert np.abs(exact.extra["height_residual"]).max() <= HEIGHT_TOL
     # the residual reported is the model's: recompute with Pinocchio
     for k in range(len(rec)):
         m = narrow.hand_pose(est.q[k])
@@ -197,7 +202,7 @@ def test_hand_out_of_reach_gives_finite_answer_and_status(arm):
     assert np.all(np.isfinite(est.q))
     assert arm.within_limits(est.q).all()
     assert np.all(est.status == "reach_clamped")
-    assert np.abs(est.extra["height_residual"]).max() <= HEIGHT_TOL
+    assert np.abs(est.extra["height_residual"]).max() <= float(est.extra["height_band"]) + HEIGHT_TOL
     # the hand is as near as the arm allows: at most the 8 cm offset (plus the hand
     # frame's own reach), and closer than the closed form's clamped pose
     err = np.linalg.norm(est.extra["hand_residual"][:, :3], axis=1)

@@ -8,7 +8,7 @@ of reach, a height no elbow can have). This module solves, per sample,
 
     minimise    ½ ‖(p(q) − p_m) / σ_p‖² + ½ ‖log(R_mᵀ R(q)) / σ_R‖² + ½ ‖(q − q_prev) / σ_q‖²
     subject to  lower ≤ q ≤ upper                                   (hard)
-                up · (elbow(q) − shoulder) = h_m                    (elbow height)
+                |up · (elbow(q) − shoulder) − h_m| ≤ b              (elbow height band)
 
 with the hand pose ``(p, R)`` of the model in the base frame, the measured
 pose ``(p_m, R_m)``, the measured elbow height ``h_m`` [m] above the shoulder
@@ -19,10 +19,20 @@ model (:class:`armik_pin.noise.PoseNoise`, default
 the term toward the previous solution only decides where the hand pose does
 not (singular wrist or shoulder at a limit).
 
-Elbow height. Within the box of the limits the reachable elbow heights form
+Elbow height. The measured height is an accelerometer estimate with the
+noise of the sensor model, far less precise than the hand pose (ADXL202:
+σ_h ≈ 5 mm against 0.03 mm for robot encoders): it is enforced as a band
+``|h(q) − h_m| ≤ b`` of half-width ``b = 3 σ_h`` (:func:`height_band_std`,
+from the accelerometer noise model including its calibration errors;
+``height_band=0`` makes it the exact equality of the paper). Inside the band
+the hand pose (and the prior) decide; the band's constraint is written as
+the equality ``c(q) = max(h − h_m − b, 0) + min(h − h_m + b, 0) = 0`` on its
+violation (zero with a zero gradient inside the band), which the solver
+below treats as it treats the equality: active only where the band binds.
+Within the box of the limits the reachable elbow heights form
 an interval ``[h_min, h_max]`` (computed once per model: the height is
-continuous on a connected box). Inside it the height is an exact equality
-(met to ~1e-16 m; checked against ``height_tol``, 1e-6 m). Outside it the
+continuous on a connected box). Where the band meets it the constraint is
+exact (met to ~1e-16 m; checked against ``height_tol``, 1e-6 m). Outside it the
 height cannot be met together with the limits: the slack ``s = h(q) − h_m``
 is then the smallest possible — the limit of an infinitely heavy slack
 weight, a lexicographic priority of the height over the hand pose — i.e.
@@ -49,14 +59,15 @@ sample's solution, whichever has the lower merit; the multiplier of the
 height, the merit's penalty and the damping start from the previous solve's. In batch mode runs of consecutive
 samples that need a solve are processed like the streaming estimator (the
 j-th sample of every run together), so both give the same numbers. When the
-closed-form solution is inside the limits and consistent (hand pose and
-height met to ``consistent_tol``), it is the exact minimiser and is
-returned unchanged (no solve).
+closed-form solution is inside the limits and consistent (hand pose met to
+``consistent_tol``, height inside the band), it is the exact minimiser and
+is returned unchanged — without building or running the solver (Pinocchio
+forward kinematics only).
 
 Per-sample status (``Estimate.status``):
 
-* ``"ok"`` — limits respected, height met to ``height_tol``;
-* ``"height_slack"`` — the measured height cannot be met within the joint
+* ``"ok"`` — limits respected, height inside the band (to ``height_tol``);
+* ``"height_slack"`` — no height of the band can be met within the joint
   limits; the nearest height is used (``extra["height_residual"]`` says by how much);
 * ``"reach_clamped"`` — the measured hand position is out of the arm's reach
   (from the closed form); the refined hand is as near as the limits allow;
@@ -66,7 +77,9 @@ Per-sample status (``Estimate.status``):
 
 ``Estimate.extra``: ``"seed"`` (N, 7) the closed-form angles [rad];
 ``"hand_residual"`` (N, 6) position [m] and rotation log map [rad] of the
-refined hand pose against the measured one; ``"height_residual"`` (N,) [m];
+refined hand pose against the measured one; ``"height_residual"`` (N,) [m]
+``h(q) − h_m`` (up to the band ``b`` for an ``"ok"`` sample); ``"height_band"``
+(0-d) ``b`` [m];
 ``"iterations"`` (N,); ``"refined"`` (N,) bool, whether a solve was needed;
 ``"converged"`` (N,) bool, whether the solve met its stopping test (a solve
 that stops at the iteration limit still returns its best configuration,
@@ -117,8 +130,49 @@ CONSISTENT_TOL = 1e-9
 #: Smallest standard deviations used as weights [m], [rad] (noise-free presets).
 _MIN_STD = 1e-7
 
-#: Size of the parameter vector of one sample: p_m (3), vec(R_m) (9), h (1), q_prev (7).
-_NP = 20
+#: Size of the parameter vector of one sample: p_m (3), vec(R_m) (9), band
+#: lower and upper height (2), q_prev (7), the measured height (1, the
+#: first stage's equality target; unused by the functions).
+_NP = 22
+
+#: Distance [m] from an edge of the height band at which it counts as active.
+_EDGE_TOL = 1e-9
+
+#: Half-width of the height band in standard deviations of the measured height.
+HEIGHT_BAND_SIGMAS = 3.0
+
+
+def height_band_std(arm: ArmModel, accel_noise=None) -> float:
+    """Standard deviation σ_h [m] of the elbow height the accelerometers measure.
+
+    ``σ_h = l_u / |g| · k · σ_f``: the height is ``l_u`` times the gravity
+    term over ``|g|``, whose noise is ``k σ_f``
+    (:func:`armik_pin.solvers.analytic.height_noise_gain`), with ``σ_f`` the
+    per-axis reading noise of the sensor model including its calibration
+    errors (bias, scale, misalignment: :meth:`SensorNoise.from_models`).
+
+    Args:
+        arm: The arm model.
+        accel_noise: An :class:`armik_pin.noise.AccelerometerNoise` or a
+            preset name (``None``: :data:`~armik_pin.noise.ADXL202`).
+
+    Returns:
+        σ_h [m].
+    """
+    from .analytic import height_noise_gain
+    from .kalman import SensorNoise
+
+    sigma_f = SensorNoise.from_models(accel_noise).accel_std
+    return float(arm.upper_arm_length / float(np.linalg.norm(arm.gravity)) * height_noise_gain(arm) * sigma_f)
+
+
+def _band(arm: ArmModel, accel_noise, height_band) -> float:
+    """The band half-width [m]: ``height_band`` when given, else 3 σ_h of ``accel_noise``."""
+    if height_band is None:
+        return HEIGHT_BAND_SIGMAS * height_band_std(arm, accel_noise)
+    if isinstance(height_band, bool) or not isinstance(height_band, (int, float)) or not (0.0 <= height_band < math.inf):
+        raise InputError(f"height_band must be a non-negative height [m] or None (3 sigma of accel_noise), got {height_band!r}")
+    return float(height_band)
 
 
 @dataclass(frozen=True)
@@ -248,6 +302,8 @@ class RefinementProblem:
         height_tol: Height error [m] above which a sample is ``"height_slack"``.
         max_iter: Iteration limit of the solver per sample.
         symbolic: A :class:`SymbolicArm` of ``arm`` to reuse.
+        height_band: Half-width ``b`` [m] of the elbow-height band (0: the
+            exact equality).
         jit: Compile the solver's CasADi function to machine code with the
             system C compiler (about 0.6 s once; evaluations ~15x faster).
             ``None``: when a compiler (``cc``/``gcc``) is on the PATH.
@@ -266,8 +322,10 @@ class RefinementProblem:
         max_iter: int = 50,
         symbolic: SymbolicArm | None = None,
         jit: bool | None = None,
+        height_band: float = 0.0,
     ) -> None:
         self.arm = arm
+        self.height_band = _band(arm, None, height_band)
         self.weights = weights if weights is not None else RefineWeights.from_noise()
         if not height_tol > 0:
             raise InputError(f"height_tol must be positive [m], got {height_tol!r}")
@@ -282,14 +340,17 @@ class RefinementProblem:
         q = self.sym.q
         pm = ca.SX.sym("p_m", 3)
         rm = ca.SX.sym("R_m", 3, 3)
-        h = ca.SX.sym("h")
+        h_lo = ca.SX.sym("h_lo")
+        h_hi = ca.SX.sym("h_hi")
         qp = ca.SX.sym("q_prev", 7)
         rot, pos = self.sym.frame_expr(arm.hand_frame)
         e = se3_residual(rot, pos, rm, pm)
         prior = (q - qp) / w.prior_std if math.isfinite(w.prior_std) else ca.SX.zeros(7)
         res = ca.vertcat(e[:3] / w.position_std, e[3:] / w.orientation_std, prior)
-        con = self.sym.elbow_height_expr - h
-        par = ca.vertcat(pm, ca.vec(rm), h, qp)
+        # Violation of the band [h_lo, h_hi] (h_lo = h_hi: the equality).
+        hq = self.sym.elbow_height_expr
+        con = ca.fmax(hq - h_hi, 0) + ca.fmin(hq - h_lo, 0)
+        par = ca.vertcat(pm, ca.vec(rm), h_lo, h_hi, qp, ca.SX.sym("h_m"))
         lam = ca.SX.sym("lambda")
         f = 0.5 * ca.dot(res, res)
         jac = ca.jacobian(res, q)
@@ -300,9 +361,9 @@ class RefinementProblem:
         step = ca.Function(
             "refine_step",
             [q, ca.vertcat(par, lam)],
-            [ca.densify(x) for x in (f, ca.gradient(f, q), ca.vec(hess_l), ca.sum1(jac * jac).T, con, ca.gradient(con, q))],
+            [ca.densify(x) for x in (f, ca.gradient(f, q), ca.vec(hess_l), ca.sum1(jac * jac).T, con, ca.gradient(con, q), ca.gradient(hq, q), hq)],
             ["q", "p"],
-            ["f", "g", "H", "D", "c", "a"],
+            ["f", "g", "H", "D", "c", "a", "ah", "h"],
         )
         self._height = ca.Function("height_error", [q, par], [ca.densify(con)], ["q", "p"], ["c"])
         self._fc = ca.Function("cost_height", [q, par], [f, con], ["q", "p"], ["f", "c"])
@@ -391,14 +452,25 @@ class RefinementProblem:
         return extremes[0], extremes[1]
 
     @staticmethod
-    def _params(hand_position: np.ndarray, hand_rotation: np.ndarray, height: np.ndarray, q_prev: np.ndarray) -> np.ndarray:
+    def _params(
+        hand_position: np.ndarray,
+        hand_rotation: np.ndarray,
+        height: np.ndarray,
+        q_prev: np.ndarray,
+        upper: np.ndarray | None = None,
+        target: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Parameter rows; ``height`` is the band's lower edge, ``upper`` its
+        upper one, ``target`` the equality of the first stage (defaults: ``height``)."""
         n = hand_position.shape[0]
         par = np.empty((n, _NP))
         par[:, 0:3] = hand_position
         # vec() of CasADi is column-major: R[:, 0], R[:, 1], R[:, 2].
         par[:, 3:12] = hand_rotation.transpose(0, 2, 1).reshape(n, 9)
         par[:, 12] = height
-        par[:, 13:20] = q_prev
+        par[:, 13] = height if upper is None else upper
+        par[:, 14:21] = q_prev
+        par[:, 21] = height if target is None else target
         return par
 
     def errors(self, q: npt.ArrayLike, hand_position: npt.ArrayLike, hand_rotation: npt.ArrayLike, height: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -503,7 +575,8 @@ class RefinementProblem:
         q, iters, converged, state = self._solve_core(seed, alt, par, None if warm is None else _rows(warm, n, 4, "warm"))
         e, c = self.errors(q, pos, rot, h_meas)
         margin = self._margin()
-        slack = (h_meas < self.h_min + margin) | (h_meas > self.h_max - margin)
+        b = self.height_band
+        slack = (h_meas + b < self.h_min + margin) | (h_meas - b > self.h_max - margin)
         return RefineResult(q=q, hand_residual=e, height_residual=c, slack=slack, iterations=iters, converged=converged, multiplier=state[:, 0].copy(), warm=state[:, [0, 1, 2, 5]].copy())
 
     def _margin(self) -> float:
@@ -520,15 +593,41 @@ class RefinementProblem:
         margin = self._margin()
         return np.clip(np.asarray(height, dtype=float), self.h_min + margin, self.h_max - margin)
 
+    def height_limits(self, height: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """The band ``[h_m − b, h_m + b]`` the solver imposes [m], within the reachable heights.
+
+        Both edges are clipped like :meth:`height_target`: a band entirely
+        outside the reachable heights becomes the nearest reachable height.
+        """
+        h = np.asarray(height, dtype=float)
+        return self.height_target(h - self.height_band), self.height_target(h + self.height_band)
+
     def _prepare(self, pos: np.ndarray, rot: np.ndarray, h_meas: np.ndarray, prev: np.ndarray) -> np.ndarray:
         """Parameter rows of the solver for validated inputs."""
-        return self._params(pos, rot, self.height_target(h_meas), prev)
+        lo, hi = self.height_limits(h_meas)
+        return self._params(pos, rot, lo, prev, hi, self.height_target(h_meas))
 
     def _solve_core(self, seed: np.ndarray, alternative: np.ndarray | None, par: np.ndarray, warm: np.ndarray | None):
-        """Solve from the better (lower merit) of two starts; inputs already validated."""
+        """Solve from the better (lower merit) of two starts; inputs already validated.
+
+        With a band (``lo < hi`` in ``par``) the problem is solved in two
+        stages: first the exact equality at the measured height (the paper's
+        problem, the band's centre), then the band from that solution. The
+        second stage starts feasible, and every accepted step lowers the
+        exact-penalty merit, so the band's solution costs at most the
+        equality's (a band solved from the seed alone can end in a worse
+        basin of this non-convex problem).
+        """
         start = np.clip(seed, self.lower, self.upper)
         alt = start if alternative is None else np.clip(alternative, self.lower, self.upper)
-        return self._lm(start, alt, par, warm)
+        lo, hi = par[:, 12], par[:, 13]
+        if not np.any(hi > lo):
+            return self._lm(start, alt, par, warm)
+        fixed = par.copy()
+        fixed[:, 12] = fixed[:, 13] = par[:, 21]
+        q1, it1, _, state1 = self._lm(start, alt, fixed, warm)
+        q2, it2, conv2, state2 = self._lm(q1.copy(), q1.copy(), par, None)  # cold: its multiplier is not the band's
+        return q2, it1 + it2, conv2, state2
 
     def _iteration(self, step: ca.Function, npar: int) -> ca.Function:
         """One solver iteration for one sample as an expanded SX function.
@@ -563,44 +662,68 @@ class RefinementProblem:
         state = ca.SX.sym("state", 6)
         par = ca.SX.sym("p", npar)
         lam, nu, mu, grow, active, mu_floor = (state[i] for i in range(6))
-        f, g, hess, dsc, c, a = step(q, ca.vertcat(par, lam))
+        f, g, hess, dsc, c, a, ah, hq = step(q, ca.vertcat(par, lam))
         hess = ca.reshape(hess, 7, 7)
         floor = 1e-10 * (1.0 + ca.mmax(dsc))
         hd = hess + (mu * ca.mmax(dsc) + floor) * ca.SX.eye(7)
-        held = ca.logic_or(ca.logic_and(q <= lo, g > 0), ca.logic_and(q >= hi, g < 0))
-        fix = ca.SX.zeros(7)
         eye = ca.SX.eye(7)
         # Symmetric diagonal scaling (equilibration) of the KKT matrix: the
         # hand weights make H ~1e9 while a ~0.3 m/rad.
         sc = 1 / ca.sqrt(ca.fmax(ca.diag(hd), floor))
-        for _pass in range(_QP_PASSES):
-            free = 1 - held
-            af = free * a * sc
-            t = 1 / ca.fmax(ca.norm_2(af), 1e-12)
-            kkt = ca.SX.zeros(8, 8)
-            kkt[:7, :7] = ca.diag(held) @ eye + ca.diag(free) @ (ca.diag(sc) @ hd @ ca.diag(sc))
-            kkt[:7, 7] = af * t
-            kkt[7, :7] = (af * t).T
-            kkt[7, 7] = -1e-20 * t * t
-            rhs = ca.vertcat(held * fix / sc - free * sc * g, t * (-c - ca.dot(held * a, fix)))
-            sol = ca.solve(kkt, rhs)
-            d, lam_new = sol[:7] * sc, sol[7] * t
-            used = held
-            z = g + hd @ d + a * lam_new
-            release = ca.logic_and(held, ca.logic_or(ca.logic_and(q + fix <= lo, z < 0), ca.logic_and(q + fix >= hi, z > 0)))
-            new_lo = ca.logic_and(1 - held, q + d < lo)
-            new_hi = ca.logic_and(1 - held, q + d > hi)
-            keep = ca.logic_and(held, 1 - release)
-            fix = new_lo * (lo - q) + new_hi * (hi - q) + keep * fix
-            held = ca.logic_or(keep, ca.logic_or(new_lo, new_hi))
-        # No joint free in the last solve moves the elbow: no multiplier.
-        a_f = a * (1 - used)
-        lam_new = ca.if_else(ca.dot(a_f, a_f) > 1e-16, lam_new, 0)
+
+        def qp(a):
+            held = ca.logic_or(ca.logic_and(q <= lo, g > 0), ca.logic_and(q >= hi, g < 0))
+            fix = ca.SX.zeros(7)
+            for _pass in range(_QP_PASSES):
+                free = 1 - held
+                af = free * a * sc
+                t = 1 / ca.fmax(ca.norm_2(af), 1e-12)
+                kkt = ca.SX.zeros(8, 8)
+                kkt[:7, :7] = ca.diag(held) @ eye + ca.diag(free) @ (ca.diag(sc) @ hd @ ca.diag(sc))
+                kkt[:7, 7] = af * t
+                kkt[7, :7] = (af * t).T
+                kkt[7, 7] = -1e-20 * t * t
+                rhs = ca.vertcat(held * fix / sc - free * sc * g, t * (-c - ca.dot(held * a, fix)))
+                sol = ca.solve(kkt, rhs)
+                d, lam_new = sol[:7] * sc, sol[7] * t
+                used = held
+                z = g + hd @ d + a * lam_new
+                release = ca.logic_and(held, ca.logic_or(ca.logic_and(q + fix <= lo, z < 0), ca.logic_and(q + fix >= hi, z > 0)))
+                new_lo = ca.logic_and(1 - held, q + d < lo)
+                new_hi = ca.logic_and(1 - held, q + d > hi)
+                keep = ca.logic_and(held, 1 - release)
+                fix = new_lo * (lo - q) + new_hi * (hi - q) + keep * fix
+                held = ca.logic_or(keep, ca.logic_or(new_lo, new_hi))
+            # No joint free in the last solve moves the elbow: no multiplier.
+            a_f = a * (1 - used)
+            return d, ca.if_else(ca.dot(a_f, a_f) > 1e-16, lam_new, 0)
+
+        # The height band as an active set of one inequality: at an edge (or
+        # beyond it) the height's gradient is active; on an edge a multiplier
+        # of the wrong sign (pulling into the band) releases it. For the
+        # equality (h_lo = h_hi) it is always active, as before.
+        h_lo, h_hi = par[12], par[13]
+        band_on = h_hi > h_lo
+        at_top = hq >= h_hi - _EDGE_TOL
+        at_bottom = hq <= h_lo + _EDGE_TOL
+        a_edge = ah * ca.logic_or(ca.logic_or(at_top, at_bottom), 1 - band_on)
+        d_a, lam_a = qp(a_edge)
+        wrong = ca.logic_or(
+            ca.logic_and(ca.logic_and(at_top, 1 - at_bottom), lam_a < 0),
+            ca.logic_and(ca.logic_and(at_bottom, 1 - at_top), lam_a > 0),
+        )
+        free_band = ca.logic_and(ca.logic_and(band_on, wrong), ca.fabs(c) <= _EDGE_TOL)
+        d_f, _ = qp(ca.SX.zeros(7))
+        d = ca.if_else(free_band, d_f, d_a)
+        lam_new = ca.if_else(free_band, 0, lam_a)
+        a = ca.if_else(free_band, ca.SX.zeros(7), a_edge)
         q_t = ca.fmin(ca.fmax(q + d, lo), hi)
         dq0 = q_t - q
         c_t = self._height(q_t, par)
         free_t = 1 - ca.logic_or(q_t <= lo, q_t >= hi)
-        a_t = a * free_t
+        # the height's own gradient (= a for the equality; inside the band a
+        # is 0, yet a step that leaves the band must be brought back onto it)
+        a_t = ah * free_t
         x = ca.solve(ca.diag(1 - free_t) @ eye + ca.diag(free_t) @ hd, a_t)
         ax = ca.dot(a_t, x)
         q_t = ca.fmin(ca.fmax(q_t - ca.if_else(ax > 0, c_t / ax, 0) * x, lo), hi)
@@ -630,7 +753,12 @@ class RefinementProblem:
         step_size = ca.mmax(ca.fabs(dq))
         c_new = ca.if_else(accept, c_t, c)
         level = 4e-15 * ca.fabs(merit) + 1e-16 * nu_new
-        tiny = ca.logic_or(ca.logic_or(step_size <= 1e-10, ca.logic_and(accept, actual <= level)), predicted <= level)
+        # (A negative predicted decrease is negative curvature, not convergence:
+        # inside the height band the height no longer masks it.)
+        tiny = ca.logic_or(
+            ca.logic_or(step_size <= 1e-10, ca.logic_and(accept, actual <= level)),
+            ca.logic_and(predicted <= level, predicted >= -level),
+        )
         stalled = mu_new >= 1e15
         done = ca.logic_or(ca.logic_or(ca.logic_and(tiny, ca.fabs(c_new) <= 1e-12), stalled), step_size <= 1e-14)
         converged = ca.logic_and(ca.logic_and(done, 1 - stalled), ca.fabs(c_new) <= 1e-9)
@@ -699,42 +827,79 @@ class RefinementProblem:
 _PROBLEMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def problem_for(arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol: float = HEIGHT_TOL, max_iter: int = 50) -> RefinementProblem:
+def problem_for(
+    arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol: float = HEIGHT_TOL, max_iter: int = 50, height_band: float = 0.0
+) -> RefinementProblem:
     """The :class:`RefinementProblem` of an arm and options, built once and cached per arm model."""
+    import copy
+
     weights = RefineWeights.from_noise(pose_noise, prior_std)
+    band = _band(arm, None, height_band)
     key = (weights, float(height_tol), int(max_iter))
     per_arm = _PROBLEMS.setdefault(arm, {})
     if key not in per_arm:
         per_arm[key] = RefinementProblem(arm, weights, height_tol=height_tol, max_iter=max_iter)
-    return per_arm[key]
+    if band == per_arm[key].height_band:
+        return per_arm[key]
+    # The band is a parameter of the compiled functions: share them.
+    if key + (band,) not in per_arm:
+        other = copy.copy(per_arm[key])
+        other.height_band = band
+        per_arm[key + (band,)] = other
+    return per_arm[key + (band,)]
 
 
-def _options(arm: ArmModel, pose_noise=None, prior_std: float = 1.0, height_tol: float = HEIGHT_TOL, max_iter: int = 50, consistent_tol: float = CONSISTENT_TOL):
-    if not consistent_tol > 0:
+def _check_consistent_tol(consistent_tol) -> float:
+    if not (isinstance(consistent_tol, (int, float)) and consistent_tol > 0):
         raise InputError(f"consistent_tol must be positive, got {consistent_tol!r}")
-    return problem_for(arm, pose_noise, prior_std, height_tol, max_iter), float(consistent_tol)
+    return float(consistent_tol)
 
 
-def _consistent(problem: RefinementProblem, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray, status: np.ndarray, tol: float) -> np.ndarray:
-    """Whether closed-form configurations are inside the limits and meet pose and height to ``tol``.
+def pose_height_errors(arm: ArmModel, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand-pose and height errors of configurations by Pinocchio forward kinematics.
 
-    A closed-form ``"ok"`` sample meets both by construction (to rounding,
-    ~1e-15; checked by the analytic method's tests), so only the other
-    statuses are evaluated.
+    The same quantities as :meth:`RefinementProblem.errors` (which evaluates
+    the CasADi expressions): ``[p(q) − p_m; log3(R_mᵀ R(q))]`` (N, 6) [m,
+    rad] and ``up · (elbow(q) − shoulder) − h`` (N,) [m].
     """
-    inside = problem.arm.within_limits(q)
+    import pinocchio as pin
+
+    n = q.shape[0]
+    e = np.empty((n, 6))
+    c = np.empty(n)
+    model, data = arm.model, arm.model.createData()
+    fid, upper = arm.hand_frame_id, arm.joint_ids[2]
+    elbow_local, up, shoulder = arm.elbow_in_upper_arm, arm.up, arm.shoulder_position
+    for k in range(n):
+        pin.forwardKinematics(model, data, q[k])
+        m = pin.updateFramePlacement(model, data, fid)
+        e[k, :3] = m.translation - pos[k]
+        e[k, 3:] = pin.log3(rot[k].T @ m.rotation)
+        c[k] = float(up @ (data.oMi[upper].act(elbow_local) - shoulder)) - h[k]
+    return e, c
+
+
+def _consistent(arm: ArmModel, q: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray, status: np.ndarray, tol: float, band: float) -> np.ndarray:
+    """Whether closed-form configurations are inside the limits, meet the pose to ``tol`` and the height band.
+
+    A closed-form ``"ok"`` sample meets pose and height by construction (to
+    rounding, ~1e-15; checked by the analytic method's tests), so only the
+    other statuses (e.g. ``"height_clamped"``: the nearest height the hand
+    pose allows) are evaluated, with Pinocchio (no solver needed).
+    """
+    inside = arm.within_limits(q)
     ok = inside & (status == "ok")
     other = np.flatnonzero(inside & (status != "ok"))
     if other.size:
-        e, c = problem.errors(q[other], pos[other], rot[other], h[other])
-        ok[other] = (np.abs(c) <= tol) & np.all(np.abs(e) <= tol, axis=1)
+        e, c = pose_height_errors(arm, q[other], pos[other], rot[other], h[other])
+        ok[other] = (np.abs(c) <= band + tol) & np.all(np.abs(e) <= tol, axis=1)
     return ok
 
 
-def _refined_status(seed_status: np.ndarray, height_residual: np.ndarray, height_tol: float) -> np.ndarray:
-    """Status of refined samples: ``height_slack``, else ``reach_clamped`` from the seed, else ``ok``."""
+def _refined_status(seed_status: np.ndarray, height_residual: np.ndarray, height_tol: float, band: float = 0.0) -> np.ndarray:
+    """Status of refined samples: ``height_slack`` (outside the band), else ``reach_clamped`` from the seed, else ``ok``."""
     out = np.where(seed_status == "reach_clamped", "reach_clamped", "ok").astype(object)
-    out[np.abs(height_residual) > height_tol] = "height_slack"
+    out[np.abs(height_residual) > band + height_tol] = "height_slack"
     return out
 
 
@@ -749,6 +914,8 @@ def estimate(
     consistent_tol: float = CONSISTENT_TOL,
     problem: RefinementProblem | None = None,
     independent: bool = False,
+    accel_noise=None,
+    height_band: float | None = None,
 ) -> Estimate:
     """Refine the closed-form estimate of a whole recording (batch, vectorised).
 
@@ -767,12 +934,16 @@ def estimate(
         consistent_tol: Tolerance [m, rad] under which a closed-form
             configuration inside the limits is returned unchanged.
         problem: A prebuilt :class:`RefinementProblem` of ``arm`` (then
-            ``pose_noise``, ``prior_std``, ``height_tol`` and ``max_iter``
-            are its own).
+            ``pose_noise``, ``prior_std``, ``height_tol``, ``max_iter`` and
+            the height band are its own).
         independent: Every sample on its own: the closed form without
             continuity (see the analytic method) and, as the previous
             solution, the sample's own hint (``initial[k]``, else its
             closed-form configuration) projected into the limits.
+        accel_noise: Accelerometer noise model (or preset name) whose
+            height noise σ_h sets the band (``None``: ADXL202).
+        height_band: Half-width ``b`` [m] of the height band; ``None``:
+            ``3 σ_h`` (:func:`height_band_std`); ``0``: the exact equality.
 
     Returns:
         The estimate (method ``"refined"``; see the module docstring for
@@ -781,12 +952,19 @@ def estimate(
     from .analytic import estimate as analytic_estimate
 
     t_start = time.perf_counter()
-    if problem is None:
-        problem, tol = _options(arm, pose_noise, prior_std, height_tol, max_iter, consistent_tol)
-    else:
+    tol = _check_consistent_tol(consistent_tol)
+    if problem is not None:
         if problem.arm is not arm:
             raise InputError("problem was built for another arm model")
-        tol = float(consistent_tol)
+        band = problem.height_band
+    else:
+        band = _band(arm, accel_noise, height_band)
+        RefineWeights.from_noise(pose_noise, prior_std)  # checks the options before any work
+
+    def get_problem() -> RefinementProblem:
+        # Built (and compiled) only when a sample needs a solve.
+        return problem if problem is not None else problem_for(arm, pose_noise, prior_std, height_tol, max_iter, band)
+
     t_built = time.perf_counter()
     seed_est = analytic_estimate(arm, recording, initial=initial, independent=independent)
     t_seed = time.perf_counter()
@@ -806,12 +984,15 @@ def estimate(
     refined = np.zeros(n, dtype=bool)
     converged = np.ones(n, dtype=bool)
     if vi.size:
-        ok = _consistent(problem, q0[vi], pos[vi], rot[vi], h[vi], st0[vi], tol)
+        ok = _consistent(arm, q0[vi], pos[vi], rot[vi], h[vi], st0[vi], tol, band)
         q[vi] = q0[vi]
-        hand_res[vi], height_res[vi] = problem.errors(q0[vi], pos[vi], rot[vi], h[vi])
+        hand_res[vi], height_res[vi] = pose_height_errors(arm, q0[vi], pos[vi], rot[vi], h[vi])
         need = vi[~ok]
         refined[need] = True
         if need.size:
+            t_solve = time.perf_counter()
+            problem = get_problem()
+            t_built += time.perf_counter() - t_solve
             init = None if initial is None else np.asarray(initial, dtype=float)
             first = np.clip(init if init is not None and init.ndim == 1 else q0[vi[0]], arm.lower, arm.upper)
             base = np.clip(q0, arm.lower, arm.upper)
@@ -871,7 +1052,7 @@ def estimate(
             hand_res[need], height_res[need] = res_e[need], res_c[need]
             iterations[need] = res_it[need]
             converged[need] = res_conv[need]
-            status[need] = _refined_status(st0[need], res_c[need], problem.height_tol)
+            status[need] = _refined_status(st0[need], res_c[need], problem.height_tol, band)
     t_end = time.perf_counter()
     return Estimate(
         t=recording.t.copy(),
@@ -895,6 +1076,7 @@ def estimate(
             "iterations": iterations,
             "refined": refined,
             "converged": converged,
+            "height_band": np.asarray(band),
         },
     )
 
@@ -909,7 +1091,8 @@ class RefinedEstimator:
         arm: The arm model.
         initial: Optional configuration hint [rad], (7,) (closed-form branch
             choice and previous solution of the first sample).
-        pose_noise, prior_std, height_tol, max_iter, consistent_tol: As in :func:`estimate`.
+        pose_noise, prior_std, height_tol, max_iter, consistent_tol, accel_noise, height_band: As in
+            :func:`estimate`.
 
     Attributes:
         problem: The :class:`RefinementProblem` (built once).
@@ -925,11 +1108,15 @@ class RefinedEstimator:
         height_tol: float = HEIGHT_TOL,
         max_iter: int = 50,
         consistent_tol: float = CONSISTENT_TOL,
+        accel_noise=None,
+        height_band: float | None = None,
     ) -> None:
         from .analytic import AnalyticEstimator
 
         self.arm = arm
-        self.problem, self._tol = _options(arm, pose_noise, prior_std, height_tol, max_iter, consistent_tol)
+        self._tol = _check_consistent_tol(consistent_tol)
+        self.height_band = _band(arm, accel_noise, height_band)
+        self.problem = problem_for(arm, pose_noise, prior_std, height_tol, max_iter, self.height_band)
         self._analytic = AnalyticEstimator(arm, initial=initial)
         self._initial = None if initial is None else np.clip(arm.check_q(initial, "initial"), arm.lower, arm.upper)
         self.last: RefineResult | None = None
@@ -964,7 +1151,7 @@ class RefinedEstimator:
         rot = np.asarray(r, dtype=float).reshape(1, 3, 3)
         h = np.array([self._analytic.height])
         q0 = q0.reshape(1, 7)
-        if (st == "ok" and self.arm.within_limits(q0[0])) or _consistent(self.problem, q0, pos, rot, h, np.array([st]), self._tol)[0]:
+        if (st == "ok" and self.arm.within_limits(q0[0])) or _consistent(self.arm, q0, pos, rot, h, np.array([st]), self._tol, self.height_band)[0]:
             self._prev = q0[0]
             self._warm = None  # a new run of solves starts cold (as in batch mode)
             return q0[0], st
@@ -973,7 +1160,7 @@ class RefinedEstimator:
         self.last = res
         self._prev = res.q[0]
         self._warm = res.warm if res.converged[0] else None
-        if abs(float(res.height_residual[0])) > self.problem.height_tol:
+        if abs(float(res.height_residual[0])) > self.height_band + self.problem.height_tol:
             return res.q[0].copy(), "height_slack"
         return res.q[0].copy(), "reach_clamped" if st == "reach_clamped" else "ok"
 
