@@ -672,19 +672,47 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"armik-pin: warning: {text}", file=sys.stderr if file is None else file, flush=True)
 
 
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP arrived: unwind (closing the viewer server, removing temporary files)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_terminate(signum, frame) -> None:
+    raise _Terminated(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
     Args:
         argv: The arguments (default ``sys.argv[1:]``). Run as the program
-            (``argv`` None), warnings print as one line ``armik-pin: warning: ...``.
+            (``argv`` None), warnings print as one line ``armik-pin: warning: ...``,
+            and SIGTERM / SIGHUP (``kill``, closing the terminal) unwind like
+            Ctrl-C: the viewer's server process is stopped and temporary
+            files are removed; the exit status is 128 + the signal number.
     """
+    import signal
     import warnings
 
     if argv is None:
-        with warnings.catch_warnings():
-            warnings.showwarning = _one_line_warning
-            return _main(sys.argv[1:])
+        previous = {}
+        for name in ("SIGTERM", "SIGHUP"):
+            sig = getattr(signal, name, None)
+            if sig is not None:
+                try:
+                    previous[sig] = signal.signal(sig, _on_terminate)
+                except ValueError:  # not the main thread
+                    pass
+        try:
+            with warnings.catch_warnings():
+                warnings.showwarning = _one_line_warning
+                return _main(sys.argv[1:])
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     return _main(list(argv))
 
 
@@ -700,6 +728,11 @@ def _main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         print(f"armik-pin {args.command}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated as exc:
+        import signal
+
+        print(f"armik-pin {args.command}: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except BrokenPipeError:
         # The reader of standard output went away (e.g. `| head`): not an error.
         import os

@@ -53,14 +53,18 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
     if not jit:
         return fun, False
     ins = fun.sx_in()
-    # The C source and the shared object go to the temporary directory (CasADi's default is
-    # the working directory, which may be read-only or a user's data folder); CasADi removes
-    # them once the library is loaded.
+    # The C source and the shared object go to a private folder of the temporary directory
+    # (CasADi's default is the working directory, which may be read-only or a user's data
+    # folder), removed as soon as the library is loaded — also when the compilation is
+    # interrupted (the CLI turns SIGTERM/SIGHUP into an exception); folders left by a
+    # process that was killed outright are removed by the next compilation.
+    _remove_stale_folders()
+    folder = tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}_")
     options = {
         "jit": True,
         "compiler": "shell",
         "jit_name": "armik_jit",
-        "jit_options": {"flags": list(FLAGS), "verbose": False, "directory": tempfile.gettempdir() + os.sep},
+        "jit_options": {"flags": list(FLAGS), "verbose": False, "directory": folder + os.sep},
     }
     try:
         out = ca.Function(fun.name(), ins, fun.call(ins), fun.name_in(), fun.name_out(), options)
@@ -69,4 +73,31 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
             warnings.warn(f"CasADi JIT compilation of {what} failed, using it interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
             return fun, False
         raise SolverError(f"JIT compilation of {what} failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
     return out, True
+
+
+#: Name prefix of the compilation folders (followed by the process id).
+_FOLDER_PREFIX = "armik_jit_"
+
+
+def _remove_stale_folders() -> None:
+    """Remove compilation folders of processes that no longer exist."""
+    base = tempfile.gettempdir()
+    try:
+        names = os.listdir(base)
+    except OSError:
+        return
+    for name in names:
+        if not name.startswith(_FOLDER_PREFIX):
+            continue
+        pid = name[len(_FOLDER_PREFIX) :].split("_", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(os.path.join(base, name), ignore_errors=True)
+        except OSError:
+            pass

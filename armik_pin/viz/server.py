@@ -83,8 +83,29 @@ def _bridge_class():
     return LoopbackBridge
 
 
+def _exit_with_parent(poll: float = 0.5) -> None:
+    """Stop this process when its parent dies (even by SIGKILL: the child is then re-parented).
+
+    The server runs in its own session (so a Ctrl-C in the terminal reaches
+    only the parent, which stops it): a parent that is killed must not leave
+    it listening on the port.
+    """
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="armik-parent-watch", daemon=True).start()
+
+
 def _serve(host: str, port: int | None) -> int:
-    """Run a loopback bridge in this process until interrupted."""
+    """Run a loopback bridge in this process until interrupted (or until the parent dies)."""
+    _exit_with_parent()
     bridge = _bridge_class()(host=host, port=port)
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)
