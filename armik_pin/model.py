@@ -121,6 +121,33 @@ def _intersect_lines(points: list[np.ndarray], dirs: list[np.ndarray]) -> tuple[
     return x, dist
 
 
+def _srs_reason(label: str, names: list[str], points: list[np.ndarray], dirs: list[np.ndarray], tol: float) -> str:
+    """Why three joint axes are not a spherical joint, in words (for :class:`NotSRSError`).
+
+    When two of the axes meet, the third is named with its distance from
+    their meeting point (e.g. an elbow-roll joint 22 cm from the wrist
+    centre); otherwise the closest distances between each pair are given.
+    """
+    pairs = []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        x, dist = _intersect_lines([points[i], points[j]], [dirs[i], dirs[j]])
+        pairs.append((float(dist.max()), i, j, x))
+    centre = "shoulder centre" if label == "shoulder" else "wrist centre"
+    meeting = [p for p in pairs if p[0] <= tol and abs(float(np.cross(dirs[p[1]], dirs[p[2]]) @ np.cross(dirs[p[1]], dirs[p[2]]))) > 1e-12]
+    if meeting:
+        _, i, j, x = min(meeting, key=lambda p: p[0])
+        k = 3 - i - j
+        d = float(np.linalg.norm((np.eye(3) - np.outer(dirs[k], dirs[k])) @ (x - points[k])))
+        where = "last three" if label == "wrist" else "first three"
+        return (
+            f"joint {names[k]!r} is {d * 100:.1f} cm from the {centre} (where the axes of {names[i]!r} and "
+            f"{names[j]!r} meet): it is not part of a spherical {label}; an S-R-S arm needs the {where} joint axes "
+            f"to meet in one point (choose the arm's joints with joints=[...], shoulder to wrist)"
+        )
+    gaps = ", ".join(f"{names[i]!r}-{names[j]!r} {d * 1000:.1f} mm" for d, i, j, _ in pairs)
+    return f"no two of the {label} axes of joints {names} meet (closest distances {gaps}); a spherical {label} needs all three to meet in one point"
+
+
 _PLACEMENT_FIELDS = ("name", "parent", "xyz", "rpy")
 
 
@@ -291,6 +318,16 @@ class ArmModel:
         for group, label in (((0, 1, 2), "shoulder"), ((4, 5, 6), "wrist")):
             x, dist = _intersect_lines([pts[i] for i in group], [dirs[i] for i in group])
             names = [joints[i] for i in group]
+            # Axes that miss a common point first: the more telling reason.
+            if dist.max() > srs_tolerance:
+                worst = names[int(np.argmax(dist))]
+                reason = _srs_reason(label, names, [pts[i] for i in group], [dirs[i] for i in group], srs_tolerance)
+                raise NotSRSError(
+                    f"not an S-R-S arm ({where}): {reason} (the best common point misses joint {worst!r} by "
+                    f"{dist.max() * 1000:.3f} mm; tolerance {srs_tolerance * 1000:.3f} mm)",
+                    names,
+                    float(dist.max()),
+                )
             d3 = np.array([dirs[i] for i in group])
             if abs(np.linalg.det(d3)) < 1e-6:
                 raise NotSRSError(
@@ -298,15 +335,6 @@ class ArmModel:
                     f"{label} needs three independent axes",
                     names,
                     0.0,
-                )
-            if dist.max() > srs_tolerance:
-                worst = names[int(np.argmax(dist))]
-                raise NotSRSError(
-                    f"not an S-R-S arm: the {label} axes of joints {names} in {where} do not meet in a "
-                    f"point (joint {worst!r} misses it by {dist.max() * 1000:.3f} mm; tolerance "
-                    f"{srs_tolerance * 1000:.3f} mm)",
-                    names,
-                    float(dist.max()),
                 )
             if label == "shoulder":
                 shoulder = x

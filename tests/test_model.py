@@ -303,3 +303,30 @@ def test_cli_urdf_explicit_lengths_stdout(capsys):
     assert main(["urdf", "--upper-arm", "0.3", "--forearm", "0.25"]) == 0
     text = capsys.readouterr().out
     assert text == generate_urdf(ArmParameters.from_height(upper_arm=0.3, forearm=0.25))
+
+
+@pytest.mark.parametrize("which", ["shoulder", "wrist"])
+def test_not_srs_says_which_joint_is_off_the_centre(tmp_path, which):
+    # not_srs shifts one joint's origin 2 cm along the segment, perpendicular to
+    # its axis: the other two axes still meet, and that joint is 2.0 cm away.
+    v = not_srs(tmp_path, which)
+    # (shoulder: abduction and rotation move together, the flexion axis is the one off)
+    joint = "shoulder_flexion" if which == "shoulder" else "wrist_deviation"
+    with pytest.raises(NotSRSError, match=rf"joint '{joint}' is 2\.0 cm from the {which} centre \(where the axes of"):
+        ArmModel.from_urdf(v.path, **v.kwargs)
+
+
+def test_elbow_roll_off_the_wrist_is_named_as_the_reason(tmp_path):
+    # A roll at the elbow about an axis across the forearm (not along it) is
+    # not part of a spherical wrist: it is one forearm length from the wrist centre.
+    text = (Path(__file__).resolve().parents[1] / "urdf" / "human_arm.urdf").read_text()
+    start = text.index('<joint name="forearm_pronation"')
+    end = text.index("</joint>", start)
+    block = text[start:end].replace('<axis xyz="0.0 0.0 1.0"/>', '<axis xyz="0.7071067811865476 0.7071067811865476 0.0"/>')
+    path = tmp_path / "elbow_roll.urdf"
+    path.write_text(text[:start] + block + text[end:])
+    forearm = ArmModel.default().forearm_length
+    with pytest.raises(NotSRSError, match=rf"joint 'forearm_pronation' is {forearm * 100:.1f} cm from the wrist centre "
+                                          r"\(where the axes of 'wrist_flexion' and 'wrist_deviation' meet\): it is not "
+                                          r"part of a spherical wrist"):  # fmt: skip
+        ArmModel.from_urdf(path)
