@@ -359,6 +359,9 @@ def run_guarded(fn, args: tuple, timeout: float, what: str, path: str) -> dict:
     if pid == 0:  # pragma: no cover - child (coverage does not follow forks)
         code = 1
         try:
+            import faulthandler
+
+            faulthandler.disable()  # a crash is reported by the parent, not dumped on the terminal
             fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             os.dup2(fd, 2)
             os.dup2(fd, 1)
