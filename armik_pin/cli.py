@@ -482,6 +482,10 @@ def _add_view(sub) -> None:
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
     p.add_argument("--html", default=None, help="write the scene as one static HTML file instead of serving it (default: serve it)")
     p.add_argument("--fps", type=float, default=30.0, help="largest animation frame rate [1/s] (default 30)")
+    from .viz.scene import CAMERA_PRESETS
+
+    p.add_argument("--camera", choices=list(CAMERA_PRESETS), default="oblique",
+                   help="camera preset: oblique (front, side, above), front, side or top; the view frames the whole motion")  # fmt: skip
 
 
 def _view_inputs(args):
@@ -525,27 +529,28 @@ def _cmd_view(args) -> int:
         from .viz.static import static_visualizer, write_static_html
 
         vis = static_visualizer()
-        info = build_scene(vis, arm, rec, est, max_fps=args.fps)
+        info = build_scene(vis, arm, rec, est, max_fps=args.fps, camera=args.camera)
         write_static_html(
             vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}", legend=legend(info, est.method)
         )
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
         return 0
-    with ViewerServer(host=args.host, port=args.port) as server:
-        info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps)
-        what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
-        print(f"armik-pin view: {what} ({est.method}), {info.frames.duration:.2f} s; open {server.web_url}")
-        print("\n".join("  " + line for line in legend(info, est.method)))
-        print("press Ctrl-C to stop", flush=True)
-        if args.open:
-            webbrowser.open(server.web_url, new=2)
-        try:
+    try:
+        with ViewerServer(host=args.host, port=args.port) as server:
+            info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps, camera=args.camera)
+            what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
+            print(f"armik-pin view: {what} ({est.method}), {info.frames.duration:.2f} s; open {server.web_url}")
+            print("\n".join("  " + line for line in legend(info, est.method)))
+            print("press Ctrl-C to stop", flush=True)
+            if args.open:
+                webbrowser.open(server.web_url, new=2)
             while server.running:
                 time.sleep(0.2)
-        except KeyboardInterrupt:
-            print("stopped")
-            return 0
+    except KeyboardInterrupt:
+        # Ctrl-C at any moment once the server runs: it is stopped on the way out.
+        print("stopped", flush=True)
+        return 0
     raise ArmikError("the viewer server stopped unexpectedly")
 
 

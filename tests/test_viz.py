@@ -516,8 +516,11 @@ def test_scene_is_upright_with_the_shoulder_at_the_origin(arm, rec, tmp_path):
     np.testing.assert_allclose(d_y @ Y_UP.homogeneous, d_s, atol=1e-12)
     for model, recording, want in ((arm, rec, d_s), (arm_y, simulate_session(arm_y, "reach_forward", duration=0.3, seed=1), d_y)):
         vis = static_visualizer()
-        build_scene(vis, model, recording, estimate(model, recording, method="analytic"))
-        np.testing.assert_allclose(_matrix(_scene_tree(vis.window, ROOT).transform), want, atol=1e-12)
+        info = build_scene(vis, model, recording, estimate(model, recording, method="analytic"))
+        # upright as display_transform, then moved so that the motion's box is centred at the origin
+        placed = _matrix(_scene_tree(vis.window, ROOT).transform)
+        np.testing.assert_allclose(placed[:3, :3], want[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(placed[:3, 3], want[:3, 3] - info.framing.centre, atol=1e-12)
         # camera on the right arm's side (world -y), in front (+x), above (+z): three.js (x, z, -y)
         node = vis.window.tree
         for part in ("Cameras", "default", "rotated", "<object>"):
@@ -525,3 +528,59 @@ def test_scene_is_upright_with_the_shoulder_at_the_origin(arm, rec, tmp_path):
         cam = [umsgpack.unpackb(p) for p in node.properties]
         x, z, minus_y = next(c["value"] for c in cam if c["property"] == "position")
         assert x > 0 and z > 0 and minus_y > 0, cam
+
+
+def _props(window, path):
+    node = window.tree
+    for part in path.strip("/").split("/"):
+        node = node[part]
+    return {p["property"]: p["value"] for p in (umsgpack.unpackb(x) for x in node.properties)}
+
+
+def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
+    from armik_pin import Estimate
+    from armik_pin.viz.scene import CAMERA_FOV_DEG, CANDIDATE_RADIUS, SENSOR_BOX, display_transform, legend, motion_points
+
+    q_ref = rec.reference_array(arm.joint_names)
+    est = estimate(arm, rec, method="analytic")
+    for camera, axis in (("oblique", None), ("front", 0), ("side", 1), ("top", 2)):
+        vis = static_visualizer()
+        info = build_scene(vis, arm, rec, est, camera=camera)
+        placed = _matrix(_scene_tree(vis.window, "armik").transform)
+        # every joint and hand of both arms at every shown sample lies in the framed box,
+        # and the box is centred at the origin the camera orbits
+        pts = motion_points(arm, [q_ref[info.frames.indices], est.q[info.frames.indices]], rec.hand_position[info.frames.indices])
+        world = pts @ placed[:3, :3].T + placed[:3, 3]
+        box = info.framing
+        assert np.all(world >= box.low - box.centre - 1e-9) and np.all(world <= box.high - box.centre + 1e-9)
+        np.testing.assert_allclose(0.5 * (world.min(0) + world.max(0)), 0.0, atol=1e-9)
+        cam = _props(vis.window, "Cameras/default/rotated/<object>")["position"]
+        cam_world = np.array([cam[0], -cam[2], cam[1]])
+        # the sphere around the box fits the vertical field of view
+        assert np.linalg.norm(cam_world) * np.sin(np.radians(CAMERA_FOV_DEG / 2)) >= box.radius
+        if axis is not None:
+            assert np.argmax(np.abs(cam_world)) == axis, (camera, cam_world)
+        # world axes hidden, grid visible as the floor just under the lowest point
+        assert _props(vis.window, "Axes")["visible"] is False
+        assert _props(vis.window, "Grid")["visible"] is True
+        floor = _matrix(vis.window.tree["Grid"].transform)[2, 3]
+        assert floor < world[:, 2].min()
+    # the elbow candidates are larger than the elbow joint; the collars wider than the upper arm
+    visual = arm.build_visual_model()
+    radii = {o.name: o.geometry for o in visual.geometryObjects}
+    elbow = next(g for n, g in radii.items() if "elbow" in n)
+    assert CANDIDATE_RADIUS > elbow.radius
+    upper = next(g for n, g in radii.items() if "upper_arm" in n)
+    assert SENSOR_BOX[0] > 2 * upper.radius
+    lines = legend(info, est.method)
+    assert any("world axes are hidden" in ln for ln in lines)
+    err = info.error
+    assert err["max_deg"] > 0.1 and not any("coincide" in ln for ln in lines)
+    # an estimate equal to the reference: the legend says they coincide
+    same = Estimate(t=rec.t, q=q_ref.copy(), status=np.full(len(rec), "ok"), joint_names=arm.joint_names, method="copy")
+    info = build_scene(static_visualizer(), arm, rec, same)
+    assert info.error["max_deg"] == 0.0
+    assert any("they coincide" in ln for ln in legend(info, "copy"))
+    with pytest.raises(InputError, match="camera preset 'back' not in"):
+        build_scene(static_visualizer(), arm, rec, est, camera="back")
+    assert display_transform(arm).shape == (4, 4)

@@ -9,15 +9,25 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
   Both are built from the URDF visual geometry by
   :class:`pinocchio.visualize.MeshcatVisualizer`.
 - ``armik/measured/hand``: the measured hand frame (triad; x red, y green, z blue).
-- ``armik/measured/<sensor name>``: each accelerometer as a small box at its
-  frame on the reference arm (the estimated arm without reference), with a
-  child ``force`` arrow along the measured specific force
-  (:data:`FORCE_SCALE` m per m/s²).
+- ``armik/measured/<sensor name>``: each accelerometer as an orange collar
+  around the upper arm at its frame on the reference arm (the estimated arm
+  without reference; wider than the limb so that it shows), with a child
+  ``force`` arrow along the measured specific force (:data:`FORCE_SCALE` m
+  per m/s²).
 - ``armik/geometry/shoulder_wrist``: the line from the shoulder centre to the
   wrist centre derived from the measured hand pose.
 - ``armik/geometry/swivel_circle``: the circle of possible elbow positions and
   ``armik/geometry/elbow_candidate_0`` / ``_1``: the two elbow solutions of
-  the closed-form estimator (both in the base frame).
+  the closed-form estimator (both in the base frame), translucent spheres
+  larger than the elbow joint so that the chosen one shows around it.
+
+Framing (:func:`set_camera`): the bounding box of the whole motion (both
+arms' joints and hands over every shown sample, and the measured hand) is
+centred at the origin the camera orbits, the camera placed so that the box
+fits the view (front-side-above by default; ``camera="front"``, ``"side"``
+or ``"top"`` for the presets), meshcat's world axes are hidden (the only
+triad is the measured hand frame) and its grid is the floor, just below the
+lowest point of the motion.
 
 All positions are in the model's base frame [m]. The animation holds one
 keyframe per shown sample; samples are decimated to at most ``max_fps`` per
@@ -53,10 +63,25 @@ GEOMETRY_PATH = f"{ROOT}/geometry"
 ESTIMATE_COLOR = (0.15, 0.45, 1.0, 0.45)
 #: Length of the specific-force arrow per unit specific force [m per m/s²].
 FORCE_SCALE = 0.01
-#: Edge length of an accelerometer box [m].
-SENSOR_BOX = 0.03
+#: Size of an accelerometer collar [m]: across the limb (wider than the
+#: shipped upper arm's 8 cm) and along it.
+SENSOR_BOX = (0.1, 0.02)
+#: Radius of an elbow candidate sphere [m] (the shipped elbow joint is 3.5 cm).
+CANDIDATE_RADIUS = 0.045
 #: Colours (0xRRGGBB) of the two elbow candidates.
 CANDIDATE_COLORS = (0x22CC44, 0xDD22CC)
+#: Camera directions of the presets, in the viewer's world (x forward, z up,
+#: y to the arm's side), scaled to the framing distance.
+CAMERA_PRESETS = {
+    "oblique": (1.2, 0.9, 0.5),
+    "front": (1.0, 0.0, 0.05),
+    "side": (0.0, 1.0, 0.05),
+    "top": (0.02, 0.0, 1.0),
+}
+#: Vertical field of view of meshcat's camera [deg] (three.js PerspectiveCamera in meshcat 0.3).
+CAMERA_FOV_DEG = 75.0
+#: Joint error [deg] and elbow error [cm] below which the legend says the arms coincide.
+COINCIDE = (0.1, 0.1)
 #: Background gradient (top, bottom) RGB.
 BACKGROUND = ((0.97, 0.97, 0.97), (0.82, 0.84, 0.86))
 #: Scale used to hide a node whose quantity is undefined at a sample.
@@ -184,6 +209,8 @@ class SceneInfo:
     has_reference: bool
     n_arm_objects: int
     timing: dict[str, float] = field(default_factory=dict)
+    framing: Framing | None = None
+    error: dict[str, float] = field(default_factory=dict)
 
 
 def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
@@ -213,7 +240,10 @@ def _load_static_objects(vis, arm: ArmModel) -> dict[str, str]:
     paths["hand"] = hand
     for acc in arm.accelerometers:
         p = f"{MEASURED_PATH}/{acc.name}"
-        vis[f"{p}/box"].set_object(g.Box([SENSOR_BOX, SENSOR_BOX * 0.4, SENSOR_BOX]), g.MeshLambertMaterial(color=0xFFAA00))
+        across, along = SENSOR_BOX
+        vis[f"{p}/box"].set_object(g.Box([across, across, along]), g.MeshLambertMaterial(color=0xFFAA00))
+        # thin side along the upper arm (acc.axis, in the sensor frame): a collar around the limb
+        vis[f"{p}/box"].set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], acc.axis), np.zeros(3)))
         # Arrow of unit length along +y of the "force" node (meshcat cylinders are along y).
         shaft = f"{p}/force/shaft"
         vis[shaft].set_object(g.Cylinder(0.8, 0.003), g.MeshLambertMaterial(color=0xFF3300))
@@ -233,7 +263,7 @@ def _load_static_objects(vis, arm: ArmModel) -> dict[str, str]:
     paths["swivel_circle"] = circle
     for i, color in enumerate(CANDIDATE_COLORS):
         c = f"{GEOMETRY_PATH}/elbow_candidate_{i}"
-        vis[c].set_object(g.Sphere(0.012), g.MeshLambertMaterial(color=color))
+        vis[c].set_object(g.Sphere(CANDIDATE_RADIUS), g.MeshLambertMaterial(color=color, opacity=0.5, transparent=True))
         paths[f"elbow_candidate_{i}"] = c
     return paths
 
@@ -297,28 +327,107 @@ def display_transform(arm: ArmModel) -> np.ndarray:
     return _homogeneous(rot, -rot @ np.asarray(arm.shoulder_position, dtype=float))
 
 
-def set_camera(vis, arm: ArmModel) -> None:
-    """Place the arm upright at the origin (:func:`display_transform`, on the
-    :data:`ROOT` node) and look at it from the front, its side and a little
-    above, on a light background so the translucent blue estimate stands
-    out, without the ground grid."""
+def motion_points(arm: ArmModel, configurations: list[np.ndarray], hand_positions: np.ndarray | None = None) -> np.ndarray:
+    """Points the view must hold, in the base frame [m]: every joint origin and
+    the hand frame of each configuration, and the measured hand positions.
+
+    Args:
+        arm: The arm model.
+        configurations: Arrays of joint angles [rad], each (K, 7) (NaN rows skipped).
+        hand_positions: Measured hand positions [m], (K, 3), or ``None``.
+
+    Returns:
+        (M, 3) points (at least the shoulder centre).
+    """
+    pts = [np.asarray(arm.shoulder_position, dtype=float)[None]]
+    for qs in configurations:
+        for q in np.asarray(qs, dtype=float):
+            if not np.all(np.isfinite(q)):
+                continue
+            data = arm.forward(q)
+            pts.append(np.array([data.oMi[j].translation for j in arm.joint_ids]))
+            pts.append(data.oMf[arm.hand_frame_id].translation[None])
+    if hand_positions is not None:
+        hp = np.asarray(hand_positions, dtype=float)
+        pts.append(hp[np.all(np.isfinite(hp), axis=1)])
+    return np.vstack(pts)
+
+
+@dataclass
+class Framing:
+    """Where the view looks: the motion's bounding box in the viewer's world [m].
+
+    Attributes:
+        low: Lowest corner (x forward, y to the trunk's left, z up), (3,).
+        high: Highest corner, (3,).
+        camera: Camera position relative to the box centre, world axes [m], (3,).
+        preset: The camera preset's name.
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    camera: np.ndarray
+    preset: str
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Centre of the box [m]."""
+        return 0.5 * (self.low + self.high)
+
+    @property
+    def radius(self) -> float:
+        """Half the box diagonal [m]."""
+        return float(0.5 * np.linalg.norm(self.high - self.low))
+
+
+def framing(arm: ArmModel, points: npt.ArrayLike, camera: str = "oblique") -> Framing:
+    """The camera that holds ``points`` (base frame [m]) in view.
+
+    The camera looks at the centre of the points' bounding box (in the
+    viewer's world, :func:`display_transform`) from the preset's direction
+    (:data:`CAMERA_PRESETS`; y toward the arm's side), at the distance where
+    the sphere around the box fits meshcat's vertical field of view with a
+    10 % margin. Raises InputError for an unknown preset (the message lists them).
+    """
+    if camera not in CAMERA_PRESETS:
+        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
+    placement = display_transform(arm)
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    world = p @ placement[:3, :3].T + placement[:3, 3]
+    low, high = world.min(axis=0), world.max(axis=0)
+    radius = max(float(0.5 * np.linalg.norm(high - low)), 0.05)
+    lateral = float(placement[:3, :3][1] @ np.asarray(arm.shoulder_position, dtype=float))
+    side = np.sign(lateral) if abs(lateral) > 1e-9 else -1.0
+    d = np.array(CAMERA_PRESETS[camera], dtype=float) * np.array([1.0, side, 1.0])
+    distance = 1.1 * radius / np.sin(np.radians(CAMERA_FOV_DEG) / 2.0)
+    return Framing(low, high, d / np.linalg.norm(d) * distance, camera)
+
+
+def set_camera(vis, arm: ArmModel, frame: Framing | None = None) -> None:
+    """Place the arm upright (:func:`display_transform`, on the :data:`ROOT`
+    node) with the centre of ``frame``'s box at the origin the camera orbits,
+    and the camera at ``frame.camera``; a light background so the translucent
+    blue estimate stands out; meshcat's world axes hidden (the legend says
+    the only triad is the measured hand frame); its grid as the floor, 2 cm
+    below the lowest point of the motion. Without ``frame``: the shoulder
+    centre and the reach of the arm."""
     vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
     placement = display_transform(arm)
-    vis[ROOT].set_transform(placement)
-    reach = arm.upper_arm_length + arm.forearm_length
-    # The camera orbits the world origin, the shoulder. Its position is in
-    # three.js axes (y up); the "rotated" node turns them into meshcat's z-up
-    # world: world (x, y, z) = three (x, -z, y). View from the front, the
-    # arm's side (the shoulder's side of the base origin, the trunk) and a
-    # little above.
-    lateral = float(placement[:3, :3][1] @ np.asarray(arm.shoulder_position, dtype=float))
-    side = np.sign(lateral) if abs(lateral) > 1e-9 else -1.0
-    world = np.array([1.2, 0.9 * side, 0.5]) * reach
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [world[0], world[2], -world[1]])
-    # meshcat's ground grid lies in its z = 0 plane, through the shoulder,
-    # and would cut the arm: hide it.
-    vis["/Grid"].set_property("visible", False)
+    if frame is None:
+        reach = arm.upper_arm_length + arm.forearm_length
+        s = np.asarray(arm.shoulder_position, dtype=float)
+        frame = framing(arm, np.vstack([s - reach, s + reach]))
+    shift = _homogeneous(np.eye(3), -frame.centre)
+    vis[ROOT].set_transform(shift @ placement)
+    # The camera's position is in three.js axes (y up); the "rotated" node
+    # turns them into meshcat's z-up world: world (x, y, z) = three (x, -z, y).
+    world = frame.camera
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [float(world[0]), float(world[2]), float(-world[1])])
+    vis["/Axes"].set_property("visible", False)
+    floor = float(frame.low[2] - frame.centre[2]) - 0.02
+    vis["/Grid"].set_transform(_homogeneous(np.eye(3), [0.0, 0.0, floor]))
+    vis["/Grid"].set_property("visible", True)
 
 
 def build_scene(
@@ -328,6 +437,7 @@ def build_scene(
     estimate: Estimate,
     max_fps: float = 30.0,
     play: bool = True,
+    camera: str = "oblique",
 ) -> SceneInfo:
     """Fill a meshcat visualizer with the session and its animation.
 
@@ -341,6 +451,7 @@ def build_scene(
         max_fps: Largest keyframe rate [1/s] of the animation.
         play: Start playing when the page opens (it can be paused and
             scrubbed in the "Animations" panel either way).
+        camera: Camera preset, one of :data:`CAMERA_PRESETS`.
 
     Returns:
         What was put where.
@@ -358,6 +469,8 @@ def build_scene(
             f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
             f"recording's {len(recording)} sample times"
         )
+    if camera not in CAMERA_PRESETS:
+        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
     q_ref = recording.reference_array(arm.joint_names)
     frames = scene_frames(recording.t, max_fps)
     vis[ROOT].delete()
@@ -385,7 +498,9 @@ def build_scene(
         if np.all(np.isfinite(q[k0])):
             display_arm(viz, vis, q[k0])
     _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
-    set_camera(vis, arm)
+    shown = [q[frames.indices] for _, q in arms.values()]
+    frame_box = framing(arm, motion_points(arm, shown, recording.hand_position[frames.indices]), camera)
+    set_camera(vis, arm, frame_box)
     t2 = time.perf_counter()
     vis.set_animation(anim, play=play, repetitions=1)
     t3 = time.perf_counter()
@@ -396,7 +511,29 @@ def build_scene(
         has_reference=q_ref is not None,
         n_arm_objects=n_objects,
         timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
+        framing=frame_box,
+        error=_errors(arm, estimate.q, q_ref),
     )
+
+
+def _errors(arm: ArmModel, q_est: np.ndarray, q_ref: np.ndarray | None) -> dict[str, float]:
+    """Estimate against reference over the samples that have both: largest and RMS joint
+    error [deg], largest elbow position error [cm]; empty without reference."""
+    if q_ref is None:
+        return {}
+    from ..model import angle_wrap
+
+    ok = np.all(np.isfinite(q_est), axis=1) & np.all(np.isfinite(q_ref), axis=1)
+    if not ok.any():
+        return {}
+    err = np.degrees(np.abs(angle_wrap(q_est[ok] - q_ref[ok])))
+    elbow = [np.linalg.norm(arm.elbow_position(a) - arm.elbow_position(b)) for a, b in zip(q_est[ok], q_ref[ok])]
+    return {
+        "max_deg": float(err.max()),
+        "rms_deg": float(np.sqrt(np.mean(err**2))),
+        "elbow_max_cm": float(100.0 * max(elbow)),
+        "samples": float(ok.sum()),
+    }
 
 
 
@@ -407,10 +544,25 @@ def legend(info: SceneInfo, method: str) -> list[str]:
         lines.append("reference arm (recording's ref_ angles): opaque, skin colour")
     lines += [
         f"estimated arm ({method}): translucent blue",
-        "measured hand frame: x red, y green, z blue",
-        f"accelerometers: orange boxes, red arrow = measured specific force ({FORCE_SCALE * 100:g} cm per m/s²)",
+        "measured hand frame: x red, y green, z blue (the only triad: meshcat's world axes are hidden)",
+        f"accelerometers: orange collars, red arrow = measured specific force ({FORCE_SCALE * 100:g} cm per m/s²)",
         "shoulder-wrist line: dark grey; swivel circle: purple",
-        "elbow candidates of the closed form: green (+psi), magenta (-psi)",
+        "elbow candidates of the closed form: translucent green (+psi), magenta (-psi) spheres",
         f"animation: {info.frames.duration:.2f} s at real speed (Open Controls > Animations: play, pause, time)",
     ]
+    if info.framing is not None:
+        size = (info.framing.high - info.framing.low) * 100
+        lines.append(
+            f"view: {info.framing.preset} camera on the motion's box ({size[0]:.0f} x {size[1]:.0f} x {size[2]:.0f} cm); "
+            "grid = floor below the lowest point"
+        )
+    e = info.error
+    if e:
+        text = (
+            f"estimate vs reference over {int(e['samples'])} samples: joint error RMS {e['rms_deg']:.2f} deg, "
+            f"max {e['max_deg']:.2f} deg; elbow max {e['elbow_max_cm']:.2f} cm"
+        )
+        if e["max_deg"] < COINCIDE[0] and e["elbow_max_cm"] < COINCIDE[1]:
+            text += " - they coincide: the blue arm is inside the opaque one"
+        lines.append(text)
     return lines
