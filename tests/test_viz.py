@@ -553,18 +553,17 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
         world = pts @ placed[:3, :3].T + placed[:3, 3]
         box = info.framing
         assert np.all(world >= box.low - box.centre - 1e-9) and np.all(world <= box.high - box.centre + 1e-9)
-        np.testing.assert_allclose(0.5 * (world.min(0) + world.max(0)), 0.0, atol=1e-9)
         cam = _props(vis.window, "Cameras/default/rotated/<object>")["position"]
         cam_world = np.array([cam[0], -cam[2], cam[1]])
         # the sphere around the box fits the vertical field of view
         assert np.linalg.norm(cam_world) * np.sin(np.radians(CAMERA_FOV_DEG / 2)) >= box.radius
         if axis is not None:
             assert np.argmax(np.abs(cam_world)) == axis, (camera, cam_world)
-        # world axes hidden, grid visible as the floor just under the lowest point
+        # world axes and meshcat's grid (through the origin) hidden; our floor grid just under the lowest point
         assert _props(vis.window, "Axes")["visible"] is False
-        assert _props(vis.window, "Grid")["visible"] is True
-        floor = _matrix(vis.window.tree["Grid"].transform)[2, 3]
-        assert floor < world[:, 2].min()
+        assert _props(vis.window, "Grid")["visible"] is False
+        floor = _matrix(_scene_tree(vis.window, "armik_floor").transform)[2, 3]
+        assert box.low[2] - box.centre[2] - 0.03 < floor < min(world[:, 2].min(), box.low[2] - box.centre[2])
     # the elbow candidates are larger than the elbow joint; the collars wider than the upper arm
     visual = arm.build_visual_model()
     radii = {o.name: o.geometry for o in visual.geometryObjects}

@@ -58,6 +58,10 @@ ESTIMATE_PATH = f"{ROOT}/estimate"
 MEASURED_PATH = f"{ROOT}/measured"
 #: Path of the derived geometry (shoulder-wrist line, swivel circle, elbow candidates).
 GEOMETRY_PATH = f"{ROOT}/geometry"
+#: Path of the floor grid (in the viewer's world, not under :data:`ROOT`).
+FLOOR_PATH = "armik_floor"
+#: Floor grid: half-size [m] and spacing of its lines [m].
+FLOOR_GRID = (1.0, 0.1)
 
 #: RGBA of the estimated arm (translucent blue).
 ESTIMATE_COLOR = (0.15, 0.45, 1.0, 0.45)
@@ -73,7 +77,7 @@ CANDIDATE_COLORS = (0x22CC44, 0xDD22CC)
 #: Camera directions of the presets, in the viewer's world (x forward, z up,
 #: y to the arm's side), scaled to the framing distance.
 CAMERA_PRESETS = {
-    "oblique": (1.2, 0.9, 0.5),
+    "oblique": (1.2, 0.9, 0.8),
     "front": (1.0, 0.0, 0.05),
     "side": (0.0, 1.0, 0.05),
     "top": (0.02, 0.0, 1.0),
@@ -424,10 +428,20 @@ def set_camera(vis, arm: ArmModel, frame: Framing | None = None) -> None:
     # turns them into meshcat's z-up world: world (x, y, z) = three (x, -z, y).
     world = frame.camera
     vis["/Cameras/default/rotated/<object>"].set_property("position", [float(world[0]), float(world[2]), float(-world[1])])
+    import meshcat.geometry as g
+
     vis["/Axes"].set_property("visible", False)
+    # meshcat's own grid lies in the plane through the origin: our floor instead
+    vis["/Grid"].set_property("visible", False)
     floor = float(frame.low[2] - frame.centre[2]) - 0.02
-    vis["/Grid"].set_transform(_homogeneous(np.eye(3), [0.0, 0.0, floor]))
-    vis["/Grid"].set_property("visible", True)
+    half, step = FLOOR_GRID
+    ticks = np.arange(-half, half + 1e-9, step)
+    segments = []
+    for v in ticks:
+        segments += [(v, -half, 0.0), (v, half, 0.0), (-half, v, 0.0), (half, v, 0.0)]
+    points = np.array(segments, dtype=np.float32).T
+    vis[FLOOR_PATH].set_object(g.LineSegments(g.PointsGeometry(points), g.LineBasicMaterial(color=0xAAAAAA)))
+    vis[FLOOR_PATH].set_transform(_homogeneous(np.eye(3), [0.0, 0.0, floor]))
 
 
 def build_scene(
@@ -474,6 +488,7 @@ def build_scene(
     q_ref = recording.reference_array(arm.joint_names)
     frames = scene_frames(recording.t, max_fps)
     vis[ROOT].delete()
+    vis[FLOOR_PATH].delete()
     arms = {}
     if q_ref is not None:
         arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH), q_ref)
@@ -499,7 +514,12 @@ def build_scene(
             display_arm(viz, vis, q[k0])
     _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
     shown = [q[frames.indices] for _, q in arms.values()]
-    frame_box = framing(arm, motion_points(arm, shown, recording.hand_position[frames.indices]), camera)
+    # the swivel circles too: each as the box of its sphere (centre ± radius)
+    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
+    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
+    rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
+    hands = np.vstack([recording.hand_position[frames.indices], rings])
+    frame_box = framing(arm, motion_points(arm, shown, hands), camera)
     set_camera(vis, arm, frame_box)
     t2 = time.perf_counter()
     vis.set_animation(anim, play=play, repetitions=1)
