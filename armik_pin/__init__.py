@@ -5,14 +5,17 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .crlb import crlb
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
     FrameNotFound,
+    FunctionalFitError,
     InputError,
     JointNotFound,
     MethodNotFound,
     MissingSamplesWarning,
+    MocapWarning,
     ModelError,
     NoiseModelWarning,
     NotSRSError,
@@ -24,9 +27,11 @@ from .exceptions import (
     SolverError,
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
+from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
-from .metrics import ErrorReport, error_report
+from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
 from .mocap import MocapImport, SubjectScaling, import_c3d
 from .model import Accelerometer, AccelerometerPlacement, ArmModel
 from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
@@ -36,6 +41,7 @@ from .noise import (
     ADXL202_WHITE,
     NOISELESS_ACC,
     NOISELESS_POSE,
+    NOISY_TRACKER,
     OPTICAL_TRACKER,
     POSE_NOISE,
     ROBOT_ENCODERS,
@@ -45,6 +51,7 @@ from .noise import (
     as_pose_noise,
 )
 from .recording import Recording
+from .trc import read_markers, read_trc, write_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,
@@ -73,11 +80,18 @@ __all__ = [
     "ArmModel",
     "ArmParameters",
     "ArmikError",
+    "BoundReport",
     "EKFEstimator",
+    "ElbowFit",
     "ErrorReport",
+    "ErrorStats",
     "Estimate",
     "FrameNotFound",
+    "FunctionalFitError",
+    "HingeFit",
+    "ISB_NAMES",
     "InputError",
+    "IsbAngles",
     "JointNotFound",
     "KalmanEstimator",
     "Landmarks",
@@ -87,10 +101,12 @@ __all__ = [
     "MethodNotFound",
     "MissingSamplesWarning",
     "MocapImport",
+    "MocapWarning",
     "ModelError",
     "Motion",
     "NOISELESS_ACC",
     "NOISELESS_POSE",
+    "NOISY_TRACKER",
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
@@ -121,13 +137,17 @@ __all__ = [
     "as_accelerometer_noise",
     "as_pose_noise",
     "available_methods",
+    "bound_report",
     "compute_landmarks",
+    "crlb",
     "error_report",
     "estimate",
+    "fit_hinge",
     "fit_score",
     "fit_sphere",
     "generate_urdf",
     "import_c3d",
+    "isb_angles",
     "load_marker_map",
     "load_setup",
     "measure",
@@ -135,7 +155,9 @@ __all__ = [
     "off_axis_placements",
     "read_c3d",
     "read_estimate",
+    "read_markers",
     "read_recording",
+    "read_trc",
     "recording_from_trajectory",
     "simulate_motion",
     "simulate_session",
@@ -144,6 +166,7 @@ __all__ = [
     "validate_recording",
     "write_estimate",
     "write_recording",
+    "write_trc",
 ]
 
 #: Names imported on first use (they load CasADi).
