@@ -119,7 +119,7 @@ def _add_estimate(sub) -> None:
     p.add_argument("--angles", choices=["joints", "isb"], default="joints",
                    help="angles written to .csv/.mot/.sto: the model's joints or the ISB angles (Wu 2005); .npz gets both")  # fmt: skip
     p.add_argument("--coordinates", default=None,
-                   help="coordinate map TOML (or a shipped name: mobl_arms) naming the OpenSim coordinates of .mot/.sto")  # fmt: skip
+                   help="coordinate map TOML (or a shipped name: mobl_arms) naming the OpenSim coordinates of .mot/.sto (default: the joint names)")  # fmt: skip
     p.add_argument("--trc-axes", choices=["base", "opensim"], default="base",
                    help=".trc marker axes: the model's base frame, or OpenSim's (x anterior, y up, z right)")  # fmt: skip
 
@@ -371,9 +371,9 @@ def _add_import_c3d(sub) -> None:
         help="marker map TOML, or the name of a shipped map (pyomeca_right_arm, bioptim_exo_right_arm, "
         "plugin_gait_upper_limb, chair_hand_cluster)",
     )
-    p.add_argument("--static", default=None, help="static trial (C3D/TRC) calibrating a hand cluster ([hand] cluster)")
-    p.add_argument("--frames", default=None, metavar="A:B", help="cut the trial to frames A:B (0-based, B exclusive)")
-    p.add_argument("--side", choices=["right", "left"], default=None, help="override the marker map's side")
+    p.add_argument("--static", default=None, help="static trial (C3D/TRC) calibrating a hand cluster ([hand] cluster; default: none)")
+    p.add_argument("--frames", default=None, metavar="A:B", help="cut the trial to frames A:B (0-based, B exclusive; default: every frame)")
+    p.add_argument("--side", choices=["right", "left"], default=None, help="override the marker map's side (default: the map's)")
     p.add_argument("-o", "--output", required=True, help="recording to write (.csv or .npz; '-' for CSV on stdout)")
     p.add_argument("--urdf-out", default=None, help="write the subject URDF here (default: not written, or next to --setup-out)")
     p.add_argument(

@@ -675,7 +675,7 @@ def test_absurd_marker_coordinates_name_the_file(sim_arm, traj, tmp_path):
     xyz[:, labels.index("Sim:EPICl")] *= 1e35
     path = tmp_path / "absurd.c3d"
     write_c3d(path, labels, xyz)
-    with pytest.raises(RecordingError, match=r"absurd\.c3d: the points span too little of a sphere"):
+    with pytest.raises(RecordingError, match=r"absurd\.c3d: functional shoulder centre: the points span too little"):
         import_c3d(path, _write_map(tmp_path))
     with pytest.raises(RecordingError, match=r"absurd\.c3d: the segment lengths measured from the markers"):
         import_c3d(path, _write_map(tmp_path, method="marker"))
