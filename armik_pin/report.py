@@ -21,6 +21,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 
 from .exceptions import InputError
 from .metrics import ErrorReport, error_report
@@ -82,6 +83,35 @@ class Progress:
         """Print the full bar."""
         elapsed = time.perf_counter() - self._t0
         print(f"[{'#' * self.width}] {self.total}/{self.total} {elapsed:5.1f} s  done", file=self.stream, flush=True)
+
+
+def calibration_note(noise) -> str:
+    """Why the errors of a simulated session have a constant part (Markdown paragraph).
+
+    The accelerometer model draws per-run calibration errors (bias, scale,
+    misalignment, placement) that no estimator knows: they shift the measured
+    elbow height by an amount constant over a run, hence a constant offset of
+    the swivel angle and of the joints it moves (shoulder abduction and
+    rotation, pronation, wrist), which filtering cannot remove.
+    """
+    from .solvers.kalman import SensorNoise
+
+    parts = [
+        f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",
+        f"scale {noise.scale_error_std * 100:.1f} %",
+        f"misalignment {np.degrees(noise.misalignment_std):.1f} deg",
+        f"placement {noise.placement_std * 1000:.0f} mm",
+    ]
+    total = SensorNoise.from_models(noise).accel_std
+    return (
+        "Constant offsets: the simulated accelerometers carry per-run calibration errors the estimators do not "
+        f"know (standard deviations per axis: {', '.join(parts)}; with the white noise "
+        f"{noise.white_std:.3f} m/s², {total:.3f} m/s² per axis in all). They shift the measured elbow height by "
+        "an amount that is constant over the run, hence a constant offset of the swivel angle and of the joints it "
+        "moves (shoulder abduction and rotation, forearm pronation, the wrist) that no filter removes; elbow "
+        "flexion, fixed by the hand pose, stays exact. Simulated with `--noise adxl202-white` (white noise only) "
+        "the offset disappears.\n"
+    )
 
 
 def rms_table(reports: dict[str, ErrorReport], timing: dict[str, float] | None = None) -> str:
@@ -178,7 +208,7 @@ def run_demo(
     files["table"].write_text(
         f"# armik-pin demo: RMS errors against the true angles\n\n"
         f"Task `{task}`, {duration:g} s at {rate:g} Hz ({len(rec)} samples), seed {seed}; shipped right arm; "
-        f"ADXL202 accelerometer noise, robot-encoder hand-pose noise.\n\n" + table
+        f"ADXL202 accelerometer noise, robot-encoder hand-pose noise.\n\n" + table + "\n" + calibration_note(ADXL202)
     )
 
     progress.step("plotting")

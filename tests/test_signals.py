@@ -144,4 +144,13 @@ def test_jit_leaves_no_files_and_removes_those_of_dead_processes(tmp_path, monke
     compiled, ok = compile_function(fun, True, "the probe")
     assert ok
     np.testing.assert_allclose(np.array(compiled([0.3, -1.2])), np.array(fun([0.3, -1.2])), rtol=0, atol=1e-15)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [live.name]
+    # the dead process's folder is gone; ours holds CasADi's files until the function goes
+    names = sorted(p.name for p in tmp_path.iterdir())
+    ours = [n for n in names if n.startswith(f"armik_jit_{os.getpid()}_")]
+    assert dead.name not in names and live.name in names and len(ours) == 1
+    assert any((tmp_path / ours[0]).iterdir())
+    del compiled
+    import gc
+
+    gc.collect()
+    assert not any((tmp_path / ours[0]).iterdir())  # CasADi removed its files

@@ -6,6 +6,7 @@ geometry placements) and from the recording itself, never pasted from a run.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import struct
@@ -583,3 +584,35 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
     with pytest.raises(InputError, match="camera preset 'back' not in"):
         build_scene(static_visualizer(), arm, rec, est, camera="back")
     assert display_transform(arm).shape == (4, 4)
+
+
+def test_figure_legends_sit_outside_the_data_and_name_identical_methods(arm, rec):
+    from armik_pin.report import calibration_note
+    from armik_pin.noise import ADXL202
+    from armik_pin.viz import plots
+
+    q_ref = rec.reference_array(arm.joint_names)
+    a = estimate(arm, rec, method="analytic")
+    same = dataclasses.replace(a, method="copy", q=a.q.copy())
+    ests = [a, same]
+    labels = plots.method_labels(ests)
+    assert labels == {"analytic": "analytic", "copy": "copy (identical to analytic, hides it)"}
+    for fig in (plots.errors_figure(rec.t, ests, q_ref, arm.joint_names), plots.angles_figure(rec.t, ests, q_ref, arm.joint_names)):
+        assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+        texts = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert "copy (identical to analytic, hides it)" in texts
+        # the legend is above every panel
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        FigureCanvasAgg(fig).draw()
+        box = fig.legends[0].get_window_extent()
+        assert all(box.y0 >= ax.get_window_extent().y1 - 1e-6 for ax in fig.axes)
+    fig = plots.rms_figure(plots.error_reports(ests, q_ref, arm), arm.joint_names)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    ax = fig.axes[0]
+    assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1 - 1e-6  # beside the bars
+    assert "copy (identical to analytic)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    note = calibration_note(ADXL202)
+    assert "constant" in note and "adxl202-white" in note and f"{ADXL202.bias_std * 1000:.0f} mm/s²" in note

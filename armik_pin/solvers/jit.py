@@ -55,9 +55,9 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
     ins = fun.sx_in()
     # The C source and the shared object go to a private folder of the temporary directory
     # (CasADi's default is the working directory, which may be read-only or a user's data
-    # folder), removed as soon as the library is loaded — also when the compilation is
-    # interrupted (the CLI turns SIGTERM/SIGHUP into an exception); folders left by a
-    # process that was killed outright are removed by the next compilation.
+    # folder). CasADi deletes them when the compiled function is destroyed (at the latest
+    # when the process exits; the CLI turns SIGTERM/SIGHUP into a normal exit); what a
+    # process killed outright leaves (and the empty folders) the next compilation removes.
     _remove_stale_folders()
     folder = tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}_")
     options = {
@@ -73,8 +73,6 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
             warnings.warn(f"CasADi JIT compilation of {what} failed, using it interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
             return fun, False
         raise SolverError(f"JIT compilation of {what} failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
     return out, True
 
 

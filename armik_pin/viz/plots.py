@@ -10,6 +10,11 @@
 Figures are :class:`matplotlib.figure.Figure` objects built without pyplot
 (so nothing opens a window and no global state is touched); save them with
 :func:`save_figure` (PNG, SVG or PDF by extension).
+
+Legends sit outside the data: one figure legend above the panels (angles,
+errors) or beside the bars (RMS). A method whose angles equal another's
+sample for sample is drawn over it and hides it; its label says so (e.g.
+``refined (identical to analytic, hides it)``, see :func:`method_labels`).
 """
 
 from __future__ import annotations
@@ -44,6 +49,29 @@ def _colors(methods: Sequence[str]) -> dict[str, str]:
     return {m: f"C{i}" for i, m in enumerate(methods)}
 
 
+def method_labels(estimates: Sequence[Estimate]) -> dict[str, str]:
+    """Legend label of each method: its name, and ``(identical to <other>, hides it)``
+    when its angles equal an earlier method's (drawn before, so under it) at
+    every sample (NaN where it is NaN)."""
+    labels = {}
+    for k, est in enumerate(estimates):
+        label = est.method
+        for other in estimates[:k]:
+            if np.array_equal(np.asarray(est.q), np.asarray(other.q), equal_nan=True):
+                label = f"{est.method} (identical to {other.method}, hides it)"
+                break
+        labels[est.method] = label
+    return labels
+
+
+def _figure_legend(fig, axes, ncol: int) -> None:
+    """One legend for the figure, above its panels (never over the data)."""
+    handles, labels = axes[0].get_legend_handles_labels()
+    if fig.legends:
+        return  # the session figure: the angle panels' legend serves both columns
+    fig.legend(handles, labels, loc="outside upper center", ncol=ncol, fontsize=7, frameon=False)
+
+
 def _check_estimates(estimates: Sequence[Estimate], t: np.ndarray) -> None:
     if not estimates:
         raise InputError("no estimate to plot")
@@ -71,16 +99,17 @@ def draw_angles(
     t = np.asarray(t, dtype=float)
     _check_estimates(estimates, t)
     colors = _colors([e.method for e in estimates])
+    labels = method_labels(estimates)
     for j, ax in enumerate(axes):
         if q_ref is not None:
             ax.plot(t, np.degrees(np.asarray(q_ref)[:, j]), color="k", linewidth=0.8, label="reference", zorder=3)
         for est in estimates:
-            ax.plot(t, np.degrees(est.q[:, j]), color=colors[est.method], label=est.method, **_style(est.method))
+            ax.plot(t, np.degrees(est.q[:, j]), color=colors[est.method], label=labels[est.method], **_style(est.method))
         ax.set_ylabel(f"{joint_names[j]}\n[deg]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(fontsize=7, ncol=min(4, len(estimates) + 1), loc="upper right")
+    _figure_legend(axes[0].figure, axes, min(4, len(estimates) + 1))
     axes[0].set_title("joint angles (reference thin, unfiltered dotted, filtered thick)", fontsize=9)
 
 
@@ -103,27 +132,33 @@ def draw_errors(
     t = np.asarray(t, dtype=float)
     _check_estimates(estimates, t)
     colors = _colors([e.method for e in estimates])
+    labels = method_labels(estimates)
     for j, ax in enumerate(axes):
         ax.axhline(0.0, color="k", linewidth=0.6)
         for est in estimates:
             err = np.degrees(angle_error(est.q[:, j], np.asarray(q_ref)[:, j]))
             style = _style(est.method)
             style["linewidth"] = min(style["linewidth"], 1.4)
-            ax.plot(t, err, color=colors[est.method], label=est.method, **style)
+            ax.plot(t, err, color=colors[est.method], label=labels[est.method], **style)
         ax.set_ylabel(f"error {joint_names[j]}\n[deg]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
+    _figure_legend(axes[0].figure, axes, min(4, len(estimates)))
     axes[0].set_title("estimation error (estimate − reference)", fontsize=9)
 
 
-def draw_rms(ax, reports: Mapping[str, ErrorReport], joint_names: Sequence[str] | None = None) -> None:
+def draw_rms(
+    ax, reports: Mapping[str, ErrorReport], joint_names: Sequence[str] | None = None, labels: Mapping[str, str] | None = None
+) -> None:
     """Grouped bars: RMS error [deg] per joint (and the mean), one bar per method.
 
     Args:
         ax: A matplotlib axes.
         reports: Method name → its error report.
         joint_names: Bar labels (default: the reports' joint names).
+        labels: Legend label per method (default: the names; bars of equal
+            height are said to be equal, see :func:`method_labels`).
     """
     if not reports:
         raise InputError("no error report to plot")
@@ -132,14 +167,20 @@ def draw_rms(ax, reports: Mapping[str, ErrorReport], joint_names: Sequence[str] 
     names = list(joint_names or next(iter(reports.values())).joint_names) + ["mean"]
     x = np.arange(len(names))
     width = 0.8 / len(methods)
+    if labels is None:
+        labels = {}
+        for k, m in enumerate(methods):
+            same = next((o for o in methods[:k] if np.array_equal(reports[o].rms_deg, reports[m].rms_deg)), None)
+            labels[m] = m if same is None else f"{m} (identical to {same})"
     for i, m in enumerate(methods):
         values = np.append(reports[m].rms_deg, reports[m].mean_rms_deg)
-        ax.bar(x + (i - (len(methods) - 1) / 2) * width, values, width, color=colors[m], label=m)
+        ax.bar(x + (i - (len(methods) - 1) / 2) * width, values, width, color=colors[m], label=labels.get(m, m))
     ax.set_xticks(x)
     ax.set_xticklabels(names, rotation=20, fontsize=7, ha="right")
     ax.set_ylabel("RMS error [deg]")
     ax.set_title("RMS error per joint and method", fontsize=9)
-    ax.legend(fontsize=7, ncol=min(4, len(methods)))
+    # beside the bars, never over them
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
     ax.grid(True, axis="y", alpha=0.3)
 
 
