@@ -45,7 +45,10 @@ def smooth(run) -> tuple[np.ndarray, np.ndarray]:
     cs = run.cov_filt.copy()
     order = run.settings.order
     cache: dict[float, np.ndarray] = {}
+    restart = run.restart
     for k in range(n - 2, run.first - 1, -1):
+        if restart is not None and restart[k + 1]:
+            continue  # the filter restarted at k + 1: sample k ends a segment (its filtered state)
         dt = float(run.dt[k + 1])
         if dt not in cache:
             cache[dt] = white_jerk_matrices(dt, order)[0]
@@ -76,7 +79,9 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
 
     Returns:
         The estimate with the smoothed ``std`` [rad]; ``extra`` holds
-        ``"closed_form"`` and ``"filtered"`` angles (N, 7).
+        ``"closed_form"`` and ``"filtered"`` angles (N, 7), and the forward
+        filter's ``"mirror_switch"`` and ``"restart"`` (bool (N,); the backward
+        pass does not cross either).
     """
     t0 = time.perf_counter()
     run = run_filter(arm, recording, initial=initial, **options)
@@ -101,5 +106,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="smoother",
         std=std,
         timing={"total": total, "per_sample": total / len(recording)},
-        extra={"closed_form": run.closed_form, "filtered": run.q},
+        extra={"closed_form": run.closed_form, "filtered": run.q, "mirror_switch": run.mirror,
+               "restart": run.gap_restart},  # fmt: skip
     )
