@@ -82,22 +82,31 @@ class Recording:
                 row=row,
                 column="t",
             )
-        # Every method needs unit quaternions: a zero or scaled one (a
-        # recording built in code) is refused here, once, naming the sample.
+        # Every method needs unit quaternions: a zero, scaled or absurd one (a
+        # recording built in code, a corrupted reading) is checked here, once
+        # for every method: such a sample is missing (NaN), reported with a
+        # MissingSamplesWarning naming the samples (the file readers refuse it).
         quat = self.hand_quaternion
         known = np.all(np.isfinite(quat), axis=1)
         norm = np.linalg.norm(np.where(known[:, None], quat, 0.0), axis=1)
         off = known & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)
         if off.any():
+            import warnings
+
+            from .exceptions import MissingSamplesWarning
+
             k = int(np.flatnonzero(off)[0])
-            raise RecordingError(
-                f"hand quaternion {quat[k].tolist()} of sample {k + 1} (index {k}) has norm {norm[k]:.6g}, not 1 "
-                f"within {QUATERNION_TOLERANCE:g} (a unit quaternion base←hand in x, y, z, w order; NaN for a "
-                f"missing sample); {int(off.sum())} of {n} samples are off",
-                path=self.source,
-                row=k + 1,
-                column="hand_quaternion",
+            rows = [int(r) + 1 for r in np.flatnonzero(off)[:10]]
+            where = f"{self.source}: " if self.source else ""
+            message = (
+                f"{where}the hand quaternion of {int(off.sum())} of {n} samples is not a unit quaternion (sample "
+                f"{k + 1}, index {k}: {quat[k].tolist()}, norm {norm[k]:.6g}; samples {rows}"
+                f"{', ...' if off.sum() > 10 else ''}): they are treated as missing (NaN) by every method"
             )
+            quat = quat.copy()
+            quat[off] = np.nan
+            self.hand_quaternion = quat
+            warnings.warn(MissingSamplesWarning(message, path=self.source, count=int(off.sum()), rows=rows), stacklevel=3)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

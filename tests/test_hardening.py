@@ -275,13 +275,28 @@ def test_guarded_parse_returns_arrays():
 
 
 # --------------------------------------------------------- Recording in code
-def test_recording_refuses_zero_quaternion_naming_the_sample(rec):
+def test_recording_checks_quaternions_once_for_every_method(arm, rec):
+    from armik_pin import MissingSamplesWarning, available_methods
+
     quat = rec.hand_quaternion.copy()
     quat[4] = 0.0
-    with pytest.raises(RecordingError, match=r"row 5.*sample 5 \(index 4\) has norm 0"):
-        Recording(rec.t, rec.hand_position, quat, rec.acc_a, rec.acc_b)
-    quat[4] = np.nan  # a missing sample stays allowed
-    assert Recording(rec.t, rec.hand_position, quat, rec.acc_a, rec.acc_b).missing[4]
+    quat[6] = [0.0, 0.0, 2.0, 0.0]
+    with pytest.warns(MissingSamplesWarning, match=r"2 of \d+ samples is not a unit quaternion \(sample 5, index 4: .*norm 0; samples \[5, 7\]\)"):
+        bad = Recording(rec.t, rec.hand_position, quat, rec.acc_a, rec.acc_b)
+    assert bad.missing[4] and bad.missing[6] and bad.missing.sum() == 2
+    nan = quat.copy()
+    nan[[4, 6]] = np.nan
+    same = Recording(rec.t, rec.hand_position, nan, rec.acc_a, rec.acc_b)
+    import warnings
+
+    for method in ("analytic", "kalman", "ekf"):
+        assert method in available_methods()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a, b = estimate(arm, bad, method=method), estimate(arm, same, method=method)
+        assert a.status[4] == "missing" or method == "ekf"
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.status, b.status)
 
 
 # -------------------------------------------------------------- API arguments
