@@ -745,7 +745,7 @@ def _cmd_view(args) -> int:
 def _add_calibrate(sub) -> None:
     from .noise import ACCELEROMETER_NOISE, POSE_NOISE
 
-    p = sub.add_parser("calibrate", help="calibrate the set-up (device base, grasp, shoulder, lengths, sensors) from a session")
+    p = _parser(sub, "calibrate", "calibrate the set-up (device base, grasp, shoulder, lengths, sensors) from a session")
     p.add_argument("recording", help="calibration session (.csv or .npz; hand_* or dev_* columns)")
     p.add_argument("--setup", required=True, help="setup TOML to calibrate")
     p.add_argument("-o", "--output", required=True, help="calibrated setup TOML to write (a scaled URDF beside it when lengths change)")
