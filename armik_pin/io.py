@@ -27,17 +27,19 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
+import struct
 import sys
 import warnings
 import zipfile
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .exceptions import InputError, JointNotFound, MissingSamplesWarning, RecordingError
-from .recording import Recording
+from .exceptions import InputError, JointNotFound, MissingSamplesWarning, OutputError, RecordingError
+from .recording import QUATERNION_TOLERANCE, Recording
 
 if TYPE_CHECKING:
     from .estimate import Estimate
@@ -62,8 +64,6 @@ REFERENCE_PREFIX = "ref_"
 DEVICE_PREFIX = "dev_"
 #: The hand-pose columns a device recording replaces.
 HAND_COLUMNS = HAND_POSITION_COLUMNS + HAND_QUATERNION_COLUMNS
-#: Largest allowed deviation of a hand quaternion's norm from 1.
-QUATERNION_TOLERANCE = 1e-6
 #: How many rows a missing-sample warning lists.
 _LIST_ROWS = 10
 
@@ -273,21 +273,110 @@ def _make_recording(columns: dict[str, np.ndarray], refs: list[str], path: str, 
 
 
 # ------------------------------------------------------------------------ CSV
+#: Longest CSV cell accepted [characters] (Python's csv module limit).
+MAX_CELL_CHARS = 131_072
+
+#: Characters a number cell may hold (plain ASCII decimal / scientific
+#: notation, ``nan``/``inf`` spelled out): Python's float() also accepts
+#: ``1_0`` (as 10) and non-ASCII digits, which a recording must not.
+_NUMBER_CHARS = frozenset("0123456789+-.eEnNaAiIfFtTyY \t\r")
+
+
 def _parse_cell(text: str, path: str, line: int, column: str) -> float:
     s = text.strip()
     if s == "":
         return math.nan
+    if not set(s) <= _NUMBER_CHARS:
+        raise RecordingError(
+            f"cell {text[:40]!r}{'...' if len(text) > 40 else ''} is not a number (write plain decimal numbers "
+            "such as 0.25 or -1.5e-3)",
+            path=path,
+            row=line,
+            column=column,
+        )
     try:
         return float(s)
     except ValueError:
-        raise RecordingError(f"cell {text!r} is not a number", path=path, row=line, column=column) from None
+        raise RecordingError(
+            f"cell {text[:40]!r}{'...' if len(text) > 40 else ''} is not a number", path=path, row=line, column=column
+        ) from None
+
+
+def _read_csv_text(path: str | Path) -> str:
+    p = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise RecordingError("file does not exist", path=p) from None
+    except IsADirectoryError:
+        raise RecordingError("is a directory, not a file", path=p) from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read the file: {exc.strerror or exc}", path=p) from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise RecordingError(
+            f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} is not valid UTF-8 "
+            "(save the file as UTF-8 or ASCII)",
+            path=p,
+            row=line,
+        ) from None
+
+
+def _csv_records(text: str, path: str):
+    """(first line number, cells) of each CSV record; parse errors name the row."""
+    reader = csv.reader(_io.StringIO(text), strict=True)
+    start = 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            reason = str(exc)
+            if "field larger than field limit" in reason:
+                reason = f"a cell is longer than {MAX_CELL_CHARS} characters"
+            elif "unexpected end of data" in reason or "EOF" in reason:
+                reason = "a quote (\") opened in this row is never closed"
+            elif "expected after" in reason:
+                reason = f"a quoted cell must be followed by a comma ({reason})"
+            raise RecordingError(f"cannot parse the CSV: {reason}", path=path, row=start) from None
+        yield start, row
+        start = reader.line_num + 1
+
+
+def _check_delimiter(names: list[str], path: str, line: int) -> None:
+    """A one-column header holding ';' or tabs is a file with another delimiter: say so."""
+    if len(names) != 1:
+        return
+    for delim, label in ((";", "semicolons (';')"), ("\t", "tabs"), ("|", "'|'")):
+        if names[0].count(delim) >= 2:
+            raise RecordingError(
+                f"the header is separated by {label}, not commas; armik-pin reads comma-separated values with "
+                "'.' as the decimal mark (in a spreadsheet, export as CSV with ',' as the list separator)",
+                path=path,
+                row=line,
+            )
+
+
+def _csv_header(text: str, p: str, valid: str):
+    """The stripped header names, its line, and the records after it."""
+    records = _csv_records(text, p)
+    try:
+        header_line, header = next(records)
+    except StopIteration:
+        raise RecordingError(f"the file is empty; it needs a header row {valid} and samples", path=p) from None
+    names = [h.strip() for h in header]
+    _check_delimiter(names, p, header_line)
+    return names, header_line, records
 
 
 def read_csv(path: str | Path, device=None) -> Recording:
     """Read a recording CSV (format in the module docstring and the README).
 
     Args:
-        path: The CSV file.
+        path: The CSV file (UTF-8 or ASCII, ``,``-separated, ``.`` decimals).
         device: The set-up's :class:`~armik_pin.device.DeviceModel`, needed
             for ``dev_<joint>`` columns (the hand pose is its forward
             kinematics).
@@ -302,18 +391,10 @@ def read_csv(path: str | Path, device=None) -> Recording:
             the file, the row — its line number — and the column).
     """
     p = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise RecordingError("file does not exist", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
+    text = _read_csv_text(path)
     if text.strip() == "":
         raise RecordingError(f"the file is empty; it needs a header row {_valid_columns_text()} and samples", path=p)
-    reader = csv.reader(_io.StringIO(text))
-    header = next(reader)
-    header_line = reader.line_num
-    names = [h.strip() for h in header]
+    names, header_line, records = _csv_header(text, p, _valid_columns_text())
     for k, name in enumerate(names):
         if name == "":
             raise RecordingError(
@@ -324,8 +405,7 @@ def read_csv(path: str | Path, device=None) -> Recording:
     values: list[list[float]] = []
     lines: list[int] = []
     blank_at: int | None = None
-    for row in reader:
-        line = reader.line_num
+    for line, row in records:
         if not row or (len(row) == 1 and row[0].strip() == ""):
             if blank_at is None:
                 blank_at = line
@@ -335,6 +415,9 @@ def read_csv(path: str | Path, device=None) -> Recording:
         if len(row) != width:
             raise RecordingError(f"row has {len(row)} cells, the header has {width}", path=p, row=line)
         try:
+            joined = "".join(row)
+            if "_" in joined or not joined.isascii():
+                raise ValueError  # float() reads '1_0' and non-ASCII digits: check each cell
             vals = [float(c) if c.strip() else math.nan for c in row]
         except ValueError:
             vals = [_parse_cell(c, p, line, names[k]) for k, c in enumerate(row)]
@@ -428,7 +511,20 @@ def read_npz(path: str | Path, device=None) -> Recording:
     if not Path(path).is_file():
         raise RecordingError("file does not exist", path=p)
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise RecordingError(f"cannot read the file: {exc.strerror or exc}", path=p) from None
+    if magic == b"\x93NUMPY":
+        raise RecordingError(
+            "this is a single NumPy array (.npy), not an NPZ archive; save the columns with "
+            "numpy.savez(path, t=..., hand_x=..., ...)",
+            path=p,
+        )
+    if not magic.startswith(b"PK"):
+        raise RecordingError("not an NPZ file (an NPZ file is a zip archive of .npy arrays)", path=p)
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
             keys = list(npz.files)
             _, devs = _check_columns(keys, p, what="key", device=device)
             arrays = {}
@@ -437,10 +533,12 @@ def read_npz(path: str | Path, device=None) -> Recording:
                     arrays[k] = npz[k]
                 except ValueError as exc:
                     raise RecordingError(f"array cannot be read without pickle ({exc})", path=p, column=k) from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
-    except ValueError as exc:
-        raise RecordingError(f"not an NPZ file ({exc})", path=p) from None
+    except RecordingError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, KeyError, TypeError, struct.error,
+            NotImplementedError, RuntimeError, UnicodeDecodeError) as exc:  # fmt: skip
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise RecordingError(f"not an NPZ file, or a damaged one ({reason})", path=p) from None
     n = None
     columns: dict[str, np.ndarray] = {}
     for k in [TIME_COLUMN] + [k for k in keys if k != TIME_COLUMN]:
@@ -487,6 +585,8 @@ _WRITERS = {".csv": write_csv, ".npz": write_npz}
 
 
 def _suffix(path: str | Path, table: dict) -> str:
+    if not isinstance(path, (str, Path)):
+        raise InputError(f"path must be a file name (str or Path), got {type(path).__name__} {path!r}")
     suffix = Path(path).suffix.lower()
     if suffix not in table:
         raise RecordingError(
@@ -601,18 +701,8 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
             row of the wrong width (the message names file, row and column).
     """
     p = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise RecordingError("file does not exist", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f"cannot read the file: {exc}", path=p) from None
-    reader = csv.reader(_io.StringIO(text))
-    try:
-        names = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise RecordingError("the file is empty; expected a header row", path=p) from None
-    header_line = reader.line_num
+    text = _read_csv_text(path)
+    names, header_line, records = _csv_header(text, p, str([TIME_COLUMN, *joint_names, "status"]))
     std_names = ["std_" + j for j in joint_names]
     valid = [TIME_COLUMN, *joint_names, "status", *std_names]
     for name in names:
@@ -627,8 +717,7 @@ def read_estimate(path: str | Path, joint_names: Sequence[str], method: str | No
     numeric = [TIME_COLUMN, *joint_names] + (std_names if with_std else [])
     index = {n: k for k, n in enumerate(names)}
     values, status = [], []
-    for row in reader:
-        line = reader.line_num
+    for line, row in records:
         if not row:
             continue
         if len(row) != len(names):
@@ -927,3 +1016,64 @@ def write_isb_csv(est, isb, path: str | Path) -> None:
 
 #: Estimate output formats of ``armik-pin estimate -o`` by extension.
 ESTIMATE_FORMATS = (".csv", ".mot", ".npz", ".sto", ".trc")
+
+
+# ----------------------------------------------------------------- outputs
+def check_output_file(path: str | Path, what: str = "output") -> Path:
+    """Check, before any work, that a file can be written at ``path``.
+
+    Args:
+        path: The output file.
+        what: The option or argument that named it (``"-o"``), for messages.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        OutputError: Its folder does not exist or is not a folder, ``path``
+            is a folder, or the folder is not writable.
+    """
+    p = Path(path)
+    label = f"{what} {str(path)!r}" if what else repr(str(path))
+    if p.is_dir():
+        raise OutputError(f"{label} is a folder; give a file name", path=str(path))
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise OutputError(f"{label}: the folder {str(parent)!r} does not exist (create it first)", path=str(path))
+    if not parent.is_dir():
+        raise OutputError(f"{label}: {str(parent)!r} is not a folder", path=str(path))
+    import os
+
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise OutputError(f"{label}: no permission to write there", path=str(path))
+    return p
+
+
+def make_output_folder(path: str | Path, what: str = "output folder") -> Path:
+    """Create an output folder (and its parents) or say why it cannot be.
+
+    Raises:
+        OutputError: ``path`` exists and is not a folder, or cannot be created.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{what} {str(path)!r} exists and is a file, not a folder", path=str(path))
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {what} {str(path)!r}: {exc.strerror or exc}", path=str(path)) from None
+    import os
+
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {str(path)!r}: no permission to write there", path=str(path))
+    return p
+
+
+def write_text_file(path: str | Path, text: str, what: str = "output") -> Path:
+    """Write a UTF-8 text file; an OS error becomes :class:`OutputError` naming it."""
+    p = check_output_file(path, what)
+    try:
+        p.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise OutputError(f"cannot write {what} {str(path)!r}: {exc.strerror or exc}", path=str(path)) from None
+    return p
