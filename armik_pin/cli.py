@@ -113,7 +113,7 @@ def _add_estimate(sub) -> None:
     p = _parser(sub, "estimate", "estimate joint angles of a recording (CSV or NPZ)")
     p.add_argument("recording", help="recording file (.csv or .npz)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=available_methods(),
-                   help=f"estimation method (default {DEFAULT_METHOD})")  # fmt: skip
+                   help=f"estimation method (default: {DEFAULT_METHOD})")  # fmt: skip
     p.add_argument("--setup", default=None, help="setup TOML (model and accelerometers); default: the shipped arm")
     p.add_argument("--initial", default=None, help=_INITIAL_HELP)
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help=_OPTION_HELP)

@@ -59,7 +59,7 @@ def test_every_subcommand_and_option_has_help_and_default():
             if a.option_strings and a.nargs != 0 and not a.required:
                 assert "default" in fmt._get_help_string(a), f"{name} {a.option_strings} does not say its default"
     text = action.choices["estimate"].format_help()
-    assert "estimation method (default: analytic)" in " ".join(text.split())
+    assert "estimation method (default: robust)" in " ".join(text.split())
     # --noise/--pose-noise of validate name exactly the methods that use them.
     from armik_pin.cli import NOISE_MODEL_OPTIONS
 

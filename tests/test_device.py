@@ -447,7 +447,7 @@ def test_streaming_from_encoders_matches_batch(arm, exo, exo_session):
     from armik_pin import AnalyticEstimator
 
     _, dev_rec, _ = exo_session
-    batch = estimate(arm, dev_rec)
+    batch = estimate(arm, dev_rec, method="analytic")  # the streaming closed form's batch twin
     est = AnalyticEstimator(arm)
     enc = dev_rec.device_array(exo.joint_names)
     exo.check_encoders(enc[0])

@@ -77,6 +77,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 from scipy.linalg import cho_solve_banded, cholesky_banded
+from threadpoolctl import threadpool_limits
 
 from ..estimate import Estimate, option_names
 from ..exceptions import InputError
@@ -586,6 +587,16 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         The estimate (see the module docstring for ``std`` and ``extra``).
     """
     t_start = time.perf_counter()
+    # One BLAS thread: the banded solves and small products here are far below the size where
+    # threads pay, and OpenBLAS's threads spin against other work on a shared machine (a
+    # 1000 x 21 banded Cholesky took 2-190 ms with two threads on a loaded 2-core machine,
+    # 0.3 ms with one).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_noise, swivel_motion, t_start)
+
+
+def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_noise, swivel_motion, t_start):
+    """Body of :func:`estimate` (arguments as there)."""
     opts = RobustOptions(bins, block, passes, accel_noise, pose_noise, swivel_motion)
     init = _check_initial(arm, initial)
     n = len(recording)

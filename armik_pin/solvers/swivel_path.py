@@ -110,6 +110,11 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
         in_run[a:b] = True
     use = usable & in_run
     ku, lu = np.triu_indices(w)
+    pos = np.arange(n) - start
+    centred = pos == half
+    c_mid = np.stack([(np.arange(w) == half).astype(float), derivative_coefficients(w, 2, half, 1) / dt,
+                      derivative_coefficients(w, 2, half, 2) / (dt * dt)])  # fmt: skip
+    outer = np.einsum("pk,ql->pqkl", c_mid, c_mid).reshape(9, w * w)
     for _ in range(iterations):
         xs = x[cols]
         rate = np.sum(c1 * xs, axis=1)
@@ -141,13 +146,26 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
         sigma2 = max(min(sigma2, level) if _ == 0 else level, 1e-12)
         wt = np.where(ok, (nu + 6.0) / (nu + np.where(ok, res, 0.0) / sigma2) / sigma2, 0.0)
         r = np.where(ok[:, None], r, 0.0)
-        jac = (own[:, :, None] * np.column_stack(a_rows)[:, None, :]
-               + c1[:, :, None] * np.column_stack(b_rows)[:, None, :]
-               + c2[:, :, None] * np.column_stack(d_rows)[:, None, :])  # (N, W, 6)
-        jac = np.where(ok[:, None, None], jac, 0.0)
-        wj = jac * wt[:, None, None]
-        hess = wj @ jac.transpose(0, 2, 1)
-        grad_t = (wj @ r[:, :, None])[:, :, 0]
+        # Each sample's Jacobian row over its window is C_t^T [A; B; D] with C_t = [own; c1; c2] (3 x W)
+        # and A, B, D the residual's derivatives by the angle, its rate and its acceleration (6 each):
+        # the normal matrix is C^T G C and the gradient C^T g, with the 3 x 3 Gram matrix G and g of
+        # (A, B, D) (weighted), so nothing of size W x 6 is formed.
+        vecs = (np.column_stack(a_rows), np.column_stack(b_rows), np.column_stack(d_rows))
+        wts = np.where(ok, wt, 0.0)
+        gram = np.empty((n, 3, 3))
+        for p_ in range(3):
+            for q_ in range(p_, 3):
+                gram[:, p_, q_] = gram[:, q_, p_] = wts * np.einsum("ij,ij->i", vecs[p_], vecs[q_])
+        gvec3 = np.column_stack([wts * np.einsum("ij,ij->i", v, r) for v in vecs])
+        cmat = np.stack([own.astype(float), c1, c2], axis=1)  # (N, 3, W)
+        hess = np.einsum("tpk,tpq,tql->tkl", cmat, gram, cmat) if centred is None else None
+        if centred is not None:
+            # interior samples share one C: one (N, 9) x (9, W²) product
+            hess = (gram.reshape(n, 9) @ outer).reshape(n, w, w)
+            edge = ~centred
+            if np.any(edge):
+                hess[edge] = np.einsum("tpk,tpq,tql->tkl", cmat[edge], gram[edge], cmat[edge])
+        grad_t = np.einsum("tpk,tp->tk", cmat, gvec3)
         new = x.copy()
         for ri, (a, b) in enumerate(runs):
             m = b - a
