@@ -27,7 +27,7 @@ from .exceptions import (
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .isb import ISB_NAMES, IsbAngles, isb_angles
-from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording, write_trc
 from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
@@ -48,7 +48,7 @@ from .noise import (
     PoseNoise,
 )
 from .recording import Recording
-from .trc import read_markers, read_trc, write_trc
+from .trc import read_markers, read_trc
 from .setup import Setup, load_setup
 from .simulate import (
     Measurements,

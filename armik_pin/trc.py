@@ -1,4 +1,4 @@
-"""Reading and writing OpenSim's TRC marker files (tab-separated text).
+"""Reading OpenSim's TRC marker files (tab-separated text), and choosing a marker reader.
 
 Layout (OpenSim "PathFileType 4"): line 1 ``PathFileType 4 (X/Y/Z) name``;
 line 2 the header keys ``DataRate CameraRate NumFrames NumMarkers Units
@@ -8,7 +8,7 @@ line 5 ``X1 Y1 Z1 X2 ...``; then one line per frame. Empty cells (or ``NaN``)
 are gaps. :func:`read_trc` returns the same :class:`armik_pin.c3d.MarkerData`
 as :func:`armik_pin.c3d.read_c3d`: metres (``Units`` ``mm``, ``cm`` or ``m``),
 the file's axes, NaN in gaps; :func:`read_markers` reads either format by
-the file's suffix.
+the file's suffix. TRC files are written by :func:`armik_pin.io.write_trc`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
 from .c3d import UNIT_SCALE, MarkerData, read_c3d
 from .exceptions import InputError, RecordingError
@@ -130,41 +129,6 @@ def read_trc(path: str | Path) -> MarkerData:
     )
 
 
-def write_trc(path: str | Path, labels, positions: npt.ArrayLike, rate: float, units: str = "mm") -> None:
-    """Write markers to a TRC file (gaps as empty cells).
-
-    Args:
-        path: The ``.trc`` file to write.
-        labels: Marker names, M of them.
-        positions: Marker positions [m], (N, M, 3), NaN in gaps.
-        rate: Sampling rate [Hz].
-        units: ``"mm"``, ``"cm"`` or ``"m"`` (the values are scaled to it).
-    """
-    if units not in UNIT_SCALE:
-        raise InputError(f"units {units!r} not in {sorted(UNIT_SCALE)}")
-    x = np.asarray(positions, dtype=float)
-    labels = list(labels)
-    if x.ndim != 3 or x.shape[1:] != (len(labels), 3):
-        raise InputError(f"positions must have shape (N, {len(labels)}, 3) [m], got {x.shape}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise InputError(f"rate must be positive [Hz], got {rate!r}")
-    n, m, _ = x.shape
-    v = x / UNIT_SCALE[units]
-    out = [
-        f"PathFileType\t4\t(X/Y/Z)\t{Path(path).name}",
-        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-        f"{rate:g}\t{rate:g}\t{n}\t{m}\t{units}\t{rate:g}\t1\t{n}",
-        "Frame#\tTime\t" + "\t".join(f"{lab}\t\t" for lab in labels).rstrip("\t"),
-        "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(m)),
-        "",
-    ]
-    for k in range(n):
-        cells = [str(k + 1), repr(k / rate)]
-        cells += ["" if not np.isfinite(c) else repr(float(c)) for c in v[k].reshape(-1)]
-        out.append("\t".join(cells))
-    Path(path).write_text("\n".join(out) + "\n")
-
-
 def read_markers(path: str | Path) -> MarkerData:
     """Read a marker file: TRC (suffix ``.trc``, or text starting with ``PathFileType``) or C3D (anything else).
 
@@ -221,4 +185,4 @@ def parse_frames(text: str) -> tuple[int | None, int | None]:
         raise InputError(f"--frames {text!r}: A and B must be integers (or empty)") from None
 
 
-__all__ = ["MARKER_FORMATS", "parse_frames", "read_markers", "read_trc", "select_frames", "write_trc"]
+__all__ = ["MARKER_FORMATS", "parse_frames", "read_markers", "read_trc", "select_frames"]

@@ -36,7 +36,7 @@ from armik_pin.markers import load_marker_map
 from armik_pin.mocap import import_c3d
 from armik_pin.model import ArmModel
 from armik_pin.motions import task_trajectory
-from armik_pin.trc import read_trc, write_trc
+from armik_pin.trc import read_trc
 
 SIM = ArmParameters(upper_arm=0.30, forearm=0.25, hand=0.18, shoulder_width=0.36)
 RATE = 100.0
@@ -127,6 +127,15 @@ def marker_data(pts: dict, t: np.ndarray, names, prefix: str = "") -> MarkerData
     xyz = np.stack([pts[k] + LAB_SHIFT for k in names], axis=1)
     return MarkerData(labels=tuple(prefix + k for k in names), positions=xyz, rate=RATE, t=t.copy(), units="m",
                       source="synthetic")  # fmt: skip
+
+
+def write_trc(path: Path, labels, positions: np.ndarray, rate: float, units: str = "mm") -> None:
+    """Markers (N, M, 3) [m] to a TRC file with armik_pin.io.write_trc (in ``units``)."""
+    from armik_pin.io import write_trc as io_write_trc
+
+    scale = {"mm": 1000.0, "m": 1.0}[units]
+    t = np.arange(positions.shape[0]) / rate
+    io_write_trc(path, t, {lab: positions[:, i] * scale for i, lab in enumerate(labels)}, rate=rate, units=units)
 
 
 def write_map(folder: Path, name: str, text: str) -> Path:
@@ -389,7 +398,9 @@ def test_trc_errors_name_line_and_column(tmp_path):
     path = tmp_path / "bad.trc"
     write_trc(path, ["A", "B"], np.zeros((3, 2, 3)) + 0.1, 100.0)
     lines = path.read_text().splitlines()
-    lines[7] = lines[7].replace("100.0", "abc", 1)
+    cells = lines[7].split("\t")
+    cells[2] = "abc"
+    lines[7] = "\t".join(cells)
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(RecordingError, match=r"row 8, column 'A.[XYZ]'.*'abc' is not a number"):
         read_trc(path)
