@@ -22,6 +22,7 @@ from .exceptions import (
     ModelError,
     NoiseModelWarning,
     NotSRSError,
+    OutputError,
     RecordingError,
     SensorGeometryError,
     SensorGeometryWarning,
@@ -49,6 +50,8 @@ from .noise import (
     ROBOT_ENCODERS,
     AccelerometerNoise,
     PoseNoise,
+    as_accelerometer_noise,
+    as_pose_noise,
 )
 from .recording import Recording
 from .setup import DeviceSetup, Setup, load_setup
@@ -116,6 +119,7 @@ __all__ = [
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
+    "OutputError",
     "POSE_NOISE",
     "PoseNoise",
     "ROBOT_ENCODERS",
@@ -139,6 +143,8 @@ __all__ = [
     "add_noise",
     "angles_from_elbow",
     "apply_accelerometer_noise",
+    "as_accelerometer_noise",
+    "as_pose_noise",
     "available_methods",
     "bound_report",
     "calibrate",

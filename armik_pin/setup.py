@@ -41,17 +41,12 @@ of the ``hand_*`` ones (:meth:`Setup.read_recording`).
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .exceptions import SetupError
+from .exceptions import ArmikError, SetupError
 from .model import AccelerometerPlacement, ArmModel
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 _TOP_KEYS = ("model", "accelerometer", "device")
 _MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity", "locked")
@@ -174,6 +169,15 @@ class Setup:
             ModelError: The URDF, joints, frames or links do not fit (the
                 message lists what exists).
         """
+        try:
+            return self._build_model()
+        except ArmikError as exc:
+            # Name the setup file too: its keys chose the joints and frames at fault.
+            if self.path is not None and str(self.path) not in str(exc):
+                exc.args = (f"{exc} (setup {self.path})",) + exc.args[1:]
+            raise
+
+    def _build_model(self) -> ArmModel:
         accs = list(self.accelerometers) if self.accelerometers is not None else None
         joints = list(self.joints) if self.joints is not None else None
         locked = dict(self.locked) or None
@@ -401,17 +405,11 @@ def load_setup(path: str | Path) -> Setup:
         SetupError: The file is missing, is not valid TOML (keeps the
             parser's message with the line) or is malformed.
     """
+    from .textfile import parse_toml, read_text
+
+    if not isinstance(path, (str, Path)):
+        raise SetupError(f"path must be a setup file name (str or Path), got {type(path).__name__} {path!r}")
     p = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise SetupError("setup file does not exist", path=p) from None
-    except OSError as exc:
-        raise SetupError(f"cannot read the setup file: {exc}", path=p) from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SetupError(f"not UTF-8 text: {exc}", path=p) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SetupError(f"invalid TOML: {exc}", path=p) from None
+    text = read_text(path, lambda m: SetupError(m, path=p), "setup file")
+    data = parse_toml(text, lambda m: SetupError(m, path=p))
     return parse_setup(data, path)

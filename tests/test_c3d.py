@@ -527,7 +527,7 @@ def test_bad_marker_map(tmp_path):
         load_marker_map(_write_map(tmp_path, text=good.replace('method = "functional"', 'method = "guess"')))
     with pytest.raises(SetupError, match="elbow.medial"):
         load_marker_map(_write_map(tmp_path, text=good.replace('medial = "EPICm"\n', "")))
-    with pytest.raises(SetupError, match="not valid TOML"):
+    with pytest.raises(SetupError, match="invalid TOML"):
         load_marker_map(_write_map(tmp_path, text="side = \n"))
     with pytest.raises(SetupError, match="does not exist"):
         load_marker_map(tmp_path / "absent.toml")
@@ -667,6 +667,18 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
     assert "pyomeca_right_arm" in SHIPPED_MARKER_MAPS
+
+
+def test_absurd_marker_coordinates_name_the_file(sim_arm, traj, tmp_path):
+    # A segment 1e35 m long (a corrupted or mis-scaled file): the error names the file.
+    labels, xyz = synthetic_markers(sim_arm, traj.q[:60], traj.t[:60])
+    xyz[:, labels.index("Sim:EPICl")] *= 1e35
+    path = tmp_path / "absurd.c3d"
+    write_c3d(path, labels, xyz)
+    with pytest.raises(RecordingError, match=r"absurd\.c3d: functional shoulder centre: the points span too little"):
+        import_c3d(path, _write_map(tmp_path))
+    with pytest.raises(RecordingError, match=r"absurd\.c3d: the segment lengths measured from the markers"):
+        import_c3d(path, _write_map(tmp_path, method="marker"))
 
 
 # ------------------------------------------------ independent reference (numerical IK)

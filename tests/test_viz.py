@@ -6,6 +6,7 @@ geometry placements) and from the recording itself, never pasted from a run.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import struct
@@ -516,8 +517,11 @@ def test_scene_is_upright_with_the_shoulder_at_the_origin(arm, rec, tmp_path):
     np.testing.assert_allclose(d_y @ Y_UP.homogeneous, d_s, atol=1e-12)
     for model, recording, want in ((arm, rec, d_s), (arm_y, simulate_session(arm_y, "reach_forward", duration=0.3, seed=1), d_y)):
         vis = static_visualizer()
-        build_scene(vis, model, recording, estimate(model, recording, method="analytic"))
-        np.testing.assert_allclose(_matrix(_scene_tree(vis.window, ROOT).transform), want, atol=1e-12)
+        info = build_scene(vis, model, recording, estimate(model, recording, method="analytic"))
+        # upright as display_transform, then moved so that the motion's box is centred at the origin
+        placed = _matrix(_scene_tree(vis.window, ROOT).transform)
+        np.testing.assert_allclose(placed[:3, :3], want[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(placed[:3, 3], want[:3, 3] - info.framing.centre, atol=1e-12)
         # camera on the right arm's side (world -y), in front (+x), above (+z): three.js (x, z, -y)
         node = vis.window.tree
         for part in ("Cameras", "default", "rotated", "<object>"):
@@ -525,3 +529,90 @@ def test_scene_is_upright_with_the_shoulder_at_the_origin(arm, rec, tmp_path):
         cam = [umsgpack.unpackb(p) for p in node.properties]
         x, z, minus_y = next(c["value"] for c in cam if c["property"] == "position")
         assert x > 0 and z > 0 and minus_y > 0, cam
+
+
+def _props(window, path):
+    node = window.tree
+    for part in path.strip("/").split("/"):
+        node = node[part]
+    return {p["property"]: p["value"] for p in (umsgpack.unpackb(x) for x in node.properties)}
+
+
+def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
+    from armik_pin import Estimate
+    from armik_pin.viz.scene import CAMERA_FOV_DEG, CANDIDATE_RADIUS, SENSOR_BOX, display_transform, legend, motion_points
+
+    q_ref = rec.reference_array(arm.joint_names)
+    est = estimate(arm, rec, method="analytic")
+    for camera, axis in (("oblique", None), ("front", 0), ("side", 1), ("top", 2)):
+        vis = static_visualizer()
+        info = build_scene(vis, arm, rec, est, camera=camera)
+        placed = _matrix(_scene_tree(vis.window, "armik").transform)
+        # every joint and hand of both arms at every shown sample lies in the framed box,
+        # and the box is centred at the origin the camera orbits
+        pts = motion_points(arm, [q_ref[info.frames.indices], est.q[info.frames.indices]], rec.hand_position[info.frames.indices])
+        world = pts @ placed[:3, :3].T + placed[:3, 3]
+        box = info.framing
+        assert np.all(world >= box.low - box.centre - 1e-9) and np.all(world <= box.high - box.centre + 1e-9)
+        cam = _props(vis.window, "Cameras/default/rotated/<object>")["position"]
+        cam_world = np.array([cam[0], -cam[2], cam[1]])
+        # the sphere around the box fits the vertical field of view
+        assert np.linalg.norm(cam_world) * np.sin(np.radians(CAMERA_FOV_DEG / 2)) >= box.radius
+        if axis is not None:
+            assert np.argmax(np.abs(cam_world)) == axis, (camera, cam_world)
+        # world axes and meshcat's grid (through the origin) hidden; our floor grid just under the lowest point
+        assert _props(vis.window, "Axes")["visible"] is False
+        assert _props(vis.window, "Grid")["visible"] is False
+        floor = _matrix(_scene_tree(vis.window, "armik_floor").transform)[2, 3]
+        assert box.low[2] - box.centre[2] - 0.03 < floor < min(world[:, 2].min(), box.low[2] - box.centre[2])
+    # the elbow candidates are larger than the elbow joint; the collars wider than the upper arm
+    visual = arm.build_visual_model()
+    radii = {o.name: o.geometry for o in visual.geometryObjects}
+    elbow = next(g for n, g in radii.items() if "elbow" in n)
+    assert CANDIDATE_RADIUS > elbow.radius
+    upper = next(g for n, g in radii.items() if "upper_arm" in n)
+    assert SENSOR_BOX[0] > 2 * upper.radius
+    lines = legend(info, est.method)
+    assert any("world axes are hidden" in ln for ln in lines)
+    err = info.error
+    assert err["max_deg"] > 0.1 and not any("coincide" in ln for ln in lines)
+    # an estimate equal to the reference: the legend says they coincide
+    same = Estimate(t=rec.t, q=q_ref.copy(), status=np.full(len(rec), "ok"), joint_names=arm.joint_names, method="copy")
+    info = build_scene(static_visualizer(), arm, rec, same)
+    assert info.error["max_deg"] == 0.0
+    assert any("they coincide" in ln for ln in legend(info, "copy"))
+    with pytest.raises(InputError, match="camera preset 'back' not in"):
+        build_scene(static_visualizer(), arm, rec, est, camera="back")
+    assert display_transform(arm).shape == (4, 4)
+
+
+def test_figure_legends_sit_outside_the_data_and_name_identical_methods(arm, rec):
+    from armik_pin.report import calibration_note
+    from armik_pin.noise import ADXL202
+    from armik_pin.viz import plots
+
+    q_ref = rec.reference_array(arm.joint_names)
+    a = estimate(arm, rec, method="analytic")
+    same = dataclasses.replace(a, method="copy", q=a.q.copy())
+    ests = [a, same]
+    labels = plots.method_labels(ests)
+    assert labels == {"analytic": "analytic", "copy": "copy (identical to analytic, hides it)"}
+    for fig in (plots.errors_figure(rec.t, ests, q_ref, arm.joint_names), plots.angles_figure(rec.t, ests, q_ref, arm.joint_names)):
+        assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+        texts = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert "copy (identical to analytic, hides it)" in texts
+        # the legend is above every panel
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        FigureCanvasAgg(fig).draw()
+        box = fig.legends[0].get_window_extent()
+        assert all(box.y0 >= ax.get_window_extent().y1 - 1e-6 for ax in fig.axes)
+    fig = plots.rms_figure(plots.error_reports(ests, q_ref, arm), arm.joint_names)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    ax = fig.axes[0]
+    assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1 - 1e-6  # beside the bars
+    assert "copy (identical to analytic)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    note = calibration_note(ADXL202)
+    assert "constant" in note and "adxl202-white" in note and f"{ADXL202.bias_std * 1000:.0f} mm/s²" in note
