@@ -191,3 +191,30 @@ def test_ekf_with_a_mismatched_preset_reacquires_on_human_urdf():
     after = slice(first + 100, None)
     # after re-acquisition: within 3x the matched preset's error (the issue's target)
     assert np.sqrt(np.mean(err["est"][after] ** 2)) <= 3.0 * np.sqrt(np.mean(err["matched"][after] ** 2))
+
+
+def test_ekf_reinitialises_only_where_the_arm_moves_slowly(arm):
+    """Overhead throw (wrist ~9 m/s), sensors 1 cm off the axis: the EKF loses the solution
+    during the throw; it re-initialises (at rest) only at samples where the upper arm's
+    acceleration field the sensors see is within the restart's prior (σ_a0 + σ_v0²), and it is
+    then better than without re-acquisition."""
+    from armik_pin.metrics import error_report
+    from armik_pin.simulate import off_axis_placements
+    from armik_pin.solvers.kalman import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD
+    from armik_pin.solvers.mirror import MirrorTest
+
+    off = ArmModel.default(accelerometers=off_axis_placements(arm, 0.01))
+    rec = simulate_session(off, "overhead_throw", seed=0, duration=6.0)
+    ref = rec.reference_array(off.joint_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = estimate(off, rec, method="ekf")
+        lost = estimate(off, rec, method="ekf", reacquire=False)
+    ks = np.flatnonzero(est.extra["reinit"])
+    assert ks.size >= 1
+    test = MirrorTest(off, accel_std=0.1)
+    calm = INITIAL_ACCELERATION_STD + INITIAL_VELOCITY_STD**2
+    for k in ks:
+        gamma = test.gravity_term(rec.acc_a[k], rec.acc_b[k])
+        assert test.acceleration_field(rec.acc_a[k], rec.acc_b[k], gamma) <= calm
+    assert error_report(est.q, ref).rms_deg.mean() < error_report(lost.q, ref).rms_deg.mean()

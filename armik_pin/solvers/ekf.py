@@ -101,7 +101,9 @@ wrong preset let it drift), and the closed form's discrete hypotheses at
 that sample are scored against the accelerometers
 (:meth:`EKFEstimator._best_hypothesis`); when one fits clearly better than
 the state, the filter restarts there (zero rates, the closed form's
-covariance, the adaptive noise forgotten). ``Estimate.extra["reinit"]``
+covariance, the adaptive noise forgotten) — at the first sample from then on
+where the arm's acceleration field seen by the sensors (``|α| + |ω|²``) is
+within the restart's prior (``σ_a0 + σ_v0²``), not in the middle of a throw. ``Estimate.extra["reinit"]``
 marks those samples, :attr:`EKFEstimator.reinitialisations` counts them.
 
 Outliers: a sample with a non-finite value is ``"missing"`` (prediction
@@ -504,6 +506,9 @@ class EKFEstimator:
         self._shoulder = tuple(float(v) for v in arm.shoulder_position)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         self._mirror = MirrorTest(arm, self.noise.accel_std)
+        # the acceleration field [1/s²] a restart at rest covers: |α| + |ω|² within the
+        # prior's spread of the joint accelerations and squared rates
+        self._calm = float(initial_acceleration_std) + float(initial_velocity_std) ** 2
         self._analytic.compile_hinted()  # restarts after a gap solve hinted: no stall in a loop
         self._data = arm.model.createData()
         self._prior = np.concatenate(
@@ -533,6 +538,7 @@ class EKFEstimator:
         self._gap = 0.0
         self._count = 0
         self._window = [0.0, 0]
+        self._suspect = False
         self._last_consistent = None
         self.event = None
         self.reinitialisations = 0
@@ -690,14 +696,23 @@ class EKFEstimator:
             # else: the block has been rejected max_gated times in a row, so it is
             # no glitch: it is accepted (and the run is kept) until it passes the gate
             # again, so the filter re-acquires instead of rejecting 10 of every 11.
-        if self.reacquire and not (bad[0] or bad[1]) and self._consistency(self.last_nis[0] + self.last_nis[1]):
-            best = self._best_hypothesis(hand_pose, acc_a, acc_b, pos, rot, acc)
-            if best is not None:
-                # the innovations that raised the adaptive noise came from the lost solution
-                self._start(np.asarray(best), forget_noise=True)
-                self.reinitialisations += 1
-                self.event = "reinit"
-                return self.x[:7].copy(), "ok"
+        if self.reacquire and not (bad[0] or bad[1]):
+            verdict = self._consistency(self.last_nis[0] + self.last_nis[1])
+            if verdict is not None:
+                self._suspect = verdict
+            # A restart is at rest (the prior's rate spread): wait for a sample where the
+            # arm's acceleration field is within it (not in the middle of a throw).
+            if self._suspect and self._mirror.acceleration_field(
+                acc[:3], acc[3:], self._mirror.gravity_term(acc[:3], acc[3:])
+            ) <= self._calm:
+                self._suspect = False
+                best = self._best_hypothesis(hand_pose, acc_a, acc_b, pos, rot, acc)
+                if best is not None:
+                    # the innovations that raised the adaptive noise came from the lost solution
+                    self._start(np.asarray(best), forget_noise=True)
+                    self.reinitialisations += 1
+                    self.event = "reinit"
+                    return self.x[:7].copy(), "ok"
         if self.adaptive_noise is not None and not (bad[0] or bad[1]):
             self._adapt(res, hph, s[_DIAG12], step_dt)
         if use.any():
@@ -729,19 +744,24 @@ class EKFEstimator:
         self._missing_run = 0
         self._gap = 0.0
         self._window = [0.0, 0]
+        self._suspect = False
         if forget_noise:
             self._excess[:] = 0.0
             self.r_eff = self.r_diag.copy()
             self._gated_run = [0, 0]
 
-    def _consistency(self, nis: float) -> bool:
-        """Add one sample's NIS (both blocks, 12 degrees of freedom) to the consistency window;
-        whether the window just closed far above its chi-square band (see :data:`CONSISTENCY_WINDOW`)."""
+    def _consistency(self, nis: float) -> bool | None:
+        """Add one sample's NIS (both blocks, 12 degrees of freedom) to the consistency window.
+
+        Returns:
+            ``None`` while the window is open; when it closes, whether it is far
+            above its chi-square band (see :data:`CONSISTENCY_WINDOW`).
+        """
         w = self._window
         w[0] += nis if nis < CONSISTENCY_CAP else CONSISTENCY_CAP
         w[1] += 1
         if w[1] < self._window_size:
-            return False
+            return None
         total, count = w
         self._window = [0.0, 0]
         if total > self._window_threshold:
@@ -761,7 +781,9 @@ class EKFEstimator:
         combination of the two sensors that cancels the centripetal and
         tangential terms (:meth:`armik_pin.solvers.mirror.MirrorTest.gravity_term`,
         ``Γ = Sᵀ(-g)``, noise ``σ_γ`` per axis) is compared with each
-        hypothesis' and the current state's own ``Sᵀ(-g)``: ``|Γ - Sᵀ(-g)|² / σ_γ²``.
+        hypothesis' and the current state's own ``Sᵀ(-g)``: ``|Γ - Sᵀ(-g)|² / σ_γ²``
+        (sensors off the axis leave ``α × d + ω × (ω × d)`` in ``Γ``; the
+        check runs only where the arm moves slowly, see :meth:`step`).
         (Scoring with the filter's dynamic accelerometer model needs joint
         rates, and those of a lost filter are as wrong as its angles: on
         human.urdf the true candidate then scored worse than the lost state.)
@@ -787,13 +809,14 @@ class EKFEstimator:
             elbows.append(an.mirror_last(hand_pose, hint)[0])
         G = an._g
         gamma = self._mirror.gravity_term(acc[:3], acc[3:])
+        var = self._mirror.variance
         down = -np.asarray(self.arm.gravity, dtype=float)
         b = [np.asarray(v, dtype=float) for v in G.b[:3]]
 
         def score(qq):
             s = _rotation(b[0], qq[0]) @ _rotation(b[1], qq[1]) @ _rotation(b[2], qq[2])
             d = gamma - s.T @ down
-            return float(d @ d) / self._mirror.variance
+            return float(d @ d) / var
 
         def nearest(options, ref):
             d = [float(np.sum(((np.asarray(o) - ref + math.pi) % (2.0 * math.pi) - math.pi) ** 2)) for o in options]

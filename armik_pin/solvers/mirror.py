@@ -128,6 +128,8 @@ class MirrorTest:
         mb = wb * data.oMf[sb.frame_id].rotation
         self._ma = tuple(tuple(float(x) for x in row) for row in ma)
         self._mb = tuple(tuple(float(x) for x in row) for row in mb)
+        self._r0 = (data.oMf[sa.frame_id].rotation.copy(), data.oMf[sb.frame_id].rotation.copy())
+        self._dist = (ra, rb)
         basis = np.asarray(G.basis, dtype=float)
         self._b4_rows = tuple(float(x) for x in np.concatenate([ma.T @ basis[:, 2], mb.T @ basis[:, 2]]))
         self._e2_rows = tuple(float(x) for x in np.concatenate([ma.T @ basis[:, 1], mb.T @ basis[:, 1]]))
@@ -154,6 +156,23 @@ class MirrorTest:
             acc_b: Specific force of sensor B in its frame [m/s²] (3,).
         """
         return np.asarray(self._ma) @ np.asarray(acc_a, dtype=float) + np.asarray(self._mb) @ np.asarray(acc_b, dtype=float)
+
+    def acceleration_field(self, acc_a, acc_b, gamma: np.ndarray) -> float:
+        """``max_i |R_i0 f_i - Γ| / r_i`` [1/s²]: the upper arm's ``|α| + |ω|²`` as the sensors see it.
+
+        Sensor ``i`` at ``r_i`` along the axis reads ``Γ`` plus the upper arm's
+        acceleration field at its position, ``α × p + ω × (ω × p)`` (rotated
+        like ``Γ``), of magnitude up to ``r_i (|α| + |ω|²)``.
+
+        Args:
+            acc_a: Specific force of sensor A [m/s²] (3,).
+            acc_b: Specific force of sensor B [m/s²] (3,).
+            gamma: :meth:`gravity_term` of the same readings.
+        """
+        return max(
+            float(np.linalg.norm(r0 @ np.asarray(f, dtype=float) - gamma)) / r
+            for r0, f, r in zip(self._r0, (acc_a, acc_b), self._dist)
+        )
 
     def reset(self) -> None:
         """Forget the evidence gathered so far."""
