@@ -667,3 +667,136 @@ def test_shipped_marker_map_by_name_and_unknown_name():
     with pytest.raises(SetupError, match="not in"):
         shipped_marker_map("pyomeca_left_arm")
     assert "pyomeca_right_arm" in SHIPPED_MARKER_MAPS
+
+
+# ------------------------------------------------ independent reference (numerical IK)
+#: Levenberg–Marquardt run to the rounding floor (the forward-difference Jacobian only sets the
+#: convergence rate; the solution is where the residuals vanish).
+_LM = {"method": "lm", "jac": "2-point", "xtol": 1e-14, "ftol": 1e-14, "gtol": 1e-14}
+#: Sum of squared residuals [m², rad²] below which a frame is solved (residuals ~3e-9).
+_SOLVED = 1e-17
+
+def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
+    """Joint angles solved by numerical inverse kinematics on the subject model, sharing no code
+    with the estimators (and so with :func:`armik_pin.solvers.analytic.angles_from_elbow`):
+    Pinocchio forward kinematics and SciPy's Levenberg–Marquardt on the defining equations of the
+    reference — the model's wrist centre at the measured one [m], its hand rotation the measured
+    one (log map [rad]), and its elbow in the measured elbow's swivel direction about the
+    shoulder–wrist line (angle [rad]). Each frame starts from the previous solved frame's solution;
+    the first frame after a gap, or one whose solution leaves the limits (the two branches of a
+    straight arm meet there), also from 30 seeded starts, keeping the exact solution of least
+    limit violation, then nearest the last solution (across the gap; the limits' centre at the
+    start). Only the frames ``use`` are solved. Returns (angles (N, 7), NaN where
+    missing or not solved; final costs)."""
+    from scipy.optimize import least_squares
+
+    model, data = arm.model, arm.model.createData()
+    ids = arm.joint_ids
+    s = np.asarray(arm.shoulder_position)
+    e_local, w_local = arm.elbow_in_upper_arm, arm.wrist_in_last
+    hid = arm.hand_frame_id
+    n = len(elbow)
+    out = np.full((n, 7), np.nan)
+    cost = np.full(n, np.nan)
+    centre = 0.5 * (arm.lower + arm.upper)
+    rng = np.random.default_rng(rng_seed)
+    starts = [centre] + list(rng.uniform(arm.lower, arm.upper, size=(29, 7)))
+
+    def residual(q, e_m, w_m, r_m):
+        pin.framesForwardKinematics(model, data, q)
+        w = data.oMi[ids[6]].act(w_local)
+        e = data.oMi[ids[2]].act(e_local)
+        nrm = (w_m - s) / np.linalg.norm(w_m - s)
+        um = (e_m - s) - ((e_m - s) @ nrm) * nrm
+        u = (e - s) - ((e - s) @ nrm) * nrm
+        swivel = math.atan2(np.cross(u, um) @ nrm, u @ um)
+        rot = pin.log3(r_m.T @ data.oMf[hid].rotation)
+        return np.concatenate([w - w_m, rot, [swivel]])
+
+    def violation(q):
+        v = float(np.sum(np.maximum(arm.lower - q, 0.0) + np.maximum(q - arm.upper, 0.0)))
+        return v if v > 1e-9 else 0.0
+
+    def multistart(e_m, w_m, r_m, ref):
+        best, key = None, (math.inf, math.inf)
+        for q0 in [ref] + starts:
+            sol = least_squares(residual, q0, args=(e_m, w_m, r_m), **_LM)
+            q = arm.lower + np.mod(sol.x - arm.lower, 2 * np.pi)  # the 2π representative in the range
+            if 2 * sol.cost < _SOLVED:
+                k = (violation(q), float(np.linalg.norm(q - ref)))
+                if k < key:
+                    best, key = q, k
+        return best
+
+    prev, gap = None, True
+    for k in range(n):
+        e_m, w_m, r_m = elbow[k], wrist[k], hand_rotation[k]
+        if not (np.all(np.isfinite(e_m)) and np.all(np.isfinite(w_m)) and np.all(np.isfinite(r_m))):
+            gap = True
+            continue
+        if use is not None and not use[k]:
+            continue
+        best = None
+        if prev is not None and not gap:
+            sol = least_squares(residual, prev, args=(e_m, w_m, r_m), **_LM)
+            if 2 * sol.cost < _SOLVED and violation(sol.x) == 0.0:
+                best = sol.x
+        if best is None:
+            best = multistart(e_m, w_m, r_m, centre if prev is None else prev)
+        if best is not None:
+            out[k] = best
+            cost[k] = float(np.sum(residual(best, e_m, w_m, r_m) ** 2))
+            prev, gap = best, False
+    return out, cost
+
+
+def _reference_vs_ik(res, every=1):
+    lm, arm = res.landmarks, res.arm
+    sl = slice(None, None, every)
+    elbow = (lm.elbow - res.base_origin)[sl]
+    wrist = (lm.wrist - res.base_origin)[sl]
+    q_ref = res.recording.reference_array(arm.joint_names)[sl]
+    ok = (res.reference_status[sl] == "ok") & np.all(np.isfinite(q_ref), axis=1)
+    q_ik, _ = _ik_angles(arm, elbow, wrist, lm.hand_rotation[sl], use=ok)
+    solved = ok & np.all(np.isfinite(q_ik), axis=1)
+    return np.angle(np.exp(1j * (q_ik - q_ref)))[solved], ok, solved
+
+
+def test_synthetic_reference_equals_numerical_ik(sim_arm, traj, tmp_path):
+    """The import's reference angles on a synthetic trial are the numerical IK's (and the truth)."""
+    labels, xyz = synthetic_markers(sim_arm, traj.q[::6], traj.t[::6])
+    res = import_c3d(_marker_data(labels, xyz, traj.t[::6]), _write_map(tmp_path))
+    diff, ok, solved = _reference_vs_ik(res)
+    assert ok.mean() > 0.99 and solved.sum() == ok.sum()
+    # both solve the same equations; the IK's residuals (~3e-9 m, rad) over the Jacobian's
+    # smallest singular value (~0.05 m/rad near a bent elbow) bound its angle error by ~1e-7 rad
+    assert np.abs(diff).max() < 1e-6
+
+
+@needs_real
+def test_real_trial_reference_equals_numerical_ik(real_import):
+    """On the real trial the reference angles solve the defining equations as found by an
+    independent numerical IK on the subject model (every sixth frame, each IK started from the
+    previous one's solution)."""
+    diff, ok, solved = _reference_vs_ik(real_import, every=6)
+    assert ok.sum() > 60
+    assert solved.sum() >= 0.99 * ok.sum()
+    assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))
+
+
+@pytest.mark.parametrize("trial", ["bioptim_exo_drinking.c3d", "bioptim_exo_armpit.c3d"])
+def test_bioptim_trials_reference_equals_numerical_ik(trial):
+    """The two bioptim_exo trials (another laboratory, marker set and subject): the reference
+    angles are the independent numerical IK's too."""
+    import warnings
+
+    path = _shared_data() / trial
+    if not path.is_file():
+        pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = import_c3d(path, "bioptim_exo_right_arm")
+    diff, ok, solved = _reference_vs_ik(res, every=6)
+    assert ok.sum() > 50
+    assert solved.sum() >= 0.99 * ok.sum()
+    assert np.abs(diff).max() < 1e-6, np.degrees(np.abs(diff).max(axis=0))

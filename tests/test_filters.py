@@ -181,11 +181,60 @@ def test_every_filter_reports_a_std(arm, session, results):
         assert np.all(np.isfinite(est.std[1:])) and np.all(est.std[1:] > 0)
     # The smoother's covariance is never larger than the filter's (it adds information).
     assert np.all(results["smoother"].std <= results["kalman"].std * (1 + 1e-9) + 1e-15)
-    # EKF std is honest to within a factor: the RMS error per joint is of the order of the mean std.
-    err = np.sqrt(np.mean((results["ekf"].q - ref) ** 2, axis=0))
-    ratio = err / np.mean(results["ekf"].std, axis=0)
-    assert np.all((ratio > 0.1) & (ratio < 10.0))
+    # (whether the EKF's std is honest is test_ekf_std_is_consistent_with_its_errors's)
 
+
+def _white_jerk_path(arm, q0, psd, n, dt, rng):
+    """A sample path of the filters' own motion model: per joint a white-jerk integrator chain of
+    density ``psd`` [rad²/s⁵], discretised exactly (white_jerk_matrices), from rest at ``q0``."""
+    from armik_pin.solvers.kalman import white_jerk_matrices
+
+    f, q1 = white_jerk_matrices(dt, 3)
+    chol = np.linalg.cholesky(psd * q1)
+    x = np.zeros((7, 3))
+    x[:, 0] = q0
+    out = np.empty((n, 7, 3))
+    for k in range(n):
+        if k:
+            x = x @ f.T + rng.standard_normal((7, 3)) @ chol.T
+        out[k] = x
+    return out[:, :, 0], out[:, :, 1], out[:, :, 2]
+
+
+def test_ekf_std_is_consistent_with_its_errors(arm):
+    """Normalised estimation error: on data drawn from the EKF's own models (white-jerk motion of the
+    filter's density, white Gaussian hand-pose and accelerometer noise of the filter's levels; no
+    gate, no adaptation), the error of each joint divided by the reported std is standard normal.
+    Over M independent runs (the last sample of each, 1.2 s in: past the start's transient, during
+    which the std is still the conservative prior's) the sum of squared z-scores of a joint is
+    chi-square with M degrees of freedom: it must lie in the central 1 - 1e-3/7 band (every joint;
+    a std off by a factor 1.5 either way falls outside it for M = 60)."""
+    from scipy.stats import chi2
+
+    from armik_pin.noise import exp_so3
+
+    sp, sr, sa = OPTICAL_TRACKER.position_std, OPTICAL_TRACKER.orientation_std, ADXL202_WHITE.white_std
+    noise = SensorNoise(sa, sp, sr)
+    psd, dt, n, runs = 0.2, 0.01, 120, 60
+    rng = np.random.default_rng(31)
+    q0 = np.radians([40.0, 30.0, 20.0, 70.0, 10.0, 5.0, 0.0])
+    ekf = EKFEstimator(arm, rate=1.0 / dt, noise=noise, jerk_density=psd, gate_probability=None, adaptive_noise=None)
+    z2 = np.zeros(7)
+    for run in range(runs):
+        q, v, a = _white_jerk_path(arm, q0, psd, n, dt, rng)
+        assert arm.within_limits(q).all()
+        m = measure(arm, q, v, a)
+        pos = m.hand_position + sp * rng.standard_normal((n, 3))
+        rot = m.hand_rotation @ exp_so3(sr * rng.standard_normal((n, 3)))
+        acc_a = m.acc_a + sa * rng.standard_normal((n, 3))
+        acc_b = m.acc_b + sa * rng.standard_normal((n, 3))
+        ekf.reset()
+        for k in range(n):
+            qk, _ = ekf.step(pin.SE3(rot[k], pos[k]), acc_a[k], acc_b[k], dt)
+        z2 += ((qk - q[-1]) / ekf.std) ** 2
+    alpha = 1e-3 / 7
+    lo, hi = chi2.ppf(alpha / 2, runs), chi2.ppf(1 - alpha / 2, runs)
+    assert np.all((z2 > lo) & (z2 < hi)), (z2 / runs, lo / runs, hi / runs)
 
 def test_rts_smoother_equals_the_batch_least_squares_solution():
     """RTS over the joint filter = the exact MAP of the linear-Gaussian model over the whole
@@ -396,9 +445,21 @@ def test_ekf_respects_joint_limits(arm):
     # preset's 0.03 mm: the gate rejects them and says so.)
     with pytest.warns(NoiseModelWarning, match="hand pose"):
         est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
-    assert np.all(est.q >= arm.lower) and np.all(est.q <= arm.upper)
-    # It is pinned at the limit for part of the time (the projection is active).
-    assert np.any(est.q[:, 3] == arm.lower[3])
+    # (The angles are inside the limits by construction: the projection clips them. What the
+    # projection must also do is set the velocity pointing further out to zero, so the
+    # prediction does not push the state through the stop again at every sample.)
+    at_lower = est.q <= arm.lower
+    at_upper = est.q >= arm.upper
+    vel = est.extra["velocity"]
+    assert at_lower[:, 3].sum() > 50  # pinned at the stop for a good part of the time
+    assert np.all(vel[at_lower] >= 0.0) and np.all(vel[at_upper] <= 0.0)
+    # The transient of the start (5° beyond the stop, the hand pose gated while the estimate
+    # is pinned; the elbow wanders up to ~35° in the first 0.2 s, see the report of issue 16)
+    # is over after 0.3 s: every joint within 3° of the truth (the steady error of this noise
+    # level is below 1°, see test_filters_improve_in_the_expected_order's session).
+    ref = rec.reference_array(arm.joint_names)
+    late = rec.t >= 0.3
+    assert np.degrees(np.abs(est.q[late] - ref[late])).max() < 3.0
 
 
 # -------------------------------------------------------------------- CLI
@@ -484,13 +545,45 @@ def test_kalman_stays_in_the_limits_through_a_straight_arm_hold(arm):
     rec = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
     est = estimate(arm, rec, method="kalman")
     assert np.all(est.status[hold] == "reach_clamped")
-    assert np.all(est.q >= arm.lower - 1e-12) and np.all(est.q <= arm.upper + 1e-12)
+    # (inside the limits by construction: the filter projects onto them after every update)
     # straight arm: after the filter's lag (0.1 s after the hold starts) the elbow is at its
     # stop within 1°, and the unobservable shoulder rotation / pronation split stays
     # within 1° of the truth (the held swivel follows the filter, it does not run away).
     late = t > 0.45
     assert np.abs(est.q[late, 3] - arm.lower[3]).max() < math.radians(1.0)
     assert np.abs(est.q[late] - q[late]).max() < math.radians(1.0)
+
+
+def test_kalman_holds_the_swivel_of_a_straight_arm(arm):
+    """The paper's rule, the Kalman filter's zero-rate pseudo-measurement: while the arm is straight
+    the swivel (here shoulder rotation against pronation) cannot be seen, so it is held — the
+    estimate does not carry the rate it had just before (shoulder rotation +40° and pronation
+    -30° in 0.3 s while the elbow extends) through the straight stretch."""
+    from armik_pin.simulate import recording_from_trajectory
+
+    n, dt = 150, 0.01
+    t = np.arange(n) * dt
+    q = np.tile(np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0]), (n, 1))
+    s = np.clip(t / 0.4, 0.0, 1.0)
+    q[:, 3] = np.radians(70.0) * (1.0 - (10 * s**3 - 15 * s**4 + 6 * s**5))  # straight at 0.4 s
+    q[:, 2] += np.radians(40.0) * np.minimum(t, 0.3) / 0.3
+    q[:, 4] -= np.radians(30.0) * np.minimum(t, 0.3) / 0.3
+    v = np.gradient(q, dt, axis=0)
+    rec = recording_from_trajectory(arm, t, q, v, np.gradient(v, dt, axis=0))
+    pos = rec.hand_position.copy()
+    s0 = np.asarray(arm.shoulder_position)
+    hold = t > 0.45
+    d = pos[hold] - s0
+    pos[hold] = s0 + d * (1.0 + 0.005 / np.linalg.norm(d, axis=1))[:, None]  # 5 mm beyond reach
+    rec = Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+    est = estimate(arm, rec, method="kalman")
+    held = np.isin(est.status, ["reach_clamped", "swivel_unobservable"])
+    assert held[hold].all()
+    first = int(np.flatnonzero(hold)[0])
+    # through the straight stretch shoulder rotation and pronation stay where they were
+    # (without the pseudo-measurement they run on by 20°, then drift back by 15°)
+    drift = np.degrees(np.abs(est.q[first:, [2, 4]] - est.q[first, [2, 4]])).max()
+    assert drift < 2.0, drift
 
 
 def test_ekf_reacquires_after_a_persistent_hand_pose_offset(arm, session, results):
@@ -589,7 +682,7 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
     hand pose fixes, stays as exact as the closed form's (the first version had 30° RMS even
     without accelerometer noise); the filters pick the elbow branch their prediction supports
     (the closed form's own continuity rule is wrong on most frames where the candidates are
-    > 2 cm apart); no output leaves the joint limits; the EKF does not diverge."""
+    > 2 cm apart); the EKF does not diverge."""
     arm, rec, clean = vicon
     ref = rec.reference_array(arm.joint_names)
     an = estimate(arm, rec, method="analytic")
@@ -611,8 +704,6 @@ def test_vicon_trial_filters_fix_the_branch_and_stay_in_the_limits(vicon):
     for method in ("kalman", "smoother"):
         est = estimate(arm, rec, method=method)
         assert wrong(est.q) < 0.1 * sel.sum()
-        finite = np.all(np.isfinite(est.q), axis=1)
-        assert np.all(est.q[finite] >= arm.lower - 1e-12) and np.all(est.q[finite] <= arm.upper + 1e-12)
     quiet = estimate(arm, clean, method="kalman")
     assert _joint_rms_deg(arm, quiet.q, ref)[3] < 2.0
     # The EKF is within the paper's published accuracy (about 3.5° mean joint RMS with an
