@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from .anthropometry import ArmParameters, generate_urdf
 from .c3d import MarkerData, read_c3d
+from .calibrate import CalibrationResult, calibrate
 from .crlb import crlb
+from .device import DeviceModel, InverseResult
 from .estimate import Estimate, available_methods, estimate
 from .exceptions import (
     ArmikError,
+    CalibrationError,
     FrameNotFound,
     FunctionalFitError,
     InputError,
@@ -49,11 +52,12 @@ from .noise import (
 )
 from .recording import Recording
 from .trc import read_markers, read_trc, write_trc
-from .setup import Setup, load_setup
+from .setup import DeviceSetup, Setup, load_setup
 from .simulate import (
     Measurements,
     add_noise,
     apply_accelerometer_noise,
+    device_recording,
     measure,
     off_axis_placements,
     recording_from_trajectory,
@@ -78,6 +82,10 @@ __all__ = [
     "ArmParameters",
     "ArmikError",
     "BoundReport",
+    "CalibrationError",
+    "CalibrationResult",
+    "DeviceModel",
+    "DeviceSetup",
     "EKFEstimator",
     "ElbowFit",
     "ErrorReport",
@@ -88,6 +96,7 @@ __all__ = [
     "HingeFit",
     "ISB_NAMES",
     "InputError",
+    "InverseResult",
     "IsbAngles",
     "JointNotFound",
     "KalmanEstimator",
@@ -132,8 +141,10 @@ __all__ = [
     "apply_accelerometer_noise",
     "available_methods",
     "bound_report",
+    "calibrate",
     "compute_landmarks",
     "crlb",
+    "device_recording",
     "error_report",
     "estimate",
     "fit_hinge",

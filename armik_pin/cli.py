@@ -22,6 +22,22 @@ def _load_arm(setup: str | None):
     return ArmModel.from_setup(setup) if setup else ArmModel.default()
 
 
+def _load_inputs(setup: str | None, recording: str):
+    """Arm and recording of a command: ``hand_*`` or, with the setup's ``[device]``, ``dev_*`` columns."""
+    from .io import read_recording, validate_recording
+
+    if not setup:
+        arm = _load_arm(None)
+        rec = read_recording(recording)
+        validate_recording(rec, arm)
+        return arm, rec
+    from .setup import load_setup
+
+    s = load_setup(setup)
+    arm = s.build_model()
+    return arm, s.read_recording(recording, arm=arm)
+
+
 # ----------------------------------------------------------------------- urdf
 def _add_urdf(sub) -> None:
     p = sub.add_parser("urdf", help="write a human arm URDF scaled to a subject")
@@ -199,12 +215,9 @@ def _write_estimate_output(est, arm, args) -> str:
 
 def _cmd_estimate(args) -> int:
     from .estimate import estimate
-    from .io import read_recording, validate_recording
 
     options = _noise_options(args.method, args.noise, args.pose_noise)
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     est = estimate(arm, rec, method=args.method, initial=_parse_initial(args.initial), **options)
     note = _write_estimate_output(est, arm, args)
     counts = est.status_counts()
@@ -252,11 +265,26 @@ def _cmd_simulate(args) -> int:
         pose_noise=POSE_NOISE[args.pose_noise],
         seed=args.seed,
     )
+    device_text = ""
+    if args.setup:
+        from .setup import load_setup
+        from .simulate import device_recording
+
+        device = load_setup(args.setup).build_device()
+        if device is not None:
+            rec, ik = device_recording(rec, device)
+            device_text = (
+                f"; device encoders dev_* ({device.n_joints} joints), IK residual max "
+                f"{ik.max_position_residual:.2e} m, {ik.max_orientation_residual:.2e} rad"
+            )
     write_recording(rec, args.output)
-    if args.output != "-":
+    out = sys.stderr if args.output == "-" else sys.stdout
+    if args.output != "-" or device_text:
         print(
             f"wrote {args.output}: task {args.task}, {len(rec)} samples at {args.rate:g} Hz "
             f"({rec.t[-1]:.2f} s), accelerometer noise {args.noise}, pose noise {args.pose_noise}, seed {args.seed}"
+            + device_text,
+            file=out,
         )
     return 0
 
@@ -369,7 +397,6 @@ def _cmd_validate(args) -> int:
 
     from .estimate import available_methods, estimate
     from .exceptions import MethodNotFound, RecordingError
-    from .io import read_recording, validate_recording
     from .metrics import error_report
 
     methods = available_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -378,9 +405,7 @@ def _cmd_validate(args) -> int:
             raise MethodNotFound(m, available_methods())
     if not methods:
         raise ArmikError("--methods: no method given")
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     q_ref = rec.reference_array(arm.joint_names)
     if q_ref is None:
         raise RecordingError("the recording has no ref_<joint> columns to validate against", path=rec.source)
@@ -505,11 +530,8 @@ def _view_inputs(args):
 
     from .estimate import available_methods, estimate
     from .exceptions import InputError, MethodNotFound
-    from .io import read_recording, validate_recording
 
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     if args.estimate is not None:
         from .io import read_estimate
 
@@ -560,6 +582,42 @@ def _cmd_view(args) -> int:
     raise ArmikError("the viewer server stopped unexpectedly")
 
 
+# ------------------------------------------------------------------ calibrate
+def _add_calibrate(sub) -> None:
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+
+    p = sub.add_parser("calibrate", help="calibrate the set-up (device base, grasp, shoulder, lengths, sensors) from a session")
+    p.add_argument("recording", help="calibration session (.csv or .npz; hand_* or dev_* columns)")
+    p.add_argument("--setup", required=True, help="setup TOML to calibrate")
+    p.add_argument("-o", "--output", required=True, help="calibrated setup TOML to write (a scaled URDF beside it when lengths change)")
+    p.add_argument(
+        "--free", default=None,
+        help="comma-separated groups (base, grasp, shoulder, lengths, sensors, sensor_errors) and/or parameter names "
+        "(e.g. base_x); default: the identifiable base translation and tilts, the wrist centre in the tool frame, lengths",
+    )  # fmt: skip
+    p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise model (weights)")
+    p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise model (weights)")
+
+
+def _cmd_calibrate(args) -> int:
+    from .calibrate import CalibrationError, calibrate, write_calibrated_setup
+    from .noise import ACCELEROMETER_NOISE, POSE_NOISE
+    from .setup import load_setup
+
+    setup = load_setup(args.setup)
+    try:
+        result = calibrate(setup, args.recording, free=args.free, accel_noise=ACCELEROMETER_NOISE[args.noise],
+                           pose_noise=POSE_NOISE[args.pose_noise])  # fmt: skip
+    except CalibrationError as exc:
+        if exc.result is not None:
+            print("\n".join(exc.result.report()))
+        raise
+    print("\n".join(result.report()))
+    files = write_calibrated_setup(result, setup, args.output)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 # ----------------------------------------------------------------------- plot
 def _add_plot(sub) -> None:
     p = sub.add_parser("plot", help="Fig. 3-style angle, error and RMS plots of several methods (PNG, SVG, PDF)")
@@ -572,7 +630,6 @@ def _add_plot(sub) -> None:
 def _cmd_plot(args) -> int:
     from .estimate import available_methods, estimate
     from .exceptions import MethodNotFound
-    from .io import read_recording, validate_recording
     from .viz.plots import FORMATS, save_figure, session_figure
 
     if Path(args.output).suffix.lower() not in FORMATS:
@@ -583,9 +640,7 @@ def _cmd_plot(args) -> int:
     for m in methods:
         if m not in available_methods():
             raise MethodNotFound(m, available_methods())
-    arm = _load_arm(args.setup)
-    rec = read_recording(args.recording)
-    validate_recording(rec, arm)
+    arm, rec = _load_inputs(args.setup, args.recording)
     estimates = [estimate(arm, rec, method=m) for m in methods]
     q_ref = rec.reference_array(arm.joint_names)
     fig = session_figure(rec.t, estimates, q_ref, arm.joint_names)
@@ -714,6 +769,7 @@ _COMMANDS = [
     ("estimate", _add_estimate, _cmd_estimate),
     ("import-c3d", _add_import_c3d, _cmd_import_c3d),
     ("validate", _add_validate, _cmd_validate),
+    ("calibrate", _add_calibrate, _cmd_calibrate),
     ("view", _add_view, _cmd_view),
     ("plot", _add_plot, _cmd_plot),
     ("observability", _add_observability, _cmd_observability),
