@@ -73,7 +73,6 @@ from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .joint_ranges import continuous_decomposition, orthogonal_groups, widen_limits
 from .markers import Landmarks, MarkerMap, complete_landmarks, compute_landmarks, describe_gaps, load_marker_map
 from .model import ArmModel
-from .noise import AccelerometerNoise
 from .recording import Recording, quaternion_from_rotation
 
 #: Default low-pass cut-off of the accelerometer synthesis [Hz] (Winter 2009,
@@ -600,15 +599,24 @@ def import_c3d(
         )
     if np.isfinite(height):
         report.append(f"subject height {height:.2f} m ({height_how}) for the anthropometric check")
-    params = ArmParameters(
-        upper_arm=scaling.upper_arm.median,
-        forearm=scaling.forearm.median,
-        hand=scaling.hand,
-        shoulder_width=scaling.shoulder_width,
-        side=mmap.side,
-        acc_a_fraction=acc_fractions[0],
-        acc_b_fraction=acc_fractions[1],
-    )
+    try:
+        params = ArmParameters(
+            upper_arm=scaling.upper_arm.median,
+            forearm=scaling.forearm.median,
+            hand=scaling.hand,
+            shoulder_width=scaling.shoulder_width,
+            side=mmap.side,
+            acc_a_fraction=acc_fractions[0],
+            acc_b_fraction=acc_fractions[1],
+        )
+    except InputError as exc:
+        # Absurd marker coordinates (wrong units, a corrupted file) give
+        # segment lengths no human arm has: say which file.
+        raise RecordingError(
+            f"the segment lengths measured from the markers are not those of a human arm ({exc}); check the "
+            f"marker coordinates and POINT:UNITS ({markers.units})",
+            path=markers.source,
+        ) from None
     xml = generate_urdf(params)
     gravity = np.array([0.0, 0.0, -GRAVITY])
     if mmap.up == "thorax" or mmap.thorax_frame == "markers":
@@ -676,8 +684,9 @@ def import_c3d(
         g_in = arm.gravity
     errors = None
     if noise is not None:
-        if not isinstance(noise, AccelerometerNoise):
-            raise InputError(f"noise must be an armik_pin.noise.AccelerometerNoise, got {type(noise).__name__}")
+        from .noise import as_accelerometer_noise
+
+        noise = as_accelerometer_noise(noise, "noise")
         if noise.rate is not None and abs(noise.rate - markers.rate) > 1e-9 * markers.rate:
             raise InputError(
                 f"the accelerometer noise model samples at {noise.rate:g} Hz; the C3D file at {markers.rate:g} Hz "

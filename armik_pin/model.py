@@ -36,6 +36,32 @@ _REVOLUTE_SHORTNAMES = (
 )
 
 
+def build_pinocchio_model(xml: str, where: str) -> pin.Model:
+    """A Pinocchio model from URDF text; a parse error names ``where`` and keeps urdfdom's reason.
+
+    urdfdom prints its reasons (``link 'upper_arm' is not unique``) on the
+    process's standard error; they are captured into the message instead.
+
+    Args:
+        xml: The URDF text.
+        where: The file (or description) for messages.
+
+    Raises:
+        ModelError: The text is not a valid URDF model.
+    """
+    from .textfile import native_stderr_captured
+
+    try:
+        with native_stderr_captured() as printed:
+            model = pin.buildModelFromXML(xml)
+    except (RuntimeError, ValueError) as exc:
+        reasons = [ln[len("Error:") :].strip() if ln.startswith("Error:") else ln for ln in printed]
+        reasons = [r for r in reasons if r and not (r.startswith("at line ") and " in " in r)]
+        detail = "; ".join(dict.fromkeys(reasons)) or str(exc).strip()
+        raise ModelError(f"cannot parse URDF {where}: {detail}") from None
+    return model
+
+
 @dataclass(frozen=True)
 class AccelerometerPlacement:
     """An accelerometer added to the model by placement.
@@ -96,14 +122,15 @@ def load_urdf(path: str | Path, what: str = "URDF") -> tuple[pin.Model, str, Pat
         ModelError: The file does not exist or cannot be parsed (keeps
             Pinocchio's message).
     """
+    if not isinstance(path, (str, Path)):
+        raise InputError(f"path must be a {what} file name (str or Path), got {type(path).__name__} {path!r}")
     path = Path(path)
     if not path.is_file():
-        raise ModelError(f"{what} file {str(path)!r} does not exist")
-    xml = path.read_text()
-    try:
-        full = pin.buildModelFromXML(xml)
-    except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"cannot parse {what} {str(path)!r}: {exc}") from None
+        raise ModelError(f"{what} file {str(path)!r} does not exist" + (" (it is a directory)" if path.is_dir() else ""))
+    from .textfile import read_text
+
+    xml = read_text(path, lambda m: ModelError(f"{path}: {m}"), f"{what} file")
+    full = build_pinocchio_model(xml, f"{what} {str(path)!r}" if what != "URDF" else repr(str(path)))
     return full, xml, path.resolve()
 
 
@@ -149,6 +176,71 @@ def _intersect_lines(points: list[np.ndarray], dirs: list[np.ndarray]) -> tuple[
     x = np.linalg.lstsq(a, b, rcond=None)[0]
     dist = np.array([np.linalg.norm((np.eye(3) - np.outer(d, d)) @ (x - p)) for p, d in zip(points, dirs)])
     return x, dist
+
+
+def _srs_reason(label: str, names: list[str], points: list[np.ndarray], dirs: list[np.ndarray], tol: float) -> str:
+    """Why three joint axes are not a spherical joint, in words (for :class:`NotSRSError`).
+
+    When two of the axes meet, the third is named with its distance from
+    their meeting point (e.g. an elbow-roll joint 22 cm from the wrist
+    centre); otherwise the closest distances between each pair are given.
+    """
+    pairs = []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        x, dist = _intersect_lines([points[i], points[j]], [dirs[i], dirs[j]])
+        pairs.append((float(dist.max()), i, j, x))
+    centre = "shoulder centre" if label == "shoulder" else "wrist centre"
+    meeting = [p for p in pairs if p[0] <= tol and abs(float(np.cross(dirs[p[1]], dirs[p[2]]) @ np.cross(dirs[p[1]], dirs[p[2]]))) > 1e-12]
+    if meeting:
+        _, i, j, x = min(meeting, key=lambda p: p[0])
+        k = 3 - i - j
+        d = float(np.linalg.norm((np.eye(3) - np.outer(dirs[k], dirs[k])) @ (x - points[k])))
+        where = "last three" if label == "wrist" else "first three"
+        return (
+            f"joint {names[k]!r} is {d * 100:.1f} cm from the {centre} (where the axes of {names[i]!r} and "
+            f"{names[j]!r} meet): it is not part of a spherical {label}; an S-R-S arm needs the {where} joint axes "
+            f"to meet in one point (choose the arm's joints with joints=[...], shoulder to wrist)"
+        )
+    gaps = ", ".join(f"{names[i]!r}-{names[j]!r} {d * 1000:.1f} mm" for d, i, j, _ in pairs)
+    return f"no two of the {label} axes of joints {names} meet (closest distances {gaps}); a spherical {label} needs all three to meet in one point"
+
+
+_PLACEMENT_FIELDS = ("name", "parent", "xyz", "rpy")
+
+
+def _placement(spec, label: str) -> AccelerometerPlacement:
+    """An accelerometer given as a placement or a dict of its fields, checked.
+
+    Raises:
+        ModelError: Another type, unknown or missing fields, or bad values
+            (names accelerometer A or B and lists the valid fields).
+    """
+    what = f"accelerometer {label}"
+    if isinstance(spec, dict):
+        unknown = sorted(str(k) for k in spec if k not in _PLACEMENT_FIELDS)
+        if unknown:
+            raise ModelError(f"{what}: unknown field(s) {unknown}; valid fields are {list(_PLACEMENT_FIELDS)}")
+        missing = [k for k in ("name", "parent") if k not in spec]
+        if missing:
+            raise ModelError(f"{what}: missing field(s) {missing}; an accelerometer needs name and parent (xyz, rpy optional)")
+        spec = AccelerometerPlacement(**spec)
+    if not isinstance(spec, AccelerometerPlacement):
+        raise ModelError(
+            f"{what} must be a frame name (str), an AccelerometerPlacement or a dict with fields "
+            f"{list(_PLACEMENT_FIELDS)}, got {type(spec).__name__} {spec!r}"
+        )
+    for key in ("name", "parent"):
+        value = getattr(spec, key)
+        if not isinstance(value, str) or not value:
+            raise ModelError(f"{what}: {key} must be a non-empty string, got {value!r}")
+    for key, unit in (("xyz", "m"), ("rpy", "rad")):
+        try:
+            v = np.asarray(getattr(spec, key), dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            v = np.array([])
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ModelError(f"{what}: {key} must be 3 finite numbers [{unit}], got {getattr(spec, key)!r}")
+    return spec
 
 
 class ArmModel:
@@ -197,7 +289,9 @@ class ArmModel:
         self._where = where
         self._srs_tolerance = srs_tolerance
 
-        gravity = np.asarray(gravity, dtype=float).reshape(-1)
+        from .checks import as_float_array
+
+        gravity = as_float_array(gravity, "gravity").reshape(-1)
         if gravity.shape != (3,) or not np.all(np.isfinite(gravity)) or np.linalg.norm(gravity) < 1e-6:
             raise InputError(f"gravity must be a finite non-zero 3-vector in the base frame [m/s²], got {gravity!r}")
         self.gravity = gravity
@@ -292,6 +386,16 @@ class ArmModel:
         for group, label in (((0, 1, 2), "shoulder"), ((4, 5, 6), "wrist")):
             x, dist = _intersect_lines([pts[i] for i in group], [dirs[i] for i in group])
             names = [joints[i] for i in group]
+            # Axes that miss a common point first: the more telling reason.
+            if dist.max() > srs_tolerance:
+                worst = names[int(np.argmax(dist))]
+                reason = _srs_reason(label, names, [pts[i] for i in group], [dirs[i] for i in group], srs_tolerance)
+                raise NotSRSError(
+                    f"not an S-R-S arm ({where}): {reason} (the best common point misses joint {worst!r} by "
+                    f"{dist.max() * 1000:.3f} mm; tolerance {srs_tolerance * 1000:.3f} mm)",
+                    names,
+                    float(dist.max()),
+                )
             det = max(abs(np.linalg.det(np.array([g[i] for i in group]))) for g in generic)
             if det < 1e-6:
                 raise NotSRSError(
@@ -299,15 +403,6 @@ class ArmModel:
                     f"{label} needs three independent axes",
                     names,
                     0.0,
-                )
-            if dist.max() > srs_tolerance:
-                worst = names[int(np.argmax(dist))]
-                raise NotSRSError(
-                    f"not an S-R-S arm: the {label} axes of joints {names} in {where} do not meet in a "
-                    f"point (joint {worst!r} misses it by {dist.max() * 1000:.3f} mm; tolerance "
-                    f"{srs_tolerance * 1000:.3f} mm)",
-                    names,
-                    float(dist.max()),
                 )
             if label == "shoulder":
                 shoulder = x
@@ -344,17 +439,19 @@ class ArmModel:
         # --- accelerometers -----------------------------------------------------
         if accelerometers is None:
             accelerometers = ["acc_a", "acc_b"]
+        if isinstance(accelerometers, (str, dict, AccelerometerPlacement)) or not hasattr(accelerometers, "__iter__"):
+            raise ModelError(
+                f"accelerometers must be a list of two items (A, B), each a frame name, an AccelerometerPlacement "
+                f"or a dict, got {type(accelerometers).__name__} {accelerometers!r}"
+            )
         accelerometers = list(accelerometers)
         if len(accelerometers) != 2:
             raise ModelError(f"the method needs exactly two accelerometers, got {len(accelerometers)}")
         sensor_ids = []
-        for acc in accelerometers:
-            if isinstance(acc, str):
-                sensor_ids.append(self.frame_id(acc))
-            else:
-                if isinstance(acc, dict):
-                    acc = AccelerometerPlacement(**acc)
-                sensor_ids.append(self._add_frame(acc))
+        for k, acc in enumerate(accelerometers):
+            sensor_ids.append(
+                self.frame_id(acc) if isinstance(acc, str) else self._add_frame(_placement(acc, "AB"[k]))
+            )
         self.data = self.model.createData()
         self._frame_names = [f.name for f in self.model.frames]
         sensors = []
@@ -519,7 +616,9 @@ class ArmModel:
         Returns:
             ``q`` as a float array of shape (7,).
         """
-        q = np.asarray(q, dtype=float)
+        from .checks import as_float_array
+
+        q = as_float_array(q, name)
         if q.shape != (7,):
             raise InputError(f"{name} must have shape (7,) (one angle per joint {list(self.joint_names)}), got {q.shape}")
         if not np.all(np.isfinite(q)):

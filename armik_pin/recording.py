@@ -15,6 +15,9 @@ import numpy.typing as npt
 
 from .exceptions import InputError, RecordingError
 
+#: Largest allowed deviation of a hand quaternion's norm from 1.
+QUATERNION_TOLERANCE = 1e-6
+
 
 @dataclass
 class Recording:
@@ -44,16 +47,28 @@ class Recording:
     device: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.t = np.asarray(self.t, dtype=float).reshape(-1)
+        from .checks import as_float_array
+
+        def error(message: str) -> RecordingError:
+            return RecordingError(message, path=self.source)
+
+        self.t = as_float_array(self.t, "t", error).reshape(-1)
         n = self.t.shape[0]
         for name, width in (("hand_position", 3), ("hand_quaternion", 4), ("acc_a", 3), ("acc_b", 3)):
-            arr = np.asarray(getattr(self, name), dtype=float)
+            arr = as_float_array(getattr(self, name), name, error)
             if arr.shape != (n, width):
                 raise RecordingError(f"{name} must have shape ({n}, {width}), got {arr.shape}", path=self.source)
             setattr(self, name, arr)
         ref = {}
+        if not isinstance(self.reference, dict):
+            raise RecordingError(
+                f"reference must be a dict joint name -> angles [rad], got {type(self.reference).__name__}",
+                path=self.source,
+            )
         for k, v in dict(self.reference).items():
-            v = np.asarray(v, dtype=float).reshape(-1)
+            if not isinstance(k, str):
+                raise RecordingError(f"reference keys must be joint names (str), got {k!r}", path=self.source)
+            v = as_float_array(v, f"reference {k!r}", error).reshape(-1)
             if v.shape != (n,):
                 raise RecordingError(f"reference {k!r} must have shape ({n},), got {v.shape}", path=self.source)
             ref[k] = v
@@ -79,6 +94,31 @@ class Recording:
                 row=row,
                 column="t",
             )
+        # Every method needs unit quaternions: a zero, scaled or absurd one (a
+        # recording built in code, a corrupted reading) is checked here, once
+        # for every method: such a sample is missing (NaN), reported with a
+        # MissingSamplesWarning naming the samples (the file readers refuse it).
+        quat = self.hand_quaternion
+        known = np.all(np.isfinite(quat), axis=1)
+        norm = np.linalg.norm(np.where(known[:, None], quat, 0.0), axis=1)
+        off = known & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)
+        if off.any():
+            import warnings
+
+            from .exceptions import MissingSamplesWarning
+
+            k = int(np.flatnonzero(off)[0])
+            rows = [int(r) + 1 for r in np.flatnonzero(off)[:10]]
+            where = f"{self.source}: " if self.source else ""
+            message = (
+                f"{where}the hand quaternion of {int(off.sum())} of {n} samples is not a unit quaternion (sample "
+                f"{k + 1}, index {k}: {quat[k].tolist()}, norm {norm[k]:.6g}; samples {rows}"
+                f"{', ...' if off.sum() > 10 else ''}): they are treated as missing (NaN) by every method"
+            )
+            quat = quat.copy()
+            quat[off] = np.nan
+            self.hand_quaternion = quat
+            warnings.warn(MissingSamplesWarning(message, path=self.source, count=int(off.sum()), rows=rows), stacklevel=3)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
