@@ -31,7 +31,7 @@ from .exceptions import (
 )
 from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .isb import ISB_NAMES, IsbAngles, isb_angles
-from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording
+from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording, write_trc
 from .joint_centres import ElbowFit, HingeFit, fit_hinge
 from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
@@ -54,7 +54,6 @@ from .noise import (
     as_pose_noise,
 )
 from .recording import Recording
-from .trc import read_markers, read_trc, write_trc
 from .setup import DeviceSetup, Setup, load_setup
 from .simulate import (
     Measurements,
@@ -70,6 +69,7 @@ from .simulate import (
 from .solvers.analytic import AnalyticEstimator, angles_from_elbow
 from .solvers.ekf import EKFEstimator
 from .solvers.kalman import KalmanEstimator, SensorNoise
+from .trc import read_markers, read_trc
 
 __version__ = "0.1.0"
 
