@@ -545,6 +545,15 @@ def _view_inputs(args):
     return arm, rec, estimate(arm, rec, method=method)
 
 
+def _view_device(setup: str | None):
+    """The set-up's device (``None`` without a ``[device]``)."""
+    if not setup:
+        return None
+    from .setup import load_setup
+
+    return load_setup(setup).build_device()
+
+
 def _cmd_view(args) -> int:
     import time
     import webbrowser
@@ -558,7 +567,7 @@ def _cmd_view(args) -> int:
         from .viz.static import static_visualizer, write_static_html
 
         vis = static_visualizer()
-        info = build_scene(vis, arm, rec, est, max_fps=args.fps)
+        info = build_scene(vis, arm, rec, est, max_fps=args.fps, device=_view_device(args.setup))
         write_static_html(
             vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}", legend=legend(info, est.method)
         )
@@ -566,7 +575,7 @@ def _cmd_view(args) -> int:
         print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
         return 0
     with ViewerServer(host=args.host, port=args.port) as server:
-        info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps)
+        info = build_scene(server.visualizer(), arm, rec, est, max_fps=args.fps, device=_view_device(args.setup))
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"armik-pin view: {what} ({est.method}), {info.frames.duration:.2f} s; open {server.web_url}")
         print("\n".join("  " + line for line in legend(info, est.method)))

@@ -488,12 +488,19 @@ class DeviceModel:
     def build_visual_model(self, package_dirs: list[str] | None = None) -> pin.GeometryModel:
         """Visual geometry of :attr:`model` (base folded in), for viewers.
 
+        Meshes are resolved, decimated and, when missing, drawn as boxes with
+        a warning (:func:`armik_pin.viz.meshes.prepare_visual_urdf`).
+
         Args:
-            package_dirs: Folders searched for ``package://`` meshes.
+            package_dirs: Folders searched for ``package://`` meshes
+                (default :func:`armik_pin.packages.package_dirs`).
         """
-        geom = pin.buildGeomFromUrdfString(
-            self._full_model, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=package_dirs or []
-        )
+        from .packages import package_dirs as default_dirs
+        from .viz.meshes import prepare_visual_urdf
+
+        xml = prepare_visual_urdf(self.urdf_xml, self.urdf_path)
+        dirs = package_dirs if package_dirs is not None else default_dirs(self.urdf_path)
+        geom = pin.buildGeomFromUrdfString(self._full_model, xml, pin.GeometryType.VISUAL, package_dirs=dirs)
         if self._lock_ids:
             _, geom = pin.buildReducedModel(self._full_model, geom, self._lock_ids, self._q_ref)
         for g in geom.geometryObjects:

@@ -262,3 +262,8 @@ class CalibrationError(ArmikError):
         self.parameters = list(parameters)
         self.result = result
         super().__init__(message)
+
+
+class MeshNotFoundWarning(UserWarning):
+    """A URDF visual mesh cannot be found or read; the viewer draws a box instead
+    (the message names the file and the link)."""

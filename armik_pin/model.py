@@ -696,10 +696,18 @@ class ArmModel:
         return pin.computeFrameJacobian(self.model, self.data, q, fid, reference).copy()
 
     def build_visual_model(self) -> pin.GeometryModel:
-        """Visual geometry of the reduced model from the URDF (for viewers)."""
-        package_dirs = [str(self.urdf_path.parent)] if self.urdf_path is not None else []
+        """Visual geometry of the reduced model from the URDF (for viewers).
+
+        Meshes are resolved (``package://`` too), decimated and, when
+        missing, drawn as boxes with a warning
+        (:func:`armik_pin.viz.meshes.prepare_visual_urdf`).
+        """
+        from .packages import package_dirs
+        from .viz.meshes import prepare_visual_urdf
+
+        xml = prepare_visual_urdf(self.urdf_xml, self.urdf_path)
         geom = pin.buildGeomFromUrdfString(
-            self._full_model, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=package_dirs
+            self._full_model, xml, pin.GeometryType.VISUAL, package_dirs=package_dirs(self.urdf_path)
         )
         if self._lock_ids:
             _, geom = pin.buildReducedModel(self._full_model, geom, self._lock_ids, self._q_ref)

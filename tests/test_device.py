@@ -455,3 +455,83 @@ def test_streaming_from_encoders_matches_batch(arm, exo, exo_session):
         q, status = est.step(exo.hand_pose(enc[k]), dev_rec.acc_a[k], dev_rec.acc_b[k])
         assert np.abs(q - batch.q[k]).max() <= 1e-9, k
         assert status == batch.status[k]
+
+
+# ------------------------------------------------------------------ viewer
+def _scene_paths(vis) -> set[str]:
+    out = set()
+
+    def rec(node, prefix):
+        for name, child in node.items():
+            path = f"{prefix}/{name}"
+            if child.object is not None:
+                out.add(path)
+            rec(child, path)
+
+    rec(vis.window.tree, "")
+    return out
+
+
+@pytest.mark.parametrize("which", ["exo", "panda"])
+def test_view_html_draws_the_device_under_5_mb(tmp_path, which, arm, exo, exo_session):
+    from armik_pin.viz.scene import DEVICE_PATH, build_scene
+    from armik_pin.viz.static import static_visualizer
+
+    if which == "exo":
+        setup_path, dev, rec = EXO_SETUP, exo, exo_session[1].slice(0, 300)
+    else:
+        from armik_pin.motions import REST_POSE
+
+        base = se3_from_xyz_rpy(*PANDA_BASE)
+        dev = DeviceModel.from_urdf(_panda_urdf(), PANDA_JOINTS, "panda_hand", base, None, {"panda_finger_joint1": 0.02})
+        e0 = np.array([0.0, 0.3, 0.0, -1.8, 0.0, 2.0, 0.8])
+        grasp = dev.tool_placement(e0).actInv(arm.hand_pose(REST_POSE))
+        setup_path = _write_setup(tmp_path, _panda_setup_text(PANDA_BASE[0], PANDA_BASE[1], grasp.translation,
+                                                              pin.rpy.matrixToRpy(grasp.rotation)))  # fmt: skip
+        dev = load_setup(setup_path).build_device()
+        rec, _ = device_recording(simulate_session(arm, "reach_forward", duration=3.0, seed=1), dev, initial=e0)
+    rec_path = tmp_path / "dev.csv"
+    write_recording(rec, rec_path)
+    html = tmp_path / "scene.html"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", category=__import__("armik_pin").exceptions.MeshNotFoundWarning)
+        assert main(["view", str(rec_path), "--setup", str(setup_path), "--html", str(html)]) == 0
+    assert html.stat().st_size < 5e6
+    # The device's links are in the scene, one node per visual, animated.
+    vis = static_visualizer()
+    info = build_scene(vis, arm, load_setup(setup_path).read_recording(rec_path, arm=arm),
+                       estimate(arm, rec), device=dev)  # fmt: skip
+    assert info.paths["device"] == DEVICE_PATH
+    nodes = [p for p in _scene_paths(vis) if f"/{DEVICE_PATH}/" in p]
+    assert len(nodes) == len(dev.build_visual_model().geometryObjects) > 0
+
+
+def test_missing_mesh_is_a_warning_and_a_box(tmp_path, arm):
+    from armik_pin.exceptions import MeshNotFoundWarning
+    from armik_pin.viz.meshes import MISSING_BOX
+
+    text = EXO_URDF.read_text().replace(
+        '<visual><geometry><box size="0.035 0.035 0.035"/></geometry><material name="exo_joint"/></visual>',
+        '<visual><geometry><mesh filename="package://no_such_pkg/meshes/link.dae"/></geometry></visual>', 1,
+    )  # fmt: skip
+    urdf = tmp_path / "exo_mesh.urdf"
+    urdf.write_text(text)
+    dev = DeviceModel.from_urdf(urdf, list(load_setup(EXO_SETUP).device.joints), "exo_handle")
+    with pytest.warns(MeshNotFoundWarning, match=r"'package://no_such_pkg/meshes/link.dae' of link 'exo_base'"):
+        geom = dev.build_visual_model()
+    g = geom.geometryObjects[0]
+    assert g.meshPath == "" or not g.meshPath.endswith(".dae")
+    np.testing.assert_allclose(2 * np.asarray(g.geometry.halfSide), [MISSING_BOX] * 3)
+
+
+def test_decimate_keeps_the_shape():
+    import trimesh
+
+    from armik_pin.viz.meshes import decimate
+
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.1)  # 20480 faces
+    v, f = decimate(sphere.vertices, sphere.faces, 2000)
+    assert 200 < len(f) <= 2000
+    r = np.linalg.norm(v[np.unique(f)], axis=1)
+    # Cluster centroids of a 0.1 m sphere stay within a few mm of it.
+    assert np.abs(r - 0.1).max() < 0.01

@@ -8,6 +8,10 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
 - ``armik/estimate``: the estimated arm, translucent, in :data:`ESTIMATE_COLOR`.
   Both are built from the URDF visual geometry by
   :class:`pinocchio.visualize.MeshcatVisualizer`.
+- ``armik/device``: the device holding the hand (robot or exoskeleton of the
+  set-up's ``[device]``), animated from the recording's encoders, when the
+  recording has ``dev_*`` columns (meshes resolved and decimated by
+  :mod:`armik_pin.viz.meshes`, a missing one drawn as a box with a warning).
 - ``armik/measured/hand``: the measured hand frame (triad; x red, y green, z blue).
 - ``armik/measured/<sensor name>``: each accelerometer as a small box at its
   frame on the reference arm (the estimated arm without reference), with a
@@ -48,6 +52,10 @@ ESTIMATE_PATH = f"{ROOT}/estimate"
 MEASURED_PATH = f"{ROOT}/measured"
 #: Path of the derived geometry (shoulder-wrist line, swivel circle, elbow candidates).
 GEOMETRY_PATH = f"{ROOT}/geometry"
+#: Path of the device holding the hand (robot or exoskeleton), when the set-up has one.
+DEVICE_PATH = f"{ROOT}/device"
+#: RGBA of a device whose URDF gives no colour.
+DEVICE_COLOR = (0.55, 0.58, 0.62, 1.0)
 
 #: RGBA of the estimated arm (translucent blue).
 ESTIMATE_COLOR = (0.15, 0.45, 1.0, 0.45)
@@ -84,6 +92,35 @@ def arm_visualizer(arm: ArmModel, vis, root: str, color: tuple[float, float, flo
     viz.initViewer(viewer=vis)
     viz.loadViewerModel(rootNodeName=root, visual_color=None if color is None else list(color))
     return viz
+
+
+def device_visualizer(device, vis, root: str = DEVICE_PATH):
+    """Load the device (robot, exoskeleton) into a meshcat visualizer.
+
+    Its model has the base folded in, so it is drawn in the arm's base frame
+    under :data:`ROOT`. Meshes are resolved, decimated or replaced by boxes
+    (:meth:`~armik_pin.device.DeviceModel.build_visual_model`).
+
+    Returns:
+        The :class:`pinocchio.visualize.MeshcatVisualizer` of the device
+        (place it with :func:`display_arm` and ``device.configuration(encoders)``).
+    """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    visual = device.build_visual_model()
+    viz = MeshcatVisualizer(device.model, None, visual)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName=root)
+    return viz
+
+
+def _device_configurations(device, recording: Recording) -> np.ndarray:
+    """Pinocchio configurations of the device at every sample (NaN rows where an encoder is missing)."""
+    enc = recording.device_array(device.joint_names)
+    out = np.full((len(recording), device.model.nq), np.nan)
+    for k in np.flatnonzero(np.all(np.isfinite(enc), axis=1)):
+        out[k] = device.configuration(enc[k])
+    return out
 
 
 def display_arm(viz, target, q: npt.ArrayLike) -> None:
@@ -328,6 +365,7 @@ def build_scene(
     estimate: Estimate,
     max_fps: float = 30.0,
     play: bool = True,
+    device=None,
 ) -> SceneInfo:
     """Fill a meshcat visualizer with the session and its animation.
 
@@ -341,6 +379,9 @@ def build_scene(
         max_fps: Largest keyframe rate [1/s] of the animation.
         play: Start playing when the page opens (it can be paused and
             scrubbed in the "Animations" panel either way).
+        device: The set-up's :class:`~armik_pin.device.DeviceModel`; with
+            a recording of its encoders (``dev_*`` columns) the device is
+            drawn at :data:`DEVICE_PATH`, animated from them.
 
     Returns:
         What was put where.
@@ -366,6 +407,9 @@ def build_scene(
         arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH), q_ref)
     arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR), estimate.q)
     paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
+    if device is not None and recording.device:
+        arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
+        paths["device"] = DEVICE_PATH
     paths.update(_load_static_objects(vis, arm))
     wrist, circle, candidates = _swivel(arm, recording, estimate)
     geometry = (wrist, circle, candidates, recording.hand_rotation())
@@ -407,6 +451,7 @@ def legend(info: SceneInfo, method: str) -> list[str]:
         lines.append("reference arm (recording's ref_ angles): opaque, skin colour")
     lines += [
         f"estimated arm ({method}): translucent blue",
+        *(["device (robot/exoskeleton): from its encoders, in its URDF colours"] if "device" in info.paths else []),
         "measured hand frame: x red, y green, z blue",
         f"accelerometers: orange boxes, red arrow = measured specific force ({FORCE_SCALE * 100:g} cm per m/s²)",
         "shoulder-wrist line: dark grey; swivel circle: purple",
