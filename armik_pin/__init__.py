@@ -23,6 +23,7 @@ from .exceptions import (
     ModelError,
     NoiseModelWarning,
     NotSRSError,
+    OutputError,
     RecordingError,
     SensorGeometryError,
     SensorGeometryWarning,
@@ -50,6 +51,8 @@ from .noise import (
     ROBOT_ENCODERS,
     AccelerometerNoise,
     PoseNoise,
+    as_accelerometer_noise,
+    as_pose_noise,
 )
 from .recording import Recording
 from .trc import read_markers, read_trc, write_trc
@@ -118,6 +121,7 @@ __all__ = [
     "NoiseModelWarning",
     "NotSRSError",
     "OPTICAL_TRACKER",
+    "OutputError",
     "POSE_NOISE",
     "PoseNoise",
     "ROBOT_ENCODERS",
@@ -141,6 +145,8 @@ __all__ = [
     "add_noise",
     "angles_from_elbow",
     "apply_accelerometer_noise",
+    "as_accelerometer_noise",
+    "as_pose_noise",
     "available_methods",
     "bound_report",
     "calibrate",
