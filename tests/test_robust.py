@@ -328,7 +328,7 @@ def test_options_are_checked(arm):
     rec = ap.simulate_session(arm, task="reach_forward", seed=0, duration=0.5)
     with pytest.raises(InputError, match="bins"):
         ap.estimate(arm, rec, bins=4)
-    with pytest.raises(InputError, match=r"valid: \['adxl202'"):
+    with pytest.raises(InputError, match=r"not a preset; valid names are \['adxl202'"):
         ap.estimate(arm, rec, accel_noise="adxl")
     with pytest.raises(InputError, match="unknown option"):
         ap.estimate(arm, rec, gate=3)

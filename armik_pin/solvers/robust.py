@@ -81,7 +81,7 @@ from threadpoolctl import threadpool_limits
 
 from ..estimate import Estimate, option_names
 from ..exceptions import InputError
-from ..noise import ACCELEROMETER_NOISE, ADXL202, POSE_NOISE, AccelerometerNoise, PoseNoise
+from ..noise import ADXL202, STANDARD_GRAVITY, AccelerometerNoise, PoseNoise, as_accelerometer_noise, as_pose_noise
 from ..recording import Recording
 from .analytic import _check_initial, angles_from_swivel, elbow_bend, shoulder_rotation_for, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
@@ -196,25 +196,19 @@ class RobustOptions:
         self.swivel_motion = bool(swivel_motion)
 
 
-def _preset(value, table: dict, name: str):
-    if isinstance(value, str):
-        if value not in table:
-            raise InputError(f"{name} {value!r} is not a preset; valid: {sorted(table)}")
-        return table[value]
-    return value
+def _per_run_var(noise: AccelerometerNoise) -> float:
+    """Per-axis variance [m²/s⁴] of an accelerometer's calibration errors (drawn once per run)."""
+    g = STANDARD_GRAVITY
+    var = noise.bias_std**2 + (noise.scale_error_std * g) ** 2 + (noise.misalignment_std * g) ** 2
+    return var + float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
 
 
 def _accel_prior(noise) -> float | None:
     """Per-axis standard deviation [m/s²] a preset implies (white noise and per-run errors)."""
-    noise = _preset(noise, ACCELEROMETER_NOISE, "accel_noise")
     if noise is None:
         return None
-    if not isinstance(noise, AccelerometerNoise):
-        raise InputError(f"accel_noise must be an AccelerometerNoise or a preset name, got {type(noise).__name__}")
-    g = 9.81
-    var = noise.density**2 * noise.bandwidth + noise.bias_std**2 + (noise.scale_error_std * g) ** 2
-    var += float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
-    return math.sqrt(var)
+    noise = as_accelerometer_noise(noise)
+    return math.sqrt(noise.density**2 * noise.bandwidth + _per_run_var(noise))
 
 
 def _calibration_var(noise) -> float:
@@ -226,24 +220,13 @@ def _calibration_var(noise) -> float:
     whole estimate and leave no trace in the residuals, so they come from the
     preset (default :data:`~armik_pin.noise.ADXL202`, the method's reference sensor).
     """
-    noise = _preset(noise, ACCELEROMETER_NOISE, "accel_noise")
-    if noise is None:
-        noise = ADXL202
-    if not isinstance(noise, AccelerometerNoise):
-        return 0.0
-    g = 9.81
-    var = noise.bias_std**2 + (noise.scale_error_std * g) ** 2 + (noise.misalignment_std * g) ** 2
-    var += float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
-    return var / (g * g) / 2.0
+    noise = ADXL202 if noise is None else as_accelerometer_noise(noise)
+    return _per_run_var(noise) / STANDARD_GRAVITY**2 / 2.0
 
 
 def _pose_prior(noise) -> float | None:
-    noise = _preset(noise, POSE_NOISE, "pose_noise")
-    if noise is None:
-        return None
-    if not isinstance(noise, PoseNoise):
-        raise InputError(f"pose_noise must be a PoseNoise or a preset name, got {type(noise).__name__}")
-    return float(noise.position_std)
+    """Position standard deviation [m] a hand-pose preset implies."""
+    return None if noise is None else float(as_pose_noise(noise).position_std)
 
 
 def _runs(valid: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[int, int]]:
