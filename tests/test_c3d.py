@@ -10,12 +10,12 @@ skipped when absent.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from shared_data import shared_data
 
 from armik_pin.anthropometry import FOREARM_FRACTION, UPPER_ARM_FRACTION, ArmParameters, generate_urdf
 from armik_pin.c3d import MarkerData, fill_gaps, read_c3d
@@ -31,12 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 SHIPPED_MAP = REPO / "armik_pin" / "data" / "pyomeca_right_arm.toml"
 
 
-def _shared_data() -> Path:
-    env = os.environ.get("ARMIK_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
-REAL_C3D = _shared_data() / "pyomeca_markers_analogs.c3d"
+REAL_C3D = shared_data() / "pyomeca_markers_analogs.c3d"
 needs_real = pytest.mark.skipif(
     not REAL_C3D.is_file(),
     reason=f"the shared pyomeca recording {REAL_C3D} is absent (set ARMIK_SHARED_DATA to its folder)",
@@ -802,7 +799,7 @@ def test_bioptim_trials_reference_equals_numerical_ik(trial):
     angles are the independent numerical IK's too."""
     import warnings
 
-    path = _shared_data() / trial
+    path = shared_data() / trial
     if not path.is_file():
         pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
     with warnings.catch_warnings():

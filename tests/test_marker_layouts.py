@@ -14,12 +14,12 @@ sliding over bone) plus white noise, at stated levels and over several seeds
 from __future__ import annotations
 
 import math
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import shared_data
 
 from armik_pin.anthropometry import ArmParameters, generate_urdf
 from armik_pin.c3d import MarkerData
@@ -617,12 +617,9 @@ def test_widening_warns_reports_and_is_capped(sim_arm, tmp_path):
 
 
 # ------------------------------------------------------------ real trials
-def _shared_data() -> Path:
-    env = os.environ.get("ARMIK_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
-BIOPTIM = {name: _shared_data() / f"bioptim_exo_{name}.c3d" for name in ("drinking", "armpit")}
+BIOPTIM = {name: shared_data() / f"bioptim_exo_{name}.c3d" for name in ("drinking", "armpit")}
 
 
 @pytest.mark.parametrize("name", sorted(BIOPTIM))
@@ -725,7 +722,7 @@ def test_real_lateral_only_elbow_against_both_epicondyles(trial, map_name, upa):
 
     from armik_pin.c3d import read_c3d
 
-    path = _shared_data() / f"{trial}.c3d"
+    path = shared_data() / f"{trial}.c3d"
     if not path.is_file():
         pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
     mm = load_marker_map(map_name)

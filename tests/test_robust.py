@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from shared_data import shared_data
 
 import armik_pin as ap
 from armik_pin.exceptions import InputError
@@ -342,12 +343,6 @@ def test_options_are_checked(arm):
 
 
 # ------------------------------------------------------------- real trials
-def _shared_data():
-    import os
-    from pathlib import Path
-
-    env = os.environ.get("ARMIK_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 REAL_TRIALS = {
@@ -364,7 +359,7 @@ def test_real_trials_meet_the_issue_targets(trial):
     from armik_pin.mocap import import_c3d
 
     name, marker_map = REAL_TRIALS[trial]
-    path = _shared_data() / name
+    path = shared_data() / name
     if not path.is_file():
         pytest.skip(f"the shared recording {path} is absent (set ARMIK_SHARED_DATA to its folder)")
     res = import_c3d(path, marker_map, noise=ap.ADXL202, seed=0)

@@ -75,7 +75,6 @@ import time
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from threadpoolctl import threadpool_limits
 
@@ -92,7 +91,6 @@ from .swivel_grid import (
     moving_terms,
     poe_poses,
     quadratic_form,
-    rotate_about,
     second_derivative,
     sensor_terms,
     transport_reference,
@@ -416,8 +414,6 @@ def _rts(z: np.ndarray, var: np.ndarray, t: np.ndarray, psd: float, x0: float) -
     """
     n = z.shape[0]
     zl, vl, tl = z.tolist(), var.tolist(), t.tolist()
-    xf = [0.0] * n
-    vf = [0.0] * n
     pf = [(0.0, 0.0, 0.0)] * n
     pp = [(0.0, 0.0, 0.0)] * n
     xs = [(0.0, 0.0)] * n
@@ -695,11 +691,11 @@ def _moving(tr: _Track, u2, psi: np.ndarray, window: int):
     return out
 
 
-def _form(tr: _Track, u2, extra=None) -> np.ndarray:
+def _form(tr: _Track, u2) -> np.ndarray:
     """Quadratic-form coefficients of both sensors' constant-swivel residual, (N, 6) [m²/s⁴] (0: no information)."""
     w = 0.0
-    for i, (z, (uu, nu2, pu2)) in enumerate(zip(tr.z, u2)):
-        wi = np.column_stack(quadratic_form(z, uu, nu2, pu2, tr.nc, tr.gravity, None if extra is None else extra[i]))
+    for z, (uu, nu2, pu2) in zip(tr.z, u2):
+        wi = np.column_stack(quadratic_form(z, uu, nu2, pu2, tr.nc, tr.gravity))
         w = w + wi
     w[tr.absurd | ~np.all(np.isfinite(w), axis=1)] = 0.0
     return w

@@ -23,8 +23,6 @@ Cholesky solve.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded
 
