@@ -80,6 +80,8 @@ class _Casadi:
 
     vector = True
     sqrt = staticmethod(ca.sqrt)
+    cos = staticmethod(ca.cos)
+    sin = staticmethod(ca.sin)
     atan2 = staticmethod(ca.atan2)
     abs = staticmethod(ca.fabs)
     maximum = staticmethod(ca.fmax)
@@ -108,7 +110,7 @@ class _Casadi:
 CASADI = _Casadi()
 
 
-def _best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     """:func:`armik_pin.solvers.analytic._solve_scalar` (with distances) as an expression.
 
     Returns:
@@ -147,8 +149,8 @@ def hinted_function(G: Geometry) -> ca.Function:
     rho, n = circ["rho"], circ["n"]
     e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
-    qa, va, da, sing_a = _best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
-    qb, vb, db, sing_b = _best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    qa, va, da, sing_a = best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    qb, vb, db, sing_b = best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
     # the candidate choice of analytic._finish_scalar with a hint
     tie = ca.fabs(va - vb) <= TIE_TOLERANCE
     branch = ca.if_else(tie, db < da, vb < va)

@@ -71,18 +71,20 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
+import weakref
 
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import cho_solve_banded, cholesky_banded
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from ..estimate import Estimate, option_names
 from ..exceptions import InputError
 from ..noise import ADXL202, STANDARD_GRAVITY, AccelerometerNoise, PoseNoise, as_accelerometer_noise, as_pose_noise
 from ..recording import Recording
-from .analytic import _check_initial, angles_from_swivel, elbow_bend, shoulder_rotation_for, wrist_from_hand
+from .analytic import SINGULAR_TOLERANCE, _check_initial, angles_from_swivel, elbow_bend, shoulder_rotation_for, wrist_from_hand
 from .swivel import VECTOR, circle_kernel, geometry
 from .swivel_path import refine_path
 from .swivel_grid import (
@@ -133,6 +135,9 @@ SWIVEL_RATE = 4.0
 #: Accelerometer error [m/s²] the derivative window may add (chosen from the hand position noise).
 DERIVATIVE_NOISE = 0.1
 
+#: Averaging span [s] of the log-residual that chooses each sample's derivative window.
+SELECT_SPAN = 0.1
+
 #: Candidate derivative windows [s].
 WINDOWS = (0.05, 0.07, 0.1, 0.14, 0.2)
 
@@ -172,11 +177,16 @@ class RobustOptions:
             ``False`` keeps the constant-swivel local stage (faster; on the
             Vicon trial of ``import-c3d`` 1.6° mean joint RMS instead of 0.7°,
             on a simulated wheelchair push 1.5° instead of 0.4°).
+        jit: Run the closed form of the joint-limit prior and of the standard deviations
+            as machine code (:class:`~armik_pin.solvers.robust_compiled.ClosedBatch`, the same
+            kernels, compiled once per arm): ``None`` when a C compiler is on the ``PATH``,
+            ``True`` to require it, ``False`` for the numpy kernels (the same numbers to rounding).
     """
 
     def __init__(self, bins: int = 72, block: float = 0.04, passes: int = 3,
                  accel_noise: AccelerometerNoise | str | None = None,
-                 pose_noise: PoseNoise | str | None = None, swivel_motion: bool = True) -> None:
+                 pose_noise: PoseNoise | str | None = None, swivel_motion: bool = True,
+                 jit: bool | None = None) -> None:
         if not isinstance(bins, (int, np.integer)) or isinstance(bins, bool) or bins < 12:
             raise InputError(f"bins must be an integer >= 12, got {bins!r}")
         if not (isinstance(block, (int, float)) and math.isfinite(block) and block > 0):
@@ -192,6 +202,9 @@ class RobustOptions:
         if not isinstance(swivel_motion, (bool, np.bool_)):
             raise InputError(f"swivel_motion must be True or False, got {swivel_motion!r}")
         self.swivel_motion = bool(swivel_motion)
+        if jit is not None and not isinstance(jit, (bool, np.bool_)):
+            raise InputError(f"jit must be True, False or None, got {jit!r}")
+        self.jit = None if jit is None else bool(jit)
 
 
 def _per_run_var(noise: AccelerometerNoise) -> float:
@@ -547,7 +560,7 @@ def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
 
 def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
              block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None,
-             swivel_motion: bool = True) -> Estimate:
+             swivel_motion: bool = True, jit: bool | None = None) -> Estimate:
     """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
 
     Args:
@@ -561,6 +574,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
         accel_noise: Optional accelerometer preset (prior on the residual level).
         pose_noise: Optional hand-pose preset (prior on the position noise).
         swivel_motion: See :class:`RobustOptions`.
+        jit: See :class:`RobustOptions`.
 
     Returns:
         The estimate (see the module docstring for ``std`` and ``extra``).
@@ -570,13 +584,19 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bi
     # threads pay, and OpenBLAS's threads spin against other work on a shared machine (a
     # 1000 x 21 banded Cholesky took 2-190 ms with two threads on a loaded 2-core machine,
     # 0.3 ms with one).
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_noise, swivel_motion, t_start)
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        opts = RobustOptions(bins, block, passes, accel_noise, pose_noise, swivel_motion, jit)
+        return _estimate(arm, recording, initial, opts, t_start)
 
 
-def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_noise, swivel_motion, t_start):
-    """Body of :func:`estimate` (arguments as there)."""
-    opts = RobustOptions(bins, block, passes, accel_noise, pose_noise, swivel_motion)
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    """The process's thread pools, inspected once (finding them reads the loaded libraries: ~4 ms)."""
+    return ThreadpoolController()
+
+
+def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
+    """Body of :func:`estimate` (arguments as there, the options validated)."""
     init = _check_initial(arm, initial)
     n = len(recording)
     tr = _Track(arm, recording)
@@ -610,7 +630,7 @@ def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_no
         per = max(1, int(round(opts.block * tr.rate)))
         starts = np.arange(0, n, per)
         block_ll = -np.add.reduceat(nll, starts, axis=0)
-        block_ll += _limit_prior(arm, tr, starts, per, k)
+        block_ll += _limit_prior(arm, tr, starts, per, k, opts.jit)
         tb = tr.t[starts]
         gaps = np.concatenate([[0.0], np.diff(tb)])
         path = _viterbi(block_ll, gaps, k, bin_width)
@@ -621,12 +641,11 @@ def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_no
         for it in range(opts.passes - 1):
             psi, _, sigma2 = _local_pass(tr, psi, wq, opts, False)
         if opts.swivel_motion:
-            terms = [(t, _cols(second_derivative(np.column_stack(t[0] + t[1] + t[2]), tr.runs, window, tr.dt, 1)), d2)
-                     for t, d2 in zip(tr.terms, u2)]  # fmt: skip
-            terms = [(t, (d1[0:3], d1[3:6], d1[6:9]), d2) for t, d1, d2 in terms]
+            d1s = _rates(tr, window)
+            terms = [(t, d1, d2) for t, d1, d2 in zip(tr.terms, d1s, u2)]
             psi, sigma2 = refine_path(terms, tr.z, tr.nc, tr.gravity, psi, tr.runs, tr.dt, sigma2, tr.psd,
                                       tr.valid & ~tr.absurd, STUDENT_NU, PATH_ITERATIONS)  # fmt: skip
-            wq = _form(tr, _moving(tr, u2, psi, window))
+            wq = _form(tr, _moving(tr, u2, psi, window, d1s))
         # the variance (and the gated samples) from one last local pass at the final path
         psi_last, psi_var, sigma2 = _local_pass(tr, psi, wq, opts, True)
         if not opts.swivel_motion:
@@ -640,8 +659,8 @@ def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_no
     if np.any(np.isfinite(psi_var)):
         eps = 1e-4
         ref = np.where(np.isfinite(q), q, 0.0)
-        q_eps, _ = angles_from_swivel(arm, wrist, _directions(tr, np.where(np.isfinite(psi), psi + eps, 0.0)), tr.rot,
-                                      previous=ref, limit_slack=LIMIT_SLACK)  # fmt: skip
+        q_eps = _swivel_angles(arm, wrist, _directions(tr, np.where(np.isfinite(psi), psi + eps, 0.0)), tr.rot, ref,
+                               LIMIT_SLACK, opts.jit)  # fmt: skip
         dq = np.angle(np.exp(1j * (q_eps - q))) / eps
         std = np.abs(dq) * np.sqrt(np.where(np.isfinite(psi_var), psi_var, np.nan))[:, None]
     res_mm, res_deg = _hand_residual(arm, q, recording)
@@ -664,29 +683,55 @@ def _estimate(arm, recording, initial, bins, block, passes, accel_noise, pose_no
     )
 
 
-def _motion_terms(tr: _Track, window: int) -> list[tuple[tuple, tuple, tuple]]:
-    """Per sensor, second time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s², base frame] (fit ``window`` samples)."""
+def _fit(tr: _Track, x: np.ndarray, window, deriv: int = 2) -> np.ndarray:
+    """Time derivative of signals ``x`` (N, M) by polynomial fits of ``window`` samples, or per sample a window.
+
+    ``window`` is an odd number of samples, or ``(candidates, choice)``: each
+    sample's derivative comes from the fit over ``candidates[choice[t]]`` samples
+    (:func:`_select_window`).
+    """
+    if isinstance(window, int):
+        return second_derivative(x, tr.runs, window, tr.dt, deriv)
+    cands, choice = window
+    out = np.full(x.shape, np.nan)
+    for i, w in enumerate(cands):
+        rows = choice == i
+        if np.any(rows):
+            out[rows] = second_derivative(x, tr.runs, w, tr.dt, deriv)[rows]
+    return out
+
+
+def _motion_terms(tr: _Track, window) -> list[tuple[tuple, tuple, tuple]]:
+    """Per sensor, second time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s², base frame] (fits: see :func:`_fit`)."""
     out = []
     for u, nu, pu in tr.terms:
-        d2 = _cols(second_derivative(np.column_stack(u + nu + pu), tr.runs, window, tr.dt))
+        d2 = _cols(_fit(tr, np.column_stack(u + nu + pu), window))
         out.append((d2[0:3], d2[3:6], d2[6:9]))
     return out
 
 
-def _moving(tr: _Track, u2, psi: np.ndarray, window: int):
+def _rates(tr: _Track, window) -> list[tuple[tuple, tuple, tuple]]:
+    """Per sensor, first time derivatives of ``u``, ``n × u``, ``(n·u) n`` [m/s, base frame] (fits: see :func:`_fit`)."""
+    out = []
+    for u, nu, pu in tr.terms:
+        d1 = _cols(_fit(tr, np.column_stack(u + nu + pu), window, deriv=1))
+        out.append((d1[0:3], d1[3:6], d1[6:9]))
+    return out
+
+
+def _moving(tr: _Track, u2, psi: np.ndarray, window, rates=None):
     """Motion terms of :func:`_motion_terms` with the swivel moving as ``psi(t)`` does (rate and acceleration of the path).
 
     The path's rate and acceleration come from the same polynomial fits as
     the motion terms, on the smoothed path; see
-    :func:`~armik_pin.solvers.swivel_grid.moving_terms`.
+    :func:`~armik_pin.solvers.swivel_grid.moving_terms`. ``rates``: :func:`_rates`
+    of the same window, when already computed.
     """
-    d = second_derivative(psi[:, None], tr.runs, window, tr.dt, deriv=1)[:, 0]
-    dd = second_derivative(psi[:, None], tr.runs, window, tr.dt)[:, 0]
-    d, dd = np.nan_to_num(d), np.nan_to_num(dd)
+    both = _fit(tr, psi[:, None], window, deriv=1)[:, 0], _fit(tr, psi[:, None], window)[:, 0]
+    d, dd = (np.nan_to_num(v) for v in both)
     out = []
-    for (u, nu, pu), (uu, nu2, pu2) in zip(tr.terms, u2):
-        d1 = _cols(second_derivative(np.column_stack(u + nu + pu), tr.runs, window, tr.dt, deriv=1))
-        uu_m, nu_m = moving_terms(uu, nu2, u, nu, pu, d1[0:3], d1[3:6], d1[6:9], d, dd)
+    for (u, nu, pu), (uu, nu2, pu2), (u1, nu1, pu1) in zip(tr.terms, u2, rates or _rates(tr, window)):
+        uu_m, nu_m = moving_terms(uu, nu2, u, nu, pu, u1, nu1, pu1, d, dd)
         out.append((uu_m, nu_m, pu2))
     return out
 
@@ -707,39 +752,111 @@ def local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.n
     return local_minimum(VECTOR, _cols(wq), start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
 
 
-def _residual_level(tr: _Track, wq: np.ndarray, psi: np.ndarray) -> float:
-    """Median squared accelerometer residual near the path [m²/s⁴] (to compare motion models)."""
-    _, res, _ = local_measurement(wq, psi)
-    ok = tr.valid & np.isfinite(res)
-    return float(np.median(res[ok])) if np.any(ok) else math.inf
-
-
 def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
-    """The derivative window whose motion terms explain the accelerometers best.
+    """Per sample, the derivative window whose motion terms explain the accelerometers best nearby.
 
     The accelerometers see the upper arm's real motion; the hand pose may be
     filtered, or noisier than its fourth differences show, and a long window
     trades the noise for a bias in fast motion, so the window is chosen by the
-    data: the one with the smallest median residual along the global stage's
-    path (the noise-based window of :func:`_window` only starts the global
-    stage; on a 1 kHz throw with 1 mm hand-pose noise it was the longest
-    candidate, 0.2 s, and the residual chose 0.1 s: 3.9° → see the benchmark).
+    data: at each sample the candidate (:data:`WINDOWS` and the noise-based
+    window of :func:`_window`, which only starts the global stage) with the
+    smallest residual near the global stage's path, the log-residual averaged
+    over :data:`SELECT_SPAN` seconds. One window for the whole recording was
+    chosen before: on a 1 kHz throw with 1 mm hand-pose noise the median
+    residual chose 0.2 s, right for the slow phases and far too long for the
+    throw itself (3.1°; 1.6° with the windows chosen where they are used).
+
+    Returns:
+        ``(window, u2, wq)``: ``window`` as :func:`_fit` takes it (an int when
+        one window wins everywhere), the motion terms and quadratic forms with
+        every sample's chosen window.
     """
-    best = (_residual_level(tr, wq, psi), window, u2, wq)
-    for span in WINDOWS:
-        w = max(5, int(round(span * tr.rate)) | 1)
-        if w == window:
-            continue
-        u2w = _motion_terms(tr, w)
-        wqw = _form(tr, u2w)
-        level = _residual_level(tr, wqw, psi)
-        if level < best[0]:
-            best = (level, w, u2w, wqw)
-    return best[1], best[2], best[3]
+    cands = sorted({window} | {max(5, int(round(span * tr.rate)) | 1) for span in WINDOWS})
+    u2s, wqs, logres = [], [], []
+    for w in cands:
+        u2w = u2 if w == window else _motion_terms(tr, w)
+        wqw = wq if w == window else _form(tr, u2w)
+        _, res, _ = local_measurement(wqw, psi)
+        ok = tr.valid & np.isfinite(res) & ~tr.absurd
+        logres.append(np.where(ok, np.log(np.maximum(res, 1e-300)), np.nan))
+        u2s.append(u2w)
+        wqs.append(wqw)
+    score = np.stack(logres)  # (W, N)
+    half = max(1, int(round(0.5 * SELECT_SPAN * tr.rate)))
+    smooth = np.full(score.shape, np.nan)
+    for a, b in tr.runs:
+        seg = score[:, a:b]
+        have = np.isfinite(seg)
+        csum = np.concatenate([np.zeros((seg.shape[0], 1)), np.cumsum(np.where(have, seg, 0.0), axis=1)], axis=1)
+        ccnt = np.concatenate([np.zeros((seg.shape[0], 1)), np.cumsum(have, axis=1)], axis=1)
+        idx = np.arange(b - a)
+        lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, b - a)
+        cnt = ccnt[:, hi] - ccnt[:, lo]
+        smooth[:, a:b] = np.where(cnt > 0, (csum[:, hi] - csum[:, lo]) / np.maximum(cnt, 1), np.nan)
+    # samples without a score anywhere near take the window of the recording's median residual
+    overall = int(np.argmin([np.nanmedian(r) if np.any(np.isfinite(r)) else np.inf for r in logres]))
+    choice = np.where(np.all(np.isfinite(smooth), axis=0), np.argmin(np.nan_to_num(smooth, nan=np.inf), axis=0), overall)
+    used = np.unique(choice)
+    if used.size == 1:
+        i = int(used[0])
+        return cands[i], u2s[i], wqs[i]
+    pick = [choice == i for i in range(len(cands))]
+
+    def select(arrays):
+        return np.select(pick, arrays)
+
+    u2_sel = [tuple(tuple(select([u2s[i][s_][g][c] for i in range(len(cands))]) for c in range(3)) for g in range(3))
+              for s_ in range(len(tr.terms))]  # fmt: skip
+    wq_sel = np.select([p[:, None] for p in pick], wqs)
+    return (tuple(cands), choice), u2_sel, wq_sel
+
+
+_BATCHES = threading.local()
+
+
+def _swivel_angles(arm, wrist: np.ndarray, direction: np.ndarray, rot: np.ndarray, ref: np.ndarray,
+                   slack: float, jit: bool | None = None) -> np.ndarray:
+    """:func:`~armik_pin.solvers.analytic.angles_from_swivel` with a reference per sample, (N, 7) [rad].
+
+    By the compiled closed form (:class:`~armik_pin.solvers.robust_compiled.ClosedBatch`,
+    the same kernels; built once per arm, thread and slack) when a C compiler is
+    there, the numpy kernels for the rows it leaves to them (an Euler
+    singularity) and without a compiler (or with ``jit=False``). Inputs in the
+    base frame as there; ``ref`` (N, 7) [rad].
+
+    Raises:
+        SolverError: ``jit=True`` and the compilation failed.
+    """
+    ref = np.broadcast_to(ref, (wrist.shape[0], 7))
+    per = getattr(_BATCHES, "cache", None)
+    if per is None:
+        per = _BATCHES.cache = weakref.WeakKeyDictionary()
+    batches = per.setdefault(arm, {})
+    if jit is False:
+        batch = None
+    else:
+        if (slack, jit) not in batches:
+            from .robust_compiled import ClosedBatch
+
+            made = ClosedBatch(arm, slack, jit)
+            batches[(slack, jit)] = made if made.compiled else None
+        batch = batches[(slack, jit)]
+    if batch is None:
+        return angles_from_swivel(arm, wrist, direction, rot, previous=ref, limit_slack=slack)[0]
+    rows = np.flatnonzero(np.all(np.isfinite(wrist), axis=1) & np.all(np.isfinite(direction), axis=1)
+                          & np.all(np.isfinite(rot), axis=(1, 2)))  # fmt: skip
+    q = np.full((wrist.shape[0], 7), np.nan)
+    if rows.size:
+        q[rows], singular = batch(wrist[rows], direction[rows], rot[rows], ref[rows], SINGULAR_TOLERANCE)
+        redo = rows[singular]
+        if redo.size:
+            q[redo] = angles_from_swivel(arm, wrist[redo], direction[redo], rot[redo], previous=ref[redo],
+                                         limit_slack=slack)[0]  # fmt: skip
+    return q
 
 
 def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray, rot: np.ndarray,
-                    k: int) -> np.ndarray:
+                    k: int, jit: bool | None = None) -> np.ndarray:
     """Soft joint-limit log-prior of ``k`` swivel angles at given samples.
 
     The closed form is evaluated at :data:`LIMIT_BINS` angles (or ``k`` when
@@ -751,6 +868,7 @@ def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray
         arm: The arm model.
         wrist: Wrist centres [m], (M, 3); x_ref, y_ref: swivel basis, (M, 3); rot: hand rotations, (M, 3, 3) (base frame).
         k: Grid size.
+        jit: See :class:`RobustOptions`.
 
     Returns:
         Log-prior, shape (M, k) (0 where the closed form has no solution).
@@ -763,10 +881,25 @@ def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray
     c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
     dirs = c * x_ref[rows] + s * y_ref[rows]
     centre = np.broadcast_to(np.asarray(geometry(arm).centre), (rows.size, 7))
-    q, _ = angles_from_swivel(arm, wrist[rows], dirs, rot[rows], previous=centre)
-    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
-    viol = np.sum(np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0), axis=1)
-    viol = np.where(np.isfinite(viol), viol, 0.0).reshape(m, kl)
+    q = _swivel_angles(arm, wrist[rows], dirs, rot[rows], centre, 0.0, jit)
+    return limit_prior_from_angles(q.reshape(m, kl, 7), arm.lower, arm.upper, k)
+
+
+def limit_prior_from_angles(q: np.ndarray, lower, upper, k: int) -> np.ndarray:
+    """The log-prior of :func:`limit_log_prior` from the closed form's angles at its coarse angles.
+
+    Args:
+        q: Angles [rad] at the coarse swivel angles ``j 2 pi / kl``, (M, kl, 7) (NaN: no solution).
+        lower, upper: Joint limits [rad], (7,).
+        k: Grid size.
+
+    Returns:
+        Log-prior, (M, k).
+    """
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    kl = q.shape[1]
+    viol = np.sum(np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0), axis=2)
+    viol = np.where(np.isfinite(viol), viol, 0.0)
     lp = -0.5 * (viol / LIMIT_STD) ** 2
     if kl != k:
         fine = np.arange(k) * (kl / k)
@@ -776,7 +909,7 @@ def limit_log_prior(arm, wrist: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray
     return lp
 
 
-def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.ndarray:
+def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int, jit: bool | None) -> np.ndarray:
     """Limit log-prior of every grid angle at every block (evaluated every ~40 ms, nearest in time), (blocks, k)."""
     every = max(1, int(round(LIMIT_PERIOD / (per * tr.dt))))
     sub = starts[::every]
@@ -784,7 +917,7 @@ def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int) -> np.nd
     out = np.zeros((starts.shape[0], k))
     if idx.size == 0:
         return out
-    lp = limit_log_prior(arm, tr.wrist[idx], tr.x_ref[idx], tr.y_ref[idx], tr.rot[idx], k)
+    lp = limit_log_prior(arm, tr.wrist[idx], tr.x_ref[idx], tr.y_ref[idx], tr.rot[idx], k, jit)
     pos = np.searchsorted(idx, starts)
     left = np.clip(pos - 1, 0, idx.size - 1)
     right = np.clip(pos, 0, idx.size - 1)

@@ -54,6 +54,7 @@ from .analytic import (
     solve_swivel_sample,
 )
 from .robust import (
+    LIMIT_BINS,
     LIMIT_SLACK,
     LOCAL_NEWTON,
     LOCAL_SPAN,
@@ -62,6 +63,7 @@ from .robust import (
     RobustOptions,
     band_key,
     limit_log_prior,
+    limit_prior_from_angles,
     max_product_step,
     sensor_geometry,
     transition_band,
@@ -109,15 +111,24 @@ class RobustEstimator:
         block: Block length of the grid update [s].
         accel_noise: Optional accelerometer preset (object or name): the residual level's starting value.
         pose_noise: Accepted for symmetry with the offline method (the streaming window is fixed).
+        jit: Run the step's arithmetic as machine code (:mod:`armik_pin.solvers.robust_compiled`:
+            the same kernels compiled once per arm and process, about 1.5 s at the first
+            estimator of an arm): ``None`` when a C compiler is on the ``PATH`` (else the
+            Python kernels, the same numbers to 1e-12), ``True`` to require it, ``False`` for
+            the Python kernels.
+
+    Raises:
+        SolverError: ``jit=True`` and the compilation failed (the compiler's message kept).
 
     Attributes:
         switches: How many times the filter was restarted at the grid's best angle.
+        compiled: Whether the step's arithmetic runs as machine code.
         swivel: Current swivel estimate [rad] (from the transported reference direction), or NaN.
         noise_std: Current residual level per accelerometer axis [m/s²].
     """
 
     def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.04,
-                 accel_noise=None, pose_noise=None) -> None:
+                 accel_noise=None, pose_noise=None, jit: bool | None = None) -> None:
         if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
             raise InputError(f"rate must be a positive number [Hz], got {rate!r}")
         opts = RobustOptions(bins, block, 1, accel_noise, pose_noise)
@@ -137,9 +148,25 @@ class RobustEstimator:
         coeff = np.asarray(derivative_coefficients(self._window, 3, self._half)) * self.rate**2
         # ring buffer: row ptr is the newest, so the oldest is ptr + 1
         self._coeffs = [np.roll(coeff, p + 1) for p in range(self._window)]
-        self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in sensor_geometry(arm)]
+        self._sensors_raw = sensor_geometry(arm)
+        self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in self._sensors_raw]
         self._gravity = tuple(float(x) for x in arm.gravity)
         self._g = float(np.linalg.norm(arm.gravity))
+        self._floor = (self._g * self._bin) ** 2
+        if jit is not None and not isinstance(jit, bool):
+            raise InputError(f"jit must be True, False or None, got {jit!r}")
+        self._kern = None
+        if jit is not False:
+            from .robust_compiled import RobustKernels
+
+            kern = RobustKernels(arm, self._sensors_raw, LIMIT_SLACK, (LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON), jit)
+            self._kern = kern if kern.compiled else None
+        self.compiled = self._kern is not None
+        lo, hi = np.asarray(arm.lower, dtype=float), np.asarray(arm.upper, dtype=float)
+        self._limits = (lo, hi)
+        kl = LIMIT_BINS if self._k % LIMIT_BINS == 0 else self._k
+        ang = np.arange(kl) * (2.0 * math.pi / kl)
+        self._limit_dirs = list(zip(np.cos(ang).tolist(), np.sin(ang).tolist()))
         self.switches = 0
         self.reset()
 
@@ -160,6 +187,7 @@ class RobustEstimator:
         self._kf = None  # (psi, rate, p00, p01, p11)
         self._disagree = 0.0
         self._gap = 0.0
+        self._clock = 0.0
         self._level = self._level0
         self.swivel = float("nan")
 
@@ -192,58 +220,58 @@ class RobustEstimator:
         fa, fb = acc_floats(acc_a, "acc_a"), acc_floats(acc_b, "acc_b")
         vals = list(pos) + list(rot) + fa + fb
         self._gap += h
-        if not all(math.isfinite(v) and abs(v) < 1e12 for v in vals):
+        # (a NaN or an infinity makes the sum non-finite; the bounds catch absurd finite values)
+        if not (math.isfinite(sum(vals)) and max(vals) < 1e12 and min(vals) > -1e12):
             self._block_gap += h
             return np.full(7, np.nan), "missing"
         if self._gap > RESTART_GAP and self._x_ref is not None:
             self.reset()
         gap, self._gap = self._gap, 0.0
-        G = self._G
-        wh = G.wrist_in_hand
-        wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
-        circ = circle_kernel(SCALAR, G, *wrist)
-        n = circ["n"]
-        x_ref = self._x_ref = transport_step(self._x_ref, n, circ["xu"])
-        sigma = elbow_bend(SCALAR, self._G_slack, circ["c4"], circ["s4"], self._q_prev[3])
-        s0 = shoulder_rotation_for(SCALAR, G, n, x_ref, circ["c4"], circ["s4"], sigma)
-        row = [0.0] * 18
-        z = []
-        for i, ((d, r0), f) in enumerate(zip(self._sensors, (fa, fb))):
-            r0f = (r0[0] * f[0] + r0[1] * f[1] + r0[2] * f[2], r0[3] * f[0] + r0[4] * f[1] + r0[5] * f[2],
-                   r0[6] * f[0] + r0[7] * f[1] + r0[8] * f[2])  # fmt: skip
-            u, nu, pu, zi = sensor_terms(s0, n, d, r0f)
-            row[9 * i:9 * i + 9] = list(u + nu + pu)
-            z.append(zi)
+        self._clock += gap
+        kern = self._kern
+        if kern is not None:
+            o = kern.front((*pos, *rot, *fa, *fb, *(self._x_ref or (0.0, 0.0, 0.0)),
+                            0.0 if self._x_ref is None else 1.0, self._q_prev[3]))  # fmt: skip
+            wrist, n, reach, x_ref, row, z = o[0:3], o[3:6], o[6] > 0.5, tuple(o[7:10]), o[10:28], (o[28:31], o[31:34])
+            circ = None
+        else:
+            wrist, circ, x_ref, row, z = self._front_python(pos, rot, fa, fb)
+            n, reach = circ["n"], circ["reach"]
+        self._x_ref = x_ref
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
-        self._hist[self._ptr] = (z, n, row, gap)
+        self._hist[self._ptr] = (z, n, self._clock, gap)
         self._nbuf = min(self._nbuf + 1, self._window)
         # The measurement is taken at the window's centre (``lag`` samples back), where the
         # polynomial fit's derivatives are accurate; the output is extrapolated to now.
         if self._nbuf == self._window:
-            centre = (self._ptr - self._half) % self._window
+            zm, nm, clock_m, gapm = self._hist[(self._ptr - self._half) % self._window]
             d2 = (self._coeffs[self._ptr] @ self._buf).tolist()
-            zm, nm, _, gapm = self._hist[centre]
-            lag_time = sum(self._hist[(centre + k) % self._window][3] for k in range(1, self._half + 1))
+            lag_time = self._clock - clock_m
         else:
             d2 = [0.0] * 18
             zm, nm, gapm = z, n, gap
             lag_time = 0.0
-        wq = [0.0] * 6
-        for i in range(2):
-            b = 9 * i
-            wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
-            for k in range(6):
-                wq[k] += wi[k]
+        # the filter's prediction to the measurement sample, where the local search starts
+        if self._kf is not None:
+            self._predict(gapm)
+        start = self._kf[0] if self._kf is not None else 0.0
+        if kern is not None:
+            o = kern.measure((*zm[0], *zm[1], *nm, *d2, start))
+            wq, local = o[0:6], (o[6], o[7], o[8])
+        else:
+            wq = [0.0] * 6
+            for i in range(2):
+                b = 9 * i
+                wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
+                wq = [a + c for a, c in zip(wq, wi)]
+            local = local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         # ---- global scores
         sq = np.maximum(np.array(wq) @ self._basis, 0.0)
-        floor = (self._g * self._bin) ** 2
-        self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + floor)))
+        self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
         self._limit_age += h
         if self._limit_age >= LIMIT_REFRESH or self._delta is None:
-            y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
-            self._limit = limit_log_prior(self.arm, np.array([wrist]), np.array([x_ref]), np.array([y]),
-                                          np.array(rot).reshape(1, 3, 3), self._k)[0]  # fmt: skip
+            self._limit = self._limit_prior(wrist, n, x_ref, rot)
             self._limit_age = 0.0
         self._in_block += 1
         self._block_gap += h
@@ -261,31 +289,88 @@ class RobustEstimator:
             self._acc_ll[:] = 0.0
             self._in_block = 0
             self._block_gap = 0.0
-        best = float(self._grid[int(np.argmax(self._delta))])
+        j = int(np.argmax(self._delta))
+        best = float(self._grid[j])
         # ---- local filter (at the measurement sample)
         if self._kf is None:
             self._start(wq, best)
         else:
-            self._predict(gapm)
             diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
             here = int(round(self._kf[0] / self._bin)) % self._k
-            margin = float(self._delta.max() - self._delta[here])
-            far = diff > SWITCH_ANGLE and margin > SWITCH_MARGIN
+            far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
             self._disagree = self._disagree + gapm if far else 0.0
             if self._disagree >= SWITCH_TIME:
                 self._start(wq, best)
                 self.switches += 1
             else:
-                self._update(wq)
+                self._update(*local)
         psi = self._kf[0] + lag_time * self._kf[1]
         self.swivel = psi
-        c, s = math.cos(psi), math.sin(psi)
-        y_ref = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
-        direction = (c * x_ref[0] + s * y_ref[0], c * x_ref[1] + s * y_ref[1], c * x_ref[2] + s * y_ref[2])
-        q, ss, ds = solve_swivel_sample(self._G_slack, circ, direction, rot, self._q_prev, SINGULAR_TOLERANCE)
+        direction = self._direction(n, x_ref, math.cos(psi), math.sin(psi))
+        q, singular = self._closed(wrist, circ, direction, rot, self._q_prev, limits=False)
         self._q_prev = q
-        status = "reach_clamped" if circ["reach"] else ("euler_singular" if (ss or ds) else "ok")
+        status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
         return np.array(q), status
+
+    # ------------------------------------------------------------------ pieces
+    def _front_python(self, pos, rot, fa, fb):
+        """The step's front piece by the Python kernels (see :mod:`armik_pin.solvers.robust_compiled`)."""
+        G = self._G
+        wh = G.wrist_in_hand
+        wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
+        circ = circle_kernel(SCALAR, G, *wrist)
+        n = circ["n"]
+        x_ref = transport_step(self._x_ref, n, circ["xu"])
+        sigma = elbow_bend(SCALAR, self._G_slack, circ["c4"], circ["s4"], self._q_prev[3])
+        s0 = shoulder_rotation_for(SCALAR, G, n, x_ref, circ["c4"], circ["s4"], sigma)
+        row, z = [], []
+        for (d, r0), f in zip(self._sensors, (fa, fb)):
+            r0f = (r0[0] * f[0] + r0[1] * f[1] + r0[2] * f[2], r0[3] * f[0] + r0[4] * f[1] + r0[5] * f[2],
+                   r0[6] * f[0] + r0[7] * f[1] + r0[8] * f[2])  # fmt: skip
+            u, nu, pu, zi = sensor_terms(s0, n, d, r0f)
+            row += [*u, *nu, *pu]
+            z.append(zi)
+        return wrist, circ, x_ref, row, z
+
+    @staticmethod
+    def _direction(n, x_ref, c: float, s: float):
+        """The elbow direction at swivel ``(cos, sin)`` from the reference ``x_ref`` about ``n`` (base frame)."""
+        y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+        return (c * x_ref[0] + s * y[0], c * x_ref[1] + s * y[1], c * x_ref[2] + s * y[2])
+
+    def _closed(self, wrist, circ, direction, rot, ref, limits: bool):
+        """Closed-form angles for an elbow direction: (q 7-tuple [rad], singular).
+
+        ``limits``: the closed form of the joint-limit prior (the model's limits, no slack)
+        instead of the step's (with :data:`LIMIT_SLACK`). The compiled kernel leaves an Euler
+        singularity of either elbow bend to the Python kernels.
+        """
+        G = self._G if limits else self._G_slack
+        if self._kern is not None:
+            f = self._kern.closed_limits if limits else self._kern.closed
+            o = f((*wrist, *direction, *rot, *ref, SINGULAR_TOLERANCE))
+            if o[7] < 0.5:
+                return tuple(o[0:7]), False
+        if circ is None:
+            circ = circle_kernel(SCALAR, self._G, *wrist)
+        q, ss, ds = solve_swivel_sample(G, circ, direction, rot, ref, SINGULAR_TOLERANCE)
+        return q, ss or ds
+
+    def _limit_prior(self, wrist, n, x_ref, rot) -> np.ndarray:
+        """The grid's joint-limit log-prior at this sample (:func:`~armik_pin.solvers.robust.limit_log_prior`)."""
+        if self._kern is not None:
+            centre = self._G.centre
+            qs = []
+            for c, s in self._limit_dirs:
+                o = self._kern.closed_limits((*wrist, *self._direction(n, x_ref, c, s), *rot, *centre, SINGULAR_TOLERANCE))
+                if o[7] > 0.5:
+                    break
+                qs.append(o[0:7])
+            else:
+                return limit_prior_from_angles(np.array(qs)[None], *self._limits, self._k)[0]
+        y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+        return limit_log_prior(self.arm, np.array([wrist]), np.array([x_ref]), np.array([y]),
+                               np.array(rot).reshape(1, 3, 3), self._k, None if self.compiled else False)[0]  # fmt: skip
 
     # ------------------------------------------------------------------ pieces
     def _start(self, wq, best: float) -> None:
@@ -299,9 +384,9 @@ class RobustEstimator:
         self._kf = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + q * h**3 / 3.0, p01 + h * p11 + q * h * h / 2.0,
                     p11 + q * h]  # fmt: skip
 
-    def _update(self, wq) -> None:
+    def _update(self, z: float, res: float, radius: float) -> None:
+        """The filter's update with the local minimum ``z`` [rad] near its prediction (residual, half curvature)."""
         a, b, p00, p01, p11 = self._kf
-        z, res, radius = local_minimum(SCALAR, wq, a, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         level = self._level
         weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
         # online residual level (robust: a residual counts at most 9 levels)

@@ -333,18 +333,19 @@ def candidates_kernel(xp, circ: dict, h):
     return cp, sp, (ax + bx, ay + by, az + bz), (ax - bx, ay - by, az - bz), clamped
 
 
-def transport_kernel(xp, circ: dict, mx, my, mz):
+def transport_kernel(xp, circ: dict, mx, my, mz, tolerance: float = 1e-9):
     """A previous elbow direction moved onto the current circle (held swivel).
 
-    The direction is projected on the circle's plane and normalised; if it
-    is along the normal, the circle's ``x_u`` is used.
+    The direction is projected on the circle's plane and normalised; if its
+    projection is shorter than ``tolerance`` (along the normal), the circle's
+    ``x_u`` is used. Only ``circ["n"]`` and ``circ["xu"]`` are read.
     """
     nx, ny, nz = circ["n"]
     dn = mx * nx + my * ny + mz * nz
     px, py, pz = mx - dn * nx, my - dn * ny, mz - dn * nz
     pn = xp.sqrt(px * px + py * py + pz * pz)
-    ok = pn > 1e-9
-    inv = 1.0 / xp.maximum(pn, 1e-9)
+    ok = pn > tolerance
+    inv = 1.0 / xp.maximum(pn, tolerance)
     xux, xuy, xuz = circ["xu"]
     return xp.where(ok, px * inv, xux), xp.where(ok, py * inv, xuy), xp.where(ok, pz * inv, xuz)
 

@@ -46,7 +46,11 @@ import functools
 import math
 
 import numpy as np
+from scipy.ndimage import correlate1d
 from scipy.signal import savgol_coeffs
+
+#: Shortest projection [unit] of the carried reference direction on a circle's plane (else the lowest point).
+TRANSPORT_TOLERANCE = 1e-6
 
 __all__ = [
     "derivative_coefficients",
@@ -277,7 +281,10 @@ def transport_step(prev, n, lowest):
     """One step of :func:`transport_reference` (floats): ``prev`` carried onto the plane normal to ``n``.
 
     Returns ``lowest`` when there is no previous direction or it is along
-    ``n``; ``prev`` unchanged when ``n`` is not finite (a gap).
+    ``n`` (projection shorter than :data:`TRANSPORT_TOLERANCE`); ``prev`` unchanged when ``n``
+    is not finite (a gap). The arithmetic of :func:`~armik_pin.solvers.swivel.transport_kernel`
+    (which the compiled streaming step runs) in plain floats, inlined: this loop runs once per
+    sample of a recording.
     """
     nx, ny, nz = n
     if not (math.isfinite(nx) and math.isfinite(ny) and math.isfinite(nz)):
@@ -288,7 +295,10 @@ def transport_step(prev, n, lowest):
     dn = px * nx + py * ny + pz * nz
     px, py, pz = px - dn * nx, py - dn * ny, pz - dn * nz
     norm = math.sqrt(px * px + py * py + pz * pz)
-    return (px / norm, py / norm, pz / norm) if norm > 1e-6 else tuple(lowest)
+    if not norm > TRANSPORT_TOLERANCE:
+        return tuple(lowest)
+    inv = 1.0 / norm
+    return (px * inv, py * inv, pz * inv)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -297,6 +307,18 @@ def derivative_coefficients(window: int, order: int, pos: int | None = None, der
     c = savgol_coeffs(window, order, deriv=deriv, pos=pos, use="dot")
     c.setflags(write=False)
     return c
+
+
+@functools.lru_cache(maxsize=256)
+def _edge_coefficients(window: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fit weights at the first and the last ``window // 2`` positions of a window, (half, window) each (read-only)."""
+    half = window // 2
+    left = np.array([derivative_coefficients(window, order, p, deriv) for p in range(half)]).reshape(half, window)
+    right = np.array([derivative_coefficients(window, order, window - half + p, deriv) for p in range(half)])
+    right = right.reshape(half, window)
+    for m in (left, right):
+        m.setflags(write=False)
+    return left, right
 
 
 def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, dt: float,
@@ -326,13 +348,11 @@ def second_derivative(x: np.ndarray, runs: list[tuple[int, int]], window: int, d
         seg = x[a:b]
         res = np.empty_like(seg)
         cw = derivative_coefficients(w, order, None, deriv)
-        if n > 2 * half:
-            acc = np.zeros((n - 2 * half, seg.shape[1]))
-            for j in range(w):
-                acc += cw[j] * seg[j:j + n - 2 * half]
-            res[half:n - half] = acc
-        for i in list(range(min(half, n))) + list(range(max(n - half, half), n)):
-            start = min(max(i - half, 0), n - w)
-            res[i] = derivative_coefficients(w, order, i - start, deriv) @ seg[start:start + w]
+        # (w <= n): the interior by the centred fit, sum_j cw[j] seg[i - half + j] (a correlation),
+        # the ends by off-centre fits over the first and the last w samples
+        res[half:n - half] = correlate1d(seg, cw, axis=0, mode="nearest")[half:n - half]
+        left, right = _edge_coefficients(w, order, deriv)
+        res[:half] = left @ seg[:w]
+        res[n - half:] = right @ seg[n - w:]
         out[a:b] = res * inv
     return out

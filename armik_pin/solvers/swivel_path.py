@@ -32,7 +32,7 @@ __all__ = ["refine_path"]
 
 #: Half width of the polynomial fits that give the swivel's rate and acceleration: this long [s],
 #: at least :data:`HALF_MIN` and at most :data:`HALF_MAX` samples (the normal matrix's bandwidth).
-HALF_TIME = 0.1
+HALF_TIME = 0.07
 HALF_MIN = 2
 HALF_MAX = 10
 
@@ -40,6 +40,14 @@ HALF_MAX = 10
 #: estimate it starts from is within a few degrees; a larger change is a divergence, not a correction).
 MAX_STEP = 0.2
 MAX_CHANGE = 0.35
+
+#: The iterations stop when no angle moves by more than this [rad] in a step (the steps shrink
+#: about fourfold per iteration as the Student-t weights settle: what is left is below 0.02°).
+TOLERANCE = 1e-3
+
+#: The distinct entries (p <= q) of a symmetric 3 x 3 matrix, and where each of the nine comes from.
+PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+SYM = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
 
 #: Runs shorter than this many samples or seconds are left as they are.
 MIN_RUN_SAMPLES = 25
@@ -84,7 +92,8 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
         psd: Process noise density of each run [rad²/s³] (the prior).
         usable: Samples whose accelerometers may be used, (N,) bool.
         nu: Degrees of freedom of the Student-t weights.
-        iterations: Gauss-Newton steps.
+        iterations: Largest number of Gauss-Newton steps (fewer when a step moves no angle by
+            more than :data:`TOLERANCE`).
 
     Returns:
         (the trajectory [rad], the residual variance per axis at the end [m²/s⁴]).
@@ -112,69 +121,89 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
     centred = pos == half
     c_mid = np.stack([(np.arange(w) == half).astype(float), derivative_coefficients(w, 2, half, 1) / dt,
                       derivative_coefficients(w, 2, half, 2) / (dt * dt)])  # fmt: skip
-    outer = np.einsum("pk,ql->pqkl", c_mid, c_mid).reshape(9, w * w)
-    for _ in range(iterations):
+    cmat = np.stack([own.astype(float), c1, c2], axis=1)  # (N, 3, W)
+    edge = np.flatnonzero(~centred)
+    # C^T G C of the interior stencil, upper triangle, by the six distinct entries of the symmetric G
+    outer6 = np.stack([c_mid[p_, ku] * c_mid[q_, lu] + (c_mid[q_, ku] * c_mid[p_, lu] if p_ != q_ else 0.0)
+                       for p_, q_ in PAIRS])  # fmt: skip
+    bw = 2 * half
+    scatter = {}
+    for ri, (a, b) in enumerate(runs):
+        if not in_run[a]:
+            continue
+        m = b - a
+        ca = cols[a:b] - a
+        # upper banded storage ab[bw + i - j, j] = H[i, j] (i <= j): the pairs k <= l of each sample's columns
+        flat = ((bw + ca[:, ku] - ca[:, lu]) * m + ca[:, lu]).ravel()
+        # the prior's D^T D (second differences), its three upper bands
+        band = np.zeros((3, m))
+        band[2] = 6.0
+        band[2, [0, -1]] = 1.0
+        band[2, [1, -2]] = 5.0
+        band[1, 1:] = -4.0
+        band[1, [1, -1]] = -2.0
+        band[0, 2:] = 1.0
+        scatter[ri] = (flat, ca, band)
+    # The parts of the residual and its derivatives that do not depend on the path, stacked over
+    # the six axes (two sensors x three base-frame components), (6, N) each:
+    #   alpha = a0 - 2 rate nu1 - accel nu - rate² pmu,   beta = b0 - 2 rate du1 - accel pmu + rate² nu,
+    #   r = cos(psi) alpha + sin(psi) beta + g0.
+    nx, ny, nz = nc
+    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = ([] for _ in range(7))
+    for ((u, nu_, pu), (u1, nu1, pu1), (uu, nu2, pu2)), zi in zip(terms, z):
+        dz = nx * zi[0] + ny * zi[1] + nz * zi[2]
+        nzv = (ny * zi[2] - nz * zi[1], nz * zi[0] - nx * zi[2], nx * zi[1] - ny * zi[0])
+        for k in range(3):
+            pzk = dz * nc[k]
+            a0.append(zi[k] - uu[k] - pzk + pu2[k])
+            b0.append(nzv[k] - nu2[k])
+            g0.append(pzk - pu2[k] + gravity[k])
+            nu1_.append(nu1[k])
+            pmu_.append(pu[k] - u[k])
+            du1_.append(pu1[k] - u1[k])
+            nu0_.append(nu_[k])
+    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = (np.array(v) for v in (a0, b0, g0, nu1_, pmu_, du1_, nu0_))
+    for it in range(iterations):
         xs = x[cols]
         rate = np.sum(c1 * xs, axis=1)
         accel = np.sum(c2 * xs, axis=1)
         c, s = np.cos(x), np.sin(x)
-        r_rows, a_rows, b_rows, d_rows = [], [], [], []
-        for ((u, nu_, pu), (u1, nu1, pu1), (uu, nu2, pu2)), zi in zip(terms, z):
-            nx, ny, nz = nc
-            dz = nx * zi[0] + ny * zi[1] + nz * zi[2]
-            nzv = (ny * zi[2] - nz * zi[1], nz * zi[0] - nx * zi[2], nx * zi[1] - ny * zi[0])
-            for k in range(3):
-                pzk = dz * nc[k]
-                pmu = pu[k] - u[k]
-                uu_m = uu[k] + 2.0 * rate * nu1[k] + accel * nu_[k] + rate * rate * pmu
-                nu_m = nu2[k] + 2.0 * rate * (pu1[k] - u1[k]) + accel * pmu - rate * rate * nu_[k]
-                alpha = zi[k] - uu_m - pzk + pu2[k]
-                beta = nzv[k] - nu_m
-                gamma = pzk - pu2[k] + gravity[k]
-                r_rows.append(c * alpha + s * beta + gamma)
-                a_rows.append(-s * alpha + c * beta)
-                da_dr = -(2.0 * nu1[k] + 2.0 * rate * pmu)
-                db_dr = -(2.0 * (pu1[k] - u1[k]) - 2.0 * rate * nu_[k])
-                b_rows.append(c * da_dr + s * db_dr)
-                d_rows.append(-(c * nu_[k] + s * pmu))
-        r = np.column_stack(r_rows)
-        res = np.einsum("ij,ij->i", r, r)
+        r2 = rate * rate
+        alpha = a0 - (2.0 * rate) * nu1_ - accel * nu0_ - r2 * pmu_
+        beta = b0 - (2.0 * rate) * du1_ - accel * pmu_ + r2 * nu0_
+        rr = c * alpha + s * beta + g0  # (6, N)
+        da = -2.0 * (nu1_ + rate * pmu_)
+        db = -2.0 * (du1_ - rate * nu0_)
+        vecs = (c * beta - s * alpha, c * da + s * db, -(c * nu0_ + s * pmu_))  # d r / d (psi, rate, accel)
+        res = np.einsum("ij,ij->j", rr, rr)
         ok = use & np.isfinite(res)
         level = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else sigma2
-        sigma2 = max(min(sigma2, level) if _ == 0 else level, 1e-12)
+        sigma2 = max(min(sigma2, level) if it == 0 else level, 1e-12)
         wt = np.where(ok, (nu + 6.0) / (nu + np.where(ok, res, 0.0) / sigma2) / sigma2, 0.0)
-        r = np.where(ok[:, None], r, 0.0)
+        rr = np.where(ok[None, :], rr, 0.0)
         # Each sample's Jacobian row over its window is C_t^T [A; B; D] with C_t = [own; c1; c2] (3 x W)
         # and A, B, D the residual's derivatives by the angle, its rate and its acceleration (6 each):
         # the normal matrix is C^T G C and the gradient C^T g, with the 3 x 3 Gram matrix G and g of
         # (A, B, D) (weighted), so nothing of size W x 6 is formed.
-        vecs = (np.column_stack(a_rows), np.column_stack(b_rows), np.column_stack(d_rows))
         wts = np.where(ok, wt, 0.0)
-        gram = np.empty((n, 3, 3))
-        for p_ in range(3):
-            for q_ in range(p_, 3):
-                gram[:, p_, q_] = gram[:, q_, p_] = wts * np.einsum("ij,ij->i", vecs[p_], vecs[q_])
-        gvec3 = np.column_stack([wts * np.einsum("ij,ij->i", v, r) for v in vecs])
-        cmat = np.stack([own.astype(float), c1, c2], axis=1)  # (N, 3, W)
-        hess = np.einsum("tpk,tpq,tql->tkl", cmat, gram, cmat) if centred is None else None
-        if centred is not None:
-            # interior samples share one C: one (N, 9) x (9, W²) product
-            hess = (gram.reshape(n, 9) @ outer).reshape(n, w, w)
-            edge = ~centred
-            if np.any(edge):
-                hess[edge] = np.einsum("tpk,tpq,tql->tkl", cmat[edge], gram[edge], cmat[edge])
+        gram6 = np.stack([wts * np.einsum("ij,ij->j", vecs[p_], vecs[q_]) for p_, q_ in PAIRS], axis=1)
+        gvec3 = np.stack([wts * np.einsum("ij,ij->j", v, rr) for v in vecs], axis=1)
+        # the upper triangle (k <= l) of every sample's W x W block: interior samples share one C,
+        # so one (N, 6) x (6, W(W+1)/2) product; the samples near the ends of a run their own C
+        vals = gram6 @ outer6
+        if edge.size:
+            ge = gram6[edge][:, SYM].reshape(-1, 3, 3)
+            vals[edge] = np.einsum("tpk,tpq,tql->tkl", cmat[edge], ge, cmat[edge])[:, ku, lu]
         grad_t = np.einsum("tpk,tp->tk", cmat, gvec3)
         new = x.copy()
+        largest = 0.0
         for ri, (a, b) in enumerate(runs):
-            m = b - a
-            if not in_run[a]:
+            if ri not in scatter:
                 continue
+            m = b - a
             tau_p = 2.0 / 3.0 * psd[ri] * dt**3
-            bw = 2 * half
-            ca = cols[a:b] - a
-            # upper banded storage ab[bw + i - j, j] = H[i, j] (i <= j): the pairs k <= l of each sample's columns
-            flat = ((bw + ca[:, ku] - ca[:, lu]) * m + ca[:, lu]).ravel()
-            ab = np.bincount(flat, weights=hess[a:b][:, ku, lu].ravel(), minlength=(bw + 1) * m).reshape(bw + 1, m)
+            flat, ca, prior_band = scatter[ri]
+            ab = np.bincount(flat, weights=vals[a:b].ravel(), minlength=(bw + 1) * m).reshape(bw + 1, m)
             gvec = np.bincount(ca.ravel(), weights=grad_t[a:b].ravel(), minlength=m)
             # prior: second differences
             xr = x[a:b]
@@ -184,19 +213,16 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
             gp[1:-1] -= 2.0 * d2
             gp[2:] += d2
             gvec += gp / tau_p
-            diag = np.full(m, 6.0)
-            diag[[0, -1]] = 1.0
-            diag[[1, -2]] = 5.0
-            off1 = np.full(m - 1, -4.0)
-            off1[[0, -1]] = -2.0
-            ab[bw] += diag / tau_p + 1e-9
-            ab[bw - 1, 1:] += off1 / tau_p
-            ab[bw - 2, 2:] += 1.0 / tau_p
+            ab[bw - 2:] += prior_band / tau_p
+            ab[bw] += 1e-9
             try:
                 step = cho_solve_banded((cholesky_banded(ab), False), -gvec)
             except np.linalg.LinAlgError:
                 continue
             new[a:b] = xr + np.clip(step, -MAX_STEP, MAX_STEP)
+            largest = max(largest, float(np.max(np.abs(step))))
         x = np.clip(new, x0 - MAX_CHANGE, x0 + MAX_CHANGE)
+        if largest < TOLERANCE:
+            break
     out = np.where(np.isfinite(psi), x, np.nan)
     return out, sigma2
