@@ -183,7 +183,7 @@ class RobustOptions:
             ``True`` to require it, ``False`` for the numpy kernels (the same numbers to rounding).
     """
 
-    def __init__(self, bins: int = 72, block: float = 0.04, passes: int = 3,
+    def __init__(self, bins: int = 72, block: float = 0.08, passes: int = 3,
                  accel_noise: AccelerometerNoise | str | None = None,
                  pose_noise: PoseNoise | str | None = None, swivel_motion: bool = True,
                  jit: bool | None = None) -> None:
@@ -559,7 +559,7 @@ def _directions(tr: _Track, psi: np.ndarray) -> np.ndarray:
 
 
 def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, bins: int = 72,
-             block: float = 0.04, passes: int = 3, accel_noise=None, pose_noise=None,
+             block: float = 0.08, passes: int = 3, accel_noise=None, pose_noise=None,
              swivel_motion: bool = True, jit: bool | None = None) -> Estimate:
     """Joint angles with the swivel tracked over the whole circle (method ``robust``, the default).
 
@@ -910,7 +910,7 @@ def limit_prior_from_angles(q: np.ndarray, lower, upper, k: int) -> np.ndarray:
 
 
 def _limit_prior(arm, tr: _Track, starts: np.ndarray, per: int, k: int, jit: bool | None) -> np.ndarray:
-    """Limit log-prior of every grid angle at every block (evaluated every ~40 ms, nearest in time), (blocks, k)."""
+    """Limit log-prior of every grid angle at every block (evaluated every LIMIT_PERIOD, nearest in time), (blocks, k)."""
     every = max(1, int(round(LIMIT_PERIOD / (per * tr.dt))))
     sub = starts[::every]
     idx = sub[tr.valid[sub]]

@@ -127,7 +127,7 @@ class RobustEstimator:
         noise_std: Current residual level per accelerometer axis [m/s²].
     """
 
-    def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.04,
+    def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.08,
                  accel_noise=None, pose_noise=None, jit: bool | None = None) -> None:
         if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
             raise InputError(f"rate must be a positive number [Hz], got {rate!r}")
