@@ -39,29 +39,36 @@ def main(argv=None) -> int:
     arm = ap.ArmModel.default()
     sessions = SESSIONS[:2] if args.quick else SESSIONS
     repeats = 2 if args.quick else args.repeats
-    fk = fk_us(arm)
-    print(f"one framesForwardKinematics call: {fk:.2f} µs (median)")
-    print(f"{'session':<26}{'samples':>8}{'offline µs/sample':>19}{'x FK':>8}{'stream µs/step':>16}{'x FK':>8}")
-    off_all, st_all = [], []
+    print("FK: one framesForwardKinematics call, measured just before each session (the ratios use it);")
+    print("offline: median over repeats of the whole estimate per sample, wall and CPU (process) time;")
+    print("stream: median step (wall). Compilation and caches are warmed up before the timing.")
+    print(f"{'session':<24}{'samples':>8}{'FK µs':>7}{'offline µs':>12}{'x FK':>7}{'CPU µs':>8}{'stream µs':>11}{'x FK':>7}")
+    off_all, st_all, cpu_all, fk_all = [], [], [], []
     for task, rate in sessions:
         duration = 3.0 if rate >= 1000 else None
         rec = ap.simulate_session(arm, task=task, seed=0, rate=rate, duration=duration)
-        ap.estimate(arm, rec)  # warm-up (caches, imports)
-        per = []
+        ap.estimate(arm, rec)  # warm-up (caches, imports, the compiled kernels)
+        fk = fk_us(arm, n=5000)
+        per, cpu = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ap.estimate(arm, rec)
             per.append((time.perf_counter() - t0) / len(rec) * 1e6)
-        off = float(np.median(per))
+            cpu.append((time.process_time() - c0) / len(rec) * 1e6)
+        off, off_cpu = float(np.median(per)), float(np.median(cpu))
         est = ap.RobustEstimator(arm, rate=rate)
         poses = list(zip(rec.hand_position, rec.hand_quaternion))
         step = median_us(lambda i: est.step(poses[i], rec.acc_a[i], rec.acc_b[i]), len(rec))
         off_all.append(off)
+        cpu_all.append(off_cpu)
         st_all.append(step)
+        fk_all.append(fk)
         name = f"{task} {rate:g} Hz"
-        print(f"{name:<26}{len(rec):>8}{off:>19.1f}{off / fk:>8.1f}{step:>16.1f}{step / fk:>8.1f}")
-    off_m, st_m = float(np.median(off_all)), float(np.median(st_all))
-    print(f"{'median':<26}{'':>8}{off_m:>19.1f}{off_m / fk:>8.1f}{st_m:>16.1f}{st_m / fk:>8.1f}")
+        print(f"{name:<24}{len(rec):>8}{fk:>7.2f}{off:>12.1f}{off / fk:>7.1f}{off_cpu:>8.1f}{step:>11.1f}{step / fk:>7.1f}")
+    off_m, st_m, cpu_m, fk_m = (float(np.median(v)) for v in (off_all, st_all, cpu_all, fk_all))
+    ratio_off = float(np.median(np.array(off_all) / np.array(fk_all)))
+    ratio_st = float(np.median(np.array(st_all) / np.array(fk_all)))
+    print(f"{'median':<24}{'':>8}{fk_m:>7.2f}{off_m:>12.1f}{ratio_off:>7.1f}{cpu_m:>8.1f}{st_m:>11.1f}{ratio_st:>7.1f}")
     print(f"target offline <= 50 µs/sample: {'met' if off_m <= 50 else 'NOT met'}; "
           f"streaming <= 100 µs median: {'met' if st_m <= 100 else 'NOT met'}")  # fmt: skip
     return 0
