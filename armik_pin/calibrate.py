@@ -29,12 +29,25 @@ Parameters (groups of ``free``):
 * ``sensors`` (4): each accelerometer's shift along the upper arm [m] and
   rotation about it [rad].
 
+Directions no session can identify (:data:`STRUCTURAL`) are kept at their
+nominal values and reported with the reason and what would fix them: a turn
+of the device base about the vertical through the shoulder centre (gravity
+is unchanged by a rotation about the vertical, so the readings are the same
+and the hand poses are reached by the shoulder turned as much), the grasp's
+rotation about the wrist centre (the spherical wrist absorbs it; the
+accelerometers are on the upper arm) and the shoulder centre moved together
+with the device base (the whole scene translates). The fit's steps are
+confined to the complement of those directions, so the normal equations
+stay regular. The sensor errors carry the accelerometer noise model's prior
+(per-run bias, misalignment and scale standard deviations), which damps the
+directions a session excites little.
+
 After convergence the marginal covariance of θ (Schur complement of the
-trajectory block, scaled by the residual variance) gives each parameter's
-standard deviation and the correlations; eigen-directions of the scaled
-information matrix with almost no information are reported as not
-identifiable, with the motion that would identify them, and raise
-:class:`CalibrationError` naming the parameters.
+trajectory block, scaled by the residual variance, plus the prior) gives
+each parameter's standard deviation and the correlations; eigen-directions
+of the scaled information matrix of the data with almost no information are
+reported as not identifiable, with the motion that would identify them, and
+raise :class:`CalibrationError` naming the parameters.
 
 Lengths in metres, angles in radians (printed in mm and degrees).
 """
@@ -42,6 +55,7 @@ Lengths in metres, angles in radians (printed in mm and degrees).
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,9 +107,33 @@ MOTION_HINTS = {
     "sensor_errors": "hold the upper arm still in several orientations (hanging, forward, sideways, up) with "
     "the forearm in different planes",
 }
+#: Directions of the parameters that no session identifies: (reason, what fixes it).
+STRUCTURAL = {
+    "base_heading": (
+        "a turn of the device base about the vertical through the shoulder centre changes no reading: the arm "
+        "turns with it (the shoulder re-solves the same hand poses) and gravity is unchanged by a rotation about "
+        "the vertical, so the upper-arm accelerometers read the same",
+        "a measured heading of the device base relative to the thorax (e.g. a thorax marker cluster or IMU, or "
+        "the base aligned with the trunk by measurement)",
+    ),
+    "grasp_rotation": (
+        "a rotation of the grasp about the wrist centre changes no reading: the spherical wrist absorbs it (only "
+        "the pronation and wrist angles change) and the accelerometers are on the upper arm",
+        "a reference of the hand's orientation on the forearm (a static trial with the wrist in a measured "
+        "posture, or a sensor on the hand)",
+    ),
+    "shoulder_and_base": (
+        "moving the shoulder centre and the device base together translates the whole scene and changes no reading",
+        "a measured position of one of them (free the shoulder or the base translation, not both)",
+    ),
+}
 #: Largest ratio between the smallest and largest scaled eigenvalue before a
 #: direction counts as not identifiable.
 IDENTIFIABILITY_RATIO = 1e-8
+#: Decrease of the cost (half the chi-square of the normalised residuals)
+#: below which the fit has converged: the last step moved the estimate by
+#: less than sqrt(2 * 1e-3) = 0.045 standard deviations along any direction.
+CONVERGED_DECREASE = 1e-3
 #: Correlations printed above this magnitude.
 CORRELATION_THRESHOLD = 0.9
 
@@ -113,6 +151,10 @@ class CalibrationResult:
         correlation: Correlation matrix of the corrections.
         unidentifiable: ``(parameter names, motion hint)`` of each direction
             the session cannot identify.
+        structural: ``(parameter names, reason, what fixes it)`` of each
+            direction no session identifies (:data:`STRUCTURAL`), kept at
+            its nominal value; a parameter that lies wholly in one has a
+            zero correction and an infinite ``std``.
         arm: The calibrated arm model.
         device: The calibrated device (``None`` without one).
         q: The joint trajectory of the fit [rad], shape (N, 7).
@@ -122,9 +164,10 @@ class CalibrationResult:
         rms: RMS of the normalised residuals, by block (``pose``, ``acc``).
         timing: Wall-clock [s] (``build``, ``solve``, ``covariance``, ``total``).
         changes: Set-up values after calibration, by key (for the writer).
-        information: Eigenvalues of the information matrix of the
-            corrections scaled to 1 mm / 0.1 deg (ascending), and
-        directions: its eigenvectors (columns), in the order of ``names``.
+        information: Eigenvalues of the data's information matrix of the
+            corrections scaled to 1 mm / 0.1 deg (ascending; in the
+            complement of the :attr:`structural` directions), and
+        directions: its eigenvectors (columns) as scaled corrections of ``names``.
     """
 
     names: list[str]
@@ -133,6 +176,7 @@ class CalibrationResult:
     std: np.ndarray
     correlation: np.ndarray
     unidentifiable: list[tuple[list[str], str]]
+    structural: list[tuple[list[str], str, str]]
     arm: ArmModel
     device: object
     q: np.ndarray
@@ -162,8 +206,11 @@ class CalibrationResult:
         shown = {"m": (1e3, "mm"), "rad": (180.0 / math.pi, "deg"), "m/s2": (1.0, "m/s2"), "1": (100.0, "%")}
         for name, unit, c, s in zip(self.names, self.units, self.correction, self.std):
             k, u = shown[unit]
-            lines.append(f"{name:<18}{c * k:>14.4f}{s * k:>12.4f}  {u}")
+            sd = f"{s * k:>12.4f}" if math.isfinite(s) else f"{'nominal':>12}"
+            lines.append(f"{name:<18}{c * k:>14.4f}{sd}  {u}")
         corr = self.correlations()
+        for names, reason, fix in self.structural:
+            lines.append(f"kept at nominal (no session identifies it): {names}: {reason}; fixed by {fix}")
         lines.append("correlations above 0.9: " + (", ".join(f"{a}~{b} {c:+.3f}" for a, b, c in corr) if corr else "none"))
         if self.unidentifiable:
             for names, hint in self.unidentifiable:
@@ -269,8 +316,8 @@ def _fk_builder(arm: ArmModel, geom: _Geometry):
 def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float, sig_a: float, free_idx):
     """CasADi functions of one sample: residuals (12) and their Jacobians.
 
-    ``R(qm, q0, qp, θ, meas, fixed) -> r`` and ``J(...) -> (r, dr/dqm,
-    dr/dq0, dr/dqp, dr/dθ_free)``; ``meas`` holds the tool pose M (rotation
+    ``R(qm, q0, qp, θ, meas, fixed) -> r`` and ``J(...) -> [r, dr/dqm,
+    dr/dq0, dr/dqp, dr/dθ_free]`` (one 12 × (22 + n_free) matrix); ``meas`` holds the tool pose M (rotation
     column-major, translation), both sensors' readings, the two time steps
     and the pose/accelerometer weights; ``fixed`` the given base and grasp,
     the shoulder centre (base rotations turn about it) and the wrist centre
@@ -314,29 +361,28 @@ def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float
     r = ca.vertcat(*res)
     args = [qm, q0, qp, th, meas, fixed]
     th_free = ca.vertcat(*[th[int(i)] for i in free_idx]) if len(free_idx) else ca.SX(0, 1)
-    res_fun = ca.Function("calib_r", args, [r])
+    res_fun = ca.Function("calib_r", args, [ca.densify(r)])
     jac_fun = ca.Function(
-        "calib_j", args, [r, ca.jacobian(r, qm), ca.jacobian(r, q0), ca.jacobian(r, qp), ca.jacobian(r, th_free)]
+        # Dense: the buffers of the mapped function hold every entry (zeros included).
+        "calib_j", args, [ca.densify(ca.horzcat(r, ca.jacobian(r, qm), ca.jacobian(r, q0), ca.jacobian(r, qp),
+                                                ca.jacobian(r, th_free)))],  # fmt: skip
     )
     return res_fun, jac_fun
 
 
 # ------------------------------------------------------------------ solve
 def default_free(arm: ArmModel, device) -> tuple[str, ...]:
-    """The identifiable parameters calibrated by default.
+    """The parameters calibrated by default.
 
-    With a device: the base translation, its two rotations about the base
-    axes farthest from the vertical (the turn about the vertical through the
-    shoulder is invisible to accelerometers), the wrist centre in the tool
-    frame (``grasp_x..z``; the grasp's rotation about the wrist centre only
-    changes wrist angles) and both lengths. Without a device: the lengths.
+    With a device: the whole base and grasp (their directions no session
+    identifies, :data:`STRUCTURAL`, are kept at their nominal values and
+    reported), both lengths and the sensor errors. Without a device: the
+    lengths and the sensor errors.
     """
+    errors = tuple(n for n, _ in PARAMETERS["sensor_errors"])
     if device is None:
-        return ("upper_arm_length", "forearm_length", *(n for n, _ in PARAMETERS["sensor_errors"]))
-    tilt = np.abs(np.asarray(arm.up, dtype=float))
-    keep = [("base_rx", "base_ry", "base_rz")[i] for i in np.argsort(tilt)[:2]]
-    return ("base_x", "base_y", "base_z", *sorted(keep), "grasp_x", "grasp_y", "grasp_z", "upper_arm_length",
-            "forearm_length", *(n for n, _ in PARAMETERS["sensor_errors"]))  # fmt: skip
+        return ("upper_arm_length", "forearm_length", *errors)
+    return (*(n for g in ("base", "grasp") for n, _ in PARAMETERS[g]), "upper_arm_length", "forearm_length", *errors)
 
 
 def _as_free(free) -> tuple[str, ...]:
@@ -355,6 +401,70 @@ def _as_free(free) -> tuple[str, ...]:
     return tuple(sorted(out, key=_NAMES.index))
 
 
+def structural_constraints(names_free, up: npt.ArrayLike) -> tuple[np.ndarray, list[tuple[list[str], str, str]]]:
+    """The linear constraints that keep the directions no session identifies at their nominal values.
+
+    * Base heading: the twist about ``up`` of the base rotation correction
+      ``exp(θ_r)`` (the calibration's rotation vector ``base_rx..rz`` about
+      the shoulder centre, base frame) is zero exactly when ``up · θ_r = 0``
+      (swing-twist decomposition: the twist quaternion is the projection of
+      the rotation's axis on ``up``). A turn about the vertical through the
+      shoulder multiplies the rotation by a twist, so the constraint fixes
+      that direction and nothing else. Applied when ``up`` lies in the span
+      of the free base rotation axes.
+    * Grasp rotation about the wrist centre: ``grasp_rx..rz`` = 0.
+    * Shoulder and base translation along the same axis: the shoulder's
+      component is kept (``shoulder_c`` = 0).
+
+    Args:
+        names_free: Free parameter names.
+        up: Unit vector against gravity in the arm's base frame.
+
+    Returns:
+        ``(C, notes)``: constraint rows ``C θ_free = 0`` (one per row) and
+        ``(parameter names, reason, what fixes it)`` per direction.
+    """
+    idx = {n: i for i, n in enumerate(names_free)}
+    nt = len(names_free)
+    rows: list[np.ndarray] = []
+    notes: list[tuple[list[str], str, str]] = []
+    u = np.asarray(up, dtype=float)
+    axes = ("base_rx", "base_ry", "base_rz")
+    free_axes = [k for k in range(3) if axes[k] in idx]
+    if free_axes and float(np.linalg.norm(u[free_axes])) > 1.0 - 1e-9:
+        row = np.zeros(nt)
+        for k in free_axes:
+            row[idx[axes[k]]] = u[k]
+        rows.append(row)
+        notes.append(([axes[k] for k in free_axes if abs(u[k]) > 1e-9], *STRUCTURAL["base_heading"]))
+    grasp = [n for n in ("grasp_rx", "grasp_ry", "grasp_rz") if n in idx]
+    for n in grasp:
+        row = np.zeros(nt)
+        row[idx[n]] = 1.0
+        rows.append(row)
+    if grasp:
+        notes.append((grasp, *STRUCTURAL["grasp_rotation"]))
+    both = [c for c in "xyz" if f"shoulder_{c}" in idx and f"base_{c}" in idx]
+    for c in both:
+        row = np.zeros(nt)
+        row[idx[f"shoulder_{c}"]] = 1.0
+        rows.append(row)
+    if both:
+        notes.append(([f"shoulder_{c}" for c in both], *STRUCTURAL["shoulder_and_base"]))
+    return (np.array(rows) if rows else np.zeros((0, nt))), notes
+
+
+def _prior_std(name: str, noise: AccelerometerNoise) -> float:
+    """Prior standard deviation of a sensor error from the noise model (0: no prior)."""
+    if "_bias_" in name:
+        return float(noise.bias_std)
+    if "_misalign_" in name:
+        return float(noise.misalignment_std)
+    if "_scale_" in name:
+        return float(noise.scale_error_std)
+    return 0.0
+
+
 def calibrate(
     arm_or_setup,
     recording: Recording | str | Path,
@@ -363,7 +473,7 @@ def calibrate(
     accel_noise: AccelerometerNoise = ADXL202,
     pose_noise: PoseNoise = ROBOT_ENCODERS,
     max_iterations: int = 40,
-    init_method: str = "kalman",
+    init_method: str = "robust",
     jit: bool | None = None,
 ) -> CalibrationResult:
     """Calibrate the set-up from one session (see the module docstring).
@@ -381,7 +491,10 @@ def calibrate(
         accel_noise: Accelerometer noise model (weights of the accelerometer residuals).
         pose_noise: Hand-pose noise model (weights of the pose residuals).
         max_iterations: Levenberg-Marquardt iterations.
-        init_method: Estimator of the starting joint trajectory.
+        init_method: Estimator of the starting joint trajectory (the
+            default method ``robust``: it follows the elbow branch the
+            accelerometers support; a start on the mirror elbow or far off
+            is a local minimum of the fit).
         jit: Compile the residual functions with the C compiler (``None``:
             when one is on the ``PATH``; see :mod:`armik_pin.solvers.jit`).
 
@@ -394,9 +507,16 @@ def calibrate(
             that would identify them).
         InputError: An unknown group, or base/grasp without a device.
     """
-    import casadi as ca
-    import scipy.sparse as sp
-    
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: the dense products here are small, and spinning BLAS
+    # threads cost more than they give on a shared machine.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, max_iterations, init_method, jit)
+
+
+def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, max_iterations, init_method, jit):
+    """:func:`calibrate` (BLAS threads limited by the caller)."""
     t_start = time.perf_counter()
     setup = None
     if isinstance(arm_or_setup, (str, Path)):
@@ -449,9 +569,14 @@ def calibrate(
     missing = rec.missing | ~np.all(np.isfinite(m_pos), axis=1)
     m_pos = np.where(missing[:, None], 0.0, m_pos)
     m_rot = np.where(missing[:, None, None], np.eye(3), m_rot)
-    # Initial trajectory: the Kalman filter with the given set-up (it follows
-    # the elbow branch the accelerometers' dynamics support; the closed form
-    # alone can start on the mirror elbow, a local minimum of the fit).
+    # Directions no session identifies: kept at their nominal values.
+    constraints, structural = structural_constraints(names_free, arm.up)
+    pinned = [names_free[int(np.flatnonzero(row)[0])] for row in constraints if np.count_nonzero(row) == 1]
+    if len(pinned) == len(names_free):
+        why = "; ".join(f"{names}: {reason}; fixed by {fix}" for names, reason, fix in structural)
+        raise CalibrationError(f"parameters {list(names_free)} are not identifiable by any session ({why})",
+                               list(names_free))  # fmt: skip
+    # Initial trajectory: an estimate with the given set-up.
     import warnings
 
     from .estimate import estimate as run_estimate
@@ -483,58 +608,96 @@ def calibrate(
     w_acc = np.zeros(n)
     w_acc[1:-1] = (~missing[1:-1] & ~missing[:-2] & ~missing[2:]).astype(float)
     meas = np.column_stack([m_rot.transpose(0, 2, 1).reshape(n, 9), m_pos, rec.acc_a, rec.acc_b, h1, h2, w_pose, w_acc])
-    meas = np.where(np.isfinite(meas), meas, 0.0).T.copy()
+    # (n, 22) C-ordered: the column-major 22 × n input of the mapped functions.
+    meas = np.ascontiguousarray(np.where(np.isfinite(meas), meas, 0.0))
     wrist_t = grasp0.act(arm.wrist_in_hand)
     # casadi reshape is column-major: R.T flattened row-major is R column-major.
     fixed = np.concatenate([base0.rotation.T.reshape(-1), base0.translation, grasp0.rotation.T.reshape(-1),
                             grasp0.translation, arm.shoulder_position, wrist_t])  # fmt: skip
-    fixed_n = np.tile(fixed[:, None], (1, n))
-    threads = 2
-    res_map = res_fun.map(n, "thread", threads)
-    jac_map = jac_fun.map(n, "thread", threads)
+    # Mapped over the samples (θ and the fixed set-up broadcast), evaluated
+    # into numpy buffers (no DM conversions).
+    opts = {"max_num_threads": 2}
+    res_map = res_fun.map("calib_r_map", "thread", n, [3, 5], [], opts)
+    jac_map = jac_fun.map("calib_j_map", "thread", n, [3, 5], [], opts)
     theta = np.zeros(N_THETA)
+    # Steps of the free parameters: θ_free += basis · z, with ``basis`` the
+    # scaled complement of the structural directions (constraints · θ_free = 0).
+    scale = np.array([_SCALE[_UNITS[i]] for i in free_idx])
+    if len(constraints):
+        from scipy.linalg import null_space
+
+        basis = np.diag(scale) @ null_space(constraints * scale)
+    else:
+        basis = np.diag(scale)
+    nz = basis.shape[1]
+    # Prior of the sensor errors: the noise model's per-run standard deviations.
+    prior_std = np.array([_prior_std(_NAMES[i], accel_noise) for i in free_idx])
+    w_prior = np.where(prior_std > 0.0, 1.0 / np.where(prior_std > 0.0, prior_std, 1.0) ** 2, 0.0)
+    prior_h = basis.T @ (w_prior[:, None] * basis)
+
+    def th_free(th):
+        return th[free_idx]
+
+    def prior_cost(th):
+        return 0.5 * float(np.sum(w_prior * th_free(th) ** 2))
+
     t_build = time.perf_counter()
     nq = 7 * n
     band = 20  # q_k couples with q_{k±2} through the central differences
-    rows = np.arange(12 * n).reshape(n, 12)
-    q_rows = np.repeat(rows.reshape(-1), 7)
-    col_base = (7 * np.arange(n))[:, None, None] + np.arange(7)[None, None, :] + np.zeros((1, 12, 1), int)
+    n_cols = 22 + nt
 
-    def args(q, th):
-        qm = np.vstack([q[:1], q[:-1]])
-        qp = np.vstack([q[1:], q[-1:]])
-        return qm.T, q.T, qp.T, np.tile(th[:, None], (1, n)), meas, fixed_n
+    def evaluate(fmap, q, th, width):
+        """``fmap`` at every sample: (n, width, 12) array (column-major 12 × n·width)."""
+        keep = [np.ascontiguousarray(np.vstack([q[:1], q[:-1]])), np.ascontiguousarray(q),
+                np.ascontiguousarray(np.vstack([q[1:], q[-1:]])), np.ascontiguousarray(th, dtype=float), meas, fixed]  # fmt: skip
+        out = np.empty((n, width, 12))
+        buf, run = fmap.buffer()
+        for i, a in enumerate(keep):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(out))
+        run()
+        return out
 
     def residual(q, th):
-        return np.asarray(res_map(*args(q, th))).T.reshape(-1)
+        return evaluate(res_map, q, th, 1)[:, 0, :].reshape(-1)
 
     def linearise(q, th):
-        out = jac_map(*args(q, th))
-        r = np.asarray(out[0]).T.reshape(-1)
-        data, cols = [], []
-        for b, shift in ((1, -1), (2, 0), (3, 1)):
-            jb = np.asarray(out[b]).reshape(12, n, 7).transpose(1, 0, 2)
-            cols.append((col_base + 7 * shift).clip(0, nq - 1) if shift else col_base)
-            data.append(jb)
-        # Boundary samples: their qm/qp blocks have zero weight; keep them in range.
-        cols[0][0] = col_base[0]
-        cols[2][-1] = col_base[-1]
-        jq = sp.csr_matrix(
-            (np.concatenate([d.reshape(-1) for d in data]), (np.tile(q_rows, 3), np.concatenate([c.reshape(-1) for c in cols]))),
-            shape=(12 * n, nq),
-        )
-        jt = np.asarray(out[4]).reshape(12, n, nt).transpose(1, 0, 2).reshape(12 * n, nt) if nt else np.zeros((12 * n, 0))
+        """Residuals (12 n), the per-sample blocks dr_k/d(q_{k-1}, q_k, q_{k+1}) (n, 12, 21) and dr/dz (n, 12, nz)."""
+        out = evaluate(jac_map, q, th, n_cols)
+        r = out[:, 0, :].reshape(-1)
+        jq = np.ascontiguousarray(out[:, 1:22, :].transpose(0, 2, 1))
+        jt = out[:, 22:, :].transpose(0, 2, 1) @ basis if nt else np.zeros((n, 12, 0))
         return r, jq, jt
 
+    def apply_jq(jq, dq):
+        """Sum over the blocks of dr_k/dq · dq, (n, 12)."""
+        pad = np.vstack([np.zeros((1, 7)), dq.reshape(n, 7), np.zeros((1, 7))])
+        stacked = np.concatenate([pad[:-2], pad[1:-1], pad[2:]], axis=1)
+        return np.einsum("kri,ki->kr", jq, stacked)
+
+    def scatter(blocks):
+        """(n, 21, m) per-sample rows of (q_{k-1}, q_k, q_{k+1}) summed into (7 n, m); the
+        boundary samples' outer blocks have zero weight and are dropped."""
+        pad = np.zeros((n + 2, 7, blocks.shape[2]))
+        pad[:-2] += blocks[:, 0:7]
+        pad[1:-1] += blocks[:, 7:14]
+        pad[2:] += blocks[:, 14:21]
+        return pad[1:-1].reshape(nq, -1)
+
     def normal(r, jq, jt):
-        aqq = (jq.T @ jq).tocsr()
-        ab = np.zeros((band + 1, nq))
-        for o in range(band + 1):
-            d = aqq.diagonal(-o)
-            ab[o, : nq - o] = d
-        aqt = np.asarray(jq.T @ jt)
-        att = jt.T @ jt
-        return ab, aqt, att, jq.T @ r, jt.T @ r
+        jqt = jq.transpose(0, 2, 1)
+        blocks = jqt @ jq  # (n, 21, 21)
+        ab = np.zeros((band + 1, nq + 14))  # lower band storage, padded by one block each side
+        for i in range(21):
+            for j in range(i + 1):
+                ab[i - j, j : j + 7 * n : 7] += blocks[:, i, j]
+        ab = ab[:, 7 : 7 + nq]
+        rr = r.reshape(n, 12, 1)
+        gq = scatter(jqt @ rr)[:, 0]
+        aqt = scatter(jqt @ jt)
+        jt2 = jt.reshape(12 * n, nz)
+        att = jt2.T @ jt2 + prior_h
+        return ab, aqt, att, gq, jt2.T @ r + basis.T @ (w_prior * th_free(theta))
 
     def solve(ab, aqt, att, gq, gt, lam):
         from scipy.linalg import cho_solve_banded, cholesky_banded
@@ -545,7 +708,7 @@ def calibrate(
         rhs = np.column_stack([gq, aqt])
         x = cho_solve_banded((chol, True), rhs)
         xg, xt = x[:, 0], x[:, 1:]
-        if nt:
+        if nz:
             s_mat = att + np.diag(lam * np.maximum(np.diag(att), 1e-9)) - aqt.T @ xt
             dt = np.linalg.solve(s_mat, -gt + aqt.T @ xg)
         else:
@@ -556,23 +719,30 @@ def calibrate(
     r, jq, jt = linearise(q, theta)
     if not np.all(np.isfinite(r)):
         raise CalibrationError("the residuals are not finite at the start; check the recording and the set-up")
-    cost = 0.5 * float(r @ r)
+    cost = 0.5 * float(r @ r) + prior_cost(theta)
     lam = 1e-3
     converged = False
     it = 0
-    scale = np.array([_SCALE[_UNITS[i]] for i in free_idx])
+    debug = bool(os.environ.get("ARMIK_CALIBRATE_DEBUG"))
     for it in range(1, max_iterations + 1):
         ab, aqt, att, gq, gt = normal(r, jq, jt)
         accepted = False
         for _ in range(10):
-            dq, dt = solve(ab, aqt, att, gq, gt, lam)
+            dq, dz = solve(ab, aqt, att, gq, gt, lam)
+            dt = basis @ dz
             q_new = q + dq.reshape(n, 7)
             th_new = theta.copy()
             th_new[free_idx] += dt
             r_new = residual(q_new, th_new)
-            c_new = 0.5 * float(r_new @ r_new) if np.all(np.isfinite(r_new)) else math.inf
+            c_new = 0.5 * float(r_new @ r_new) + prior_cost(th_new) if np.all(np.isfinite(r_new)) else math.inf
+            if debug:
+                jd = (apply_jq(jq, dq) + jt @ dz).reshape(-1)
+                pred = -(gq @ dq + gt @ dz) - 0.5 * float(jd @ jd) - 0.5 * float(dz @ prior_h @ dz)
+                print(f"iteration {it}: cost {cost:.6g}, lambda {lam:.0e}, predicted decrease {pred:.4g}, "
+                      f"actual {cost - c_new:.4g}", flush=True)  # fmt: skip
             if c_new < cost:
                 rel = (cost - c_new) / max(cost, 1e-300)
+                decrease = cost - c_new if lam <= 1e-4 else math.inf  # a damped step says little
                 q, theta, cost = q_new, th_new, c_new
                 lam = max(lam / 10.0, 1e-9)
                 accepted = True
@@ -583,35 +753,43 @@ def calibrate(
             break
         r, jq, jt = linearise(q, theta)
         step_size = float((np.abs(dt) / scale).max()) if nt else 0.0
-        if rel < 1e-9 or (step_size < 1e-3 and rel < 1e-6) or step_size < 1e-5 or cost < 1e-12 * n:
+        # A decrease of the cost (half the chi-square) below CONVERGED_DECREASE moves no
+        # parameter by more than a few hundredths of its standard deviation.
+        if (rel < 1e-9 or decrease < CONVERGED_DECREASE or (step_size < 1e-3 and rel < 1e-6) or step_size < 1e-5
+                or cost < 1e-12 * n):  # fmt: skip
             converged = True
             break
     t_solve = time.perf_counter()
     # Marginal covariance of θ: Schur complement of the trajectory block,
-    # scaled by the residual variance per degree of freedom.
+    # scaled by the residual variance per degree of freedom, in the
+    # coordinates z of the identifiable complement.
     n_res = int(np.count_nonzero(w_pose)) * 6 + int(np.count_nonzero(w_acc)) * 6
-    s2 = 2.0 * cost / max(1, n_res - nq - nt)
+    s2 = max(2.0 * (cost - prior_cost(theta)) / max(1, n_res - nq - nz), 1e-300)
     ab, aqt, att, gq, gt = normal(r, jq, jt)
     from scipy.linalg import cho_solve_banded, cholesky_banded
 
     abl = ab.copy()
     abl[0] += 1e-12
-    xt = cho_solve_banded((cholesky_banded(abl, lower=True), True), aqt) if nt else np.zeros((nq, 0))
-    schur = att - aqt.T @ xt
-    info_scaled = schur * np.outer(scale, scale)
-    w, v = np.linalg.eigh(0.5 * (info_scaled + info_scaled.T))
+    xt = cho_solve_banded((cholesky_banded(abl, lower=True), True), aqt) if nz else np.zeros((nq, 0))
+    schur = att - prior_h - aqt.T @ xt  # the data's information
+    # z is already scaled (1 mm, 0.1 deg, ...): its eigen-directions compare parameters of every kind.
+    w, v = np.linalg.eigh(0.5 * (schur + schur.T)) if nz else (np.zeros(0), np.zeros((0, 0)))
     unident = []
-    top = max(float(w.max()), 1e-300) if nt else 1.0
+    top = max(float(w.max()), 1e-300) if nz else 1.0
+    to_scaled = basis / scale[:, None]
     for k in np.flatnonzero(w < IDENTIFIABILITY_RATIO * top):
-        vec = v[:, k]
+        vec = to_scaled @ v[:, k]
         involved = np.flatnonzero(np.abs(vec) > 0.3)
         names = [_NAMES[free_idx[i]] for i in involved]
         gs = sorted({_GROUP_OF[free_idx[i]] for i in involved}, key=GROUPS.index)
         unident.append((names, "; ".join(MOTION_HINTS[g] for g in gs)))
-    cov = np.linalg.pinv(schur) * s2
+    cov_z = np.linalg.pinv(schur / s2 + prior_h) if nz else np.zeros((0, 0))
+    cov = basis @ cov_z @ basis.T
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.nan_to_num(cov / np.outer(std, std))
+    for name in pinned:
+        std[names_free.index(name)] = math.inf
     t_cov = time.perf_counter()
     result = CalibrationResult(
         names=list(names_free),
@@ -620,6 +798,7 @@ def calibrate(
         std=std,
         correlation=corr,
         unidentifiable=unident,
+        structural=structural,
         arm=arm,
         device=device,
         q=q,
@@ -628,7 +807,7 @@ def calibrate(
         cost=cost,
         rms=_block_rms(r, n, w_pose, w_acc),
         information=w,
-        directions=v,
+        directions=to_scaled @ v if nz else np.zeros((nt, 0)),
         timing={"build": t_build - t_start, "solve": t_solve - t_build, "covariance": t_cov - t_solve,
                 "total": t_cov - t_start, "samples": float(n)},  # fmt: skip
     )
