@@ -55,7 +55,6 @@ Lengths in metres, angles in radians (printed in mm and degrees).
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,11 +94,8 @@ _ERR0 = _NAMES.index("acc_a_bias_x")
 _SCALE = {"m": 1e-3, "rad": math.radians(0.1), "m/s2": 0.01, "1": 1e-3}
 #: Motion that identifies each group (printed for non-identifiable parameters).
 MOTION_HINTS = {
-    "base": "raise and lower the arm in several directions and rotate the hand (varied upper-arm tilts); "
-    "a turn of the device base about the vertical through the shoulder is invisible to accelerometers, so "
-    "free the shoulder or the base, not both",
-    "grasp": "rotate the hand about all three axes (pronation, wrist flexion and deviation) while moving the elbow; "
-    "a rotation of the grasp about the wrist centre only changes wrist angles and is not seen by upper-arm sensors",
+    "base": "raise and lower the arm in several directions and rotate the hand (varied upper-arm tilts)",
+    "grasp": "rotate the hand about all three axes (pronation, wrist flexion and deviation) while moving the elbow",
     "shoulder": "move the elbow through large shoulder angles in several planes",
     "lengths": "flex and extend the elbow with the upper arm at different tilts",
     "sensors": "fast shoulder rotations and arm swings (centripetal and tangential accelerations); a rotation "
@@ -164,6 +160,7 @@ class CalibrationResult:
         rms: RMS of the normalised residuals, by block (``pose``, ``acc``).
         timing: Wall-clock [s] (``build``, ``solve``, ``covariance``, ``total``).
         changes: Set-up values after calibration, by key (for the writer).
+        cost_history: The cost at the start and after each accepted step.
         information: Eigenvalues of the data's information matrix of the
             corrections scaled to 1 mm / 0.1 deg (ascending; in the
             complement of the :attr:`structural` directions), and
@@ -186,6 +183,7 @@ class CalibrationResult:
     rms: dict[str, float]
     timing: dict[str, float] = field(default_factory=dict)
     changes: dict = field(default_factory=dict)
+    cost_history: list[float] = field(default_factory=list)
     information: np.ndarray | None = None
     directions: np.ndarray | None = None
 
@@ -314,24 +312,36 @@ def _fk_builder(arm: ArmModel, geom: _Geometry):
 
 
 def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float, sig_a: float, free_idx):
-    """CasADi functions of one sample: residuals (12) and their Jacobians.
+    """CasADi functions of one sample, in two stages so that each sample's
+    forward kinematics is evaluated once.
 
-    ``R(qm, q0, qp, θ, meas, fixed) -> r`` and ``J(...) -> [r, dr/dqm,
-    dr/dq0, dr/dqp, dr/dθ_free]`` (one 12 × (22 + n_free) matrix); ``meas`` holds the tool pose M (rotation
-    column-major, translation), both sensors' readings, the two time steps
-    and the pose/accelerometer weights; ``fixed`` the given base and grasp,
-    the shoulder centre (base rotations turn about it) and the wrist centre
-    in the tool frame (grasp rotations turn about it).
+    * ``P(q, θ) -> p`` (both sensors' positions, 6) and ``PJ(q, θ) ->
+      [p, dp/dq, dp/dθ_free]`` (one 6 × (8 + n_free) matrix);
+    * ``R(pm, p0, pp, q0, θ, meas, fixed) -> r`` (12 residuals of sample k
+      from the sensor positions at k-1, k, k+1 and q_k) and ``RJ(...) -> [r,
+      dr/dpm, dr/dp0, dr/dpp, dr/dq0, dr/dθ_free]`` (one 12 × (26 + n_free)
+      matrix; the partial derivatives, p held fixed).
+
+    ``meas`` holds the tool pose M (rotation column-major, translation), both
+    sensors' readings, the two time steps and the pose/accelerometer
+    weights; ``fixed`` the given base and grasp, the shoulder centre (base
+    rotations turn about it) and the wrist centre in the tool frame (grasp
+    rotations turn about it). Outputs are dense (the buffers of the mapped
+    functions hold every entry).
     """
     import casadi as ca
 
     from .solvers.symbolic import log3
 
     q, th, (r_hand, p_hand), sensors = _fk_builder(arm, geom)
-    sens_pos = ca.Function("sp", [q, th], [s[1] for s in sensors])
+    th_free = ca.vertcat(*[th[int(i)] for i in free_idx]) if len(free_idx) else ca.SX(0, 1)
+    pos = ca.vertcat(sensors[0][1], sensors[1][1])
+    pos_fun = ca.Function("calib_p", [q, th], [ca.densify(pos)])
+    pos_jac = ca.Function("calib_pj", [q, th], [ca.densify(ca.horzcat(pos, ca.jacobian(pos, q), ca.jacobian(pos, th_free)))])
     sens_rot = ca.Function("sr", [q, th], [s[0] for s in sensors])
     hand = ca.Function("hand", [q, th], [r_hand, p_hand])
-    qm, q0, qp = ca.SX.sym("qm", 7), ca.SX.sym("q0", 7), ca.SX.sym("qp", 7)
+    pm, p0, pp = ca.SX.sym("pm", 6), ca.SX.sym("p0", 6), ca.SX.sym("pp", 6)
+    q0 = ca.SX.sym("q0", 7)
     meas = ca.SX.sym("meas", 22)
     fixed = ca.SX.sym("fixed", 30)
     m_rot = ca.reshape(meas[0:9], 3, 3)
@@ -350,24 +360,22 @@ def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float
     rh, ph = hand(q0, th)
     res = [ca.vertcat((ph - meas_pos) / sig_p, log3(meas_rot.T @ rh) / sig_r) * w_pose]
     g = ca.DM(arm.gravity)
-    sm, s0, sp = sens_pos(qm, th), sens_pos(q0, th), sens_pos(qp, th)
     srot = sens_rot(q0, th)
     for i in range(2):
-        acc = 2.0 * ((sp[i] - s0[i]) / h2 - (s0[i] - sm[i]) / h1) / (h1 + h2)
+        sl = slice(3 * i, 3 * i + 3)
+        acc = 2.0 * ((pp[sl] - p0[sl]) / h2 - (p0[sl] - pm[sl]) / h1) / (h1 + h2)
         e0 = _ERR0 + 9 * i
         f_true = srot[i].T @ (acc - g)
         f_read = (1 + th[e0 + 6 : e0 + 9]) * (_exp3(th[e0 + 3 : e0 + 6]).T @ f_true) + th[e0 : e0 + 3]
         res.append((f_read - meas[12 + 3 * i : 15 + 3 * i]) / sig_a * w_acc)
     r = ca.vertcat(*res)
-    args = [qm, q0, qp, th, meas, fixed]
-    th_free = ca.vertcat(*[th[int(i)] for i in free_idx]) if len(free_idx) else ca.SX(0, 1)
+    args = [pm, p0, pp, q0, th, meas, fixed]
     res_fun = ca.Function("calib_r", args, [ca.densify(r)])
     jac_fun = ca.Function(
-        # Dense: the buffers of the mapped function hold every entry (zeros included).
-        "calib_j", args, [ca.densify(ca.horzcat(r, ca.jacobian(r, qm), ca.jacobian(r, q0), ca.jacobian(r, qp),
-                                                ca.jacobian(r, th_free)))],  # fmt: skip
+        "calib_j", args, [ca.densify(ca.horzcat(r, ca.jacobian(r, pm), ca.jacobian(r, p0), ca.jacobian(r, pp),
+                                                ca.jacobian(r, q0), ca.jacobian(r, th_free)))],  # fmt: skip
     )
-    return res_fun, jac_fun
+    return (pos_fun, pos_jac), (res_fun, jac_fun)
 
 
 # ------------------------------------------------------------------ solve
@@ -472,7 +480,7 @@ def calibrate(
     device=None,
     accel_noise: AccelerometerNoise = ADXL202,
     pose_noise: PoseNoise = ROBOT_ENCODERS,
-    max_iterations: int = 40,
+    max_iterations: int = 60,
     init_method: str = "robust",
     jit: bool | None = None,
 ) -> CalibrationResult:
@@ -596,9 +604,11 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     sig_p = max(pose_noise.position_std, 1e-4)
     sig_r = max(pose_noise.orientation_std, math.radians(0.05))
     sig_a = math.sqrt(accel_noise.white_std**2 + accel_noise.bias_std**2 + 1e-4)
-    res_fun, jac_fun = _sample_functions(arm, geom, sig_p, sig_r, sig_a, free_idx)
+    (pos_fun, pos_jac), (res_fun, jac_fun) = _sample_functions(arm, geom, sig_p, sig_r, sig_a, free_idx)
     from .solvers.jit import compile_function
 
+    pos_fun, _ = compile_function(pos_fun, jit, "the calibration sensor positions")
+    pos_jac, _ = compile_function(pos_jac, jit, "the calibration sensor position Jacobian")
     res_fun, _ = compile_function(res_fun, jit, "the calibration residual")
     jac_fun, compiled = compile_function(jac_fun, jit, "the calibration Jacobian")
     h = np.diff(rec.t)
@@ -615,10 +625,13 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     fixed = np.concatenate([base0.rotation.T.reshape(-1), base0.translation, grasp0.rotation.T.reshape(-1),
                             grasp0.translation, arm.shoulder_position, wrist_t])  # fmt: skip
     # Mapped over the samples (θ and the fixed set-up broadcast), evaluated
-    # into numpy buffers (no DM conversions).
-    opts = {"max_num_threads": 2}
-    res_map = res_fun.map("calib_r_map", "thread", n, [3, 5], [], opts)
-    jac_map = jac_fun.map("calib_j_map", "thread", n, [3, 5], [], opts)
+    # into numpy buffers (no DM conversions). Serial: CasADi's "thread" map
+    # cost 400x more per call than the serial one on a loaded 2-core machine
+    # (0.26 s against 0.6 ms for the sensor positions of 2000 samples).
+    pos_map = pos_fun.map("calib_p_map", "serial", n, [1], [])
+    pos_jac_map = pos_jac.map("calib_pj_map", "serial", n, [1], [])
+    res_map = res_fun.map("calib_r_map", "serial", n, [4, 6], [])
+    jac_map = jac_fun.map("calib_j_map", "serial", n, [4, 6], [])
     theta = np.zeros(N_THETA)
     # Steps of the free parameters: θ_free += basis · z, with ``basis`` the
     # scaled complement of the structural directions (constraints · θ_free = 0).
@@ -646,11 +659,10 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     band = 20  # q_k couples with q_{k±2} through the central differences
     n_cols = 22 + nt
 
-    def evaluate(fmap, q, th, width):
-        """``fmap`` at every sample: (n, width, 12) array (column-major 12 × n·width)."""
-        keep = [np.ascontiguousarray(np.vstack([q[:1], q[:-1]])), np.ascontiguousarray(q),
-                np.ascontiguousarray(np.vstack([q[1:], q[-1:]])), np.ascontiguousarray(th, dtype=float), meas, fixed]  # fmt: skip
-        out = np.empty((n, width, 12))
+    def evaluate(fmap, inputs, width, rows):
+        """``fmap`` at every sample: (n, width, rows) array (its column-major rows × n·width output)."""
+        keep = [np.ascontiguousarray(a, dtype=float) for a in inputs]
+        out = np.empty((n, width, rows))
         buf, run = fmap.buffer()
         for i, a in enumerate(keep):
             buf.set_arg(i, memoryview(a))
@@ -658,22 +670,34 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
         run()
         return out
 
+    def shifted(x):
+        """x at k-1 and k+1 (the boundary samples repeat theirs; their acceleration weight is zero)."""
+        return np.concatenate([x[:1], x[:-1]]), np.concatenate([x[1:], x[-1:]])
+
     def residual(q, th):
-        return evaluate(res_map, q, th, 1)[:, 0, :].reshape(-1)
+        p = evaluate(pos_map, [q, th], 1, 6)[:, 0, :]
+        p_m, p_p = shifted(p)
+        return evaluate(res_map, [p_m, p, p_p, q, th, meas, fixed], 1, 12)[:, 0, :].reshape(-1)
 
     def linearise(q, th):
         """Residuals (12 n), the per-sample blocks dr_k/d(q_{k-1}, q_k, q_{k+1}) (n, 12, 21) and dr/dz (n, 12, nz)."""
-        out = evaluate(jac_map, q, th, n_cols)
+        pj = evaluate(pos_jac_map, [q, th], 8 + nt, 6)
+        p = pj[:, 0, :]
+        dp_dq = pj[:, 1:8, :].transpose(0, 2, 1)  # (n, 6, 7)
+        dp_dt = pj[:, 8:, :].transpose(0, 2, 1)  # (n, 6, nt)
+        p_m, p_p = shifted(p)
+        out = evaluate(jac_map, [p_m, p, p_p, q, th, meas, fixed], 26 + nt, 12)
         r = out[:, 0, :].reshape(-1)
-        jq = np.ascontiguousarray(out[:, 1:22, :].transpose(0, 2, 1))
-        jt = out[:, 22:, :].transpose(0, 2, 1) @ basis if nt else np.zeros((n, 12, 0))
+        d_pm, d_p0, d_pp = (out[:, a : a + 6, :].transpose(0, 2, 1) for a in (1, 7, 13))  # (n, 12, 6)
+        d_q0 = out[:, 19:26, :].transpose(0, 2, 1)
+        dq_m, dq_p = shifted(dp_dq)
+        jq = np.concatenate([d_pm @ dq_m, d_q0 + d_p0 @ dp_dq, d_pp @ dq_p], axis=2)
+        if nt:
+            dt_m, dt_p = shifted(dp_dt)
+            jt = (out[:, 26:, :].transpose(0, 2, 1) + d_pm @ dt_m + d_p0 @ dp_dt + d_pp @ dt_p) @ basis
+        else:
+            jt = np.zeros((n, 12, 0))
         return r, jq, jt
-
-    def apply_jq(jq, dq):
-        """Sum over the blocks of dr_k/dq · dq, (n, 12)."""
-        pad = np.vstack([np.zeros((1, 7)), dq.reshape(n, 7), np.zeros((1, 7))])
-        stacked = np.concatenate([pad[:-2], pad[1:-1], pad[2:]], axis=1)
-        return np.einsum("kri,ki->kr", jq, stacked)
 
     def scatter(blocks):
         """(n, 21, m) per-sample rows of (q_{k-1}, q_k, q_{k+1}) summed into (7 n, m); the
@@ -723,7 +747,7 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     lam = 1e-3
     converged = False
     it = 0
-    debug = bool(os.environ.get("ARMIK_CALIBRATE_DEBUG"))
+    history = [cost]
     for it in range(1, max_iterations + 1):
         ab, aqt, att, gq, gt = normal(r, jq, jt)
         accepted = False
@@ -735,15 +759,11 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
             th_new[free_idx] += dt
             r_new = residual(q_new, th_new)
             c_new = 0.5 * float(r_new @ r_new) + prior_cost(th_new) if np.all(np.isfinite(r_new)) else math.inf
-            if debug:
-                jd = (apply_jq(jq, dq) + jt @ dz).reshape(-1)
-                pred = -(gq @ dq + gt @ dz) - 0.5 * float(jd @ jd) - 0.5 * float(dz @ prior_h @ dz)
-                print(f"iteration {it}: cost {cost:.6g}, lambda {lam:.0e}, predicted decrease {pred:.4g}, "
-                      f"actual {cost - c_new:.4g}", flush=True)  # fmt: skip
             if c_new < cost:
                 rel = (cost - c_new) / max(cost, 1e-300)
                 decrease = cost - c_new if lam <= 1e-4 else math.inf  # a damped step says little
                 q, theta, cost = q_new, th_new, c_new
+                history.append(cost)
                 lam = max(lam / 10.0, 1e-9)
                 accepted = True
                 break
@@ -806,6 +826,7 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
         converged=bool(converged),
         cost=cost,
         rms=_block_rms(r, n, w_pose, w_acc),
+        cost_history=history,
         information=w,
         directions=to_scaled @ v if nz else np.zeros((nt, 0)),
         timing={"build": t_build - t_start, "solve": t_solve - t_build, "covariance": t_cov - t_solve,
@@ -1060,6 +1081,57 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
     path.write_text("\n".join(lines) + "\n")
     written.insert(0, path)
     return written
+
+
+def heading(rotation: npt.ArrayLike, up: npt.ArrayLike) -> float:
+    """Twist angle [rad] of a rotation about ``up`` (swing-twist decomposition), in (-π, π].
+
+    The rotation is ``T · S`` (equally ``S' · T``) with ``T`` a turn about
+    ``up`` and ``S``, ``S'`` turns about axes perpendicular to it; this is
+    the angle of ``T`` (its quaternion is the rotation's quaternion with the
+    vector part projected on ``up``). It is zero exactly when the rotation
+    vector is perpendicular to ``up``.
+    """
+    quat = pin.Quaternion(np.asarray(rotation, dtype=float))
+    u = np.asarray(up, dtype=float)
+    ang = 2.0 * math.atan2(float(quat.vec() @ u), quat.w)
+    return (ang + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def base_error_split(estimated: pin.SE3, reference: pin.SE3, arm: ArmModel) -> dict[str, float]:
+    """A device base's error split into what a session identifies and the heading it cannot.
+
+    The error ``E = estimated · reference⁻¹`` (arm base frame) is a turn
+    about the vertical through the shoulder centre by ``heading`` (the
+    twist about ``arm.up`` of its rotation, :func:`heading`) followed by the
+    rest; the rest is what calibration can recover.
+
+    Args:
+        estimated: Device base in the arm's base frame (e.g. calibrated).
+        reference: The true (or measured) base.
+        arm: The arm model (its ``up`` and shoulder centre).
+
+    Returns:
+        ``heading`` [rad] (not identifiable), ``rotation`` [rad] (angle of
+        the rest of the rotation error) and ``translation`` [m] (distance
+        of the base origins once the heading is turned back about the
+        shoulder), plus ``rotation_total`` [rad] and ``translation_total`` [m]
+        of the whole error.
+    """
+    u = np.asarray(arm.up, dtype=float)
+    c = np.asarray(arm.shoulder_position, dtype=float)
+    r_err = estimated.rotation @ reference.rotation.T
+    psi = heading(r_err, u)
+    back = pin.AngleAxis(-psi, u).toRotationMatrix()
+    rest = back @ r_err
+    t_rest = back @ (estimated.translation - c) + c - reference.translation
+    return {
+        "heading": psi,
+        "rotation": float(np.linalg.norm(pin.log3(rest))),
+        "translation": float(np.linalg.norm(t_rest)),
+        "rotation_total": float(np.linalg.norm(pin.log3(r_err))),
+        "translation_total": float(np.linalg.norm(estimated.translation - reference.translation)),
+    }
 
 
 def perturbed_device(device, arm: ArmModel, base_error: npt.ArrayLike, grasp_error: npt.ArrayLike):

@@ -764,7 +764,8 @@ def _add_calibrate(sub) -> None:
     p.add_argument(
         "--free", default=None,
         help="comma-separated groups (base, grasp, shoulder, lengths, sensors, sensor_errors) and/or parameter names "
-        "(e.g. base_x); default: the identifiable base translation and tilts, the wrist centre in the tool frame, lengths",
+        "(e.g. base_x); default: base, grasp, lengths, sensor_errors (the base heading about the vertical through the "
+        "shoulder and the grasp rotation about the wrist centre are kept at their nominal values: no session identifies them)",
     )  # fmt: skip
     p.add_argument("--noise", choices=list(ACCELEROMETER_NOISE), default="adxl202", help="accelerometer noise model (weights)")
     p.add_argument("--pose-noise", choices=list(POSE_NOISE), default="encoders", help="hand-pose noise model (weights)")

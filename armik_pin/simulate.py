@@ -17,7 +17,9 @@ sensor frame, in m/s². At rest an axis pointing straight up reads +|g|.
 * :func:`off_axis_placements` — the model's sensors moved off the
   shoulder-elbow line, for ``ArmModel.default(accelerometers=...)``;
 * :func:`device_recording` — a recording's hand poses turned into the
-  encoder readings of the device holding the hand (its inverse kinematics).
+  encoder readings of the device holding the hand (its inverse kinematics);
+* :func:`reachable_random_motion` — random reaches that a device holding
+  the hand can follow (a varied calibration session for a robot).
 """
 
 from __future__ import annotations
@@ -433,6 +435,87 @@ def device_recording(recording: Recording, device, initial: npt.ArrayLike | None
         device={j: result.encoders[:, i].copy() for i, j in enumerate(device.joint_names)},
     )
     return out, result
+
+
+def reachable_random_motion(
+    arm: ArmModel,
+    device,
+    duration: float,
+    seed: int = 0,
+    initial: npt.ArrayLike | None = None,
+    check_rate: float = 50.0,
+    attempts: int = 200,
+) -> Motion:
+    """Random reaches (as the ``random_reaches`` task) that ``device`` can follow.
+
+    Minimum-jerk reaches from the rest pose between random via-points of
+    :data:`~armik_pin.motions.RANDOM_BOX_DEG` (within the arm's limits less
+    :data:`~armik_pin.motions.LIMIT_MARGIN`, the shoulder-wrist line at least
+    :data:`~armik_pin.motions.MIN_SWIVEL_TILT` from the vertical), 0.7-2.5 s
+    each by distance and 0.2-0.6 s holds; a reach is kept only when the
+    device's inverse kinematics follows it (checked at ``check_rate``,
+    warm-started from the end of the previous reach, residual below
+    :data:`DEVICE_REACH_TOLERANCE`), otherwise another via-point is drawn.
+
+    Args:
+        arm: The arm model.
+        device: The :class:`~armik_pin.device.DeviceModel` holding the hand.
+        duration: Length of the motion [s] (the last reach ends at or after it).
+        seed: Seed of the via-points and timing.
+        initial: Encoders [rad or m] of the device at the rest pose (default:
+            its inverse kinematics from random starts).
+        check_rate: Rate [Hz] of the reachability check.
+        attempts: Via-points drawn per reach before giving up.
+
+    Returns:
+        The motion (joint space), starting at the rest pose at t = 0.
+
+    Raises:
+        InputError: The device cannot hold the rest pose, or no reachable
+            via-point was found in ``attempts`` draws (names the reach).
+    """
+    from .motions import LIMIT_MARGIN, MIN_SWIVEL_TILT, RANDOM_BOX_DEG, REST_POSE, via_point_motion
+
+    rng = np.random.default_rng(seed)
+    lo = np.asarray(arm.lower, dtype=float) + LIMIT_MARGIN
+    hi = np.asarray(arm.upper, dtype=float) - LIMIT_MARGIN
+    box = np.radians(np.array(RANDOM_BOX_DEG))
+    blo, bhi = np.maximum(lo, box[:, 0]), np.minimum(hi, box[:, 1])
+    empty = blo >= bhi
+    blo[empty], bhi[empty] = lo[empty], hi[empty]
+    up = np.asarray(arm.up, dtype=float)
+    q = np.clip(REST_POSE, lo, hi)
+    start = measure(arm, q[None, :])
+    res = device.inverse(start.hand_position, start.hand_rotation, initial=initial)
+    if not (res.position_residual[0] <= DEVICE_REACH_TOLERANCE and res.orientation_residual[0] <= DEVICE_REACH_TOLERANCE):
+        raise InputError(f"the device {list(device.joint_names)} cannot hold the hand at the rest pose "
+                         f"(residual {res.position_residual[0] * 1000:.3f} mm); check [device] base and grasp")  # fmt: skip
+    enc = res.encoders[0]
+    waypoints, durations = [q, q], [0.5]
+    t = 0.5
+    while t < duration:
+        for _ in range(attempts):
+            target = rng.uniform(blo, bhi)
+            sw = arm.wrist_position(target) - arm.shoulder_position
+            if abs(float(sw @ up)) > math.cos(MIN_SWIVEL_TILT) * float(np.linalg.norm(sw)):
+                continue
+            d = float(np.clip(0.5 + 0.6 * np.max(np.abs(target - q)), 0.7, 2.5)) * rng.uniform(0.9, 1.1)
+            seg = via_point_motion(np.array([q, target]), np.array([d]))
+            ts = np.linspace(0.0, d, max(2, int(math.ceil(d * check_rate)) + 1))
+            path = measure(arm, seg.evaluate(ts)[0])
+            ik = device.inverse(path.hand_position, path.hand_rotation, initial=enc, restarts=0,
+                                stop_above=DEVICE_REACH_TOLERANCE)  # fmt: skip
+            ok = (ik.position_residual <= DEVICE_REACH_TOLERANCE) & (ik.orientation_residual <= DEVICE_REACH_TOLERANCE)
+            if ok.all():
+                break
+        else:
+            raise InputError(f"no reach the device can follow from t = {t:.2f} s in {attempts} random via-points")
+        hold = rng.uniform(0.2, 0.6)
+        waypoints += [target, target]
+        durations += [d, hold]
+        t += d + hold
+        q, enc = target, ik.encoders[-1]
+    return via_point_motion(np.array(waypoints), np.array(durations))
 
 
 # -------------------------------------------------------------- placements
