@@ -130,6 +130,8 @@ IDENTIFIABILITY_RATIO = 1e-8
 #: below which the fit has converged: the last step moved the estimate by
 #: less than sqrt(2 * 1e-3) = 0.045 standard deviations along any direction.
 CONVERGED_DECREASE = 1e-3
+#: Whether the Levenberg-Marquardt steps carry the geodesic acceleration.
+GEODESIC_ACCELERATION = True
 #: Correlations printed above this magnitude.
 CORRELATION_THRESHOLD = 0.9
 
@@ -699,6 +701,16 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
             jt = np.zeros((n, 12, 0))
         return r, jq, jt
 
+    def apply_jq(jq, dq):
+        """Σ over the blocks of dr_k/dq · dq, (n, 12)."""
+        pad = np.vstack([np.zeros((1, 7)), dq.reshape(n, 7), np.zeros((1, 7))])
+        return np.einsum("kri,ki->kr", jq, np.concatenate([pad[:-2], pad[1:-1], pad[2:]], axis=1))
+
+    def _with(th, dt):
+        out = th.copy()
+        out[free_idx] += dt
+        return out
+
     def scatter(blocks):
         """(n, 21, m) per-sample rows of (q_{k-1}, q_k, q_{k+1}) summed into (7 n, m); the
         boundary samples' outer blocks have zero weight and are dropped."""
@@ -753,6 +765,24 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
         accepted = False
         for _ in range(10):
             dq, dz = solve(ab, aqt, att, gq, gt, lam)
+            if GEODESIC_ACCELERATION:
+                # Geodesic acceleration (Transtrum & Sethna 2012): the second directional
+                # derivative of the residuals along the step, by a finite difference, bends
+                # the step along the valley of the cost; refused when it is not small.
+                hs = 0.1
+                r_h = residual(q + hs * dq.reshape(n, 7), _with(theta, basis @ (hs * dz)))
+                r_vv = (2.0 / hs) * ((r_h - r) / hs - (apply_jq(jq, dq) + jt @ dz).reshape(-1))
+                if np.all(np.isfinite(r_vv)):
+                    jqt = jq.transpose(0, 2, 1)
+                    ga_q = scatter(jqt @ r_vv.reshape(n, 12, 1))[:, 0]
+                    ga_t = jt.reshape(12 * n, nz).T @ r_vv
+                    aq, az = solve(ab, aqt, att, ga_q, ga_t, lam)
+                    aq, az = 0.5 * aq, 0.5 * az
+                    ratio = math.sqrt((aq @ aq + az @ az) / max(dq @ dq + dz @ dz, 1e-300))
+                    if ratio > 0.75:
+                        lam *= 10.0
+                        continue
+                    dq, dz = dq + aq, dz + az
             dt = basis @ dz
             q_new = q + dq.reshape(n, 7)
             th_new = theta.copy()
