@@ -2,9 +2,12 @@
 segment lengths and the sensors' placement from one session.
 
 Nonlinear least squares over the whole session (CasADi for the residuals
-and their exact Jacobians, a sparse Levenberg-Marquardt with SciPy's sparse
-LU for the steps). Unknowns: the joint trajectory ``q_k`` (7 per sample) and
-the free set-up parameters θ. Residuals of every sample ``k``:
+and their exact Jacobians, compiled once and mapped over the samples; a
+Levenberg-Marquardt with geodesic acceleration whose steps eliminate the
+block-banded trajectory part by a banded Cholesky factorisation and solve
+the parameters' Schur complement). Unknowns: the joint trajectory ``q_k``
+(7 per sample, started from the default estimator ``robust``) and the free
+set-up parameters θ. Residuals of every sample ``k``:
 
 * hand pose: ``FK_hand(q_k; θ)`` against ``B(θ) · M_k · G(θ)`` with ``M_k``
   the device's tool pose (its FK of the encoders, device root frame) or the
@@ -188,6 +191,21 @@ class CalibrationResult:
     cost_history: list[float] = field(default_factory=list)
     information: np.ndarray | None = None
     directions: np.ndarray | None = None
+
+    def corrected_readings(self, recording: Recording) -> Recording:
+        """A copy of ``recording`` with the estimated accelerometer bias and scale removed
+        (what :meth:`~armik_pin.setup.Setup.read_recording` of the written set-up does);
+        misalignment is in the calibrated sensor frames of :attr:`arm`."""
+        import copy
+
+        from .noise import remove_bias_scale
+
+        out = copy.copy(recording)
+        errors = self.changes.get("accelerometer_errors")
+        if errors is not None:
+            out.acc_a = remove_bias_scale(recording.acc_a, *errors[0])
+            out.acc_b = remove_bias_scale(recording.acc_b, *errors[1])
+        return out
 
     def correlations(self, threshold: float = CORRELATION_THRESHOLD) -> list[tuple[str, str, float]]:
         """Pairs of parameters whose correlation exceeds ``threshold`` in magnitude."""
@@ -612,7 +630,7 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     pos_fun, _ = compile_function(pos_fun, jit, "the calibration sensor positions")
     pos_jac, _ = compile_function(pos_jac, jit, "the calibration sensor position Jacobian")
     res_fun, _ = compile_function(res_fun, jit, "the calibration residual")
-    jac_fun, compiled = compile_function(jac_fun, jit, "the calibration Jacobian")
+    jac_fun, _ = compile_function(jac_fun, jit, "the calibration Jacobian")
     h = np.diff(rec.t)
     h1 = np.concatenate([[h[0]], h])
     h2 = np.concatenate([h, [h[-1]]])
@@ -936,8 +954,14 @@ def _apply(result: CalibrationResult, theta, arm, device, geom, base0, grasp0) -
     if np.any(theta[17:21] != 0.0) or np.any(np.array(misalign) != 0.0):
         placements = _sensor_placements(arm, geom, theta[17:19], theta[19:21], misalign)
         changes["accelerometers"] = placements
-    # Bias and scale errors are reported only: the estimators take no sensor
-    # error model, the set-up file has no key for them.
+    # Bias and scale: written to the set-up, whose reader removes them from the readings.
+    if any(_GROUP_OF[i] == "sensor_errors" and ("_bias_" in _NAMES[i] or "_scale_" in _NAMES[i])
+           for i in np.flatnonzero(theta != 0.0)):  # fmt: skip
+        changes["accelerometer_errors"] = [
+            (tuple(float(x) for x in theta[_ERR0 + 9 * i : _ERR0 + 9 * i + 3]),
+             tuple(float(x) for x in theta[_ERR0 + 9 * i + 6 : _ERR0 + 9 * i + 9]))
+            for i in range(2)
+        ]  # fmt: skip
     result.changes = changes
     if xml is not None or placements is not None:
         result.arm = _rebuild_arm(arm, xml, placements)
@@ -1087,7 +1111,10 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
     accs = result.changes.get("accelerometers")
     if accs is None and setup.accelerometers is not None:
         accs = list(setup.accelerometers)
-    for a in accs or []:
+    errors = result.changes.get("accelerometer_errors")
+    if errors is not None and accs is None:
+        accs = ["acc_a", "acc_b"]  # the URDF frames the set-up uses without tables
+    for i, a in enumerate(accs or []):
         lines.append("")
         lines.append("[[accelerometer]]")
         if isinstance(a, AccelerometerPlacement):
@@ -1097,6 +1124,10 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
             lines.append("rpy = [" + ", ".join(repr(float(x)) for x in a.rpy) + "]")
         else:
             lines.append(f'frame = "{a}"')
+        if errors is not None:
+            bias, scale = errors[i]
+            lines.append("bias = [" + ", ".join(repr(float(x)) for x in bias) + "]   # [m/s²]")
+            lines.append("scale = [" + ", ".join(repr(float(x)) for x in scale) + "]")
     if setup.device is not None:
         d = setup.device
         dev = result.device

@@ -262,6 +262,24 @@ class AccelerometerNoise:
         return np.clip(y, -self.saturation, self.saturation)
 
 
+def remove_bias_scale(readings: npt.ArrayLike, bias: npt.ArrayLike, scale: npt.ArrayLike) -> np.ndarray:
+    """Readings with a known per-axis bias and scale factor removed: ``(y − b) / (1 + s)``.
+
+    The inverse of those two errors of :meth:`AccelerometerNoise.apply`
+    (e.g. as estimated by :func:`armik_pin.calibrate`).
+
+    Args:
+        readings: Readings in the sensor frame [m/s²], shape (N, 3).
+        bias: Bias per axis [m/s²], shape (3,).
+        scale: Scale-factor error per axis [1], shape (3,), each above -1.
+
+    Returns:
+        The corrected readings [m/s²], shape (N, 3) (NaN rows stay NaN).
+    """
+    y = np.asarray(readings, dtype=float)
+    return (y - np.asarray(bias, dtype=float)) / (1.0 + np.asarray(scale, dtype=float))
+
+
 @dataclass(frozen=True)
 class PoseNoise:
     """White noise of a hand-pose measurement (all SI).

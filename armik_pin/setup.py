@@ -17,6 +17,8 @@ Example::
 
     [[accelerometer]]              # the second is B
     frame = "acc_b"                # or: an existing URDF frame
+    bias = [0.02, -0.01, 0.05]     # optional [m/s²] and scale [1] per axis (armik-pin
+    scale = [0.004, 0.0, -0.002]   # calibrate writes them): removed from the readings
 
     [model]
     locked = { trunk_flexion = 0.2 }  # [rad or m] non-arm joints (default: neutral)
@@ -53,6 +55,9 @@ _MODEL_KEYS = ("urdf", "joints", "hand_frame", "gravity", "locked")
 _DEVICE_KEYS = ("urdf", "joints", "tool_frame", "base_xyz", "base_rpy", "grasp_xyz", "grasp_rpy", "locked")
 _PLACEMENT_KEYS = ("name", "parent", "xyz", "rpy")
 _FRAME_KEYS = ("frame",)
+#: Per-run errors of an accelerometer (written by ``armik-pin calibrate``):
+#: reading = (1 + scale) ∘ f + bias, removed by :meth:`Setup.read_recording`.
+_ERROR_KEYS = ("bias", "scale")
 
 #: Gravity [m/s²] in the base frame when the setup does not give one.
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
@@ -110,6 +115,9 @@ class Setup:
             :class:`AccelerometerPlacement`; ``None`` means ``acc_a``, ``acc_b``.
         locked: Values [rad or m] of the arm URDF's non-arm joints.
         device: The ``[device]`` table, or ``None``.
+        accelerometer_errors: Per accelerometer (A, B), its ``(bias [m/s²],
+            scale [1])`` along its axes from the ``bias``/``scale`` keys of
+            its table (zeros when absent), or ``None`` when no table has them.
     """
 
     path: Path | None = None
@@ -120,6 +128,7 @@ class Setup:
     accelerometers: tuple[str | AccelerometerPlacement, ...] | None = None
     locked: dict[str, float] = field(default_factory=dict)
     device: DeviceSetup | None = None
+    accelerometer_errors: tuple[tuple[tuple[float, float, float], tuple[float, float, float]], ...] | None = None
 
     def build_device(self):
         """The device of the ``[device]`` table (``None`` without one).
@@ -145,6 +154,9 @@ class Setup:
             path: The CSV or NPZ file.
             arm: The arm (built from the set-up when ``None``).
 
+        With :attr:`accelerometer_errors` the readings are corrected:
+        ``(reading − bias) / (1 + scale)`` per axis.
+
         Returns:
             The :class:`~armik_pin.recording.Recording` (its ``device``
             dict holds the encoder readings).
@@ -153,6 +165,12 @@ class Setup:
 
         device = self.build_device()
         rec = read_recording(path, device=device)
+        if self.accelerometer_errors is not None:
+            from .noise import remove_bias_scale
+
+            (ba, sa), (bb, sb) = self.accelerometer_errors
+            rec.acc_a = remove_bias_scale(rec.acc_a, ba, sa)
+            rec.acc_b = remove_bias_scale(rec.acc_b, bb, sb)
         arm = self.build_model() if arm is None else arm
         validate_recording(rec, arm)
         if device is not None and rec.device:
@@ -232,10 +250,24 @@ def _check_keys(table: dict, valid: tuple[str, ...], path: str, prefix: str) -> 
             raise SetupError(f"unknown key; valid keys here are {_choices(valid)}", path=path, key=f"{prefix}{k}")
 
 
+def _accelerometer_errors(entry: dict, index: int, path: str):
+    """``(bias [m/s²], scale [1])`` of an ``[[accelerometer]]`` table (zeros when absent), or ``None``."""
+    if not any(k in entry for k in _ERROR_KEYS):
+        return None
+    prefix = f"accelerometer[{index}]."
+    bias = _vector3(entry.get("bias", [0.0, 0.0, 0.0]), path, f"{prefix}bias", "[m/s²]")
+    scale = _vector3(entry.get("scale", [0.0, 0.0, 0.0]), path, f"{prefix}scale", "[1]")
+    if any(x <= -1.0 for x in scale):
+        raise SetupError(f"scale factors must be above -1 (the reading is (1 + scale) times the force), got {list(scale)}",
+                         path=path, key=f"{prefix}scale")  # fmt: skip
+    return bias, scale
+
+
 def _accelerometer(entry, index: int, path: str):
     prefix = f"accelerometer[{index}]."
     if not isinstance(entry, dict):
         raise SetupError("must be a table", path=path, key=f"accelerometer[{index}]")
+    entry = {k: v for k, v in entry.items() if k not in _ERROR_KEYS}
     if "frame" in entry:
         others = [k for k in entry if k != "frame"]
         if others:
@@ -246,7 +278,7 @@ def _accelerometer(entry, index: int, path: str):
                 key=f"{prefix}frame",
             )
         return _string(entry["frame"], path, f"{prefix}frame")
-    _check_keys(entry, _PLACEMENT_KEYS + _FRAME_KEYS, path, prefix)
+    _check_keys(entry, _PLACEMENT_KEYS + _FRAME_KEYS + _ERROR_KEYS, path, prefix)
     for k in ("name", "parent"):
         if k not in entry:
             raise SetupError(
@@ -368,6 +400,7 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
     if "device" in data:
         device = _device(data["device"], folder, p, None if urdf is None else urdf.resolve())
     accs = None
+    acc_errors = None
     if "accelerometer" in data:
         tables = data["accelerometer"]
         if not isinstance(tables, list):
@@ -380,6 +413,10 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
                 key="accelerometer",
             )
         accs = tuple(_accelerometer(e, i + 1, p) for i, e in enumerate(tables))
+        errs = [_accelerometer_errors(e, i + 1, p) for i, e in enumerate(tables)]
+        if any(e is not None for e in errs):
+            zero = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            acc_errors = tuple(zero if e is None else e for e in errs)
     return Setup(
         path=None if path is None else Path(path).resolve(),
         urdf=None if urdf is None else urdf.resolve(),
@@ -389,6 +426,7 @@ def parse_setup(data: dict, path: str | Path | None = None) -> Setup:
         accelerometers=accs,
         locked=locked,
         device=device,
+        accelerometer_errors=acc_errors,
     )
 
 

@@ -123,7 +123,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--quick", action="store_true", help="10 s sessions, exoskeleton only")
-    ap.add_argument("--seed", type=int, default=7, help="seed of the session (the errors use seed + 4)")
+    ap.add_argument("--seeds", default="7,8", help="comma-separated seeds of the sessions (the errors use seed + 4)")
     args = ap.parse_args(argv)
     dur = 10.0 if args.quick else args.duration
     arm = ArmModel.default()
@@ -141,12 +141,13 @@ def main(argv=None) -> int:
     up = np.asarray(arm.up, dtype=float)
     wrong_arm = edited_arm(arm, upper_arm=0.1 * arm.upper_arm_length, forearm=-0.1 * arm.forearm_length)
     setup_rows, est_rows, times = [], [], []
-    for name, (dev, e0) in devs.items():
-        if args.quick and name != "exoskeleton":
+    seeds = [int(x) for x in args.seeds.split(",")]
+    for name, (dev, e0), seed in ((n, d, s) for n, d in devs.items() for s in seeds):
+        if args.quick and (name != "exoskeleton" or seed != seeds[0]):
             continue
-        drec = session(arm, name, dev, e0, dur, args.seed)
+        drec = session(arm, name, dev, e0, dur, seed)
         true = accuracy(arm, hand_recording(drec, dev))
-        rng = np.random.default_rng(args.seed + 4)
+        rng = np.random.default_rng(seed + 4)
         horizontal = _unit(np.cross(up, rng.normal(size=3)))
         for case, axis, grasp_axis in (("tilt", horizontal, None), ("full", _unit(rng.normal(size=3)),
                                                                      _unit(rng.normal(size=3)))):  # fmt: skip
@@ -173,12 +174,14 @@ def main(argv=None) -> int:
             g_deg = math.degrees(np.linalg.norm(pin.log3(cd.grasp.rotation @ dev.grasp.rotation.T)))
             lu = (res.arm.upper_arm_length - arm.upper_arm_length) * 1e3
             lf = (res.arm.forearm_length - arm.forearm_length) * 1e3
-            setup_rows.append((name, case, split["translation"] * 1e3, math.degrees(split["rotation"]),
+            setup_rows.append((name, seed, case, split["translation"] * 1e3, math.degrees(split["rotation"]),
                                math.degrees(split["heading"]), split["translation_total"] * 1e3,
                                math.degrees(split["rotation_total"]), w_mm, g_deg, lu, lf, res.iterations,
                                "yes" if res.converged else "NO", note))  # fmt: skip
-            cal = accuracy(res.arm, hand_recording(drec, cd))
-            est_rows.append((name, case, *cal, true[0], wrong[0], cal[0] / true[0], t_cal, t_cal / t_fk))
+            # As `estimate --setup calibrated.toml` reads it: the calibrated device, the
+            # bias and scale removed from the readings, the misalignment in the sensor frames.
+            cal = accuracy(res.arm, res.corrected_readings(hand_recording(drec, cd)))
+            est_rows.append((name, seed, case, *cal, true[0], wrong[0], cal[0] / true[0], t_cal, t_cal / t_fk))
             if case == "full":
                 # The heading and the grasp rotation measured (from the truth): the
                 # base turned back about the vertical through the shoulder, the
@@ -190,25 +193,35 @@ def main(argv=None) -> int:
                 rg = dev.grasp.rotation
                 grasp = pin.SE3(rg, w - rg @ arm.wrist_in_hand)
                 ref_dev = cd.with_placements(base=base, grasp=grasp)
-                cal_ref = accuracy(res.arm, hand_recording(drec, ref_dev))
-                est_rows.append((name, "full+ref", *cal_ref, true[0], wrong[0], cal_ref[0] / true[0], t_cal,
+                cal_ref = accuracy(res.arm, res.corrected_readings(hand_recording(drec, ref_dev)))
+                est_rows.append((name, seed, "full+ref", *cal_ref, true[0], wrong[0], cal_ref[0] / true[0], t_cal,
                                  t_cal / t_fk))  # fmt: skip
-            print(f"  {name} {case}: {t_cal:.1f} s, {res.iterations} iterations", flush=True)
+            print(f"  {name} seed {seed} {case}: {t_cal:.1f} s, {res.iterations} iterations", flush=True)
     print(f"\nTable 1: set-up after calibration ({dur:g} s sessions; starting errors: base 20 mm and 5.00 deg, "
           "wrist centre 10 mm, grasp rotation 0 (tilt) / 5.00 deg (full), lengths +-10 %)")  # fmt: skip
-    print(f"{'device':<12}{'case':<6}{'base mm':>8}{'base deg':>9}{'heading':>9}{'all mm':>8}{'all deg':>8}"
+    print(f"{'device':<12}{'seed':<5}{'case':<6}{'base mm':>8}{'base deg':>9}{'heading':>9}{'all mm':>8}{'all deg':>8}"
           f"{'wrist mm':>9}{'grasp deg':>10}{'l_u mm':>8}{'l_f mm':>8}{'it':>4}{'conv':>5}  note")  # fmt: skip
-    print(f"{'':<18}{'(identifiable)':>17}{'(not id.)':>9}{'(whole base)':>16}{'':>9}{'(not id.)':>10}")
+    print(f"{'':<23}{'(identifiable)':>17}{'(not id.)':>9}{'(whole base)':>16}{'':>9}{'(not id.)':>10}")
     for r in setup_rows:
-        print(f"{r[0]:<12}{r[1]:<6}{r[2]:>8.2f}{r[3]:>9.3f}{r[4]:>9.3f}{r[5]:>8.2f}{r[6]:>8.3f}{r[7]:>9.2f}"
-              f"{r[8]:>10.3f}{r[9]:>8.2f}{r[10]:>8.2f}{r[11]:>4}{r[12]:>5}  {r[13]}")  # fmt: skip
+        print(f"{r[0]:<12}{r[1]:<5}{r[2]:<6}{r[3]:>8.2f}{r[4]:>9.3f}{r[5]:>9.3f}{r[6]:>8.2f}{r[7]:>8.3f}{r[8]:>9.2f}"
+              f"{r[9]:>10.3f}{r[10]:>8.2f}{r[11]:>8.2f}{r[12]:>4}{r[13]:>5}  {r[14]}")  # fmt: skip
     print(f"\nTable 2: estimate (method robust), mean joint RMS [deg] against the true angles; worst joint RMS "
           f"and share of samples with a joint > {FAR_DEG:g} deg off with the calibrated set-up")  # fmt: skip
-    print(f"{'device':<12}{'case':<10}{'RMS cal':>8}{'worst j':>8}{'far %':>7}{'RMS true':>9}{'RMS wrong':>10}"
+    print(f"{'device':<12}{'seed':<5}{'case':<10}{'RMS cal':>8}{'worst j':>8}{'far %':>7}{'RMS true':>9}{'RMS wrong':>10}"
           f"{'cal/true':>9}{'time s':>8}{'x FK':>10}")  # fmt: skip
     for r in est_rows:
-        print(f"{r[0]:<12}{r[1]:<10}{r[2]:>8.3f}{r[3]:>8.3f}{r[4] * 100:>7.2f}{r[5]:>9.3f}{r[6]:>10.2f}{r[7]:>9.2f}"
-              f"{r[8]:>8.1f}{r[9]:>10.2e}")  # fmt: skip
+        print(f"{r[0]:<12}{r[1]:<5}{r[2]:<10}{r[3]:>8.3f}{r[4]:>8.3f}{r[5] * 100:>7.2f}{r[6]:>9.3f}{r[7]:>10.2f}"
+              f"{r[8]:>9.2f}{r[9]:>8.1f}{r[10]:>10.2e}")  # fmt: skip
+    if setup_rows:
+        print("\nWorst session against the targets (identifiable part; heading and grasp rotation excluded):")
+        print(f"  base {max(r[3] for r in setup_rows):.2f} mm (<= 1), {max(r[4] for r in setup_rows):.3f} deg (<= 0.2); "
+              f"lengths {max(max(abs(r[10]), abs(r[11])) for r in setup_rows):.2f} mm (<= 2); wrist centre "
+              f"{max(r[8] for r in setup_rows):.2f} mm; all converged: "
+              f"{all(r[13] == 'yes' for r in setup_rows)}")  # fmt: skip
+        ok = [r[8] for r in est_rows if r[2] in ("tilt", "full+ref")]
+        full = [r[8] for r in est_rows if r[2] == "full"]
+        print(f"  estimate cal/true {max(ok):.2f} (<= 1.2) with every error identifiable or measured; "
+              f"{max(full):.2f} with the starting heading and grasp rotation left in (not identifiable)")  # fmt: skip
     if times:
         print(f"\ncalibration time: median {np.median(times):.1f} s, max {np.max(times):.1f} s for {dur:g} s sessions "
               f"(median = {np.median(times) / t_fk:.2e} arm framesForwardKinematics calls)")  # fmt: skip

@@ -335,3 +335,41 @@ def test_bad_free_and_missing_device(exo):
     c, notes = structural_constraints(free, arm.up)
     pinned = {free[int(np.flatnonzero(row)[0])] for row in c if np.count_nonzero(row) == 1}
     assert pinned == {"base_rz", "grasp_rx", "grasp_ry", "grasp_rz"}
+
+
+def test_sensor_errors_are_written_and_removed_by_the_reader(tmp_path, exo):
+    """Bias and scale go to the written set-up; its reader removes them from
+    the readings, (y - b) / (1 + s), as the calibration's model has them."""
+    from armik_pin import ADXL202
+    from armik_pin.noise import remove_bias_scale
+
+    setup, arm, dev = exo
+    rec = simulate_session(arm, "random_reaches", duration=4.0, seed=6, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS)
+    drec = device_recording(rec, dev)[0]
+    path = tmp_path / "session.csv"
+    write_recording(drec, path)
+    res = calibrate(setup, path, free="sensor_errors")
+    out = tmp_path / "calibrated.toml"
+    write_calibrated_setup(res, setup, out)
+    cal = load_setup(out)
+    est = dict(zip(res.names, res.correction))
+    for (bias, scale), p in zip(cal.accelerometer_errors, ("acc_a", "acc_b")):
+        assert np.array_equal(bias, [est[f"{p}_bias_{x}"] for x in "xyz"])
+        assert np.array_equal(scale, [est[f"{p}_scale_{x}"] for x in "xyz"])
+        # The ADXL202 preset's per-run errors: 0.05 m/s² bias and 0.5 % scale (1 sigma).
+        assert np.abs(bias).max() < 0.25 and np.abs(scale).max() < 0.025
+    raw = setup.read_recording(path)
+    read = cal.read_recording(path)
+    (ba, sa), (bb, sb) = cal.accelerometer_errors
+    assert np.abs(read.acc_a - remove_bias_scale(raw.acc_a, ba, sa)).max() < 1e-12
+    assert np.abs(read.acc_b - remove_bias_scale(raw.acc_b, bb, sb)).max() < 1e-12
+    assert np.abs(read.acc_a - raw.acc_a).max() > 1e-3  # a real correction
+    # The same as the result's own helper.
+    assert np.abs(res.corrected_readings(raw).acc_b - read.acc_b).max() < 1e-12
+    # A scale at or below -1 is a one-line error naming the key.
+    bad = tmp_path / "bad.toml"
+    bad.write_text(out.read_text().replace("scale = [", "scale = [-1.5, 0.0, 0.0] #", 1))
+    from armik_pin import SetupError
+
+    with pytest.raises(SetupError, match=r"accelerometer\[1\]\.scale"):
+        load_setup(bad)
