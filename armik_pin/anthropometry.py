@@ -200,6 +200,8 @@ def build_robot(params: ArmParameters):
     """
     from yourdfpy import urdf as yu
 
+    from .body_shapes import mesh_uri
+
     sgn = 1.0 if params.side == "right" else -1.0
     axes = dict(_RIGHT_AXES)
     if params.side == "left":
@@ -207,20 +209,14 @@ def build_robot(params: ArmParameters):
 
     lu, lf, lh = (_fmt(params.upper_arm), _fmt(params.forearm), _fmt(params.hand))
     skin = yu.Material(name="skin", color=yu.Color(rgba=np.array([0.87, 0.72, 0.60, 1.0])))
-    joint_mat = yu.Material(name="joint", color=yu.Color(rgba=np.array([0.35, 0.35, 0.40, 1.0])))
+    body_mat = yu.Material(name="body", color=yu.Color(rgba=np.array([0.80, 0.70, 0.62, 1.0])))
     sensor_mat = yu.Material(name="sensor", color=yu.Color(rgba=np.array([0.10, 0.45, 0.85, 1.0])))
 
-    def sphere(radius, xyz=(0.0, 0.0, 0.0)):
+    def shape(name, size, default, material=skin):
+        # A shipped anatomical mesh (armik_pin.body_shapes), scaled from the default arm's segment.
+        k = _fmt(size / default)
         return yu.Visual(
-            origin=_origin(xyz), geometry=yu.Geometry(sphere=yu.Sphere(radius=radius)), material=joint_mat
-        )
-
-    def segment(length, radius):
-        # A cylinder along -z from the link origin.
-        return yu.Visual(
-            origin=_origin((0.0, 0.0, _fmt(-length / 2.0))),
-            geometry=yu.Geometry(cylinder=yu.Cylinder(radius=radius, length=length)),
-            material=skin,
+            geometry=yu.Geometry(mesh=yu.Mesh(filename=mesh_uri(name), scale=np.array([k, k, k]))), material=material
         )
 
     def inertial(mass, com_z):
@@ -229,26 +225,30 @@ def build_robot(params: ArmParameters):
         return yu.Inertial(origin=_origin((0.0, 0.0, com_z)), mass=mass, inertia=np.eye(3) * 1e-3)
 
     links = [
-        yu.Link(name="thorax", visuals=[sphere(0.03)]),
+        yu.Link(
+            name="thorax",
+            visuals=[
+                shape("thorax", params.shoulder_width, SHOULDER_WIDTH_FRACTION * DEFAULT_HEIGHT, body_mat),
+                shape("head", params.shoulder_width, SHOULDER_WIDTH_FRACTION * DEFAULT_HEIGHT, body_mat),
+            ],
+        ),
         yu.Link(name="shoulder_link1", inertial=inertial(0.01, 0.0)),
         yu.Link(name="shoulder_link2", inertial=inertial(0.01, 0.0)),
         yu.Link(
             name="upper_arm",
-            visuals=[sphere(0.045), segment(lu, 0.04)],
+            visuals=[shape("upper_arm", lu, UPPER_ARM_FRACTION * DEFAULT_HEIGHT)],
             inertial=inertial(2.0, _fmt(-0.436 * lu)),
         ),
-        yu.Link(name="elbow_link", visuals=[sphere(0.035)], inertial=inertial(0.01, 0.0)),
-        yu.Link(name="forearm", visuals=[segment(lf, 0.03)], inertial=inertial(1.2, _fmt(-0.43 * lf))),
-        yu.Link(name="wrist_link", visuals=[sphere(0.025)], inertial=inertial(0.01, 0.0)),
+        yu.Link(name="elbow_link", inertial=inertial(0.01, 0.0)),
+        yu.Link(
+            name="forearm",
+            visuals=[shape("forearm", lf, FOREARM_FRACTION * DEFAULT_HEIGHT)],
+            inertial=inertial(1.2, _fmt(-0.43 * lf)),
+        ),
+        yu.Link(name="wrist_link", inertial=inertial(0.01, 0.0)),
         yu.Link(
             name="hand_link",
-            visuals=[
-                yu.Visual(
-                    origin=_origin((0.0, 0.0, _fmt(-0.45 * lh))),
-                    geometry=yu.Geometry(box=yu.Box(size=np.array([_fmt(0.45 * lh), 0.03, _fmt(0.9 * lh)]))),
-                    material=skin,
-                )
-            ],
+            visuals=[shape(f"hand_{params.side}", lh, HAND_FRACTION * DEFAULT_HEIGHT)],
             inertial=inertial(0.45, _fmt(-0.4 * lh)),
         ),
         yu.Link(name="hand"),
@@ -298,7 +298,7 @@ def build_robot(params: ArmParameters):
         name=f"human_arm_{params.side}",
         links=links,
         joints=joints,
-        materials=[skin, joint_mat, sensor_mat],
+        materials=[skin, body_mat, sensor_mat],
     )
 
 
@@ -316,7 +316,9 @@ def generate_urdf(params: ArmParameters | None = None) -> str:
 
     params = params if params is not None else ArmParameters.from_height()
     robot = build_robot(params)
-    urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+    urdf = yourdfpy.URDF(
+        robot=robot, build_scene_graph=False, load_meshes=False, filename_handler=yourdfpy.filename_handler_null
+    )
     root = urdf.write_xml().getroot()
     root.insert(
         0,

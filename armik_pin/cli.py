@@ -728,9 +728,8 @@ def _cmd_view(args) -> int:
 
         vis = static_visualizer()
         info = build_scene(vis, arm, rec, est, max_fps=args.fps, camera=args.camera, device=_view_device(args.setup))
-        write_static_html(
-            vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}", legend=legend(info, est.method)
-        )
+        # the legend, the readout and the camera buttons are in the page's overlay (build_scene)
+        write_static_html(vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}")
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
         return 0

@@ -4,7 +4,9 @@ A URDF names its meshes (and a setup may name a URDF) as
 ``package://<package>/<path>``. :func:`package_dirs` lists the folders
 searched, in order: the URDF's own folder and its parents (a package laid
 out as ``<package>/urdf/robot.urdf``), example-robot-data's share folder
-(installed with the ``example-robot-data`` wheel) and every folder of the
+(installed with the ``example-robot-data`` wheel), the folder holding
+``armik_pin`` itself (for the shipped arm's meshes,
+``package://armik_pin/data/meshes/...``) and every folder of the
 ``ROS_PACKAGE_PATH`` environment variable. :func:`resolve_package_uri`
 turns one URI into a file.
 """
@@ -49,6 +51,7 @@ def package_dirs(urdf_path: str | Path | None = None) -> list[str]:
     share = example_robot_data_share()
     if share is not None:
         out.append(share)
+    out.append(Path(__file__).resolve().parent.parent)
     for entry in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
         if entry:
             out.append(Path(entry).expanduser())

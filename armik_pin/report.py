@@ -165,7 +165,7 @@ def run_demo(
     from .noise import ADXL202, ROBOT_ENCODERS
     from .simulate import simulate_session
     from .viz import plots
-    from .viz.scene import build_scene, legend
+    from .viz.scene import build_scene
     from .viz.static import static_visualizer, write_static_html
 
     all_methods = available_methods()
@@ -225,10 +225,8 @@ def run_demo(
     viewer_method = DEFAULT_METHOD if DEFAULT_METHOD in reports else min(reports, key=lambda m: reports[m].mean_rms_deg)
     progress.step(f"writing the 3-D viewer (reference and {viewer_method})")
     vis = static_visualizer()
-    info = build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])
-    files["viewer"] = write_static_html(
-        vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}", legend=legend(info, viewer_method)
-    )
+    build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])  # the legend is in the page's overlay
+    files["viewer"] = write_static_html(vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}")
     timing["total"] = time.perf_counter() - t_start
     progress.finish()
     return DemoResult(out, files, reports, timing, table, viewer_method, statuses)

@@ -100,22 +100,28 @@ def test_scene_holds_both_arms_and_animates_at_recording_time(arm, rec):
     vis = static_visualizer()
     info = build_scene(vis, arm, rec, est)
     window = vis.window
-    n_visuals = len(arm.build_visual_model().geometryObjects)
-    assert info.has_reference and info.n_arm_objects == n_visuals
+    visual = arm.build_visual_model()
+    # each arm: the URDF visuals the seven joints carry; the body: those fixed to the base, once
+    limb = [o for o in visual.geometryObjects if o.parentJoint != 0]
+    body = [o for o in visual.geometryObjects if o.parentJoint == 0]
+    n_visuals = len(limb)
+    assert 0 < n_visuals < len(visual.geometryObjects) and len(body) == 2  # shipped: thorax, head
+    assert info.has_reference and info.n_arm_objects == n_visuals and info.n_body_objects == len(body)
     assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == n_visuals
     assert _objects_under(_scene_tree(window, ESTIMATE_PATH)) == n_visuals
+    assert _objects_under(_scene_tree(window, info.paths["body"])) == len(body) and not info.generic_trunk
     for key in ("hand", "shoulder_wrist", "swivel_circle", "elbow_candidate_0", "elbow_candidate_1"):
         assert _objects_under(_scene_tree(window, info.paths[key])) >= 1, key
     for acc in arm.accelerometers:
         assert _objects_under(_scene_tree(window, info.paths[acc.name])) == 3  # box, shaft, head
 
     # Static pose = first sample: each estimate visual sits where Pinocchio puts it.
-    visual = arm.build_visual_model()
     gdata = visual.createData()
     pin.forwardKinematics(arm.model, arm.data, est.q[0])
     pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
     for k, obj in enumerate(visual.geometryObjects):
-        node = _scene_tree(window, f"{ESTIMATE_PATH}/visuals/{obj.name}")
+        root = ESTIMATE_PATH if obj.parentJoint != 0 else info.paths["body"]
+        node = _scene_tree(window, f"{root}/visuals/{obj.name}")
         np.testing.assert_allclose(_matrix(node.transform), gdata.oMg[k].homogeneous, atol=1e-9)
     # The measured hand frame is the recording's hand pose.
     hand = _matrix(_scene_tree(window, info.paths["hand"]).transform)
@@ -125,7 +131,9 @@ def test_scene_holds_both_arms_and_animates_at_recording_time(arm, rec):
     # Animation: one clip per animated node, last key at the recording's duration.
     anim = umsgpack.unpackb(window.tree.animation)
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
-    ref_clip = clips[f"/meshcat/{REFERENCE_PATH}/visuals/{visual.geometryObjects[1].name}"]
+    ref_clip = clips[f"/meshcat/{REFERENCE_PATH}/visuals/{limb[1].name}"]
+    # the body does not move: no clip
+    assert not any(p.startswith(f"/meshcat/{info.paths['body']}") for p in clips)
     times = [k["time"] for k in ref_clip["tracks"][0]["keys"]]
     assert times[-1] / ref_clip["fps"] == pytest.approx(rec.t[-1] - rec.t[0], abs=1e-9)
     assert len(times) == len(info.frames.indices)
@@ -381,7 +389,8 @@ def test_live_view_draws_the_reference_when_given(arm):
     q_ref = angle_wrap(np.full(7, 0.2))
     view.update(q, q_ref)
     view.close()
-    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == len(arm.build_visual_model().geometryObjects)
+    limb = [o for o in arm.build_visual_model().geometryObjects if o.parentJoint != 0]
+    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == len(limb)
     with LiveView(arm, vis=meshcat.Visualizer(window=StaticWindow())) as other:
         with pytest.raises(InputError, match="shape"):
             other.update(np.zeros(6))
@@ -542,8 +551,27 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
     from armik_pin import Estimate
     from armik_pin.viz.scene import CAMERA_FOV_DEG, CANDIDATE_RADIUS, SENSOR_BOX, display_transform, legend, motion_points
 
+    import trimesh
+
     q_ref = rec.reference_array(arm.joint_names)
     est = estimate(arm, rec, method="analytic")
+    trunk = arm.build_visual_model()
+    gdata = trunk.createData()
+    pin.updateGeometryPlacements(arm.model, arm.forward(np.zeros(7)), trunk, gdata)
+
+    def body_low(placed):
+        """Lowest vertex of the body's meshes (fixed to the base) in the viewer's world [m]."""
+        low = np.inf
+        for k, o in enumerate(trunk.geometryObjects):
+            if o.parentJoint == 0:
+                v = np.asarray(trunk_mesh(o.meshPath).vertices) * o.meshScale
+                m = placed @ gdata.oMg[k].homogeneous
+                low = min(low, float((v @ m[:3, :3].T + m[:3, 3])[:, 2].min()))
+        return low
+
+    def trunk_mesh(path):
+        return trimesh.load(path, force="mesh", process=False)
+
     for camera, axis in (("oblique", None), ("front", 0), ("side", 1), ("top", 2)):
         vis = static_visualizer()
         info = build_scene(vis, arm, rec, est, camera=camera)
@@ -564,14 +592,23 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
         assert _props(vis.window, "Axes")["visible"] is False
         assert _props(vis.window, "Grid")["visible"] is False
         floor = _matrix(_scene_tree(vis.window, "armik_floor").transform)[2, 3]
-        assert box.low[2] - box.centre[2] - 0.03 < floor < min(world[:, 2].min(), box.low[2] - box.centre[2])
-    # the elbow candidates are larger than the elbow joint; the collars wider than the upper arm
-    visual = arm.build_visual_model()
-    radii = {o.name: o.geometry for o in visual.geometryObjects}
-    elbow = next(g for n, g in radii.items() if "elbow" in n)
-    assert CANDIDATE_RADIUS > elbow.radius
-    upper = next(g for n, g in radii.items() if "upper_arm" in n)
-    assert SENSOR_BOX[0] > 2 * upper.radius
+        lowest = min(world[:, 2].min(), box.low[2] - box.centre[2], body_low(placed))
+        assert lowest - 0.03 < floor < lowest
+    # the elbow candidates are larger than the limb at the elbow; the collars wider than the upper arm
+    # (distances of the meshes' vertices from the straight arm's axis at q = 0)
+    shoulder, elbow = arm.shoulder_position, arm.elbow_position(np.zeros(7))
+    axis = (elbow - shoulder) / np.linalg.norm(elbow - shoulder)
+    radial = {}
+    for k, o in enumerate(trunk.geometryObjects):
+        if o.parentJoint != 0 and o.meshPath.endswith(".stl"):
+            m = gdata.oMg[k].homogeneous
+            v = (np.asarray(trunk_mesh(o.meshPath).vertices) * o.meshScale) @ m[:3, :3].T + m[:3, 3] - shoulder
+            along = v @ axis
+            radial[o.name] = (along, np.linalg.norm(v - along[:, None] * axis, axis=1))
+    near_elbow = np.concatenate([r[np.abs(a - arm.upper_arm_length) < 0.02] for a, r in radial.values()])
+    assert near_elbow.size > 0 and near_elbow.max() + 0.005 < CANDIDATE_RADIUS
+    upper = radial[next(n for n in radial if "upper_arm" in n)][1]
+    assert upper.max() + 0.005 < SENSOR_BOX[0] / 2
     lines = legend(info, est.method)
     assert any("world axes are hidden" in ln for ln in lines)
     err = info.error

@@ -7,11 +7,18 @@
   <link name="thorax">
     <visual>
       <geometry>
-        <sphere radius="0.03"/>
+        <mesh filename="package://armik_pin/data/meshes/thorax.obj" scale="1.0 1.0 1.0"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
-      <material name="joint">
-        <color rgba="0.35 0.35 0.4 1.0"/>
+      <material name="body">
+        <color rgba="0.8 0.7 0.62 1.0"/>
+      </material>
+    </visual>
+    <visual>
+      <geometry>
+        <mesh filename="package://armik_pin/data/meshes/head.obj" scale="1.0 1.0 1.0"/>
+      </geometry>
+      <material name="body">
+        <color rgba="0.8 0.7 0.62 1.0"/>
       </material>
     </visual>
   </link>
@@ -37,18 +44,8 @@
     </inertial>
     <visual>
       <geometry>
-        <sphere radius="0.045"/>
+        <mesh filename="package://armik_pin/data/meshes/upper_arm.obj" scale="1.0 1.0 1.0"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
-      <material name="joint">
-        <color rgba="0.35 0.35 0.4 1.0"/>
-      </material>
-    </visual>
-    <visual>
-      <geometry>
-        <cylinder radius="0.04" length="0.3255"/>
-      </geometry>
-      <origin xyz="0.0 0.0 -0.16275" rpy="0.0 0.0 0.0"/>
       <material name="skin">
         <color rgba="0.87 0.72 0.6 1.0"/>
       </material>
@@ -60,15 +57,6 @@
       <mass value="0.01"/>
       <inertia ixx="0.001" ixy="0.0" ixz="0.0" iyy="0.001" iyz="0.0" izz="0.001"/>
     </inertial>
-    <visual>
-      <geometry>
-        <sphere radius="0.035"/>
-      </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
-      <material name="joint">
-        <color rgba="0.35 0.35 0.4 1.0"/>
-      </material>
-    </visual>
   </link>
   <link name="forearm">
     <inertial>
@@ -78,9 +66,8 @@
     </inertial>
     <visual>
       <geometry>
-        <cylinder radius="0.03" length="0.2555"/>
+        <mesh filename="package://armik_pin/data/meshes/forearm.obj" scale="1.0 1.0 1.0"/>
       </geometry>
-      <origin xyz="0.0 0.0 -0.12775" rpy="0.0 0.0 0.0"/>
       <material name="skin">
         <color rgba="0.87 0.72 0.6 1.0"/>
       </material>
@@ -92,15 +79,6 @@
       <mass value="0.01"/>
       <inertia ixx="0.001" ixy="0.0" ixz="0.0" iyy="0.001" iyz="0.0" izz="0.001"/>
     </inertial>
-    <visual>
-      <geometry>
-        <sphere radius="0.025"/>
-      </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
-      <material name="joint">
-        <color rgba="0.35 0.35 0.4 1.0"/>
-      </material>
-    </visual>
   </link>
   <link name="hand_link">
     <inertial>
@@ -110,9 +88,8 @@
     </inertial>
     <visual>
       <geometry>
-        <box size="0.08505 0.03 0.1701"/>
+        <mesh filename="package://armik_pin/data/meshes/hand_right.obj" scale="1.0 1.0 1.0"/>
       </geometry>
-      <origin xyz="0.0 0.0 -0.08505" rpy="0.0 0.0 0.0"/>
       <material name="skin">
         <color rgba="0.87 0.72 0.6 1.0"/>
       </material>
@@ -206,8 +183,8 @@
   <material name="skin">
     <color rgba="0.87 0.72 0.6 1.0"/>
   </material>
-  <material name="joint">
-    <color rgba="0.35 0.35 0.4 1.0"/>
+  <material name="body">
+    <color rgba="0.8 0.7 0.62 1.0"/>
   </material>
   <material name="sensor">
     <color rgba="0.1 0.45 0.85 1.0"/>

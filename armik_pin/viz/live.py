@@ -3,7 +3,10 @@
 ``update(q_est, q_ref)`` only stores the newest configuration and returns;
 a background thread draws at most ``max_rate`` frames per second, always the
 newest one (intermediate samples are skipped, never queued), so a slow
-browser or network never slows the estimator down.
+browser or network never slows the estimator down. The body (trunk, head) is
+drawn once; the page's overlay (:mod:`armik_pin.viz.overlay`) shows the
+drawn frame's number and, with a reference, its joint error [deg] and elbow
+error [cm], with the camera preset buttons.
 """
 
 from __future__ import annotations
@@ -16,7 +19,22 @@ import numpy.typing as npt
 
 from ..exceptions import InputError
 from ..model import ArmModel
-from .scene import ESTIMATE_COLOR, ESTIMATE_PATH, REFERENCE_PATH, arm_visualizer, display_arm, set_camera
+from .body import body_model, body_visualizer, split_visual_model
+from .overlay import payload, set_overlay
+from .scene import (
+    CAMERA_PRESETS,
+    COINCIDE,
+    ESTIMATE_COLOR,
+    ESTIMATE_PATH,
+    REFERENCE_PATH,
+    arm_visualizer,
+    display_arm,
+    framing,
+    reach_points,
+    readout_errors,
+    set_camera,
+    three_position,
+)
 
 
 class LiveView:
@@ -51,9 +69,19 @@ class LiveView:
             self.url = self._server.web_url
             vis = self._server.visualizer()
         self.vis = vis
-        self._estimate = arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR)
+        limb, body = split_visual_model(arm.build_visual_model())
+        self._limb = limb
+        body, _ = body_model(arm, body)
+        if len(body.geometryObjects):
+            body_visualizer(arm, vis, body)
+        self._estimate = arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb)
         self._reference = None
         set_camera(vis, arm)
+        self._cameras = {name: three_position(framing(arm, reach_points(arm), name).camera) for name in CAMERA_PRESETS}
+        self._legend = [
+            "estimated arm: translucent blue; reference arm (when given): opaque, in the URDF's colours; body: grey",
+            "view: buttons or keys f, s, t, o: front, side, top, oblique",
+        ]
         self.frames_drawn = 0
         self.updates = 0
         self._pending: tuple[np.ndarray, np.ndarray | None] | None = None
@@ -114,12 +142,15 @@ class LiveView:
 
     def _draw(self, q_est: np.ndarray, q_ref: np.ndarray | None) -> None:
         if q_ref is not None and self._reference is None:
-            self._reference = arm_visualizer(self.arm, self.vis, REFERENCE_PATH)
+            self._reference = arm_visualizer(self.arm, self.vis, REFERENCE_PATH, limb=self._limb)
         if np.all(np.isfinite(q_est)):
             display_arm(self._estimate, self.vis, q_est)
         if q_ref is not None and np.all(np.isfinite(q_ref)):
             display_arm(self._reference, self.vis, q_ref)
         self.frames_drawn += 1
+        errors = None if q_ref is None else readout_errors(self.arm, q_est[None], q_ref[None])
+        data = payload(np.zeros(1), errors, self._cameras, "oblique", self._legend, COINCIDE, live=self.frames_drawn)
+        set_overlay(self.vis, data)
 
     def close(self, timeout: float = 5.0) -> None:
         """Draw the last pending frame, stop the thread and any server it started."""

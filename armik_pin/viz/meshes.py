@@ -29,7 +29,7 @@ from ..exceptions import MeshNotFoundWarning
 from ..packages import package_dirs, resolve_package_uri
 
 #: Largest number of triangles kept per mesh.
-MAX_FACES = 2500
+MAX_FACES = 1200
 #: Edge of the box drawn in place of a missing mesh [m].
 MISSING_BOX = 0.04
 

@@ -6,8 +6,14 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
 - ``armik/reference``: the reference arm (the recording's ``ref_`` angles),
   opaque, in the URDF's own colours; absent without reference columns.
 - ``armik/estimate``: the estimated arm, translucent, in :data:`ESTIMATE_COLOR`.
-  Both are built from the URDF visual geometry by
-  :class:`pinocchio.visualize.MeshcatVisualizer`.
+  Both are built from the URDF visual geometry carried by the seven arm
+  joints (the URDF's meshes where it has them, decimated by
+  :mod:`armik_pin.viz.meshes`) by :class:`pinocchio.visualize.MeshcatVisualizer`.
+- ``armik/body``: the body, drawn once and static (:mod:`armik_pin.viz.body`):
+  the URDF's geometry fixed to the base (thorax, head, ...), or the shipped
+  thorax and head when the URDF has no trunk.
+- ``armik/overlay``: the data of the page's overlay (:mod:`armik_pin.viz.overlay`):
+  the error of the shown sample beside its time, camera preset buttons, legend.
 - ``armik/device``: the device holding the hand (robot or exoskeleton of the
   set-up's ``[device]``), animated from the recording's encoders, when the
   recording has ``dev_*`` columns (meshes resolved and decimated by
@@ -26,12 +32,12 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
   larger than the elbow joint so that the chosen one shows around it.
 
 Framing (:func:`set_camera`): the bounding box of the whole motion (both
-arms' joints and hands over every shown sample, and the measured hand) is
-centred at the origin the camera orbits, the camera placed so that the box
+arms' joints and hands over every shown sample, the measured hand, and the
+body down to the motion's lowest point) is centred at the origin the camera orbits, the camera placed so that the box
 fits the view (front-side-above by default; ``camera="front"``, ``"side"``
 or ``"top"`` for the presets), meshcat's world axes are hidden (the only
 triad is the measured hand frame) and its grid is the floor, just below the
-lowest point of the motion.
+lowest point of the motion or of the body (a whole-body model's feet).
 
 All positions are in the model's base frame [m]. The animation holds one
 keyframe per shown sample; samples are decimated to at most ``max_fps`` per
@@ -51,6 +57,8 @@ from ..estimate import Estimate
 from ..exceptions import InputError
 from ..model import ArmModel
 from ..recording import Recording
+from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
+from .overlay import OVERLAY_PATH, payload, set_overlay
 
 #: Root of every armik-pin node in the meshcat tree (under ``/meshcat``).
 ROOT = "armik"
@@ -76,9 +84,9 @@ ESTIMATE_COLOR = (0.15, 0.45, 1.0, 0.45)
 #: Length of the specific-force arrow per unit specific force [m per m/s²].
 FORCE_SCALE = 0.01
 #: Size of an accelerometer collar [m]: across the limb (wider than the
-#: shipped upper arm's 8 cm) and along it.
-SENSOR_BOX = (0.1, 0.02)
-#: Radius of an elbow candidate sphere [m] (the shipped elbow joint is 3.5 cm).
+#: shipped upper arm, 10 cm across at the deltoid) and along it.
+SENSOR_BOX = (0.12, 0.02)
+#: Radius of an elbow candidate sphere [m] (the shipped arm is 3.7 cm thick at the elbow).
 CANDIDATE_RADIUS = 0.045
 #: Colours (0xRRGGBB) of the two elbow candidates.
 CANDIDATE_COLORS = (0x22CC44, 0xDD22CC)
@@ -92,7 +100,7 @@ CAMERA_PRESETS = {
 }
 #: Vertical field of view of meshcat's camera [deg] (three.js PerspectiveCamera in meshcat 0.3).
 CAMERA_FOV_DEG = 75.0
-#: Joint error [deg] and elbow error [cm] below which the legend says the arms coincide.
+#: Joint error [deg] and elbow error [cm] below which the legend and the readout say the arms coincide.
 COINCIDE = (0.1, 0.1)
 #: Background gradient (top, bottom) RGB.
 BACKGROUND = ((0.97, 0.97, 0.97), (0.82, 0.84, 0.86))
@@ -100,8 +108,14 @@ BACKGROUND = ((0.97, 0.97, 0.97), (0.82, 0.84, 0.86))
 _HIDDEN = 1e-6
 
 
-def arm_visualizer(arm: ArmModel, vis, root: str, color: tuple[float, float, float, float] | None = None):
-    """Load one arm into a meshcat visualizer from the URDF's visual geometry.
+def arm_visualizer(
+    arm: ArmModel,
+    vis,
+    root: str,
+    color: tuple[float, float, float, float] | None = None,
+    limb: pin.GeometryModel | None = None,
+):
+    """Load one arm into a meshcat visualizer from the URDF's visual geometry of its limb.
 
     Args:
         arm: The arm model.
@@ -110,14 +124,17 @@ def arm_visualizer(arm: ArmModel, vis, root: str, color: tuple[float, float, flo
         root: Node path under ``/meshcat`` (e.g. :data:`REFERENCE_PATH`).
         color: RGBA override for every part (alpha < 1 is translucent);
             ``None`` keeps the URDF colours.
+        limb: The geometry moved by the arm joints
+            (:func:`armik_pin.viz.body.split_visual_model`); ``None`` builds it.
 
     Returns:
         The :class:`pinocchio.visualize.MeshcatVisualizer` of the arm.
     """
     from pinocchio.visualize import MeshcatVisualizer
 
-    visual = arm.build_visual_model()
-    viz = MeshcatVisualizer(arm.model, None, visual)
+    if limb is None:
+        limb = split_visual_model(arm.build_visual_model())[0]
+    viz = MeshcatVisualizer(arm.model, None, limb)
     viz.initViewer(viewer=vis)
     viz.loadViewerModel(rootNodeName=root, visual_color=None if color is None else list(color))
     return viz
@@ -242,16 +259,25 @@ class SceneInfo:
         paths: Concept → meshcat path (under ``/meshcat``) of every node group.
         frames: The animation keyframes.
         has_reference: Whether the reference arm is shown.
-        n_arm_objects: Geometry objects per arm (URDF visuals).
+        n_arm_objects: Geometry objects per arm (URDF visuals of the limb).
+        n_body_objects: Geometry objects of the body.
+        generic_trunk: Whether the body is the shipped trunk (the URDF has none).
+        timing: Seconds spent loading, making keyframes and sending.
+        framing: Where the camera looks.
+        error: Estimate against reference over the whole recording (:func:`_errors`).
+        overlay: The page overlay's data (:func:`armik_pin.viz.overlay.payload`).
     """
 
     paths: dict[str, str]
     frames: SceneFrames
     has_reference: bool
     n_arm_objects: int
+    n_body_objects: int = 0
+    generic_trunk: bool = False
     timing: dict[str, float] = field(default_factory=dict)
     framing: Framing | None = None
     error: dict[str, float] = field(default_factory=dict)
+    overlay: dict = field(default_factory=dict)
 
 
 def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
@@ -444,33 +470,46 @@ def framing(arm: ArmModel, points: npt.ArrayLike, camera: str = "oblique") -> Fr
     return Framing(low, high, d / np.linalg.norm(d) * distance, camera)
 
 
-def set_camera(vis, arm: ArmModel, frame: Framing | None = None) -> None:
+def reach_points(arm: ArmModel) -> np.ndarray:
+    """Corners of the cube the arm can reach (shoulder centre ± upper arm + forearm), base frame [m], (2, 3):
+    what a view frames before any motion is known (a live view)."""
+    reach = arm.upper_arm_length + arm.forearm_length
+    s = np.asarray(arm.shoulder_position, dtype=float)
+    return np.vstack([s - reach, s + reach])
+
+
+def three_position(world: npt.ArrayLike) -> list[float]:
+    """A camera position in meshcat's z-up world [m] as the three.js (y up) position of its
+    camera node: the "rotated" node turns three.js axes into the world's, world (x, y, z) =
+    three (x, -z, y)."""
+    w = np.asarray(world, dtype=float)
+    return [float(w[0]), float(w[2]), float(-w[1])]
+
+
+def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float | None = None) -> None:
     """Place the arm upright (:func:`display_transform`, on the :data:`ROOT`
     node) with the centre of ``frame``'s box at the origin the camera orbits,
     and the camera at ``frame.camera``; a light background so the translucent
     blue estimate stands out; meshcat's world axes hidden (the legend says
     the only triad is the measured hand frame); its grid as the floor, 2 cm
-    below the lowest point of the motion. Without ``frame``: the shoulder
-    centre and the reach of the arm."""
+    below the lowest point of the motion, or of ``floor_z`` (the body's lowest
+    point in the world [m], e.g. a whole-body model's feet) when lower.
+    Without ``frame``: the shoulder centre and the reach of the arm."""
     vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
     placement = display_transform(arm)
     if frame is None:
-        reach = arm.upper_arm_length + arm.forearm_length
-        s = np.asarray(arm.shoulder_position, dtype=float)
-        frame = framing(arm, np.vstack([s - reach, s + reach]))
+        frame = framing(arm, reach_points(arm))
     shift = _homogeneous(np.eye(3), -frame.centre)
     vis[ROOT].set_transform(shift @ placement)
-    # The camera's position is in three.js axes (y up); the "rotated" node
-    # turns them into meshcat's z-up world: world (x, y, z) = three (x, -z, y).
-    world = frame.camera
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [float(world[0]), float(world[2]), float(-world[1])])
+    vis["/Cameras/default/rotated/<object>"].set_property("position", three_position(frame.camera))
     import meshcat.geometry as g
 
     vis["/Axes"].set_property("visible", False)
     # meshcat's own grid lies in the plane through the origin: our floor instead
     vis["/Grid"].set_property("visible", False)
-    floor = float(frame.low[2] - frame.centre[2]) - 0.02
+    low = float(frame.low[2]) if floor_z is None else min(float(frame.low[2]), float(floor_z))
+    floor = low - float(frame.centre[2]) - 0.02
     half, step = FLOOR_GRID
     ticks = np.arange(-half, half + 1e-9, step)
     segments = []
@@ -530,11 +569,16 @@ def build_scene(
     frames = scene_frames(recording.t, max_fps)
     vis[ROOT].delete()
     vis[FLOOR_PATH].delete()
+    limb, body = split_visual_model(arm.build_visual_model())
+    body, generic = body_model(arm, body)
     arms = {}
     if q_ref is not None:
-        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH), q_ref)
-    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR), estimate.q)
+        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH, limb=limb), q_ref)
+    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb), estimate.q)
     paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
+    if len(body.geometryObjects):
+        body_visualizer(arm, vis, body)
+        paths["body"] = BODY_PATH
     if device is not None and recording.device:
         arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
         paths["device"] = DEVICE_PATH
@@ -563,21 +607,61 @@ def build_scene(
     ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
     rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
     hands = np.vstack([recording.hand_position[frames.indices], rings])
-    frame_box = framing(arm, motion_points(arm, shown, hands), camera)
-    set_camera(vis, arm, frame_box)
+    points = motion_points(arm, shown, hands)
+    # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
+    placement = display_transform(arm)
+    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
+    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
+    if len(trunk):
+        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
+        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
+        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
+    frame_box = framing(arm, points, camera)
+    set_camera(vis, arm, frame_box, floor_z)
     t2 = time.perf_counter()
     vis.set_animation(anim, play=play, repetitions=1)
     t3 = time.perf_counter()
-    n_objects = len(next(iter(arms.values()))[0].visual_model.geometryObjects)
-    return SceneInfo(
+    info = SceneInfo(
         paths=paths,
         frames=frames,
         has_reference=q_ref is not None,
-        n_arm_objects=n_objects,
+        n_arm_objects=len(limb.geometryObjects),
+        n_body_objects=len(body.geometryObjects),
+        generic_trunk=generic,
         timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
         framing=frame_box,
         error=_errors(arm, estimate.q, q_ref),
     )
+    errors = None if q_ref is None else readout_errors(arm, estimate.q[frames.indices], q_ref[frames.indices])
+    cameras = {name: three_position(framing(arm, points, name).camera) for name in CAMERA_PRESETS}
+    info.overlay = payload(frames.times / frames.fps, errors, cameras, camera, legend(info, estimate.method), COINCIDE)
+    set_overlay(vis, info.overlay)
+    paths["overlay"] = OVERLAY_PATH
+    return info
+
+
+def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample: absolute joint errors [deg], (K, 7), and elbow position error [cm], (K,),
+    of the estimate against the reference (angles wrapped to (-180, 180] deg); NaN rows where
+    either has a missing value."""
+    from ..model import angle_wrap
+
+    q_est, q_ref = np.asarray(q_est, dtype=float), np.asarray(q_ref, dtype=float)
+    joint = np.full(q_est.shape, np.nan)
+    elbow = np.full(len(q_est), np.nan)
+    ok = np.all(np.isfinite(q_est), axis=1) & np.all(np.isfinite(q_ref), axis=1)
+    if ok.any():
+        joint[ok] = np.degrees(np.abs(angle_wrap(q_est[ok] - q_ref[ok])))
+        elbow[ok] = 100.0 * np.linalg.norm(arm.elbow_positions(q_est[ok]) - arm.elbow_positions(q_ref[ok]), axis=1)
+    return joint, elbow
+
+
+def readout_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> dict[str, np.ndarray]:
+    """What the overlay's readout shows per sample (:func:`sample_errors`): the largest
+    (``max_deg``) and the RMS (``rms_deg``) joint error over the seven joints [deg] and the
+    elbow position error (``elbow_cm``) [cm], each (K,), NaN where a value is missing."""
+    joint, elbow = sample_errors(arm, q_est, q_ref)
+    return {"max_deg": joint.max(axis=1), "rms_deg": np.sqrt(np.mean(joint**2, axis=1)), "elbow_cm": elbow}
 
 
 def _errors(arm: ArmModel, q_est: np.ndarray, q_ref: np.ndarray | None) -> dict[str, float]:
@@ -585,29 +669,27 @@ def _errors(arm: ArmModel, q_est: np.ndarray, q_ref: np.ndarray | None) -> dict[
     error [deg], largest elbow position error [cm]; empty without reference."""
     if q_ref is None:
         return {}
-    from ..model import angle_wrap
-
-    ok = np.all(np.isfinite(q_est), axis=1) & np.all(np.isfinite(q_ref), axis=1)
+    joint, elbow = sample_errors(arm, q_est, q_ref)
+    ok = np.isfinite(elbow)
     if not ok.any():
         return {}
-    err = np.degrees(np.abs(angle_wrap(q_est[ok] - q_ref[ok])))
-    elbow = [np.linalg.norm(arm.elbow_position(a) - arm.elbow_position(b)) for a, b in zip(q_est[ok], q_ref[ok])]
     return {
-        "max_deg": float(err.max()),
-        "rms_deg": float(np.sqrt(np.mean(err**2))),
-        "elbow_max_cm": float(100.0 * max(elbow)),
+        "max_deg": float(joint[ok].max()),
+        "rms_deg": float(np.sqrt(np.mean(joint[ok] ** 2))),
+        "elbow_max_cm": float(elbow[ok].max()),
         "samples": float(ok.sum()),
     }
-
 
 
 def legend(info: SceneInfo, method: str) -> list[str]:
     """Plain-text key to the scene's colours, one line per element."""
     lines = []
     if info.has_reference:
-        lines.append("reference arm (recording's ref_ angles): opaque, skin colour")
+        lines.append("reference arm (recording's ref_ angles): opaque, in the URDF's colours")
     lines += [
         f"estimated arm ({method}): translucent blue",
+        *(["body (fixed to the base): grey" + (" - the shipped trunk, the URDF has none" if info.generic_trunk else "")]
+          if "body" in info.paths else []),  # fmt: skip
         *(["device (robot/exoskeleton): from its encoders, in its URDF colours"] if "device" in info.paths else []),
         "measured hand frame: x red, y green, z blue (the only triad: meshcat's world axes are hidden)",
         f"accelerometers: orange collars, red arrow = measured specific force ({FORCE_SCALE * 100:g} cm per m/s²)",
@@ -619,13 +701,13 @@ def legend(info: SceneInfo, method: str) -> list[str]:
         size = (info.framing.high - info.framing.low) * 100
         lines.append(
             f"view: {info.framing.preset} camera on the motion's box ({size[0]:.0f} x {size[1]:.0f} x {size[2]:.0f} cm); "
-            "grid = floor below the lowest point"
+            "grid = floor below the lowest point; buttons or keys f, s, t, o: front, side, top, oblique"
         )
     e = info.error
     if e:
         text = (
             f"estimate vs reference over {int(e['samples'])} samples: joint error RMS {e['rms_deg']:.2f} deg, "
-            f"max {e['max_deg']:.2f} deg; elbow max {e['elbow_max_cm']:.2f} cm"
+            f"max {e['max_deg']:.2f} deg; elbow max {e['elbow_max_cm']:.2f} cm (the top line: the shown sample)"
         )
         if e["max_deg"] < COINCIDE[0] and e["elbow_max_cm"] < COINCIDE[1]:
             text += " - they coincide: the blue arm is inside the opaque one"

@@ -4,7 +4,10 @@ meshcat 0.3.2's ``ZMQWebSocketBridge`` binds its ZeroMQ socket to the host
 it is given but its web server (tornado ``Application.listen``) to every
 interface. :class:`LoopbackBridge` passes the host to the web server too,
 and :func:`check_loopback` refuses any host that is not a loopback address,
-so the viewer is never reachable from another machine.
+so the viewer is never reachable from another machine. Its page is
+meshcat's own with armik-pin's overlay script added
+(:mod:`armik_pin.viz.overlay`: the shown sample's error readout, camera
+preset buttons, the scene's legend).
 
 The bridge runs in its own process (``python -m armik_pin.viz.server``),
 started by :class:`ViewerServer`; clients connect with
@@ -64,17 +67,45 @@ def check_loopback(host: str) -> str:
 def _bridge_class():
     """:class:`LoopbackBridge`, defined on demand (imports tornado and zmq)."""
     import functools
+    from pathlib import Path
 
-    from meshcat.servers.zmqserver import ZMQWebSocketBridge
+    import tornado.web
+    from meshcat.servers.zmqserver import (
+        VIEWER_HTML,
+        VIEWER_ROOT,
+        StaticFileHandlerNoCache,
+        WebSocketHandler,
+        ZMQWebSocketBridge,
+    )
+
+    from .overlay import SCRIPT
+
+    page = (Path(VIEWER_ROOT) / VIEWER_HTML).read_text(encoding="utf-8")
+    tag = "<script>\n" + SCRIPT.replace("</script", "<\\/script") + "\n</script>\n"
+    page = page.replace("</body>", tag + "</body>") if "</body>" in page else page + tag
+
+    class IndexHandler(tornado.web.RequestHandler):
+        """meshcat's page with the overlay script."""
+
+        def get(self) -> None:
+            self.set_header("Content-Type", "text/html; charset=utf-8")
+            self.set_header("Cache-Control", "no-store, no-cache, must-revalidate, max-age=0")
+            self.write(page)
 
     class LoopbackBridge(ZMQWebSocketBridge):
-        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only."""
+        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only and whose page has the overlay."""
 
         def __init__(self, host: str = DEFAULT_HOST, port: int | None = None) -> None:
             super().__init__(zmq_url=None, host=check_loopback(host), port=port)
 
         def make_app(self):
-            app = super().make_app()
+            app = tornado.web.Application(
+                [
+                    (r"/static/(?:index\.html)?", IndexHandler),
+                    (r"/static/(.*)", StaticFileHandlerNoCache, {"path": VIEWER_ROOT, "default_filename": VIEWER_HTML}),
+                    (r"/", WebSocketHandler, {"bridge": self}),
+                ]
+            )
             # meshcat calls app.listen(port) without an address (= every
             # interface); bind the web server to the checked host instead.
             app.listen = functools.partial(app.listen, address=self.host)

@@ -4,7 +4,9 @@
 window keeps the scene tree in memory (exactly as the meshcat server keeps
 it) instead of sending it anywhere; :meth:`StaticWindow.get_scene` (hence
 ``vis.static_html()``) packs it, with the viewer's JavaScript, into one HTML
-page that opens from disk in any browser with WebGL, without a server.
+page that opens from disk in any browser with WebGL, without a server. The
+page carries armik-pin's overlay script (:mod:`armik_pin.viz.overlay`: the
+shown sample's error readout, camera preset buttons, the scene's legend).
 """
 
 from __future__ import annotations
@@ -35,10 +37,13 @@ Promise.all(armik_commands).then(function (buffers) {{
   armik_ready = true;
 }});
 </script>
+<script>
+{overlay}
+</script>
 <style>
 body {{ margin: 0; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#armik-legend {{ position: absolute; left: 8px; top: 8px; padding: 6px 10px; background: rgba(255,255,255,0.85);
+#armik-legend {{ position: absolute; left: 8px; bottom: 8px; padding: 6px 10px; background: rgba(255,255,255,0.85);
   font: 12px sans-serif; color: #222; border-radius: 4px; pointer-events: none; }}
 </style>
 </body>
@@ -107,12 +112,15 @@ class StaticWindow:
 
         Args:
             title: Page title.
-            legend: Lines of plain text shown over the scene's top-left corner.
+            legend: Extra lines of plain text shown over the scene's bottom-left
+                corner (the scene's own legend is in the overlay, top left).
         """
         import base64
         import html
 
         import meshcat
+
+        from .overlay import SCRIPT
 
         script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
         lines = [
@@ -128,6 +136,7 @@ class StaticWindow:
             title=html.escape(title),
             legend=box,
             script=script.replace("</script", "<\\/script"),
+            overlay=SCRIPT.replace("</script", "<\\/script"),
             commands="\n".join(lines),
         )
 
@@ -146,7 +155,8 @@ def write_static_html(vis, path: str | Path, title: str = "armik-pin", legend: l
         vis: A visualizer from :func:`static_visualizer`.
         path: Output file.
         title: Page title.
-        legend: Lines of plain text shown over the scene (e.g. :func:`armik_pin.viz.scene.legend`).
+        legend: Extra lines of plain text shown over the scene's bottom-left corner
+            (:func:`armik_pin.viz.scene.build_scene` puts the scene's legend in the overlay).
 
     Returns:
         The path written.
