@@ -677,7 +677,7 @@ def _add_view(sub) -> None:
     from .viz.scene import CAMERA_PRESETS
 
     p.add_argument("--camera", choices=list(CAMERA_PRESETS), default="oblique",
-                   help="camera preset: oblique (front, side, above), front, side or top; the view frames the whole motion")  # fmt: skip
+                   help="first camera preset: oblique (front, side, above), front, side or top (the page has a button and a key for each); the view frames the whole motion")  # fmt: skip
 
 
 def _view_inputs(args):

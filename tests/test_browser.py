@@ -6,8 +6,11 @@ descriptors 3 and 4), so no debugging port is opened and no extra Python
 package is needed. Each test loads a page (the static HTML export, or the
 live server page), waits until the scene is built, and asks the page's own
 JavaScript how many meshes meshcat holds under each arm's path; both must
-equal the number of visual geometry objects of the URDF. The animation's
-duration must equal the recording's. A screenshot of each page is saved in
+equal the number of visual geometry objects the arm joints carry, and the
+body's those fixed to the base. The animation's duration must equal the
+recording's. The overlay's readout at a keyframe must say the error computed
+here from the arrays (Pinocchio forward kinematics), and its camera buttons
+and keys must move the camera to each preset. A screenshot of each page is saved in
 the folder named by the environment variable ``ARMIK_TEST_ARTIFACTS``, else in
 a fresh temporary folder (printed with ``pytest -s``), never in the repository.
 """
@@ -185,7 +188,9 @@ _SCENE_JS = """(function () {
   return {
     reference: meshes(%s),
     estimate: meshes(%s),
+    body: meshes(["meshcat", "armik", "body"]),
     measured: meshes(["meshcat", "armik", "measured"]),
+    overlay: typeof armik_set_camera === "function" && !!document.getElementById("armik-readout"),
     animations: viewer.animator.actions.length,
     duration: viewer.animator.duration
   };
@@ -239,10 +244,18 @@ def session_data():
     return arm, rec, est
 
 
+def _limb_and_body(arm: ArmModel) -> tuple[int, int]:
+    """Visual geometry objects the arm joints carry, and those fixed to the base (the body)."""
+    objs = arm.build_visual_model().geometryObjects
+    limb = sum(o.parentJoint != 0 for o in objs)
+    return limb, len(objs) - limb
+
+
 def _check(state: dict, arm: ArmModel, rec) -> None:
-    n_visuals = len(arm.build_visual_model().geometryObjects)
+    n_visuals, n_body = _limb_and_body(arm)
     assert state["reference"] == n_visuals
     assert state["estimate"] == n_visuals
+    assert state["body"] == n_body > 0 and state["overlay"]
     # two sensor boxes with a two-part arrow each
     assert state["measured"] == 6
     assert state["animations"] > 0
@@ -326,16 +339,90 @@ def _check_pixels(browser: Chromium, session: str, rec, name: str) -> None:
     assert _skin(both) + _blue(both) - _skin(none) - _blue(none) > 2000
 
 
+def _expected_readout(arm: ArmModel, head: str, q_est: np.ndarray, q_ref: np.ndarray) -> str:
+    """The readout's text for one sample, from the arrays: joint errors wrapped to (-180, 180] deg
+    through complex exponentials, the elbow joint's origin from Pinocchio's forward kinematics."""
+    import pinocchio as pin
+
+    err = np.degrees(np.abs(np.angle(np.exp(1j * (np.asarray(q_est) - np.asarray(q_ref))))))
+    elbow = []
+    for q in (q_est, q_ref):
+        data = arm.model.createData()
+        pin.forwardKinematics(arm.model, data, np.asarray(q, dtype=float))
+        elbow.append(data.oMi[arm.joint_ids[3]].translation.copy())
+    cm = 100.0 * np.linalg.norm(elbow[0] - elbow[1])
+    text = f"{head}   joint error max {err.max():.2f} deg, RMS {np.sqrt(np.mean(err**2)):.2f} deg   elbow {cm:.2f} cm"
+    if err.max() < 0.1 and cm < 0.1:
+        text += "   = estimate and reference coincide"
+    return text
+
+
+_READOUT_JS = """(function (time) {
+  viewer.animator.pause();
+  viewer.animator.seek(time);
+  return true;
+})(%f)"""
+
+
+def _readout(browser: Chromium, session: str) -> str:
+    return browser.evaluate(session, "document.getElementById('armik-readout').textContent")
+
+
+def _check_readout(browser: Chromium, session: str, arm: ArmModel, rec, est, info) -> None:
+    """Seeking the animation to a keyframe shows that sample's time and errors beside it."""
+    q_ref = rec.reference_array(arm.joint_names)
+    seen = set()
+    for k in (int(info.frames.indices[1]), int(info.frames.indices[len(info.frames.indices) * 2 // 3])):
+        t_key = rec.t[k] - rec.t[0]
+        browser.evaluate(session, _READOUT_JS % t_key)
+        want = _expected_readout(arm, f"t = {t_key:.2f} s", est.q[k], q_ref[k])
+        deadline = time.monotonic() + 10
+        while _readout(browser, session) != want and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _readout(browser, session) == want
+        seen.add(want)
+    assert len(seen) == 2  # the readout follows the shown sample
+
+
+def _camera(browser: Chromium, session: str) -> np.ndarray:
+    return np.array(browser.evaluate(session, "viewer.camera.position.toArray()"))
+
+
+def _check_cameras(browser: Chromium, session: str, info, name: str) -> None:
+    """Each preset button, and its key, moves the camera to the preset's direction (front: world
+    +x, side: y, top: z) at the framing distance; a screenshot of each view."""
+    cams = info.overlay["cameras"]
+    start = _camera(browser, session)
+    np.testing.assert_allclose(start, cams[info.framing.preset], atol=1e-6)
+    for preset, axis in (("front", 0), ("side", 1), ("top", 2), ("oblique", None)):
+        browser.evaluate(session, f"document.getElementById('armik-camera-{preset}').click(); true")
+        pos = _camera(browser, session)
+        np.testing.assert_allclose(pos, cams[preset], atol=1e-6)
+        assert np.linalg.norm(pos) == pytest.approx(np.linalg.norm(start), rel=1e-9)
+        world = np.array([pos[0], -pos[2], pos[1]])  # three.js (y up) -> meshcat's world (z up)
+        if axis is not None:
+            assert np.argmax(np.abs(world)) == axis, (preset, world)
+            assert world[axis] > 0 or axis == 1  # in front, above; the side is the arm's
+        time.sleep(0.4)
+        browser.screenshot(session, artifact(f"{name}_camera_{preset}.png"))
+    for key, preset in (("t", "top"), ("f", "front")):
+        browser.evaluate(session, f"document.dispatchEvent(new KeyboardEvent('keydown', {{key: '{key}'}})); true")
+        np.testing.assert_allclose(_camera(browser, session), cams[preset], atol=1e-6)
+        assert browser.evaluate(session, "window.armik_camera") == preset
+
+
 def test_static_html_shows_two_arms(browser, session_data, tmp_path):
     arm, rec, est = session_data
     vis = static_visualizer()
     info = build_scene(vis, arm, rec, est)
     page = write_static_html(vis, tmp_path / "viewer.html")
     session = browser.open_page(page.resolve().as_uri())
-    state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
+    state = _wait_for_scene(browser, session, _limb_and_body(arm)[0])
     _check(state, arm, rec)
     _check_motion(browser, session, arm, rec, est, info)
     _check_pixels(browser, session, rec, "viewer_static")
+    _check_readout(browser, session, arm, rec, est, info)
+    _check_cameras(browser, session, info, "viewer_static")
 
 
 def test_live_server_page_shows_two_arms(browser, session_data):
@@ -343,10 +430,11 @@ def test_live_server_page_shows_two_arms(browser, session_data):
     with ViewerServer() as server:
         info = build_scene(server.visualizer(), arm, rec, est)
         session = browser.open_page(server.web_url)
-        state = _wait_for_scene(browser, session, len(arm.build_visual_model().geometryObjects))
+        state = _wait_for_scene(browser, session, _limb_and_body(arm)[0])
         _check(state, arm, rec)
         _check_motion(browser, session, arm, rec, est, info)
         _check_pixels(browser, session, rec, "viewer_live")
+        _check_readout(browser, session, arm, rec, est, info)
 
 
 def test_live_view_page_follows_updates(browser):
@@ -368,10 +456,99 @@ def test_live_view_page_follows_updates(browser):
             time.sleep(0.02)
         assert view.frames_drawn == 1
         session = browser.open_page(view.url)
-        _wait_for_scene(browser, session, len(visual.geometryObjects), animated=False)
+        _wait_for_scene(browser, session, _limb_and_body(arm)[0], animated=False)
         for root, q in ((ESTIMATE_PATH, q_est), (REFERENCE_PATH, q_ref)):
             pin.forwardKinematics(arm.model, arm.data, q)
             pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
             js = "viewer.scene_tree.find(%s).object.position.toArray()" % _path_js(f"{root}/visuals/hand_link_0")
             np.testing.assert_allclose(browser.evaluate(session, js), gdata.oMg[gid].translation, atol=1e-5)
+        # the overlay: the drawn frame's errors, and the camera presets
+        want = _expected_readout(arm, "live frame 1", q_est, q_ref)
+        deadline = time.monotonic() + 10
+        while _readout(browser, session) != want and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _readout(browser, session) == want
+        browser.evaluate(session, "document.getElementById('armik-camera-side').click(); true")
+        pos = _camera(browser, session)
+        assert np.argmax(np.abs([pos[0], pos[2], pos[1]])) == 1  # world y: the side
         browser.screenshot(session, artifact("live_view.png"))
+
+
+def test_static_readout_says_when_estimate_and_reference_coincide(browser, session_data, tmp_path):
+    from armik_pin import Estimate
+
+    arm, rec, _ = session_data
+    q_ref = rec.reference_array(arm.joint_names)
+    same = Estimate(t=rec.t, q=q_ref.copy(), status=np.full(len(rec), "ok"), joint_names=arm.joint_names, method="copy")
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, same)
+    session = browser.open_page(write_static_html(vis, tmp_path / "same.html").resolve().as_uri())
+    _wait_for_scene(browser, session, _limb_and_body(arm)[0])
+    k = int(info.frames.indices[len(info.frames.indices) // 2])
+    t_key = rec.t[k] - rec.t[0]
+    browser.evaluate(session, _READOUT_JS % t_key)
+    want = f"t = {t_key:.2f} s   joint error max 0.00 deg, RMS 0.00 deg   elbow 0.00 cm   = estimate and reference coincide"
+    assert want == _expected_readout(arm, f"t = {t_key:.2f} s", same.q[k], q_ref[k])
+    deadline = time.monotonic() + 10
+    while _readout(browser, session) != want and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _readout(browser, session) == want
+    browser.screenshot(session, artifact("viewer_coincide.png"))
+
+
+def _human_arm() -> ArmModel:
+    """The right arm of example-robot-data's human.urdf (y up), with two upper-arm sensors."""
+    from armik_pin.packages import example_robot_data_share
+
+    share = example_robot_data_share()
+    urdf = None if share is None else share / "example-robot-data/robots/human_description/robots/human.urdf"
+    if urdf is None or not urdf.is_file():
+        pytest.skip("example-robot-data's human.urdf is not installed")
+    joints = [f"right_{j}" for j in ("shoulder_Z", "shoulder_X", "shoulder_Y", "elbow_Z", "elbow_Y", "wrist_Z", "wrist_X")]
+    acc = [{"name": "acc_a", "parent": "right_upperarm", "xyz": [0.01, -0.08, 0.0]},
+           {"name": "acc_b", "parent": "right_upperarm", "xyz": [0.0, -0.20, 0.01]}]  # fmt: skip
+    return ArmModel.from_urdf(urdf, joints=joints, hand_frame="right_hand", gravity=(0, -9.81, 0), accelerometers=acc)
+
+
+def _red(img: np.ndarray) -> int:
+    """Pixels of human.urdf's red right arm (rgba 0.8 0 0), shaded."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r - g > 0.3) & (r - b > 0.3)).sum())
+
+
+def test_human_urdf_meshes_for_both_arms_and_its_body(browser, tmp_path):
+    """example-robot-data's human: its own meshes (decimated) for the reference (URDF red) and the
+    estimated (translucent blue) arm, its trunk, head, legs and other arm as the body; the page
+    stays under 5 MB."""
+    import trimesh
+
+    from armik_pin.viz.meshes import MAX_FACES
+
+    arm = _human_arm()
+    rec = simulate_session(arm, task="reach_forward", duration=1.0, rate=100.0, seed=2)
+    est = estimate(arm, rec, method="analytic")
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, est)
+    page = write_static_html(vis, tmp_path / "human.html")
+    assert page.stat().st_size < 5e6
+    visual = arm.build_visual_model().geometryObjects
+    limb = [o for o in visual if o.parentJoint != 0]
+    body = [o for o in visual if o.parentJoint == 0]
+    # the URDF's meshes, found through package:// and decimated, none replaced by a box
+    assert len(limb) >= 4 and all(o.meshPath.endswith(".stl") for o in limb + body)
+    assert all(len(trimesh.load(o.meshPath, force="mesh", process=False).faces) <= MAX_FACES for o in limb + body)
+    assert any("thorax" in o.name for o in body) and any("head" in o.name for o in body)
+    assert not any("right_upperarm" in o.name for o in body) and not info.generic_trunk
+    session = browser.open_page(page.resolve().as_uri())
+    state = _wait_for_scene(browser, session, len(limb))
+    assert state["reference"] == state["estimate"] == len(limb) and state["body"] == len(body)
+    names = browser.evaluate(session, "Object.keys(viewer.scene_tree.find(['meshcat','armik','body','visuals']).children)")
+    assert set(names) == {o.name for o in body}
+    t_mid = 0.5 * (rec.t[-1] - rec.t[0])
+    ref = _pixels(browser, session, t_mid, True, False, artifact("human_reference_only.png"))
+    est_img = _pixels(browser, session, t_mid, False, True, artifact("human_estimate_only.png"))
+    none = _pixels(browser, session, t_mid, False, False, artifact("human_no_arm.png"))
+    assert _red(ref) - _red(none) > 1500 and _blue(est_img) - _blue(none) > 1500
+    _pixels(browser, session, t_mid, True, True, artifact("human.png"))
+    _check_readout(browser, session, arm, rec, est, info)
+    _check_cameras(browser, session, info, "human")

@@ -93,7 +93,11 @@ def test_demo_shows_progress_and_viewer(demo):
         cmd = umsgpack.unpackb(base64.b64decode(blob))
         if cmd["type"] == "set_object":
             paths.add(cmd["path"])
-    n_visuals = len(ArmModel.default().build_visual_model().geometryObjects)
+    visual = ArmModel.default().build_visual_model().geometryObjects
+    n_visuals = sum(o.parentJoint != 0 for o in visual)  # each arm: what the arm joints carry
     assert sum(p.startswith(f"/meshcat/{REFERENCE_PATH}/visuals/") for p in paths) == n_visuals
     assert sum(p.startswith(f"/meshcat/{ESTIMATE_PATH}/visuals/") for p in paths) == n_visuals
+    # the body (thorax and head, fixed to the base) once, and the overlay's data
+    assert sum(p.startswith("/meshcat/armik/body/visuals/") for p in paths) == len(visual) - n_visuals == 2
+    assert "/meshcat/armik/overlay" in paths
     assert "viewer.html" in stdout

@@ -13,6 +13,7 @@ import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +33,8 @@ from armik_pin.viz.live import LiveView
 from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene, scene_frames
 from armik_pin.viz.server import ViewerServer, check_loopback
 from armik_pin.viz.static import StaticWindow, static_visualizer, write_static_html
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -653,3 +656,85 @@ def test_figure_legends_sit_outside_the_data_and_name_identical_methods(arm, rec
     assert "copy (identical to analytic)" in [t.get_text() for t in ax.get_legend().get_texts()]
     note = calibration_note(ADXL202)
     assert "constant" in note and "adxl202-white" in note and f"{ADXL202.bias_std * 1000:.0f} mm/s²" in note
+
+
+# ---------------------------------------------------------------- body and overlay
+def test_overlay_data_hold_each_keyframes_errors_and_the_camera_presets(arm, rec):
+    """The overlay's readout values are the estimate's errors at each keyframe (wrapped joint
+    errors, elbow positions from Pinocchio), its presets where build_scene puts the camera."""
+    from armik_pin.viz.overlay import OVERLAY_PATH
+    from armik_pin.viz.scene import CAMERA_PRESETS
+
+    est = estimate(arm, rec, method="analytic")
+    q_ref = rec.reference_array(arm.joint_names)
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, est)
+    obj = umsgpack.unpackb(_scene_tree(vis.window, OVERLAY_PATH).object)["object"]["object"]
+    data = obj["userData"]["armik"]
+    assert data == info.overlay
+    idx = info.frames.indices
+    np.testing.assert_allclose(data["times"], rec.t[idx] - rec.t[0], atol=1e-12)
+    eid = arm.joint_ids[3]
+    for j, k in enumerate(idx):
+        err = np.degrees(np.abs(np.angle(np.exp(1j * (est.q[k] - q_ref[k])))))
+        elbows = []
+        for q in (est.q[k], q_ref[k]):
+            d = arm.model.createData()
+            pin.forwardKinematics(arm.model, d, q)
+            elbows.append(d.oMi[eid].translation.copy())
+        assert data["max_deg"][j] == pytest.approx(err.max(), abs=0.005 + 1e-9)
+        assert data["rms_deg"][j] == pytest.approx(np.sqrt(np.mean(err**2)), abs=0.005 + 1e-9)
+        assert data["elbow_cm"][j] == pytest.approx(100 * np.linalg.norm(elbows[0] - elbows[1]), abs=0.005 + 1e-9)
+    assert max(data["max_deg"]) > 0.1  # analytic is not exact here: a readout that can fail
+    assert "legend" in data and any("buttons or keys" in ln for ln in data["legend"])
+    for preset in CAMERA_PRESETS:
+        other = static_visualizer()
+        build_scene(other, arm, rec, est, camera=preset)
+        np.testing.assert_allclose(data["cameras"][preset], _props(other.window, "Cameras/default/rotated/<object>")["position"],
+                                   atol=1e-12)  # fmt: skip
+    # without reference: times and presets, no errors
+    no_ref = rec.slice(0, len(rec))
+    no_ref.reference = {}
+    info = build_scene(static_visualizer(), arm, no_ref, est)
+    assert "max_deg" not in info.overlay and len(info.overlay["times"]) == len(info.frames.indices)
+
+
+def test_an_arm_without_a_trunk_gets_the_shipped_one_medial_to_its_shoulder(arm, rec, tmp_path):
+    """The shipped URDF without its thorax visuals: the viewer draws the shipped trunk and head,
+    scaled from the upper arm and half a biacromial width medial to the shoulder, which for the
+    shipped proportions is exactly where the shipped URDF has them (scale 1 at the base origin)."""
+    import xml.etree.ElementTree as ET
+
+    from armik_pin.viz.body import body_model, split_visual_model
+
+    root = ET.fromstring((REPO / "urdf" / "human_arm.urdf").read_text())
+    thorax = next(link for link in root.iter("link") if link.get("name") == "thorax")
+    for visual in thorax.findall("visual"):
+        thorax.remove(visual)
+    path = tmp_path / "no_trunk.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    bare = ArmModel.from_urdf(path)
+    limb, body = split_visual_model(bare.build_visual_model())
+    assert len(body.geometryObjects) == 0
+    drawn, generic = body_model(bare, body)
+    assert generic and [o.meshPath.split("/")[-1].split("_")[0] for o in drawn.geometryObjects] == ["thorax", "head"]
+    for o in drawn.geometryObjects:
+        np.testing.assert_allclose(o.placement.homogeneous, np.eye(4), atol=2e-6)
+        np.testing.assert_allclose(o.meshScale, np.ones(3), atol=1e-5)
+    vis = static_visualizer()
+    info = build_scene(vis, bare, rec, estimate(bare, rec, method="analytic"))
+    assert info.generic_trunk and info.n_body_objects == 2
+    assert any("the shipped trunk" in ln for ln in info.overlay["legend"])
+    # the shipped arm has its own
+    assert not build_scene(static_visualizer(), arm, rec, estimate(arm, rec, method="analytic")).generic_trunk
+
+
+def test_the_server_page_carries_the_overlay():
+    import urllib.request
+
+    with ViewerServer() as server:
+        for url in (server.web_url, server.web_url.rstrip("/") + "/index.html", server.web_url.rstrip("/") + "/main.min.js"):
+            with urllib.request.urlopen(url, timeout=10) as r:
+                body = r.read()
+                assert r.status == 200
+            assert (b"armik_set_camera" in body) == (not url.endswith(".js")), url

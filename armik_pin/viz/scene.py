@@ -86,7 +86,7 @@ FORCE_SCALE = 0.01
 #: Size of an accelerometer collar [m]: across the limb (wider than the
 #: shipped upper arm, 10 cm across at the deltoid) and along it.
 SENSOR_BOX = (0.12, 0.02)
-#: Radius of an elbow candidate sphere [m] (the shipped arm is 3.7 cm thick at the elbow).
+#: Radius of an elbow candidate sphere [m] (the shipped arm is 3.7 cm in radius at the elbow).
 CANDIDATE_RADIUS = 0.045
 #: Colours (0xRRGGBB) of the two elbow candidates.
 CANDIDATE_COLORS = (0x22CC44, 0xDD22CC)
