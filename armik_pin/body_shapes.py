@@ -18,8 +18,10 @@ Frames (as the URDF links, at q = 0, right arm): x forward, y to the
 subject's left, z up; a limb segment starts at its link origin (the
 proximal joint centre) and runs along -z; the arm hangs with the palm facing
 the body (+y for the right hand) and the thumb forward (+x). The trunk and
-the head hang from the base frame at the sternal notch; the head has a nose
-(+x) so that front and back can be told apart.
+the head are in the base frame, whose origin the shipped model puts level
+with the shoulder centres, midway between them: the shoulder centres lie at
+mid-depth of the trunk, 3 cm below the top of the shoulders, and the head
+has a nose (+x) so that front and back can be told apart.
 """
 
 from __future__ import annotations
@@ -73,29 +75,30 @@ FINGERS = ((0.031, 0.083, 0.0090), (0.0105, 0.094, 0.0092), (-0.0105, 0.088, 0.0
 THUMB = ((0.032, 0.006, -0.028), (0.62, 0.30, -0.72), 0.068, 0.0115)
 #: Knuckle height below the wrist centre [m].
 KNUCKLES_Z = -0.095
-#: Trunk below the sternal notch (the base frame): neck base, shoulders, chest, waist, hips.
+#: Trunk, hips to neck base, around the shoulder centres (the base frame's origin is level
+#: with them): their plane at mid-depth, the top of the shoulders 3 cm above them.
 THORAX_RINGS: tuple[Ring, ...] = (
-    (-0.565, -0.085, 0.0, 0.075, 0.120, 2.4),
-    (-0.53, -0.085, 0.0, 0.102, 0.158, 2.6),
-    (-0.43, -0.085, 0.0, 0.097, 0.138, 2.6),
-    (-0.30, -0.085, 0.0, 0.104, 0.146, 2.8),
-    (-0.15, -0.085, 0.0, 0.115, 0.165, 3.0),
-    (-0.05, -0.080, 0.0, 0.103, 0.180, 3.0),
-    (0.0, -0.075, 0.0, 0.085, 0.172, 2.6),
-    (0.022, -0.070, 0.0, 0.068, 0.125, 2.2),
-    (0.038, -0.065, 0.0, 0.050, 0.060, 2.0),
+    (-0.535, -0.02, 0.0, 0.075, 0.120, 2.4),
+    (-0.50, -0.02, 0.0, 0.102, 0.158, 2.6),
+    (-0.40, -0.02, 0.0, 0.097, 0.138, 2.6),
+    (-0.27, -0.02, 0.0, 0.104, 0.146, 2.8),
+    (-0.12, -0.02, 0.0, 0.115, 0.165, 3.0),
+    (-0.02, -0.018, 0.0, 0.103, 0.180, 3.0),
+    (0.03, -0.015, 0.0, 0.085, 0.172, 2.6),
+    (0.052, -0.012, 0.0, 0.068, 0.125, 2.2),
+    (0.068, -0.010, 0.0, 0.050, 0.060, 2.0),
 )
 #: Neck (from inside the trunk up into the head).
 NECK_RINGS: tuple[Ring, ...] = (
-    (0.0, -0.055, 0.0, 0.048, 0.052, 2.0),
-    (0.08, -0.050, 0.0, 0.045, 0.048, 2.0),
-    (0.13, -0.050, 0.0, 0.045, 0.048, 2.0),
+    (0.03, -0.010, 0.0, 0.048, 0.052, 2.0),
+    (0.10, -0.008, 0.0, 0.045, 0.048, 2.0),
+    (0.14, -0.008, 0.0, 0.045, 0.048, 2.0),
 )
-#: Head: ellipsoid centre (x, z) [m] and semi-axes (x, y, z) [m]; the top is at
-#: 0.325 m above the sternal notch (body height 1.75 m).
-HEAD = ((-0.035, 0.205), (0.098, 0.078, 0.120))
+#: Head: ellipsoid centre (x, z) [m] and semi-axes (x, y, z) [m]: chin 0.085 m and top
+#: 0.325 m above the shoulder centres (Winter: 0.052 H and 0.182 H, H = 1.75 m).
+HEAD = ((0.005, 0.205), (0.098, 0.078, 0.120))
 #: Nose: base (x, z) on the face [m], length [m] forward (+x), half-width [m].
-NOSE = ((0.055, 0.185), 0.026, 0.014)
+NOSE = ((0.095, 0.185), 0.026, 0.014)
 #: Names of the shipped meshes (files ``<name>.obj``).
 MESH_NAMES = ("thorax", "head", "upper_arm", "forearm", "hand_right", "hand_left")
 #: Folder of the shipped meshes.

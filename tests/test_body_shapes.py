@@ -57,14 +57,16 @@ def test_shapes_are_anatomical_in_the_link_frames():
     assert v[:, 0].max() > -v[:, 0].min() + 0.02 and v[:, 1].max() > -v[:, 1].min()
     left = meshes["hand_left"][0]
     np.testing.assert_allclose(left, v * [1.0, -1.0, 1.0], atol=0.0)
-    # the trunk behind the sternal notch and below it, the head above, with the nose in front
+    # the shoulder centres (level with the base origin) at mid-depth of the trunk, a few cm below its
+    # top; the head above, with the nose in front
     trunk, head = meshes["thorax"][0], meshes["head"][0]
-    assert trunk[:, 0].max() < 0.05 and trunk[:, 2].max() < 0.05 and trunk[:, 2].min() < -0.5
+    assert trunk[:, 0].max() > 0.07 and trunk[:, 0].min() < -0.1 and abs(trunk[:, 0].max() + trunk[:, 0].min()) < 0.06
+    assert 0.02 < trunk[:, 2].max() < 0.08 and trunk[:, 2].min() < -0.5
     width = trunk[:, 1].max() - trunk[:, 1].min()
     assert width < params.shoulder_width - 2 * 0.04  # the hanging arms clear the chest
-    assert head[:, 2].max() == pytest.approx(1.75 - 0.818 * 1.75, abs=0.03)  # top of the head (Winter: notch at 0.818 H)
+    assert head[:, 2].max() == pytest.approx(1.75 - 0.818 * 1.75, abs=0.01)  # top of the head (Winter: shoulder at 0.818 H)
     nose = head[:, 0].argmax()
-    assert head[nose, 0] > 0.07 and abs(head[nose, 1]) < 0.01 and 0.15 < head[nose, 2] < 0.22
+    assert head[nose, 0] > 0.11 and abs(head[nose, 1]) < 0.01 and 0.15 < head[nose, 2] < 0.22
 
 
 def test_the_urdf_draws_the_meshes_scaled_to_its_segments(tmp_path):

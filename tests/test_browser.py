@@ -392,6 +392,8 @@ def _check_cameras(browser: Chromium, session: str, info, name: str) -> None:
     """Each preset button, and its key, moves the camera to the preset's direction (front: world
     +x, side: y, top: z) at the framing distance; a screenshot of each view."""
     cams = info.overlay["cameras"]
+    show = "viewer.scene_tree.find(%s).object.visible = true; viewer.scene_tree.find(%s).object.visible = true; true"
+    browser.evaluate(session, show % (_path_js(REFERENCE_PATH), _path_js(ESTIMATE_PATH)))
     start = _camera(browser, session)
     np.testing.assert_allclose(start, cams[info.framing.preset], atol=1e-6)
     for preset, axis in (("front", 0), ("side", 1), ("top", 2), ("oblique", None)):
