@@ -33,9 +33,10 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
 
 Framing (:func:`set_camera`): the bounding box of the whole motion (both
 arms' joints and hands over every shown sample, the measured hand, and the
-body down to the motion's lowest point) is centred at the origin the camera orbits, the camera placed so that the box
-fits the view (front-side-above by default; ``camera="front"``, ``"side"``
-or ``"top"`` for the presets), meshcat's world axes are hidden (the only
+body down to the motion's lowest point) is centred at the origin the camera
+orbits, the camera placed so that the box fits the view (front-side-above
+by default; ``camera="front"``, ``"side"`` or ``"top"`` for the presets, which
+the page also offers as buttons and keys), meshcat's world axes are hidden (the only
 triad is the measured hand frame) and its grid is the floor, just below the
 lowest point of the motion or of the body (a whole-body model's feet).
 
