@@ -236,7 +236,7 @@ def test_window_choice_is_the_smallest_local_residual():
     half = max(1, int(round(0.5 * robust.SELECT_SPAN * tr.rate)))
     scores = []
     for w in cands:
-        res = robust.local_measurement(robust._form(tr, robust._motion_terms(tr, w)), psi)[1]
+        res = robust.local_measurement(robust._form(tr, robust._motion_terms(tr, w)), psi, robust.SELECT_NEWTON)[1]
         lg = np.log(res)
         scores.append([lg[max(0, t - half):t + half + 1].mean() for t in range(len(rec))])
     want = np.argmin(np.array(scores), axis=0)

@@ -137,6 +137,8 @@ DERIVATIVE_NOISE = 0.1
 
 #: Averaging span [s] of the log-residual that chooses each sample's derivative window.
 SELECT_SPAN = 0.1
+#: Newton steps of the local search that compares the windows (the residual level, not the angle, is wanted).
+SELECT_NEWTON = 2
 
 #: Candidate derivative windows [s].
 WINDOWS = (0.05, 0.07, 0.1, 0.14, 0.2)
@@ -746,10 +748,10 @@ def _form(tr: _Track, u2) -> np.ndarray:
     return w
 
 
-def local_measurement(wq: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def local_measurement(wq: np.ndarray, psi: np.ndarray, iterations: int = LOCAL_NEWTON) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The local stage's search near ``psi`` on (N, 6) coefficients (see :func:`~armik_pin.solvers.swivel_grid.local_minimum`)."""
     start = np.where(np.isfinite(psi), psi, 0.0)
-    return local_minimum(VECTOR, _cols(wq), start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
+    return local_minimum(VECTOR, _cols(wq), start, LOCAL_SPAN, LOCAL_STEP, iterations)
 
 
 def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
@@ -776,7 +778,7 @@ def _select_window(tr: _Track, psi: np.ndarray, window: int, u2, wq):
     for w in cands:
         u2w = u2 if w == window else _motion_terms(tr, w)
         wqw = wq if w == window else _form(tr, u2w)
-        _, res, _ = local_measurement(wqw, psi)
+        _, res, _ = local_measurement(wqw, psi, SELECT_NEWTON)
         ok = tr.valid & np.isfinite(res) & ~tr.absurd
         logres.append(np.where(ok, np.log(np.maximum(res, 1e-300)), np.nan))
         u2s.append(u2w)
