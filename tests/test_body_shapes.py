@@ -37,6 +37,26 @@ def test_a_loft_is_closed_and_wound_outward():
     assert {tuple(e) for e in edges} == {tuple(e[::-1]) for e in edges}
 
 
+def test_vertex_normals_point_outward_and_fit_the_viewer_as_they_are():
+    from armik_pin.body_shapes import vertex_normals
+    from armik_pin.viz.meshes import MAX_FACES
+
+    for name, (v, f) in shipped_meshes().items():
+        assert len(f) <= MAX_FACES, name
+        n = vertex_normals(v, f)
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
+        face = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        # each face's vertex normals lean its way (smooth shading of an outward-wound surface)
+        assert (np.einsum("ij,ij->i", n[f[:, 0]], face) > 0).mean() > 0.97, name
+    # a sphere's vertex normals are its radial directions
+    from armik_pin.body_shapes import _ellipsoid
+
+    v, f = _ellipsoid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), rings=40, around=64)
+    side = np.abs(v[:, 2]) < 0.9
+    n = vertex_normals(v, f)[side]
+    np.testing.assert_allclose(n, v[side] / np.linalg.norm(v[side], axis=1, keepdims=True), atol=0.01)
+
+
 def test_shapes_are_anatomical_in_the_link_frames():
     meshes = shipped_meshes()
     for name, (v, f) in meshes.items():
@@ -89,5 +109,7 @@ def test_the_urdf_draws_the_meshes_scaled_to_its_segments(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         geom = ArmModel.from_urdf(path).build_visual_model()
-    assert all(o.meshPath.endswith(".stl") for o in geom.geometryObjects if "acc" not in o.name)
+    meshes = [o for o in geom.geometryObjects if "acc" not in o.name]
+    # small enough: drawn as shipped (with their smooth normals), not re-exported and decimated
+    assert [Path(o.meshPath).parent for o in meshes] == [MESH_DIR] * len(meshes) == [MESH_DIR] * 5
     assert obj_text(np.zeros((1, 3)), np.zeros((0, 3), dtype=int), "x").startswith("# x: generated")

@@ -603,7 +603,7 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
     axis = (elbow - shoulder) / np.linalg.norm(elbow - shoulder)
     radial = {}
     for k, o in enumerate(trunk.geometryObjects):
-        if o.parentJoint != 0 and o.meshPath.endswith(".stl"):
+        if o.parentJoint != 0 and o.meshPath.endswith((".stl", ".obj")):
             m = gdata.oMg[k].homogeneous
             v = (np.asarray(trunk_mesh(o.meshPath).vertices) * o.meshScale) @ m[:3, :3].T + m[:3, 3] - shoulder
             along = v @ axis
@@ -717,7 +717,7 @@ def test_an_arm_without_a_trunk_gets_the_shipped_one_medial_to_its_shoulder(arm,
     limb, body = split_visual_model(bare.build_visual_model())
     assert len(body.geometryObjects) == 0
     drawn, generic = body_model(bare, body)
-    assert generic and [o.meshPath.split("/")[-1].split("_")[0] for o in drawn.geometryObjects] == ["thorax", "head"]
+    assert generic and [Path(o.meshPath).stem.split("_")[0] for o in drawn.geometryObjects] == ["thorax", "head"]
     for o in drawn.geometryObjects:
         np.testing.assert_allclose(o.placement.homogeneous, np.eye(4), atol=2e-6)
         np.testing.assert_allclose(o.meshScale, np.ones(3), atol=1e-5)

@@ -7,7 +7,8 @@ visuals before Pinocchio builds the visual geometry:
   :func:`armik_pin.packages.package_dirs` (the URDF's folder, example-robot-
   data's share folder, ``ROS_PACKAGE_PATH``);
 * every mesh found is loaded (trimesh), decimated by vertex clustering to at
-  most ``max_faces`` triangles and written as a binary STL in a cache folder,
+  most ``max_faces`` triangles and written as a binary STL in a cache folder
+  (an OBJ file already that small is used as it is, with its normals),
   so a static HTML page of a robot stays small (the Panda's 11 MB of COLLADA
   become a few hundred kB);
 * a mesh that cannot be found or read is reported with a
@@ -71,6 +72,16 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int = MAX_FACES
     return sums / np.maximum(counts, 1), ff
 
 
+def _obj_faces(path: Path) -> int:
+    """Triangles of a Wavefront OBJ file (an n-gon counts n - 2)."""
+    n = 0
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if line.startswith("f "):
+                n += max(len(line.split()) - 3, 0)
+    return n
+
+
 def _cache_dir() -> Path:
     d = Path(tempfile.gettempdir()) / "armik_pin_meshes"
     d.mkdir(parents=True, exist_ok=True)
@@ -80,6 +91,8 @@ def _cache_dir() -> Path:
 def _shrunk(path: Path, max_faces: int) -> Path:
     import trimesh
 
+    if path.suffix.lower() == ".obj" and _obj_faces(path) <= max_faces:
+        return path  # small enough, and its own normals (smooth shading) are kept
     key = hashlib.sha1(f"{path.resolve()}:{path.stat().st_mtime_ns}:{max_faces}".encode()).hexdigest()[:16]
     out = _cache_dir() / f"{path.stem}_{key}.stl"
     if out.is_file():
