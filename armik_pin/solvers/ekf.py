@@ -150,6 +150,7 @@ from ..exceptions import InputError, NoiseModelWarning
 from ..model import ArmModel
 from ..recording import Recording
 from .analytic import acc_floats, hand_pose_floats, plausible_acc, plausible_position
+from .noise_level import NoiseLevel
 from .kalman import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
@@ -506,6 +507,7 @@ class EKFEstimator:
         self._shoulder = tuple(float(v) for v in arm.shoulder_position)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         self._mirror = MirrorTest(arm, self.noise.accel_std)
+        self._level = NoiseLevel(self.rate)
         # the acceleration field [1/s²] a restart at rest covers: |α| + |ω|² within the
         # prior's spread of the joint accelerations and squared rates
         self._calm = float(initial_acceleration_std) + float(initial_velocity_std) ** 2
@@ -546,7 +548,10 @@ class EKFEstimator:
         self.last_gated = (False, False)
         self.last_nis = [math.nan, math.nan]
         self.r_eff = self.r_diag.copy()
+        self._rejected = np.zeros(3, dtype=bool)
+        self._r_base = self.r_diag.copy()  # the preset, or the data's level where it rejects the preset
         self._excess = np.zeros(3)  # EWMA of the innovation power beyond H P Hᵀ, per group
+        self._level.reset()
         if self._initial_state is not None:
             p = self._prior.copy()
             if self._initial_std is not None:
@@ -664,12 +669,15 @@ class EKFEstimator:
         self.x = f @ self.x
         self.P = f @ self.P @ self._FT + qn
         if not complete:
+            self._level.interrupt()
             self._project()
             self._missing_run += 1
             self._gap += step_dt
             return self.x[:7].copy(), "missing"
         self._missing_run = 0
         self._gap = 0.0
+        if self.adaptive_noise is not None:
+            self._data_level(pos, rot, acc, bad)
         res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
         ph = self.P @ h.T
         s = h @ ph
@@ -747,7 +755,7 @@ class EKFEstimator:
         self._suspect = False
         if forget_noise:
             self._excess[:] = 0.0
-            self.r_eff = self.r_diag.copy()
+            self.r_eff = self._r_base.copy()
             self._gated_run = [0, 0]
 
     def _consistency(self, nis: float) -> bool | None:
@@ -853,7 +861,29 @@ class EKFEstimator:
         y2 = np.minimum(res * res, ADAPTIVE_CAP * s_diag) - hph
         excess = self._excess
         excess += beta * (_GROUP_MEAN @ y2 - excess)
-        np.maximum(self.r_diag, _GROUP_SPREAD @ excess, out=self.r_eff)
+        np.maximum(self._r_base, _GROUP_SPREAD @ excess, out=self.r_eff)
+
+    def _data_level(self, pos, rot, acc, bad) -> None:
+        """The measurements' own white-noise level (:class:`~armik_pin.solvers.noise_level.NoiseLevel`):
+        where it rejects the preset of a group, it is that group's noise floor from then on."""
+        level = self._level
+        if bad[0] or bad[1]:
+            level.interrupt()
+            return
+        level.update(pos, rot, acc)
+        preset = self.r_diag[[0, 3, 6]]
+        rejected = level.rejects(preset)
+        if rejected.any() or self._rejected.any():
+            new = rejected & ~self._rejected
+            self._rejected |= rejected
+            v = np.where(self._rejected, np.maximum(level.variance, preset), preset)
+            if new.any():
+                # The covariance was computed with the rejected (too small) noise: the
+                # measured directions are that much less certain (P of a measurement-
+                # dominated update scales with R).
+                self.P *= float(np.max(v[new] / self.r_eff[[0, 3, 6]][new]))
+            self._r_base = _GROUP_SPREAD @ v
+            np.maximum(self._r_base, _GROUP_SPREAD @ self._excess, out=self.r_eff)
 
     def _correct(self, use, res, h, ph, s, pos, rot, acc) -> None:
         """Measurement update of the blocks in ``use``; iterated (Gauss-Newton) when the correction is large."""
