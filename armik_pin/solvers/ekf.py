@@ -176,6 +176,8 @@ _R_FLOOR = np.array([1e-8**2] * 3 + [1e-8**2] * 3 + [1e-7**2] * 6)
 GATED = "gated"
 
 _DIAG12 = np.diag_indices(12)
+_EYE21 = np.eye(21)
+_ZERO21 = np.zeros((21, 21))
 _ALL12 = np.ones(12, dtype=bool)
 _BLOCKS = (slice(0, 6), slice(6, 12))
 _BLOCK_MASKS = (np.arange(12) < 6, np.arange(12) >= 6)
@@ -552,12 +554,15 @@ class EKFEstimator:
         self._r_base = self.r_diag.copy()  # the preset, or the data's level where it rejects the preset
         self._excess = np.zeros(3)  # EWMA of the innovation power beyond H P Hᵀ, per group
         self._level.reset()
+        self._at_initial = False
         if self._initial_state is not None:
             p = self._prior.copy()
             if self._initial_std is not None:
                 p[:7] = float(self._initial_std) ** 2
             self.x = self._initial_state.copy()
             self.P = np.diag(p)
+            self._project()
+            self._at_initial = True
 
     def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         if dt != self._dt:
@@ -568,16 +573,64 @@ class EKFEstimator:
             self._dt = dt
         return self._F, self._Q
 
-    def _project(self) -> None:
+    def _project(self, weighted: bool = False) -> None:
+        """Bring the state back inside the joint limits.
+
+        The angle of a joint beyond a limit is set to the limit, and its velocity and
+        acceleration when they point further out are set to zero (so the prediction
+        does not push it through the stop again). ``weighted`` (after an update, with
+        its posterior ``P``): those constraints are imposed in the metric of ``P``
+        (the conditional mean given the constraints, D. Simon and T. L. Chia,
+        "Kalman filtering with state equality constraints", IEEE TAES 38(1), 2002),
+        so the correlated joints move with the clipped one: clipping one joint of a
+        correlated update (an elbow pinned at its stop, the update having spread
+        the "beyond straight" hand pose over the shoulder and wrist) left a state
+        whose hand pose the measurements then contradicted, and the gate rejected
+        them while the estimate drifted. ``P`` is kept (conservative).
+        """
         x = self.x
-        lo = x[:7] < self.arm.lower
-        hi = x[:7] > self.arm.upper
-        if lo.any() or hi.any():
-            x[:7] = np.clip(x[:7], self.arm.lower, self.arm.upper)
-            for off in (7, 14):
-                seg = x[off : off + 7]
-                seg[lo & (seg < 0.0)] = 0.0
-                seg[hi & (seg > 0.0)] = 0.0
+        lower, upper = self.arm.lower, self.arm.upper
+        lo = x[:7] < lower
+        hi = x[:7] > upper
+        if not (lo.any() or hi.any()):
+            return
+        if weighted and self.P is not None:
+            x0 = x.copy()
+            fixed: dict[int, float] = {}
+            for _ in range(21):
+                for i in np.flatnonzero(lo | hi):
+                    fixed.setdefault(int(i), float(lower[i] if lo[i] else upper[i]))
+                    for off in (7, 14):
+                        if (lo[i] and x[off + i] < 0.0) or (hi[i] and x[off + i] > 0.0):
+                            fixed.setdefault(off + int(i), 0.0)
+                idx = np.fromiter(fixed, dtype=int)
+                target = np.fromiter(fixed.values(), dtype=float)
+                pd = self.P[:, idx]
+                try:
+                    corr = np.linalg.solve(pd[idx], x0[idx] - target)
+                except np.linalg.LinAlgError:
+                    corr = np.linalg.lstsq(pd[idx], x0[idx] - target, rcond=None)[0]
+                x[:] = x0 - pd @ corr
+                x[idx] = target
+                lo = x[:7] < lower
+                hi = x[:7] > upper
+                pinned = np.zeros(7, dtype=bool)
+                pinned[[i for i in fixed if i < 7]] = True
+                out = [off + i for i in np.flatnonzero(pinned) for off in (7, 14)
+                       if off + i not in fixed and x[off + i] * (1.0 if x[i] >= upper[i] else -1.0) > 0.0]  # fmt: skip
+                if not (lo.any() or hi.any() or out):
+                    break
+                for j in out:
+                    fixed[j] = 0.0
+            lo = x[:7] < lower
+            hi = x[:7] > upper
+            if not (lo.any() or hi.any()):
+                return
+        x[:7] = np.clip(x[:7], lower, upper)
+        for off in (7, 14):
+            seg = x[off : off + 7]
+            seg[lo & (seg < 0.0)] = 0.0
+            seg[hi & (seg > 0.0)] = 0.0
 
     @property
     def q(self) -> np.ndarray:
@@ -664,10 +717,18 @@ class EKFEstimator:
                 self.event = "start"
             self._start(q0)
             return self.x[:7].copy(), status
-        f, qn = self._matrices(step_dt)
+        if self._at_initial:
+            # An explicit initial state is the state at the first sample: no prediction
+            # (a prediction over dt would let the velocity absorb the mismatch between
+            # the initial angles and the first measurement, divided by dt).
+            self._at_initial = False
+            f, qn, ft = _EYE21, _ZERO21, _EYE21
+        else:
+            f, qn = self._matrices(step_dt)
+            ft = self._FT
         x_prior, p_prior = self.x, self.P
         self.x = f @ self.x
-        self.P = f @ self.P @ self._FT + qn
+        self.P = f @ self.P @ ft + qn
         if not complete:
             self._level.interrupt()
             self._project()
@@ -733,10 +794,10 @@ class EKFEstimator:
                 # after max_gated rejections): the sample is an outlier, the state is
                 # the prediction.
                 self.x = f @ x_prior
-                self.P = f @ p_prior @ self._FT + qn
+                self.P = f @ p_prior @ ft + qn
                 gated = [True, True]
         self.P = 0.5 * (self.P + self.P.T)
-        self._project()
+        self._project(weighted=True)
         self.last_gated = (gated[0], gated[1])
         return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
 
