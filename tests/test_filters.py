@@ -11,6 +11,7 @@ Carlo runs of the closed form; none is pasted from a run of the filters.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -431,8 +432,12 @@ def test_ekf_gates_a_hand_pose_glitch(arm, session, results):
 
 
 # ------------------------------------------------------------------ limits
-def test_ekf_respects_joint_limits(arm):
-    """An elbow held straight, on its lower limit: the noisy estimate must never leave the limits."""
+@pytest.mark.parametrize("start", ["beyond the stop", "closed form"])
+def test_ekf_respects_joint_limits(arm, start):
+    """An elbow held straight, on its lower limit: the noisy estimate must never leave the limits,
+    and its error stays within its own reported std at every sample, the start included."""
+    from scipy.stats import norm
+
     from armik_pin.motions import via_point_motion
     from armik_pin.simulate import simulate_motion
 
@@ -440,26 +445,32 @@ def test_ekf_respects_joint_limits(arm):
     b = np.radians([70.0, 20.0, -10.0, 0.0, -10.0, 10.0, 0.0])
     motion = via_point_motion(np.array([a, b, a]), [1.0, 1.0])
     rec = simulate_motion(arm, motion, np.arange(200) * 0.01, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=1)
-    # Start 5° beyond the limit: the first projection must bring it back. (Pinned at the
-    # stop, the estimate cannot follow the noisy "beyond straight" hand poses to the encoder
-    # preset's 0.03 mm: the gate rejects them and says so.)
-    with pytest.warns(NoiseModelWarning, match="hand pose"):
-        est = estimate(arm, rec, method="ekf", initial_state=a - np.radians([0, 0, 0, 5.0, 0, 0, 0]))
-    # (The angles are inside the limits by construction: the projection clips them. What the
+    # "beyond the stop": an explicit initial state 5° beyond the limit; the first projection
+    # must bring it back.
+    opts = {"initial_state": a - np.radians([0, 0, 0, 5.0, 0, 0, 0])} if start == "beyond the stop" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", NoiseModelWarning)  # the encoder preset is the data's: nothing to report
+        est = estimate(arm, rec, method="ekf", **opts)
+    # The angles are inside the limits by construction (the projection clips them). What the
     # projection must also do is set the velocity pointing further out to zero, so the
-    # prediction does not push the state through the stop again at every sample.)
+    # prediction does not push the state through the stop again at every sample.
     at_lower = est.q <= arm.lower
     at_upper = est.q >= arm.upper
     vel = est.extra["velocity"]
     assert at_lower[:, 3].sum() > 50  # pinned at the stop for a good part of the time
     assert np.all(vel[at_lower] >= 0.0) and np.all(vel[at_upper] <= 0.0)
-    # The transient of the start (5° beyond the stop, the hand pose gated while the estimate
-    # is pinned; the elbow wanders up to ~35° in the first 0.2 s, see the report of issue 16)
-    # is over after 0.3 s: every joint within 3° of the truth (the steady error of this noise
-    # level is below 1°, see test_filters_improve_in_the_expected_order's session).
+    # The transient is bounded at every sample by the filter's own std: |error| / std is
+    # standard normal when the std is honest, so over the 200 x 7 values it stays below the
+    # two-sided Bonferroni quantile of a 1 % test. (Before the fix, clipping one joint of a
+    # correlated update left a state the hand pose contradicted: the gate rejected it and the
+    # elbow ran 35° off in 0.1 s with |error| / std up to 5.4; and the first update of an
+    # explicit initial state was a prediction over dt that turned the 5° mismatch into a
+    # 3 rad/s elbow velocity.)
     ref = rec.reference_array(arm.joint_names)
-    late = rec.t >= 0.3
-    assert np.degrees(np.abs(est.q[late] - ref[late])).max() < 3.0
+    k = norm.ppf(1.0 - 0.01 / (2 * ref.size))
+    z = np.abs(est.q - ref) / est.std
+    assert np.all(z < k), (z.max(), k, np.unravel_index(np.argmax(z), z.shape))
+    assert not est.extra["gated_pose"].any() and not est.extra["gated_accel"].any()
 
 
 # -------------------------------------------------------------------- CLI
