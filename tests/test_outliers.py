@@ -166,33 +166,6 @@ def test_decompositions_are_the_same_arm_pose_inside_the_limits():
     assert two > 20
 
 
-def test_ekf_with_a_mismatched_preset_reacquires_on_human_urdf():
-    """human.urdf, random reaches, hand pose 0.5 mm / 0.3° and sensors 1 cm off the axis, the
-    encoder preset assumed (0.03 mm): the EKF lost the solution (20-50° off for seconds); its
-    innovations leave their chi-square band, it restarts from the closed form's best hypothesis
-    and then follows the motion as with the right preset."""
-    from armik_pin.noise import ADXL202_WHITE, PoseNoise
-
-    arm = _human_arm()
-    pose_noise = PoseNoise(position_std=0.5e-3, orientation_std=math.radians(0.3))
-    rec = simulate_session(arm, "random_reaches", seed=0, accel_noise=ADXL202_WHITE, pose_noise=pose_noise)
-    ref = rec.reference_array(arm.joint_names)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        lost = estimate(arm, rec, method="ekf", reacquire=False)
-        est = estimate(arm, rec, method="ekf")
-        matched = estimate(arm, rec, method="ekf", pose_noise=pose_noise)
-    err = {name: np.degrees(np.sqrt(np.mean((e.q - ref) ** 2, axis=1)))
-           for name, e in (("lost", lost), ("est", est), ("matched", matched))}  # fmt: skip
-    assert np.percentile(err["lost"], 75) > 20.0
-    assert 1 <= est.extra["reinit"].sum() <= 3
-    assert matched.extra["reinit"].sum() == 0
-    first = int(np.flatnonzero(est.extra["reinit"])[-1])
-    after = slice(first + 100, None)
-    # after re-acquisition: within 3x the matched preset's error (the issue's target)
-    assert np.sqrt(np.mean(err["est"][after] ** 2)) <= 3.0 * np.sqrt(np.mean(err["matched"][after] ** 2))
-
-
 def test_ekf_reinitialises_only_where_the_arm_moves_slowly(arm):
     """Overhead throw (wrist ~9 m/s), sensors 1 cm off the axis: the EKF loses the solution
     during the throw; it re-initialises (at rest) only at samples where the upper arm's

@@ -150,7 +150,7 @@ from ..exceptions import InputError, NoiseModelWarning
 from ..model import ArmModel
 from ..recording import Recording
 from .analytic import acc_floats, hand_pose_floats, plausible_acc, plausible_position
-from .noise_level import NoiseLevel
+from .noise_level import NOISE_REJECT_RATIO, NoiseLevel
 from .kalman import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
@@ -183,6 +183,7 @@ _BLOCKS = (slice(0, 6), slice(6, 12))
 _BLOCK_MASKS = (np.arange(12) < 6, np.arange(12) >= 6)
 #: The measurement groups of one noise level: hand position, hand orientation, accelerometers.
 _GROUPS = (slice(0, 3), slice(3, 6), slice(6, 12))
+_GROUP_FIRST = np.array([g.start for g in _GROUPS])  # one component of each group
 _GROUP_SPREAD = np.array([[float(g.start <= i < g.stop) for g in _GROUPS] for i in range(12)])  # group → components
 _GROUP_MEAN = _GROUP_SPREAD.T / _GROUP_SPREAD.sum(axis=0)[:, None]  # components → group mean
 
@@ -510,6 +511,8 @@ class EKFEstimator:
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         self._mirror = MirrorTest(arm, self.noise.accel_std)
         self._level = NoiseLevel(self.rate)
+        self._r_groups = self.r_diag[_GROUP_FIRST]  # the preset's variance per group
+        self._reject_level = NOISE_REJECT_RATIO * self._r_groups
         # the acceleration field [1/s²] a restart at rest covers: |α| + |ω|² within the
         # prior's spread of the joint accelerations and squared rates
         self._calm = float(initial_acceleration_std) + float(initial_velocity_std) ** 2
@@ -926,24 +929,24 @@ class EKFEstimator:
 
     def _data_level(self, pos, rot, acc, bad) -> None:
         """The measurements' own white-noise level (:class:`~armik_pin.solvers.noise_level.NoiseLevel`):
-        where it rejects the preset of a group, it is that group's noise floor from then on."""
+        where it rejects the preset of a group (:data:`~armik_pin.solvers.noise_level.NOISE_REJECT_RATIO`),
+        it is that group's noise floor from then on."""
         level = self._level
         if bad[0] or bad[1]:
             level.interrupt()
             return
         level.update(pos, rot, acc)
-        preset = self.r_diag[[0, 3, 6]]
-        rejected = level.rejects(preset)
-        if rejected.any() or self._rejected.any():
-            new = rejected & ~self._rejected
-            self._rejected |= rejected
-            v = np.where(self._rejected, np.maximum(level.variance, preset), preset)
-            if new.any():
-                # The covariance was computed with the rejected (too small) noise: the
-                # measured directions are that much less certain (P of a measurement-
-                # dominated update scales with R).
-                self.P *= float(np.max(v[new] / self.r_eff[[0, 3, 6]][new]))
-            self._r_base = _GROUP_SPREAD @ v
+        v = level.variance
+        new = (v > self._reject_level) & ~self._rejected  # NaN (too few samples yet) compares False
+        if new.any():
+            # The covariance was computed with the rejected (too small) noise: the measured
+            # directions are that much less certain (P of a measurement-dominated update
+            # scales with R).
+            self.P *= float(np.max(v[new] / self.r_eff[_GROUP_FIRST][new]))
+            self._rejected |= new
+        if self._rejected.any():
+            preset = self._r_groups
+            self._r_base = _GROUP_SPREAD @ np.where(self._rejected, np.maximum(v, preset), preset)
             np.maximum(self._r_base, _GROUP_SPREAD @ self._excess, out=self.r_eff)
 
     def _correct(self, use, res, h, ph, s, pos, rot, acc) -> None:

@@ -19,9 +19,11 @@ sum of the squared binomial coefficients). Per group and sample the
 estimate is ``mean over the group's axes of (Δ⁴z)² / 70``:
 
 * hand position [m²], the three base-frame coordinates;
-* hand orientation [rad²], the rotation vectors ``log3(R_kᵀ R_j)`` of the
-  last five orientations relative to the newest (in the hand frame, where
-  the simulated and the tracker noise are right-multiplied);
+* hand orientation [rad²], the rotation vectors of the last five
+  orientations relative to the newest, ``vee(R_kᵀ R_j - R_jᵀ R_k) / 2`` (in
+  the hand frame, where the simulated and the tracker noise are
+  right-multiplied; equal to ``log3(R_kᵀ R_j)`` to second order in the
+  angle);
 * accelerometers [(m/s²)²], the six axes.
 
 A level is the median of those values over the last :data:`NOISE_WINDOW`
@@ -41,7 +43,6 @@ import math
 from collections import deque
 
 import numpy as np
-import pinocchio as pin
 
 #: Length [s] of the sliding window of the median.
 NOISE_WINDOW = 0.5
@@ -67,6 +68,15 @@ CORRELATION_FACTOR = 1.0 + 2.0 * (56.0**2 + 28.0**2 + 8.0**2 + 1.0) / 70.0**2
 _D4 = np.array([1.0, -4.0, 6.0, -4.0, 1.0])
 #: Sum of the squared coefficients of the fourth difference.
 D4_GAIN = float(_D4 @ _D4)  # 70
+
+# _D4_RING[p] @ ring: the fourth difference with the newest sample at row p of the ring.
+_D4_RING = np.array([np.roll(_D4, p + 1) for p in range(5)])
+# mean over each group's axes of the squared differences, over D4_GAIN: position, orientation
+# (its rotation vector replaces columns 3-5), specific forces
+_GROUP_WEIGHTS = np.zeros((3, 18))
+_GROUP_WEIGHTS[0, :3] = 1.0 / (3.0 * D4_GAIN)
+_GROUP_WEIGHTS[1, 3:6] = 1.0 / (3.0 * D4_GAIN)
+_GROUP_WEIGHTS[2, 12:] = 1.0 / (6.0 * D4_GAIN)
 
 #: Medians of χ²_m / m for the groups' axis counts (3, 3, 6), from scipy at import.
 _AXES = (3, 3, 6)
@@ -104,18 +114,16 @@ class NoiseLevel:
 
     def reset(self) -> None:
         """Forget every sample."""
-        self._pos: deque = deque(maxlen=5)
-        self._rot: deque = deque(maxlen=5)
-        self._acc: deque = deque(maxlen=5)
+        self._buf = np.zeros((5, 18))  # ring of the last five samples: position, rotation (row-major), forces
+        self._ptr = 0
+        self._filled = 0
         self._fifo = [deque() for _ in _AXES]
         self._sorted: list[list[float]] = [[] for _ in _AXES]
         self.variance = np.full(3, np.nan)
 
     def interrupt(self) -> None:
         """A sample is missing: the next differences start afresh (the window is kept)."""
-        self._pos.clear()
-        self._rot.clear()
-        self._acc.clear()
+        self._filled = 0
 
     @property
     def count(self) -> int:
@@ -130,27 +138,29 @@ class NoiseLevel:
             rot: Hand orientation base←hand, (3, 3).
             acc: Specific forces of both sensors in their frames [m/s²], (6,).
         """
-        self._pos.append(pos)
-        self._rot.append(rot)
-        self._acc.append(acc)
-        if len(self._pos) < 5:
+        buf, ptr = self._buf, self._ptr
+        buf[ptr, :3] = pos
+        buf[ptr, 3:12] = rot.reshape(9)
+        buf[ptr, 12:] = acc
+        self._ptr = (ptr + 1) % 5
+        self._filled += 1
+        if self._filled < 5:
             return
-        p = self._pos
-        a = self._acc
-        dp = p[0] - 4.0 * p[1] + 6.0 * p[2] - 4.0 * p[3] + p[4]
-        da = a[0] - 4.0 * a[1] + 6.0 * a[2] - 4.0 * a[3] + a[4]
-        rt = rot.T
-        r = self._rot
-        dr = pin.log3(rt @ r[0]) - 4.0 * pin.log3(rt @ r[1]) + 6.0 * pin.log3(rt @ r[2]) - 4.0 * pin.log3(rt @ r[3])
-        values = (float(dp @ dp) / (3.0 * D4_GAIN), float(dr @ dr) / (3.0 * D4_GAIN), float(da @ da) / (6.0 * D4_GAIN))
+        d = np.dot(_D4_RING[ptr], buf)  # newest sample at ptr (np.dot: a third of @'s overhead on tiny arrays)
+        # Rotation vectors of the last five orientations relative to the newest, in its
+        # (hand) frame: e_j = vee(M_j - M_jᵀ) / 2 with M_j = R_kᵀ R_j (equal to log3(M_j)
+        # to second order in the angle, and smooth in j like it). Linear in R_j, so their
+        # fourth difference is that of R_kᵀ (Σ c_j R_j).
+        m = np.dot(rot.T, d[3:12].reshape(3, 3)).tolist()
+        d[3:6] = (0.5 * (m[2][1] - m[1][2]), 0.5 * (m[0][2] - m[2][0]), 0.5 * (m[1][0] - m[0][1]))
+        values = np.dot(_GROUP_WEIGHTS, d * d).tolist()
         full = len(self._fifo[0]) >= self.size
         for g, v in enumerate(values):
             if not math.isfinite(v):
                 v = math.inf
             fifo, srt = self._fifo[g], self._sorted[g]
             if full:
-                old = fifo.popleft()
-                del srt[bisect.bisect_left(srt, old)]
+                del srt[bisect.bisect_left(srt, fifo.popleft())]
             fifo.append(v)
             bisect.insort(srt, v)
         n = len(self._fifo[0])
