@@ -61,13 +61,36 @@ adaptation (2.3° with the optical preset). ``Estimate.extra["noise_std"]``
 and :attr:`EKFEstimator.noise_std` give the level used; :func:`estimate`
 reports a level well above the preset (:data:`NOISE_WARNING_RATIO`).
 
+The innovations alone do not reveal a preset that is far too confident:
+with a tiny ``R`` the state follows the hand-pose noise, ``H P Hᵀ`` grows
+with the noisy rates it then estimates and absorbs the innovations, while
+the noisy joint accelerations spoil the accelerometer prediction, so the
+covariance matching raised the *accelerometers'* level and the filter, left
+with the hand pose, followed a wrong swivel for seconds (human.urdf, random
+reaches, 0.5 mm / 0.3° data with the encoder preset: 8–14× the matched
+preset's error on four of six seeds; the benchmark's reach_forward seed 0:
+3.9×). So the measurements' own white-noise level is estimated besides, from
+their fourth differences, independently of the filter
+(:class:`~armik_pin.solvers.noise_level.NoiseLevel`, a median over the last
+0.5 s): where it exceeds a group's preset variance by
+:data:`~armik_pin.solvers.noise_level.NOISE_REJECT_RATIO` (possible from the
+tenth sample on; with a right preset practically never), the data reject the
+preset and that group's floor is the data's level from then on; the
+covariance, computed so far with the rejected noise, is scaled by the same
+ratio (the measured directions were that much less certain). With a right
+preset nothing changes.
+
 Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
 complete sample, zero velocity and acceleration; the angle covariance is the
 closed form's own at that sample, propagated from the sensor noise
 (:func:`~armik_pin.solvers.kalman.closed_form_covariance`, a full 7×7 matrix
 mostly along the swivel direction), the velocity and acceleration variances
-``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that.
+``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that; it
+is the state at the first sample, which is an update without a prediction
+(a prediction over ``dt`` first let the velocity absorb the initial angles'
+mismatch with the first measurement divided by ``dt``: a 5° elbow offset
+became a 3 rad/s elbow velocity).
 
 Per-sample status (``Estimate.status``):
 
@@ -128,8 +151,11 @@ import-c3d`` a 0.3 s marker gap left the prediction tens of degrees off, and
 the gate then rejected both blocks).
 
 Joint limits: after each update a state outside the limits is projected
-back (angle clipped to the limit, velocity and acceleration components
-pointing further out set to zero).
+back (angle set to the limit, velocity and acceleration components pointing
+further out set to zero), in the metric of the updated covariance, so the
+correlated joints move with the constrained one (:meth:`EKFEstimator._project`;
+clipping the one joint left a state whose hand pose the next measurements
+contradicted, and the gate rejected them while the elbow ran 35° off).
 """
 
 from __future__ import annotations
@@ -917,7 +943,8 @@ class EKFEstimator:
         ``y² - (H P Hᵀ)_ii`` over every complete sample, gated ones included
         (each term capped at ``ADAPTIVE_CAP · S_ii``, so a glitch moves it
         little); its effective variance is the larger of that mean and the
-        preset's. (Leaving the gated samples out was tried: with an
+        floor: the preset's, or the data's own level where it rejected the preset
+        (:meth:`_data_level`). (Leaving the gated samples out was tried: with an
         over-confident preset nearly every sample is gated, so the level was
         never learnt, 0.91° against 0.82° mean RMS on eight sessions.)
         """
@@ -942,7 +969,7 @@ class EKFEstimator:
             # The covariance was computed with the rejected (too small) noise: the measured
             # directions are that much less certain (P of a measurement-dominated update
             # scales with R).
-            self.P *= float(np.max(v[new] / self.r_eff[_GROUP_FIRST][new]))
+            self.P *= max(1.0, float(np.max(v[new] / self.r_eff[_GROUP_FIRST][new])))
             self._rejected |= new
         if self._rejected.any():
             preset = self._r_groups
