@@ -473,6 +473,25 @@ def test_ekf_respects_joint_limits(arm, start):
     assert not est.extra["gated_pose"].any() and not est.extra["gated_accel"].any()
 
 
+@pytest.mark.parametrize("task, pose_noise", [("reach_forward", ROBOT_ENCODERS), ("circle_drawing", OPTICAL_TRACKER)])
+def test_ekf_start_transient_is_within_its_std(arm, task, pose_noise):
+    """From the closed-form start on, with the matching presets, |error| / std of every joint at
+    every sample (the first ones included: the start's covariance is the closed form's own,
+    propagated from the sensor noise) stays below the two-sided Bonferroni quantile of a 1 %
+    test over the 200 x 7 values. White accelerometer noise: the filter treats the ADXL202's
+    per-run bias and scale errors as white noise of the same variance, which over a rest of a
+    few tenths of a second makes its std of the swivel too small for the constant part of the
+    error (reach_forward seed 2 with the full ADXL202 model: |error| / std 5.6 at 0.29 s)."""
+    from scipy.stats import norm
+
+    rec = simulate_session(arm, task, duration=2.0, accel_noise=ADXL202_WHITE, pose_noise=pose_noise, seed=2)
+    ref = rec.reference_array(arm.joint_names)
+    est = estimate(arm, rec, method="ekf", pose_noise=pose_noise, accel_noise=ADXL202_WHITE)
+    z = np.abs(est.q - ref) / est.std
+    k = norm.ppf(1.0 - 0.01 / (2 * ref.size))
+    assert np.all(z < k), (z.max(), k, np.unravel_index(np.argmax(z), z.shape))
+
+
 # -------------------------------------------------------------------- CLI
 def test_cli_writes_std_columns(arm, tmp_path):
     from armik_pin.cli import main
