@@ -608,7 +608,7 @@ class EKFEstimator:
         The angle of a joint beyond a limit is set to the limit, and its velocity and
         acceleration when they point further out are set to zero (so the prediction
         does not push it through the stop again). ``weighted`` (after an update, with
-        its posterior ``P``): those constraints are imposed in the metric of ``P``
+        its posterior ``P``): the angle constraints are imposed in the metric of ``P``
         (the conditional mean given the constraints, D. Simon and T. L. Chia,
         "Kalman filtering with state equality constraints", IEEE TAES 38(1), 2002),
         so the correlated joints move with the clipped one: clipping one joint of a
@@ -626,12 +626,9 @@ class EKFEstimator:
         if weighted and self.P is not None:
             x0 = x.copy()
             fixed: dict[int, float] = {}
-            for _ in range(21):
+            for _ in range(7):
                 for i in np.flatnonzero(lo | hi):
                     fixed.setdefault(int(i), float(lower[i] if lo[i] else upper[i]))
-                    for off in (7, 14):
-                        if (lo[i] and x[off + i] < 0.0) or (hi[i] and x[off + i] > 0.0):
-                            fixed.setdefault(off + int(i), 0.0)
                 idx = np.fromiter(fixed, dtype=int)
                 target = np.fromiter(fixed.values(), dtype=float)
                 pd = self.P[:, idx]
@@ -643,18 +640,14 @@ class EKFEstimator:
                 x[idx] = target
                 lo = x[:7] < lower
                 hi = x[:7] > upper
-                pinned = np.zeros(7, dtype=bool)
-                pinned[[i for i in fixed if i < 7]] = True
-                out = [off + i for i in np.flatnonzero(pinned) for off in (7, 14)
-                       if off + i not in fixed and x[off + i] * (1.0 if x[i] >= upper[i] else -1.0) > 0.0]  # fmt: skip
-                if not (lo.any() or hi.any() or out):
+                if not (lo.any() or hi.any()):  # the correlated joints may have crossed a limit too
                     break
-                for j in out:
-                    fixed[j] = 0.0
-            lo = x[:7] < lower
-            hi = x[:7] > upper
-            if not (lo.any() or hi.any()):
-                return
+            # the constrained joints (at their limits now) and any left beyond one
+            for i, v in fixed.items():
+                if v == lower[i]:
+                    lo[i] = True
+                else:
+                    hi[i] = True
         x[:7] = np.clip(x[:7], lower, upper)
         for off in (7, 14):
             seg = x[off : off + 7]
