@@ -56,8 +56,9 @@ changes (the simulated benchmark is identical with and without); with an
 over-confident preset the filter follows the data's own level instead of
 gating most samples and wandering: on the Vicon trial of ``armik-pin
 import-c3d`` with the encoder preset the mean joint RMS was 5–30° depending
-on rounding-level perturbations of the input, and is 1.6° with the
-adaptation (2.3° with the optical preset). ``Estimate.extra["noise_std"]``
+on rounding-level perturbations of the input, and was 1.6° with the
+adaptation (2.3° with the optical preset; now 2.0° and 2.2°: the markers'
+white noise, about 0.065 mm, also rejects the encoder preset, see below). ``Estimate.extra["noise_std"]``
 and :attr:`EKFEstimator.noise_std` give the level used; :func:`estimate`
 reports a level well above the preset (:data:`NOISE_WARNING_RATIO`).
 
