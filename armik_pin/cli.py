@@ -677,7 +677,7 @@ def _add_view(sub) -> None:
     from .viz.scene import CAMERA_PRESETS
 
     p.add_argument("--camera", choices=list(CAMERA_PRESETS), default="oblique",
-                   help="camera preset: oblique (front, side, above), front, side or top; the view frames the whole motion")  # fmt: skip
+                   help="first camera preset: oblique (front, side, above), front, side or top (the page has a button and a key for each); the view frames the whole motion")  # fmt: skip
 
 
 def _view_inputs(args):
@@ -728,9 +728,8 @@ def _cmd_view(args) -> int:
 
         vis = static_visualizer()
         info = build_scene(vis, arm, rec, est, max_fps=args.fps, camera=args.camera, device=_view_device(args.setup))
-        write_static_html(
-            vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}", legend=legend(info, est.method)
-        )
+        # the legend, the readout and the camera buttons are in the page's overlay (build_scene)
+        write_static_html(vis, args.html, title=f"armik-pin: {Path(args.recording).name}, {est.method}")
         what = "reference and estimate" if info.has_reference else "estimate only (no ref_ columns)"
         print(f"wrote {args.html}: {what}, {len(info.frames.indices)} frames at {info.frames.fps:.1f} fps over {info.frames.duration:.2f} s")
         return 0
