@@ -156,6 +156,17 @@ MAX_VARIANCE = 1.0
 #: below the spread of the per-sample variance itself.
 VARIANCE_REFRESH = 0.05
 
+#: Time constant [s] of the process-noise adaptation of the joint filters
+#: (:meth:`JointKalmanFilter._adapt`): the shortest phase of a human arm
+#: movement (a tenth of a second: the acceleration phase of a fast reach or
+#: of a push), so the filter's bandwidth follows each phase of the motion.
+ADAPT_TIME = 0.1
+
+#: Largest normalised innovation [std] one sample adds to the process-noise
+#: adaptation of :meth:`JointKalmanFilter._adapt` (a 3σ innovation; beyond it an
+#: outlier or a switch of the elbow branch would count as much as a lag).
+INNOVATION_CLIP = 3.0
+
 #: Number of seeded random configurations for :func:`measurement_variance`.
 VARIANCE_SAMPLES = 200
 
@@ -441,18 +452,42 @@ class _VarianceCache:
             self.t = True
         self.q = list(q)
 
-    def _circle_factors(self, sample) -> tuple[float, float]:
-        """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle."""
+    def _circle_factors(self, sample, elbow=None) -> tuple[float, float]:
+        """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle.
+
+        ``e`` is ``elbow`` (3 floats [m], base frame) moved onto the circle
+        (its direction from the centre, in the circle's plane, at the
+        circle's radius) when given, else the sample's chosen elbow.
+        """
         circ = sample.circ
         nx, ny, nz = circ["n"]
         cx, cy, cz = circ["c"]
-        ex, ey, ez = sample.elbow
+        ex, ey, ez = sample.elbow if elbow is None else elbow
         rx, ry, rz = ex - cx, ey - cy, ez - cz
         ux, uy, uz = self.model.up_t
-        return ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx), circ["hr"]
+        dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
+        if elbow is not None:
+            d = rx * nx + ry * ny + rz * nz
+            rx, ry, rz = rx - d * nx, ry - d * ny, rz - d * nz
+            length = math.sqrt(rx * rx + ry * ry + rz * rz)
+            rho = circ["rho"]
+            if length > 1e-9 * rho and length > 0.0:
+                dh *= rho / length  # n × r⊥ = n × r: only the length changes
+            else:
+                return self._circle_factors(sample)
+        return dh, circ["hr"]
 
-    def variance(self, q, sample, hold=None) -> list[float]:
+    def variance(self, q, sample, hold=None, elbow=None) -> list[float]:
         """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
+
+        ``elbow`` (3 floats [m], base frame): where the filter predicts the
+        elbow; the height sensitivity ``dh/dψ`` is taken there, on the
+        sample's circle (see :meth:`_circle_factors`), rather than at the
+        sample's own elbow. Near the top or bottom of the circle the
+        sensitivity at the sample's own elbow depends on the sample's own
+        height error (a height error towards the extremum makes the sample
+        count less, one away from it more), which biases a weighted average
+        away from the extremum; at the prediction it does not.
 
         ``hold`` (float [(rad/s)²]): the sample held its swivel from the previous
         estimate; then ``(variance, rate_variance)`` is returned: the
@@ -468,7 +503,7 @@ class _VarianceCache:
             self._refresh(q)
         elif hold is None and self.t is not None:
             # The common case: the refresh test and the variance in one pass.
-            dh, hr = self._circle_factors(sample)
+            dh, hr = self._circle_factors(sample, elbow)
             den = dh * dh + self.sq * hr
             a, c = self.var_eff / den, dh / den
             cap = MAX_VARIANCE
@@ -502,7 +537,7 @@ class _VarianceCache:
             return out, rate
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
-        dh, hr = self._circle_factors(sample)
+        dh, hr = self._circle_factors(sample, elbow)
         den = dh * dh + self.sq * hr
         a, c = self.var_eff / den, dh / den
         cap = MAX_VARIANCE
@@ -672,6 +707,7 @@ class JointKalmanFilter:
         initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
         lower: npt.ArrayLike | None = None,
         upper: npt.ArrayLike | None = None,
+        adapt_time: float | None = None,
     ) -> None:
         self.variance = np.broadcast_to(np.asarray(variance, dtype=float), (7,)).copy()
         self.psd = np.broadcast_to(np.asarray(psd, dtype=float), (7,)).copy()
@@ -693,6 +729,9 @@ class JointKalmanFilter:
             self._limits = [
                 (float(a), float(b)) if b - a < 2.0 * math.pi - 1e-12 else None for a, b in zip(lo, hi)
             ]
+        if adapt_time is not None and not (isinstance(adapt_time, (int, float)) and 0.0 < adapt_time < math.inf):
+            raise InputError(f"adapt_time must be a positive time [s] or None, got {adapt_time!r}")
+        self.adapt_time = None if adapt_time is None else float(adapt_time)
         self._dt = None
         self.reset()
 
@@ -701,12 +740,24 @@ class JointKalmanFilter:
         self._m = None
         self._p = None
         self._angles = None  # angles_floats() of the state, where known (hot path)
+        self._reset_scale()
+
+    def _reset_scale(self) -> None:
+        self._scale = [1.0] * 7  # process-noise scale per joint (adapt_time; 1: the prior's density)
+        self._nu = [0.0] * 7  # last normalised innovation per joint, clipped
+        self._v = [None] * 7  # running mean square of the innovations per joint [rad²]
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Process-noise scale per joint (7,): the density in use over the prior's (1 without ``adapt_time``)."""
+        return np.array(self._scale)
 
     def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
         """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
         q = [float(x) for x in np.asarray(q, dtype=float).reshape(7)]
         var = self._var if variance is None else [float(x) for x in np.broadcast_to(np.asarray(variance, dtype=float), (7,))]
         pr = self._prior
+        self._reset_scale()
         if self.order == 3:
             self._m = [[x, 0.0, 0.0] for x in q]
             self._p = [[v, 0.0, 0.0, pr[1], 0.0, pr[2]] for v in var]
@@ -725,6 +776,15 @@ class JointKalmanFilter:
             q1 = (t**3 / 3.0, t**2 / 2.0, t)
         self._qs = [tuple(s * c for c in q1) for s in self._psd]
         self._t = t
+        if self.adapt_time is None:
+            self._eta = 0.0
+        else:
+            # Rate of the scale's log per unit of innovation correlation [1/sample], and the
+            # largest scale: the one at which one step of process noise alone spreads the
+            # angle by MAX_VARIANCE (the prediction then says nothing; no use going further).
+            self._eta = t / self.adapt_time
+            self._beta = min(1.0, self._eta)  # weight of one sample in the running mean square
+            self._scale_max = [MAX_VARIANCE / q[0] for q in self._qs]
 
     def predict(self, dt: float) -> None:
         """Propagate the state by ``dt`` [s]."""
@@ -767,30 +827,63 @@ class JointKalmanFilter:
         return before, after
 
     def _predict_cov(self) -> None:
-        """Second half of :meth:`predict`: ``P ← F P Fᵀ + Q`` per joint (after :meth:`_predict_mean`)."""
+        """Second half of :meth:`predict`: ``P ← F P Fᵀ + a Q`` per joint (after :meth:`_predict_mean`;
+        ``a`` the joint's :attr:`scale`)."""
         t = self._t
         if self.order == 3:
             h = 0.5 * t * t
-            for p, q in zip(self._p, self._qs):
+            for p, q, sc in zip(self._p, self._qs, self._scale):
                 p00, p01, p02, p11, p12, p22 = p
                 a0 = p00 + t * p01 + h * p02
                 a1 = p01 + t * p11 + h * p12
                 a2 = p02 + t * p12 + h * p22
                 b1 = p11 + t * p12
                 b2 = p12 + t * p22
-                p[0] = a0 + t * a1 + h * a2 + q[0]
-                p[1] = a1 + t * a2 + q[1]
-                p[2] = a2 + q[2]
-                p[3] = b1 + t * b2 + q[3]
-                p[4] = b2 + q[4]
-                p[5] = p22 + q[5]
+                p[0] = a0 + t * a1 + h * a2 + sc * q[0]
+                p[1] = a1 + t * a2 + sc * q[1]
+                p[2] = a2 + sc * q[2]
+                p[3] = b1 + t * b2 + sc * q[3]
+                p[4] = b2 + sc * q[4]
+                p[5] = p22 + sc * q[5]
         else:
-            for p, q in zip(self._p, self._qs):
+            for p, q, sc in zip(self._p, self._qs, self._scale):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p[0] = p00 + t * p01 + t * a1 + q[0]
-                p[1] = a1 + q[1]
-                p[2] = p11 + q[2]
+                p[0] = p00 + t * p01 + t * a1 + sc * q[0]
+                p[1] = a1 + sc * q[1]
+                p[2] = p11 + sc * q[2]
+
+    def _adapt(self, j: int, y: float, si: float) -> None:
+        """Adapt joint ``j``'s process-noise scale to its innovation ``y`` [rad] (model variance ``1/si``).
+
+        The innovations of the optimal filter are white; a filter whose
+        process noise is too small for the motion lags the measurements and
+        its innovations are positively correlated from sample to sample, one
+        that follows their noise gives negatively correlated ones. So the
+        scale's log moves by ``(dt / adapt_time) ν_k ν_k-1``, with ``ν_k = y_k
+        / √v`` the innovation over its own running RMS (``v`` an exponential
+        average of ``y²`` over ``adapt_time``; a measurement variance that is
+        wrong by a constant factor then does not matter), clipped to
+        ±:data:`INNOVATION_CLIP`: a stochastic approximation of the whiteness
+        condition. The scale stays within ``[1, a_max]``: never below the
+        prior (the paper's filter is the smoothest it gets), never past the
+        scale at which one step's process noise alone reaches
+        :data:`MAX_VARIANCE`.
+        """
+        v = self._v[j]
+        if v is None:
+            v = 1.0 / si  # the model's innovation variance until there is a running one
+        nu = y / math.sqrt(v) if v > 0.0 else 0.0
+        if nu > INNOVATION_CLIP:
+            nu = INNOVATION_CLIP
+        elif nu < -INNOVATION_CLIP:
+            nu = -INNOVATION_CLIP
+        eta = self._eta
+        a = self._scale[j] * math.exp(eta * nu * self._nu[j])
+        top = self._scale_max[j]
+        self._scale[j] = 1.0 if a < 1.0 else (a if a < top else top)
+        self._nu[j] = nu
+        self._v[j] = v + self._beta * (y * y - v)
 
     def _predict_cov_update(self, z, variance) -> list[float]:
         """:meth:`_predict_cov`, :meth:`update` and :meth:`angles_floats` fused, joint by joint (hot path).
@@ -805,12 +898,15 @@ class JointKalmanFilter:
         t = self._t
         two_pi, pi = 2.0 * math.pi, math.pi
         lim = self._limits or (None,) * 7
+        eta = self._eta
         out = []
         if self.order == 3:
             h = 0.5 * t * t
-            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+            for j, (m, p, q, zj, r, c, lh, sc) in enumerate(zip(self._m, self._p, self._qs, z, variance, self._c, lim, self._scale)):
                 p00, p01, p02, p11, p12, p22 = p
                 q0, q1, q2, q3, q4, q5 = q
+                if sc != 1.0:
+                    q0, q1, q2, q3, q4, q5 = sc * q0, sc * q1, sc * q2, sc * q3, sc * q4, sc * q5
                 a0 = p00 + t * p01 + h * p02
                 a1 = p01 + t * p11 + h * p12
                 a2 = p02 + t * p12 + h * p22
@@ -822,6 +918,8 @@ class JointKalmanFilter:
                 x, v, a = m
                 y = (zj - x + pi) % two_pi - pi
                 si = 1.0 / (p00 + r)
+                if eta:
+                    self._adapt(j, y, si)
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
                 x += k0 * y
                 m[0] = x
@@ -838,21 +936,23 @@ class JointKalmanFilter:
                     w = self._project_joint(m, c, lh, w)
                 out.append(w)
         else:
-            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+            for j, (m, p, q, zj, r, c, lh, sc) in enumerate(zip(self._m, self._p, self._qs, z, variance, self._c, lim, self._scale)):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p00 = p00 + t * p01 + t * a1 + q[0]
-                p01 = a1 + q[1]
+                p00 = p00 + t * p01 + t * a1 + sc * q[0]
+                p01 = a1 + sc * q[1]
                 x, v = m
                 y = (zj - x + pi) % two_pi - pi
                 si = 1.0 / (p00 + r)
+                if eta:
+                    self._adapt(j, y, si)
                 k0, k1 = p00 * si, p01 * si
                 x += k0 * y
                 m[0] = x
                 m[1] = v + k1 * y
                 p[0] = p00 - k0 * p00
                 p[1] = p01 - k0 * p01
-                p[2] = p11 + q[2] - k1 * p01
+                p[2] = p11 + sc * q[2] - k1 * p01
                 w = (x - c + pi) % two_pi - pi + c
                 if lh is not None and (w < lh[0] or w > lh[1]):
                     w = self._project_joint(m, c, lh, w)
@@ -887,10 +987,13 @@ class JointKalmanFilter:
         var = self._var if variance is None else variance
         two_pi, pi = 2.0 * math.pi, math.pi
         o3 = self.order == 3
+        eta = self._eta if self._dt is not None else 0.0
         for j, (m, p) in enumerate(zip(self._m, self._p)):
             y = (float(z[j]) - m[0] + pi) % two_pi - pi
             p00 = p[0]
             si = 1.0 / (p00 + float(var[j]))
+            if eta:
+                self._adapt(j, y, si)
             if o3:
                 p01, p02 = p[1], p[2]
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
@@ -1190,6 +1293,7 @@ class KalmanEstimator:
         pose_noise=None,
         jit: bool | None = None,
         mirror_test: bool = True,
+        adapt_time: float | None = ADAPT_TIME,
     ) -> None:
         from .analytic import AnalyticEstimator
         from .mirror import MirrorTest
@@ -1207,7 +1311,8 @@ class KalmanEstimator:
         self._jit = jit
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(
-            settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper
+            settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper,
+            adapt_time=adapt_time,
         )
         self._data = arm.model.createData()
         self._initial = initial
@@ -1424,9 +1529,9 @@ class KalmanEstimator:
                 f.update(z, var)
                 f.update_rate(rate)
             else:
-                f.update(z, self._variance(z, sample))
+                f.update(z, cache.variance(z, sample, None, an.hint_elbow(predicted)) if cache is not None else None)
             return np.array(f.angles_floats()), status
-        var = f._var if cache is None else cache.variance(z, an.last)
+        var = f._var if cache is None else cache.variance(z, an.last, None, an.hint_elbow(predicted))
         return np.array(f._predict_cov_update(z, var)), status
 
     @property
