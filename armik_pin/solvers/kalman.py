@@ -708,6 +708,7 @@ class JointKalmanFilter:
         lower: npt.ArrayLike | None = None,
         upper: npt.ArrayLike | None = None,
         adapt_time: float | None = None,
+        release_time: float = MOVEMENT_DURATION,
     ) -> None:
         self.variance = np.broadcast_to(np.asarray(variance, dtype=float), (7,)).copy()
         self.psd = np.broadcast_to(np.asarray(psd, dtype=float), (7,)).copy()
@@ -732,6 +733,9 @@ class JointKalmanFilter:
         if adapt_time is not None and not (isinstance(adapt_time, (int, float)) and 0.0 < adapt_time < math.inf):
             raise InputError(f"adapt_time must be a positive time [s] or None, got {adapt_time!r}")
         self.adapt_time = None if adapt_time is None else float(adapt_time)
+        if not (isinstance(release_time, (int, float)) and 0.0 < release_time < math.inf):
+            raise InputError(f"release_time must be a positive time [s], got {release_time!r}")
+        self.release_time = float(release_time)
         self._dt = None
         self.reset()
 
@@ -744,7 +748,7 @@ class JointKalmanFilter:
 
     def _reset_scale(self) -> None:
         self._scale = [1.0] * 7  # process-noise scale per joint (adapt_time; 1: the prior's density)
-        self._nu = [0.0] * 7  # last normalised innovation per joint, clipped
+        self._nu = [0.0] * 7  # running mean of the normalised innovations per joint
         self._v = [None] * 7  # running mean square of the innovations per joint [rad²]
 
     @property
@@ -782,8 +786,11 @@ class JointKalmanFilter:
             # Rate of the scale's log per unit of innovation correlation [1/sample], and the
             # largest scale: the one at which one step of process noise alone spreads the
             # angle by MAX_VARIANCE (the prediction then says nothing; no use going further).
-            self._eta = t / self.adapt_time
-            self._beta = min(1.0, self._eta)  # weight of one sample in the running mean square
+            self._eta = min(1.0, t / self.adapt_time)
+            self._eta_release = t / max(self.release_time, self.adapt_time)
+            self._beta = min(1.0, self._eta)  # weight of one sample in the running means
+            # 1 / std of the running mean of white unit innovations: sqrt((2 - β) / β)
+            self._mean_gain = math.sqrt((2.0 - self._beta) / self._beta)
             self._scale_max = [MAX_VARIANCE / q[0] for q in self._qs]
 
     def predict(self, dt: float) -> None:
@@ -856,19 +863,30 @@ class JointKalmanFilter:
     def _adapt(self, j: int, y: float, si: float) -> None:
         """Adapt joint ``j``'s process-noise scale to its innovation ``y`` [rad] (model variance ``1/si``).
 
-        The innovations of the optimal filter are white; a filter whose
-        process noise is too small for the motion lags the measurements and
-        its innovations are positively correlated from sample to sample, one
-        that follows their noise gives negatively correlated ones. So the
-        scale's log moves by ``(dt / adapt_time) ν_k ν_k-1``, with ``ν_k = y_k
-        / √v`` the innovation over its own running RMS (``v`` an exponential
-        average of ``y²`` over ``adapt_time``; a measurement variance that is
-        wrong by a constant factor then does not matter), clipped to
-        ±:data:`INNOVATION_CLIP`: a stochastic approximation of the whiteness
-        condition. The scale stays within ``[1, a_max]``: never below the
-        prior (the paper's filter is the smoothest it gets), never past the
-        scale at which one step's process noise alone reaches
-        :data:`MAX_VARIANCE`.
+        The innovations of the optimal filter are white (uncorrelated in
+        time). A filter whose process noise is too small for the motion lags
+        the measurements, and its innovations keep one sign for as long as
+        the lag lasts; one whose process noise is too large follows their
+        noise, and consecutive innovations alternate. So with ``ν_k = y_k /
+        √v`` (the innovation over its own running RMS, ``v`` an exponential
+        average of ``y²`` over ``adapt_time``: a measurement variance that is
+        wrong by a constant factor, e.g. a preset that counts per-run sensor
+        errors as white noise, does not matter), clipped to
+        ±:data:`INNOVATION_CLIP`, and ``ν̄`` the running mean of the ``ν``
+        before it (same weight ``β = dt / adapt_time``), the statistic ``c =
+        ν_k ν̄ √((2 - β)/β)`` has zero mean and unit variance for white
+        innovations and is positive while the filter lags. The scale's log
+        moves by ``c dt / adapt_time`` when ``c > 0`` and by ``c dt /
+        release_time`` when ``c < 0`` (a stochastic approximation of the
+        whiteness condition): it rises within a phase of the motion and
+        relaxes to the prior over one prior movement
+        (:data:`MOVEMENT_DURATION`). The asymmetry follows the two errors'
+        costs: too little process noise costs a lag that grows with the
+        motion's speed, too much costs at most the measurement noise, the
+        closed form's own error. The scale stays within ``[1, a_max]``:
+        never below the prior (the paper's filter is the smoothest it
+        gets), never past the scale at which one step's process noise alone
+        reaches :data:`MAX_VARIANCE`.
         """
         v = self._v[j]
         if v is None:
@@ -878,12 +896,14 @@ class JointKalmanFilter:
             nu = INNOVATION_CLIP
         elif nu < -INNOVATION_CLIP:
             nu = -INNOVATION_CLIP
-        eta = self._eta
-        a = self._scale[j] * math.exp(eta * nu * self._nu[j])
+        beta = self._beta
+        mean = self._nu[j]
+        c = nu * mean * self._mean_gain
+        a = self._scale[j] * math.exp(c * (self._eta if c > 0.0 else self._eta_release))
         top = self._scale_max[j]
         self._scale[j] = 1.0 if a < 1.0 else (a if a < top else top)
-        self._nu[j] = nu
-        self._v[j] = v + self._beta * (y * y - v)
+        self._nu[j] = mean + beta * (nu - mean)
+        self._v[j] = v + beta * (y * y - v)
 
     def _predict_cov_update(self, z, variance) -> list[float]:
         """:meth:`_predict_cov`, :meth:`update` and :meth:`angles_floats` fused, joint by joint (hot path).
@@ -1312,7 +1332,7 @@ class KalmanEstimator:
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(
             settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper,
-            adapt_time=adapt_time,
+            adapt_time=adapt_time, release_time=float(movement_duration),
         )
         self._data = arm.model.createData()
         self._initial = initial
@@ -1374,12 +1394,15 @@ class KalmanEstimator:
             self._hold_dt = dt
         return self._hold
 
-    def _variance(self, z, sample):
+    def _variance(self, z, sample, predicted=None):
+        """Measurement variance of closed-form angles ``z`` (``None``: the constant one); with
+        ``predicted`` (7 floats [rad]) the height sensitivity is taken at its elbow."""
         if self._cache is None:
             return None
         if sample is None:  # no analytic intermediates (update()): the circle of z itself
             sample = self._circle_of(z)
-        return self._cache.variance(z, sample)
+        elbow = None if predicted is None else self._analytic.hint_elbow(predicted)
+        return self._cache.variance(z, sample, None, elbow)
 
     def _circle_of(self, z) -> _AnglesSample:
         """The swivel circle and elbow of configuration ``z`` [rad] (base frame), as the
@@ -1431,7 +1454,7 @@ class KalmanEstimator:
         if self.record:
             self.prediction = (f.mean, f.cov)
         if status in UPDATE_STATUSES:
-            f.update(z, self._variance(z, None))
+            f.update(z, self._variance(z, None, f.angles_floats()))
         return f.angles, status
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -1529,7 +1552,7 @@ class KalmanEstimator:
                 f.update(z, var)
                 f.update_rate(rate)
             else:
-                f.update(z, cache.variance(z, sample, None, an.hint_elbow(predicted)) if cache is not None else None)
+                f.update(z, self._variance(z, sample, predicted))
             return np.array(f.angles_floats()), status
         var = f._var if cache is None else cache.variance(z, an.last, None, an.hint_elbow(predicted))
         return np.array(f._predict_cov_update(z, var)), status
