@@ -445,6 +445,8 @@ class _VarianceCache:
         self.base = (pose + MAX_VARIANCE * unobserved).tolist()
         self.t = None
         if t is not None:
+            self.tvec = t.tolist()
+            self.tnorm2 = float(t @ t)
             self.tt = (t * t).tolist()
             self.ct = (2.0 * parts["cross"] * t).tolist()
             self.var_eff = parts["var_eff"]
@@ -452,38 +454,41 @@ class _VarianceCache:
             self.t = True
         self.q = list(q)
 
-    def _circle_factors(self, sample, elbow=None) -> tuple[float, float]:
+    def _circle_factors(self, sample, q=None, predicted=None) -> tuple[float, float]:
         """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle.
 
-        ``e`` is ``elbow`` (3 floats [m], base frame) moved onto the circle
-        (its direction from the centre, in the circle's plane, at the
-        circle's radius) when given, else the sample's chosen elbow.
+        ``e`` is the sample's chosen elbow, or with ``predicted`` (7 floats
+        [rad]) the point of the circle at the swivel the prediction has: the
+        sample's own swivel plus ``δ = t·(predicted - q) / |t|²`` (the angle
+        difference projected on the self-motion direction ``t = ∂q/∂ψ``; ``q``
+        the sample's angles), where ``dh/dψ = up·(n × r) cos δ - (up·r) sin δ``
+        (``r = e - c`` turned by ``δ`` about ``n``).
         """
         circ = sample.circ
         nx, ny, nz = circ["n"]
         cx, cy, cz = circ["c"]
-        ex, ey, ez = sample.elbow if elbow is None else elbow
+        ex, ey, ez = sample.elbow
         rx, ry, rz = ex - cx, ey - cy, ez - cz
         ux, uy, uz = self.model.up_t
         dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
-        if elbow is not None:
-            d = rx * nx + ry * ny + rz * nz
-            rx, ry, rz = rx - d * nx, ry - d * ny, rz - d * nz
-            length = math.sqrt(rx * rx + ry * ry + rz * rz)
-            rho = circ["rho"]
-            if length > 1e-9 * rho and length > 0.0:
-                dh *= rho / length  # n × r⊥ = n × r: only the length changes
-            else:
-                return self._circle_factors(sample)
+        if predicted is not None and self.t is not None:
+            two_pi, pi = 2.0 * math.pi, math.pi
+            num = 0.0
+            for tj, a, b in zip(self.tvec, predicted, q):
+                d = a - b
+                if not -pi < d < pi:
+                    d = (d + pi) % two_pi - pi
+                num += tj * d
+            delta = num / self.tnorm2
+            dh = dh * math.cos(delta) - (ux * rx + uy * ry + uz * rz) * math.sin(delta)
         return dh, circ["hr"]
 
-    def variance(self, q, sample, hold=None, elbow=None) -> list[float]:
+    def variance(self, q, sample, hold=None, predicted=None) -> list[float]:
         """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
 
-        ``elbow`` (3 floats [m], base frame): where the filter predicts the
-        elbow; the height sensitivity ``dh/dψ`` is taken there, on the
-        sample's circle (see :meth:`_circle_factors`), rather than at the
-        sample's own elbow. Near the top or bottom of the circle the
+        ``predicted`` (7 floats [rad]): the filter's prediction; the height
+        sensitivity ``dh/dψ`` is taken at its swivel, on the sample's circle
+        (see :meth:`_circle_factors`), rather than at the sample's own elbow. Near the top or bottom of the circle the
         sensitivity at the sample's own elbow depends on the sample's own
         height error (a height error towards the extremum makes the sample
         count less, one away from it more), which biases a weighted average
@@ -503,7 +508,7 @@ class _VarianceCache:
             self._refresh(q)
         elif hold is None and self.t is not None:
             # The common case: the refresh test and the variance in one pass.
-            dh, hr = self._circle_factors(sample, elbow)
+            dh, hr = self._circle_factors(sample, q, predicted)
             den = dh * dh + self.sq * hr
             a, c = self.var_eff / den, dh / den
             cap = MAX_VARIANCE
@@ -537,7 +542,7 @@ class _VarianceCache:
             return out, rate
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
-        dh, hr = self._circle_factors(sample, elbow)
+        dh, hr = self._circle_factors(sample, q, predicted)
         den = dh * dh + self.sq * hr
         a, c = self.var_eff / den, dh / den
         cap = MAX_VARIANCE
@@ -919,6 +924,10 @@ class JointKalmanFilter:
         two_pi, pi = 2.0 * math.pi, math.pi
         lim = self._limits or (None,) * 7
         eta = self._eta
+        if eta:
+            sqrt, exp, clip = math.sqrt, math.exp, INNOVATION_CLIP
+            vs, nus, scales, tops = self._v, self._nu, self._scale, self._scale_max
+            gain, beta, eta_r = self._mean_gain, self._beta, self._eta_release
         out = []
         if self.order == 3:
             h = 0.5 * t * t
@@ -938,8 +947,22 @@ class JointKalmanFilter:
                 x, v, a = m
                 y = (zj - x + pi) % two_pi - pi
                 si = 1.0 / (p00 + r)
-                if eta:
-                    self._adapt(j, y, si)
+                if eta:  # _adapt(j, y, si), written out (the same arithmetic)
+                    w = vs[j]
+                    if w is None:
+                        w = 1.0 / si
+                    nu = y / sqrt(w) if w > 0.0 else 0.0
+                    if nu > clip:
+                        nu = clip
+                    elif nu < -clip:
+                        nu = -clip
+                    mean = nus[j]
+                    cc = nu * mean * gain
+                    sc = sc * exp(cc * (eta if cc > 0.0 else eta_r))
+                    top = tops[j]
+                    scales[j] = 1.0 if sc < 1.0 else (sc if sc < top else top)
+                    nus[j] = mean + beta * (nu - mean)
+                    vs[j] = w + beta * (y * y - w)
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
                 x += k0 * y
                 m[0] = x
@@ -1401,8 +1424,7 @@ class KalmanEstimator:
             return None
         if sample is None:  # no analytic intermediates (update()): the circle of z itself
             sample = self._circle_of(z)
-        elbow = None if predicted is None else self._analytic.hint_elbow(predicted)
-        return self._cache.variance(z, sample, None, elbow)
+        return self._cache.variance(z, sample, None, predicted)
 
     def _circle_of(self, z) -> _AnglesSample:
         """The swivel circle and elbow of configuration ``z`` [rad] (base frame), as the
@@ -1554,7 +1576,7 @@ class KalmanEstimator:
             else:
                 f.update(z, self._variance(z, sample, predicted))
             return np.array(f.angles_floats()), status
-        var = f._var if cache is None else cache.variance(z, an.last, None, an.hint_elbow(predicted))
+        var = f._var if cache is None else cache.variance(z, an.last, None, predicted)
         return np.array(f._predict_cov_update(z, var)), status
 
     @property
