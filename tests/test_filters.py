@@ -298,8 +298,9 @@ def test_converges_from_a_wrong_initial_state(arm, session, results, method):
     rec, ref = session
     start = np.clip(ref[0] + 0.2 * np.array([1, -1, 1, 1, -1, 1, -1]), arm.lower + 0.01, arm.upper - 0.01)
     est = estimate(arm, rec, method=method, initial_state=start, initial_std=0.3)
-    # It really started off: after the first update it still differs from the normal start.
-    assert np.abs(est.q[0] - results[method].q[0]).max() > math.radians(1.0)
+    # It really started off: after the first update it still differs from the normal start by
+    # more than the tolerance it must converge to (so the agreement below is a convergence).
+    assert np.abs(est.q[0] - results[method].q[0]).max() > CONVERGENCE_TOL
     np.testing.assert_allclose(est.q[CONVERGENCE_SAMPLES:], results[method].q[CONVERGENCE_SAMPLES:], atol=CONVERGENCE_TOL)
 
 
