@@ -1,0 +1,132 @@
+"""``kalman`` and ``smoother`` are never worse than ``analytic``, their own measurement (issue 11).
+
+The paper's filters smooth the closed-form angles. Where the motion is faster
+than the motion prior (a 1 Hz push, the acceleration phase of a reach) a
+filter with a fixed process noise lags its measurement, and where the
+closed form's swivel error depends on the sample's own noise (near the top
+or bottom of the swivel circle, the arm nearly straight) a per-sample weight
+taken at the sample biases the average. Both made ``kalman`` worse than the
+closed form it filters on some sessions of ``benchmarks/bench_robustness.py``
+(up to 6 %). The process noise now adapts to the innovations' whiteness
+(:meth:`armik_pin.solvers.kalman.JointKalmanFilter._adapt`) and the
+closed-form variance is taken at the prediction.
+
+The expected values are the closed form's own errors on the same data (an
+independent computation) and, for the synthetic filter test, the measurement
+noise itself. Sessions are built as the benchmark builds them (task motion,
+seeded simulation); each case below was worse than ``analytic`` before the
+change (the ratio in its comment).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armik_pin.estimate import estimate
+from armik_pin.model import ArmModel, angle_wrap
+from armik_pin.motions import sample_times, task_motion
+from armik_pin.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, ROBOT_ENCODERS
+from armik_pin.simulate import off_axis_placements, simulate_motion
+from armik_pin.solvers.kalman import JointKalmanFilter, motion_psd
+
+DURATION = 6.0
+
+
+def _mean_rms_deg(q, ref) -> float:
+    """Mean over joints of the RMS angle error [deg]."""
+    return float(np.mean(np.degrees(np.sqrt(np.mean(angle_wrap(q - ref) ** 2, axis=0)))))
+
+
+def _ratios(arm, task, seed, rate, accel, pose) -> dict[str, float]:
+    """kalman/analytic and smoother/analytic mean joint RMS on one seeded session (presets told)."""
+    rec = simulate_motion(arm, task_motion(arm, task, DURATION, seed), sample_times(DURATION, rate), accel, pose, seed=seed)
+    ref = rec.reference_array(arm.joint_names)
+    base = _mean_rms_deg(estimate(arm, rec, method="analytic").q, ref)
+    out = {}
+    for m in ("kalman", "smoother"):
+        out[m] = _mean_rms_deg(estimate(arm, rec, method=m, accel_noise=accel, pose_noise=pose).q, ref) / base
+    return out
+
+
+# (task, seed, sensor offset [m], rate [Hz], accelerometer, hand pose): kalman/analytic before -> now
+SESSIONS = {
+    "push-1cm": ("wheelchair_push", 3, 0.01, 100.0, ADXL202, ROBOT_ENCODERS),  # 1.023 -> 0.988
+    "push-50Hz": ("wheelchair_push", 0, 0.0, 50.0, ADXL202, ROBOT_ENCODERS),  # 1.022 -> 0.986
+    "straight-arm": ("reach_forward", 2, 0.0, 100.0, ADXL202, NOISY_TRACKER),  # 1.012 (smoother 1.003) -> 0.993
+    "near-merge": ("random_reaches", 0, 0.0, 100.0, ADXL202_WHITE, ROBOT_ENCODERS),  # 1.038 -> 0.951
+    "throw": ("overhead_throw", 0, 0.0, 100.0, ADXL202, NOISY_TRACKER),  # 0.22 -> 0.19
+}
+
+
+@pytest.mark.parametrize("name", list(SESSIONS))
+def test_filters_are_not_worse_than_the_closed_form_on_the_shipped_arm(name):
+    """Fast push (1 Hz, off-axis sensors, 50 Hz), a held straight arm, candidates meeting, a throw."""
+    task, seed, offset, rate, accel, pose = SESSIONS[name]
+    base = ArmModel.default()
+    arm = base if offset == 0.0 else ArmModel.default(accelerometers=off_axis_placements(base, offset=offset))
+    ratios = _ratios(arm, task, seed, rate, accel, pose)
+    assert ratios["kalman"] <= 1.0, ratios
+    assert ratios["smoother"] <= 1.0, ratios
+
+
+# (seed, side, up, singular) of tests/srs_arms.py, sensor offset [m]: kalman, smoother / analytic before -> now
+GENERAL = {
+    "100-right-z-none": ((100, "right", "z", "none"), 0.02),  # 1.067, 0.901 -> 0.998, 0.961
+    "104-right-z-shoulder": ((104, "right", "z", "shoulder"), 0.01),  # 1.008, 1.026 -> 0.995, 0.994
+}
+
+
+@pytest.mark.parametrize("name", list(GENERAL))
+def test_filters_are_not_worse_than_the_closed_form_on_a_general_arm(name, tmp_path):
+    """The 1 Hz push on general S-R-S arms (oblique axes, offsets) with off-axis sensors."""
+    from srs_arms import random_srs_arm
+
+    (seed, side, up, singular), offset = GENERAL[name]
+    design = random_srs_arm(tmp_path, seed, side, up, singular)
+    base = ArmModel.from_urdf(design.path, **design.kwargs)
+    arm = base.with_accelerometers(off_axis_placements(base, offset=offset))
+    ratios = _ratios(arm, "wheelchair_push", 0, 100.0, ADXL202, ROBOT_ENCODERS)
+    assert ratios["kalman"] <= 1.0, ratios
+    assert ratios["smoother"] <= 1.0, ratios
+
+
+def _filter(z, dt, r, adapt_time):
+    f = JointKalmanFilter(np.full(7, r), np.full(7, motion_psd()), 3, adapt_time=adapt_time)
+    f.initialise(z[0], np.full(7, r))
+    out = [f.angles]
+    for k in range(1, len(z)):
+        f.predict(dt)
+        f.update(z[k], np.full(7, r))
+        out.append(f.angles)
+    return np.array(out), f
+
+
+@pytest.mark.parametrize("rate", [50.0, 100.0, 1000.0])
+def test_adaptive_joint_filter_is_never_worse_than_its_measurements(rate):
+    """Sines from rest to 3 Hz (0.5 rad) in white noise of σ = 0.02 rad: the measurements' error
+    is σ; the filter with the minimum-jerk prior alone lags the fast ones by several σ, the
+    adaptive one stays below σ on every joint, at every rate (after a one-second start)."""
+    rng = np.random.default_rng(7)
+    dt, sigma = 1.0 / rate, 0.02
+    t = np.arange(0.0, 6.0, dt)
+    freqs = np.array([0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0])
+    signal = 0.5 * np.sin(2.0 * np.pi * np.outer(t, freqs))
+    z = signal + sigma * rng.standard_normal(signal.shape)
+    settled = slice(int(rate), None)
+    fixed, _ = _filter(z, dt, sigma**2, None)
+    adaptive, f = _filter(z, dt, sigma**2, 0.1)
+    rms_fixed = np.sqrt(np.mean((fixed - signal)[settled] ** 2, axis=0))
+    rms_adaptive = np.sqrt(np.mean((adaptive - signal)[settled] ** 2, axis=0))
+    assert rms_fixed[-1] > 2.0 * sigma, rms_fixed / sigma  # the premise: the fixed prior lags
+    assert np.all(rms_adaptive < sigma), rms_adaptive / sigma
+    assert np.all(f.scale >= 1.0)  # never below the prior
+    np.testing.assert_array_equal(_filter(z, dt, sigma**2, None)[1].scale, np.ones(7))
+
+
+def test_adapt_time_is_checked():
+    from armik_pin.exceptions import InputError
+
+    for bad in (0.0, -1.0, float("nan"), "0.1"):
+        with pytest.raises(InputError, match="adapt_time"):
+            JointKalmanFilter(np.ones(7), np.ones(7), adapt_time=bad)
