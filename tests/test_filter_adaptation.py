@@ -130,3 +130,54 @@ def test_adapt_time_is_checked():
     for bad in (0.0, -1.0, float("nan"), "0.1"):
         with pytest.raises(InputError, match="adapt_time"):
             JointKalmanFilter(np.ones(7), np.ones(7), adapt_time=bad)
+
+
+def test_rts_over_the_adaptive_filter_is_the_exact_smoother_of_its_model():
+    """With the process noise adapted per step, RTS over the forward pass = the MAP of the
+    linear-Gaussian model with those per-step process covariances (recovered from the
+    recorded covariances, ``Q_k = P_k|k-1 - F P_k-1|k-1 Fᵀ``), solved by normal equations."""
+    from armik_pin.solvers.kalman import FilterRun, FilterSettings, SensorNoise, white_jerk_matrices
+    from armik_pin.solvers.smoother import smooth
+
+    rng = np.random.default_rng(4)
+    n, dt, r = 60, 0.01, 1e-4
+    t = dt * np.arange(n)
+    z = 0.4 * np.sin(2.0 * np.pi * 2.5 * t)[:, None] * np.ones(7) + rng.normal(scale=0.01, size=(n, 7))
+    kf = JointKalmanFilter(np.full(7, r), np.full(7, motion_psd()), order=3, adapt_time=0.05)
+    mp, cp, mf, cf = (np.empty((n, 7, 3)), np.empty((n, 7, 3, 3)), np.empty((n, 7, 3)), np.empty((n, 7, 3, 3)))
+    kf.initialise(z[0])
+    m0, p0 = kf.mean.copy(), kf.cov.copy()
+    for k in range(n):
+        if k:
+            kf.predict(dt)
+        mp[k], cp[k] = kf.mean, kf.cov
+        if k:
+            kf.update(z[k])
+        mf[k], cf[k] = kf.mean, kf.cov
+    assert kf.scale.max() > 10.0  # the premise: the process noise did adapt
+    settings = FilterSettings(np.full(7, r), np.full(7, motion_psd()), 3, 1 / dt, SensorNoise(1.0, 1.0, 1.0), False)
+    run = FilterRun(mf[:, :, 0], np.sqrt(cf[:, :, 0, 0]), np.full(n, "ok"), z, mp, cp, mf, cf, np.full(n, dt), 0, settings, 0.0)
+    ms, cs = smooth(run)
+    f = white_jerk_matrices(dt, 3)[0]
+    for j in range(7):
+        hess = np.zeros((3 * n, 3 * n))
+        grad = np.zeros(3 * n)
+        p0inv = np.linalg.inv(p0[j])
+        hess[:3, :3] += p0inv
+        grad[:3] += p0inv @ m0[j]
+        for k in range(n - 1):
+            qk = cp[k + 1, j] - f @ cf[k, j] @ f.T
+            a = np.zeros((3, 3 * n))
+            a[:, 3 * k : 3 * k + 3] = -f
+            a[:, 3 * k + 3 : 3 * k + 6] = np.eye(3)
+            hess += a.T @ np.linalg.inv(qk) @ a
+        for k in range(1, n):
+            hess[3 * k, 3 * k] += 1.0 / r
+            grad[3 * k] += z[k, j] / r
+        x = np.linalg.solve(hess, grad).reshape(n, 3)
+        # As in test_filters' constant-noise version the dense normal equations are badly
+        # conditioned (accurate to ~1e-7 relative), and here each Q_k is recovered as a
+        # difference of covariances (its own rounding, relative ~1e-9 of P on ~1e-5 of Q):
+        # 1e-6.
+        scale = np.abs(x).max(axis=0)
+        np.testing.assert_allclose(ms[:, j] / scale, x / scale, rtol=0, atol=1e-6)

@@ -48,9 +48,15 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    a sample near a swivel singularity counts little (capped at
    :data:`MAX_VARIANCE`). In streaming (:meth:`KalmanEstimator.step`) the
    slowly varying factors are cached and recomputed when an angle moved by
-   more than :data:`VARIANCE_REFRESH`, the fast factor (``dh/dψ`` of the
+   more than :data:`VARIANCE_REFRESH`, the fast factor (``dh/dψ`` on the
    sample's own circle) is exact (:class:`_VarianceCache`; the std is within
-   2 % of the full model at the median sample). The median
+   2 % of the full model at the median sample). That factor is taken at the
+   filter's predicted swivel, not at the sample's own elbow: near the top or
+   bottom of the circle the sample's own ``dh/dψ`` depends on its own height
+   error (an error towards the extremum makes the sample count less, one
+   away from it more), which biased the filtered swivel away from the
+   extremum where the arm is nearly straight (reach_forward with a 1 mm
+   tracker: 1.2 % worse than the closed form itself). The median
    of the diagonal over seeded random configurations inside the limits
    (:func:`measurement_variance`) is the initial variance and the nominal
    value (:attr:`FilterSettings.variance`). A user-given ``measurement_std``
@@ -71,6 +77,18 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    each joint is smoothed as much as its own noise warrants (a few Hz for
    the swivel-driven joints, much more for the elbow, which the hand pose
    fixes).
+5. **Process noise from the data** (``adapt_time``, default
+   :data:`ADAPT_TIME`; ``None``: the prior alone): the prior is the
+   smoothest the filter gets. Where the motion is faster than the prior (a
+   1 Hz push, a throw, the start of a reach) a fixed prior lags its
+   measurement, and then the filter is worse than the closed form it
+   filters (up to 6 % on wheelchair propulsion with off-axis sensors).
+   Each joint's density is scaled by a factor ``a ≥ 1`` adapted to the
+   whiteness of its own innovations (the optimal filter's innovations are
+   white; a lagging one's keep their sign), see
+   :meth:`JointKalmanFilter._adapt`. The RTS smoother runs backwards over
+   the same per-step process noise, so it is the exact smoother of the
+   model the forward pass used.
 
 **Elbow branch.** The closed form leaves two elbow candidates (mirror
 images across the vertical plane through the shoulder-wrist line) and the
@@ -695,11 +713,16 @@ class JointKalmanFilter:
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
         lower: Lower joint limits [rad] (7,) to project onto (``None``: none).
         upper: Upper joint limits [rad] (7,).
+        adapt_time: Time constant [s] of the process-noise adaptation
+            (:meth:`_adapt`); ``None`` (default): the density ``psd`` throughout.
+        release_time: Time constant [s] over which the adapted scale relaxes
+            back to the prior (default :data:`MOVEMENT_DURATION`).
 
     Attributes:
         mean: State mean (7, order): angle [rad], velocity [rad/s] (and
             acceleration [rad/s²]); ``None`` before the first measurement.
         cov: State covariance per joint (7, order, order).
+        scale: Process-noise scale per joint (7,) (1 without ``adapt_time``).
     """
 
     def __init__(
@@ -1304,6 +1327,9 @@ class KalmanEstimator:
             accelerometers' transverse axes and switch when they disagree
             persistently (:mod:`armik_pin.solvers.mirror`); ``False``: the
             prediction alone keeps the branch.
+        adapt_time: Time constant [s] of the process-noise adaptation
+            (:meth:`JointKalmanFilter._adapt`; it relaxes back to the prior
+            over ``movement_duration``); ``None``: the prior's density throughout.
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).

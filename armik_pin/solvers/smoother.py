@@ -8,7 +8,9 @@ backward pass per joint (vectorised over joints)::
     m_k|N = m_k|k + C_k (m_k+1|N - m_k+1|k)       (angle difference wrapped)
     P_k|N = P_k|k + C_k (P_k+1|N - P_k+1|k) C_kᵀ
 
-Missing and degenerate samples were prediction steps in the forward pass;
+The backward pass uses the forward pass's own per-step prediction covariances
+(process noise adapted to the motion included), so it is the exact smoother of
+the model the filter ran. Missing and degenerate samples were prediction steps in the forward pass;
 the backward pass fills them from both sides, so their ``std`` is smaller
 than the filter's. Samples before the filter's first update keep the
 closed-form value (NaN when missing) and no ``std``. The status is the
