@@ -13,6 +13,7 @@ import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +33,8 @@ from armik_pin.viz.live import LiveView
 from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene, scene_frames
 from armik_pin.viz.server import ViewerServer, check_loopback
 from armik_pin.viz.static import StaticWindow, static_visualizer, write_static_html
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -100,22 +103,28 @@ def test_scene_holds_both_arms_and_animates_at_recording_time(arm, rec):
     vis = static_visualizer()
     info = build_scene(vis, arm, rec, est)
     window = vis.window
-    n_visuals = len(arm.build_visual_model().geometryObjects)
-    assert info.has_reference and info.n_arm_objects == n_visuals
+    visual = arm.build_visual_model()
+    # each arm: the URDF visuals the seven joints carry; the body: those fixed to the base, once
+    limb = [o for o in visual.geometryObjects if o.parentJoint != 0]
+    body = [o for o in visual.geometryObjects if o.parentJoint == 0]
+    n_visuals = len(limb)
+    assert 0 < n_visuals < len(visual.geometryObjects) and len(body) == 2  # shipped: thorax, head
+    assert info.has_reference and info.n_arm_objects == n_visuals and info.n_body_objects == len(body)
     assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == n_visuals
     assert _objects_under(_scene_tree(window, ESTIMATE_PATH)) == n_visuals
+    assert _objects_under(_scene_tree(window, info.paths["body"])) == len(body) and not info.generic_trunk
     for key in ("hand", "shoulder_wrist", "swivel_circle", "elbow_candidate_0", "elbow_candidate_1"):
         assert _objects_under(_scene_tree(window, info.paths[key])) >= 1, key
     for acc in arm.accelerometers:
         assert _objects_under(_scene_tree(window, info.paths[acc.name])) == 3  # box, shaft, head
 
     # Static pose = first sample: each estimate visual sits where Pinocchio puts it.
-    visual = arm.build_visual_model()
     gdata = visual.createData()
     pin.forwardKinematics(arm.model, arm.data, est.q[0])
     pin.updateGeometryPlacements(arm.model, arm.data, visual, gdata)
     for k, obj in enumerate(visual.geometryObjects):
-        node = _scene_tree(window, f"{ESTIMATE_PATH}/visuals/{obj.name}")
+        root = ESTIMATE_PATH if obj.parentJoint != 0 else info.paths["body"]
+        node = _scene_tree(window, f"{root}/visuals/{obj.name}")
         np.testing.assert_allclose(_matrix(node.transform), gdata.oMg[k].homogeneous, atol=1e-9)
     # The measured hand frame is the recording's hand pose.
     hand = _matrix(_scene_tree(window, info.paths["hand"]).transform)
@@ -125,7 +134,9 @@ def test_scene_holds_both_arms_and_animates_at_recording_time(arm, rec):
     # Animation: one clip per animated node, last key at the recording's duration.
     anim = umsgpack.unpackb(window.tree.animation)
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
-    ref_clip = clips[f"/meshcat/{REFERENCE_PATH}/visuals/{visual.geometryObjects[1].name}"]
+    ref_clip = clips[f"/meshcat/{REFERENCE_PATH}/visuals/{limb[1].name}"]
+    # the body does not move: no clip
+    assert not any(p.startswith(f"/meshcat/{info.paths['body']}") for p in clips)
     times = [k["time"] for k in ref_clip["tracks"][0]["keys"]]
     assert times[-1] / ref_clip["fps"] == pytest.approx(rec.t[-1] - rec.t[0], abs=1e-9)
     assert len(times) == len(info.frames.indices)
@@ -381,7 +392,8 @@ def test_live_view_draws_the_reference_when_given(arm):
     q_ref = angle_wrap(np.full(7, 0.2))
     view.update(q, q_ref)
     view.close()
-    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == len(arm.build_visual_model().geometryObjects)
+    limb = [o for o in arm.build_visual_model().geometryObjects if o.parentJoint != 0]
+    assert _objects_under(_scene_tree(window, REFERENCE_PATH)) == len(limb)
     with LiveView(arm, vis=meshcat.Visualizer(window=StaticWindow())) as other:
         with pytest.raises(InputError, match="shape"):
             other.update(np.zeros(6))
@@ -542,8 +554,27 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
     from armik_pin import Estimate
     from armik_pin.viz.scene import CAMERA_FOV_DEG, CANDIDATE_RADIUS, SENSOR_BOX, display_transform, legend, motion_points
 
+    import trimesh
+
     q_ref = rec.reference_array(arm.joint_names)
     est = estimate(arm, rec, method="analytic")
+    trunk = arm.build_visual_model()
+    gdata = trunk.createData()
+    pin.updateGeometryPlacements(arm.model, arm.forward(np.zeros(7)), trunk, gdata)
+
+    def body_low(placed):
+        """Lowest vertex of the body's meshes (fixed to the base) in the viewer's world [m]."""
+        low = np.inf
+        for k, o in enumerate(trunk.geometryObjects):
+            if o.parentJoint == 0:
+                v = np.asarray(trunk_mesh(o.meshPath).vertices) * o.meshScale
+                m = placed @ gdata.oMg[k].homogeneous
+                low = min(low, float((v @ m[:3, :3].T + m[:3, 3])[:, 2].min()))
+        return low
+
+    def trunk_mesh(path):
+        return trimesh.load(path, force="mesh", process=False)
+
     for camera, axis in (("oblique", None), ("front", 0), ("side", 1), ("top", 2)):
         vis = static_visualizer()
         info = build_scene(vis, arm, rec, est, camera=camera)
@@ -564,14 +595,23 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
         assert _props(vis.window, "Axes")["visible"] is False
         assert _props(vis.window, "Grid")["visible"] is False
         floor = _matrix(_scene_tree(vis.window, "armik_floor").transform)[2, 3]
-        assert box.low[2] - box.centre[2] - 0.03 < floor < min(world[:, 2].min(), box.low[2] - box.centre[2])
-    # the elbow candidates are larger than the elbow joint; the collars wider than the upper arm
-    visual = arm.build_visual_model()
-    radii = {o.name: o.geometry for o in visual.geometryObjects}
-    elbow = next(g for n, g in radii.items() if "elbow" in n)
-    assert CANDIDATE_RADIUS > elbow.radius
-    upper = next(g for n, g in radii.items() if "upper_arm" in n)
-    assert SENSOR_BOX[0] > 2 * upper.radius
+        lowest = min(world[:, 2].min(), box.low[2] - box.centre[2], body_low(placed))
+        assert lowest - 0.03 < floor < lowest
+    # the elbow candidates are larger than the limb at the elbow; the collars wider than the upper arm
+    # (distances of the meshes' vertices from the straight arm's axis at q = 0)
+    shoulder, elbow = arm.shoulder_position, arm.elbow_position(np.zeros(7))
+    axis = (elbow - shoulder) / np.linalg.norm(elbow - shoulder)
+    radial = {}
+    for k, o in enumerate(trunk.geometryObjects):
+        if o.parentJoint != 0 and o.meshPath.endswith(".stl"):
+            m = gdata.oMg[k].homogeneous
+            v = (np.asarray(trunk_mesh(o.meshPath).vertices) * o.meshScale) @ m[:3, :3].T + m[:3, 3] - shoulder
+            along = v @ axis
+            radial[o.name] = (along, np.linalg.norm(v - along[:, None] * axis, axis=1))
+    near_elbow = np.concatenate([r[np.abs(a - arm.upper_arm_length) < 0.02] for a, r in radial.values()])
+    assert near_elbow.size > 0 and near_elbow.max() + 0.005 < CANDIDATE_RADIUS
+    upper = radial[next(n for n in radial if "upper_arm" in n)][1]
+    assert upper.max() + 0.005 < SENSOR_BOX[0] / 2
     lines = legend(info, est.method)
     assert any("world axes are hidden" in ln for ln in lines)
     err = info.error
@@ -616,3 +656,85 @@ def test_figure_legends_sit_outside_the_data_and_name_identical_methods(arm, rec
     assert "copy (identical to analytic)" in [t.get_text() for t in ax.get_legend().get_texts()]
     note = calibration_note(ADXL202)
     assert "constant" in note and "adxl202-white" in note and f"{ADXL202.bias_std * 1000:.0f} mm/s²" in note
+
+
+# ---------------------------------------------------------------- body and overlay
+def test_overlay_data_hold_each_keyframes_errors_and_the_camera_presets(arm, rec):
+    """The overlay's readout values are the estimate's errors at each keyframe (wrapped joint
+    errors, elbow positions from Pinocchio), its presets where build_scene puts the camera."""
+    from armik_pin.viz.overlay import OVERLAY_PATH
+    from armik_pin.viz.scene import CAMERA_PRESETS
+
+    est = estimate(arm, rec, method="analytic")
+    q_ref = rec.reference_array(arm.joint_names)
+    vis = static_visualizer()
+    info = build_scene(vis, arm, rec, est)
+    obj = umsgpack.unpackb(_scene_tree(vis.window, OVERLAY_PATH).object)["object"]["object"]
+    data = obj["userData"]["armik"]
+    assert data == info.overlay
+    idx = info.frames.indices
+    np.testing.assert_allclose(data["times"], rec.t[idx] - rec.t[0], atol=1e-12)
+    eid = arm.joint_ids[3]
+    for j, k in enumerate(idx):
+        err = np.degrees(np.abs(np.angle(np.exp(1j * (est.q[k] - q_ref[k])))))
+        elbows = []
+        for q in (est.q[k], q_ref[k]):
+            d = arm.model.createData()
+            pin.forwardKinematics(arm.model, d, q)
+            elbows.append(d.oMi[eid].translation.copy())
+        assert data["max_deg"][j] == pytest.approx(err.max(), abs=0.005 + 1e-9)
+        assert data["rms_deg"][j] == pytest.approx(np.sqrt(np.mean(err**2)), abs=0.005 + 1e-9)
+        assert data["elbow_cm"][j] == pytest.approx(100 * np.linalg.norm(elbows[0] - elbows[1]), abs=0.005 + 1e-9)
+    assert max(data["max_deg"]) > 0.1  # analytic is not exact here: a readout that can fail
+    assert "legend" in data and any("buttons or keys" in ln for ln in data["legend"])
+    for preset in CAMERA_PRESETS:
+        other = static_visualizer()
+        build_scene(other, arm, rec, est, camera=preset)
+        np.testing.assert_allclose(data["cameras"][preset], _props(other.window, "Cameras/default/rotated/<object>")["position"],
+                                   atol=1e-12)  # fmt: skip
+    # without reference: times and presets, no errors
+    no_ref = rec.slice(0, len(rec))
+    no_ref.reference = {}
+    info = build_scene(static_visualizer(), arm, no_ref, est)
+    assert "max_deg" not in info.overlay and len(info.overlay["times"]) == len(info.frames.indices)
+
+
+def test_an_arm_without_a_trunk_gets_the_shipped_one_medial_to_its_shoulder(arm, rec, tmp_path):
+    """The shipped URDF without its thorax visuals: the viewer draws the shipped trunk and head,
+    scaled from the upper arm and half a biacromial width medial to the shoulder, which for the
+    shipped proportions is exactly where the shipped URDF has them (scale 1 at the base origin)."""
+    import xml.etree.ElementTree as ET
+
+    from armik_pin.viz.body import body_model, split_visual_model
+
+    root = ET.fromstring((REPO / "urdf" / "human_arm.urdf").read_text())
+    thorax = next(link for link in root.iter("link") if link.get("name") == "thorax")
+    for visual in thorax.findall("visual"):
+        thorax.remove(visual)
+    path = tmp_path / "no_trunk.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    bare = ArmModel.from_urdf(path)
+    limb, body = split_visual_model(bare.build_visual_model())
+    assert len(body.geometryObjects) == 0
+    drawn, generic = body_model(bare, body)
+    assert generic and [o.meshPath.split("/")[-1].split("_")[0] for o in drawn.geometryObjects] == ["thorax", "head"]
+    for o in drawn.geometryObjects:
+        np.testing.assert_allclose(o.placement.homogeneous, np.eye(4), atol=2e-6)
+        np.testing.assert_allclose(o.meshScale, np.ones(3), atol=1e-5)
+    vis = static_visualizer()
+    info = build_scene(vis, bare, rec, estimate(bare, rec, method="analytic"))
+    assert info.generic_trunk and info.n_body_objects == 2
+    assert any("the shipped trunk" in ln for ln in info.overlay["legend"])
+    # the shipped arm has its own
+    assert not build_scene(static_visualizer(), arm, rec, estimate(arm, rec, method="analytic")).generic_trunk
+
+
+def test_the_server_page_carries_the_overlay():
+    import urllib.request
+
+    with ViewerServer() as server:
+        for url in (server.web_url, server.web_url.rstrip("/") + "/index.html", server.web_url.rstrip("/") + "/main.min.js"):
+            with urllib.request.urlopen(url, timeout=10) as r:
+                body = r.read()
+                assert r.status == 200
+            assert (b"armik_set_camera" in body) == (not url.endswith(".js")), url
