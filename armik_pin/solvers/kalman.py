@@ -784,12 +784,22 @@ class JointKalmanFilter:
         """Process-noise scale per joint (7,): the density in use over the prior's (1 without ``adapt_time``)."""
         return np.array(self._scale)
 
-    def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
-        """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
+    def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None, keep_scale: bool = False) -> None:
+        """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²].
+
+        ``keep_scale``: keep the adapted process noise (:attr:`scale`, and the
+        innovations' mean square): the motion before a gap says how fast it
+        goes after it. Otherwise (a first start, a switch to the mirror elbow,
+        whose innovations before the switch came from the wrong candidate)
+        the adaptation starts again from the prior.
+        """
         q = [float(x) for x in np.asarray(q, dtype=float).reshape(7)]
         var = self._var if variance is None else [float(x) for x in np.broadcast_to(np.asarray(variance, dtype=float), (7,))]
         pr = self._prior
-        self._reset_scale()
+        if keep_scale:
+            self._nu = [0.0] * 7  # the innovations' running mean starts again with the state
+        else:
+            self._reset_scale()
         if self.order == 3:
             self._m = [[x, 0.0, 0.0] for x in q]
             self._p = [[v, 0.0, 0.0, pr[1], 0.0, pr[2]] for v in var]
@@ -1544,8 +1554,7 @@ class KalmanEstimator:
                 self._gap += step
                 return np.array(hint), status
             self._gap = 0.0
-            f.reset()
-            self._start(z, status, an.last)
+            f.initialise(z, self._variance(z, an.last), keep_scale=True)
             self.restarts += 1
             self.event = "restart"
             return f.angles, status
