@@ -56,10 +56,30 @@ changes (the simulated benchmark is identical with and without); with an
 over-confident preset the filter follows the data's own level instead of
 gating most samples and wandering: on the Vicon trial of ``armik-pin
 import-c3d`` with the encoder preset the mean joint RMS was 5–30° depending
-on rounding-level perturbations of the input, and is 1.6° with the
-adaptation (2.3° with the optical preset). ``Estimate.extra["noise_std"]``
+on rounding-level perturbations of the input, and was 1.6° with the
+adaptation (2.3° with the optical preset; now 2.0° and 2.2°: the markers'
+white noise, about 0.065 mm, also rejects the encoder preset, see below). ``Estimate.extra["noise_std"]``
 and :attr:`EKFEstimator.noise_std` give the level used; :func:`estimate`
 reports a level well above the preset (:data:`NOISE_WARNING_RATIO`).
+
+The innovations alone do not reveal a preset that is far too confident:
+with a tiny ``R`` the state follows the hand-pose noise, ``H P Hᵀ`` grows
+with the noisy rates it then estimates and absorbs the innovations, while
+the noisy joint accelerations spoil the accelerometer prediction, so the
+covariance matching raised the *accelerometers'* level and the filter, left
+with the hand pose, followed a wrong swivel for seconds (human.urdf, random
+reaches, 0.5 mm / 0.3° data with the encoder preset: 8–14× the matched
+preset's error on four of six seeds; the benchmark's reach_forward seed 0:
+3.9×). So the measurements' own white-noise level is estimated besides, from
+their fourth differences, independently of the filter
+(:class:`~armik_pin.solvers.noise_level.NoiseLevel`, a median over the last
+0.5 s): where it exceeds a group's preset variance by
+:data:`~armik_pin.solvers.noise_level.NOISE_REJECT_RATIO` (possible from the
+tenth sample on; with a right preset practically never), the data reject the
+preset and that group's floor is the data's level from then on; the
+covariance, computed so far with the rejected noise, is scaled by the same
+ratio (the measured directions were that much less certain). With a right
+preset nothing changes.
 
 Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.analytic.AnalyticEstimator`) at the first
@@ -67,7 +87,11 @@ complete sample, zero velocity and acceleration; the angle covariance is the
 closed form's own at that sample, propagated from the sensor noise
 (:func:`~armik_pin.solvers.kalman.closed_form_covariance`, a full 7×7 matrix
 mostly along the swivel direction), the velocity and acceleration variances
-``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that.
+``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that; it
+is the state at the first sample, which is an update without a prediction
+(a prediction over ``dt`` first let the velocity absorb the initial angles'
+mismatch with the first measurement divided by ``dt``: a 5° elbow offset
+became a 3 rad/s elbow velocity).
 
 Per-sample status (``Estimate.status``):
 
@@ -128,8 +152,11 @@ import-c3d`` a 0.3 s marker gap left the prediction tens of degrees off, and
 the gate then rejected both blocks).
 
 Joint limits: after each update a state outside the limits is projected
-back (angle clipped to the limit, velocity and acceleration components
-pointing further out set to zero).
+back (angle set to the limit, velocity and acceleration components pointing
+further out set to zero), in the metric of the updated covariance, so the
+correlated joints move with the constrained one (:meth:`EKFEstimator._project`;
+clipping the one joint left a state whose hand pose the next measurements
+contradicted, and the gate rejected them while the elbow ran 35° off).
 """
 
 from __future__ import annotations
@@ -150,6 +177,7 @@ from ..exceptions import InputError, NoiseModelWarning
 from ..model import ArmModel
 from ..recording import Recording
 from .analytic import acc_floats, hand_pose_floats, plausible_acc, plausible_position
+from .noise_level import NOISE_REJECT_RATIO, NoiseLevel
 from .kalman import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
@@ -175,11 +203,14 @@ _R_FLOOR = np.array([1e-8**2] * 3 + [1e-8**2] * 3 + [1e-7**2] * 6)
 GATED = "gated"
 
 _DIAG12 = np.diag_indices(12)
+_EYE21 = np.eye(21)
+_ZERO21 = np.zeros((21, 21))
 _ALL12 = np.ones(12, dtype=bool)
 _BLOCKS = (slice(0, 6), slice(6, 12))
 _BLOCK_MASKS = (np.arange(12) < 6, np.arange(12) >= 6)
 #: The measurement groups of one noise level: hand position, hand orientation, accelerometers.
 _GROUPS = (slice(0, 3), slice(3, 6), slice(6, 12))
+_GROUP_FIRST = np.array([g.start for g in _GROUPS])  # one component of each group
 _GROUP_SPREAD = np.array([[float(g.start <= i < g.stop) for g in _GROUPS] for i in range(12)])  # group → components
 _GROUP_MEAN = _GROUP_SPREAD.T / _GROUP_SPREAD.sum(axis=0)[:, None]  # components → group mean
 
@@ -506,6 +537,9 @@ class EKFEstimator:
         self._shoulder = tuple(float(v) for v in arm.shoulder_position)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         self._mirror = MirrorTest(arm, self.noise.accel_std)
+        self._level = NoiseLevel(self.rate)
+        self._r_groups = self.r_diag[_GROUP_FIRST]  # the preset's variance per group
+        self._reject_level = NOISE_REJECT_RATIO * self._r_groups
         # the acceleration field [1/s²] a restart at rest covers: |α| + |ω|² within the
         # prior's spread of the joint accelerations and squared rates
         self._calm = float(initial_acceleration_std) + float(initial_velocity_std) ** 2
@@ -546,13 +580,19 @@ class EKFEstimator:
         self.last_gated = (False, False)
         self.last_nis = [math.nan, math.nan]
         self.r_eff = self.r_diag.copy()
+        self._rejected = np.zeros(3, dtype=bool)
+        self._r_base = self.r_diag.copy()  # the preset, or the data's level where it rejects the preset
         self._excess = np.zeros(3)  # EWMA of the innovation power beyond H P Hᵀ, per group
+        self._level.reset()
+        self._at_initial = False
         if self._initial_state is not None:
             p = self._prior.copy()
             if self._initial_std is not None:
                 p[:7] = float(self._initial_std) ** 2
             self.x = self._initial_state.copy()
             self.P = np.diag(p)
+            self._project()
+            self._at_initial = True
 
     def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         if dt != self._dt:
@@ -563,16 +603,57 @@ class EKFEstimator:
             self._dt = dt
         return self._F, self._Q
 
-    def _project(self) -> None:
+    def _project(self, weighted: bool = False) -> None:
+        """Bring the state back inside the joint limits.
+
+        The angle of a joint beyond a limit is set to the limit, and its velocity and
+        acceleration when they point further out are set to zero (so the prediction
+        does not push it through the stop again). ``weighted`` (after an update, with
+        its posterior ``P``): the angle constraints are imposed in the metric of ``P``
+        (the conditional mean given the constraints, D. Simon and T. L. Chia,
+        "Kalman filtering with state equality constraints", IEEE TAES 38(1), 2002),
+        so the correlated joints move with the clipped one: clipping one joint of a
+        correlated update (an elbow pinned at its stop, the update having spread
+        the "beyond straight" hand pose over the shoulder and wrist) left a state
+        whose hand pose the measurements then contradicted, and the gate rejected
+        them while the estimate drifted. ``P`` is kept (conservative).
+        """
         x = self.x
-        lo = x[:7] < self.arm.lower
-        hi = x[:7] > self.arm.upper
-        if lo.any() or hi.any():
-            x[:7] = np.clip(x[:7], self.arm.lower, self.arm.upper)
-            for off in (7, 14):
-                seg = x[off : off + 7]
-                seg[lo & (seg < 0.0)] = 0.0
-                seg[hi & (seg > 0.0)] = 0.0
+        lower, upper = self.arm.lower, self.arm.upper
+        lo = x[:7] < lower
+        hi = x[:7] > upper
+        if not (lo.any() or hi.any()):
+            return
+        if weighted and self.P is not None:
+            x0 = x.copy()
+            fixed: dict[int, float] = {}
+            for _ in range(7):
+                for i in np.flatnonzero(lo | hi):
+                    fixed.setdefault(int(i), float(lower[i] if lo[i] else upper[i]))
+                idx = np.fromiter(fixed, dtype=int)
+                target = np.fromiter(fixed.values(), dtype=float)
+                pd = self.P[:, idx]
+                try:
+                    corr = np.linalg.solve(pd[idx], x0[idx] - target)
+                except np.linalg.LinAlgError:
+                    corr = np.linalg.lstsq(pd[idx], x0[idx] - target, rcond=None)[0]
+                x[:] = x0 - pd @ corr
+                x[idx] = target
+                lo = x[:7] < lower
+                hi = x[:7] > upper
+                if not (lo.any() or hi.any()):  # the correlated joints may have crossed a limit too
+                    break
+            # the constrained joints (at their limits now) and any left beyond one
+            for i, v in fixed.items():
+                if v == lower[i]:
+                    lo[i] = True
+                else:
+                    hi[i] = True
+        x[:7] = np.clip(x[:7], lower, upper)
+        for off in (7, 14):
+            seg = x[off : off + 7]
+            seg[lo & (seg < 0.0)] = 0.0
+            seg[hi & (seg > 0.0)] = 0.0
 
     @property
     def q(self) -> np.ndarray:
@@ -659,17 +740,28 @@ class EKFEstimator:
                 self.event = "start"
             self._start(q0)
             return self.x[:7].copy(), status
-        f, qn = self._matrices(step_dt)
+        if self._at_initial:
+            # An explicit initial state is the state at the first sample: no prediction
+            # (a prediction over dt would let the velocity absorb the mismatch between
+            # the initial angles and the first measurement, divided by dt).
+            self._at_initial = False
+            f, qn, ft = _EYE21, _ZERO21, _EYE21
+        else:
+            f, qn = self._matrices(step_dt)
+            ft = self._FT
         x_prior, p_prior = self.x, self.P
         self.x = f @ self.x
-        self.P = f @ self.P @ self._FT + qn
+        self.P = f @ self.P @ ft + qn
         if not complete:
+            self._level.interrupt()
             self._project()
             self._missing_run += 1
             self._gap += step_dt
             return self.x[:7].copy(), "missing"
         self._missing_run = 0
         self._gap = 0.0
+        if self.adaptive_noise is not None:
+            self._data_level(pos, rot, acc, bad)
         res, h = _residual(self.arm, self._data, self.x, pos, rot, acc)
         ph = self.P @ h.T
         s = h @ ph
@@ -725,10 +817,10 @@ class EKFEstimator:
                 # after max_gated rejections): the sample is an outlier, the state is
                 # the prediction.
                 self.x = f @ x_prior
-                self.P = f @ p_prior @ self._FT + qn
+                self.P = f @ p_prior @ ft + qn
                 gated = [True, True]
         self.P = 0.5 * (self.P + self.P.T)
-        self._project()
+        self._project(weighted=True)
         self.last_gated = (gated[0], gated[1])
         return self.x[:7].copy(), GATED if (gated[0] or gated[1]) else "ok"
 
@@ -747,7 +839,7 @@ class EKFEstimator:
         self._suspect = False
         if forget_noise:
             self._excess[:] = 0.0
-            self.r_eff = self.r_diag.copy()
+            self.r_eff = self._r_base.copy()
             self._gated_run = [0, 0]
 
     def _consistency(self, nis: float) -> bool | None:
@@ -845,7 +937,8 @@ class EKFEstimator:
         ``y² - (H P Hᵀ)_ii`` over every complete sample, gated ones included
         (each term capped at ``ADAPTIVE_CAP · S_ii``, so a glitch moves it
         little); its effective variance is the larger of that mean and the
-        preset's. (Leaving the gated samples out was tried: with an
+        floor: the preset's, or the data's own level where it rejected the preset
+        (:meth:`_data_level`). (Leaving the gated samples out was tried: with an
         over-confident preset nearly every sample is gated, so the level was
         never learnt, 0.91° against 0.82° mean RMS on eight sessions.)
         """
@@ -853,7 +946,29 @@ class EKFEstimator:
         y2 = np.minimum(res * res, ADAPTIVE_CAP * s_diag) - hph
         excess = self._excess
         excess += beta * (_GROUP_MEAN @ y2 - excess)
-        np.maximum(self.r_diag, _GROUP_SPREAD @ excess, out=self.r_eff)
+        np.maximum(self._r_base, _GROUP_SPREAD @ excess, out=self.r_eff)
+
+    def _data_level(self, pos, rot, acc, bad) -> None:
+        """The measurements' own white-noise level (:class:`~armik_pin.solvers.noise_level.NoiseLevel`):
+        where it rejects the preset of a group (:data:`~armik_pin.solvers.noise_level.NOISE_REJECT_RATIO`),
+        it is that group's noise floor from then on."""
+        level = self._level
+        if bad[0] or bad[1]:
+            level.interrupt()
+            return
+        level.update(pos, rot, acc)
+        v = level.variance
+        new = (v > self._reject_level) & ~self._rejected  # NaN (too few samples yet) compares False
+        if new.any():
+            # The covariance was computed with the rejected (too small) noise: the measured
+            # directions are that much less certain (P of a measurement-dominated update
+            # scales with R).
+            self.P *= max(1.0, float(np.max(v[new] / self.r_eff[_GROUP_FIRST][new])))
+            self._rejected |= new
+        if self._rejected.any():
+            preset = self._r_groups
+            self._r_base = _GROUP_SPREAD @ np.where(self._rejected, np.maximum(v, preset), preset)
+            np.maximum(self._r_base, _GROUP_SPREAD @ self._excess, out=self.r_eff)
 
     def _correct(self, use, res, h, ph, s, pos, rot, acc) -> None:
         """Measurement update of the blocks in ``use``; iterated (Gauss-Newton) when the correction is large."""
