@@ -162,32 +162,32 @@ def test_closed_form_exact_on_general_arms(general_arms, key):
     rot = rec.hand_rotation()
     other = np.flatnonzero(~flagged & ~exact)
     assert len(other) < 0.05 * n
-    inexact = 0
     for k in other:
         # the other elbow candidate: an exact solution too (hand pose and height met), in the
-        # limits and nearer the hint — except where that candidate's shoulder or wrist rotation
-        # is out of reach of the oblique axes (see test_no_inexact_ok_sample_near_the_mirror_elbow)
-        if not _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]):
-            inexact += 1
-            continue
+        # limits and nearer the hint
+        assert _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]), k
         assert arm.within_limits(est.q[k], tol=1e-9)
         d_est = np.linalg.norm(angle_wrap(est.q[k] - hint[k]))
         assert d_est <= np.linalg.norm(angle_wrap(q[k] - hint[k])) + 1e-12
-    assert inexact <= 0.005 * n
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect found by these arms: with non-orthogonal wrist axes not every rotation is "
-    "reachable by Rot(a1,q1) Rot(a2,q2) Rot(a3,q3) (shoulder) or Rot(a5,q5) Rot(a6,q6) Rot(a7,q7) (wrist); "
-    "when the hint is nearer the mirror elbow candidate whose rotation is out of reach, the closed form "
-    "clips cos(q2 - gamma) into [-1, 1] (solvers/analytic.py _euler) and returns that candidate with "
-    "status 'ok' (hand off by mm to cm) although the other candidate is exact "
-    "(about 1 sample in 1000 with hints 0.1 rad off)",
-)
-def test_no_inexact_ok_sample_near_the_mirror_elbow(general_arms):
-    """Every sample the closed form calls ``ok`` meets the measured hand pose exactly."""
-    bad = []
+def _rotation_out_of_reach(arm, q, rotation) -> bool:
+    """Whether the hand rotation differs from the one at ``q`` by more than 1e-9 (Frobenius)."""
+    return np.abs(arm.hand_pose(q).rotation - rotation).max() > 1e-9
+
+
+def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(general_arms):
+    """With non-orthogonal axes not every rotation is reachable by Rot(a1,q1) Rot(a2,q2) Rot(a3,q3):
+    for a given elbow the shoulder's or the wrist's rotation can be out of reach of its three axes.
+    Every sample the closed form calls ``ok`` meets the hand pose exactly: with a hint nearer
+    the mirror elbow whose rotation is out of reach the exact candidate is taken (the first
+    version clipped cos(q2 - gamma) and returned the mirror as ``ok``, the hand mm to cm off),
+    and a candidate imposed by continuity (here: :meth:`AnalyticEstimator.mirror_last`) whose
+    rotation is out of reach is flagged ``reach_clamped`` (flag bit 64), its hand rotation off.
+    The streaming step with the same hint (compiled and Python kernels) agrees with the batch."""
+    from armik_pin.solvers.analytic import FLAG_ROTATION
+
+    flagged_mirrors = 0
     for key, (design, arm) in general_arms.items():
         rng = np.random.default_rng(key[0])
         n = 2000
@@ -198,9 +198,47 @@ def test_no_inexact_ok_sample_near_the_mirror_elbow(general_arms):
         est = analytic_estimate(arm, rec, initial=hint)
         rot = rec.hand_rotation()
         for k in np.flatnonzero(est.status == "ok"):
-            if not _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]):
-                bad.append((key, int(k)))
-    assert not bad, bad
+            assert _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]), (key, k)
+        for k in np.flatnonzero(est.extra["flags"] & FLAG_ROTATION):
+            assert est.status[k] == "reach_clamped" and _rotation_out_of_reach(arm, est.q[k], rot[k]), (key, k)
+        # streaming, hinted, on a part of the samples: the same result; then the mirror candidate
+        for jit in (None, False) if key in DESIGNS[:2] else (False,):  # the compiled kernel: on two arms
+            s = AnalyticEstimator(arm, jit=jit)
+            for k in range(0, n, 16):
+                pose = (rec.hand_position[k], rec.hand_quaternion[k])
+                qk, st = s.step(pose, rec.acc_a[k], rec.acc_b[k], hint=hint[k])
+                assert st == est.status[k], (key, k, jit)
+                if s.branch < 0:
+                    # (a held swivel: the hinted step carries over the hint's elbow side, the
+                    # batch the hint's elbow point, see AnalyticEstimator.step)
+                    continue
+                # (to rounding: not the same operations as the vectorised batch; near a z-y-z
+                # group's singularity the angles carry a few 1e-12 rad of it)
+                np.testing.assert_allclose(qk, est.q[k], atol=1e-10, rtol=0)
+                qm, sm = s.mirror_last(pose, tuple(hint[k]))
+                out = _rotation_out_of_reach(arm, np.array(qm), rot[k])
+                if sm == "ok":
+                    assert _pose_exact(arm, np.array(qm), rec.hand_position[k], rot[k], s.height), (key, k)
+                elif sm == "reach_clamped" and not est.status[k] == "reach_clamped":
+                    assert out, (key, k)  # flagged because its rotation is out of reach
+                    flagged_mirrors += jit is False
+    # the case occurs on these arms (the test can fail): mirrors whose rotation is out of reach
+    assert flagged_mirrors >= 20, flagged_mirrors
+
+
+def _crossings(arm, q) -> int:
+    """Number of times the middle angle of a three-axis group crosses its ``gamma``, where the
+    group's two solutions (q1, gamma + delta, q3) and (q1', gamma - delta, q3') meet."""
+    from armik_pin.solvers.swivel import geometry
+
+    G = geometry(arm)
+    total = 0
+    for j, euler in ((1, G.shoulder_euler), (5, G.distal_euler)):
+        if euler.orthogonal:
+            continue
+        x = np.sin(q[:, j] - euler.gamma)
+        total += int(np.sum(np.sign(x[1:]) != np.sign(x[:-1])))
+    return total
 
 
 @pytest.mark.parametrize("key", DESIGNS, ids=IDS)
@@ -234,26 +272,37 @@ def test_closed_form_trajectory_batch_equals_streaming_with_swivel_sign(general_
         assert abs(s.swivel - swivel[k]) < 1e-12, k
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limitation found by these arms: with non-orthogonal axes the two solutions of a "
-    "three-axis group, (q1, gamma + delta, q3) and (q1', gamma - delta, q3'), MEET where q2 crosses gamma "
-    "(no singularity: both are exact); the closed form picks the solution nearest the previous estimate, "
-    "which right after the crossing is the other one, so a smooth trajectory comes back on the mirror "
-    "Euler branch (exact for the hand pose, up to 0.26 rad off the truth on arm 107)",
-)
 def test_euler_branch_followed_where_the_two_solutions_meet(general_arms):
-    """On smooth trajectories the closed form's angles are the true ones at every ``ok`` sample."""
-    bad = []
+    """With non-orthogonal axes the two solutions of a three-axis group, (q1, gamma + delta, q3)
+    and (q1', gamma - delta, q3'), MEET where q2 crosses gamma (no singularity: both exact), so
+    right after the crossing the other solution is the one nearest the previous estimate (the
+    first version took it: a smooth trajectory came back on the mirror Euler branch, up to
+    0.26 rad off on arm 107). The choice refers to the previous estimates' extrapolation: on
+    smooth trajectories the closed form's angles are the true ones at every ``ok`` sample, and
+    batch = streaming also across missing samples and chunk boundaries."""
+    bad, crossings = [], 0
     for key, (design, arm) in general_arms.items():
         t = np.arange(0.0, 4.0, 0.01)
         q, v, a = _multisine(arm, t, speed=1.5)
+        crossings += _crossings(arm, q)
         rec = recording_from_trajectory(arm, t, q, v, a)
         est = analytic_estimate(arm, rec, initial=q[0])
         ok = est.status == "ok"
+        assert ok.mean() > 0.97, est.status_counts()
         err = np.abs(angle_wrap(est.q - q))[ok].max()
         if err > 1e-8:
             bad.append((key, float(err)))
+        # gaps: the extrapolation restarts from the previous estimate; batch = streaming
+        pos = rec.hand_position.copy()
+        pos[[57, 58, 131, 200]] = np.nan
+        gappy = type(rec)(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b)
+        batch = analytic_estimate(arm, gappy, initial=q[0], chunk_size=61)
+        s = AnalyticEstimator(arm, initial=q[0])
+        for k in range(len(t)):
+            qk, st = s.step((pos[k], rec.hand_quaternion[k]), rec.acc_a[k], rec.acc_b[k])
+            assert st == batch.status[k], (key, k)
+            np.testing.assert_allclose(qk, batch.q[k], atol=1e-12, rtol=0)
+    assert crossings >= 8, crossings  # the solutions meet on these trajectories (the test can fail)
     assert not bad, bad
 
 

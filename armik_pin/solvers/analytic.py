@@ -36,22 +36,31 @@ Choices among the discrete solutions (elbow bend, each Euler pair, the 2π
 representative): each angle is wrapped into its joint's limit range (the
 representative nearest the range); among solutions, the one with the
 smaller limit violation wins; on a tie (e.g. both inside the limits) the one
-nearest the reference — the previous estimate, else ``initial``, else the
-limits' centre.
+nearest the reference — the previous estimates extrapolated to this sample
+(quadratically from three consecutive ones, linearly from two, see
+:func:`_sequence_reference`: where the two solutions of a non-orthogonal
+three-axis group meet, only the motion's continuation tells them apart),
+else the previous estimate, else ``initial``, else the limits' centre.
 
 Statuses (first that applies): ``missing`` (non-finite or implausible
 input, see :func:`plausible_sample`: NaN out, the state is kept so the
 next valid sample continues), ``reach_clamped`` (wrist
-out of the elbow's reach: clamped along the shoulder-wrist line),
+out of the elbow's reach: clamped along the shoulder-wrist line; or, on an
+arm with non-orthogonal shoulder or wrist axes, the hand's rotation out of
+the reach of a three-axis group for the chosen elbow, see :func:`_euler`:
+the nearest reachable middle angle is used),
 ``swivel_unobservable`` (half vertical range of the circle below
 ``swivel_tolerance``: shoulder-wrist line near vertical or arm straight —
 the previous elbow direction is carried over to the new circle),
 ``height_clamped`` (measured height outside the circle's vertical range:
 the nearest point, top or bottom, is used), ``euler_singular`` (first and
 third axis of a three-axis group aligned within ``singular_tolerance``: the
-free first angle keeps its reference value). ``Estimate.extra`` has every
-flag as a bit of ``"flags"`` (1 reach, 2 swivel unobservable, 4 height, 8
-shoulder singular, 16 distal singular, 32 missing).
+free first angle keeps its value of the previous estimate, else of the
+hint). ``Estimate.extra`` has every flag as a bit of ``"flags"`` (1 reach,
+2 swivel unobservable, 4 height, 8 shoulder singular, 16 distal singular,
+32 missing, 64 rotation out of reach).
+Among the discrete solutions, one that meets the hand rotation wins over one
+that cannot (the missed angle counts as a limit violation).
 
 The batch :func:`estimate` is vectorised with numpy over samples (blocks
 of ``chunk_size``); the few samples whose result depends on the previous one
@@ -118,6 +127,14 @@ SINGULAR_TOLERANCE = 1e-6
 #: Limit violations [rad] closer than this count as equal (a tie).
 TIE_TOLERANCE = 1e-9
 
+#: A rotation whose ``cos(q2 - gamma)`` of a non-orthogonal three-axis group
+#: (see :func:`_euler`) is outside ±1 by more than this is out of the group's
+#: reach (rounding of an exact rotation stays below 1e-15; at the limit of
+#: this tolerance the rotation is missed by at most ``sqrt(2e-12)`` ≈ 1.4e-6
+#: rad, at a group's singularity, else by about 1e-12 rad).
+REACH_TOLERANCE = 1e-12
+_REACH_COS = 1.0 + REACH_TOLERANCE
+
 #: The warning threshold on :func:`height_noise_gain`.
 NOISE_GAIN_WARNING = 5.0
 
@@ -135,6 +152,7 @@ FLAG_HEIGHT = 4
 FLAG_SHOULDER_SINGULAR = 8
 FLAG_DISTAL_SINGULAR = 16
 FLAG_MISSING = 32
+FLAG_ROTATION = 64
 
 
 # --------------------------------------------------------------- elbow height
@@ -269,9 +287,16 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
     linear in ``(cos q2, sin q2, 1)``, so the four dot products the two
     ``atan2`` need are formed once for both branches.
 
+    With non-orthogonal axes not every rotation is reachable: ``a1·Rot(a2, q2) a3``
+    only spans ``[K - r, K + r]``. Where ``a1·u`` is outside that band (by more
+    than :data:`REACH_TOLERANCE` in ``cos(q2 - gamma)``), ``q2`` is the band's
+    edge (``cos(q2 - gamma)`` clipped to ±1) and the rotation is missed by the
+    angle between ``u`` and the cone of reachable ``R a3`` about ``a1``.
+
     Returns:
         ((q1, q2, q3) for ``q2 = gamma + delta``, the same for ``gamma - delta``,
-        ``|a1 × u|`` (0 at the singularity, where only q1 ± q3 is defined)).
+        ``|a1 × u|`` (0 at the singularity, where only q1 ± q3 is defined),
+        the missed angle [rad] (0 where the rotation is reachable)).
     """
     a1x, a1y, a1z = E.a1
     a3x, a3y, a3z = E.a3
@@ -280,9 +305,21 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
     sing = xp.sqrt(cx * cx + cy * cy + cz * cz)
     if E.orthogonal:
         cd, sd = au, sing
+        miss = 0.0
     else:
-        cd = xp.clip((au - E.k) / E.r, -1.0, 1.0)
+        cr = (au - E.k) / E.r
+        cd = xp.clip(cr, -1.0, 1.0)
         sd = xp.sqrt(xp.maximum(1.0 - cd * cd, 0.0))
+        if xp.vector or not -_REACH_COS <= cr <= _REACH_COS:
+            # angle of u from the nearest reachable a1·(R a3) = b = K ± r (cos b, sin b of the
+            # cone's half angle; cos, sin of u's are a1·u and |a1 × u|)
+            b = E.k + E.r * cd
+            sb = xp.sqrt(xp.maximum(1.0 - b * b, 0.0))
+            miss = xp.abs(xp.atan2(sing * b - au * sb, au * b + sing * sb))
+            if xp.vector:
+                miss = xp.where(xp.abs(cr) > _REACH_COS, miss, 0.0)
+        else:
+            miss = 0.0
     delta = xp.atan2(sd, cd)
     ax_ = a3x * xx + a3y * xy + a3z * xz
     # perpendicular parts of u (to a1) and x (to a3)
@@ -319,12 +356,12 @@ def _euler(xp, E, ux, uy, uz, xx, xy, xz):
     if E.orthogonal:
         # a1 ⟂ a2 ⟂ a3: Rot(a1, π) Rot(a3, π) = Rot(a2, 2 gamma), so the second
         # solution is (q1 + π, 2 gamma - q2, q3 + π)
-        return first, (q1 + _PI, gamma - delta, q3 + _PI), sing
+        return first, (q1 + _PI, gamma - delta, q3 + _PI), sing, miss
     # q2 = gamma - delta
     c2, s2 = k1 + k2, k3 - k4
     q1 = atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
     q3 = atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
-    return first, (q1, gamma - delta, q3), sing
+    return first, (q1, gamma - delta, q3), sing, miss
 
 
 def _rodrigues(ax, v, c, s):
@@ -513,12 +550,19 @@ def elbow_bend(xp, G: Geometry, c4, s4m, ref4):
     return xp.where(tie, nearer, xp.where(vp < vm, 1.0, -1.0))
 
 
-def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True):
+def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True, hold=None):
     """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
+
+    ``hold`` (7 floats [rad], default ``ref``): the free first angle of a
+    singular group keeps its value from it (scalars).
 
     Returns:
         (q (7-tuple), violation, squared distance to ``ref``, tie, shoulder
-        singular, distal singular).
+        singular, distal singular, missed rotation). The violation [rad] is
+        the angles' distance outside their limits plus the rotation that a
+        non-orthogonal group cannot reach (:func:`_euler`, the last output:
+        0 where the hand rotation is met), so an exact solution wins over an
+        inexact one.
     """
     lo, hi, wide = G.lower, G.upper, G.wide
     s4, yh, zh, n0, m0, k0 = _local_triad(xp, G, c4, s4m, sigma)
@@ -547,7 +591,7 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     xx = e0[0] * v0 + e0[1] * v1 + e0[2] * v2
     xy = e1[0] * v0 + e1[1] * v1 + e1[2] * v2
     xz = e2[0] * v0 + e2[1] * v1 + e2[2] * v2
-    sa, sb, ssing = _euler(xp, G.shoulder_euler, ux, uy, uz, xx, xy, xz)
+    sa, sb, ssing, smiss = _euler(xp, G.shoulder_euler, ux, uy, uz, xx, xy, xz)
     # --- elbow
     q4raw = xp.atan2(s4, c4) - G.phi0
     cphi, sphi = math.cos(G.phi0), math.sin(G.phi0)
@@ -579,7 +623,7 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     dxx = f0[0] * hx + f0[1] * hy + f0[2] * hz
     dxy = f1[0] * hx + f1[1] * hy + f1[2] * hz
     dxz = f2[0] * hx + f2[1] * hy + f2[2] * hz
-    da, db, dsing = _euler(xp, G.distal_euler, dux, duy, duz, dxx, dxy, dxz)
+    da, db, dsing, dmiss = _euler(xp, G.distal_euler, dux, duy, duz, dxx, dxy, dxz)
     s_sing = ssing < sing_tol
     d_sing = dsing < sing_tol
     if not xp.vector and (s_sing or d_sing):
@@ -597,7 +641,7 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
             c2 = m0[0] * pp[0] + m0[1] * pp[1] + m0[2] * pp[2]
             c3 = k0[1] * pp[1] + k0[2] * pp[2]
             sp = (c1 * nx + c2 * mx + c3 * kx, c1 * ny + c2 * my + c3 * ky, c1 * nz + c2 * mz + c3 * kz)
-            q1 = ref[0]
+            q1 = (ref if hold is None else hold)[0]
             sa = sb = (q1, sa[1], _singular_third(G.shoulder_euler, q1, sa[1], sp))
         if d_sing:
             p = G.distal_euler.perp3
@@ -621,7 +665,7 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
             u1_ = n0[1] * y1 + m0[1] * y2 + k0[1] * y3
             u2_ = n0[2] * y1 + m0[2] * y2 + k0[2] * y3
             wp = (u0_ * cq4 + u1_ * sq4, -u0_ * sq4 + u1_ * cq4, u2_)
-            q5 = ref[4]
+            q5 = (ref if hold is None else hold)[4]
             da = db = (q5, da[1], _singular_third(G.distal_euler, q5, da[1], wp))
     # --- wrap every candidate angle into its range and pick the pairs
     if not xp.vector and not G.any_wide:
@@ -660,7 +704,8 @@ def _solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_
     tie = xp.logic_or(xp.logic_or(tie_s, tie_d), xp.logic_or(s_sing, d_sing))
     if G.any_wide:
         tie = xp.logic_or(tie, True)
-    return q, vs + v4 + vd, ds + d4 + dd, tie, s_sing, d_sing
+    miss = smiss + dmiss
+    return q, vs + v4 + vd + miss, ds + d4 + dd, tie, s_sing, d_sing, miss
 
 
 def _q4_violation(xp, G: Geometry, c4, s4m, sigma, ref3):
@@ -668,14 +713,15 @@ def _q4_violation(xp, G: Geometry, c4, s4m, sigma, ref3):
     return v
 
 
-def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True):
+def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True, hold=None):
     """Both elbow bends when needed; the better one (scalars).
 
     With ``need_dist=False`` the distances to ``ref`` are computed only
-    when a tie needs them (same result, faster).
+    when a tie needs them (same result, faster). ``hold``: see :func:`_solve_bend`.
 
     Returns:
-        (q, violation, distance, ref_used, shoulder singular, distal singular).
+        (q, violation, distance, ref_used, shoulder singular, distal singular,
+        missed rotation [rad]).
     """
     if G.wide[3]:
         vp = _q4_violation(SCALAR, G, c4, s4m, 1.0, ref[3])
@@ -691,16 +737,16 @@ def _solve_scalar(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
         vp = vp if vp > 0.0 else 0.0
         vm = vm if vm > 0.0 else 0.0
     if abs(vp - vm) > TIE_TOLERANCE:
-        sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, need_dist)
+        sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, need_dist, hold)
         if sol[3] and not need_dist:
-            sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, True)
+            sol = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0 if vp < vm else -1.0, rot, ref, sing_tol, True, hold)
         return sol
-    a = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
-    b = _solve_bend(SCALAR, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
+    a = _solve_bend(SCALAR, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol, True, hold)
+    b = _solve_bend(SCALAR, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol, True, hold)
     tie = abs(a[1] - b[1]) <= TIE_TOLERANCE
     take_b = (b[2] < a[2]) if tie else (b[1] < a[1])
     best = b if take_b else a
-    return best[0], best[1], best[2], best[3] or tie, best[4], best[5]
+    return best[0], best[1], best[2], best[3] or tie, best[4], best[5], best[6]
 
 
 def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True):
@@ -715,10 +761,11 @@ def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
     both = np.abs(vp - vm) <= TIE_TOLERANCE
     sigma = np.where(vp <= vm, 1.0, -1.0)
     sigma[both] = 1.0
-    q, v, d, tie, ss, ds = _solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist)
+    q, v, d, tie, ss, ds, miss = _solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist)
     q = [np.array(x, dtype=float) for x in q]
     v = np.array(v, dtype=float)
     d = np.array(np.broadcast_to(d, c4.shape), dtype=float)
+    miss = np.array(np.broadcast_to(miss, c4.shape), dtype=float)
     tie, ss, ds = (np.array(np.broadcast_to(x, c4.shape)) for x in (tie, ss, ds))
     idx = np.flatnonzero(both)
     if idx.size:
@@ -735,8 +782,9 @@ def _solve_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_dist=True
         tie[sel] = np.broadcast_to(b[3], idx.shape)[take_b]
         ss[sel] = np.broadcast_to(b[4], idx.shape)[take_b]
         ds[sel] = np.broadcast_to(b[5], idx.shape)[take_b]
+        miss[sel] = np.broadcast_to(b[6], idx.shape)[take_b]
         tie[idx] |= t2
-    return q, v, d, tie, ss, ds
+    return q, v, d, tie, ss, ds, miss
 
 
 def _take(idx, n, m, c4, s4m, rot, ref):
@@ -828,7 +876,7 @@ class _Sample:
 def _status(flags: int) -> str:
     if flags & FLAG_MISSING:
         return "missing"
-    if flags & FLAG_REACH:
+    if flags & (FLAG_REACH | FLAG_ROTATION):
         return "reach_clamped"
     if flags & FLAG_UNOBSERVABLE:
         return "swivel_unobservable"
@@ -840,7 +888,10 @@ def _status(flags: int) -> str:
 
 
 #: :func:`_status` of every combination of the flag bits (the streaming step's lookup).
-_STATUS_OF_FLAGS = tuple(_status(f) for f in range(64))
+_STATUS_OF_FLAGS = tuple(_status(f) for f in range(128))
+
+#: :data:`_STATUS_OF_FLAGS` as an array (the batch's lookup).
+_STATUS_ARRAY = np.array(_STATUS_OF_FLAGS)
 
 
 #: Chosen elbows at most this many samples old are extrapolated (across missing samples).
@@ -935,17 +986,55 @@ def _sample_circle(xp, G, p, rot, h):
     return (wx, wy, wz), circ, cp, sp, m0, m1, hclamp, xp.atan2(sp, cp)
 
 
-def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None):
-    """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`."""
+def _step_scalar(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None,
+                 hold=None):  # fmt: skip
+    """One sample of the estimator (plain floats). See :class:`AnalyticEstimator`.
+
+    ``ref``: the reference angles [rad] of the discrete choices (the previous
+    estimate, or its prediction :func:`_predicted`); ``hold``: those the free
+    angle of a singular group keeps (default ``ref``).
+    """
     h = _height_scalar(ca, cb, fa, fb)
     wrist, circ, _, _, m0, m1, hclamp, psi0 = _sample_circle(SCALAR, G, p, rot, h)
     return _finish_scalar(
-        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist, ref_point
+        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist, ref_point, hold
     )
 
 
+def _sequence_reference(hist, k: int, first):
+    """The references of sample ``k``'s discrete choices in a sequence: ``(ref, hold)`` [rad] (7 floats each).
+
+    ``hist``: ``(sample index, q)`` of the last (up to three) estimates,
+    oldest first; ``first``: the hint of a first sample. ``hold`` (what the
+    free angle of a singular group keeps) is the previous estimate; ``ref``
+    (what the choices between solutions are nearest to) is its extrapolation
+    to sample ``k`` — quadratic in sample index from three consecutive
+    estimates ``a, b, c`` (newest first): ``3a - 3b + c``, linear from two:
+    ``2a - b`` (differences wrapped to [-π, π)), else the previous estimate.
+    Where the two solutions of a non-orthogonal three-axis group meet
+    (``q2`` crossing ``gamma``, :func:`_euler`) they are equally near the
+    previous estimate; the motion's continuation tells which one the arm
+    moves on to (as the elbow's extrapolation does for the two candidates).
+    """
+    if not hist:
+        return first, first
+    ka, a = hist[-1]
+    if ka != k - 1 or len(hist) < 2 or hist[-2][0] != k - 2:
+        return a, a
+    b = hist[-2][1]
+    two_pi, pi = _TWO_PI, _PI
+    if len(hist) < 3 or hist[-3][0] != k - 3:
+        return tuple(x + ((x - y + pi) % two_pi - pi) for x, y in zip(a, b)), a
+    c = hist[-3][1]
+    out = []
+    for x, y, z in zip(a, b, c):
+        d1 = (x - y + pi) % two_pi - pi
+        out.append(x + 2.0 * d1 - ((y - z + pi) % two_pi - pi))
+    return tuple(out), a
+
+
 def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist,
-                   ref_point=None):  # fmt: skip
+                   ref_point=None, hold=None):  # fmt: skip
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
     n = circ["n"]
@@ -961,11 +1050,11 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
         src = prev_m if prev_m is not None else (ref_elbow() if callable(ref_elbow) else ref_elbow)
         m = transport_kernel(SCALAR, circ, *src)
         branch = -1
-        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False, hold)
     elif prev_e is not None:
         branch = _nearest_candidate(e0, e1, prev_e, hist, k)
         m = m0 if branch == 0 else m1
-        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False)
+        sol = _solve_scalar(G, n, m, c4, s4m, rot, ref, tol, False, hold)
     else:
         sol = None
         if ref_point is not None:
@@ -1000,6 +1089,8 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
         flags |= FLAG_SHOULDER_SINGULAR
     if sol[5]:
         flags |= FLAG_DISTAL_SINGULAR
+    if sol[6] > 0.0:
+        flags |= FLAG_ROTATION
     out = _Sample()
     out.q = sol[0]
     out.flags = flags
@@ -1242,6 +1333,7 @@ class AnalyticEstimator:
         self._count = 0
         self._prev_m = None
         self._prev_q = None
+        self._q_hist = []  # (sample index, q) of the last three estimates, oldest first
         self.elbow = None
         self.candidates = None
         self.branch = -1
@@ -1343,9 +1435,10 @@ class AnalyticEstimator:
         if hist and k - hist[0][0] > HISTORY_SPAN:
             hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
         if hint is None:
+            ref, hold = _sequence_reference(self._q_hist, k, self._hint)
             out = _step_scalar(
                 self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, self._prev_e, hist, k, self._prev_m,
-                self._prev_q if self._prev_q is not None else self._hint, self._hint_elbow,
+                ref, self._hint_elbow, hold=hold,
             )  # fmt: skip
         else:
             try:
@@ -1366,6 +1459,7 @@ class AnalyticEstimator:
         self._prev_e = out.elbow
         self._prev_m = out.m
         self._prev_q = out.q
+        self._q_hist = (self._q_hist + [(k, out.q)])[-3:]
         self.elbow = out.elbow
         self.candidates = out.cands
         self.branch = out.branch
@@ -1411,6 +1505,8 @@ class AnalyticEstimator:
             flags |= FLAG_SHOULDER_SINGULAR
         if sol[5]:
             flags |= FLAG_DISTAL_SINGULAR
+        if sol[6] > 0.0:
+            flags |= FLAG_ROTATION
         out = _Sample()
         out.q = tuple(sol[0])
         out.flags = flags
@@ -1429,6 +1525,8 @@ class AnalyticEstimator:
         self._prev_e = e
         self._prev_m = m
         self._prev_q = out.q
+        if self._q_hist:
+            self._q_hist = self._q_hist[:-1] + [(self._q_hist[-1][0], out.q)]
         self.elbow = e
         self.branch = other
         self.swivel = out.swivel
@@ -1471,7 +1569,7 @@ class AnalyticEstimator:
         out.q = tuple(o[0:7])
         branch = 1 if o[7] else 0
         reach = bool(o[10])
-        flags = (FLAG_REACH if reach else 0) | (FLAG_HEIGHT if o[11] else 0)
+        flags = (FLAG_REACH if reach else 0) | (FLAG_HEIGHT if o[11] else 0) | (FLAG_ROTATION if o[43] else 0)
         out.flags = flags
         out.status = _STATUS_OF_FLAGS[flags]
         out.m = tuple(o[18:21])
@@ -1607,14 +1705,14 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     hint = tuple(init) if (init is not None and not per_sample) else G.centre
     hint = tuple(float(x) for x in hint)
     hint_elbow = _ref_elbow(arm, np.array(hint))
-    state = {"e": None, "hist": [], "m": None, "q": None, "last": None}
+    state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
     for start in range(0, idx.size, chunk_size):
         ci = idx[start : start + chunk_size]
         if per_sample:
             _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
         else:
             _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
-    status = np.array([_status(int(f)) for f in range(64)])[out.flags]
+    status = _STATUS_ARRAY[out.flags]
     elapsed = time.perf_counter() - t_start
     return Estimate(
         t=recording.t.copy(),
@@ -1681,6 +1779,20 @@ def _base_flags(circ, hcl, unobs):
         | np.where(hcl, FLAG_HEIGHT, 0)
         | np.where(unobs, FLAG_UNOBSERVABLE, 0)
     )
+
+
+#: The flags a sample's solution (not its circle) sets.
+_GROUP_FLAGS = FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR | FLAG_ROTATION
+
+
+def _group_flags(ss, ds, miss) -> np.ndarray:
+    """Flags of vectorised solutions: singular groups, rotation out of reach."""
+    return np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0) | np.where(miss > 0.0, FLAG_ROTATION, 0)
+
+
+def _group_flags_scalar(sol) -> int:
+    """:func:`_group_flags` of one solution of :func:`_solve_scalar`."""
+    return (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0) | (FLAG_ROTATION if sol[6] > 0.0 else 0)
 
 
 def _swivel(circ, mx, my, mz):
@@ -1803,10 +1915,10 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
         ch[:, sp_idx] = np.array(sp_e).T
     psi = np.where(label >= 0, np.where(label == 1, -psi0, psi0), np.nan)
     mx, my, mz = mm[0], mm[1], mm[2]
-    q, viol, dist, tie, ss, ds = _solve_vector(
+    q, viol, dist, tie, ss, ds, miss = _solve_vector(
         G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance, need_dist=False
     )
-    flags = _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
+    flags = _base_flags(circ, hcl, unobs) | _group_flags(ss, ds, miss)
     sel = _sel(ci)
     out.q[sel] = np.column_stack(q)
     out.flags[sel] = flags
@@ -1820,17 +1932,19 @@ def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, ou
     out.swivel[sel] = psi
     # Samples whose angles depend on the previous estimate: redo them in order
     # with the scalar kernel (same elbow choice, the previous q as reference).
+    # (The reference of the choices is the previous estimate's prediction, as in the streaming step.)
     for j in np.flatnonzero(special | tie):
         i = int(ci[j])
-        pq = tuple(out.q[int(ci[j - 1])].tolist()) if j > 0 else state["q"]
-        ref = pq if pq is not None else hint
+        past = [(int(ci[b]), tuple(out.q[int(ci[b])].tolist())) for b in range(max(j - 3, 0), j)]
+        ref, hold = _sequence_reference((state["q_hist"] + past)[-3:], i, hint)
         sol = _solve_scalar(
             G, _circ_at(circ, j)["n"], tuple(mm[:, j].tolist()), float(circ["c4"][j]), float(circ["s4"][j]),
-            tuple(float(c[j]) for c in rot), ref, opts.singular_tolerance,
+            tuple(float(c[j]) for c in rot), ref, opts.singular_tolerance, True, hold,
         )  # fmt: skip
         out.q[i] = sol[0]
-        fl = int(out.flags[i]) & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
-        out.flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
+        out.flags[i] = (int(out.flags[i]) & ~_GROUP_FLAGS) | _group_flags_scalar(sol)
+    tail = [(int(ci[b]), tuple(out.q[int(ci[b])].tolist())) for b in range(max(nc - 3, 0), nc)]
+    state["q_hist"] = (state["q_hist"] + tail)[-3:]
     state.update(e=prev_e, hist=hist, m=prev_m, q=tuple(out.q[int(ci[-1])].tolist()))
     state["last"] = int(ci[-1])
 
@@ -1850,14 +1964,13 @@ def _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, 
     q = np.where(take_b[:, None], np.column_stack(b[0]), np.column_stack(a[0]))
     ss = np.where(take_b, b[4], a[4])
     ds = np.where(take_b, b[5], a[5])
+    miss = np.where(take_b, b[6], a[6])
     mx, my, mz = (np.where(take_b, y, x) for x, y in zip(m0, m1))
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
     sel = _sel(ci)
     out.q[sel] = q
-    out.flags[sel] = (
-        _base_flags(circ, hcl, unobs) | np.where(ss, FLAG_SHOULDER_SINGULAR, 0) | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
-    )
+    out.flags[sel] = _base_flags(circ, hcl, unobs) | _group_flags(ss, ds, miss)
     out.elbow[sel] = np.column_stack((cx + rho * mx, cy + rho * my, cz + rho * mz))
     out.m[sel] = np.column_stack((mx, my, mz))
     out.branch[sel] = take_b.astype(np.int64)
@@ -1981,14 +2094,9 @@ def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_
         on_line = np.sqrt(px * px + py * py + pz * pz) <= 1e-9
         m = transport_kernel(VECTOR, circ, d[0], d[1], d[2])
         ref = tuple(np.ascontiguousarray(prev[ci, k]) for k in range(7)) if per_sample else G.centre
-        q, viol, dist, tie, ss, ds = _solve_vector(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, singular_tolerance)
+        q, viol, dist, tie, ss, ds, miss = _solve_vector(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, singular_tolerance)
         q_out[ci] = np.column_stack(q)
-        flags[ci] = (
-            np.where(circ["reach"], FLAG_REACH, 0)
-            | np.where(on_line, FLAG_UNOBSERVABLE, 0)
-            | np.where(ss, FLAG_SHOULDER_SINGULAR, 0)
-            | np.where(ds, FLAG_DISTAL_SINGULAR, 0)
-        )
+        flags[ci] = np.where(circ["reach"], FLAG_REACH, 0) | np.where(on_line, FLAG_UNOBSERVABLE, 0) | _group_flags(ss, ds, miss)
         redo = ss | ds if per_sample else (ss | ds | tie)
         if any(G.wide):
             redo[:] = True
@@ -2006,9 +2114,8 @@ def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_
                 float(circ["s4"][j]), tuple(float(c[j]) for c in rot), r_, singular_tolerance,
             )  # fmt: skip
             q_out[i] = sol[0]
-            fl = flags[i] & ~(FLAG_SHOULDER_SINGULAR | FLAG_DISTAL_SINGULAR)
-            flags[i] = fl | (FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
-    status = np.array([_status(int(f)) for f in range(64)])[flags]
+            flags[i] = (flags[i] & ~_GROUP_FLAGS) | _group_flags_scalar(sol)
+    status = _STATUS_ARRAY[flags]
     return q_out, status
 
 

@@ -61,8 +61,9 @@ OUTPUT = {
     "xu": (34, 3),
     "yu": (37, 3),
     "wrist": (40, 3),
+    "rotation": (43, 1),
 }
-N_OUT = 43
+N_OUT = 44
 
 #: Layout of the input vector: hand position [m] (3) and rotation (9,
 #: row-major) in the base frame, elbow height above the shoulder [m],
@@ -112,8 +113,9 @@ def _best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     """:func:`armik_pin.solvers.analytic._solve_scalar` (with distances) as an expression.
 
     Returns:
-        (q (7), violation, distance, singular): ``singular`` is true when
-        either bend's shoulder or distal group is singular.
+        (q (7), violation, distance, singular, missed rotation [rad] of the
+        chosen bend): ``singular`` is true when either bend's shoulder or
+        distal group is singular.
     """
     from .analytic import TIE_TOLERANCE, _q4_violation, _solve_bend
 
@@ -129,7 +131,7 @@ def _best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     take_b = ca.if_else(clear, vm < vp, ca.if_else(tie, b[2] < a[2], b[1] < a[1]))
     q = [ca.if_else(take_b, y, x) for x, y in zip(a[0], b[0])]
     singular = ca.logic_or(ca.logic_or(a[4], a[5]), ca.logic_or(b[4], b[5]))
-    return q, ca.if_else(take_b, b[1], a[1]), ca.if_else(take_b, b[2], a[2]), singular
+    return q, ca.if_else(take_b, b[1], a[1]), ca.if_else(take_b, b[2], a[2]), singular, ca.if_else(take_b, b[6], a[6])
 
 
 def hinted_function(G: Geometry) -> ca.Function:
@@ -147,8 +149,8 @@ def hinted_function(G: Geometry) -> ca.Function:
     rho, n = circ["rho"], circ["n"]
     e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
-    qa, va, da, sing_a = _best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
-    qb, vb, db, sing_b = _best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    qa, va, da, sing_a, miss_a = _best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    qb, vb, db, sing_b, miss_b = _best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
     # the candidate choice of analytic._finish_scalar with a hint
     tie = ca.fabs(va - vb) <= TIE_TOLERANCE
     branch = ca.if_else(tie, db < da, vb < va)
@@ -160,6 +162,7 @@ def hinted_function(G: Geometry) -> ca.Function:
         "clamped": [clamped], "e0": e0, "e1": e1, "m": m, "n": n, "d": [circ["d"]], "c": circ["c"],
         "rho": [rho], "x": [circ["x"]], "c4": [circ["c4"]], "s4": [circ["s4"]], "nu": [circ["nu"]],
         "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"], "wrist": wrist,
+        "rotation": [ca.if_else(branch, miss_b, miss_a) > 0.0],
     }  # fmt: skip
     y = [None] * N_OUT
     for name, (start, size) in OUTPUT.items():
