@@ -8,7 +8,8 @@ built independently (random perturbations projected onto the height
 surface by Newton steps on the model's elbow height) and by the first-order
 (KKT) conditions. (No test asserts that outputs are inside the joint limits:
 the solvers clip every iterate, so that cannot fail; what the limits must do
-to the solution is what the optimality checks test.)
+to the solution is what the optimality checks test, and what they must not
+do — change a solution inside them — is compared with wider limits.)
 """
 
 from __future__ import annotations
@@ -379,3 +380,45 @@ def test_refined_limit_solutions_meet_the_kkt_conditions(narrow, problem):
             assert np.abs(free).max() < 1e-5, (k, free)
         assert np.all(lower > -1e-5) and np.all(upper < 1e-5), (k, lower, upper)
     assert active >= 8  # the limits really are active
+
+
+def test_refinement_bounds_change_nothing_inside_the_limits(arm, narrow, problem):
+    """The refinement keeps every iterate in the box of the limits (clip and active set). On
+    problems whose solution is inside the narrow arm's limits — targets 0.02 to 0.1 rad inside
+    its narrowed shoulder-flexion and elbow limits, starts 0.05 rad off (clipped into the box,
+    many onto a narrowed bound) — it gives what the same problem of the shipped arm (the same
+    geometry, wider limits there) gives: the narrowed bounds changed nothing. (Away from the
+    singularities, where the hand pose fixes every angle: smallest singular value of the hand
+    Jacobian above 0.03.)"""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(21)
+    q = narrow.random_configurations(60, rng, margin=0.3)
+    for k in range(len(q)):  # shoulder flexion near a narrowed limit, or the elbow near its upper one
+        d = rng.uniform(0.02, 0.1)
+        if rng.uniform() < 0.6:
+            q[k, 0] = (narrow.lower[0] + d) if rng.uniform() < 0.5 else (narrow.upper[0] - d)
+        else:
+            q[k, 3] = narrow.upper[3] - d
+    frame = narrow.model.getFrameId("hand")
+    sv = np.array([np.linalg.svd(pin.computeFrameJacobian(narrow.model, narrow.data, x, frame, pin.LOCAL),
+                                 compute_uv=False).min() for x in q])  # fmt: skip
+    q = q[sv > 0.03][:24]
+    assert len(q) == 24
+    assert np.all(arm.within_limits(q)) and not np.allclose(arm.upper[[0, 3]], narrow.upper[[0, 3]])
+    rec = static_recording(narrow, q)
+    h = analytic.estimate(narrow, rec, initial=q).elbow_height
+    start = np.clip(q + rng.choice([-0.05, 0.05], size=q.shape), narrow.lower, narrow.upper)
+    assert ((start[:, [0, 3]] == narrow.lower[[0, 3]]) | (start[:, [0, 3]] == narrow.upper[[0, 3]])).sum() >= 6
+    args = (start, rec.hand_position, rec.hand_rotation(), h)
+    res = problem.solve(*args, q_prev=start)
+    wide = refine.problem_for(arm).solve(*args, q_prev=start)
+    # compared where both converged to a solution inside the narrow limits
+    both = res.converged & wide.converged & narrow.within_limits(wide.q, tol=-1e-3)
+    assert both.sum() >= 18, (res.converged, wide.converged)
+    # equal to what convergence leaves free: the height to HEIGHT_TOL (an upper-arm elevation of
+    # HEIGHT_TOL / l_u), a few times over
+    np.testing.assert_allclose(res.q[both], wide.q[both], rtol=0, atol=3.0 * HEIGHT_TOL / narrow.upper_arm_length)
+    # mostly at the target (the prior pulls a little toward the start; a few local solutions
+    # elsewhere, the same with both limits)
+    assert np.mean(np.abs(wide.q[both] - q[both]).max(axis=1) < 1e-3) > 0.8

@@ -644,7 +644,8 @@ class JointKalmanFilter:
     constraints", IEEE TAES 38(1), 2002: the constrained estimate nearest the
     unconstrained one), and the velocity and acceleration components that
     point further out are set to zero — the joint is at its stop. Joints
-    whose range spans a full turn are not projected.
+    whose range spans a full turn are not projected. :attr:`overshoot` says
+    how far beyond its limits each angle was before a projection.
 
     Args:
         variance: Measurement variance per joint [rad²], shape (7,).
@@ -660,6 +661,10 @@ class JointKalmanFilter:
         mean: State mean (7, order): angle [rad], velocity [rad/s] (and
             acceleration [rad/s²]); ``None`` before the first measurement.
         cov: State covariance per joint (7, order, order).
+        overshoot: Per joint, the largest distance [rad] beyond its limit at
+            which an update (or :meth:`initialise`) left the angle before the
+            projection brought it back, since the last :meth:`reset`, (7,)
+            (0: the projection changed nothing).
     """
 
     def __init__(
@@ -701,6 +706,7 @@ class JointKalmanFilter:
         self._m = None
         self._p = None
         self._angles = None  # angles_floats() of the state, where known (hot path)
+        self._over = [0.0] * 7
 
     def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
         """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
@@ -860,11 +866,11 @@ class JointKalmanFilter:
         self._angles = out
         return out
 
-    @staticmethod
-    def _project_joint(m: list[float], c: float, lh: tuple[float, float], w: float) -> float:
+    def _project_joint(self, m: list[float], c: float, lh: tuple[float, float], w: float) -> float:
         """:meth:`_project` of one joint whose wrapped angle ``w`` is outside ``lh``; its new wrapped angle."""
         two_pi, pi = 2.0 * math.pi, math.pi
         lo, hi = lh
+        self._note_overshoot(m, lo - w if w < lo else w - hi)
         if w < lo:
             m[0] = lo
             for i in range(1, len(m)):
@@ -949,6 +955,17 @@ class JointKalmanFilter:
                 p[2] -= k1 * p11
         self._project()
 
+    def _note_overshoot(self, m: list[float], d: float) -> None:
+        """Record that joint ``m`` (its state list) was ``d`` [rad] beyond its limit before a projection."""
+        for j, mj in enumerate(self._m):
+            if mj is m and d > self._over[j]:
+                self._over[j] = d
+
+    @property
+    def overshoot(self) -> np.ndarray:
+        """See the class's attributes: distance [rad] beyond the limits before a projection, (7,) (a copy)."""
+        return np.array(self._over)
+
     def _project(self) -> None:
         self._angles = None
         lim = self._limits
@@ -960,6 +977,8 @@ class JointKalmanFilter:
                 continue
             x = (m[0] - c + pi) % two_pi - pi + c
             lo, hi = lh
+            if x < lo or x > hi:
+                self._note_overshoot(m, lo - x if x < lo else x - hi)
             if x < lo:
                 m[0] = lo
                 for i in range(1, len(m)):

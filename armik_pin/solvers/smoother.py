@@ -79,7 +79,9 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
 
     Returns:
         The estimate with the smoothed ``std`` [rad]; ``extra`` holds
-        ``"closed_form"`` and ``"filtered"`` angles (N, 7), and the forward
+        ``"closed_form"`` and ``"filtered"`` angles (N, 7), ``"unprojected"``
+        (N, 7) [rad]: the smoothed angles before their projection onto the
+        joint limits (equal to ``q`` where the projection changed nothing), and the forward
         filter's ``"mirror_switch"`` and ``"restart"`` (bool (N,); the backward
         pass does not cross either).
     """
@@ -95,6 +97,7 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
     # (JointKalmanFilter): the backward pass mixes in the predictions, which
     # can leave a joint's range at its stop (e.g. a straight elbow).
     bounded = (arm.upper - arm.lower) < 2.0 * np.pi - 1e-12
+    unprojected = q.copy()
     q[sl] = np.where(bounded, np.clip(q[sl], arm.lower, arm.upper), q[sl])
     std[sl] = np.sqrt(cs[sl, :, 0, 0])
     total = time.perf_counter() - t0
@@ -107,5 +110,5 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         std=std,
         timing={"total": total, "per_sample": total / len(recording)},
         extra={"closed_form": run.closed_form, "filtered": run.q, "mirror_switch": run.mirror,
-               "restart": run.gap_restart},  # fmt: skip
+               "restart": run.gap_restart, "unprojected": unprojected},  # fmt: skip
     )
