@@ -185,7 +185,7 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
     and a candidate imposed by continuity (here: :meth:`AnalyticEstimator.mirror_last`) whose
     rotation is out of reach is flagged ``reach_clamped`` (flag bit 64), its hand rotation off.
     The streaming step with the same hint (compiled and Python kernels) agrees with the batch."""
-    from armik_pin.solvers.analytic import FLAG_ROTATION
+    from armik_pin.solvers.analytic import FLAG_ROTATION, FLAG_UNOBSERVABLE
 
     flagged_mirrors = 0
     for key, (design, arm) in general_arms.items():
@@ -199,7 +199,14 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
         rot = rec.hand_rotation()
         for k in np.flatnonzero(est.status == "ok"):
             assert _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]), (key, k)
-        for k in np.flatnonzero(est.extra["flags"] & FLAG_ROTATION):
+        # every sample has an exact solution inside the limits (the truth), whichever candidate
+        # the hint is nearer: none is left with a rotation out of reach (but where the swivel is
+        # held: its direction comes from the hint, not from a candidate)
+        flags = est.extra["flags"]
+        held = (flags & FLAG_UNOBSERVABLE) != 0
+        assert not np.any(flags[~held] & FLAG_ROTATION), key
+        assert np.all(est.status[~held] != "reach_clamped"), key
+        for k in np.flatnonzero(flags & FLAG_ROTATION):
             assert est.status[k] == "reach_clamped" and _rotation_out_of_reach(arm, est.q[k], rot[k]), (key, k)
         # streaming, hinted, on a part of the samples: the same result; then the mirror candidate
         for jit in (None, False) if key in DESIGNS[:2] else (False,):  # the compiled kernel: on two arms

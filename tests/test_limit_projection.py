@@ -41,13 +41,39 @@ def arm() -> ArmModel:
     return ArmModel.default()
 
 
+#: Distance [rad] from the limits of the noise-free multi-sine, which passes near every limit but the elbow's.
+NEAR = 0.01
+
+
 @pytest.fixture(scope="module")
-def inside(arm) -> Recording:
-    """A noisy task recording whose true angles are all 5° or more inside the limits."""
+def noisy(arm) -> tuple[Recording, float]:
+    """A noisy task recording whose true angles are all 5° or more inside the limits, and the
+    distance from the limits its estimates keep (half that: the filters' errors stay below 2.5°)."""
     rec = simulate_session(arm, "reach_forward", duration=3.0, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS, seed=4)
     ref = rec.reference_array(arm.joint_names)
     assert arm.within_limits(ref, tol=-MARGIN + 1e-9).all()
-    return rec
+    return rec, 0.5 * MARGIN
+
+
+@pytest.fixture(scope="module")
+def near(arm) -> tuple[Recording, float]:
+    """A noise-free slow multi-sine whose angles come within 0.01 rad of the limits of six joints
+    (0.02 for shoulder rotation; the elbow stays bent), and the distance its estimates keep (half that)."""
+    t = np.arange(0.0, 4.0, 0.01)
+    c, amp = 0.5 * (arm.lower + arm.upper), 0.5 * (arm.upper - arm.lower) - NEAR
+    amp[3] *= 0.6
+    w = np.array([0.7, 1.1, 1.3, 0.9, 1.7, 2.1, 1.5]) * 0.5
+    arg = np.outer(t, w) + np.arange(7) * 0.5 + 1.0
+    q, v, a = c + amp * np.sin(arg), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
+    d = np.minimum(q - arm.lower, arm.upper - q)
+    assert d.min() > NEAR - 1e-9 and np.all(d[:, [0, 1, 2, 4, 5, 6]].min(axis=0) < 2.0 * NEAR)
+    return recording_from_trajectory(arm, t, q, v, a), 0.5 * NEAR
+
+
+@pytest.fixture(scope="module", params=["noisy", "near"])
+def inside(request) -> tuple[Recording, float]:
+    """Data strictly inside the limits: :func:`noisy` and :func:`near`."""
+    return request.getfixturevalue(request.param)
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +94,31 @@ def at_the_stop(arm) -> Recording:
     d = pos[hold] - s0
     pos[hold] = s0 + d * (1.0 + 0.01 / np.linalg.norm(d, axis=1))[:, None]
     return Recording(rec.t, pos, rec.hand_quaternion, rec.acc_a, rec.acc_b, rec.reference)
+
+
+def _to_a_stop(arm, upper: bool) -> Recording:
+    """Shoulder rotation moves fast (up to 4 rad/s) onto its upper (or lower) limit and stays
+    there, the arm bent (every sample ``ok``): the filters' lag carries the state past the stop."""
+    n, dt = 100, 0.01
+    t = np.arange(n) * dt
+    q = np.tile(np.radians([40.0, 30.0, 0.0, 60.0, 10.0, 5.0, 0.0]), (n, 1))
+    s = np.clip(t / 0.3, 0.0, 1.0)
+    sign = 1.0 if upper else -1.0
+    stop = arm.upper[2] if upper else arm.lower[2]
+    q[:, 2] = stop - sign * 0.6 * (1.0 - (10 * s**3 - 15 * s**4 + 6 * s**5))
+    v = np.gradient(q, dt, axis=0)
+    a = np.gradient(v, dt, axis=0)
+    return recording_from_trajectory(arm, t, q, v, a)
+
+
+@pytest.fixture(scope="module")
+def to_the_upper_stop(arm) -> Recording:
+    return _to_a_stop(arm, True)
+
+
+@pytest.fixture(scope="module")
+def to_the_lower_stop(arm) -> Recording:
+    return _to_a_stop(arm, False)
 
 
 def _without_kalman_limits(monkeypatch) -> None:
@@ -92,9 +143,10 @@ def test_kalman_and_smoother_projection_change_nothing_inside_the_limits(arm, in
     """Inside the limits: the filter's projection never moved its state (``overshoot`` 0), the
     estimates equal those of the filter built without limits (bit for bit), and the smoother's
     angles equal its values before the clip."""
+    inside, keep = inside
     kal = estimate(arm, inside, method="kalman")
     smo = estimate(arm, inside, method="smoother")
-    assert arm.within_limits(kal.q, tol=-0.5 * MARGIN).all()  # the estimate too is inside, by a margin
+    assert arm.within_limits(kal.q, tol=-keep).all()  # the estimate too is inside, by a margin
     np.testing.assert_array_equal(smo.q, smo.extra["unprojected"])
     assert np.all(_stream_kalman(arm, inside).filter.overshoot == 0.0)
     _without_kalman_limits(monkeypatch)
@@ -105,27 +157,39 @@ def test_kalman_and_smoother_projection_change_nothing_inside_the_limits(arm, in
     np.testing.assert_array_equal(smo.q, free_smo.q)
 
 
-def test_kalman_projection_acts_at_the_stop_and_the_state_stays_near_it(arm, at_the_stop, monkeypatch):
-    """At the stop the projection is active (the comparison above is not vacuous), and what it
-    projects is near the stop: the updates leave the elbow at most two steps of its fastest true
+@pytest.mark.parametrize("case", ["at_the_stop", "to_the_upper_stop", "to_the_lower_stop"])
+def test_kalman_projection_acts_at_the_stop_and_the_state_stays_near_it(arm, case, request, monkeypatch):
+    """At the stop the projection is active (the comparison above is not vacuous), it leaves no
+    velocity pointing further out, and what it projects is near the stop: the updates leave the elbow at most two steps of its fastest true
     motion beyond the limit before the projection (the first version predicted it 150° past;
     its output, projected, was inside the limits all the same). Without the projection the
     estimate goes past the stop."""
-    rec = at_the_stop
+    rec = request.getfixturevalue(case)
     ref = rec.reference_array(arm.joint_names)
-    kf = _stream_kalman(arm, rec)
+    j, lim = {"at_the_stop": (3, arm.lower[3]), "to_the_upper_stop": (2, arm.upper[2]),
+              "to_the_lower_stop": (2, arm.lower[2])}[case]  # fmt: skip
+    out = 1.0 if lim == arm.upper[j] else -1.0  # the direction beyond the stop
+    # streamed: after every projection onto the stop no velocity or acceleration points further
+    # out (else the next prediction pushes the state through the stop again)
+    kf = KalmanEstimator(arm, rate=rec.rate)
+    pinned = 0
+    for k in range(len(rec)):
+        qk, _ = kf.step((rec.hand_position[k], rec.hand_quaternion[k]), rec.acc_a[k], rec.acc_b[k])
+        if kf.filter.mean[j, 0] == lim:  # projected onto the stop at this sample
+            pinned += 1
+            assert np.all(out * kf.filter.mean[j, 1:] <= 0.0), (k, kf.filter.mean[j])
+    assert pinned >= 1
     over = kf.filter.overshoot
-    fastest = np.abs(np.diff(ref[:, 3])).max()  # [rad] per sample
-    assert 0.0 < over[3] < 2.0 * fastest, (over[3], fastest)
+    fastest = np.abs(np.diff(ref[:, j])).max()  # [rad] per sample
+    assert 0.0 < over[j] < 2.0 * fastest, (over[j], fastest)
     est = estimate(arm, rec, method="kalman")
     smo = estimate(arm, rec, method="smoother")
     _without_kalman_limits(monkeypatch)
     free = estimate(arm, rec, method="kalman")
-    assert free.q[:, 3].min() < arm.lower[3]  # past the stop without the projection
+    assert (out * (free.q[:, j] - lim)).max() > 0.0  # past the stop without the projection
     assert not np.array_equal(est.q, free.q)
-    # the smoother's clip acts here too, by at most what the filter projected
-    beyond = arm.lower[3] - smo.extra["unprojected"][:, 3]
-    assert beyond.max() > 0.0
+    # the smoother's clip acts here too
+    assert (out * (smo.extra["unprojected"][:, j] - lim)).max() > 0.0
     np.testing.assert_array_equal(smo.q, np.clip(smo.extra["unprojected"], arm.lower, arm.upper))
 
 
@@ -149,9 +213,10 @@ def _ekf_spy(monkeypatch, arm, disable: bool = False) -> list[float]:
 def test_ekf_projection_changes_nothing_inside_the_limits(arm, inside, monkeypatch):
     """Inside the limits the EKF's state is never beyond a limit when projected, and the
     estimate equals the one with the projection disabled (bit for bit)."""
+    inside, keep = inside
     seen = _ekf_spy(monkeypatch, arm)
     est = estimate(arm, inside, method="ekf")
-    assert len(seen) >= len(inside) and max(seen) < -0.5 * MARGIN
+    assert len(seen) >= len(inside) and max(seen) < -keep
     _ekf_spy(monkeypatch, arm, disable=True)
     free = estimate(arm, inside, method="ekf")
     np.testing.assert_array_equal(est.q, free.q)
@@ -228,6 +293,7 @@ def test_robust_limit_prior_changes_nothing_inside_the_limits(arm, inside, monke
         seen.append(float(np.abs(out).max()))
         return out
 
+    inside, _ = inside
     monkeypatch.setattr(robust_mod, "_limit_prior", spy)
     est = estimate(arm, inside, method="robust")
     assert seen and max(seen) > 0.0
