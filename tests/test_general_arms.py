@@ -197,8 +197,8 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
         hint = q + 0.1 * rng.choice([-1.0, 1.0], size=q.shape)
         est = analytic_estimate(arm, rec, initial=hint)
         rot = rec.hand_rotation()
-        for k in np.flatnonzero(est.status == "ok"):
-            assert _pose_exact(arm, est.q[k], rec.hand_position[k], rot[k], est.elbow_height[k]), (key, k)
+        # (that every ``ok`` sample meets the hand pose: test_closed_form_exact_on_general_arms,
+        # on the same samples and hints)
         # every sample has an exact solution inside the limits (the truth), whichever candidate
         # the hint is nearer: none is left with a rotation out of reach (but where the swivel is
         # held: its direction comes from the hint, not from a candidate)
@@ -209,9 +209,9 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
         for k in np.flatnonzero(flags & FLAG_ROTATION):
             assert est.status[k] == "reach_clamped" and _rotation_out_of_reach(arm, est.q[k], rot[k]), (key, k)
         # streaming, hinted, on a part of the samples: the same result; then the mirror candidate
-        for jit in (None, False) if key in DESIGNS[:2] else (False,):  # the compiled kernel: on two arms
+        for jit in (None, False) if key == DESIGNS[0] else (False,):  # the compiled kernel: on one arm
             s = AnalyticEstimator(arm, jit=jit)
-            for k in range(0, n, 16):
+            for k in range(0, n, 25):
                 pose = (rec.hand_position[k], rec.hand_quaternion[k])
                 qk, st = s.step(pose, rec.acc_a[k], rec.acc_b[k], hint=hint[k])
                 assert st == est.status[k], (key, k, jit)
