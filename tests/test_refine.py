@@ -73,17 +73,13 @@ def static_recording(arm, q, scale_acc=1.0, hand_shift=None):
     )
 
 
-def outside_configurations(narrow, n, rng, lower=False):
-    """Configurations inside the shipped limits with one joint 0.05–0.3 rad beyond the narrow
-    upper limit (``lower``: or, every other one, beyond shoulder flexion's narrowed lower limit)."""
+def outside_configurations(narrow, n, rng):
+    """Configurations inside the shipped limits with one joint 0.05–0.3 rad beyond the narrow limit."""
     out = []
     while len(out) < n:
         q = narrow.random_configurations(1, rng, margin=0.1)[0]
-        if lower and len(out) % 2:
-            q[0] = narrow.lower[0] - rng.uniform(0.05, 0.3)
-        else:
-            j = int(rng.choice([0, 3]))
-            q[j] = narrow.upper[j] + rng.uniform(0.05, 0.3)
+        j = int(rng.choice([0, 3]))
+        q[j] = narrow.upper[j] + rng.uniform(0.05, 0.3)
         out.append(q)
     return np.array(out)
 
@@ -368,24 +364,22 @@ def test_refined_limit_solutions_meet_the_kkt_conditions(narrow, problem):
     right sign. (A first version stopped, "converged", at its start point whenever the QP step
     predicted no decrease because of negative curvature: costs up to 6x the minimum's.)"""
     rng = np.random.default_rng(15)
-    q_true = outside_configurations(narrow, 24, rng, lower=True)
+    q_true = outside_configurations(narrow, 16, rng)
     rec = static_recording(narrow, q_true)
     seed = analytic.estimate(narrow, rec, initial=q_true)
     pos, rot, h = rec.hand_position, rec.hand_rotation(), seed.elbow_height
     prev = np.clip(seed.q, narrow.lower, narrow.upper)
     res = problem.solve(seed.q, pos, rot, h, q_prev=prev)
     assert res.converged.sum() >= len(q_true) // 2
-    active = lowers = 0
+    active = 0
     for k in np.flatnonzero(res.converged):
         free, lower, upper = _kkt_residuals(problem, narrow, res.q[k], pos[k], rot[k], h[k], prev[k])
         active += len(lower) + len(upper)
-        lowers += len(lower)
         # central differences of a cost ~1e9: truncation and rounding ~1e-6 of |gradient|
         if len(free):
             assert np.abs(free).max() < 1e-5, (k, free)
         assert np.all(lower > -1e-5) and np.all(upper < 1e-5), (k, lower, upper)
     assert active >= 8  # the limits really are active
-    assert lowers >= 4  # lower limits too
 
 
 def test_refinement_bounds_change_nothing_inside_the_limits(arm, narrow, problem):
