@@ -200,11 +200,11 @@ def _ekf_spy(monkeypatch, arm, disable: bool = False) -> list[float]:
     seen: list[float] = []
     project = EKFEstimator._project
 
-    def spy(self):
+    def spy(self, *args, **kwargs):
         x = self.x[:7]
         seen.append(float(np.max(np.maximum(arm.lower - x, x - arm.upper))))
         if not disable:
-            project(self)
+            project(self, *args, **kwargs)
 
     monkeypatch.setattr(EKFEstimator, "_project", spy)
     return seen
