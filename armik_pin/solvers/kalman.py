@@ -48,9 +48,15 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    a sample near a swivel singularity counts little (capped at
    :data:`MAX_VARIANCE`). In streaming (:meth:`KalmanEstimator.step`) the
    slowly varying factors are cached and recomputed when an angle moved by
-   more than :data:`VARIANCE_REFRESH`, the fast factor (``dh/dψ`` of the
+   more than :data:`VARIANCE_REFRESH`, the fast factor (``dh/dψ`` on the
    sample's own circle) is exact (:class:`_VarianceCache`; the std is within
-   2 % of the full model at the median sample). The median
+   2 % of the full model at the median sample). That factor is taken at the
+   filter's predicted swivel, not at the sample's own elbow: near the top or
+   bottom of the circle the sample's own ``dh/dψ`` depends on its own height
+   error (an error towards the extremum makes the sample count less, one
+   away from it more), which biased the filtered swivel away from the
+   extremum where the arm is nearly straight (reach_forward with a 1 mm
+   tracker: 1.2 % worse than the closed form itself). The median
    of the diagonal over seeded random configurations inside the limits
    (:func:`measurement_variance`) is the initial variance and the nominal
    value (:attr:`FilterSettings.variance`). A user-given ``measurement_std``
@@ -71,6 +77,18 @@ Default noise levels (derived, not tuned; every one can be set by the user):
    each joint is smoothed as much as its own noise warrants (a few Hz for
    the swivel-driven joints, much more for the elbow, which the hand pose
    fixes).
+5. **Process noise from the data** (``adapt_time``, default
+   :data:`ADAPT_TIME`; ``None``: the prior alone): the prior is the
+   smoothest the filter gets. Where the motion is faster than the prior (a
+   1 Hz push, a throw, the start of a reach) a fixed prior lags its
+   measurement, and then the filter is worse than the closed form it
+   filters (up to 6 % on wheelchair propulsion with off-axis sensors).
+   Each joint's density is scaled by a factor ``a ≥ 1`` adapted to the
+   whiteness of its own innovations (the optimal filter's innovations are
+   white; a lagging one's keep their sign), see
+   :meth:`JointKalmanFilter._adapt`. The RTS smoother runs backwards over
+   the same per-step process noise, so it is the exact smoother of the
+   model the forward pass used.
 
 **Elbow branch.** The closed form leaves two elbow candidates (mirror
 images across the vertical plane through the shoulder-wrist line) and the
@@ -155,6 +173,17 @@ MAX_VARIANCE = 1.0
 #: by ~sin δ), so over 0.05 rad (3°) they change by a few per cent, well
 #: below the spread of the per-sample variance itself.
 VARIANCE_REFRESH = 0.05
+
+#: Time constant [s] of the process-noise adaptation of the joint filters
+#: (:meth:`JointKalmanFilter._adapt`): the shortest phase of a human arm
+#: movement (a tenth of a second: the acceleration phase of a fast reach or
+#: of a push), so the filter's bandwidth follows each phase of the motion.
+ADAPT_TIME = 0.1
+
+#: Largest normalised innovation [std] one sample adds to the process-noise
+#: adaptation of :meth:`JointKalmanFilter._adapt` (a 3σ innovation; beyond it an
+#: outlier or a switch of the elbow branch would count as much as a lag).
+INNOVATION_CLIP = 3.0
 
 #: Number of seeded random configurations for :func:`measurement_variance`.
 VARIANCE_SAMPLES = 200
@@ -434,6 +463,8 @@ class _VarianceCache:
         self.base = (pose + MAX_VARIANCE * unobserved).tolist()
         self.t = None
         if t is not None:
+            self.tvec = t.tolist()
+            self.tnorm2 = float(t @ t)
             self.tt = (t * t).tolist()
             self.ct = (2.0 * parts["cross"] * t).tolist()
             self.var_eff = parts["var_eff"]
@@ -441,18 +472,45 @@ class _VarianceCache:
             self.t = True
         self.q = list(q)
 
-    def _circle_factors(self, sample) -> tuple[float, float]:
-        """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle."""
+    def _circle_factors(self, sample, q=None, predicted=None) -> tuple[float, float]:
+        """``dh/dψ = up·(n × (e - c))`` [m/rad] and half range ``H`` [m] of analytic ``sample``'s own circle.
+
+        ``e`` is the sample's chosen elbow, or with ``predicted`` (7 floats
+        [rad]) the point of the circle at the swivel the prediction has: the
+        sample's own swivel plus ``δ = t·(predicted - q) / |t|²`` (the angle
+        difference projected on the self-motion direction ``t = ∂q/∂ψ``; ``q``
+        the sample's angles), where ``dh/dψ = up·(n × r) cos δ - (up·r) sin δ``
+        (``r = e - c`` turned by ``δ`` about ``n``).
+        """
         circ = sample.circ
         nx, ny, nz = circ["n"]
         cx, cy, cz = circ["c"]
         ex, ey, ez = sample.elbow
         rx, ry, rz = ex - cx, ey - cy, ez - cz
         ux, uy, uz = self.model.up_t
-        return ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx), circ["hr"]
+        dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
+        if predicted is not None and self.t is not None:
+            two_pi, pi = 2.0 * math.pi, math.pi
+            num = 0.0
+            for tj, a, b in zip(self.tvec, predicted, q):
+                d = a - b
+                if not -pi < d < pi:
+                    d = (d + pi) % two_pi - pi
+                num += tj * d
+            delta = num / self.tnorm2
+            dh = dh * math.cos(delta) - (ux * rx + uy * ry + uz * rz) * math.sin(delta)
+        return dh, circ["hr"]
 
-    def variance(self, q, sample, hold=None) -> list[float]:
+    def variance(self, q, sample, hold=None, predicted=None) -> list[float]:
         """Variance [rad²] (7 floats) of closed-form angles ``q`` of analytic ``sample``.
+
+        ``predicted`` (7 floats [rad]): the filter's prediction; the height
+        sensitivity ``dh/dψ`` is taken at its swivel, on the sample's circle
+        (see :meth:`_circle_factors`), rather than at the sample's own elbow. Near the top or bottom of the circle the
+        sensitivity at the sample's own elbow depends on the sample's own
+        height error (a height error towards the extremum makes the sample
+        count less, one away from it more), which biases a weighted average
+        away from the extremum; at the prediction it does not.
 
         ``hold`` (float [(rad/s)²]): the sample held its swivel from the previous
         estimate; then ``(variance, rate_variance)`` is returned: the
@@ -468,7 +526,7 @@ class _VarianceCache:
             self._refresh(q)
         elif hold is None and self.t is not None:
             # The common case: the refresh test and the variance in one pass.
-            dh, hr = self._circle_factors(sample)
+            dh, hr = self._circle_factors(sample, q, predicted)
             den = dh * dh + self.sq * hr
             a, c = self.var_eff / den, dh / den
             cap = MAX_VARIANCE
@@ -502,7 +560,7 @@ class _VarianceCache:
             return out, rate
         if self.t is None:
             return [v if v < MAX_VARIANCE else MAX_VARIANCE for v in self.base]
-        dh, hr = self._circle_factors(sample)
+        dh, hr = self._circle_factors(sample, q, predicted)
         den = dh * dh + self.sq * hr
         a, c = self.var_eff / den, dh / den
         cap = MAX_VARIANCE
@@ -656,6 +714,10 @@ class JointKalmanFilter:
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
         lower: Lower joint limits [rad] (7,) to project onto (``None``: none).
         upper: Upper joint limits [rad] (7,).
+        adapt_time: Time constant [s] of the process-noise adaptation
+            (:meth:`_adapt`); ``None`` (default): the density ``psd`` throughout.
+        release_time: Time constant [s] over which the adapted scale relaxes
+            back to the prior (default :data:`MOVEMENT_DURATION`).
 
     Attributes:
         mean: State mean (7, order): angle [rad], velocity [rad/s] (and
@@ -665,6 +727,7 @@ class JointKalmanFilter:
             which an update (or :meth:`initialise`) left the angle before the
             projection brought it back, since the last :meth:`reset`, (7,)
             (0: the projection changed nothing).
+        scale: Process-noise scale per joint (7,) (1 without ``adapt_time``).
     """
 
     def __init__(
@@ -677,6 +740,8 @@ class JointKalmanFilter:
         initial_acceleration_std: float = INITIAL_ACCELERATION_STD,
         lower: npt.ArrayLike | None = None,
         upper: npt.ArrayLike | None = None,
+        adapt_time: float | None = None,
+        release_time: float = MOVEMENT_DURATION,
     ) -> None:
         self.variance = np.broadcast_to(np.asarray(variance, dtype=float), (7,)).copy()
         self.psd = np.broadcast_to(np.asarray(psd, dtype=float), (7,)).copy()
@@ -698,6 +763,12 @@ class JointKalmanFilter:
             self._limits = [
                 (float(a), float(b)) if b - a < 2.0 * math.pi - 1e-12 else None for a, b in zip(lo, hi)
             ]
+        if adapt_time is not None and not (isinstance(adapt_time, (int, float)) and 0.0 < adapt_time < math.inf):
+            raise InputError(f"adapt_time must be a positive time [s] or None, got {adapt_time!r}")
+        self.adapt_time = None if adapt_time is None else float(adapt_time)
+        if not (isinstance(release_time, (int, float)) and 0.0 < release_time < math.inf):
+            raise InputError(f"release_time must be a positive time [s], got {release_time!r}")
+        self.release_time = float(release_time)
         self._dt = None
         self.reset()
 
@@ -707,12 +778,34 @@ class JointKalmanFilter:
         self._p = None
         self._angles = None  # angles_floats() of the state, where known (hot path)
         self._over = [0.0] * 7
+        self._reset_scale()
 
-    def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None) -> None:
-        """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²]."""
+    def _reset_scale(self) -> None:
+        self._scale = [1.0] * 7  # process-noise scale per joint (adapt_time; 1: the prior's density)
+        self._nu = [0.0] * 7  # running mean of the normalised innovations per joint
+        self._v = [None] * 7  # running mean square of the innovations per joint [rad²]
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Process-noise scale per joint (7,): the density in use over the prior's (1 without ``adapt_time``)."""
+        return np.array(self._scale)
+
+    def initialise(self, q: npt.ArrayLike, variance: npt.ArrayLike | None = None, keep_scale: bool = False) -> None:
+        """Start at angles ``q`` [rad] at rest, with angle variance ``variance`` [rad²].
+
+        ``keep_scale``: keep the adapted process noise (:attr:`scale`, and the
+        innovations' mean square): the motion before a gap says how fast it
+        goes after it. Otherwise (a first start, a switch to the mirror elbow,
+        whose innovations before the switch came from the wrong candidate)
+        the adaptation starts again from the prior.
+        """
         q = [float(x) for x in np.asarray(q, dtype=float).reshape(7)]
         var = self._var if variance is None else [float(x) for x in np.broadcast_to(np.asarray(variance, dtype=float), (7,))]
         pr = self._prior
+        if keep_scale:
+            self._nu = [0.0] * 7  # the innovations' running mean starts again with the state
+        else:
+            self._reset_scale()
         if self.order == 3:
             self._m = [[x, 0.0, 0.0] for x in q]
             self._p = [[v, 0.0, 0.0, pr[1], 0.0, pr[2]] for v in var]
@@ -731,6 +824,18 @@ class JointKalmanFilter:
             q1 = (t**3 / 3.0, t**2 / 2.0, t)
         self._qs = [tuple(s * c for c in q1) for s in self._psd]
         self._t = t
+        if self.adapt_time is None:
+            self._eta = 0.0
+        else:
+            # Rate of the scale's log per unit of innovation correlation [1/sample], and the
+            # largest scale: the one at which one step of process noise alone spreads the
+            # angle by MAX_VARIANCE (the prediction then says nothing; no use going further).
+            self._eta = min(1.0, t / self.adapt_time)
+            self._eta_release = t / max(self.release_time, self.adapt_time)
+            self._beta = min(1.0, self._eta)  # weight of one sample in the running means
+            # 1 / std of the running mean of white unit innovations: sqrt((2 - β) / β)
+            self._mean_gain = math.sqrt((2.0 - self._beta) / self._beta)
+            self._scale_max = [MAX_VARIANCE / q[0] for q in self._qs]
 
     def predict(self, dt: float) -> None:
         """Propagate the state by ``dt`` [s]."""
@@ -773,30 +878,76 @@ class JointKalmanFilter:
         return before, after
 
     def _predict_cov(self) -> None:
-        """Second half of :meth:`predict`: ``P ← F P Fᵀ + Q`` per joint (after :meth:`_predict_mean`)."""
+        """Second half of :meth:`predict`: ``P ← F P Fᵀ + a Q`` per joint (after :meth:`_predict_mean`;
+        ``a`` the joint's :attr:`scale`)."""
         t = self._t
         if self.order == 3:
             h = 0.5 * t * t
-            for p, q in zip(self._p, self._qs):
+            for p, q, sc in zip(self._p, self._qs, self._scale):
                 p00, p01, p02, p11, p12, p22 = p
                 a0 = p00 + t * p01 + h * p02
                 a1 = p01 + t * p11 + h * p12
                 a2 = p02 + t * p12 + h * p22
                 b1 = p11 + t * p12
                 b2 = p12 + t * p22
-                p[0] = a0 + t * a1 + h * a2 + q[0]
-                p[1] = a1 + t * a2 + q[1]
-                p[2] = a2 + q[2]
-                p[3] = b1 + t * b2 + q[3]
-                p[4] = b2 + q[4]
-                p[5] = p22 + q[5]
+                p[0] = a0 + t * a1 + h * a2 + sc * q[0]
+                p[1] = a1 + t * a2 + sc * q[1]
+                p[2] = a2 + sc * q[2]
+                p[3] = b1 + t * b2 + sc * q[3]
+                p[4] = b2 + sc * q[4]
+                p[5] = p22 + sc * q[5]
         else:
-            for p, q in zip(self._p, self._qs):
+            for p, q, sc in zip(self._p, self._qs, self._scale):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p[0] = p00 + t * p01 + t * a1 + q[0]
-                p[1] = a1 + q[1]
-                p[2] = p11 + q[2]
+                p[0] = p00 + t * p01 + t * a1 + sc * q[0]
+                p[1] = a1 + sc * q[1]
+                p[2] = p11 + sc * q[2]
+
+    def _adapt(self, j: int, y: float, si: float) -> None:
+        """Adapt joint ``j``'s process-noise scale to its innovation ``y`` [rad] (model variance ``1/si``).
+
+        The innovations of the optimal filter are white (uncorrelated in
+        time). A filter whose process noise is too small for the motion lags
+        the measurements, and its innovations keep one sign for as long as
+        the lag lasts; one whose process noise is too large follows their
+        noise, and consecutive innovations alternate. So with ``ν_k = y_k /
+        √v`` (the innovation over its own running RMS, ``v`` an exponential
+        average of ``y²`` over ``adapt_time``: a measurement variance that is
+        wrong by a constant factor, e.g. a preset that counts per-run sensor
+        errors as white noise, does not matter), clipped to
+        ±:data:`INNOVATION_CLIP`, and ``ν̄`` the running mean of the ``ν``
+        before it (same weight ``β = dt / adapt_time``), the statistic ``c =
+        ν_k ν̄ √((2 - β)/β)`` has zero mean and unit variance for white
+        innovations and is positive while the filter lags. The scale's log
+        moves by ``c dt / adapt_time`` when ``c > 0`` and by ``c dt /
+        release_time`` when ``c < 0`` (a stochastic approximation of the
+        whiteness condition): it rises within a phase of the motion and
+        relaxes to the prior over one prior movement
+        (:data:`MOVEMENT_DURATION`). The asymmetry follows the two errors'
+        costs: too little process noise costs a lag that grows with the
+        motion's speed, too much costs at most the measurement noise, the
+        closed form's own error. The scale stays within ``[1, a_max]``:
+        never below the prior (the paper's filter is the smoothest it
+        gets), never past the scale at which one step's process noise alone
+        reaches :data:`MAX_VARIANCE`.
+        """
+        v = self._v[j]
+        if v is None:
+            v = 1.0 / si  # the model's innovation variance until there is a running one
+        nu = y / math.sqrt(v) if v > 0.0 else 0.0
+        if nu > INNOVATION_CLIP:
+            nu = INNOVATION_CLIP
+        elif nu < -INNOVATION_CLIP:
+            nu = -INNOVATION_CLIP
+        beta = self._beta
+        mean = self._nu[j]
+        c = nu * mean * self._mean_gain
+        a = self._scale[j] * math.exp(c * (self._eta if c > 0.0 else self._eta_release))
+        top = self._scale_max[j]
+        self._scale[j] = 1.0 if a < 1.0 else (a if a < top else top)
+        self._nu[j] = mean + beta * (nu - mean)
+        self._v[j] = v + beta * (y * y - v)
 
     def _predict_cov_update(self, z, variance) -> list[float]:
         """:meth:`_predict_cov`, :meth:`update` and :meth:`angles_floats` fused, joint by joint (hot path).
@@ -811,12 +962,19 @@ class JointKalmanFilter:
         t = self._t
         two_pi, pi = 2.0 * math.pi, math.pi
         lim = self._limits or (None,) * 7
+        eta = self._eta
+        if eta:
+            sqrt, exp, clip = math.sqrt, math.exp, INNOVATION_CLIP
+            vs, nus, scales, tops = self._v, self._nu, self._scale, self._scale_max
+            gain, beta, eta_r = self._mean_gain, self._beta, self._eta_release
         out = []
         if self.order == 3:
             h = 0.5 * t * t
-            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+            for j, (m, p, q, zj, r, c, lh, sc) in enumerate(zip(self._m, self._p, self._qs, z, variance, self._c, lim, self._scale)):
                 p00, p01, p02, p11, p12, p22 = p
                 q0, q1, q2, q3, q4, q5 = q
+                if sc != 1.0:
+                    q0, q1, q2, q3, q4, q5 = sc * q0, sc * q1, sc * q2, sc * q3, sc * q4, sc * q5
                 a0 = p00 + t * p01 + h * p02
                 a1 = p01 + t * p11 + h * p12
                 a2 = p02 + t * p12 + h * p22
@@ -828,6 +986,22 @@ class JointKalmanFilter:
                 x, v, a = m
                 y = (zj - x + pi) % two_pi - pi
                 si = 1.0 / (p00 + r)
+                if eta:  # _adapt(j, y, si), written out (the same arithmetic)
+                    w = vs[j]
+                    if w is None:
+                        w = 1.0 / si
+                    nu = y / sqrt(w) if w > 0.0 else 0.0
+                    if nu > clip:
+                        nu = clip
+                    elif nu < -clip:
+                        nu = -clip
+                    mean = nus[j]
+                    cc = nu * mean * gain
+                    sc = sc * exp(cc * (eta if cc > 0.0 else eta_r))
+                    top = tops[j]
+                    scales[j] = 1.0 if sc < 1.0 else (sc if sc < top else top)
+                    nus[j] = mean + beta * (nu - mean)
+                    vs[j] = w + beta * (y * y - w)
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
                 x += k0 * y
                 m[0] = x
@@ -844,21 +1018,23 @@ class JointKalmanFilter:
                     w = self._project_joint(m, c, lh, w)
                 out.append(w)
         else:
-            for m, p, q, zj, r, c, lh in zip(self._m, self._p, self._qs, z, variance, self._c, lim):
+            for j, (m, p, q, zj, r, c, lh, sc) in enumerate(zip(self._m, self._p, self._qs, z, variance, self._c, lim, self._scale)):
                 p00, p01, p11 = p
                 a1 = p01 + t * p11
-                p00 = p00 + t * p01 + t * a1 + q[0]
-                p01 = a1 + q[1]
+                p00 = p00 + t * p01 + t * a1 + sc * q[0]
+                p01 = a1 + sc * q[1]
                 x, v = m
                 y = (zj - x + pi) % two_pi - pi
                 si = 1.0 / (p00 + r)
+                if eta:
+                    self._adapt(j, y, si)
                 k0, k1 = p00 * si, p01 * si
                 x += k0 * y
                 m[0] = x
                 m[1] = v + k1 * y
                 p[0] = p00 - k0 * p00
                 p[1] = p01 - k0 * p01
-                p[2] = p11 + q[2] - k1 * p01
+                p[2] = p11 + sc * q[2] - k1 * p01
                 w = (x - c + pi) % two_pi - pi + c
                 if lh is not None and (w < lh[0] or w > lh[1]):
                     w = self._project_joint(m, c, lh, w)
@@ -893,10 +1069,13 @@ class JointKalmanFilter:
         var = self._var if variance is None else variance
         two_pi, pi = 2.0 * math.pi, math.pi
         o3 = self.order == 3
+        eta = self._eta if self._dt is not None else 0.0
         for j, (m, p) in enumerate(zip(self._m, self._p)):
             y = (float(z[j]) - m[0] + pi) % two_pi - pi
             p00 = p[0]
             si = 1.0 / (p00 + float(var[j]))
+            if eta:
+                self._adapt(j, y, si)
             if o3:
                 p01, p02 = p[1], p[2]
                 k0, k1, k2 = p00 * si, p01 * si, p02 * si
@@ -1177,6 +1356,9 @@ class KalmanEstimator:
             accelerometers' transverse axes and switch when they disagree
             persistently (:mod:`armik_pin.solvers.mirror`); ``False``: the
             prediction alone keeps the branch.
+        adapt_time: Time constant [s] of the process-noise adaptation
+            (:meth:`JointKalmanFilter._adapt`; it relaxes back to the prior
+            over ``movement_duration``); ``None``: the prior's density throughout.
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).
@@ -1209,6 +1391,7 @@ class KalmanEstimator:
         pose_noise=None,
         jit: bool | None = None,
         mirror_test: bool = True,
+        adapt_time: float | None = ADAPT_TIME,
     ) -> None:
         from .analytic import AnalyticEstimator
         from .mirror import MirrorTest
@@ -1226,7 +1409,8 @@ class KalmanEstimator:
         self._jit = jit
         center = 0.5 * (arm.lower + arm.upper)
         self.filter = JointKalmanFilter(
-            settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper
+            settings.variance, settings.psd, settings.order, center, lower=arm.lower, upper=arm.upper,
+            adapt_time=adapt_time, release_time=float(movement_duration),
         )
         self._data = arm.model.createData()
         self._initial = initial
@@ -1288,12 +1472,14 @@ class KalmanEstimator:
             self._hold_dt = dt
         return self._hold
 
-    def _variance(self, z, sample):
+    def _variance(self, z, sample, predicted=None):
+        """Measurement variance of closed-form angles ``z`` (``None``: the constant one); with
+        ``predicted`` (7 floats [rad]) the height sensitivity is taken at its elbow."""
         if self._cache is None:
             return None
         if sample is None:  # no analytic intermediates (update()): the circle of z itself
             sample = self._circle_of(z)
-        return self._cache.variance(z, sample)
+        return self._cache.variance(z, sample, None, predicted)
 
     def _circle_of(self, z) -> _AnglesSample:
         """The swivel circle and elbow of configuration ``z`` [rad] (base frame), as the
@@ -1345,7 +1531,7 @@ class KalmanEstimator:
         if self.record:
             self.prediction = (f.mean, f.cov)
         if status in UPDATE_STATUSES:
-            f.update(z, self._variance(z, None))
+            f.update(z, self._variance(z, None, f.angles_floats()))
         return f.angles, status
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -1387,8 +1573,7 @@ class KalmanEstimator:
                 self._gap += step
                 return np.array(hint), status
             self._gap = 0.0
-            f.reset()
-            self._start(z, status, an.last)
+            f.initialise(z, self._variance(z, an.last), keep_scale=True)
             self.restarts += 1
             self.event = "restart"
             return f.angles, status
@@ -1443,9 +1628,9 @@ class KalmanEstimator:
                 f.update(z, var)
                 f.update_rate(rate)
             else:
-                f.update(z, self._variance(z, sample))
+                f.update(z, self._variance(z, sample, predicted))
             return np.array(f.angles_floats()), status
-        var = f._var if cache is None else cache.variance(z, an.last)
+        var = f._var if cache is None else cache.variance(z, an.last, None, predicted)
         return np.array(f._predict_cov_update(z, var)), status
 
     @property
