@@ -128,7 +128,7 @@ def closed_function(arm, limit_slack: float) -> ca.Function:
     wrist, direction, rot, ref, sing_tol = v[0:3], v[3:6], tuple(v[6:15]), tuple(v[15:22]), v[22]
     circ = circle_kernel(CASADI, G, *wrist)
     m = transport_kernel(CASADI, circ, *direction)
-    q, _, _, singular = best_bend(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    q, _, _, singular, _ = best_bend(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, sing_tol)
     return ca.Function("armik_robust_closed", [x], [_pack(CLOSED, {"q": q, "singular": [singular]})], ["x"], ["y"])
 
 
