@@ -297,6 +297,6 @@ def test_robust_limit_prior_changes_nothing_inside_the_limits(arm, inside, monke
     monkeypatch.setattr(robust_mod, "_limit_prior", spy)
     est = estimate(arm, inside, method="robust")
     assert seen and max(seen) > 0.0
-    monkeypatch.setattr(robust_mod, "_limit_prior", lambda arm_, tr, starts, per, k: np.zeros((starts.shape[0], k)))
+    monkeypatch.setattr(robust_mod, "_limit_prior", lambda arm_, tr, starts, per, k, *_: np.zeros((starts.shape[0], k)))
     free = estimate(arm, inside, method="robust")
     np.testing.assert_array_equal(est.q, free.q)
