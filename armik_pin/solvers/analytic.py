@@ -873,6 +873,12 @@ class _Sample:
                  "acc")
 
 
+def _solution_flags(sol) -> int:
+    """The status flags a scalar solution (:func:`_solve_scalar`'s tuple) carries: singular groups, a missed rotation."""
+    return ((FLAG_SHOULDER_SINGULAR if sol[4] else 0) | (FLAG_DISTAL_SINGULAR if sol[5] else 0)
+            | (FLAG_ROTATION if sol[6] > 0.0 else 0))  # fmt: skip
+
+
 def _status(flags: int) -> str:
     if flags & FLAG_MISSING:
         return "missing"
@@ -1085,12 +1091,7 @@ def _finish_scalar(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pr
             tie = abs(sa[1] - sb[1]) <= TIE_TOLERANCE
             branch = (1 if sb[2] < sa[2] else 0) if tie else (1 if sb[1] < sa[1] else 0)
             sol, m = (sb, m1) if branch else (sa, m0)
-    if sol[4]:
-        flags |= FLAG_SHOULDER_SINGULAR
-    if sol[5]:
-        flags |= FLAG_DISTAL_SINGULAR
-    if sol[6] > 0.0:
-        flags |= FLAG_ROTATION
+    flags |= _solution_flags(sol)
     out = _Sample()
     out.q = sol[0]
     out.flags = flags
@@ -1501,12 +1502,7 @@ class AnalyticEstimator:
         ref = tuple(float(x) for x in hint)
         sol = _solve_scalar(self._g, circ["n"], m, circ["c4"], circ["s4"], rot, ref, self._opts.singular_tolerance)
         flags = last.flags & (FLAG_REACH | FLAG_HEIGHT)
-        if sol[4]:
-            flags |= FLAG_SHOULDER_SINGULAR
-        if sol[5]:
-            flags |= FLAG_DISTAL_SINGULAR
-        if sol[6] > 0.0:
-            flags |= FLAG_ROTATION
+        flags |= _solution_flags(sol)
         out = _Sample()
         out.q = tuple(sol[0])
         out.flags = flags

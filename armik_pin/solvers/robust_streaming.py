@@ -368,7 +368,7 @@ class RobustEstimator:
                 qs.append(o[0:7])
             else:
                 return limit_prior_from_angles(np.array(qs)[None], *self._limits, self._k)[0]
-        y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+        y = self._direction(n, x_ref, 0.0, 1.0)  # n × x_ref
         return limit_log_prior(self.arm, np.array([wrist]), np.array([x_ref]), np.array([y]),
                                np.array(rot).reshape(1, 3, 3), self._k, None if self.compiled else False)[0]  # fmt: skip
 
