@@ -3,12 +3,13 @@ accelerometers (Mihelj & Munih), on any S-R-S URDF arm, with Pinocchio."""
 
 from __future__ import annotations
 
-from .anthropometry import ArmParameters, generate_urdf
-from .c3d import MarkerData, read_c3d
+from .model.anthropometry import ArmParameters, generate_urdf
+from .mocap.c3d import MarkerData, read_c3d
 from .calibrate import CalibrationResult, calibrate
 from .crlb import crlb
-from .device import DeviceModel, InverseResult
-from .estimate import DEFAULT_METHOD, Estimate, available_methods, estimate
+from .model.device import DeviceModel, InverseResult
+from .estimate import DEFAULT_METHOD, available_methods, estimate
+from .result import Estimate
 from .exceptions import (
     ArmikError,
     CalibrationError,
@@ -30,16 +31,16 @@ from .exceptions import (
     SetupError,
     SolverError,
 )
-from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
+from .mocap.functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording, write_trc
-from .joint_centres import ElbowFit, HingeFit, fit_hinge
-from .markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
+from .mocap.joint_centres import ElbowFit, HingeFit, fit_hinge
+from .mocap.markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
 from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
-from .mocap import MocapImport, SubjectScaling, import_c3d
-from .model import Accelerometer, AccelerometerPlacement, ArmModel
-from .motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
-from .noise import (
+from .mocap.importer import MocapImport, SubjectScaling, import_c3d
+from .model.arm import Accelerometer, AccelerometerPlacement, ArmModel
+from .sim.motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
+from .model.noise import (
     ACCELEROMETER_NOISE,
     ADXL202,
     ADXL202_WHITE,
@@ -54,9 +55,9 @@ from .noise import (
     as_accelerometer_noise,
     as_pose_noise,
 )
-from .recording import Recording
-from .setup import DeviceSetup, Setup, load_setup
-from .simulate import (
+from .io.recording import Recording
+from .model.setup import DeviceSetup, Setup, load_setup
+from .sim.simulate import (
     Measurements,
     add_noise,
     apply_accelerometer_noise,
@@ -67,11 +68,11 @@ from .simulate import (
     simulate_motion,
     simulate_session,
 )
-from .solvers.analytic import AnalyticEstimator, angles_from_elbow, angles_from_swivel
-from .solvers.ekf import EKFEstimator
-from .solvers.kalman import KalmanEstimator, SensorNoise
-from .solvers.robust_streaming import RobustEstimator
-from .trc import read_markers, read_trc
+from .solvers.closed_form.analytic import AnalyticEstimator, angles_from_elbow, angles_from_swivel
+from .solvers.filters.ekf import EKFEstimator
+from .solvers.filters.kalman import KalmanEstimator, SensorNoise
+from .solvers.robust.streaming import RobustEstimator
+from .mocap.trc import read_markers, read_trc
 
 __version__ = "0.1.0"
 
@@ -188,10 +189,10 @@ __all__ = [
 
 #: Names imported on first use (they load CasADi).
 _LAZY = {
-    "RefineWeights": "armik_pin.solvers.refine",
-    "RefinedEstimator": "armik_pin.solvers.refine",
-    "RefinementProblem": "armik_pin.solvers.refine",
-    "SymbolicArm": "armik_pin.solvers.symbolic",
+    "RefineWeights": "armik_pin.solvers.refine.pointwise",
+    "RefinedEstimator": "armik_pin.solvers.refine.pointwise",
+    "RefinementProblem": "armik_pin.solvers.refine.pointwise",
+    "SymbolicArm": "armik_pin.solvers.refine.symbolic",
 }
 
 

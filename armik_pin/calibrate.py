@@ -67,9 +67,9 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .exceptions import CalibrationError, InputError
-from .model import ArmModel
-from .noise import ADXL202, ROBOT_ENCODERS, AccelerometerNoise, PoseNoise
-from .recording import Recording
+from .model.arm import ArmModel
+from .model.noise import ADXL202, ROBOT_ENCODERS, AccelerometerNoise, PoseNoise
+from .io.recording import Recording
 
 #: The parameter groups, in the order of the parameter vector.
 GROUPS = ("base", "grasp", "shoulder", "lengths", "sensors", "sensor_errors")
@@ -194,11 +194,11 @@ class CalibrationResult:
 
     def corrected_readings(self, recording: Recording) -> Recording:
         """A copy of ``recording`` with the estimated accelerometer bias and scale removed
-        (what :meth:`~armik_pin.setup.Setup.read_recording` of the written set-up does);
+        (what :meth:`~armik_pin.model.setup.Setup.read_recording` of the written set-up does);
         misalignment is in the calibrated sensor frames of :attr:`arm`."""
         import copy
 
-        from .noise import remove_bias_scale
+        from .model.noise import remove_bias_scale
 
         out = copy.copy(recording)
         errors = self.changes.get("accelerometer_errors")
@@ -295,7 +295,7 @@ def _fk_builder(arm: ArmModel, geom: _Geometry):
     """CasADi FK of the hand and both sensors as a function of q and θ (:data:`N_THETA` parameters)."""
     import casadi as ca
 
-    from .solvers.symbolic import joint_rotation
+    from .solvers.refine.symbolic import joint_rotation
 
     model = arm.model
     q = ca.SX.sym("q", 7)
@@ -351,7 +351,7 @@ def _sample_functions(arm: ArmModel, geom: _Geometry, sig_p: float, sig_r: float
     """
     import casadi as ca
 
-    from .solvers.symbolic import log3
+    from .solvers.refine.symbolic import log3
 
     q, th, (r_hand, p_hand), sensors = _fk_builder(arm, geom)
     th_free = ca.vertcat(*[th[int(i)] for i in free_idx]) if len(free_idx) else ca.SX(0, 1)
@@ -507,14 +507,14 @@ def calibrate(
     """Calibrate the set-up from one session (see the module docstring).
 
     Args:
-        arm_or_setup: A :class:`~armik_pin.setup.Setup` (its arm and
+        arm_or_setup: A :class:`~armik_pin.model.setup.Setup` (its arm and
             device), a setup TOML path, or an :class:`ArmModel`.
         recording: The session (a :class:`Recording` or a file; ``dev_*``
             columns need the set-up's device).
         free: Groups (:data:`GROUPS`) and/or parameter names
             (:data:`PARAMETERS`) to estimate, a list or a comma-separated
             string; default :func:`default_free` (the identifiable ones).
-        device: The :class:`~armik_pin.device.DeviceModel` when
+        device: The :class:`~armik_pin.model.device.DeviceModel` when
             ``arm_or_setup`` is an arm.
         accel_noise: Accelerometer noise model (weights of the accelerometer residuals).
         pose_noise: Hand-pose noise model (weights of the pose residuals).
@@ -548,7 +548,7 @@ def _calibrate(arm_or_setup, recording, free, device, accel_noise, pose_noise, m
     t_start = time.perf_counter()
     setup = None
     if isinstance(arm_or_setup, (str, Path)):
-        from .setup import load_setup
+        from .model.setup import load_setup
 
         arm_or_setup = load_setup(arm_or_setup)
     if isinstance(arm_or_setup, ArmModel):
@@ -968,8 +968,8 @@ def _apply(result: CalibrationResult, theta, arm, device, geom, base0, grasp0) -
 
 
 def _sensor_placements(arm: ArmModel, geom, along, about, misalign):
-    from .model import AccelerometerPlacement
-    from .simulate import link_of
+    from .model.arm import AccelerometerPlacement
+    from .sim.simulate import link_of
 
     out = []
     for i, acc in enumerate(arm.accelerometers):
@@ -1052,8 +1052,8 @@ def _rebuild_arm(arm: ArmModel, xml: str | None, placements) -> ArmModel:
 
 
 def _placement_or_name(arm: ArmModel, acc):
-    from .model import AccelerometerPlacement
-    from .simulate import link_of
+    from .model.arm import AccelerometerPlacement
+    from .sim.simulate import link_of
 
     if acc.name in _urdf_link_names(arm):
         return acc.name
@@ -1068,14 +1068,14 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
 
     Args:
         result: From :func:`calibrate`.
-        setup: The :class:`~armik_pin.setup.Setup` calibrated (its other keys are kept).
+        setup: The :class:`~armik_pin.model.setup.Setup` calibrated (its other keys are kept).
         path: The TOML to write; the URDF goes to ``<stem>.urdf`` beside it.
 
     Returns:
         The files written.
     """
-    from .device import xyz_rpy_from_se3
-    from .model import AccelerometerPlacement
+    from .model.device import xyz_rpy_from_se3
+    from .model.arm import AccelerometerPlacement
 
     path = Path(path)
     folder = path.resolve().parent
@@ -1097,7 +1097,7 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
     elif setup.urdf is not None:
         lines.append(f'urdf = "{rel(setup.urdf)}"')
     elif setup.urdf is None:
-        from .anthropometry import generate_urdf
+        from .model.anthropometry import generate_urdf
 
         urdf_out = path.with_suffix(".urdf")
         urdf_out.write_text(generate_urdf())

@@ -9,28 +9,27 @@ so heavy backends (CasADi) load only when used.
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field
-
 import numpy as np
 import numpy.typing as npt
 
 from .exceptions import InputError, MethodNotFound
-from .model import ArmModel
-from .recording import Recording
+from .result import Estimate
+from .model.arm import ArmModel
+from .io.recording import Recording
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {
-    "analytic": "armik_pin.solvers.analytic",
-    "ekf": "armik_pin.solvers.ekf",
-    "kalman": "armik_pin.solvers.kalman",
-    "refined": "armik_pin.solvers.refine",
-    "refined_window": "armik_pin.solvers.refine_window",
-    "robust": "armik_pin.solvers.robust",
-    "smoother": "armik_pin.solvers.smoother",
+    "analytic": "armik_pin.solvers.closed_form.analytic",
+    "ekf": "armik_pin.solvers.filters.ekf",
+    "kalman": "armik_pin.solvers.filters.kalman",
+    "refined": "armik_pin.solvers.refine.pointwise",
+    "refined_window": "armik_pin.solvers.refine.window",
+    "robust": "armik_pin.solvers.robust.offline",
+    "smoother": "armik_pin.solvers.filters.smoother",
 }
 
 #: The method :func:`estimate` and ``armik-pin estimate`` use when none is named: the swivel
-#: tracked over the whole circle with every accelerometer axis (:mod:`armik_pin.solvers.robust`).
+#: tracked over the whole circle with every accelerometer axis (:mod:`armik_pin.solvers.robust.offline`).
 DEFAULT_METHOD = "robust"
 
 #: Filters whose estimates carry ``extra["crlb"]``: method → information set of
@@ -39,62 +38,6 @@ DEFAULT_METHOD = "robust"
 #: accelerometer axes). A method module may also declare it itself with a
 #: module constant ``BOUND_INFORMATION = "paper"`` or ``"full"``.
 FILTER_BOUNDS: dict[str, str] = {"ekf": "full", "kalman": "paper", "smoother": "paper"}
-
-#: Per-sample status strings shared by every estimator.
-STATUSES = ("ok", "height_clamped", "reach_clamped", "swivel_unobservable", "euler_singular", "missing", "gated")
-
-
-@dataclass
-class Estimate:
-    """Joint angles estimated from a recording.
-
-    Attributes:
-        t: Sample times [s], shape (N,).
-        q: Joint angles [rad], shape (N, 7), in the order of ``joint_names``
-            (NaN only where ``status`` is ``"missing"`` and the method has no
-            prediction).
-        status: One status string per sample (see :data:`STATUSES`; a
-            method may add its own, documented in its module).
-        joint_names: The model's joint names.
-        method: Name of the method that produced it.
-        std: Standard deviation of each angle [rad], shape (N, 7), for
-            methods that have one (filters), else ``None``.
-        elbow_height: Measured elbow height above the shoulder along "up"
-            [m], shape (N,), where the method computes it.
-        timing: Wall-clock diagnostics [s] (e.g. ``{"total": ..., "per_sample": ...}``).
-        extra: Method-specific per-sample arrays (documented by the method).
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    status: np.ndarray
-    joint_names: tuple[str, ...]
-    method: str
-    std: np.ndarray | None = None
-    elbow_height: np.ndarray | None = None
-    timing: dict[str, float] = field(default_factory=dict)
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
-
-    def status_counts(self) -> dict[str, int]:
-        """How many samples have each status."""
-        names, counts = np.unique(self.status, return_counts=True)
-        return {str(k): int(c) for k, c in zip(names, counts)}
-
-
-def option_names(fn, exclude: tuple[str, ...] = ()) -> tuple[str, ...]:
-    """Keyword options of a method's ``estimate`` or estimator class, sorted (for ``ESTIMATE_OPTIONS``).
-
-    Every named parameter of ``fn`` but ``self``, ``*args``/``**kwargs`` and ``exclude``.
-    """
-    import inspect
-
-    skip = {inspect.Parameter.VAR_KEYWORD, inspect.Parameter.VAR_POSITIONAL}
-    params = inspect.signature(fn).parameters.values()
-    return tuple(sorted(p.name for p in params if p.kind not in skip and p.name != "self" and p.name not in exclude))
-
 
 def available_methods() -> list[str]:
     """Names of the estimation methods, sorted."""
@@ -165,7 +108,7 @@ def estimate(
 def _bound(arm: ArmModel, est: Estimate, information: str, options: dict) -> np.ndarray:
     """``extra["crlb"]`` of a filter's estimate (see :func:`estimate`)."""
     from .crlb import crlb_along
-    from .solvers.kalman import SensorNoise
+    from .solvers.filters.kalman import SensorNoise
 
     noise = options.get("noise")
     if not isinstance(noise, SensorNoise):

@@ -68,7 +68,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .exceptions import InputError, ModelError
-from .model import ArmModel
+from .model.arm import ArmModel
 
 #: Names of the seven ISB angles, in the order of :attr:`IsbAngles.angles`.
 ISB_NAMES = (

@@ -7,7 +7,7 @@ Beside the per-joint errors, which depend on how each three-axis group is
 decomposed into angles, :func:`error_report` gives errors that do not: the
 geodesic angle between the estimated and the reference orientation of each
 segment (upper arm, forearm, hand; see
-:meth:`armik_pin.model.ArmModel.segment_rotations`), the elbow position
+:meth:`armik_pin.model.arm.ArmModel.segment_rotations`), the elbow position
 error, and the residual of the estimate against the measured hand pose
 (forward kinematics of the estimate vs the pose in the recording).
 """
@@ -21,8 +21,8 @@ import numpy as np
 import numpy.typing as npt
 
 from .exceptions import InputError
-from .model import ArmModel, angle_wrap
-from .recording import Recording, rotation_from_quaternion
+from .model.arm import ArmModel, angle_wrap
+from .io.recording import Recording, rotation_from_quaternion
 
 #: A joint more than this far off the reference (wrapped) makes a sample "far off" [deg].
 FAR_OFF_DEG = 20.0
@@ -175,7 +175,7 @@ def error_report(
             orientation errors (forward kinematics of both configurations,
             base frame).
         hand_pose: The measured hand pose, to report the estimate's residual
-            against it: the :class:`~armik_pin.recording.Recording` the
+            against it: the :class:`~armik_pin.io.recording.Recording` the
             estimate was made from, or a pair ``(position, rotation)`` with
             positions in the base frame [m], shape (N, 3), and base←hand
             rotations, shape (N, 3, 3) (or quaternions x, y, z, w, shape

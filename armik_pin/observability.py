@@ -22,7 +22,7 @@ Three analyses behind ``armik-pin observability`` (figures in
   samples and joints: ``bias`` the closed form's error on the exact
   (noise-free) measurements of the task — what its static model neglects,
   which grows with the off-axis mount — and ``var`` its propagated
-  covariance (:func:`armik_pin.solvers.kalman.closed_form_covariance`,
+  covariance (:func:`armik_pin.solvers.filters.kalman.closed_form_covariance`,
   regularised at the swivel extrema and capped). For the full information
   it is the RMS of the dynamic bound. The recommended placement is the
   minimum of each.
@@ -41,7 +41,7 @@ import pinocchio as pin
 
 from .crlb import SINGULAR_TOLERANCE, BoundModel
 from .exceptions import InputError
-from .model import AccelerometerPlacement, ArmModel
+from .model.arm import AccelerometerPlacement, ArmModel
 
 #: Half-thickness [m] of the slab around each plane whose configurations a workspace bin takes.
 SLAB = 0.06
@@ -150,7 +150,7 @@ def workspace_map(
 
     Args:
         arm: The arm model.
-        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.kalman.SensorNoise`; ``None``: presets).
+        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.kalman.SensorNoise`; ``None``: presets).
         n: Random configurations inside the limits (seeded).
         seed: Seed.
         bins: Bins per axis.
@@ -230,7 +230,7 @@ def task_bounds(arm: ArmModel, noise=None, task: str = "reach_forward", seed: in
         seed: Seed of the task's variation.
         rate: Sampling rate [Hz] of the evaluation.
     """
-    from .motions import task_trajectory
+    from .sim.motions import task_trajectory
 
     traj = task_trajectory(arm, task, rate=rate, seed=seed)
     models = {info: BoundModel(arm, noise, info) for info in ("paper", "full")}
@@ -273,7 +273,7 @@ def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None,
     """Sensors A and B at fractions ``fa``, ``fb`` of the upper arm, ``offset`` [m] lateral of its axis,
     oriented as the arm's sensor A."""
     from .isb import IsbModel
-    from .simulate import link_of
+    from .sim.simulate import link_of
 
     mid = np.clip(0.5 * (arm.lower + arm.upper), arm.lower, arm.upper)
     from .exceptions import ModelError
@@ -303,8 +303,8 @@ def _expected_errors(arm: ArmModel, noise, traj, stride: int) -> dict[str, float
     from .estimate import estimate
     from .exceptions import SensorGeometryWarning
     from .metrics import angle_error
-    from .simulate import recording_from_trajectory
-    from .solvers.kalman import closed_form_covariance
+    from .sim.simulate import recording_from_trajectory
+    from .solvers.filters.kalman import closed_form_covariance
 
     rec = recording_from_trajectory(arm, traj.t, traj.q, traj.v, traj.a)
     with warnings.catch_warnings():
@@ -348,7 +348,7 @@ def placement_map(
         thorax: Thorax frame for the lateral direction (see :func:`armik_pin.isb_angles`).
         side: ``"right"``/``"left"`` (``None``: inferred, else the thorax's right).
     """
-    from .motions import task_trajectory
+    from .sim.motions import task_trajectory
 
     fr = np.asarray(fractions, dtype=float)
     off = np.asarray(offsets, dtype=float)

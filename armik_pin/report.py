@@ -94,7 +94,7 @@ def calibration_note(noise) -> str:
     the swivel angle and of the joints it moves (shoulder abduction and
     rotation, pronation, wrist), which filtering cannot remove.
     """
-    from .solvers.kalman import SensorNoise
+    from .solvers.filters.kalman import SensorNoise
 
     parts = [
         f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",
@@ -144,7 +144,7 @@ def run_demo(
 
     Args:
         out_dir: Folder to write (created if needed).
-        task: Simulated task (:data:`armik_pin.motions.TASKS`).
+        task: Simulated task (:data:`armik_pin.sim.motions.TASKS`).
         duration: Session length [s].
         rate: Sampling rate [Hz].
         seed: Seed of the motion and the noise.
@@ -161,9 +161,9 @@ def run_demo(
     from .estimate import DEFAULT_METHOD, available_methods, estimate
     from .exceptions import MethodNotFound
     from .io import write_estimate, write_recording
-    from .model import ArmModel
-    from .noise import ADXL202, ROBOT_ENCODERS
-    from .simulate import simulate_session
+    from .model.arm import ArmModel
+    from .model.noise import ADXL202, ROBOT_ENCODERS
+    from .sim.simulate import simulate_session
     from .viz import plots
     from .viz.scene import build_scene
     from .viz.static import static_visualizer, write_static_html

@@ -4,15 +4,15 @@ Speed (median of runs, one process; the baseline is one
 ``pinocchio.framesForwardKinematics`` call on the same arm, measured in the
 same run):
 
-* batch :func:`armik_pin.solvers.analytic.estimate` on a long recording:
+* batch :func:`armik_pin.solvers.closed_form.analytic.estimate` on a long recording:
   samples per second and the cost of one sample as a multiple of one
   forward-kinematics call;
 * streaming :meth:`AnalyticEstimator.step`: median µs per call and the same ratio.
 
 Accuracy with both sensors 1 cm off the upper-arm axis
-(:func:`armik_pin.simulate.off_axis_placements`), noise-free otherwise:
+(:func:`armik_pin.sim.simulate.off_axis_placements`), noise-free otherwise:
 per-joint RMS and maximum angle error [deg] and elbow position error [cm]
-for every task of :data:`armik_pin.motions.TASKS` (100 Hz) and a fast
+for every task of :data:`armik_pin.sim.motions.TASKS` (100 Hz) and a fast
 multi-sine motion; on-axis sensors give 0 (to 1e-8 rad) on the same motions.
 
 Run: ``python benchmarks/bench_analytic.py [--samples 200000] [--runs 5]``
@@ -26,11 +26,11 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from armik_pin.model import ArmModel, angle_wrap
-from armik_pin.motions import TASKS, task_trajectory
-from armik_pin.recording import Recording, quaternion_from_rotation
-from armik_pin.simulate import off_axis_placements, recording_from_trajectory
-from armik_pin.solvers.analytic import AnalyticEstimator, estimate
+from armik_pin.model.arm import ArmModel, angle_wrap
+from armik_pin.sim.motions import TASKS, task_trajectory
+from armik_pin.io.recording import Recording, quaternion_from_rotation
+from armik_pin.sim.simulate import off_axis_placements, recording_from_trajectory
+from armik_pin.solvers.closed_form.analytic import AnalyticEstimator, estimate
 
 
 def _multisine(arm: ArmModel, t: np.ndarray, speed: float = 1.0):

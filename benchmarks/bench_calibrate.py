@@ -2,7 +2,7 @@
 
 For the shipped exoskeleton (urdf/upper_limb_exoskeleton.toml, task
 ``random_reaches``) and example-robot-data's Panda (random reaches it can
-follow, :func:`armik_pin.simulate.reachable_random_motion`), a session
+follow, :func:`armik_pin.sim.simulate.reachable_random_motion`), a session
 (ADXL202 accelerometers with their per-run errors, robot encoders) is
 simulated with the TRUE set-up; calibration (default free set) starts from
 a WRONG one: device base 2 cm and 5 deg off (rotation about the shoulder
@@ -51,12 +51,12 @@ sys.path.insert(0, str(ROOT))
 
 from armik_pin import ADXL202, ROBOT_ENCODERS, ArmModel, Recording, estimate, load_setup, simulate_session  # noqa: E402
 from armik_pin.calibrate import CalibrationError, base_error_split, calibrate, edited_arm, perturbed_device  # noqa: E402
-from armik_pin.device import DeviceModel, se3_from_xyz_rpy  # noqa: E402
+from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy  # noqa: E402
 from armik_pin.metrics import error_report  # noqa: E402
-from armik_pin.motions import REST_POSE, sample_times  # noqa: E402
-from armik_pin.packages import package_dirs, resolve_package_uri  # noqa: E402
-from armik_pin.recording import quaternion_from_rotation  # noqa: E402
-from armik_pin.simulate import device_recording, reachable_random_motion, simulate_motion  # noqa: E402
+from armik_pin.sim.motions import REST_POSE, sample_times  # noqa: E402
+from armik_pin.model.packages import package_dirs, resolve_package_uri  # noqa: E402
+from armik_pin.io.recording import quaternion_from_rotation  # noqa: E402
+from armik_pin.sim.simulate import device_recording, reachable_random_motion, simulate_motion  # noqa: E402
 
 PANDA = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 #: Threshold of the "far off" column [deg].

@@ -8,7 +8,7 @@ Tables:
    ``--trials`` noisy samples, divided by the bound with the paper's
    information; and of a per-sample Gauss–Newton fit of all twelve
    measurements (the EKF's measurement model,
-   :func:`armik_pin.solvers.ekf.measurement_residual`, started from the
+   :func:`armik_pin.solvers.filters.ekf.measurement_residual`, started from the
    closed form) divided by the bound with the full information. Target:
    median ratio within 15 % of 1. Poses where the bound is infinite are left
    out and counted.
@@ -43,11 +43,11 @@ from timing import fk_us, median_us  # noqa: E402
 from armik_pin import ArmModel, AccelerometerPlacement, Recording, estimate  # noqa: E402
 from armik_pin.crlb import BoundModel, crlb  # noqa: E402
 from armik_pin.metrics import angle_error, bound_report  # noqa: E402
-from armik_pin.noise import exp_so3  # noqa: E402
-from armik_pin.recording import quaternion_from_rotation  # noqa: E402
-from armik_pin.simulate import measure  # noqa: E402
-from armik_pin.solvers.ekf import measurement_residual  # noqa: E402
-from armik_pin.solvers.kalman import SensorNoise  # noqa: E402
+from armik_pin.model.noise import exp_so3  # noqa: E402
+from armik_pin.io.recording import quaternion_from_rotation  # noqa: E402
+from armik_pin.sim.simulate import measure  # noqa: E402
+from armik_pin.solvers.filters.ekf import measurement_residual  # noqa: E402
+from armik_pin.solvers.filters.kalman import SensorNoise  # noqa: E402
 
 #: The issue's noise: hand pose 1 mm / 0.5° per axis, accelerometers 0.0176 m/s² per axis.
 ISSUE_NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))

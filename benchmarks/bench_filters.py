@@ -1,8 +1,8 @@
 """Accuracy and speed of the filters: ``analytic``, ``kalman``, ``smoother``, ``ekf``.
 
-Simulated rehabilitation sessions (every task of :data:`armik_pin.motions.TASKS`,
+Simulated rehabilitation sessions (every task of :data:`armik_pin.sim.motions.TASKS`,
 100 Hz, ADXL202 accelerometers, robot-encoder hand pose, both sensors 1 cm
-off the upper-arm axis via :func:`armik_pin.simulate.off_axis_placements`),
+off the upper-arm axis via :func:`armik_pin.sim.simulate.off_axis_placements`),
 several seeds each. Prints per-joint RMS angle error [deg] per task (mean
 over seeds) and overall, the ratios issue 4 asks for, and the median time of
 one streaming ``step`` of ``kalman`` and ``ekf`` with its ratio to one
@@ -21,12 +21,12 @@ import pinocchio as pin
 
 from armik_pin.estimate import estimate
 from armik_pin.metrics import error_report
-from armik_pin.model import ArmModel
-from armik_pin.motions import TASKS
-from armik_pin.noise import ADXL202, ROBOT_ENCODERS
-from armik_pin.simulate import off_axis_placements, simulate_session
-from armik_pin.solvers.ekf import EKFEstimator
-from armik_pin.solvers.kalman import KalmanEstimator
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.motions import TASKS
+from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
+from armik_pin.sim.simulate import off_axis_placements, simulate_session
+from armik_pin.solvers.filters.ekf import EKFEstimator
+from armik_pin.solvers.filters.kalman import KalmanEstimator
 from timing import median_us
 
 METHODS = ("analytic", "kalman", "smoother", "ekf")
@@ -71,7 +71,7 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     poses = _poses(rec)
     kf = KalmanEstimator(arm, rate=rec.rate)
     ekf = EKFEstimator(arm, rate=rec.rate)
-    from armik_pin.solvers.analytic import AnalyticEstimator
+    from armik_pin.solvers.closed_form.analytic import AnalyticEstimator
 
     an = AnalyticEstimator(arm)
     closed = [an.step(poses[k], rec.acc_a[k], rec.acc_b[k]) for k in range(n)]

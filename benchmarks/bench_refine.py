@@ -31,15 +31,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from armik_pin.anthropometry import ArmParameters, generate_urdf
+from armik_pin.model.anthropometry import ArmParameters, generate_urdf
 from armik_pin.estimate import METHODS, estimate
 from armik_pin.metrics import error_report
-from armik_pin.model import ArmModel
-from armik_pin.motions import TASKS
-from armik_pin.noise import ADXL202, ROBOT_ENCODERS
-from armik_pin.simulate import off_axis_placements, simulate_session
-from armik_pin.solvers import refine
-from armik_pin.solvers.symbolic import se3_residual
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.motions import TASKS
+from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
+from armik_pin.sim.simulate import off_axis_placements, simulate_session
+from armik_pin.solvers.refine import pointwise as refine
+from armik_pin.solvers.refine.symbolic import se3_residual
 from timing import fk_us, median_us
 
 #: Shoulder-flexion upper limit [deg] of the model the "beyond the limits" subject is estimated with.

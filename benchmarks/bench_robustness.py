@@ -1,7 +1,7 @@
 """Robustness of every method on simulated sessions: noise, sensor placement, rate, mis-tuned presets.
 
-Sessions (shipped right arm, :func:`armik_pin.simulate.simulate_motion`):
-the seven tasks of :data:`armik_pin.motions.TASKS` (five rehabilitation
+Sessions (shipped right arm, :func:`armik_pin.sim.simulate.simulate_motion`):
+the seven tasks of :data:`armik_pin.sim.motions.TASKS` (five rehabilitation
 tasks, the overhead throw and wheelchair propulsion), seeds 0-3, each motion
 ``--duration`` seconds long (default 6 s; the task's timing is scaled to it,
 the throw keeps its 9 m/s wrist peak, the push its 1 Hz).
@@ -15,7 +15,7 @@ pose-optical  hand pose ``optical`` (0.2 mm, 0.3° per axis), preset optical
 pose-1mm      hand pose ``noisy-tracker`` (1 mm, 0.5° per axis), preset the same
 acc-white     accelerometers ``adxl202-white`` (white noise only), preset the same
 off-1cm       both sensors 1 cm off the axis, the placement in the model the
-              methods use (:func:`armik_pin.simulate.off_axis_placements`)
+              methods use (:func:`armik_pin.sim.simulate.off_axis_placements`)
 off-2cm       the same, 2 cm
 rate-50       50 Hz
 rate-1000     1000 Hz, the first ``--duration-1k`` seconds (default 2 s) of
@@ -71,10 +71,10 @@ import numpy as np
 from armik_pin.estimate import METHODS, estimate
 from armik_pin.exceptions import ArmikError
 from armik_pin.metrics import error_report
-from armik_pin.model import ArmModel
-from armik_pin.motions import TASKS, sample_times, task_motion
-from armik_pin.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, OPTICAL_TRACKER, ROBOT_ENCODERS
-from armik_pin.simulate import off_axis_placements, simulate_motion
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.motions import TASKS, sample_times, task_motion
+from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, OPTICAL_TRACKER, ROBOT_ENCODERS
+from armik_pin.sim.simulate import off_axis_placements, simulate_motion
 from timing import fk_us
 
 #: Methods compared by default (those not registered are skipped with a note).

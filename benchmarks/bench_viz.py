@@ -22,9 +22,9 @@ import numpy as np
 import pinocchio as pin
 
 from armik_pin.estimate import estimate
-from armik_pin.model import ArmModel
+from armik_pin.model.arm import ArmModel
 from armik_pin.report import DEMO_DURATION, DEMO_RATE, DEMO_TASK, run_demo
-from armik_pin.simulate import simulate_session
+from armik_pin.sim.simulate import simulate_session
 from armik_pin.viz import plots
 from armik_pin.viz.live import LiveView
 from armik_pin.viz.scene import build_scene

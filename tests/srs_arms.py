@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from armik_pin.anthropometry import JOINT_NAMES
+from armik_pin.model.anthropometry import JOINT_NAMES
 
 #: Mirror y -> -y (right arm <-> left arm).
 MIRROR = np.diag([1.0, -1.0, 1.0])

@@ -1,4 +1,4 @@
-"""The closed-form estimator (armik_pin.solvers.analytic) against Pinocchio.
+"""The closed-form estimator (armik_pin.solvers.closed_form.analytic) against Pinocchio.
 
 Expected values come from the model through Pinocchio (forward kinematics,
 the exact sensor simulator) or from geometry re-derived here, never from a
@@ -17,14 +17,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 from urdf_variants import all_variants
 
-from armik_pin.anthropometry import generate_urdf
-from armik_pin.estimate import STATUSES
+from armik_pin.model.anthropometry import generate_urdf
+from armik_pin.result import STATUSES
 from armik_pin.estimate import estimate as estimate_any
 from armik_pin.exceptions import InputError, SensorGeometryError, SensorGeometryWarning
-from armik_pin.model import AccelerometerPlacement, ArmModel, angle_wrap
-from armik_pin.recording import Recording, quaternion_from_rotation
-from armik_pin.simulate import measure, off_axis_placements, recording_from_trajectory
-from armik_pin.solvers.analytic import (
+from armik_pin.model.arm import AccelerometerPlacement, ArmModel, angle_wrap
+from armik_pin.io.recording import Recording, quaternion_from_rotation
+from armik_pin.sim.simulate import measure, off_axis_placements, recording_from_trajectory
+from armik_pin.solvers.closed_form.analytic import (
     AnalyticEstimator,
     angles_from_elbow,
     elbow_height,
@@ -32,7 +32,7 @@ from armik_pin.solvers.analytic import (
     height_noise_gain,
     wrist_from_hand,
 )
-from armik_pin.solvers.swivel import elbow_candidates, swivel_circle
+from armik_pin.solvers.closed_form.swivel import elbow_candidates, swivel_circle
 
 N_RANDOM = 10_000
 
@@ -282,7 +282,7 @@ def test_fast_motion_on_axis_sensors_exact(arms, name):
 
 
 def test_task_trajectories_exact(arm):
-    from armik_pin.motions import TASKS, task_trajectory
+    from armik_pin.sim.motions import TASKS, task_trajectory
 
     for task in TASKS:
         tr = task_trajectory(arm, task, rate=100.0, seed=1)
@@ -295,7 +295,7 @@ def test_task_trajectories_exact(arm):
 
 @pytest.mark.parametrize("task", ["reach_forward", "hand_to_mouth", "lateral_raise", "circle_drawing"])
 def test_off_axis_sensors_bounded_error(arm, task):
-    from armik_pin.motions import task_trajectory
+    from armik_pin.sim.motions import task_trajectory
 
     off = ArmModel.default(accelerometers=off_axis_placements(arm, 0.01))
     tr = task_trajectory(off, task, rate=100.0, seed=0)
@@ -658,7 +658,7 @@ def _wide_pronation_urdf(tmp_path):
 
 
 def test_compiled_hinted_step_equals_the_python_kernels(arms, tmp_path):
-    """The compiled hinted solve (armik_pin.solvers.hinted) gives the Python kernels' result.
+    """The compiled hinted solve (armik_pin.solvers.closed_form.hinted) gives the Python kernels' result.
 
     Both run the same kernels (CasADi SX backend vs plain floats), so every
     sample must agree to rounding: angles, elbow, circle and swivel to 1e-12,

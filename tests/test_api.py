@@ -29,7 +29,7 @@ def test_unknown_options_are_refused_for_every_method():
     import numpy as np
     import pytest
 
-    from armik_pin.simulate import recording_from_trajectory
+    from armik_pin.sim.simulate import recording_from_trajectory
 
     arm = armik_pin.ArmModel.default()
     rec = recording_from_trajectory(arm, [0.0, 0.01], np.tile(0.5 * (arm.lower + arm.upper), (2, 1)))

@@ -1,4 +1,4 @@
-"""The shipped arm's anatomical meshes (armik_pin.body_shapes) and the URDF that uses them."""
+"""The shipped arm's anatomical meshes (armik_pin.model.body_shapes) and the URDF that uses them."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from armik_pin import ArmModel
-from armik_pin.anthropometry import ArmParameters, generate_urdf
-from armik_pin.body_shapes import MESH_DIR, MESH_NAMES, loft, obj_text, shipped_meshes, write_meshes
+from armik_pin.model.anthropometry import ArmParameters, generate_urdf
+from armik_pin.model.body_shapes import MESH_DIR, MESH_NAMES, loft, obj_text, shipped_meshes, write_meshes
 from armik_pin.exceptions import InputError
 
 
@@ -38,7 +38,7 @@ def test_a_loft_is_closed_and_wound_outward():
 
 
 def test_vertex_normals_point_outward_and_fit_the_viewer_as_they_are():
-    from armik_pin.body_shapes import vertex_normals
+    from armik_pin.model.body_shapes import vertex_normals
     from armik_pin.viz.meshes import MAX_FACES
 
     for name, (v, f) in shipped_meshes().items():
@@ -49,7 +49,7 @@ def test_vertex_normals_point_outward_and_fit_the_viewer_as_they_are():
         # each face's vertex normals lean its way (smooth shading of an outward-wound surface)
         assert (np.einsum("ij,ij->i", n[f[:, 0]], face) > 0).mean() > 0.97, name
     # a sphere's vertex normals are its radial directions
-    from armik_pin.body_shapes import _ellipsoid
+    from armik_pin.model.body_shapes import _ellipsoid
 
     v, f = _ellipsoid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), rings=40, around=64)
     side = np.abs(v[:, 2]) < 0.9
@@ -91,7 +91,7 @@ def test_shapes_are_anatomical_in_the_link_frames():
 
 def test_the_urdf_draws_the_meshes_scaled_to_its_segments(tmp_path):
     with pytest.raises(InputError, match="no shipped mesh"):
-        from armik_pin.body_shapes import mesh_uri
+        from armik_pin.model.body_shapes import mesh_uri
 
         mesh_uri("tail")
     small = ArmParameters.from_height(1.5, side="left")

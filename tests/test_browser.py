@@ -33,7 +33,7 @@ import pytest
 
 from armik_pin import ArmModel
 from armik_pin.estimate import available_methods, estimate
-from armik_pin.simulate import simulate_session
+from armik_pin.sim.simulate import simulate_session
 from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene
 from armik_pin.viz.server import ViewerServer
 from armik_pin.viz.static import static_visualizer, write_static_html
@@ -500,7 +500,7 @@ def test_static_readout_says_when_estimate_and_reference_coincide(browser, sessi
 
 def _human_arm() -> ArmModel:
     """The right arm of example-robot-data's human.urdf (y up), with two upper-arm sensors."""
-    from armik_pin.packages import example_robot_data_share
+    from armik_pin.model.packages import example_robot_data_share
 
     share = example_robot_data_share()
     urdf = None if share is None else share / "example-robot-data/robots/human_description/robots/human.urdf"

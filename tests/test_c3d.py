@@ -17,15 +17,15 @@ import pinocchio as pin
 import pytest
 from shared_data import shared_data
 
-from armik_pin.anthropometry import FOREARM_FRACTION, UPPER_ARM_FRACTION, ArmParameters, generate_urdf
-from armik_pin.c3d import MarkerData, fill_gaps, read_c3d
+from armik_pin.model.anthropometry import FOREARM_FRACTION, UPPER_ARM_FRACTION, ArmParameters, generate_urdf
+from armik_pin.mocap.c3d import MarkerData, fill_gaps, read_c3d
 from armik_pin.exceptions import InputError, MissingSamplesWarning, RecordingError, SetupError
-from armik_pin.functional import fit_sphere
-from armik_pin.markers import load_marker_map
-from armik_pin.mocap import import_c3d
-from armik_pin.model import ArmModel
-from armik_pin.motions import task_trajectory
-from armik_pin.simulate import measure
+from armik_pin.mocap.functional import fit_sphere
+from armik_pin.mocap.markers import load_marker_map
+from armik_pin.mocap.importer import import_c3d
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.motions import task_trajectory
+from armik_pin.sim.simulate import measure
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED_MAP = REPO / "armik_pin" / "data" / "pyomeca_right_arm.toml"
@@ -267,7 +267,7 @@ def test_thorax_up_follows_a_leaning_trunk(sim_arm, traj, tmp_path):
 
 
 def test_thorax_frame_axes():
-    from armik_pin.markers import thorax_frames
+    from armik_pin.mocap.markers import thorax_frames
 
     ij, c7, px, t8 = (np.array([THORAX[k]]) for k in ("IJ", "C7", "PX", "T8"))
     # ISB: Y_t from mid(PX, T8) to mid(IJ, C7), Z_t right, X_t = Y_t x Z_t;
@@ -341,7 +341,7 @@ def test_accelerometer_synthesis_matches_exact_sensor_model(sim_arm, traj, tmp_p
 
 
 def test_noise_model_is_applied_and_seeded(sim_arm, traj, tmp_path):
-    from armik_pin.noise import ADXL202
+    from armik_pin.model.noise import ADXL202
 
     labels, xyz = synthetic_markers(sim_arm, traj.q, traj.t)
     md = _marker_data(labels, xyz, traj.t)
@@ -406,7 +406,7 @@ def test_score_shoulder_centre(sim_arm, traj, tmp_path):
 
 
 def test_cluster_frames_recover_a_rigid_motion():
-    from armik_pin.markers import cluster_frames
+    from armik_pin.mocap.markers import cluster_frames
 
     rng = np.random.default_rng(8)
     local = rng.normal(scale=0.05, size=(4, 3))
@@ -570,7 +570,7 @@ def test_cli_import_and_errors(sim_arm, traj, tmp_path, capsys):
 def real_import():
     if not REAL_C3D.is_file():
         pytest.skip(f"the shared pyomeca recording {REAL_C3D} is absent (set ARMIK_SHARED_DATA to its folder)")
-    from armik_pin.noise import ADXL202
+    from armik_pin.model.noise import ADXL202
 
     return import_c3d(REAL_C3D, SHIPPED_MAP, noise=ADXL202, seed=0)
 
@@ -657,7 +657,7 @@ def test_real_trial_moving_shoulder_and_filled_gaps():
 
 def test_shipped_marker_map_by_name_and_unknown_name():
     from armik_pin.exceptions import SetupError
-    from armik_pin.markers import SHIPPED_MARKER_MAPS, load_marker_map, shipped_marker_map
+    from armik_pin.mocap.markers import SHIPPED_MARKER_MAPS, load_marker_map, shipped_marker_map
 
     assert repr(load_marker_map("pyomeca_right_arm")) == repr(load_marker_map(SHIPPED_MAP))
     assert shipped_marker_map("pyomeca_right_arm") == SHIPPED_MAP.resolve()
@@ -687,7 +687,7 @@ _SOLVED = 1e-17
 
 def _ik_angles(arm, elbow, wrist, hand_rotation, use=None, rng_seed=0):
     """Joint angles solved by numerical inverse kinematics on the subject model, sharing no code
-    with the estimators (and so with :func:`armik_pin.solvers.analytic.angles_from_elbow`):
+    with the estimators (and so with :func:`armik_pin.solvers.closed_form.analytic.angles_from_elbow`):
     Pinocchio forward kinematics and SciPy's Levenberg–Marquardt on the defining equations of the
     reference — the model's wrist centre at the measured one [m], its hand rotation the measured
     one (log map [rad]), and its elbow in the measured elbow's swivel direction about the

@@ -24,8 +24,8 @@ from armik_pin.calibrate import (
 )
 from armik_pin.cli import main
 from armik_pin.io import write_recording
-from armik_pin.motions import REST_POSE, sample_times
-from armik_pin.simulate import device_recording, measure, reachable_random_motion, simulate_motion
+from armik_pin.sim.motions import REST_POSE, sample_times
+from armik_pin.sim.simulate import device_recording, measure, reachable_random_motion, simulate_motion
 
 REPO = Path(__file__).resolve().parents[1]
 EXO_SETUP = REPO / "urdf" / "upper_limb_exoskeleton.toml"
@@ -292,8 +292,8 @@ PANDA = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 
 def test_panda_calibration_converges():
     from armik_pin import ArmModel
-    from armik_pin.device import DeviceModel, se3_from_xyz_rpy
-    from armik_pin.packages import package_dirs, resolve_package_uri
+    from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy
+    from armik_pin.model.packages import package_dirs, resolve_package_uri
 
     urdf = resolve_package_uri(PANDA, package_dirs())
     if urdf is None:
@@ -341,7 +341,7 @@ def test_sensor_errors_are_written_and_removed_by_the_reader(tmp_path, exo):
     """Bias and scale go to the written set-up; its reader removes them from
     the readings, (y - b) / (1 + s), as the calibration's model has them."""
     from armik_pin import ADXL202
-    from armik_pin.noise import remove_bias_scale
+    from armik_pin.model.noise import remove_bias_scale
 
     setup, arm, dev = exo
     rec = simulate_session(arm, "random_reaches", duration=4.0, seed=6, accel_noise=ADXL202, pose_noise=ROBOT_ENCODERS)

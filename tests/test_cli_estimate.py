@@ -1,6 +1,6 @@
 """``armik-pin estimate --method analytic`` end to end: CSV in, CSV out.
 
-The recordings are simulated through Pinocchio (armik_pin.simulate), so the
+The recordings are simulated through Pinocchio (armik_pin.sim.simulate), so the
 expected angles are the simulated ones; CSV cells are written with repr()
 (full precision), so the round trip keeps 1e-8 rad.
 """
@@ -14,8 +14,8 @@ from urdf_variants import unaligned, y_up
 from armik_pin.cli import main
 from armik_pin.io import read_estimate
 from armik_pin.io import write_recording
-from armik_pin.model import ArmModel, angle_wrap
-from armik_pin.simulate import recording_from_trajectory
+from armik_pin.model.arm import ArmModel, angle_wrap
+from armik_pin.sim.simulate import recording_from_trajectory
 
 
 def _motion(arm: ArmModel, n: int = 300):

@@ -30,11 +30,11 @@ from armik_pin import (
     simulate_session,
     write_recording,
 )
-from armik_pin.anthropometry import JOINT_NAMES
+from armik_pin.model.anthropometry import JOINT_NAMES
 from armik_pin.cli import main
-from armik_pin.device import DeviceModel, se3_from_xyz_rpy
-from armik_pin.packages import example_robot_data_share, package_dirs, resolve_package_uri
-from armik_pin.simulate import device_recording
+from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy
+from armik_pin.model.packages import example_robot_data_share, package_dirs, resolve_package_uri
+from armik_pin.sim.simulate import device_recording
 
 REPO = Path(__file__).resolve().parents[1]
 EXO_SETUP = REPO / "urdf" / "upper_limb_exoskeleton.toml"
@@ -344,7 +344,7 @@ PANDA_BASE = ([0.8, -0.25, -0.2], [0.0, 0.0, math.pi])
 
 def test_panda_whole_path(tmp_path, arm):
     _panda_urdf()
-    from armik_pin.motions import REST_POSE
+    from armik_pin.sim.motions import REST_POSE
 
     base = se3_from_xyz_rpy(*PANDA_BASE)
     dev = DeviceModel.from_urdf(_panda_urdf(), PANDA_JOINTS, "panda_hand", base, None, {"panda_finger_joint1": 0.02})
@@ -480,7 +480,7 @@ def test_view_html_draws_the_device_under_5_mb(tmp_path, which, arm, exo, exo_se
     if which == "exo":
         setup_path, dev, rec = EXO_SETUP, exo, exo_session[1].slice(0, 300)
     else:
-        from armik_pin.motions import REST_POSE
+        from armik_pin.sim.motions import REST_POSE
 
         base = se3_from_xyz_rpy(*PANDA_BASE)
         dev = DeviceModel.from_urdf(_panda_urdf(), PANDA_JOINTS, "panda_hand", base, None, {"panda_finger_joint1": 0.02})

@@ -8,7 +8,7 @@ or bottom of the swivel circle, the arm nearly straight) a per-sample weight
 taken at the sample biases the average. Both made ``kalman`` worse than the
 closed form it filters on some sessions of ``benchmarks/bench_robustness.py``
 (up to 6 %). The process noise now adapts to the innovations' whiteness
-(:meth:`armik_pin.solvers.kalman.JointKalmanFilter._adapt`) and the
+(:meth:`armik_pin.solvers.filters.kalman.JointKalmanFilter._adapt`) and the
 closed-form variance is taken at the prediction.
 
 The expected values are the closed form's own errors on the same data (an
@@ -24,11 +24,11 @@ import numpy as np
 import pytest
 
 from armik_pin.estimate import estimate
-from armik_pin.model import ArmModel, angle_wrap
-from armik_pin.motions import sample_times, task_motion
-from armik_pin.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, ROBOT_ENCODERS
-from armik_pin.simulate import off_axis_placements, simulate_motion
-from armik_pin.solvers.kalman import JointKalmanFilter, motion_psd
+from armik_pin.model.arm import ArmModel, angle_wrap
+from armik_pin.sim.motions import sample_times, task_motion
+from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, ROBOT_ENCODERS
+from armik_pin.sim.simulate import off_axis_placements, simulate_motion
+from armik_pin.solvers.filters.kalman import JointKalmanFilter, motion_psd
 
 DURATION = 6.0
 
@@ -136,8 +136,8 @@ def test_rts_over_the_adaptive_filter_is_the_exact_smoother_of_its_model():
     """With the process noise adapted per step, RTS over the forward pass = the MAP of the
     linear-Gaussian model with those per-step process covariances (recovered from the
     recorded covariances, ``Q_k = P_k|k-1 - F P_k-1|k-1 Fᵀ``), solved by normal equations."""
-    from armik_pin.solvers.kalman import FilterRun, FilterSettings, SensorNoise, white_jerk_matrices
-    from armik_pin.solvers.smoother import smooth
+    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings, SensorNoise, white_jerk_matrices
+    from armik_pin.solvers.filters.smoother import smooth
 
     rng = np.random.default_rng(4)
     n, dt, r = 60, 0.01, 1e-4

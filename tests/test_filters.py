@@ -4,7 +4,7 @@ One short seeded session (task ``reach_forward``, 100 Hz, ADXL202, robot
 encoders, sensors 1 cm off the upper-arm axis) is simulated once per module
 and shared. Expected values come from the simulator's true angles (the
 reference), from Pinocchio (the exact sensor model of
-:func:`armik_pin.simulate.measure`), from finite differences, or from Monte
+:func:`armik_pin.sim.simulate.measure`), from finite differences, or from Monte
 Carlo runs of the closed form; none is pasted from a run of the filters.
 """
 
@@ -20,14 +20,14 @@ import pytest
 from armik_pin.estimate import estimate
 from armik_pin.exceptions import NoiseModelWarning
 from armik_pin.metrics import error_report
-from armik_pin.model import AccelerometerPlacement, ArmModel
-from armik_pin.noise import ADXL202, ADXL202_WHITE, OPTICAL_TRACKER, ROBOT_ENCODERS, PoseNoise
-from armik_pin.recording import Recording
-from armik_pin.simulate import measure, off_axis_placements, simulate_session
-from armik_pin.solvers import ekf as ekf_mod
-from armik_pin.solvers import kalman as kalman_mod
-from armik_pin.solvers.ekf import EKFEstimator, measurement_residual, predict_measurements
-from armik_pin.solvers.kalman import KalmanEstimator, SensorNoise, closed_form_covariance, height_std
+from armik_pin.model.arm import AccelerometerPlacement, ArmModel
+from armik_pin.model.noise import ADXL202, ADXL202_WHITE, OPTICAL_TRACKER, ROBOT_ENCODERS, PoseNoise
+from armik_pin.io.recording import Recording
+from armik_pin.sim.simulate import measure, off_axis_placements, simulate_session
+from armik_pin.solvers.filters import ekf as ekf_mod
+from armik_pin.solvers.filters import kalman as kalman_mod
+from armik_pin.solvers.filters.ekf import EKFEstimator, measurement_residual, predict_measurements
+from armik_pin.solvers.filters.kalman import KalmanEstimator, SensorNoise, closed_form_covariance, height_std
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +129,7 @@ def test_ekf_on_a_general_urdf(tmp_path):
 def test_closed_form_covariance_matches_monte_carlo(arm):
     """The propagated variance of the closed-form angles equals the spread of the
     closed form over many noisy copies of one static sample."""
-    from armik_pin.solvers.analytic import estimate as analytic_estimate
+    from armik_pin.solvers.closed_form.analytic import estimate as analytic_estimate
 
     pose_noise = PoseNoise(position_std=0.2e-3, orientation_std=math.radians(0.3))  # optical tracker
     noise = SensorNoise(ADXL202_WHITE.white_std, pose_noise.position_std, pose_noise.orientation_std)
@@ -139,8 +139,8 @@ def test_closed_form_covariance_matches_monte_carlo(arm):
     rng = np.random.default_rng(2)
     exact = measure(arm, np.tile(q, (n, 1)))
     pos = exact.hand_position + pose_noise.position_std * rng.standard_normal((n, 3))
-    from armik_pin.noise import exp_so3
-    from armik_pin.recording import quaternion_from_rotation
+    from armik_pin.model.noise import exp_so3
+    from armik_pin.io.recording import quaternion_from_rotation
 
     rot = exact.hand_rotation @ exp_so3(pose_noise.orientation_std * rng.standard_normal((n, 3)))
     sa = ADXL202_WHITE.white_std
@@ -188,7 +188,7 @@ def test_every_filter_reports_a_std(arm, session, results):
 def _white_jerk_path(arm, q0, psd, n, dt, rng):
     """A sample path of the filters' own motion model: per joint a white-jerk integrator chain of
     density ``psd`` [rad²/s⁵], discretised exactly (white_jerk_matrices), from rest at ``q0``."""
-    from armik_pin.solvers.kalman import white_jerk_matrices
+    from armik_pin.solvers.filters.kalman import white_jerk_matrices
 
     f, q1 = white_jerk_matrices(dt, 3)
     chol = np.linalg.cholesky(psd * q1)
@@ -212,7 +212,7 @@ def test_ekf_std_is_consistent_with_its_errors(arm):
     a std off by a factor 1.5 either way falls outside it for M = 60)."""
     from scipy.stats import chi2
 
-    from armik_pin.noise import exp_so3
+    from armik_pin.model.noise import exp_so3
 
     sp, sr, sa = OPTICAL_TRACKER.position_std, OPTICAL_TRACKER.orientation_std, ADXL202_WHITE.white_std
     noise = SensorNoise(sa, sp, sr)
@@ -240,8 +240,8 @@ def test_ekf_std_is_consistent_with_its_errors(arm):
 def test_rts_smoother_equals_the_batch_least_squares_solution():
     """RTS over the joint filter = the exact MAP of the linear-Gaussian model over the whole
     sequence (normal equations of every prior, process and measurement term)."""
-    from armik_pin.solvers.kalman import FilterRun, FilterSettings, JointKalmanFilter, white_jerk_matrices
-    from armik_pin.solvers.smoother import smooth
+    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings, JointKalmanFilter, white_jerk_matrices
+    from armik_pin.solvers.filters.smoother import smooth
 
     rng = np.random.default_rng(4)
     n, dt, r, psd = 40, 0.01, 1e-4, 720.0
@@ -375,7 +375,7 @@ def test_missing_samples_are_prediction_steps(arm, session, results, method):
 
 
 def test_kalman_missing_sample_is_a_prediction_step(arm):
-    from armik_pin.solvers.kalman import white_jerk_matrices
+    from armik_pin.solvers.filters.kalman import white_jerk_matrices
 
     kf = KalmanEstimator(arm, rate=100.0)
     q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
@@ -392,7 +392,7 @@ def test_kalman_missing_sample_is_a_prediction_step(arm):
 def test_kalman_degenerate_samples_are_weighted_updates(arm, status):
     """A degenerate sample is an update weighted by the closed form's propagated variance at it
     (a straight arm: the rank-deficient hand Jacobian's null directions get MAX_VARIANCE)."""
-    from armik_pin.solvers.kalman import MAX_VARIANCE, white_jerk_matrices
+    from armik_pin.solvers.filters.kalman import MAX_VARIANCE, white_jerk_matrices
 
     kf = KalmanEstimator(arm, rate=100.0)
     q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
@@ -439,8 +439,8 @@ def test_ekf_respects_joint_limits(arm, start):
     and its error stays within its own reported std at every sample, the start included."""
     from scipy.stats import norm
 
-    from armik_pin.motions import via_point_motion
-    from armik_pin.simulate import simulate_motion
+    from armik_pin.sim.motions import via_point_motion
+    from armik_pin.sim.simulate import simulate_motion
 
     a = np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 0.0, 0.0])
     b = np.radians([70.0, 20.0, -10.0, 0.0, -10.0, 10.0, 0.0])
@@ -565,7 +565,7 @@ def test_kalman_stays_in_the_limits_through_a_straight_arm_hold(arm):
     q[:, 3] = np.radians(60.0) * (1.0 - (10 * s**3 - 15 * s**4 + 6 * s**5))
     v = np.gradient(q, dt, axis=0)
     a = np.gradient(v, dt, axis=0)
-    from armik_pin.simulate import recording_from_trajectory
+    from armik_pin.sim.simulate import recording_from_trajectory
 
     rec = recording_from_trajectory(arm, t, q, v, a)
     pos = rec.hand_position.copy()
@@ -590,7 +590,7 @@ def test_kalman_holds_the_swivel_of_a_straight_arm(arm):
     the swivel (here shoulder rotation against pronation) cannot be seen, so it is held — the
     estimate does not carry the rate it had just before (shoulder rotation +40° and pronation
     -30° in 0.3 s while the elbow extends) through the straight stretch."""
-    from armik_pin.simulate import recording_from_trajectory
+    from armik_pin.sim.simulate import recording_from_trajectory
 
     n, dt = 150, 0.01
     t = np.arange(n) * dt
@@ -693,7 +693,7 @@ def vicon():
         pytest.skip(f"the shared pyomeca recording {c3d} is absent (set ARMIK_SHARED_DATA to its folder)")
     import warnings
 
-    from armik_pin.mocap import import_c3d
+    from armik_pin.mocap.importer import import_c3d
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -759,7 +759,7 @@ def test_ekf_with_noiseless_presets_stays_finite(arm):
     finite. The gate and the adaptive noise then react to the filter's own linearisation
     error, and the warning says how to turn them off; with both off, the estimate stays on
     the truth."""
-    from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
+    from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE
 
     rec = simulate_session(arm, "reach_forward", duration=1.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=2)
     ref = rec.reference_array(arm.joint_names)
@@ -776,7 +776,7 @@ def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
     """At a straight arm the hand Jacobian has rank 5; the reach clamp observes the elbow to
     second order (q4² = |δd| / H4), so the only unobservable direction is the swivel: a
     self-motion that keeps the hand pose and the elbow angle."""
-    from armik_pin.solvers.kalman import _EXTREMUM, _CovarianceModel
+    from armik_pin.solvers.filters.kalman import _EXTREMUM, _CovarianceModel
 
     noise = SensorNoise.from_models()
     q = np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0])
@@ -801,7 +801,7 @@ def test_ekf_adapts_to_a_noisier_hand_pose_and_says_so(arm):
     EKF's prior innovations are within H P Hᵀ + R) and nothing is reported."""
     import warnings
 
-    from armik_pin.noise import OPTICAL_TRACKER
+    from armik_pin.model.noise import OPTICAL_TRACKER
 
     rec = simulate_session(arm, "reach_forward", duration=10.0, accel_noise=ADXL202, pose_noise=OPTICAL_TRACKER, seed=5)
     with pytest.warns(NoiseModelWarning, match="hand pose.*--pose-noise optical") as record:
@@ -827,7 +827,7 @@ def test_kalman_update_uses_the_step_variance_model(arm):
     circle ``update`` rebuilds from them by forward kinematics is the measured one (to
     rounding) and both weigh every sample with the same variance."""
     from armik_pin.exceptions import InputError
-    from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
+    from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE
 
     rec = simulate_session(arm, "hand_to_mouth", duration=3.0, accel_noise=NOISELESS_ACC, pose_noise=NOISELESS_POSE, seed=4)
     a, b = KalmanEstimator(arm, rate=rec.rate), KalmanEstimator(arm, rate=rec.rate)
@@ -847,7 +847,7 @@ def test_filters_compile_before_the_first_sample(arm, monkeypatch):
     """A control loop must not stall at its first sample: the estimators compile the hinted
     closed form (about 0.4 s) when constructed, once per arm and process; their steps,
     including the first, compile nothing."""
-    from armik_pin.solvers import hinted
+    from armik_pin.solvers.closed_form import hinted
     from armik_pin.solvers.jit import have_compiler
 
     if not have_compiler():

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from armik_pin import ArmikError, ArmModel, simulate_session
-from armik_pin.c3d import read_c3d
+from armik_pin.mocap.c3d import read_c3d
 from armik_pin.exceptions import MissingSamplesWarning
 from armik_pin.io import read_csv, read_npz, write_csv, write_npz
-from armik_pin.markers import load_marker_map, shipped_marker_map
-from armik_pin.setup import load_setup
+from armik_pin.mocap.markers import load_marker_map, shipped_marker_map
+from armik_pin.model.setup import load_setup
 
 REPO = Path(__file__).resolve().parents[1]
 

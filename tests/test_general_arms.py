@@ -21,16 +21,16 @@ import numpy as np
 import pytest
 from srs_arms import design_matrix, random_srs_arm
 
-from armik_pin.estimate import STATUSES
+from armik_pin.result import STATUSES
 from armik_pin.estimate import estimate as estimate_any
 from armik_pin.exceptions import NotSRSError
-from armik_pin.model import ArmModel, angle_wrap
-from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE, OPTICAL_TRACKER
-from armik_pin.simulate import measure, recording_from_trajectory
-from armik_pin.solvers.analytic import AnalyticEstimator
-from armik_pin.solvers.analytic import estimate as analytic_estimate
-from armik_pin.solvers.ekf import EKFEstimator
-from armik_pin.solvers.kalman import KalmanEstimator
+from armik_pin.model.arm import ArmModel, angle_wrap
+from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE, OPTICAL_TRACKER
+from armik_pin.sim.simulate import measure, recording_from_trajectory
+from armik_pin.solvers.closed_form.analytic import AnalyticEstimator
+from armik_pin.solvers.closed_form.analytic import estimate as analytic_estimate
+from armik_pin.solvers.filters.ekf import EKFEstimator
+from armik_pin.solvers.filters.kalman import KalmanEstimator
 
 #: (seed, side, up, singular) of the arms: every option at least twice.
 DESIGNS = design_matrix(8)
@@ -185,7 +185,7 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
     and a candidate imposed by continuity (here: :meth:`AnalyticEstimator.mirror_last`) whose
     rotation is out of reach is flagged ``reach_clamped`` (flag bit 64), its hand rotation off.
     The streaming step with the same hint (compiled and Python kernels) agrees with the batch."""
-    from armik_pin.solvers.analytic import FLAG_ROTATION, FLAG_UNOBSERVABLE
+    from armik_pin.solvers.closed_form.analytic import FLAG_ROTATION, FLAG_UNOBSERVABLE
 
     flagged_mirrors = 0
     for key, (design, arm) in general_arms.items():
@@ -236,7 +236,7 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
 def _crossings(arm, q) -> int:
     """Number of times the middle angle of a three-axis group crosses its ``gamma``, where the
     group's two solutions (q1, gamma + delta, q3) and (q1', gamma - delta, q3') meet."""
-    from armik_pin.solvers.swivel import geometry
+    from armik_pin.solvers.closed_form.swivel import geometry
 
     G = geometry(arm)
     total = 0
@@ -389,8 +389,8 @@ def test_filters_batch_equals_streaming_and_keep_the_branch(general_arms, key):
     the EKF on a noisy one (optical-tracker hand pose, white accelerometer noise), wherever the two
     candidates are more than 3 cm apart; the Kalman filter and the EKF give the same angles and
     statuses streaming as in batch."""
-    from armik_pin.noise import ADXL202_WHITE
-    from armik_pin.simulate import add_noise
+    from armik_pin.model.noise import ADXL202_WHITE
+    from armik_pin.sim.simulate import add_noise
 
     design, arm = general_arms[key]
     t = np.arange(0.0, 3.0, 0.01)

@@ -22,9 +22,9 @@ from armik_pin import (
     load_setup,
     simulate_session,
 )
-from armik_pin.c3d import check_c3d_structure, read_c3d, run_guarded
+from armik_pin.mocap.c3d import check_c3d_structure, read_c3d, run_guarded
 from armik_pin.io import read_csv, read_estimate, read_npz, write_csv
-from armik_pin.markers import load_marker_map, shipped_marker_map
+from armik_pin.mocap.markers import load_marker_map, shipped_marker_map
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -301,8 +301,8 @@ def test_recording_checks_quaternions_once_for_every_method(arm, rec):
 
 # -------------------------------------------------------------- API arguments
 def test_preset_names_are_accepted_wherever_a_preset_is(arm, rec):
-    from armik_pin.noise import ADXL202, OPTICAL_TRACKER, as_accelerometer_noise, as_pose_noise
-    from armik_pin.solvers.kalman import KalmanEstimator, SensorNoise
+    from armik_pin.model.noise import ADXL202, OPTICAL_TRACKER, as_accelerometer_noise, as_pose_noise
+    from armik_pin.solvers.filters.kalman import KalmanEstimator, SensorNoise
 
     assert as_accelerometer_noise("adxl202") is ADXL202 and as_pose_noise("optical") is OPTICAL_TRACKER
     assert SensorNoise.from_models("adxl202", "optical") == SensorNoise.from_models(ADXL202, OPTICAL_TRACKER)
@@ -320,8 +320,8 @@ def test_preset_names_are_accepted_wherever_a_preset_is(arm, rec):
 
 
 def test_rate_that_is_not_a_number_is_refused(arm):
-    from armik_pin.solvers.ekf import EKFEstimator
-    from armik_pin.solvers.kalman import KalmanEstimator
+    from armik_pin.solvers.filters.ekf import EKFEstimator
+    from armik_pin.solvers.filters.kalman import KalmanEstimator
 
     for cls in (KalmanEstimator, EKFEstimator):
         with pytest.raises(InputError, match=r"rate must be a positive sampling rate \[Hz\].*'fast'"):

@@ -24,13 +24,13 @@ import numpy as np
 import pytest
 
 from armik_pin.estimate import estimate
-from armik_pin.model import ArmModel, angle_wrap
-from armik_pin.noise import ADXL202, ROBOT_ENCODERS
-from armik_pin.recording import Recording
-from armik_pin.simulate import recording_from_trajectory, simulate_session
-from armik_pin.solvers import robust as robust_mod
-from armik_pin.solvers.ekf import EKFEstimator
-from armik_pin.solvers.kalman import JointKalmanFilter, KalmanEstimator
+from armik_pin.model.arm import ArmModel, angle_wrap
+from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
+from armik_pin.io.recording import Recording
+from armik_pin.sim.simulate import recording_from_trajectory, simulate_session
+from armik_pin.solvers.robust import offline as robust_mod
+from armik_pin.solvers.filters.ekf import EKFEstimator
+from armik_pin.solvers.filters.kalman import JointKalmanFilter, KalmanEstimator
 
 #: Distance [rad] of the data from every joint limit (the tasks' own margin, 5°).
 MARGIN = math.radians(5.0)
@@ -262,7 +262,7 @@ def test_closed_form_limit_choices_change_nothing_inside_the_limits(arm, tmp_pat
     limits that rule must agree with continuity. On a smooth trajectory inside the limits the
     estimate with the limits equals the one of the same arm whose ranges exceed a turn (every
     choice by continuity, no limit), and both are the truth."""
-    from armik_pin.solvers.analytic import estimate as analytic_estimate
+    from armik_pin.solvers.closed_form.analytic import estimate as analytic_estimate
 
     wide = _wide_limits(arm, tmp_path)
     assert np.all(wide.upper - wide.lower > 2.0 * math.pi)

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from shared_data import shared_data
 
-from armik_pin.anthropometry import ArmParameters, generate_urdf
-from armik_pin.c3d import MarkerData
+from armik_pin.model.anthropometry import ArmParameters, generate_urdf
+from armik_pin.mocap.c3d import MarkerData
 from armik_pin.exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError, SetupError
-from armik_pin.joint_ranges import (
+from armik_pin.mocap.joint_ranges import (
     DECOMPOSITION_MARGIN_DEG,
     MAX_RANGE_DEG,
     alternative_decomposition,
@@ -32,11 +32,11 @@ from armik_pin.joint_ranges import (
     orthogonal_groups,
     widen_limits,
 )
-from armik_pin.markers import load_marker_map
-from armik_pin.mocap import import_c3d
-from armik_pin.model import ArmModel
-from armik_pin.motions import task_trajectory
-from armik_pin.trc import read_trc
+from armik_pin.mocap.markers import load_marker_map
+from armik_pin.mocap.importer import import_c3d
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.motions import task_trajectory
+from armik_pin.mocap.trc import read_trc
 
 SIM = ArmParameters(upper_arm=0.30, forearm=0.25, hand=0.18, shoulder_width=0.36)
 RATE = 100.0
@@ -646,7 +646,7 @@ def test_bioptim_trials_import_and_functional_fit_is_refused(name):
 
 
 def test_shipped_layout_maps_load():
-    from armik_pin.markers import SHIPPED_MARKER_MAPS
+    from armik_pin.mocap.markers import SHIPPED_MARKER_MAPS
 
     for name in SHIPPED_MARKER_MAPS:
         mm = load_marker_map(name)
@@ -658,8 +658,8 @@ def test_shipped_layout_maps_load():
 
 
 def test_bad_inputs_raise_our_errors(tmp_path):
-    from armik_pin.joint_centres import chord_point, fit_hinge
-    from armik_pin.trc import parse_frames, select_frames
+    from armik_pin.mocap.joint_centres import chord_point, fit_hinge
+    from armik_pin.mocap.trc import parse_frames, select_frames
 
     with pytest.raises(InputError, match="at least 10"):
         fit_hinge(np.zeros((5, 3)))
@@ -720,7 +720,7 @@ def test_real_lateral_only_elbow_against_both_epicondyles(trial, map_name, upa):
     skin marker for the technical frame) lands near the epicondyle midpoint."""
     from dataclasses import replace
 
-    from armik_pin.c3d import read_c3d
+    from armik_pin.mocap.c3d import read_c3d
 
     path = shared_data() / f"{trial}.c3d"
     if not path.is_file():

@@ -19,9 +19,9 @@ from scipy.optimize import least_squares
 from armik_pin.cli import main
 from armik_pin.exceptions import InputError
 from armik_pin.metrics import SEGMENTS, ErrorStats, error_report, rotation_angle
-from armik_pin.model import ArmModel
-from armik_pin.noise import exp_so3
-from armik_pin.recording import quaternion_from_rotation
+from armik_pin.model.arm import ArmModel
+from armik_pin.model.noise import exp_so3
+from armik_pin.io.recording import quaternion_from_rotation
 
 from urdf_variants import unaligned, whole_body
 

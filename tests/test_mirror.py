@@ -1,4 +1,4 @@
-"""The filters' elbow-branch test (armik_pin.solvers.mirror) and what it fixes in kalman/smoother."""
+"""The filters' elbow-branch test (armik_pin.solvers.filters.mirror) and what it fixes in kalman/smoother."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from urdf_variants import combined, unaligned
 
 from armik_pin.estimate import estimate
 from armik_pin.metrics import error_report
-from armik_pin.model import ArmModel
-from armik_pin.simulate import simulate_session
-from armik_pin.solvers.analytic import AnalyticEstimator
-from armik_pin.solvers.kalman import KalmanEstimator
-from armik_pin.solvers.mirror import BRANCH_PERSISTENCE, MirrorTest
+from armik_pin.model.arm import ArmModel
+from armik_pin.sim.simulate import simulate_session
+from armik_pin.solvers.closed_form.analytic import AnalyticEstimator
+from armik_pin.solvers.filters.kalman import KalmanEstimator
+from armik_pin.solvers.filters.mirror import BRANCH_PERSISTENCE, MirrorTest
 
 
 def _static_readings(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,8 +127,8 @@ def test_kalman_leaves_the_mirror_elbow_at_rest():
 
 def test_smoother_does_not_smooth_across_a_branch_switch():
     """A switch restarts the forward filter; the backward pass starts a new segment there."""
-    from armik_pin.solvers.kalman import run_filter
-    from armik_pin.solvers.smoother import smooth
+    from armik_pin.solvers.filters.kalman import run_filter
+    from armik_pin.solvers.filters.smoother import smooth
 
     arm = ArmModel.default()
     rec = simulate_session(arm, "reach_forward", seed=0, duration=4.0)

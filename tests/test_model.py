@@ -22,7 +22,7 @@ from urdf_variants import (
 )
 
 from armik_pin import ArmModel, ArmParameters, FrameNotFound, JointNotFound, ModelError, NotSRSError, generate_urdf
-from armik_pin.anthropometry import FOREARM_FRACTION, JOINT_NAMES, UPPER_ARM_FRACTION
+from armik_pin.model.anthropometry import FOREARM_FRACTION, JOINT_NAMES, UPPER_ARM_FRACTION
 from armik_pin.cli import main
 
 REPO = Path(__file__).resolve().parents[1]

@@ -10,10 +10,10 @@ import pytest
 from scipy.stats import chi2
 
 from armik_pin.estimate import estimate
-from armik_pin.model import ArmModel
-from armik_pin.noise import ADXL202, ADXL202_WHITE, OPTICAL_TRACKER, ROBOT_ENCODERS, PoseNoise
-from armik_pin.simulate import simulate_session
-from armik_pin.solvers import noise_level as nl
+from armik_pin.model.arm import ArmModel
+from armik_pin.model.noise import ADXL202, ADXL202_WHITE, OPTICAL_TRACKER, ROBOT_ENCODERS, PoseNoise
+from armik_pin.sim.simulate import simulate_session
+from armik_pin.solvers.filters import noise_level as nl
 
 
 @pytest.fixture(scope="module")

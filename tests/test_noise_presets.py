@@ -9,8 +9,8 @@ import pinocchio as pin
 
 from armik_pin.cli import main
 from armik_pin.io import read_recording
-from armik_pin.model import ArmModel
-from armik_pin.noise import NOISY_TRACKER, POSE_NOISE
+from armik_pin.model.arm import ArmModel
+from armik_pin.model.noise import NOISY_TRACKER, POSE_NOISE
 
 
 def test_noisy_tracker_preset_noise_levels(tmp_path):

@@ -12,13 +12,13 @@ import pytest
 
 from armik_pin.estimate import estimate
 from armik_pin.exceptions import InputError
-from armik_pin.model import ArmModel
-from armik_pin.recording import Recording
-from armik_pin.simulate import simulate_session
-from armik_pin.solvers.analytic import MAX_SPECIFIC_FORCE, decompositions
-from armik_pin.solvers.ekf import EKFEstimator
-from armik_pin.solvers.kalman import KalmanEstimator, restart_gap
-from armik_pin.solvers.swivel import geometry
+from armik_pin.model.arm import ArmModel
+from armik_pin.io.recording import Recording
+from armik_pin.sim.simulate import simulate_session
+from armik_pin.solvers.closed_form.analytic import MAX_SPECIFIC_FORCE, decompositions
+from armik_pin.solvers.filters.ekf import EKFEstimator
+from armik_pin.solvers.filters.kalman import KalmanEstimator, restart_gap
+from armik_pin.solvers.closed_form.swivel import geometry
 
 METHODS = ["analytic", "kalman", "smoother", "ekf", "refined", "refined_window"]
 
@@ -172,9 +172,9 @@ def test_ekf_reinitialises_only_where_the_arm_moves_slowly(arm):
     acceleration field the sensors see is within the restart's prior (σ_a0 + σ_v0²), and it is
     then better than without re-acquisition."""
     from armik_pin.metrics import error_report
-    from armik_pin.simulate import off_axis_placements
-    from armik_pin.solvers.kalman import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD
-    from armik_pin.solvers.mirror import MirrorTest
+    from armik_pin.sim.simulate import off_axis_placements
+    from armik_pin.solvers.filters.kalman import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD
+    from armik_pin.solvers.filters.mirror import MirrorTest
 
     off = ArmModel.default(accelerometers=off_axis_placements(arm, 0.01))
     rec = simulate_session(off, "overhead_throw", seed=0, duration=6.0)

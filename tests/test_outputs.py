@@ -244,7 +244,7 @@ def test_mot_isb_with_a_thorax_frame_of_another_urdf(arm, tmp_path):
     ISB columns equal the shipped arm's at the same angles."""
     from urdf_variants import combined
 
-    from armik_pin.simulate import recording_from_trajectory
+    from armik_pin.sim.simulate import recording_from_trajectory
 
     variant = combined(tmp_path)
     other = ArmModel.from_urdf(variant.path, **variant.kwargs)

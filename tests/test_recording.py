@@ -26,7 +26,7 @@ from armik_pin import (
     validate_recording,
     write_recording,
 )
-from armik_pin.anthropometry import JOINT_NAMES
+from armik_pin.model.anthropometry import JOINT_NAMES
 from armik_pin.cli import main
 from armik_pin.io import QUATERNION_TOLERANCE, REQUIRED_COLUMNS, write_estimate
 

@@ -1,7 +1,7 @@
-"""Methods ``refined`` and ``refined_window`` (armik_pin.solvers.refine, refine_window).
+"""Methods ``refined`` and ``refined_window`` (armik_pin.solvers.refine.pointwise, refine_window).
 
 Expected values are derived, not pasted: measurements come from the
-simulator (Pinocchio), the closed form from ``armik_pin.solvers.analytic``,
+simulator (Pinocchio), the closed form from ``armik_pin.solvers.closed_form.analytic``,
 heights and residuals from the model (SymbolicArm/Pinocchio), and
 optimality is checked against a dense sample of feasible configurations
 built independently (random perturbations projected onto the height
@@ -22,13 +22,15 @@ import numpy as np
 import pytest
 
 import armik_pin as ap
-from armik_pin.anthropometry import ArmParameters, generate_urdf
+from armik_pin.model.anthropometry import ArmParameters, generate_urdf
 from armik_pin.exceptions import InputError, SolverError
 from armik_pin.metrics import error_report
-from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
-from armik_pin.recording import Recording, quaternion_from_rotation
-from armik_pin.simulate import measure, simulate_session
-from armik_pin.solvers import analytic, refine, refine_window
+from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE
+from armik_pin.io.recording import Recording, quaternion_from_rotation
+from armik_pin.sim.simulate import measure, simulate_session
+from armik_pin.solvers.closed_form import analytic
+from armik_pin.solvers.refine import pointwise as refine
+from armik_pin.solvers.refine import window as refine_window
 
 #: Height tolerance required by the issue [m].
 HEIGHT_TOL = 1e-6

@@ -14,9 +14,10 @@ from test_refine import HEIGHT_TOL, narrow, outside_configurations, static_recor
 
 import armik_pin as ap
 from armik_pin.metrics import error_report
-from armik_pin.noise import ADXL202_WHITE
-from armik_pin.simulate import recording_from_trajectory
-from armik_pin.solvers import analytic, refine
+from armik_pin.model.noise import ADXL202_WHITE
+from armik_pin.sim.simulate import recording_from_trajectory
+from armik_pin.solvers.closed_form import analytic
+from armik_pin.solvers.refine import pointwise as refine
 
 
 def test_height_std_matches_the_scatter_of_the_measured_height():

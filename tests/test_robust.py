@@ -17,11 +17,13 @@ from shared_data import shared_data
 
 import armik_pin as ap
 from armik_pin.exceptions import InputError
-from armik_pin.noise import NOISELESS_ACC, NOISELESS_POSE
-from armik_pin.solvers import robust
-from armik_pin.solvers.analytic import angles_from_elbow, angles_from_swivel, wrist_from_hand
-from armik_pin.solvers.swivel import SCALAR, VECTOR, circle_kernel, geometry
-from armik_pin.solvers.swivel_grid import (
+from armik_pin.io.recording import quaternion_from_rotation
+from armik_pin.model.arm import angle_wrap
+from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE
+from armik_pin.solvers.robust import offline as robust
+from armik_pin.solvers.closed_form.analytic import angles_from_elbow, angles_from_swivel, wrist_from_hand
+from armik_pin.solvers.closed_form.swivel import SCALAR, VECTOR, circle_kernel, geometry
+from armik_pin.solvers.robust.grid import (
     grid_basis,
     local_minimum,
     poe_poses,
@@ -56,7 +58,7 @@ def _static_recording(arm, q: np.ndarray, n: int = 120, rate: float = 100.0) -> 
     data = arm.forward(q)
     hand = data.oMf[arm.hand_frame_id]
     f = [data.oMf[s.frame_id].rotation.T @ (-arm.gravity) for s in arm.accelerometers]
-    quat = ap.recording.quaternion_from_rotation(hand.rotation)
+    quat = quaternion_from_rotation(hand.rotation)
     return ap.Recording(
         t=np.arange(n) / rate,
         hand_position=np.tile(hand.translation, (n, 1)),
@@ -261,12 +263,12 @@ def test_default_presets_sessions(arm, task):
     est = ap.estimate(arm, rec)
     rep = ap.error_report(est.q, ref, arm)
     closed = ap.error_report(ap.estimate(arm, rec, method="analytic").q, ref, arm)
-    err = np.degrees(np.abs(ap.model.angle_wrap(est.q - ref)))
+    err = np.degrees(np.abs(angle_wrap(est.q - ref)))
     assert rep.mean_rms_deg <= 1.0
     assert np.nanmax(err) < 20.0
     assert rep.mean_rms_deg <= closed.mean_rms_deg
     # the reported std is of the right size: most errors within 3 std
-    z = np.abs(ap.model.angle_wrap(est.q - ref)) / np.maximum(est.std, 1e-12)
+    z = np.abs(angle_wrap(est.q - ref)) / np.maximum(est.std, 1e-12)
     assert np.mean(z[:, [0, 1, 2, 4]] < 3.0) > 0.8
 
 
@@ -296,7 +298,7 @@ def test_streaming_follows_the_offline_estimate(arm):
     q = np.array([stream.step((p, x), a, b)[0] for p, x, a, b in
                   zip(rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b)])  # fmt: skip
     rep = ap.error_report(q, ref, arm)
-    err = np.degrees(np.abs(ap.model.angle_wrap(q - ref)))
+    err = np.degrees(np.abs(angle_wrap(q - ref)))
     assert rep.mean_rms_deg < 1.5
     assert np.nanmax(err) < 20.0
     assert stream.switches == 0
@@ -356,7 +358,7 @@ REAL_TRIALS = {
 def test_real_trials_meet_the_issue_targets(trial):
     """Real arm motion (accelerometers synthesised from it, ADXL202 noise): ≤ 1.5° mean joint RMS and ≤ 0.5 cm
     elbow RMS with the default presets and with the optical preset (the issue's targets)."""
-    from armik_pin.mocap import import_c3d
+    from armik_pin.mocap.importer import import_c3d
 
     name, marker_map = REAL_TRIALS[trial]
     path = shared_data() / name

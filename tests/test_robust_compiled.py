@@ -18,14 +18,14 @@ from urdf_variants import off_axis_placements, y_up
 
 import armik_pin as ap
 from armik_pin.exceptions import InputError
-from armik_pin.noise import ADXL202, NOISY_TRACKER
-from armik_pin.motions import sample_times, task_motion
-from armik_pin.simulate import off_axis_placements as off_axis, simulate_motion
-from armik_pin.solvers import robust
-from armik_pin.solvers.analytic import angles_from_swivel
+from armik_pin.model.noise import ADXL202, NOISY_TRACKER
+from armik_pin.sim.motions import sample_times, task_motion
+from armik_pin.sim.simulate import off_axis_placements as off_axis, simulate_motion
+from armik_pin.solvers.robust import offline as robust
+from armik_pin.solvers.closed_form.analytic import angles_from_swivel
 from armik_pin.solvers.jit import have_compiler
-from armik_pin.solvers.swivel import SCALAR
-from armik_pin.solvers.swivel_grid import derivative_coefficients, local_minimum, quadratic_form, second_derivative
+from armik_pin.solvers.closed_form.swivel import SCALAR
+from armik_pin.solvers.robust.grid import derivative_coefficients, local_minimum, quadratic_form, second_derivative
 
 needs_compiler = pytest.mark.skipif(not have_compiler(), reason="no C compiler (cc/gcc) on the PATH: nothing is compiled")
 
@@ -82,7 +82,7 @@ def test_compiled_pieces_equal_their_kernels(arms):
     """Each piece on its own, on random inputs (hands in and out of reach, every swivel, references
     0.5 rad off): the outputs of the Python kernels, and the singular flag where the Python closed
     form reports an Euler singularity."""
-    from armik_pin.solvers.robust_compiled import RobustKernels
+    from armik_pin.solvers.robust.compiled import RobustKernels
 
     rng = np.random.default_rng(5)
     singular = 0

@@ -20,7 +20,7 @@ from armik_pin import ArmModel
 from armik_pin.cli import main
 from armik_pin.exceptions import InputError
 from armik_pin.io import read_recording
-from armik_pin.motions import (
+from armik_pin.sim.motions import (
     LIMIT_MARGIN,
     TASKS,
     CircleSegment,
@@ -29,7 +29,7 @@ from armik_pin.motions import (
     task_trajectory,
     via_point_motion,
 )
-from armik_pin.noise import (
+from armik_pin.model.noise import (
     ADXL202,
     ADXL202_WHITE,
     NOISELESS_ACC,
@@ -39,8 +39,8 @@ from armik_pin.noise import (
     AccelerometerNoise,
     PoseNoise,
 )
-from armik_pin.recording import quaternion_from_rotation
-from armik_pin.simulate import (
+from armik_pin.io.recording import quaternion_from_rotation
+from armik_pin.sim.simulate import (
     add_noise,
     apply_accelerometer_noise,
     measure,

@@ -1,4 +1,4 @@
-"""CasADi kinematics (armik_pin.solvers.symbolic) against Pinocchio.
+"""CasADi kinematics (armik_pin.solvers.refine.symbolic) against Pinocchio.
 
 Expected values come from Pinocchio's own forward kinematics and frame
 Jacobians of the same reduced model, and from central finite differences of
@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from armik_pin import ArmModel, ModelError
-from armik_pin.solvers.symbolic import SymbolicArm, joint_rotation, log3, numeric, se3_residual
+from armik_pin.solvers.refine.symbolic import SymbolicArm, joint_rotation, log3, numeric, se3_residual
 
 import urdf_variants
 

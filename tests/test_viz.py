@@ -26,8 +26,8 @@ from armik_pin.estimate import available_methods, estimate
 from armik_pin.exceptions import InputError
 from armik_pin.io import read_recording, write_estimate, write_recording
 from armik_pin.metrics import angle_error, error_report
-from armik_pin.model import angle_wrap
-from armik_pin.simulate import simulate_session
+from armik_pin.model.arm import angle_wrap
+from armik_pin.sim.simulate import simulate_session
 from armik_pin.viz import plots
 from armik_pin.viz.live import LiveView
 from armik_pin.viz.scene import ESTIMATE_PATH, REFERENCE_PATH, build_scene, scene_frames
@@ -628,7 +628,7 @@ def test_view_frames_the_whole_motion_and_explains_the_scene(arm, rec):
 
 def test_figure_legends_sit_outside_the_data_and_name_identical_methods(arm, rec):
     from armik_pin.report import calibration_note
-    from armik_pin.noise import ADXL202
+    from armik_pin.model.noise import ADXL202
     from armik_pin.viz import plots
 
     q_ref = rec.reference_array(arm.joint_names)

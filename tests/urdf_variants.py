@@ -1,6 +1,6 @@
 """Test helper: variant arm URDFs written to a temporary folder.
 
-Every variant is derived from :func:`armik_pin.anthropometry.generate_urdf`
+Every variant is derived from :func:`armik_pin.model.anthropometry.generate_urdf`
 by an XML transformation whose effect on the kinematics is known exactly, so
 tests can DERIVE what the variant's model must give from the default arm:
 
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from armik_pin.anthropometry import JOINT_NAMES, ArmParameters, generate_urdf
+from armik_pin.model.anthropometry import JOINT_NAMES, ArmParameters, generate_urdf
 
 #: Mirror y -> -y (right arm <-> left arm).
 MIRROR = np.diag([1.0, -1.0, 1.0])

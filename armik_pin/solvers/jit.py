@@ -1,7 +1,7 @@
 """Machine code for CasADi functions: the JIT through the system C compiler.
 
-Used by the refinement (:mod:`armik_pin.solvers.refine`) and by the
-compiled closed form (:mod:`armik_pin.solvers.hinted`). CasADi writes the
+Used by the refinement (:mod:`armik_pin.solvers.refine.pointwise`) and by the
+compiled closed form (:mod:`armik_pin.solvers.closed_form.hinted`). CasADi writes the
 function's C source and compiles it with the shell compiler (``cc``/``gcc``
 on the ``PATH``); evaluations of an expanded ``SX`` function then cost about
 1/15 of the interpreted virtual machine.

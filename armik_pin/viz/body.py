@@ -10,7 +10,7 @@ stand out against it.
 
 A model whose base carries no trunk (an arm-only URDF, or one whose base has
 only a small marker) gets the shipped arm's thorax and head
-(:mod:`armik_pin.body_shapes`), scaled to the arm and placed medial to the
+(:mod:`armik_pin.model.body_shapes`), scaled to the arm and placed medial to the
 shoulder (:func:`generic_trunk`). All positions are in the model's base
 frame [m].
 """
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..model import ArmModel
+from ..model.arm import ArmModel
 
 #: Path of the body (under ``/meshcat``).
 BODY_PATH = "armik/body"
@@ -72,9 +72,9 @@ def generic_trunk(arm: ArmModel) -> pin.GeometryModel:
     trunk is medial to the shoulder: toward the base origin, or toward +y
     (a right arm) when the shoulder is at the origin.
     """
-    from ..anthropometry import DEFAULT_HEIGHT, SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
-    from ..body_shapes import mesh_uri
-    from ..packages import package_dirs
+    from ..model.anthropometry import DEFAULT_HEIGHT, SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
+    from ..model.body_shapes import mesh_uri
+    from ..model.packages import package_dirs
     from .meshes import prepare_visual_urdf
     from .scene import display_transform
 

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InputError
-from ..model import ArmModel
+from ..model.arm import ArmModel
 from .body import body_model, body_visualizer, split_visual_model
 from .overlay import payload, set_overlay
 from .scene import (

@@ -4,7 +4,7 @@
 visuals before Pinocchio builds the visual geometry:
 
 * ``package://`` (and relative) file names are resolved with
-  :func:`armik_pin.packages.package_dirs` (the URDF's folder, example-robot-
+  :func:`armik_pin.model.packages.package_dirs` (the URDF's folder, example-robot-
   data's share folder, ``ROS_PACKAGE_PATH``);
 * every mesh found is loaded (trimesh), decimated by vertex clustering to at
   most ``max_faces`` triangles and written as a binary STL in a cache folder
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import MeshNotFoundWarning
-from ..packages import package_dirs, resolve_package_uri
+from ..model.packages import package_dirs, resolve_package_uri
 
 #: Largest number of triangles kept per mesh.
 MAX_FACES = 1200

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from ..estimate import Estimate
+from ..result import Estimate
 from ..exceptions import InputError
 from ..metrics import ErrorReport, angle_error, error_report
 

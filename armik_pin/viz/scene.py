@@ -54,10 +54,10 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ..estimate import Estimate
+from ..result import Estimate
 from ..exceptions import InputError
-from ..model import ArmModel
-from ..recording import Recording
+from ..model.arm import ArmModel
+from ..io.recording import Recording
 from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
 from .overlay import OVERLAY_PATH, payload, set_overlay
 
@@ -146,7 +146,7 @@ def device_visualizer(device, vis, root: str = DEVICE_PATH):
 
     Its model has the base folded in, so it is drawn in the arm's base frame
     under :data:`ROOT`. Meshes are resolved, decimated or replaced by boxes
-    (:meth:`~armik_pin.device.DeviceModel.build_visual_model`).
+    (:meth:`~armik_pin.model.device.DeviceModel.build_visual_model`).
 
     Returns:
         The :class:`pinocchio.visualize.MeshcatVisualizer` of the device
@@ -288,7 +288,8 @@ def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
     estimate when it has one (closed form and its filters), else from the
     closed form run on the recording.
     """
-    from ..solvers import analytic, swivel
+    from ..solvers.closed_form import analytic
+    from ..solvers.closed_form import swivel
 
     wrist = analytic.wrist_from_hand(arm, recording.hand_position, recording.hand_rotation())
     circle = swivel.swivel_circle(arm, wrist)
@@ -543,7 +544,7 @@ def build_scene(
         max_fps: Largest keyframe rate [1/s] of the animation.
         play: Start playing when the page opens (it can be paused and
             scrubbed in the "Animations" panel either way).
-        device: The set-up's :class:`~armik_pin.device.DeviceModel`; with
+        device: The set-up's :class:`~armik_pin.model.device.DeviceModel`; with
             a recording of its encoders (``dev_*`` columns) the device is
             drawn at :data:`DEVICE_PATH`, animated from them.
         camera: Camera preset, one of :data:`CAMERA_PRESETS`.
@@ -645,7 +646,7 @@ def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> 
     """Per sample: absolute joint errors [deg], (K, 7), and elbow position error [cm], (K,),
     of the estimate against the reference (angles wrapped to (-180, 180] deg); NaN rows where
     either has a missing value."""
-    from ..model import angle_wrap
+    from ..model.arm import angle_wrap
 
     q_est, q_ref = np.asarray(q_est, dtype=float), np.asarray(q_ref, dtype=float)
     joint = np.full(q_est.shape, np.nan)

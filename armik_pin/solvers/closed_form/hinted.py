@@ -1,0 +1,236 @@
+"""The hinted closed form compiled to machine code (the filters' hot path).
+
+:meth:`AnalyticEstimator.step(..., hint=...) <armik_pin.solvers.closed_form.analytic.AnalyticEstimator.step>`
+solves one sample as a first sample with that hint: both elbow candidates,
+each with both elbow bends, the full angle set of each, the choice by limit
+violation then by distance to the hint. In plain Python that is 26–39 µs a
+sample — the larger part of a ``kalman`` step. This module runs the very
+same kernels of :mod:`armik_pin.solvers.closed_form.analytic` and
+:mod:`armik_pin.solvers.closed_form.swivel` on a third backend, :data:`CASADI`, whose
+values are CasADi ``SX`` expressions: the kernels then build one expression
+graph of the whole hinted solve (all four bend solutions and the choices as
+``if_else``), which CasADi's JIT compiles through the system C compiler
+(:mod:`armik_pin.solvers.jit`). There is no second copy of the formulas;
+the tests check the compiled result against the Python one sample by sample.
+
+What the graph cannot express in closed form is left to the Python kernels,
+which are then run instead (the output ``fallback`` says so): a held swivel
+(half vertical range of the circle below ``swivel_tolerance``: the swivel
+comes from the hint's elbow side) and an Euler singularity in any of the
+four solutions (the free angle is set from the hint). Both are rare away
+from a straight arm.
+
+The solve is exact in the sense of the Python kernels: the same operations
+in the same order on IEEE doubles (no fast-math), so the angles agree to
+rounding (the tests find them equal to 1e-12 rad). A choice between two
+solutions whose limit violations or distances differ by rounding only
+could differ; the tests count none over 11,000 samples (11 arms).
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import casadi as ca
+import numpy as np
+
+from ...exceptions import SolverError
+from ..jit import compile_function
+from .swivel import Geometry
+
+#: Layout of the kernel's output vector: name → (start, length).
+OUTPUT = {
+    "q": (0, 7),
+    "branch": (7, 1),
+    "psi0": (8, 1),
+    "fallback": (9, 1),
+    "reach": (10, 1),
+    "clamped": (11, 1),
+    "e0": (12, 3),
+    "e1": (15, 3),
+    "m": (18, 3),
+    "n": (21, 3),
+    "d": (24, 1),
+    "c": (25, 3),
+    "rho": (28, 1),
+    "x": (29, 1),
+    "c4": (30, 1),
+    "s4": (31, 1),
+    "nu": (32, 1),
+    "hr": (33, 1),
+    "xu": (34, 3),
+    "yu": (37, 3),
+    "wrist": (40, 3),
+    "rotation": (43, 1),
+}
+N_OUT = 44
+
+#: Layout of the input vector: hand position [m] (3) and rotation (9,
+#: row-major) in the base frame, elbow height above the shoulder [m],
+#: hint [rad] (7), singular tolerance, swivel tolerance [m].
+N_IN = 22
+
+
+class _Casadi:
+    """Backend of CasADi ``SX`` scalars (builds the expression graph).
+
+    Like the numpy backend (``vector = True``): choices are ``if_else``
+    expressions, nothing branches on a value in Python. CasADi's SX
+    ``if_else`` evaluates as ``c ? a : b``, exactly the chosen operand.
+    """
+
+    vector = True
+    sqrt = staticmethod(ca.sqrt)
+    cos = staticmethod(ca.cos)
+    sin = staticmethod(ca.sin)
+    atan2 = staticmethod(ca.atan2)
+    abs = staticmethod(ca.fabs)
+    maximum = staticmethod(ca.fmax)
+    minimum = staticmethod(ca.fmin)
+    floor = staticmethod(ca.floor)
+    logic_or = staticmethod(ca.logic_or)
+
+    @staticmethod
+    def where(c, a, b):
+        return ca.if_else(c, a, b)
+
+    @staticmethod
+    def where3(c, a, b):
+        return tuple(ca.if_else(c, x, y) for x, y in zip(a, b))
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return ca.fmin(ca.fmax(x, lo), hi)
+
+    @staticmethod
+    def mod(x, p):
+        return x - p * ca.floor(x / p)
+
+
+#: The CasADi backend of the kernels.
+CASADI = _Casadi()
+
+
+def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+    """:func:`armik_pin.solvers.closed_form.analytic._solve_scalar` (with distances) as an expression.
+
+    Returns:
+        (q (7), violation, distance, singular, missed rotation [rad] of the
+        chosen bend): ``singular`` is true when either bend's shoulder or
+        distal group is singular.
+    """
+    from .analytic import TIE_TOLERANCE, _q4_violation, _solve_bend
+
+    xp = CASADI
+    vp = _q4_violation(xp, G, c4, s4m, 1.0, ref[3])
+    vm = _q4_violation(xp, G, c4, s4m, -1.0, ref[3])
+    a = _solve_bend(xp, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
+    b = _solve_bend(xp, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
+    # clear q4 preference: the bend with the smaller elbow violation; else the
+    # better full solution (violation, then distance on a tie)
+    clear = ca.fabs(vp - vm) > TIE_TOLERANCE
+    tie = ca.fabs(a[1] - b[1]) <= TIE_TOLERANCE
+    take_b = ca.if_else(clear, vm < vp, ca.if_else(tie, b[2] < a[2], b[1] < a[1]))
+    q = [ca.if_else(take_b, y, x) for x, y in zip(a[0], b[0])]
+    singular = ca.logic_or(ca.logic_or(a[4], a[5]), ca.logic_or(b[4], b[5]))
+    return q, ca.if_else(take_b, b[1], a[1]), ca.if_else(take_b, b[2], a[2]), singular, ca.if_else(take_b, b[6], a[6])
+
+
+def hinted_function(G: Geometry) -> ca.Function:
+    """The hinted solve of one sample as a CasADi ``SX`` function (see the module docstring).
+
+    Input ``x`` (:data:`N_IN`), output ``y`` (:data:`N_OUT`, layout :data:`OUTPUT`).
+    """
+    from .analytic import TIE_TOLERANCE, _sample_circle
+
+    x = ca.SX.sym("x", N_IN)
+    xs = [x[i] for i in range(N_IN)]
+    p, rot, h, ref, sing_tol, swivel_tol = xs[0:3], tuple(xs[3:12]), xs[12], tuple(xs[13:20]), xs[20], xs[21]
+    wrist, circ, _, _, m0, m1, clamped, psi0 = _sample_circle(CASADI, G, p, rot, h)
+    cx, cy, cz = circ["c"]
+    rho, n = circ["rho"], circ["n"]
+    e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
+    e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
+    qa, va, da, sing_a, miss_a = best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    qb, vb, db, sing_b, miss_b = best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
+    # the candidate choice of analytic._finish_scalar with a hint
+    tie = ca.fabs(va - vb) <= TIE_TOLERANCE
+    branch = ca.if_else(tie, db < da, vb < va)
+    q = [ca.if_else(branch, b, a) for a, b in zip(qa, qb)]
+    m = [ca.if_else(branch, b, a) for a, b in zip(m0, m1)]
+    fallback = ca.logic_or(circ["hr"] < swivel_tol, ca.logic_or(sing_a, sing_b))
+    parts = {
+        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "reach": [circ["reach"]],
+        "clamped": [clamped], "e0": e0, "e1": e1, "m": m, "n": n, "d": [circ["d"]], "c": circ["c"],
+        "rho": [rho], "x": [circ["x"]], "c4": [circ["c4"]], "s4": [circ["s4"]], "nu": [circ["nu"]],
+        "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"], "wrist": wrist,
+        "rotation": [ca.if_else(branch, miss_b, miss_a) > 0.0],
+    }  # fmt: skip
+    y = [None] * N_OUT
+    for name, (start, size) in OUTPUT.items():
+        vals = parts[name]
+        if len(vals) != size:
+            raise SolverError(f"hinted kernel output {name!r} has {len(vals)} values, expected {size}")
+        y[start : start + size] = vals
+    return ca.Function("armik_hinted_closed_form", [x], [ca.vertcat(*y)], ["x"], ["y"])
+
+
+_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def compiled_function(G: Geometry, jit: bool | None = None) -> tuple[ca.Function, bool]:
+    """:func:`hinted_function` of ``G`` through :func:`armik_pin.solvers.jit.compile_function`.
+
+    Built once per geometry and JIT choice (about 0.5 s to compile) and shared
+    by every estimator of that arm; each :class:`HintedKernel` has its own
+    buffers, so estimators in different threads do not share memory.
+    """
+    per = _FUNCTIONS.setdefault(G, {})
+    key = None if jit is None else bool(jit)
+    out = per.get(key)
+    if out is None:
+        out = per[key] = compile_function(hinted_function(G), jit, "the hinted closed form")
+    return out
+
+
+class HintedKernel:
+    """The compiled hinted solve of one arm, with its own zero-copy buffers.
+
+    Args:
+        G: The arm's closed-form constants (:func:`armik_pin.solvers.closed_form.swivel.geometry`).
+        jit: See :func:`armik_pin.solvers.jit.compile_function`.
+
+    Attributes:
+        compiled: Whether the function runs as machine code.
+        inputs: Input vector (:data:`N_IN`), written by :meth:`solve`.
+        outputs: Output vector (:data:`N_OUT`).
+    """
+
+    def __init__(self, G: Geometry, jit: bool | None = None) -> None:
+        self.function, self.compiled = compiled_function(G, jit)
+        self.inputs = np.zeros(N_IN)
+        self.outputs = np.zeros(N_OUT)
+        self._buf, self._trigger = self.function.buffer()
+        self._buf.set_arg(0, memoryview(self.inputs))
+        self._buf.set_res(0, memoryview(self.outputs))
+
+    def solve(self, p, rot, h: float, ref, sing_tol: float, swivel_tol: float) -> list[float]:
+        """Evaluate one sample; the output vector as a list (layout :data:`OUTPUT`).
+
+        Args:
+            p: Hand position in the base frame [m] (3 floats).
+            rot: Hand rotation base ← hand, row-major (9 floats).
+            h: Elbow height above the shoulder along ``up`` [m].
+            ref: Hint [rad] (7 floats).
+            sing_tol: Singular tolerance (sine).
+            swivel_tol: Swivel tolerance [m].
+
+        Raises:
+            SolverError: The evaluation failed (CasADi's return code kept).
+        """
+        self.inputs[:] = (*p, *rot, h, *ref, sing_tol, swivel_tol)
+        self._trigger()
+        if self._buf.ret() != 0:
+            raise SolverError("evaluation of the hinted closed form failed", solver="casadi",
+                              backend_message=f"{self.function.name()} returned {self._buf.ret()}")  # fmt: skip
+        return self.outputs.tolist()

@@ -1,0 +1,401 @@
+"""Streaming form of the default method: :class:`RobustEstimator`, one sample at a time.
+
+The same measurement model and global search as :func:`armik_pin.solvers.robust.offline.estimate`
+(see that module), causal:
+
+* every sample, the squared accelerometer residual of every grid angle is
+  accumulated (:func:`~armik_pin.solvers.robust.grid.quadratic_form`, constant
+  swivel). The motion terms come from a polynomial fit over the last
+  :data:`STREAM_WINDOW` seconds evaluated at its centre, where the fit's
+  derivatives are accurate (at the newest sample they lag and are noisier:
+  on the throws and reaches of the benchmark, 0.9° mean joint RMS against
+  1.8° with 0.5 mm hand-pose noise); so the measurement refers to the sample
+  half a window back;
+* at the end of each block the grid's max-product scores are advanced
+  (:func:`~armik_pin.solvers.robust.offline.max_product_step`: the forward half of
+  the offline Viterbi), with the soft joint-limit prior refreshed every
+  :data:`LIMIT_REFRESH` seconds;
+* a Kalman filter on ``(psi, psi')`` (white-acceleration prior) is updated
+  every sample with the local minimum of that sample's residual near its
+  prediction (:func:`~armik_pin.solvers.robust.grid.local_minimum`), and the
+  output is its state extrapolated to the current sample (``psi + lag psi'``)
+  on the current sample's circle, so the angles reproduce the current hand
+  pose and carry no delay. Feeding the filter's own rate into the motion
+  terms (as the offline trajectory solve does) was tried and made the filter
+  unstable (the rate ran away to 10 rad/s on a fast reach);
+* **switching**: when the grid's best angle stays more than
+  :data:`SWITCH_ANGLE` from the filter's, with a score better by
+  :data:`SWITCH_MARGIN`, for :data:`SWITCH_TIME`, the filter
+  is restarted there (``switches`` counts it) — a filter that followed a wrong
+  solution is pulled back by the global scores instead of staying lost;
+* a gap longer than :data:`RESTART_GAP` (missing samples or a time step)
+  restarts the track (re-acquisition from the grid).
+
+The accelerometer residual level is estimated online (exponential average
+of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
+the estimate is causal, so it is noisier than the offline one, which solves
+the whole trajectory with the swivel's own motion modelled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from ...exceptions import InputError
+from ..closed_form.analytic import (
+    SINGULAR_TOLERANCE,
+    acc_floats,
+    elbow_bend,
+    hand_pose_floats,
+    shoulder_rotation_for,
+    solve_swivel_sample,
+)
+from .offline import (
+    LIMIT_BINS,
+    LIMIT_SLACK,
+    LOCAL_NEWTON,
+    LOCAL_SPAN,
+    LOCAL_STEP,
+    STUDENT_NU,
+    RobustOptions,
+    band_key,
+    limit_log_prior,
+    limit_prior_from_angles,
+    max_product_step,
+    sensor_geometry,
+    transition_band,
+)
+from ..closed_form.swivel import SCALAR, circle_kernel, geometry
+from .grid import (
+    derivative_coefficients,
+    grid_basis,
+    local_minimum,
+    quadratic_form,
+    sensor_terms,
+    transport_step,
+)
+
+__all__ = ["RobustEstimator"]
+
+#: The filter is restarted at the grid's best angle after it disagrees by this much [rad] ...
+SWITCH_ANGLE = math.radians(20.0)
+#: ... for this long [s].
+SWITCH_TIME = 0.3
+#: ... while its score beats the filter's angle by this much (log-likelihood).
+SWITCH_MARGIN = 20.0
+#: A gap longer than this [s] restarts the track.
+RESTART_GAP = 0.5
+#: Time constant [s] of the online residual level.
+NOISE_TIME = 2.0
+#: Refresh period [s] of the joint-limit prior of the grid.
+LIMIT_REFRESH = 0.25
+#: Process noise density of the swivel's acceleration [rad²/s³] of the streaming filter.
+STREAM_PSD = 30.0
+#: Derivative window [s] of the motion terms (causal fit).
+STREAM_WINDOW = 0.07
+#: Residual level [m/s² per axis] assumed before any data (without a preset).
+START_LEVEL = 0.3
+
+
+class RobustEstimator:
+    """The default method, streaming (see the module docstring).
+
+    Args:
+        arm: The arm model.
+        rate: Nominal sampling rate [Hz] (``step``'s default time step is ``1 / rate``).
+        initial: Optional configuration [rad], (7,): the reference for the closed form's discrete choices.
+        bins: Grid size of the global search.
+        block: Block length of the grid update [s].
+        accel_noise: Optional accelerometer preset (object or name): the residual level's starting value.
+        pose_noise: Accepted for symmetry with the offline method (the streaming window is fixed).
+        jit: Run the step's arithmetic as machine code (:mod:`armik_pin.solvers.robust.compiled`:
+            the same kernels compiled once per arm and process, about 1.5 s at the first
+            estimator of an arm): ``None`` when a C compiler is on the ``PATH`` (else the
+            Python kernels, the same numbers to 1e-12), ``True`` to require it, ``False`` for
+            the Python kernels.
+
+    Raises:
+        SolverError: ``jit=True`` and the compilation failed (the compiler's message kept).
+
+    Attributes:
+        switches: How many times the filter was restarted at the grid's best angle.
+        compiled: Whether the step's arithmetic runs as machine code.
+        swivel: Current swivel estimate [rad] (from the transported reference direction), or NaN.
+        noise_std: Current residual level per accelerometer axis [m/s²].
+    """
+
+    def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.08,
+                 accel_noise=None, pose_noise=None, jit: bool | None = None) -> None:
+        if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
+            raise InputError(f"rate must be a positive number [Hz], got {rate!r}")
+        opts = RobustOptions(bins, block, 1, accel_noise, pose_noise)
+        self.arm = arm
+        self.rate = float(rate)
+        self._G = geometry(arm)
+        self._G_slack = geometry(arm, LIMIT_SLACK)
+        self._init = None if initial is None else tuple(float(x) for x in arm.check_q(initial, "initial"))
+        self._k = opts.bins
+        self._grid = np.arange(self._k) * (2.0 * math.pi / self._k)
+        self._basis = grid_basis(self._grid)
+        self._bin = 2.0 * math.pi / self._k
+        self._per = max(1, int(round(opts.block * self.rate)))
+        self._level0 = (opts.accel_prior if opts.accel_prior is not None else START_LEVEL) ** 2
+        self._window = max(5, int(round(STREAM_WINDOW * self.rate)) | 1)
+        self._half = self._window // 2
+        coeff = np.asarray(derivative_coefficients(self._window, 3, self._half)) * self.rate**2
+        # ring buffer: row ptr is the newest, so the oldest is ptr + 1
+        self._coeffs = [np.roll(coeff, p + 1) for p in range(self._window)]
+        self._sensors_raw = sensor_geometry(arm)
+        self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in self._sensors_raw]
+        self._gravity = tuple(float(x) for x in arm.gravity)
+        self._g = float(np.linalg.norm(arm.gravity))
+        self._floor = (self._g * self._bin) ** 2
+        if jit is not None and not isinstance(jit, bool):
+            raise InputError(f"jit must be True, False or None, got {jit!r}")
+        self._kern = None
+        if jit is not False:
+            from .compiled import RobustKernels
+
+            kern = RobustKernels(arm, self._sensors_raw, LIMIT_SLACK, (LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON), jit)
+            self._kern = kern if kern.compiled else None
+        self.compiled = self._kern is not None
+        lo, hi = np.asarray(arm.lower, dtype=float), np.asarray(arm.upper, dtype=float)
+        self._limits = (lo, hi)
+        kl = LIMIT_BINS if self._k % LIMIT_BINS == 0 else self._k
+        ang = np.arange(kl) * (2.0 * math.pi / kl)
+        self._limit_dirs = list(zip(np.cos(ang).tolist(), np.sin(ang).tolist()))
+        self.switches = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next sample starts afresh)."""
+        self._x_ref = None
+        self._q_prev = self._init if self._init is not None else self._G.centre
+        self._buf = np.zeros((self._window, 18))
+        self._hist = [None] * self._window
+        self._ptr = -1
+        self._nbuf = 0
+        self._delta = None
+        self._acc_ll = np.zeros(self._k)
+        self._in_block = 0
+        self._block_gap = 0.0
+        self._limit = np.zeros(self._k)
+        self._limit_age = math.inf
+        self._kf = None  # (psi, rate, p00, p01, p11)
+        self._disagree = 0.0
+        self._gap = 0.0
+        self._clock = 0.0
+        self._level = self._level0
+        self.swivel = float("nan")
+
+    @property
+    def noise_std(self) -> float:
+        """Current residual level per accelerometer axis [m/s²]."""
+        return math.sqrt(self._level)
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
+        """One sample.
+
+        Args:
+            hand_pose: Hand pose in the base frame (``pin.SE3`` or ``(position [m], quaternion x, y, z, w)``).
+            acc_a: Specific force of sensor A in its frame [m/s²], (3,).
+            acc_b: Specific force of sensor B in its frame [m/s²], (3,).
+            dt: Time since the previous sample [s] (default ``1 / rate``); positive and finite.
+
+        Returns:
+            ``(q, status)``: angles [rad] (NaN when ``status`` is ``"missing"``)
+            and ``ok``, ``reach_clamped``, ``euler_singular`` or ``missing``.
+
+        Raises:
+            InputError: A malformed pose or reading, or a time step that is not positive and finite.
+        """
+        h = 1.0 / self.rate if dt is None else dt
+        if not (isinstance(h, (int, float, np.floating)) and math.isfinite(h) and h > 0):
+            raise InputError(f"dt must be a positive, finite time step [s], got {dt!r}")
+        h = float(h)
+        pos, rot = hand_pose_floats(hand_pose)
+        fa, fb = acc_floats(acc_a, "acc_a"), acc_floats(acc_b, "acc_b")
+        vals = list(pos) + list(rot) + fa + fb
+        self._gap += h
+        # (a NaN or an infinity makes the sum non-finite; the bounds catch absurd finite values)
+        if not (math.isfinite(sum(vals)) and max(vals) < 1e12 and min(vals) > -1e12):
+            self._block_gap += h
+            return np.full(7, np.nan), "missing"
+        if self._gap > RESTART_GAP and self._x_ref is not None:
+            self.reset()
+        gap, self._gap = self._gap, 0.0
+        self._clock += gap
+        kern = self._kern
+        if kern is not None:
+            o = kern.front((*pos, *rot, *fa, *fb, *(self._x_ref or (0.0, 0.0, 0.0)),
+                            0.0 if self._x_ref is None else 1.0, self._q_prev[3]))  # fmt: skip
+            wrist, n, reach, x_ref, row, z = o[0:3], o[3:6], o[6] > 0.5, tuple(o[7:10]), o[10:28], (o[28:31], o[31:34])
+            circ = None
+        else:
+            wrist, circ, x_ref, row, z = self._front_python(pos, rot, fa, fb)
+            n, reach = circ["n"], circ["reach"]
+        self._x_ref = x_ref
+        self._ptr = (self._ptr + 1) % self._window
+        self._buf[self._ptr] = row
+        self._hist[self._ptr] = (z, n, self._clock, gap)
+        self._nbuf = min(self._nbuf + 1, self._window)
+        # The measurement is taken at the window's centre (``lag`` samples back), where the
+        # polynomial fit's derivatives are accurate; the output is extrapolated to now.
+        if self._nbuf == self._window:
+            zm, nm, clock_m, gapm = self._hist[(self._ptr - self._half) % self._window]
+            d2 = (self._coeffs[self._ptr] @ self._buf).tolist()
+            lag_time = self._clock - clock_m
+        else:
+            d2 = [0.0] * 18
+            zm, nm, gapm = z, n, gap
+            lag_time = 0.0
+        # the filter's prediction to the measurement sample, where the local search starts
+        if self._kf is not None:
+            self._predict(gapm)
+        start = self._kf[0] if self._kf is not None else 0.0
+        if kern is not None:
+            o = kern.measure((*zm[0], *zm[1], *nm, *d2, start))
+            wq, local = o[0:6], (o[6], o[7], o[8])
+        else:
+            wq = [0.0] * 6
+            for i in range(2):
+                b = 9 * i
+                wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
+                wq = [a + c for a, c in zip(wq, wi)]
+            local = local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
+        # ---- global scores
+        sq = np.maximum(np.array(wq) @ self._basis, 0.0)
+        self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
+        self._limit_age += h
+        if self._limit_age >= LIMIT_REFRESH or self._delta is None:
+            self._limit = self._limit_prior(wrist, n, x_ref, rot)
+            self._limit_age = 0.0
+        self._in_block += 1
+        self._block_gap += h
+        if self._delta is None:
+            self._delta = self._acc_ll + self._limit
+            self._delta -= self._delta.max()
+            self._acc_ll[:] = 0.0
+            self._in_block = 0
+            self._block_gap = 0.0
+        elif self._in_block >= self._per:
+            band = transition_band(self._k, band_key(self._block_gap, self._bin), self._bin)
+            pred, _ = max_product_step(self._delta, band, self._k)
+            self._delta = pred + self._acc_ll + self._limit * self._in_block
+            self._delta -= self._delta.max()
+            self._acc_ll[:] = 0.0
+            self._in_block = 0
+            self._block_gap = 0.0
+        j = int(np.argmax(self._delta))
+        best = float(self._grid[j])
+        # ---- local filter (at the measurement sample)
+        if self._kf is None:
+            self._start(wq, best)
+        else:
+            diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
+            here = int(round(self._kf[0] / self._bin)) % self._k
+            far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
+            self._disagree = self._disagree + gapm if far else 0.0
+            if self._disagree >= SWITCH_TIME:
+                self._start(wq, best)
+                self.switches += 1
+            else:
+                self._update(*local)
+        psi = self._kf[0] + lag_time * self._kf[1]
+        self.swivel = psi
+        direction = self._direction(n, x_ref, math.cos(psi), math.sin(psi))
+        q, singular = self._closed(wrist, circ, direction, rot, self._q_prev, limits=False)
+        self._q_prev = q
+        status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
+        return np.array(q), status
+
+    # ------------------------------------------------------------------ pieces
+    def _front_python(self, pos, rot, fa, fb):
+        """The step's front piece by the Python kernels (see :mod:`armik_pin.solvers.robust.compiled`)."""
+        G = self._G
+        wh = G.wrist_in_hand
+        wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
+        circ = circle_kernel(SCALAR, G, *wrist)
+        n = circ["n"]
+        x_ref = transport_step(self._x_ref, n, circ["xu"])
+        sigma = elbow_bend(SCALAR, self._G_slack, circ["c4"], circ["s4"], self._q_prev[3])
+        s0 = shoulder_rotation_for(SCALAR, G, n, x_ref, circ["c4"], circ["s4"], sigma)
+        row, z = [], []
+        for (d, r0), f in zip(self._sensors, (fa, fb)):
+            r0f = (r0[0] * f[0] + r0[1] * f[1] + r0[2] * f[2], r0[3] * f[0] + r0[4] * f[1] + r0[5] * f[2],
+                   r0[6] * f[0] + r0[7] * f[1] + r0[8] * f[2])  # fmt: skip
+            u, nu, pu, zi = sensor_terms(s0, n, d, r0f)
+            row += [*u, *nu, *pu]
+            z.append(zi)
+        return wrist, circ, x_ref, row, z
+
+    @staticmethod
+    def _direction(n, x_ref, c: float, s: float):
+        """The elbow direction at swivel ``(cos, sin)`` from the reference ``x_ref`` about ``n`` (base frame)."""
+        y = (n[1] * x_ref[2] - n[2] * x_ref[1], n[2] * x_ref[0] - n[0] * x_ref[2], n[0] * x_ref[1] - n[1] * x_ref[0])
+        return (c * x_ref[0] + s * y[0], c * x_ref[1] + s * y[1], c * x_ref[2] + s * y[2])
+
+    def _closed(self, wrist, circ, direction, rot, ref, limits: bool):
+        """Closed-form angles for an elbow direction: (q 7-tuple [rad], singular).
+
+        ``limits``: the closed form of the joint-limit prior (the model's limits, no slack)
+        instead of the step's (with :data:`LIMIT_SLACK`). The compiled kernel leaves an Euler
+        singularity of either elbow bend to the Python kernels.
+        """
+        G = self._G if limits else self._G_slack
+        if self._kern is not None:
+            f = self._kern.closed_limits if limits else self._kern.closed
+            o = f((*wrist, *direction, *rot, *ref, SINGULAR_TOLERANCE))
+            if o[7] < 0.5:
+                return tuple(o[0:7]), False
+        if circ is None:
+            circ = circle_kernel(SCALAR, self._G, *wrist)
+        q, ss, ds = solve_swivel_sample(G, circ, direction, rot, ref, SINGULAR_TOLERANCE)
+        return q, ss or ds
+
+    def _limit_prior(self, wrist, n, x_ref, rot) -> np.ndarray:
+        """The grid's joint-limit log-prior at this sample (:func:`~armik_pin.solvers.robust.offline.limit_log_prior`)."""
+        if self._kern is not None:
+            centre = self._G.centre
+            qs = []
+            for c, s in self._limit_dirs:
+                o = self._kern.closed_limits((*wrist, *self._direction(n, x_ref, c, s), *rot, *centre, SINGULAR_TOLERANCE))
+                if o[7] > 0.5:
+                    break
+                qs.append(o[0:7])
+            else:
+                return limit_prior_from_angles(np.array(qs)[None], *self._limits, self._k)[0]
+        y = self._direction(n, x_ref, 0.0, 1.0)  # n × x_ref
+        return limit_log_prior(self.arm, np.array([wrist]), np.array([x_ref]), np.array([y]),
+                               np.array(rot).reshape(1, 3, 3), self._k, None if self.compiled else False)[0]  # fmt: skip
+
+    # ------------------------------------------------------------------ pieces
+    def _start(self, wq, best: float) -> None:
+        z, _, _ = local_minimum(SCALAR, wq, best, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
+        self._kf = [float(z), 0.0, (2.0 * self._bin) ** 2, 0.0, 4.0]
+        self._disagree = 0.0
+
+    def _predict(self, h: float) -> None:
+        a, b, p00, p01, p11 = self._kf
+        q = STREAM_PSD
+        self._kf = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + q * h**3 / 3.0, p01 + h * p11 + q * h * h / 2.0,
+                    p11 + q * h]  # fmt: skip
+
+    def _update(self, z: float, res: float, radius: float) -> None:
+        """The filter's update with the local minimum ``z`` [rad] near its prediction (residual, half curvature)."""
+        a, b, p00, p01, p11 = self._kf
+        level = self._level
+        weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
+        # online residual level (robust: a residual counts at most 9 levels)
+        alpha = min(1.0, (1.0 / self.rate) / NOISE_TIME)
+        self._level = (1 - alpha) * level + alpha * min(res / 6.0 / 0.891, 9.0 * level)
+        if radius <= 0.0:
+            return
+        r = level / (weight * radius)
+        s = p00 + r
+        y = z - a
+        k0, k1 = p00 / s, p01 / s
+        self._kf = [a + k0 * y, b + k1 * y, p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01]
