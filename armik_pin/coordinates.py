@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .exceptions import SetupError
+from .isb import ISB_NAMES
 
 try:
     import tomllib
@@ -174,7 +175,5 @@ def load_coordinate_map(path: str | Path) -> CoordinateMap:
         coords.append(Coordinate(name, e["source"], float(sign), float(offset)))
     cmap = CoordinateMap(angles, tuple(coords), model, src)
     if angles == "isb":
-        from .isb import ISB_NAMES
-
         cmap.check_sources(ISB_NAMES)
     return cmap

@@ -30,7 +30,8 @@ from armik_pin import ArmModel, estimate, isb_angles, simulate_session
 from armik_pin.cli import main
 from armik_pin.coordinates import load_coordinate_map, shipped_coordinate_map
 from armik_pin.exceptions import SetupError
-from armik_pin.io import read_estimate_npz, write_estimate_npz, write_estimate_storage, write_estimate_trc, write_recording
+from armik_pin.io import read_estimate_npz, write_estimate_npz, write_recording
+from armik_pin.io.anatomical import write_estimate_storage, write_estimate_trc
 
 try:
     import tomllib

@@ -111,9 +111,10 @@ def test_write_csv_to_stdout(capsys):
 def csv_lines(rec: Recording | None = None) -> list[list[str]]:
     buf = io.StringIO()
     rec = rec or make_recording(3, n=6, with_ref=False)
-    from armik_pin.io import _recording_columns, _write_rows
+    from armik_pin.io.columns import recording_columns
+    from armik_pin.io.csv import write_rows
 
-    _write_rows(buf, *_recording_columns(rec))
+    write_rows(buf, *recording_columns(rec))
     return [line.split(",") for line in buf.getvalue().splitlines()]
 
 
@@ -284,9 +285,9 @@ def test_missing_samples_kept_flagged_warned(tmp_path):
 
 # ----------------------------------------------------------------- NPZ errors
 def _npz_arrays(rec: Recording | None = None) -> dict[str, np.ndarray]:
-    from armik_pin.io import _recording_columns
+    from armik_pin.io.columns import recording_columns
 
-    names, cols = _recording_columns(rec or make_recording(5, n=6, with_ref=False))
+    names, cols = recording_columns(rec or make_recording(5, n=6, with_ref=False))
     return {n: np.array(c) for n, c in zip(names, cols)}
 
 

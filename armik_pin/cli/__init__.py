@@ -299,13 +299,13 @@ def _write_estimate_output(est, arm, args) -> str:
         write_estimate_npz(est, out)
         return note + f", arrays {['t', 'q', 'status', 'std'] if est.std is not None else ['t', 'q', 'status']} + extra {sorted(est.extra)}"
     if suffix == ".trc":
-        from ..io import write_estimate_trc
+        from ..io.anatomical import write_estimate_trc
         from ..isb import VIRTUAL_MARKERS
 
         write_estimate_trc(est, out, arm, axes=args.trc_axes, thorax=args.thorax, side=args.side)
         return f", markers {list(VIRTUAL_MARKERS)} ({args.trc_axes} axes, m)"
     from ..coordinates import load_coordinate_map
-    from ..io import write_estimate_storage
+    from ..io.anatomical import write_estimate_storage
 
     cmap = load_coordinate_map(args.coordinates) if args.coordinates is not None else None
     if cmap is not None and cmap.angles == "joints":

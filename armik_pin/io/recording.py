@@ -7,16 +7,40 @@ and flagged in :attr:`Recording.missing`, never dropped or interpolated.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from ..exceptions import InputError, RecordingError
+from ..checks import as_float_array
+from ..exceptions import InputError, MissingSamplesWarning, RecordingError
 
 #: Largest allowed deviation of a hand quaternion's norm from 1.
 QUATERNION_TOLERANCE = 1e-6
+
+
+class RecordingFormat(NamedTuple):
+    """How one recording file format is read and written.
+
+    Attributes:
+        read: ``read(path, device=None) -> Recording``.
+        write: ``write(recording, path) -> None``.
+    """
+
+    read: Callable[..., Recording]
+    write: Callable[[Recording, str | Path], None]
+
+
+#: Recording file formats by lower-case extension (``".csv"``, ``".npz"``),
+#: registered by :mod:`armik_pin.io.formats` (which :mod:`armik_pin.io`
+#: loads, and so does every import of this module): :meth:`Recording.from_csv`
+#: and its siblings go through this table, so that the data class does not
+#: import its readers (io → recording, never back).
+FORMATS: dict[str, RecordingFormat] = {}
 
 
 @dataclass
@@ -47,8 +71,6 @@ class Recording:
     device: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        from ..checks import as_float_array
-
         def error(message: str) -> RecordingError:
             return RecordingError(message, path=self.source)
 
@@ -103,10 +125,6 @@ class Recording:
         norm = np.linalg.norm(np.where(known[:, None], quat, 0.0), axis=1)
         off = known & (np.abs(norm - 1.0) > QUATERNION_TOLERANCE)
         if off.any():
-            import warnings
-
-            from ..exceptions import MissingSamplesWarning
-
             k = int(np.flatnonzero(off)[0])
             rows = [int(r) + 1 for r in np.flatnonzero(off)[:10]]
             where = f"{self.source}: " if self.source else ""
@@ -161,28 +179,20 @@ class Recording:
     @classmethod
     def from_csv(cls, path: str | Path) -> Recording:
         """Read a recording CSV (see :func:`armik_pin.io.read_csv`)."""
-        from . import read_csv
-
-        return read_csv(path)
+        return FORMATS[".csv"].read(path)
 
     def to_csv(self, path: str | Path) -> None:
         """Write the recording as CSV, bit-exact (see :func:`armik_pin.io.write_csv`)."""
-        from . import write_csv
-
-        write_csv(self, path)
+        FORMATS[".csv"].write(self, path)
 
     @classmethod
     def from_npz(cls, path: str | Path) -> Recording:
         """Read a recording NPZ (see :func:`armik_pin.io.read_npz`)."""
-        from . import read_npz
-
-        return read_npz(path)
+        return FORMATS[".npz"].read(path)
 
     def to_npz(self, path: str | Path) -> None:
         """Write the recording as NPZ (see :func:`armik_pin.io.write_npz`)."""
-        from . import write_npz
-
-        write_npz(self, path)
+        FORMATS[".npz"].write(self, path)
 
     def slice(self, start: int, stop: int) -> Recording:
         """Samples ``start:stop`` as a new recording."""
