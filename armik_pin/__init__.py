@@ -35,7 +35,8 @@ from .mocap.functional import ScoreFit, SphereFit, fit_score, fit_sphere
 from .isb import ISB_NAMES, IsbAngles, isb_angles
 from .io import read_estimate, read_recording, validate_recording, write_estimate, write_recording, write_trc
 from .mocap.joint_centres import ElbowFit, HingeFit, fit_hinge
-from .mocap.markers import Landmarks, MarkerMap, compute_landmarks, load_marker_map
+from .mocap.landmarks import Landmarks, compute_landmarks
+from .mocap.markers import MarkerMap, load_marker_map
 from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
 from .mocap.importer import MocapImport, SubjectScaling, import_c3d
 from .model.arm import Accelerometer, AccelerometerPlacement, ArmModel

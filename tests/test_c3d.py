@@ -267,7 +267,7 @@ def test_thorax_up_follows_a_leaning_trunk(sim_arm, traj, tmp_path):
 
 
 def test_thorax_frame_axes():
-    from armik_pin.mocap.markers import thorax_frames
+    from armik_pin.mocap.segments import thorax_frames
 
     ij, c7, px, t8 = (np.array([THORAX[k]]) for k in ("IJ", "C7", "PX", "T8"))
     # ISB: Y_t from mid(PX, T8) to mid(IJ, C7), Z_t right, X_t = Y_t x Z_t;
@@ -406,7 +406,7 @@ def test_score_shoulder_centre(sim_arm, traj, tmp_path):
 
 
 def test_cluster_frames_recover_a_rigid_motion():
-    from armik_pin.mocap.markers import cluster_frames
+    from armik_pin.mocap.segments import cluster_frames
 
     rng = np.random.default_rng(8)
     local = rng.normal(scale=0.05, size=(4, 3))

@@ -2,7 +2,7 @@
 
 :func:`import_c3d` reads a C3D or TRC trial (:mod:`armik_pin.mocap.c3d`,
 :mod:`armik_pin.mocap.trc`), computes the landmarks of a marker map in the thorax
-(or other base) frame (:mod:`armik_pin.mocap.markers`),
+(or other base) frame (:mod:`armik_pin.mocap.markers`, :mod:`armik_pin.mocap.landmarks`),
 locates the shoulder centre (functionally by a sphere fit,
 :mod:`armik_pin.mocap.functional`, or from a marker), scales a subject arm to the
 trial, and builds a recording whose hand pose comes from the markers, whose
@@ -11,7 +11,7 @@ reference angles are the closed-form angles with the elbow known
 accelerometer readings are synthesised from the real upper-arm motion.
 
 Subject base frame (the base of the subject URDF and of the recording): the
-axes of the thorax frame of :mod:`armik_pin.mocap.markers` (x forward, y left,
+axes of the thorax frame of :mod:`armik_pin.mocap.segments` (x forward, y left,
 z up; with ``up = "lab"`` z is the laboratory vertical), origin translated
 from the sternal notch to the point of the thorax's mid-sagittal plane
 (y = 0) level with and as deep as the fixed shoulder centre, so the
@@ -35,14 +35,16 @@ of Winter's height-scaled length (:class:`~armik_pin.exceptions.FunctionalFitErr
 the reference decomposition of each three-axis group is chosen with
 continuity and the limits are widened to it only as far as
 :mod:`armik_pin.mocap.joint_ranges` allows (warned); a segment-length sd above
-:data:`SEGMENT_SD_WARNING` and a shoulder displacement (acromion, relative
-to the thorax) above :data:`SHOULDER_MOTION_WARNING` RMS warn.
+:data:`~armik_pin.mocap.report.SEGMENT_SD_WARNING` and a shoulder displacement (acromion, relative
+to the thorax) above :data:`~armik_pin.mocap.report.SHOULDER_MOTION_WARNING` RMS warn
+(:mod:`armik_pin.mocap.report` writes the report).
 
 Accelerometer synthesis: the upper-arm pose is the model's, at the
 reference shoulder angles (direction towards the elbow, rotation about it
 from the shoulder–elbow–wrist plane); each sensor's
 origin and orientation are low-pass filtered with a Butterworth filter
-(order :data:`FILTER_ORDER`, cut-off :data:`CUTOFF_HZ` Hz by default) run
+(:mod:`armik_pin.mocap.synthesis`; order :data:`~armik_pin.mocap.synthesis.FILTER_ORDER`,
+cut-off :data:`CUTOFF_HZ` Hz by default) run
 forward and backward (``scipy.signal.filtfilt``, zero phase), the origin
 is differentiated twice (second-order central differences), and the
 specific force is ``R_sᵀ (a − g)``. With ``moving_shoulder=True`` the
@@ -66,29 +68,37 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ..model.anthropometry import FOREARM_FRACTION, HAND_FRACTION, ArmParameters, generate_urdf
-from .c3d import MarkerData, gap_runs
 from ..exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError
-from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
-from .joint_ranges import continuous_decomposition, orthogonal_groups, widen_limits
-from .markers import Landmarks, MarkerMap, complete_landmarks, compute_landmarks, describe_gaps, load_marker_map
-from ..model.arm import ArmModel
 from ..io.recording import Recording, quaternion_from_rotation
+from ..model.anthropometry import (
+    FOREARM_FRACTION,
+    HAND_FRACTION,
+    SHOULDER_WIDTH_FRACTION,
+    UPPER_ARM_FRACTION,
+    ArmParameters,
+    generate_urdf,
+)
+from ..model.arm import ArmModel
+from ..model.noise import as_accelerometer_noise
+from ..solvers.closed_form.analytic import angles_from_elbow
+from .c3d import MarkerData
+from .functional import ScoreFit, SphereFit, fit_score, fit_sphere
+from .joint_ranges import LIMIT_MARGIN_DEG, continuous_decomposition, orthogonal_groups, widen_limits
+from .landmarks import Landmarks, complete_landmarks, compute_landmarks
+from .markers import MarkerMap, load_marker_map
+from .report import (
+    accelerometer_line,
+    report_limits,
+    report_samples,
+    report_segments,
+    report_shoulder_motion,
+    report_trunk,
+    report_warning,
+)
+from .segments import cluster_frames
+from .synthesis import CUTOFF_HZ, GRAVITY, sensor_poses, synthesize_accelerometers
+from .trc import read_markers, select_frames
 
-#: Default low-pass cut-off of the accelerometer synthesis [Hz] (Winter 2009,
-#: ch. 3: 6 Hz keeps the voluntary content of arm movements, noise above).
-CUTOFF_HZ = 6.0
-#: Order of the Butterworth filter (applied twice by filtfilt: 8th-order
-#: magnitude response, zero phase).
-FILTER_ORDER = 4
-#: Shortest run of valid samples that is filtered and differentiated; shorter
-#: runs get NaN accelerometer readings (filtfilt needs 3 × (order + 1) samples).
-MIN_SEGMENT = 3 * (FILTER_ORDER + 1) + 1
-#: Standard gravity [m/s²].
-GRAVITY = 9.81
-#: Margin [deg] added beyond the observed reference range when the subject's
-#: joint limits are widened.
-LIMIT_MARGIN_DEG = 5.0
 #: Band around the anthropometric segment length a functional centre must
 #: give (fraction, ±): Winter's (2009) fractions of body height vary by
 #: about ±10 % between adults, twice that is clearly a failed fit.
@@ -96,14 +106,6 @@ ANTHROPOMETRIC_TOLERANCE = 0.20
 #: Sphere fit and SCoRE upper arms further apart than this fraction warn
 #: (beyond :data:`ANTHROPOMETRIC_TOLERANCE` they are an error).
 SCORE_DISAGREEMENT_WARNING = 0.10
-#: A median trunk tilt above this [deg] warns that the ISB thorax markers
-#: may not be on a thorax (e.g. chair markers named IJ/PX/C7/T8).
-TRUNK_TILT_WARNING_DEG = 45.0
-#: A segment length whose sd over the trial exceeds this warns [m]
-#: (skin-marker spread: rigid segments keep their length within millimetres).
-SEGMENT_SD_WARNING = 0.01
-#: A shoulder that moves more than this RMS relative to the thorax warns [m].
-SHOULDER_MOTION_WARNING = 0.02
 
 
 @dataclass
@@ -216,89 +218,8 @@ class MocapImport:
     elbow_fit: object | None = None
 
 
-def _lowpass(x: np.ndarray, rate: float, cutoff: float, order: int) -> np.ndarray:
-    from scipy.signal import butter, filtfilt
-
-    b, a = butter(order, cutoff / (rate / 2.0))
-    return filtfilt(b, a, x, axis=0, padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
-
-
-def _orthonormalise(r: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(r)
-    d = np.sign(np.linalg.det(u @ vt))
-    u[:, :, 2] *= d[:, None]
-    return u @ vt
-
-
-def synthesize_accelerometers(
-    arm: ArmModel,
-    t: npt.ArrayLike,
-    sensor_positions: npt.ArrayLike,
-    sensor_rotations: npt.ArrayLike,
-    gravity: npt.ArrayLike,
-    cutoff: float = CUTOFF_HZ,
-    order: int = FILTER_ORDER,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Specific forces of sensors from their sampled poses.
-
-    Each run of valid samples (at least :data:`MIN_SEGMENT` long) is filtered
-    with a Butterworth low-pass run forward and backward (positions and the
-    entries of the rotations, which are then re-orthonormalised), the
-    positions are differentiated twice (``numpy.gradient``, second-order
-    accurate), and ``f = R_sᵀ (a − g)``.
-
-    Args:
-        arm: The model (only for messages and the sensor count).
-        t: Sample times [s], shape (N,), uniformly spaced.
-        sensor_positions: Sensor origins in an inertial frame [m], (S, N, 3).
-        sensor_rotations: Rotations inertial←sensor, (S, N, 3, 3).
-        gravity: Gravity in the inertial frame [m/s²], shape (3,).
-        cutoff: Cut-off frequency [Hz], below the Nyquist frequency.
-        order: Filter order.
-
-    Returns:
-        (specific forces in each sensor's frame [m/s²], (S, N, 3); mask of
-        samples left without a reading (NaN), (N,)).
-    """
-    t = np.asarray(t, dtype=float).reshape(-1)
-    p = np.asarray(sensor_positions, dtype=float)
-    r = np.asarray(sensor_rotations, dtype=float)
-    g = np.asarray(gravity, dtype=float).reshape(3)
-    n = t.shape[0]
-    if p.ndim != 3 or p.shape[1:] != (n, 3) or r.shape != p.shape[:2] + (3, 3):
-        raise InputError(f"sensor poses must have shapes (S, {n}, 3) and (S, {n}, 3, 3), got {p.shape}, {r.shape}")
-    rate = 1.0 / float(np.median(np.diff(t)))
-    if not (0.0 < cutoff < rate / 2.0):
-        raise InputError(f"cut-off {cutoff!r} Hz must be in (0, {rate / 2.0:g}) Hz (the Nyquist frequency)")
-    valid = np.all(np.isfinite(p.reshape(p.shape[0], n, -1)), axis=(0, 2)) & np.all(
-        np.isfinite(r.reshape(r.shape[0], n, -1)), axis=(0, 2)
-    )
-    out = np.full(p.shape, np.nan)
-    ok = np.zeros(n, dtype=bool)
-    for start, stop in gap_runs(valid):  # runs of valid samples
-        if stop - start < MIN_SEGMENT:
-            continue
-        sl = slice(start, stop)
-        ts = t[sl]
-        for s in range(p.shape[0]):
-            pf = _lowpass(p[s, sl], rate, cutoff, order)
-            rf = _orthonormalise(_lowpass(r[s, sl].reshape(-1, 9), rate, cutoff, order).reshape(-1, 3, 3))
-            acc = np.gradient(np.gradient(pf, ts, axis=0, edge_order=2), ts, axis=0, edge_order=2)
-            out[s, sl] = np.einsum("nji,nj->ni", rf, acc - g)
-        ok[sl] = True
-    return out, ~ok
-
-
 def _widen(params: ArmParameters, arm: ArmModel, q: np.ndarray, groups) -> dict:
     return widen_limits(params.limits_deg, arm.joint_names, q, groups, LIMIT_MARGIN_DEG)
-
-
-def _noise_name(noise) -> str:
-    from ..model.noise import ACCELEROMETER_NOISE
-
-    if noise is None:
-        return "none"
-    return next((k for k, v in ACCELEROMETER_NOISE.items() if v == noise), "custom AccelerometerNoise")
 
 
 def _scale(landmarks: Landmarks, marker_map: MarkerMap, shoulder: np.ndarray, fixed: np.ndarray) -> SubjectScaling:
@@ -345,32 +266,13 @@ def reference_angles(
     Returns:
         (angles [rad] (N, 7), NaN where an input is missing; status per sample).
     """
-    from ..solvers.closed_form.analytic import angles_from_elbow
-
     q, status = angles_from_elbow(arm, np.asarray(elbow), np.asarray(wrist), np.asarray(hand_rotation))
     return np.asarray(q, dtype=float), np.asarray(status)
-
-
-def _sensor_poses(arm: ArmModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = q.shape[0]
-    pos = np.full((2, n, 3), np.nan)
-    rot = np.full((2, n, 3, 3), np.nan)
-    ids = [s.frame_id for s in arm.accelerometers]
-    for k in range(n):
-        if not np.all(np.isfinite(q[k])):
-            continue
-        pin.framesForwardKinematics(arm.model, arm.data, q[k])
-        for i, fid in enumerate(ids):
-            pos[i, k] = arm.data.oMf[fid].translation
-            rot[i, k] = arm.data.oMf[fid].rotation
-    return pos, rot
 
 
 def _anthropometric_check(scaling: SubjectScaling, mmap: MarkerMap, functional: list[str], fit_text: str,
                           src) -> tuple[float, str]:  # fmt: skip
     """Check functional centres against Winter's segment fractions; return (height [m], how it was obtained)."""
-    from ..model.anthropometry import UPPER_ARM_FRACTION
-
     ua, fa = scaling.upper_arm.median, scaling.forearm.median
     tol = ANTHROPOMETRIC_TOLERANCE
     if mmap.height is not None:
@@ -398,6 +300,316 @@ def _anthropometric_check(scaling: SubjectScaling, mmap: MarkerMap, functional: 
                 f"[shoulder] method = \"marker\", marker = <acromion>, offset = [0, 0, -0.06])",
                 path=src, segment=seg, length=got, expected=want)  # fmt: skip
     return height, how
+
+
+@dataclass
+class _ShoulderCentre:
+    """The shoulder centre of a trial (base frame, before the mid-sagittal shift).
+
+    Attributes:
+        fit: The functional fit (:class:`SphereFit` or :class:`ScoreFit`), or ``None`` (marker).
+        fixed: The fixed centre [m], (3,).
+        per_frame: The per-frame centre [m], (N, 3), when the method gives one.
+        functional: The segments found functionally (``"upper arm"``, ``"forearm"``).
+        fit_text: The fits described, for messages.
+    """
+
+    fit: SphereFit | ScoreFit | None
+    fixed: np.ndarray
+    per_frame: np.ndarray | None
+    functional: list[str] = field(default_factory=list)
+    fit_text: str = ""
+
+
+def _read_trial(path, marker_map, frames, side, static) -> tuple[MarkerData, MarkerMap, MarkerData | None]:
+    """The trial's markers (cut to ``frames``), the marker map (``side`` applied) and the static trial's markers."""
+    markers = path if isinstance(path, MarkerData) else read_markers(path)
+    if frames is not None:
+        markers = select_frames(markers, *frames)
+    if isinstance(marker_map, MarkerMap):
+        mmap = marker_map if side is None else replace(marker_map, side=side)
+    else:
+        mmap = load_marker_map(marker_map, side=side)
+    static_markers = None
+    if static is not None:
+        static_markers = static if isinstance(static, MarkerData) else read_markers(static)
+    return markers, mmap, static_markers
+
+
+def _shoulder_centre(lm: Landmarks, mmap: MarkerMap, src, report: list[str]) -> _ShoulderCentre:
+    """The shoulder centre by the map's method: sphere fit, SCoRE, or the marker (plus offset)."""
+    if mmap.shoulder_method == "functional":
+        try:
+            fit = fit_sphere(lm.sphere_points)
+        except InputError as exc:
+            raise FunctionalFitError(f"functional shoulder centre: {exc}", path=src, segment="upper arm") from None
+        what = "elbow centre" if lm.elbow_lateral is None else f"lateral epicondyle marker {mmap.elbow['lateral']}"
+        fit_text = f"sphere fit of the {what}: radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
+        report.append(f"shoulder centre: functional {fit_text}, {fit.n_used} frames")
+        return _ShoulderCentre(fit, fit.centre, None, ["upper arm"], fit_text)
+    if mmap.shoulder_method == "score":
+        try:
+            fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
+        except InputError as exc:
+            raise FunctionalFitError(f"SCoRE shoulder centre: {exc}", path=src, segment="upper arm") from None
+        per_frame = fit.trajectory(lm.cluster_rotation, lm.cluster_origin)
+        fit_text = f"SCoRE of the upper-arm cluster {list(mmap.shoulder_cluster)}: RMS residual {fit.rms * 1000:.2f} mm"
+        report.append(f"shoulder centre: {fit_text}, {fit.n_used} frames")
+        return _ShoulderCentre(fit, fit.centre_parent, per_frame, ["upper arm"], fit_text)
+    acromion = lm.shoulder_marker
+    report.append(f"shoulder centre: marker {mmap.shoulder_marker} + offset {mmap.shoulder_offset.tolist()} m")
+    return _ShoulderCentre(None, np.nanmedian(acromion, axis=0), acromion)
+
+
+def _complete_arm_landmarks(lm: Landmarks, mmap: MarkerMap, centre: _ShoulderCentre, report: list[str]) -> None:
+    """A pending (lateral-only) elbow completed from the shoulder centre; the wrist and hand frame described."""
+    if lm.pending:
+        complete_landmarks(lm, mmap, centre.fixed if centre.per_frame is None else centre.per_frame)
+        report.append(lm.elbow_fit.describe())
+        if mmap.elbow_axis == "functional" and mmap.elbow_width is None:
+            centre.functional.append("forearm")
+            centre.fit_text += f"; elbow: {lm.elbow_fit.describe()}"
+    if mmap.one_styloid_wrist:
+        role, name = next(iter(mmap.wrist.items()))
+        report.append(
+            f"wrist centre: {role} styloid {name} + {mmap.wrist_width / 2 * 100:.2f} cm (half the width "
+            f"{mmap.wrist_width * 100:.1f} cm), chord in the plane of the elbow centre and {mmap.wrist_plane}"
+        )
+    if lm.hand_calibration:
+        report.append(lm.hand_calibration)
+
+
+def _check_score_agreement(lm: Landmarks, mmap: MarkerMap, centre: _ShoulderCentre, src, report: list[str]) -> None:
+    """SCoRE of an upper-arm cluster against the sphere fit, when the map has both: warned, or an error if far apart."""
+    if not (mmap.shoulder_method == "functional" and len(mmap.shoulder_cluster) >= 3 and lm.elbow_lateral is None
+            and all(mmap.label(c) in lm.points for c in mmap.shoulder_cluster)):  # fmt: skip
+        return
+    cl = np.stack([lm.points[mmap.label(c)] for c in mmap.shoulder_cluster], axis=1)
+    try:
+        other = fit_score(*cluster_frames(cl))
+    except InputError:
+        return
+    shoulder_fixed = centre.fixed
+    ua_sphere = float(np.nanmedian(np.linalg.norm(lm.elbow - shoulder_fixed, axis=1)))
+    ua_score = float(np.nanmedian(np.linalg.norm(lm.elbow - other.centre_parent, axis=1)))
+    report.append(
+        f"check: SCoRE of the cluster gives an upper arm of {ua_score * 100:.2f} cm (sphere fit "
+        f"{ua_sphere * 100:.2f} cm), centres {np.linalg.norm(other.centre_parent - shoulder_fixed) * 100:.2f} cm apart"
+    )
+    if SCORE_DISAGREEMENT_WARNING * ua_score < abs(ua_sphere - ua_score) <= ANTHROPOMETRIC_TOLERANCE * ua_score:
+        msg = (f"{src}: the sphere fit gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the cluster "
+               f"{ua_score * 100:.1f} cm ({abs(ua_sphere / ua_score - 1) * 100:.0f} % apart, more than "
+               f"{SCORE_DISAGREEMENT_WARNING * 100:.0f} %): the functional shoulder centre is uncertain")  # fmt: skip
+        report_warning(report, msg, 3, topic="shoulder", name="upper arm", value=ua_sphere - ua_score)
+    if abs(ua_sphere - ua_score) > ANTHROPOMETRIC_TOLERANCE * ua_score:
+        raise FunctionalFitError(
+            f"the functional shoulder centre gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the "
+            f"upper-arm cluster {ua_score * 100:.1f} cm: they differ by more than "
+            f"{ANTHROPOMETRIC_TOLERANCE * 100:.0f} %, so neither can be trusted on this trial ({centre.fit_text})",
+            path=src, segment="upper arm", length=ua_sphere, expected=ua_score)  # fmt: skip
+
+
+def _shoulder_translation(centre: _ShoulderCentre, acromion, n: int) -> tuple[np.ndarray, str | None]:
+    """Shoulder translation relative to the thorax [m] (N, 3) and its source (``None``: unknown, zeros).
+
+    From the per-frame centre, else (sphere fit) the acromion marker's displacement from its median.
+    """
+    if centre.per_frame is not None:
+        return centre.per_frame - centre.fixed, "per-frame shoulder centre"
+    if acromion is not None:
+        return acromion - np.nanmedian(acromion, axis=0), "acromion marker"
+    return np.zeros((n, 3)), None
+
+
+def _subject_scaling(lm: Landmarks, mmap: MarkerMap, centre: _ShoulderCentre, src, report: list[str]) -> SubjectScaling:
+    """Segment lengths and shoulder width of the subject, functional centres checked against anthropometry.
+
+    The upper arm is measured from the per-frame shoulder centre when the
+    method gives one, else from the fixed functional centre.
+    """
+    shoulder_fixed = centre.fixed
+    scaling = _scale(lm, mmap, shoulder_fixed[None, :] if centre.per_frame is None else centre.per_frame,
+                     shoulder_fixed)  # fmt: skip
+    height, height_how = (float("nan"), "")
+    if centre.functional:
+        height, height_how = _anthropometric_check(scaling, mmap, centre.functional, centre.fit_text, src)
+    if mmap.thorax_frame == "isb":
+        lateral = -1.0 if mmap.side == "right" else 1.0
+        if shoulder_fixed[1] * lateral <= 0.0:
+            raise RecordingError(
+                f"the shoulder centre is {abs(shoulder_fixed[1]) * 100:.1f} cm to the subject's "
+                f"{'left' if shoulder_fixed[1] > 0 else 'right'} of the sternum (thorax frame y = "
+                f"{shoulder_fixed[1]:.3f} m, y to the left) but the marker map says side = {mmap.side!r}; "
+                f"check the side and the thorax markers",
+                path=src,
+            )
+    else:
+        if mmap.shoulder_width is not None:
+            width, how = mmap.shoulder_width, "given in the marker map"
+        else:
+            h = height if np.isfinite(height) else scaling.upper_arm.median / UPPER_ARM_FRACTION
+            width, how = SHOULDER_WIDTH_FRACTION * h, f"{SHOULDER_WIDTH_FRACTION} x height {h:.2f} m (Winter 2009)"
+        scaling = replace(scaling, shoulder_width=float(width))
+        lm.assumptions.append(
+            f"shoulder width {width * 100:.1f} cm ({how}) places the mid-sagittal plane; without a sternum marker "
+            f"the side ({mmap.side}) is taken from the marker map unchecked"
+        )
+    if np.isfinite(height):
+        report.append(f"subject height {height:.2f} m ({height_how}) for the anthropometric check")
+    return scaling
+
+
+def _subject_parameters(scaling: SubjectScaling, mmap: MarkerMap, acc_fractions, markers: MarkerData) -> ArmParameters:
+    """The subject arm's parameters; segment lengths no human arm has raise naming the file."""
+    try:
+        return ArmParameters(
+            upper_arm=scaling.upper_arm.median,
+            forearm=scaling.forearm.median,
+            hand=scaling.hand,
+            shoulder_width=scaling.shoulder_width,
+            side=mmap.side,
+            acc_a_fraction=acc_fractions[0],
+            acc_b_fraction=acc_fractions[1],
+        )
+    except InputError as exc:
+        # Absurd marker coordinates (wrong units, a corrupted file) give
+        # segment lengths no human arm has: say which file.
+        raise RecordingError(
+            f"the segment lengths measured from the markers are not those of a human arm ({exc}); check the "
+            f"marker coordinates and POINT:UNITS ({markers.units})",
+            path=markers.source,
+        ) from None
+
+
+def _base_gravity(lm: Landmarks, mmap: MarkerMap) -> np.ndarray:
+    """Gravity in the subject base frame [m/s²], (3,): −z, or along the median laboratory vertical in it."""
+    gravity = np.array([0.0, 0.0, -GRAVITY])
+    if mmap.up == "thorax" or mmap.thorax_frame == "markers":
+        up_base = np.nanmedian(np.einsum("nji,j->ni", lm.thorax_rotation, mmap.lab_up), axis=0)
+        gravity = -GRAVITY * up_base / np.linalg.norm(up_base)
+    return gravity
+
+
+def _subject_arm(params: ArmParameters, gravity: np.ndarray) -> tuple[ArmModel, str]:
+    """The subject model of ``params`` and its URDF text."""
+    xml = generate_urdf(params)
+    return ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None), xml
+
+
+@dataclass
+class _Reference:
+    """Reference angles of a trial and the subject model they were taken on (limits widened to them).
+
+    Attributes:
+        arm, params, xml: The subject model, its parameters and URDF.
+        q_all: Reference angles [rad] (N, 7) wherever computable (the accelerometers use the upper arm's).
+        q_ref: ``q_all`` with NaN where a landmark is missing.
+        status: Status per sample (``"missing"`` where ``q_ref`` is NaN).
+        missing: Samples without a reference, (N,) bool.
+        arm_ok: Samples whose upper-arm angles are known, (N,) bool.
+        choice: The decomposition choice (:func:`armik_pin.mocap.joint_ranges.continuous_decomposition`).
+        changes: Joint name → limit change.
+    """
+
+    arm: ArmModel
+    params: ArmParameters
+    xml: str
+    q_all: np.ndarray
+    q_ref: np.ndarray
+    status: np.ndarray
+    missing: np.ndarray
+    arm_ok: np.ndarray
+    choice: object
+    changes: dict
+
+
+def _reference(lm: Landmarks, arm: ArmModel, params: ArmParameters, xml: str, elbow: np.ndarray, wrist: np.ndarray,
+               shift: np.ndarray, widen: bool) -> _Reference:  # fmt: skip
+    """Reference angles from the landmarks in the base frame [m] (elbow, wrist (N, 3), shoulder shift (N, 3))."""
+    n = elbow.shape[0]
+    rh = lm.hand_rotation
+    ok_rot = np.all(np.isfinite(rh.reshape(n, 9)), axis=1)
+    # The upper-arm angles (q1..q4) need only the shoulder, elbow and wrist
+    # centres: where the hand markers alone are missing, the identity stands
+    # in for the hand orientation so that they are still computed for the
+    # accelerometers (the sensors are on the upper arm); the reference itself
+    # stays NaN there.
+    rh_any = np.where(ok_rot[:, None, None], rh, np.eye(3))
+    q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
+    # One decomposition per three-axis group, chosen with continuity.
+    groups = orthogonal_groups(arm)
+    lower = np.radians([params.limits_deg[j][0] for j in arm.joint_names])
+    upper = np.radians([params.limits_deg[j][1] for j in arm.joint_names])
+    q_all, choice = continuous_decomposition(q_all, groups, lower, upper, arm.joint_names)
+    changes = {}
+    if widen:
+        changes = _widen(params, arm, q_all[~lm.missing], groups)
+        if any(c.new != c.old for c in changes.values()):
+            params = replace(params, limits_deg={j: changes[j].new for j in arm.joint_names})
+            arm, xml = _subject_arm(params, arm.gravity)
+    arm_ok = (
+        np.all(np.isfinite(elbow), axis=1)
+        & np.all(np.isfinite(wrist), axis=1)
+        & np.all(np.isfinite(shift), axis=1)
+        & np.all(np.isfinite(q_all[:, :4]), axis=1)
+    )
+    q_ref = q_all.copy()
+    missing = lm.missing | ~np.all(np.isfinite(q_ref), axis=1) | ~arm_ok
+    q_ref[missing] = np.nan
+    status = np.where(missing, "missing", status)
+    return _Reference(arm, params, xml, q_all, q_ref, status, missing, arm_ok, choice, changes)
+
+
+def _hand_pose(arm: ArmModel, wrist: np.ndarray, rh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand-frame origin [m] (N, 3) placing the model's wrist centre on the measured one, and quaternions (N, 4)."""
+    n = wrist.shape[0]
+    ok_rot = np.all(np.isfinite(rh.reshape(n, 9)), axis=1)
+    hand_pos = wrist - np.einsum("nij,j->ni", rh, arm.wrist_in_hand)
+    hand_quat = np.full((n, 4), np.nan)
+    if ok_rot.any():
+        hand_quat[ok_rot] = quaternion_from_rotation(rh[ok_rot])
+    hand_pos[~ok_rot] = np.nan
+    return hand_pos, hand_quat
+
+
+def _accelerometers(ref: _Reference, lm: Landmarks, mmap: MarkerMap, base_origin: np.ndarray, shift: np.ndarray,
+                    moving_shoulder: bool, noise, seed, markers: MarkerData, cutoff: float):  # fmt: skip
+    """Synthesised readings of the two sensors [m/s²] (2, N, 3), samples without one (N,), the noise model used.
+
+    The sensors ride on the model's upper arm at the reference shoulder
+    angles (forearm and hand at zero); with ``moving_shoulder`` they follow
+    the real laboratory motion (shoulder shift, trunk).
+    """
+    arm, arm_ok, n = ref.arm, ref.arm_ok, len(markers)
+    q_upper = np.full((n, 7), np.nan)
+    q_upper[arm_ok, :4] = ref.q_all[arm_ok, :4]
+    q_upper[arm_ok, 4:] = 0.0
+    pos, rot = sensor_poses(arm, q_upper)
+    if moving_shoulder:
+        pos = pos + shift[None]
+        # Real laboratory motion: lab = thorax_origin + R_thorax (p + base_origin).
+        rt = lm.thorax_rotation
+        pos = lm.thorax_origin[None] + np.einsum("nij,snj->sni", rt, pos + base_origin)
+        rot = np.einsum("nij,snjk->snik", rt, rot)
+        g_in = -GRAVITY * mmap.lab_up
+    else:
+        g_in = arm.gravity
+    errors = None
+    if noise is not None:
+        noise = as_accelerometer_noise(noise, "noise")
+        if noise.rate is not None and abs(noise.rate - markers.rate) > 1e-9 * markers.rate:
+            raise InputError(
+                f"the accelerometer noise model samples at {noise.rate:g} Hz; the C3D file at {markers.rate:g} Hz "
+                f"(use a model with rate=None)"
+            )
+        rng = np.random.default_rng(seed)
+        errors = [noise.draw(rng) for _ in range(2)]
+        # Placement error: the true sensor origin is displaced in the sensor frame.
+        pos = pos + np.stack([np.einsum("nij,j->ni", rot[i], errors[i].placement) for i in range(2)])
+    acc, acc_invalid = synthesize_accelerometers(arm, markers.t, pos, rot, g_in, cutoff=cutoff)
+    if errors is not None:
+        acc = np.stack([noise.apply(acc[i], errors[i], rng) for i in range(2)])
+    return acc, acc_invalid, noise
 
 
 def import_c3d(
@@ -457,18 +669,7 @@ def import_c3d(
             outside the anthropometric band (or SCoRE and the sphere fit disagree).
         SetupError: Bad marker map.
     """
-    from .trc import read_markers, select_frames
-
-    markers = path if isinstance(path, MarkerData) else read_markers(path)
-    if frames is not None:
-        markers = select_frames(markers, *frames)
-    if isinstance(marker_map, MarkerMap):
-        mmap = marker_map if side is None else replace(marker_map, side=side)
-    else:
-        mmap = load_marker_map(marker_map, side=side)
-    static_markers = None
-    if static is not None:
-        static_markers = static if isinstance(static, MarkerData) else read_markers(static)
+    markers, mmap, static_markers = _read_trial(path, marker_map, frames, side, static)
     lm = compute_landmarks(markers, mmap, fill_gap=fill_gap, static=static_markers)
     n = len(markers)
     src = markers.source
@@ -476,358 +677,65 @@ def import_c3d(
     if frames is not None:
         report.append(f"frames {frames[0]}:{frames[1]} of the file (first frame number {markers.first_frame})")
     report.append(lm.frame_description)
-
-    # --- shoulder centre (base frame, before the mid-sagittal shift) ---------
-    fit = None
+    centre = _shoulder_centre(lm, mmap, src, report)
+    _complete_arm_landmarks(lm, mmap, centre, report)
+    _check_score_agreement(lm, mmap, centre, src, report)
     acromion = lm.shoulder_marker
-    per_frame = None  # per-frame shoulder centre, when the method gives one
-    functional: list[str] = []
-    fit_text = ""
-    if mmap.shoulder_method == "functional":
-        try:
-            fit = fit_sphere(lm.sphere_points)
-        except InputError as exc:
-            raise FunctionalFitError(f"functional shoulder centre: {exc}", path=src, segment="upper arm") from None
-        shoulder_fixed = fit.centre
-        what = "elbow centre" if lm.elbow_lateral is None else f"lateral epicondyle marker {mmap.elbow['lateral']}"
-        fit_text = f"sphere fit of the {what}: radius {fit.radius * 100:.2f} cm, RMS residual {fit.rms * 1000:.2f} mm"
-        report.append(f"shoulder centre: functional {fit_text}, {fit.n_used} frames")
-        functional.append("upper arm")
-    elif mmap.shoulder_method == "score":
-        try:
-            fit = fit_score(lm.cluster_rotation, lm.cluster_origin)
-        except InputError as exc:
-            raise FunctionalFitError(f"SCoRE shoulder centre: {exc}", path=src, segment="upper arm") from None
-        shoulder_fixed = fit.centre_parent
-        per_frame = fit.trajectory(lm.cluster_rotation, lm.cluster_origin)
-        fit_text = f"SCoRE of the upper-arm cluster {list(mmap.shoulder_cluster)}: RMS residual {fit.rms * 1000:.2f} mm"
-        report.append(f"shoulder centre: {fit_text}, {fit.n_used} frames")
-        functional.append("upper arm")
-    else:
-        per_frame = acromion
-        shoulder_fixed = np.nanmedian(acromion, axis=0)
-        report.append(f"shoulder centre: marker {mmap.shoulder_marker} + offset {mmap.shoulder_offset.tolist()} m")
-    if lm.pending:
-        complete_landmarks(lm, mmap, shoulder_fixed if per_frame is None else per_frame)
-        report.append(lm.elbow_fit.describe())
-        if mmap.elbow_axis == "functional" and mmap.elbow_width is None:
-            functional.append("forearm")
-            fit_text += f"; elbow: {lm.elbow_fit.describe()}"
-    if mmap.one_styloid_wrist:
-        role, name = next(iter(mmap.wrist.items()))
-        report.append(
-            f"wrist centre: {role} styloid {name} + {mmap.wrist_width / 2 * 100:.2f} cm (half the width "
-            f"{mmap.wrist_width * 100:.1f} cm), chord in the plane of the elbow centre and {mmap.wrist_plane}"
-        )
-    if lm.hand_calibration:
-        report.append(lm.hand_calibration)
-    # SCoRE against the sphere fit, when the map has an upper-arm cluster for both.
-    if (mmap.shoulder_method == "functional" and len(mmap.shoulder_cluster) >= 3 and lm.elbow_lateral is None
-            and all(mmap.label(c) in lm.points for c in mmap.shoulder_cluster)):
-        from .markers import cluster_frames
-
-        cl = np.stack([lm.points[mmap.label(c)] for c in mmap.shoulder_cluster], axis=1)
-        try:
-            other = fit_score(*cluster_frames(cl))
-        except InputError:
-            other = None
-        if other is not None:
-            ua_sphere = float(np.nanmedian(np.linalg.norm(lm.elbow - shoulder_fixed, axis=1)))
-            ua_score = float(np.nanmedian(np.linalg.norm(lm.elbow - other.centre_parent, axis=1)))
-            report.append(
-                f"check: SCoRE of the cluster gives an upper arm of {ua_score * 100:.2f} cm (sphere fit "
-                f"{ua_sphere * 100:.2f} cm), centres {np.linalg.norm(other.centre_parent - shoulder_fixed) * 100:.2f} cm apart"
-            )
-            if SCORE_DISAGREEMENT_WARNING * ua_score < abs(ua_sphere - ua_score) <= ANTHROPOMETRIC_TOLERANCE * ua_score:
-                msg = (f"{src}: the sphere fit gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the cluster "
-                       f"{ua_score * 100:.1f} cm ({abs(ua_sphere / ua_score - 1) * 100:.0f} % apart, more than "
-                       f"{SCORE_DISAGREEMENT_WARNING * 100:.0f} %): the functional shoulder centre is uncertain")  # fmt: skip
-                report.append("warning: " + msg.split(": ", 1)[1])
-                warnings.warn(MocapWarning(msg, topic="shoulder", name="upper arm", value=ua_sphere - ua_score),
-                              stacklevel=2)  # fmt: skip
-            if abs(ua_sphere - ua_score) > ANTHROPOMETRIC_TOLERANCE * ua_score:
-                raise FunctionalFitError(
-                    f"the functional shoulder centre gives an upper arm of {ua_sphere * 100:.1f} cm, SCoRE of the "
-                    f"upper-arm cluster {ua_score * 100:.1f} cm: they differ by more than "
-                    f"{ANTHROPOMETRIC_TOLERANCE * 100:.0f} %, so neither can be trusted on this trial ({fit_text})",
-                    path=src, segment="upper arm", length=ua_sphere, expected=ua_score)  # fmt: skip
-    # Shoulder translation relative to the thorax: from the per-frame centre,
-    # else (sphere fit) the acromion marker's displacement from its median.
-    disp_t = np.zeros((n, 3))
-    moving_source = None
-    if per_frame is not None:
-        disp_t = per_frame - shoulder_fixed
-        moving_source = "per-frame shoulder centre"
-    elif acromion is not None:
-        disp_t = acromion - np.nanmedian(acromion, axis=0)
-        moving_source = "acromion marker"
+    disp_t, moving_source = _shoulder_translation(centre, acromion, n)
     if moving_shoulder and moving_source is None:
         raise RecordingError(
             "moving_shoulder needs a per-frame shoulder centre: method 'score' or 'marker', or an acromion marker "
             "in the marker map ([shoulder] marker = ...)",
             path=src,
         )
-
-    # Upper arm: from the per-frame shoulder centre when the method gives one,
-    # else from the fixed functional centre.
-    scaling = _scale(lm, mmap, shoulder_fixed[None, :] if per_frame is None else per_frame, shoulder_fixed)
-    height, height_how = (float("nan"), "")
-    if functional:
-        height, height_how = _anthropometric_check(scaling, mmap, functional, fit_text, src)
-    if mmap.thorax_frame == "isb":
-        lateral = -1.0 if mmap.side == "right" else 1.0
-        if shoulder_fixed[1] * lateral <= 0.0:
-            raise RecordingError(
-                f"the shoulder centre is {abs(shoulder_fixed[1]) * 100:.1f} cm to the subject's "
-                f"{'left' if shoulder_fixed[1] > 0 else 'right'} of the sternum (thorax frame y = "
-                f"{shoulder_fixed[1]:.3f} m, y to the left) but the marker map says side = {mmap.side!r}; "
-                f"check the side and the thorax markers",
-                path=src,
-            )
-    else:
-        if mmap.shoulder_width is not None:
-            width, how = mmap.shoulder_width, "given in the marker map"
-        else:
-            from ..model.anthropometry import SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
-
-            h = height if np.isfinite(height) else scaling.upper_arm.median / UPPER_ARM_FRACTION
-            width, how = SHOULDER_WIDTH_FRACTION * h, f"{SHOULDER_WIDTH_FRACTION} x height {h:.2f} m (Winter 2009)"
-        scaling = replace(scaling, shoulder_width=float(width))
-        lm.assumptions.append(
-            f"shoulder width {width * 100:.1f} cm ({how}) places the mid-sagittal plane; without a sternum marker "
-            f"the side ({mmap.side}) is taken from the marker map unchecked"
-        )
-    if np.isfinite(height):
-        report.append(f"subject height {height:.2f} m ({height_how}) for the anthropometric check")
-    try:
-        params = ArmParameters(
-            upper_arm=scaling.upper_arm.median,
-            forearm=scaling.forearm.median,
-            hand=scaling.hand,
-            shoulder_width=scaling.shoulder_width,
-            side=mmap.side,
-            acc_a_fraction=acc_fractions[0],
-            acc_b_fraction=acc_fractions[1],
-        )
-    except InputError as exc:
-        # Absurd marker coordinates (wrong units, a corrupted file) give
-        # segment lengths no human arm has: say which file.
-        raise RecordingError(
-            f"the segment lengths measured from the markers are not those of a human arm ({exc}); check the "
-            f"marker coordinates and POINT:UNITS ({markers.units})",
-            path=markers.source,
-        ) from None
-    xml = generate_urdf(params)
-    gravity = np.array([0.0, 0.0, -GRAVITY])
-    if mmap.up == "thorax" or mmap.thorax_frame == "markers":
-        up_base = np.nanmedian(np.einsum("nji,j->ni", lm.thorax_rotation, mmap.lab_up), axis=0)
-        gravity = -GRAVITY * up_base / np.linalg.norm(up_base)
-    arm = ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None)
-    base_origin = shoulder_fixed - arm.shoulder_position
+    scaling = _subject_scaling(lm, mmap, centre, src, report)
+    params = _subject_parameters(scaling, mmap, acc_fractions, markers)
+    arm, xml = _subject_arm(params, _base_gravity(lm, mmap))
+    base_origin = centre.fixed - arm.shoulder_position
     if mmap.thorax_frame != "isb":
-        scaling.shoulder_in_thorax = np.asarray(shoulder_fixed, dtype=float).copy()
-
-    # --- landmarks in the base frame -------------------------------------------
+        scaling.shoulder_in_thorax = np.asarray(centre.fixed, dtype=float).copy()
+    # Landmarks in the base frame; the shoulder shift only with moving_shoulder.
     elbow = lm.elbow - base_origin
     wrist = lm.wrist - base_origin
-    rh = lm.hand_rotation
     shift = disp_t if moving_shoulder else np.zeros((n, 3))
-    ok_rot = np.all(np.isfinite(rh.reshape(n, 9)), axis=1)
-    # The upper-arm angles (q1..q4) need only the shoulder, elbow and wrist
-    # centres: where the hand markers alone are missing, the identity stands
-    # in for the hand orientation so that they are still computed for the
-    # accelerometers (the sensors are on the upper arm); the reference itself
-    # stays NaN there.
-    rh_any = np.where(ok_rot[:, None, None], rh, np.eye(3))
-    q_all, status = reference_angles(arm, elbow - shift, wrist - shift, rh_any)
-    # One decomposition per three-axis group, chosen with continuity.
-    groups = orthogonal_groups(arm)
-    lower = np.radians([params.limits_deg[j][0] for j in arm.joint_names])
-    upper = np.radians([params.limits_deg[j][1] for j in arm.joint_names])
-    q_all, choice = continuous_decomposition(q_all, groups, lower, upper, arm.joint_names)
-    changes = {}
-    if widen_limits:
-        changes = _widen(params, arm, q_all[~lm.missing], groups)
-        if any(c.new != c.old for c in changes.values()):
-            params = replace(params, limits_deg={j: changes[j].new for j in arm.joint_names})
-            xml = generate_urdf(params)
-            arm = ArmModel(pin.buildModelFromXML(xml), xml, None, None, "hand", gravity, None)
-    arm_ok = (
-        np.all(np.isfinite(elbow), axis=1)
-        & np.all(np.isfinite(wrist), axis=1)
-        & np.all(np.isfinite(shift), axis=1)
-        & np.all(np.isfinite(q_all[:, :4]), axis=1)
-    )
-    q_ref = q_all.copy()
-    missing = lm.missing | ~np.all(np.isfinite(q_ref), axis=1) | ~arm_ok
-    q_ref[missing] = np.nan
-    status = np.where(missing, "missing", status)
-    hand_pos = wrist - np.einsum("nij,j->ni", rh, arm.wrist_in_hand)
-    hand_quat = np.full((n, 4), np.nan)
-    if ok_rot.any():
-        hand_quat[ok_rot] = quaternion_from_rotation(rh[ok_rot])
-    hand_pos[~ok_rot] = np.nan
-
-    # --- accelerometers --------------------------------------------------------
-    q_upper = np.full((n, 7), np.nan)
-    q_upper[arm_ok, :4] = q_all[arm_ok, :4]
-    q_upper[arm_ok, 4:] = 0.0
-    pos, rot = _sensor_poses(arm, q_upper)
-    if moving_shoulder:
-        pos = pos + shift[None]
-        # Real laboratory motion: lab = thorax_origin + R_thorax (p + base_origin).
-        rt = lm.thorax_rotation
-        pos = lm.thorax_origin[None] + np.einsum("nij,snj->sni", rt, pos + base_origin)
-        rot = np.einsum("nij,snjk->snik", rt, rot)
-        g_in = -GRAVITY * mmap.lab_up
-    else:
-        g_in = arm.gravity
-    errors = None
-    if noise is not None:
-        from ..model.noise import as_accelerometer_noise
-
-        noise = as_accelerometer_noise(noise, "noise")
-        if noise.rate is not None and abs(noise.rate - markers.rate) > 1e-9 * markers.rate:
-            raise InputError(
-                f"the accelerometer noise model samples at {noise.rate:g} Hz; the C3D file at {markers.rate:g} Hz "
-                f"(use a model with rate=None)"
-            )
-        rng = np.random.default_rng(seed)
-        errors = [noise.draw(rng) for _ in range(2)]
-        # Placement error: the true sensor origin is displaced in the sensor frame.
-        pos = pos + np.stack([np.einsum("nij,j->ni", rot[i], errors[i].placement) for i in range(2)])
-    acc, acc_invalid = synthesize_accelerometers(arm, markers.t, pos, rot, g_in, cutoff=cutoff)
-    if errors is not None:
-        acc = np.stack([noise.apply(acc[i], errors[i], rng) for i in range(2)])
+    ref = _reference(lm, arm, params, xml, elbow, wrist, shift, widen_limits)
+    hand_pos, hand_quat = _hand_pose(ref.arm, wrist, lm.hand_rotation)
+    acc, acc_invalid, noise = _accelerometers(ref, lm, mmap, base_origin, shift, moving_shoulder, noise, seed, markers,
+                                              cutoff)  # fmt: skip
     rec = Recording(
         t=markers.t,
         hand_position=hand_pos,
         hand_quaternion=hand_quat,
         acc_a=acc[0],
         acc_b=acc[1],
-        reference={name: q_ref[:, i] for i, name in enumerate(arm.joint_names)},
+        reference={name: ref.q_ref[:, i] for i, name in enumerate(ref.arm.joint_names)},
         source=markers.source,
     )
-    shoulder_disp = shift if moving_shoulder else np.zeros((n, 3))
-
-    # --- report ------------------------------------------------------------------
-    segs = [("upper arm", "shoulder centre - elbow centre", scaling.upper_arm),
-            ("forearm", "elbow centre - wrist centre", scaling.forearm),
-            ("hand", f"wrist centre - {mmap.hand_marker}" if mmap.hand_marker else
-             "wrist centre - metacarpal midpoint" + (" carried by the cluster" if mmap.hand_cluster else ""),
-             scaling.metacarpals)]  # fmt: skip
-    for seg, what, spread in segs:
-        report.append(f"{seg} ({what}): {spread}")
-        if spread is not None and spread.std > SEGMENT_SD_WARNING:
-            msg = (f"{src}: the {seg} length ({what}) varies with sd {spread.std * 100:.2f} cm over the trial (more "
-                   f"than {SEGMENT_SD_WARNING * 100:g} cm): skin-marker spread or a misplaced marker; the reference "
-                   f"angles of this segment are less certain")  # fmt: skip
-            report.append("warning: " + msg.split(": ", 1)[1])
-            warnings.warn(MocapWarning(msg, topic="segment", name=seg, value=spread.std), stacklevel=2)
-    report.append(
-        f"hand length {scaling.hand * 100:.2f} cm ({scaling.hand_source}); model hand frame "
-        f"{(np.round(-arm.wrist_in_hand * 100, 2) + 0.0).tolist()} cm from the wrist centre, in hand axes"
-    )
-    for key, k in choice.switched.items():
-        flips = choice.input_flips.get(key, 0)
-        if k or flips:
-            report.append(
-                f"reference decomposition of {key}: chosen with continuity ({k} samples take the other "
-                f"decomposition than the closed form's limit-based pick, which switched {flips} times)"
-            )
-    for name, ch in changes.items():
-        if ch.new == ch.old and not ch.capped:
-            continue
-        text = (f"joint limits of {name} widened from {ch.old[0]:g}..{ch.old[1]:g} deg to {ch.new[0]:g}..{ch.new[1]:g} "
-                f"deg (observed reference range + {LIMIT_MARGIN_DEG:g} deg: {ch.wanted[0]:g}..{ch.wanted[1]:g} deg)")
-        if ch.capped:
-            text += f"; {ch.capped}: {ch.outside} reference samples stay outside the limits"
-        report.append(text)
-        warnings.warn(MocapWarning(f"{src}: {text}", topic="limits", name=name,
-                                   value=(ch.old[0] - ch.new[0]) + (ch.new[1] - ch.old[1])), stacklevel=2)  # fmt: skip
-    frame_name = "thorax frame" if mmap.thorax_frame == "isb" else "base frame (before the mid-sagittal shift)"
-    report.append(
-        f"shoulder centre in the {frame_name} {np.round(shoulder_fixed * 100, 2).tolist()} cm; "
-        f"shoulder width {scaling.shoulder_width * 100:.2f} cm"
-    )
-    tilt = np.degrees(lm.trunk_tilt[np.isfinite(lm.trunk_tilt)])
-    if tilt.size:
-        report.append(f"trunk tilt from the vertical: median {np.median(tilt):.1f} deg, max {tilt.max():.1f} deg")
-        if np.median(tilt) > TRUNK_TILT_WARNING_DEG:
-            msg = (f"{src}: the ISB thorax markers give a trunk tilted {np.median(tilt):.1f} deg from the vertical "
-                   f"(median): are they on the thorax? Markers on a chair, table or robot base belong in "
-                   f"[thorax] frame = \"markers\", markers = [...]")  # fmt: skip
-            report.append("warning: " + msg.split(": ", 1)[1])
-            warnings.warn(MocapWarning(msg, topic="thorax", name="trunk tilt", value=float(np.median(tilt))),
-                          stacklevel=2)  # fmt: skip
-    # Shoulder displacement relative to the thorax, from the acromion marker
-    # (else from the per-frame centre).
-    disp_src, disp = None, None
-    if acromion is not None:
-        disp_src, disp = f"acromion marker {mmap.shoulder_marker}", acromion - np.nanmedian(acromion, axis=0)
-    elif moving_source is not None:
-        disp_src, disp = moving_source, disp_t
-    shoulder_motion = None
-    if disp is not None:
-        d = np.linalg.norm(disp, axis=1)
-        d = d[np.isfinite(d)]
-        if d.size:
-            rms = float(np.sqrt(np.mean(d**2)))
-            shoulder_motion = (rms, float(d.max()))
-            rel = "the thorax" if mmap.thorax_frame == "isb" else "the base frame"
-            report.append(
-                f"shoulder displacement relative to {rel} ({disp_src}): RMS {rms * 100:.2f} cm, max {d.max() * 100:.2f} cm "
-                f"({'added' if moving_shoulder else 'not added: fixed shoulder'})"
-            )
-            if rms > SHOULDER_MOTION_WARNING:
-                msg = (f"{src}: the shoulder moves relative to {rel} by {rms * 100:.2f} cm RMS (max {d.max() * 100:.2f} "
-                       f"cm, from the {disp_src}), more than {SHOULDER_MOTION_WARNING * 100:g} cm: the estimators "
-                       f"assume a fixed shoulder (try --moving-shoulder to test against it)")  # fmt: skip
-                report.append("warning: " + msg.split(": ", 1)[1])
-                warnings.warn(MocapWarning(msg, topic="shoulder", name="shoulder", value=rms), stacklevel=2)
-    else:
-        report.append("shoulder displacement: unknown (no acromion marker: [shoulder] marker = ...)")
-    for text in lm.assumptions:
-        report.append(f"assumption: {text}")
-    report.append(
-        f"accelerometers: Butterworth order {FILTER_ORDER} low-pass at {cutoff:g} Hz, forward-backward; "
-        f"noise {_noise_name(noise)}"
-        + (f" (seed {seed})" if noise is not None else "")
-    )
-    if lm.filled_runs:
-        report.append(f"filled by spline (gaps <= {fill_gap} samples), {int(lm.filled.sum())} samples:")
-        report.extend("  " + line for line in describe_gaps(lm.filled_runs, markers.rate))
-    if lm.gaps:
-        report.append("gaps kept as NaN:")
-        report.extend("  " + line for line in describe_gaps(lm.gaps, markers.rate))
-    names, counts = np.unique(status, return_counts=True)
-    report.append(
-        "reference (closed form with the elbow known): "
-        + ", ".join(f"{k} {int(c)}" for k, c in zip(names.tolist(), counts.tolist()))
-        + (" (reach_clamped: the wrist is beyond the fixed-shoulder model's reach)" if "reach_clamped" in names else "")
-    )
-    report.append(
-        f"samples: {n}, missing {int(rec.missing.sum())}, no reference {int(missing.sum())}, "
-        f"no accelerometer reading {int(acc_invalid.sum())}"
-    )
+    report_segments(report, mmap, scaling, ref.arm, src, 2)
+    report_limits(report, ref.choice, ref.changes, src, 2)
+    report_trunk(report, lm, mmap, centre.fixed, scaling, src, 2)
+    shoulder_motion = report_shoulder_motion(report, mmap, acromion, moving_source, disp_t, moving_shoulder, src, 2)
+    counts = {"samples": n, "missing": int(rec.missing.sum()), "no_reference": int(ref.missing.sum()),
+              "no_accelerometer": int(acc_invalid.sum())}  # fmt: skip
+    report_samples(report, lm, accelerometer_line(cutoff, noise, seed), markers.rate, fill_gap, ref.status, counts)
     return MocapImport(
         recording=rec,
-        arm=arm,
-        params=params,
-        urdf_xml=xml,
+        arm=ref.arm,
+        params=ref.params,
+        urdf_xml=ref.xml,
         scaling=scaling,
         landmarks=lm,
-        shoulder_fit=fit,
+        shoulder_fit=centre.fit,
         base_origin=base_origin,
-        shoulder_displacement=shoulder_disp,
+        shoulder_displacement=shift,
         filled=lm.filled.copy(),
-        reference_status=status,
+        reference_status=ref.status,
         accelerometer_invalid=acc_invalid,
         cutoff=cutoff,
         moving_shoulder=moving_shoulder,
         report=report,
         shoulder_motion=shoulder_motion,
-        limit_changes=changes,
+        limit_changes=ref.changes,
         elbow_fit=lm.elbow_fit,
     )
 

@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InputError
+from .segments import cluster_frames, unit_rows
 
 #: Smallest elbow flexion [rad] at which the shoulder-elbow-wrist plane
 #: defines the flexion axis (:func:`plane_axis_elbow`).
@@ -50,12 +51,6 @@ MAX_LATERAL_DISTANCE = 0.07
 #: Smallest spread of the wrist centre's circle (standard deviation of its
 #: angle about the axis) [rad] for a functional elbow axis.
 MIN_HINGE_ARC = np.radians(10.0)
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return v / n
 
 
 def _points(x: npt.ArrayLike, name: str) -> np.ndarray:
@@ -270,8 +265,6 @@ def functional_elbow(
     Raises:
         InputError: Too little elbow flexion for the axis, or shapes.
     """
-    from .markers import cluster_frames
-
     lat = _points(lateral, "lateral")
     n = lat.shape[0]
     s = np.broadcast_to(np.asarray(shoulder, dtype=float), (n, 3))
@@ -358,13 +351,13 @@ def plane_axis_elbow(
     e = lat.copy()
     sgn = medial_sign(side)
     for _ in range(iterations):
-        med = _unit(np.cross(s - e, w - e)) * sgn
+        med = unit_rows(np.cross(s - e, w - e)) * sgn
         e_new = lat + 0.5 * width * med
         if np.nanmax(np.abs(e_new - e), initial=0.0) < 1e-12:
             e = e_new
             break
         e = e_new
-    u, v = _unit(s - e), _unit(w - e)
+    u, v = unit_rows(s - e), unit_rows(w - e)
     flex = np.pi - np.arccos(np.clip(np.sum(u * v, axis=1), -1.0, 1.0))
     bad = ~(flex >= MIN_PLANE_FLEXION)
     e[bad] = np.nan
@@ -392,9 +385,9 @@ def chord_point(
     """
     p, m, q = (_points(x, name) for x, name in ((proximal, "proximal"), (marker, "marker"), (plane_point, "plane_point")))
     d = np.linalg.norm(p - m, axis=1)
-    u = _unit(p - m)
+    u = unit_rows(p - m)
     t = q - m
-    v = _unit(t - np.sum(t * u, axis=1, keepdims=True) * u)
+    v = unit_rows(t - np.sum(t * u, axis=1, keepdims=True) * u)
     with np.errstate(invalid="ignore"):
         c = distance / d
         s = np.sqrt(1.0 - c * c)

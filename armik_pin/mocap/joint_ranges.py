@@ -51,6 +51,9 @@ ELBOW_LOWEST_DEG = -5.0
 #: about 2π², so a decomposition is left only when the other stays inside
 #: the limits where this one is out by about 2000 rad·samples.
 VIOLATION_WEIGHT = 0.01
+#: Margin [deg] added beyond the observed reference range when the subject's
+#: joint limits are widened (:func:`armik_pin.mocap.importer.import_c3d`).
+LIMIT_MARGIN_DEG = 5.0
 
 
 def orthogonal_groups(arm) -> list[tuple[int, int, int]]:
