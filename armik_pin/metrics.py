@@ -159,6 +159,32 @@ def _measured_pose(hand_pose: Recording | tuple, n: int) -> tuple[np.ndarray, np
     return p, r
 
 
+def _segment_errors(arm: ArmModel, q_e: np.ndarray, q_r: np.ndarray) -> tuple[float, dict[str, ErrorStats]]:
+    """RMS elbow position error [cm] and segment orientation errors [deg] of two configurations (N, 7) [rad]."""
+    d = np.linalg.norm(arm.elbow_positions(q_e) - arm.elbow_positions(q_r), axis=1)
+    elbow = float(100.0 * np.sqrt(np.mean(np.square(d))))
+    seg_e = arm.segment_rotations(q_e)
+    seg_r = arm.segment_rotations(q_r)
+    return elbow, {s: ErrorStats.of(np.degrees(rotation_angle(seg_e[s], seg_r[s]))) for s in SEGMENTS}
+
+
+def _hand_residual(arm: ArmModel, q_all: np.ndarray, hand_pose) -> tuple[ErrorStats, ErrorStats, int]:
+    """The estimate's hand pose against the measured one: position [mm] and rotation [deg] errors, samples used."""
+    p_meas, r_meas = _measured_pose(hand_pose, q_all.shape[0])
+    use = (
+        np.all(np.isfinite(q_all), axis=1)
+        & np.all(np.isfinite(p_meas), axis=1)
+        & np.all(np.isfinite(r_meas), axis=(1, 2))
+    )
+    n_residual = int(use.sum())
+    if not n_residual:
+        return ErrorStats.missing(), ErrorStats.missing(), 0
+    p_fk, r_fk = arm.hand_poses(q_all[use])
+    residual_mm = ErrorStats.of(1000.0 * np.linalg.norm(p_fk - p_meas[use], axis=1))
+    residual_deg = ErrorStats.of(np.degrees(rotation_angle(r_fk, r_meas[use])))
+    return residual_mm, residual_deg, n_residual
+
+
 def error_report(
     q_est: npt.ArrayLike,
     q_ref: npt.ArrayLike,
@@ -208,25 +234,9 @@ def error_report(
     if hand_pose is not None and arm is None:
         raise InputError("the hand-pose residual needs the arm model: pass arm= with hand_pose=")
     if arm is not None:
-        q_e = q_all[ok]
-        q_r = np.asarray(q_ref, dtype=float)[ok]
-        d = np.linalg.norm(arm.elbow_positions(q_e) - arm.elbow_positions(q_r), axis=1)
-        elbow = float(100.0 * np.sqrt(np.mean(np.square(d))))
-        seg_e = arm.segment_rotations(q_e)
-        seg_r = arm.segment_rotations(q_r)
-        orientation = {s: ErrorStats.of(np.degrees(rotation_angle(seg_e[s], seg_r[s]))) for s in SEGMENTS}
+        elbow, orientation = _segment_errors(arm, q_all[ok], np.asarray(q_ref, dtype=float)[ok])
     if hand_pose is not None:
-        p_meas, r_meas = _measured_pose(hand_pose, q_all.shape[0])
-        use = (
-            np.all(np.isfinite(q_all), axis=1)
-            & np.all(np.isfinite(p_meas), axis=1)
-            & np.all(np.isfinite(r_meas), axis=(1, 2))
-        )
-        n_residual = int(use.sum())
-        if n_residual:
-            p_fk, r_fk = arm.hand_poses(q_all[use])
-            residual_mm = ErrorStats.of(1000.0 * np.linalg.norm(p_fk - p_meas[use], axis=1))
-            residual_deg = ErrorStats.of(np.degrees(rotation_angle(r_fk, r_meas[use])))
+        residual_mm, residual_deg, n_residual = _hand_residual(arm, q_all, hand_pose)
     names = arm.joint_names if arm is not None else tuple(f"q{i + 1}" for i in range(7))
     return ErrorReport(
         names,

@@ -23,8 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .exceptions import InputError
+from .estimate import DEFAULT_METHOD, available_methods, estimate
+from .exceptions import InputError, MethodNotFound
+from .io import make_output_folder, write_estimate, write_recording
+from .io.recording import Recording
 from .metrics import ErrorReport, error_report
+from .model.arm import ArmModel
+from .model.noise import ADXL202, ROBOT_ENCODERS
+from .sim.simulate import simulate_session
+from .solvers.filters.kalman import SensorNoise
+from .viz import plots
+from .viz.scene import build_scene
+from .viz.static import static_visualizer, write_static_html
 
 #: Folder written when none is given.
 DEFAULT_DEMO_DIR = "armik-pin-demo"
@@ -94,8 +104,6 @@ def calibration_note(noise) -> str:
     the swivel angle and of the joints it moves (shoulder abduction and
     rotation, pronation, wrist), which filtering cannot remove.
     """
-    from .solvers.filters.kalman import SensorNoise
-
     parts = [
         f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",
         f"scale {noise.scale_error_std * 100:.1f} %",
@@ -158,16 +166,6 @@ def run_demo(
         MethodNotFound: A named method does not exist.
         InputError: No method is available.
     """
-    from .estimate import DEFAULT_METHOD, available_methods, estimate
-    from .exceptions import MethodNotFound
-    from .io import write_estimate, write_recording
-    from .model.arm import ArmModel
-    from .model.noise import ADXL202, ROBOT_ENCODERS
-    from .sim.simulate import simulate_session
-    from .viz import plots
-    from .viz.scene import build_scene
-    from .viz.static import static_visualizer, write_static_html
-
     all_methods = available_methods()
     methods = all_methods if methods is None else list(methods)
     for m in methods:
@@ -175,8 +173,6 @@ def run_demo(
             raise MethodNotFound(m, all_methods)
     if not methods:
         raise InputError("no estimation method is available")
-    from .io import make_output_folder
-
     out = make_output_folder(out_dir, "--out folder")
     progress = Progress(len(methods) + 3, stream)
     t_start = time.perf_counter()
@@ -190,7 +186,36 @@ def run_demo(
     files["recording"] = out / "recording.csv"
     write_recording(rec, files["recording"])
     q_ref = rec.reference_array(arm.joint_names)
+    estimates, reports, timing, statuses = _estimate_all(arm, rec, q_ref, methods, out, files, progress)
 
+    table = rms_table(reports, timing)
+    files["table"] = out / "rms.md"
+    files["table"].write_text(
+        f"# armik-pin demo: RMS errors against the true angles\n\n"
+        f"Task `{task}`, {duration:g} s at {rate:g} Hz ({len(rec)} samples), seed {seed}; shipped right arm; "
+        f"ADXL202 accelerometer noise, robot-encoder hand-pose noise.\n\n" + table + "\n" + calibration_note(ADXL202)
+    )
+    progress.step("plotting")
+    _write_figures(rec.t, estimates, q_ref, arm.joint_names, reports, out, files)
+
+    # the default method when it ran (what a newcomer's own data will get), else the most accurate
+    viewer_method = DEFAULT_METHOD if DEFAULT_METHOD in reports else min(reports, key=lambda m: reports[m].mean_rms_deg)
+    progress.step(f"writing the 3-D viewer (reference and {viewer_method})")
+    vis = static_visualizer()
+    build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])  # the legend is in the page's overlay
+    files["viewer"] = write_static_html(vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}")
+    timing["total"] = time.perf_counter() - t_start
+    progress.finish()
+    return DemoResult(out, files, reports, timing, table, viewer_method, statuses)
+
+
+def _estimate_all(arm: ArmModel, rec: Recording, q_ref: np.ndarray, methods: list[str], out: Path,
+                  files: dict[str, Path], progress: Progress):  # fmt: skip
+    """Estimate with each method, write each estimate, and compare it with the true angles ``q_ref`` [rad] (N, 7).
+
+    Returns:
+        (estimates, method → error report, method → wall time [s], method → status counts).
+    """
     estimates, reports, timing, statuses = [], {}, {}, {}
     for m in methods:
         progress.step(f"estimating with {m}")
@@ -202,31 +227,17 @@ def run_demo(
         statuses[m] = est.status_counts()
         files[f"estimate_{m}"] = out / f"estimate_{m}.csv"
         write_estimate(est, files[f"estimate_{m}"], with_std=est.std is not None)
+    return estimates, reports, timing, statuses
 
-    table = rms_table(reports, timing)
-    files["table"] = out / "rms.md"
-    files["table"].write_text(
-        f"# armik-pin demo: RMS errors against the true angles\n\n"
-        f"Task `{task}`, {duration:g} s at {rate:g} Hz ({len(rec)} samples), seed {seed}; shipped right arm; "
-        f"ADXL202 accelerometer noise, robot-encoder hand-pose noise.\n\n" + table + "\n" + calibration_note(ADXL202)
-    )
 
-    progress.step("plotting")
+def _write_figures(t: np.ndarray, estimates: list, q_ref: np.ndarray, joint_names, reports: dict[str, ErrorReport],
+                   out: Path, files: dict[str, Path]) -> None:  # fmt: skip
+    """The angles, errors, RMS and summary figures (PNG) of the demo, added to ``files``."""
     figures = {
-        "angles": plots.angles_figure(rec.t, estimates, q_ref, arm.joint_names),
-        "errors": plots.errors_figure(rec.t, estimates, q_ref, arm.joint_names),
-        "rms": plots.rms_figure(reports, arm.joint_names),
-        "summary": plots.session_figure(rec.t, estimates, q_ref, arm.joint_names, reports),
+        "angles": plots.angles_figure(t, estimates, q_ref, joint_names),
+        "errors": plots.errors_figure(t, estimates, q_ref, joint_names),
+        "rms": plots.rms_figure(reports, joint_names),
+        "summary": plots.session_figure(t, estimates, q_ref, joint_names, reports),
     }
     for name, fig in figures.items():
         files[name] = plots.save_figure(fig, out / f"{name}.png")
-
-    # the default method when it ran (what a newcomer's own data will get), else the most accurate
-    viewer_method = DEFAULT_METHOD if DEFAULT_METHOD in reports else min(reports, key=lambda m: reports[m].mean_rms_deg)
-    progress.step(f"writing the 3-D viewer (reference and {viewer_method})")
-    vis = static_visualizer()
-    build_scene(vis, arm, rec, estimates[methods.index(viewer_method)])  # the legend is in the page's overlay
-    files["viewer"] = write_static_html(vis, out / "viewer.html", title=f"armik-pin demo: {task}, {viewer_method}")
-    timing["total"] = time.perf_counter() - t_start
-    progress.finish()
-    return DemoResult(out, files, reports, timing, table, viewer_method, statuses)

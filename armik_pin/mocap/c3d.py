@@ -21,7 +21,9 @@ naming the file.
 
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 import struct
 import sys
 import tempfile
@@ -141,6 +143,12 @@ class C3DLayout:
     parameters: dict[str, tuple[int, tuple[int, ...]]]
 
 
+def _corrupted(src: str, message: str, offset: int | None = None) -> RecordingError:
+    """The error of a corrupted C3D file, naming the byte offset at fault."""
+    where = f" (byte {offset})" if offset is not None else ""
+    return RecordingError(f"corrupted C3D file: {message}{where}", path=src)
+
+
 def check_c3d_structure(path: str | Path, data: bytes | None = None) -> C3DLayout:
     """Validate the header and the parameter section of a C3D file (no ``ezc3d``).
 
@@ -159,31 +167,8 @@ def check_c3d_structure(path: str | Path, data: bytes | None = None) -> C3DLayou
     if data is None:
         data = Path(path).read_bytes()
     size = len(data)
-
-    def fail(message: str, offset: int | None = None) -> RecordingError:
-        where = f" (byte {offset})" if offset is not None else ""
-        return RecordingError(f"corrupted C3D file: {message}{where}", path=src)
-
-    if size < 512 or data[1] != _C3D_KEY:
-        raise RecordingError(
-            "not a C3D file (a C3D file starts with a 512-byte header whose second byte is 0x50)", path=src
-        )
-    pblock = data[0]
-    if pblock < 2:
-        raise fail(f"the header says the parameter section starts in block {pblock}; it must be 2 or later", 0)
-    start = 512 * (pblock - 1)
-    if start + 4 > size:
-        raise fail(f"the parameter section (block {pblock}) lies beyond the end of the file ({size} bytes)", 0)
-    nblocks, processor = data[start + 2], data[start + 3]
-    if processor not in _PROCESSORS:
-        raise fail(f"processor type {processor} is not 84 (Intel), 85 (DEC) or 86 (MIPS)", start + 3)
-    if nblocks < 1:
-        raise fail("the parameter section has 0 blocks", start + 2)
-    end = start + 512 * nblocks
-    if end > size:
-        raise fail(f"the parameter section declares {nblocks} blocks and ends past the end of the file ({size} bytes)", start + 2)
+    pblock, start, end, nblocks, processor = _parameter_section(data, src)
     order = _PROCESSORS[processor]
-    i16 = struct.Struct(order + "h")
     u16 = struct.Struct(order + "H")
     header = data[:512]
     points = u16.unpack_from(header, 2)[0]
@@ -193,86 +178,15 @@ def check_c3d_structure(path: str | Path, data: bytes | None = None) -> C3DLayou
     scale = _dec_float(raw_scale) if processor == 85 else struct.unpack(order + "f", raw_scale)[0]
     data_block = u16.unpack_from(header, 16)[0]
     if data_block < pblock + nblocks:
-        raise fail(
+        raise _corrupted(
+            src,
             f"the data section starts in block {data_block}, inside the header or the parameter section "
             f"(blocks 1 to {pblock + nblocks - 1})",
             16,
         )
-    groups: dict[int, str] = {}
-    params: dict[tuple[int, str], tuple[int, tuple[int, ...], int]] = {}
-    pos = start + 4
-    while True:
-        if pos + 2 > end:
-            raise fail("the parameter section ends inside a group or parameter entry", pos)
-        nchar = struct.unpack_from("b", data, pos)[0]
-        gid = struct.unpack_from("b", data, pos + 1)[0]
-        if nchar == 0:
-            break
-        name_end = pos + 2 + abs(nchar)
-        if name_end + 2 > end:
-            raise fail("a group or parameter name runs past the end of the parameter section", pos)
-        name_raw = data[pos + 2 : name_end]
-        if gid == 0 or not all(32 < c < 127 for c in name_raw):
-            raise fail(f"entry {name_raw!r} is not a valid group or parameter (name or id {gid})", pos)
-        name = name_raw.decode("ascii").upper()
-        offset = i16.unpack_from(data, name_end)[0]
-        body = name_end + 2
-        if gid < 0:
-            if -gid in groups:
-                raise fail(f"group id {-gid} is used by {groups[-gid]!r} and {name!r}", pos)
-            groups[-gid] = name
-            if body + 1 > end:
-                raise fail(f"group {name!r} runs past the end of the parameter section", pos)
-            entry_end = body + 1 + data[body]
-        else:
-            if body + 2 > end:
-                raise fail(f"parameter {name!r} runs past the end of the parameter section", pos)
-            kind = struct.unpack_from("b", data, body)[0]
-            ndims = data[body + 1]
-            if kind not in _PARAM_TYPES:
-                raise fail(f"parameter {name!r} has data type {kind}; valid types are -1, 1, 2 and 4", body)
-            if ndims > 7:
-                raise fail(f"parameter {name!r} has {ndims} dimensions; at most 7 are allowed", body + 1)
-            dims = tuple(data[body + 2 : body + 2 + ndims])
-            count = 1
-            for d in dims:
-                count *= d
-            values = body + 2 + ndims
-            desc = values + _PARAM_TYPES[kind] * count
-            if desc + 1 > end:
-                raise fail(f"parameter {name!r} (dimensions {list(dims)}) runs past the end of the parameter section", pos)
-            entry_end = desc + 1 + data[desc]
-            params[(gid, name)] = (kind, dims, values)
-        if entry_end > end:
-            raise fail(f"{name!r} runs past the end of the parameter section", pos)
-        if offset == 0:
-            break
-        nxt = name_end + offset
-        if offset < 0 or nxt < entry_end:
-            raise fail(f"{name!r} points to the next entry at byte {nxt}, inside or before itself (offset {offset})", name_end)
-        if nxt > end:
-            raise fail(f"{name!r} points to the next entry at byte {nxt}, past the parameter section (ends at {end})", name_end)
-        pos = nxt
-    named: dict[str, tuple[int, tuple[int, ...]]] = {}
-    values_at: dict[str, int] = {}
-    for (gid, name), (kind, dims, at) in params.items():
-        if gid not in groups:
-            raise fail(f"parameter {name!r} belongs to group id {gid}, which does not exist")
-        named[f"{groups[gid]}:{name}"] = (kind, dims)
-        values_at[f"{groups[gid]}:{name}"] = at
-    if "POINT" not in groups.values():
-        raise fail("there is no POINT group")
-    for key in ("POINT:USED", "POINT:RATE"):
-        if key not in named:
-            raise fail(f"parameter {key} is missing")
-    kind, dims = named["POINT:USED"]
-    if kind != 2 or (dims and dims != (1,)):
-        raise fail("POINT:USED must be one 16-bit integer")
-    used = u16.unpack_from(data, values_at["POINT:USED"])[0]
-    if used != points:
-        raise fail(f"POINT:USED is {used} but the header says {points} points per frame", 2)
-    if points > 0 and "POINT:LABELS" not in named:
-        raise fail("parameter POINT:LABELS is missing")
+    groups, params = _parameter_entries(data, start, end, struct.Struct(order + "h"), src)
+    named, values_at = _named_parameters(groups, params, src)
+    _check_point_parameters(data, named, values_at, u16, points, src)
     frames = None if last >= 65535 or last < first else last - first + 1
     word = 4 if scale < 0 else 2
     frame_bytes = (4 * points + analogs) * word
@@ -296,6 +210,134 @@ def check_c3d_structure(path: str | Path, data: bytes | None = None) -> C3DLayou
         float_data=scale < 0,
         parameters=named,
     )
+
+
+def _parameter_section(data: bytes, src: str) -> tuple[int, int, int, int, int]:
+    """Where the parameter section lies: (first block, start and end byte, blocks, processor type)."""
+    size = len(data)
+    if size < 512 or data[1] != _C3D_KEY:
+        raise RecordingError(
+            "not a C3D file (a C3D file starts with a 512-byte header whose second byte is 0x50)", path=src
+        )
+    pblock = data[0]
+    if pblock < 2:
+        raise _corrupted(src, f"the header says the parameter section starts in block {pblock}; it must be 2 or later", 0)
+    start = 512 * (pblock - 1)
+    if start + 4 > size:
+        raise _corrupted(src, f"the parameter section (block {pblock}) lies beyond the end of the file ({size} bytes)", 0)
+    nblocks, processor = data[start + 2], data[start + 3]
+    if processor not in _PROCESSORS:
+        raise _corrupted(src, f"processor type {processor} is not 84 (Intel), 85 (DEC) or 86 (MIPS)", start + 3)
+    if nblocks < 1:
+        raise _corrupted(src, "the parameter section has 0 blocks", start + 2)
+    end = start + 512 * nblocks
+    if end > size:
+        raise _corrupted(
+            src, f"the parameter section declares {nblocks} blocks and ends past the end of the file ({size} bytes)",
+            start + 2)  # fmt: skip
+    return pblock, start, end, nblocks, processor
+
+
+def _parameter_entries(data: bytes, start: int, end: int, i16: struct.Struct, src: str):
+    """Walk the group and parameter entries of the section ``start:end``.
+
+    Returns:
+        (group id → name, (group id, name) → (type, dimensions, byte offset of the values)).
+    """
+    groups: dict[int, str] = {}
+    params: dict[tuple[int, str], tuple[int, tuple[int, ...], int]] = {}
+    pos = start + 4
+    while True:
+        if pos + 2 > end:
+            raise _corrupted(src, "the parameter section ends inside a group or parameter entry", pos)
+        nchar = struct.unpack_from("b", data, pos)[0]
+        gid = struct.unpack_from("b", data, pos + 1)[0]
+        if nchar == 0:
+            break
+        name_end = pos + 2 + abs(nchar)
+        if name_end + 2 > end:
+            raise _corrupted(src, "a group or parameter name runs past the end of the parameter section", pos)
+        name_raw = data[pos + 2 : name_end]
+        if gid == 0 or not all(32 < c < 127 for c in name_raw):
+            raise _corrupted(src, f"entry {name_raw!r} is not a valid group or parameter (name or id {gid})", pos)
+        name = name_raw.decode("ascii").upper()
+        offset = i16.unpack_from(data, name_end)[0]
+        body = name_end + 2
+        if gid < 0:
+            if -gid in groups:
+                raise _corrupted(src, f"group id {-gid} is used by {groups[-gid]!r} and {name!r}", pos)
+            groups[-gid] = name
+            if body + 1 > end:
+                raise _corrupted(src, f"group {name!r} runs past the end of the parameter section", pos)
+            entry_end = body + 1 + data[body]
+        else:
+            entry_end, params[(gid, name)] = _parameter_entry(data, pos, body, end, name, src)
+        if entry_end > end:
+            raise _corrupted(src, f"{name!r} runs past the end of the parameter section", pos)
+        if offset == 0:
+            break
+        nxt = name_end + offset
+        if offset < 0 or nxt < entry_end:
+            raise _corrupted(
+                src, f"{name!r} points to the next entry at byte {nxt}, inside or before itself (offset {offset})",
+                name_end)  # fmt: skip
+        if nxt > end:
+            raise _corrupted(
+                src, f"{name!r} points to the next entry at byte {nxt}, past the parameter section (ends at {end})",
+                name_end)  # fmt: skip
+        pos = nxt
+    return groups, params
+
+
+def _parameter_entry(data: bytes, pos: int, body: int, end: int, name: str, src: str):
+    """One parameter entry (its body at byte ``body``): (end of the entry, (type, dimensions, values offset))."""
+    if body + 2 > end:
+        raise _corrupted(src, f"parameter {name!r} runs past the end of the parameter section", pos)
+    kind = struct.unpack_from("b", data, body)[0]
+    ndims = data[body + 1]
+    if kind not in _PARAM_TYPES:
+        raise _corrupted(src, f"parameter {name!r} has data type {kind}; valid types are -1, 1, 2 and 4", body)
+    if ndims > 7:
+        raise _corrupted(src, f"parameter {name!r} has {ndims} dimensions; at most 7 are allowed", body + 1)
+    dims = tuple(data[body + 2 : body + 2 + ndims])
+    count = 1
+    for d in dims:
+        count *= d
+    values = body + 2 + ndims
+    desc = values + _PARAM_TYPES[kind] * count
+    if desc + 1 > end:
+        raise _corrupted(
+            src, f"parameter {name!r} (dimensions {list(dims)}) runs past the end of the parameter section", pos)
+    return desc + 1 + data[desc], (kind, dims, values)
+
+
+def _named_parameters(groups: dict, params: dict, src: str):
+    """``"GROUP:NAME"`` → (type, dimensions), and → byte offset of the values; a parameter without its group raises."""
+    named: dict[str, tuple[int, tuple[int, ...]]] = {}
+    values_at: dict[str, int] = {}
+    for (gid, name), (kind, dims, at) in params.items():
+        if gid not in groups:
+            raise _corrupted(src, f"parameter {name!r} belongs to group id {gid}, which does not exist")
+        named[f"{groups[gid]}:{name}"] = (kind, dims)
+        values_at[f"{groups[gid]}:{name}"] = at
+    if "POINT" not in groups.values():
+        raise _corrupted(src, "there is no POINT group")
+    return named, values_at
+
+
+def _check_point_parameters(data: bytes, named: dict, values_at: dict, u16: struct.Struct, points: int, src: str) -> None:
+    """POINT:USED, POINT:RATE and (with points) POINT:LABELS exist; POINT:USED matches the header."""
+    for key in ("POINT:USED", "POINT:RATE"):
+        if key not in named:
+            raise _corrupted(src, f"parameter {key} is missing")
+    kind, dims = named["POINT:USED"]
+    if kind != 2 or (dims and dims != (1,)):
+        raise _corrupted(src, "POINT:USED must be one 16-bit integer")
+    used = u16.unpack_from(data, values_at["POINT:USED"])[0]
+    if used != points:
+        raise _corrupted(src, f"POINT:USED is {used} but the header says {points} points per frame", 2)
+    if points > 0 and "POINT:LABELS" not in named:
+        raise _corrupted(src, "parameter POINT:LABELS is missing")
 
 
 def _ezc3d_extract(src: str) -> dict:
@@ -357,63 +399,10 @@ def run_guarded(fn, args: tuple, timeout: float, what: str, path: str) -> dict:
     sys.stderr.flush()
     pid = os.fork()
     if pid == 0:  # pragma: no cover - child (coverage does not follow forks)
-        code = 1
-        try:
-            import faulthandler
-
-            faulthandler.disable()  # a crash is reported by the parent, not dumped on the terminal
-            fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-            os.dup2(fd, 2)
-            os.dup2(fd, 1)
-            try:
-                out = fn(*args)
-                with open(result, "wb") as fh:
-                    np.savez(fh, **out)
-                code = 0
-            except BaseException as exc:  # noqa: BLE001 - reported to the parent
-                with open(error, "w", encoding="utf-8") as fh:
-                    fh.write(f"{type(exc).__name__}: {exc}")
-        finally:
-            os._exit(code)
+        _run_child(fn, args, result, error, log)
     try:
-        deadline = time.monotonic() + timeout
-        delay = 0.001
-        while True:
-            done, status = os.waitpid(pid, os.WNOHANG)
-            if done:
-                break
-            if time.monotonic() > deadline:
-                import signal
-
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-                raise RecordingError(
-                    f"{what} did not finish parsing the file within {timeout:g} s (stopped); the file is "
-                    "probably corrupted",
-                    path=path,
-                )
-            time.sleep(delay)
-            delay = min(0.05, delay * 2)
-        if os.WIFSIGNALED(status):
-            import signal
-
-            sig = os.WTERMSIG(status)
-            try:
-                name = signal.Signals(sig).name
-            except ValueError:
-                name = str(sig)
-            raise RecordingError(f"{what} crashed ({name}) while parsing the file; the file is corrupted", path=path)
-        if os.WEXITSTATUS(status) != 0:
-            message = ""
-            if os.path.exists(error):
-                with open(error, encoding="utf-8", errors="replace") as fh:
-                    message = fh.read().strip()
-            if not message and os.path.exists(log):
-                with open(log, encoding="utf-8", errors="replace") as fh:
-                    lines = [ln.strip() for ln in fh.read().splitlines() if ln.strip()]
-                message = lines[-1] if lines else ""
-            message = " ".join(message.split())
-            raise RecordingError(f"{what} cannot parse the file: {message or 'it failed without a message'}", path=path)
+        status = _wait_child(pid, timeout, what, path)
+        _check_child_status(status, what, path, error, log)
         with np.load(result, allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
     finally:
@@ -426,6 +415,71 @@ def run_guarded(fn, args: tuple, timeout: float, what: str, path: str) -> dict:
             os.rmdir(tmp)
         except OSError:
             pass
+
+
+def _run_child(fn, args: tuple, result: str, error: str, log: str) -> None:  # pragma: no cover - forked child
+    """In the forked child: run ``fn(*args)``, save its arrays to ``result`` or the error to ``error``, exit.
+
+    Standard output and error go to ``log``; the exit code is 0 on success.
+    """
+    code = 1
+    try:
+        faulthandler.disable()  # a crash is reported by the parent, not dumped on the terminal
+        fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.dup2(fd, 2)
+        os.dup2(fd, 1)
+        try:
+            out = fn(*args)
+            with open(result, "wb") as fh:
+                np.savez(fh, **out)
+            code = 0
+        except BaseException as exc:  # noqa: BLE001 - reported to the parent
+            with open(error, "w", encoding="utf-8") as fh:
+                fh.write(f"{type(exc).__name__}: {exc}")
+    finally:
+        os._exit(code)
+
+
+def _wait_child(pid: int, timeout: float, what: str, path: str) -> int:
+    """Wait for the child ``pid`` (its wait status); past ``timeout`` [s] it is killed and RecordingError raised."""
+    deadline = time.monotonic() + timeout
+    delay = 0.001
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise RecordingError(
+                f"{what} did not finish parsing the file within {timeout:g} s (stopped); the file is "
+                "probably corrupted",
+                path=path,
+            )
+        time.sleep(delay)
+        delay = min(0.05, delay * 2)
+
+
+def _check_child_status(status: int, what: str, path: str, error: str, log: str) -> None:
+    """A child killed by a signal or exiting non-zero raises RecordingError with its message (or last log line)."""
+    if os.WIFSIGNALED(status):
+        sig = os.WTERMSIG(status)
+        try:
+            name = signal.Signals(sig).name
+        except ValueError:
+            name = str(sig)
+        raise RecordingError(f"{what} crashed ({name}) while parsing the file; the file is corrupted", path=path)
+    if os.WEXITSTATUS(status) != 0:
+        message = ""
+        if os.path.exists(error):
+            with open(error, encoding="utf-8", errors="replace") as fh:
+                message = fh.read().strip()
+        if not message and os.path.exists(log):
+            with open(log, encoding="utf-8", errors="replace") as fh:
+                lines = [ln.strip() for ln in fh.read().splitlines() if ln.strip()]
+            message = lines[-1] if lines else ""
+        message = " ".join(message.split())
+        raise RecordingError(f"{what} cannot parse the file: {message or 'it failed without a message'}", path=path)
 
 
 def read_c3d(path: str | Path, timeout: float = PARSE_TIMEOUT) -> MarkerData:

@@ -49,6 +49,30 @@ def read_trc(path: str | Path) -> MarkerData:
         raise RecordingError("not a TRC file (not text)", path=src) from None
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise RecordingError("not a TRC file (the first line must start with 'PathFileType')", path=src, row=1)
+    rate, n_frames, units, labels = _trc_header(lines, src)
+    data, first = _trc_rows(lines, labels, src)
+    if data.shape[0] != n_frames:
+        raise RecordingError(f"the header declares NumFrames = {n_frames}, the file holds {data.shape[0]} frames",
+                             path=src)  # fmt: skip
+    t = data[:, 1] - data[0, 1]
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise RecordingError("Time does not increase", path=src, row=first + k + 1, column="Time")
+    xyz = data[:, 2:].reshape(-1, len(labels), 3) * UNIT_SCALE[units]
+    xyz[~np.all(np.isfinite(xyz), axis=2)] = np.nan
+    return MarkerData(
+        labels=tuple(labels),
+        positions=xyz,
+        rate=rate,
+        t=t,
+        units=units,
+        first_frame=int(data[0, 0]) if np.isfinite(data[0, 0]) else 1,
+        source=src,
+    )
+
+
+def _trc_header(lines: list[str], src: str) -> tuple[float, int, str, list[str]]:
+    """The header of a TRC file (lines 2 to 4): (DataRate [Hz], NumFrames, Units, marker labels)."""
     keys = lines[1].split("\t")
     values = lines[2].split("\t")
     head = {k.strip(): v.strip() for k, v in zip(keys, values)}
@@ -76,7 +100,12 @@ def read_trc(path: str | Path) -> MarkerData:
     if len(set(labels)) != len(labels):
         dup = sorted({x for x in labels if labels.count(x) > 1})
         raise RecordingError(f"marker names {dup} appear twice", path=src, row=4)
-    ncol = 2 + 3 * n_markers
+    return rate, n_frames, units, labels
+
+
+def _trc_rows(lines: list[str], labels: list[str], src: str) -> tuple[np.ndarray, int]:
+    """The frames of a TRC file: values (frames, 2 + 3 markers) with NaN in gaps, and the index of the first data line."""
+    ncol = 2 + 3 * len(labels)
     rows = []
     first = 5
     while first < len(lines) and not lines[first].strip():
@@ -108,25 +137,7 @@ def read_trc(path: str | Path) -> MarkerData:
         rows.append(row)
     if not rows:
         raise RecordingError("no frames", path=src)
-    data = np.array(rows)
-    if data.shape[0] != n_frames:
-        raise RecordingError(f"the header declares NumFrames = {n_frames}, the file holds {data.shape[0]} frames",
-                             path=src)  # fmt: skip
-    t = data[:, 1] - data[0, 1]
-    if np.any(np.diff(t) <= 0):
-        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-        raise RecordingError("Time does not increase", path=src, row=first + k + 1, column="Time")
-    xyz = data[:, 2:].reshape(-1, n_markers, 3) * UNIT_SCALE[units]
-    xyz[~np.all(np.isfinite(xyz), axis=2)] = np.nan
-    return MarkerData(
-        labels=tuple(labels),
-        positions=xyz,
-        rate=rate,
-        t=t,
-        units=units,
-        first_frame=int(data[0, 0]) if np.isfinite(data[0, 0]) else 1,
-        source=src,
-    )
+    return np.array(rows), first
 
 
 def read_markers(path: str | Path) -> MarkerData:
