@@ -557,67 +557,17 @@ def build_scene(
     """
     import time
 
-    from meshcat.animation import Animation
-
     t0 = time.perf_counter()
-    if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
-        raise InputError(
-            f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
-            f"recording's {len(recording)} sample times"
-        )
-    if camera not in CAMERA_PRESETS:
-        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
+    _check_scene_inputs(recording, estimate, camera)
     q_ref = recording.reference_array(arm.joint_names)
     frames = scene_frames(recording.t, max_fps)
-    vis[ROOT].delete()
-    vis[FLOOR_PATH].delete()
-    limb, body = split_visual_model(arm.build_visual_model())
-    body, generic = body_model(arm, body)
-    arms = {}
-    if q_ref is not None:
-        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH, limb=limb), q_ref)
-    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb), estimate.q)
-    paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
-    if len(body.geometryObjects):
-        body_visualizer(arm, vis, body)
-        paths["body"] = BODY_PATH
-    if device is not None and recording.device:
-        arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
-        paths["device"] = DEVICE_PATH
-    paths.update(_load_static_objects(vis, arm))
+    arms, paths, limb, body, generic = _add_objects(vis, arm, recording, estimate, q_ref, device)
     wrist, circle, candidates = _swivel(arm, recording, estimate)
     geometry = (wrist, circle, candidates, recording.hand_rotation())
     q_sensor = q_ref if q_ref is not None else estimate.q
     t1 = time.perf_counter()
-
-    anim = Animation(default_framerate=frames.fps)
-    for k, key in zip(frames.indices, frames.times):
-        frame = anim.at_frame(vis, float(key))
-        for viz, q in arms.values():
-            if np.all(np.isfinite(q[k])):
-                display_arm(viz, frame, q[k])
-        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
-    # The scene as of the first sample, for viewers that do not animate.
-    k0 = int(frames.indices[0])
-    for viz, q in arms.values():
-        if np.all(np.isfinite(q[k0])):
-            display_arm(viz, vis, q[k0])
-    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
-    shown = [q[frames.indices] for _, q in arms.values()]
-    # the swivel circles too: each as the box of its sphere (centre ± radius)
-    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
-    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
-    rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
-    hands = np.vstack([recording.hand_position[frames.indices], rings])
-    points = motion_points(arm, shown, hands)
-    # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
-    placement = display_transform(arm)
-    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
-    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
-    if len(trunk):
-        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
-        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
-        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
+    anim = _animation(vis, arm, recording, frames, arms, q_sensor, geometry)
+    points, floor_z = _motion_extent(arm, recording, frames, arms, circle, body)
     frame_box = framing(arm, points, camera)
     set_camera(vis, arm, frame_box, floor_z)
     t2 = time.perf_counter()
@@ -640,6 +590,85 @@ def build_scene(
     set_overlay(vis, info.overlay)
     paths["overlay"] = OVERLAY_PATH
     return info
+
+
+def _check_scene_inputs(recording: Recording, estimate: Estimate, camera: str) -> None:
+    """Refuse an estimate of other samples than the recording's, or an unknown camera preset."""
+    if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
+        raise InputError(
+            f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
+            f"recording's {len(recording)} sample times"
+        )
+    if camera not in CAMERA_PRESETS:
+        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
+
+
+def _add_objects(vis, arm: ArmModel, recording: Recording, estimate: Estimate, q_ref, device):
+    """Put the arms (reference, estimate), the body, the device and the static objects into ``vis``.
+
+    Returns:
+        ``(arms, paths, limb, body, generic)``: the animated arms (name → (visualizer,
+        angles [rad] (N, 7))), what was put where, the limb and body visual models, and
+        whether the trunk is the generic one.
+    """
+    vis[ROOT].delete()
+    vis[FLOOR_PATH].delete()
+    limb, body = split_visual_model(arm.build_visual_model())
+    body, generic = body_model(arm, body)
+    arms = {}
+    if q_ref is not None:
+        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH, limb=limb), q_ref)
+    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb), estimate.q)
+    paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
+    if len(body.geometryObjects):
+        body_visualizer(arm, vis, body)
+        paths["body"] = BODY_PATH
+    if device is not None and recording.device:
+        arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
+        paths["device"] = DEVICE_PATH
+    paths.update(_load_static_objects(vis, arm))
+    return arms, paths, limb, body, generic
+
+
+def _animation(vis, arm: ArmModel, recording: Recording, frames, arms: dict, q_sensor, geometry):
+    """The keyframes of every animated object, and the scene as of the first sample (for viewers that do not animate)."""
+    from meshcat.animation import Animation
+
+    anim = Animation(default_framerate=frames.fps)
+    for k, key in zip(frames.indices, frames.times):
+        frame = anim.at_frame(vis, float(key))
+        for viz, q in arms.values():
+            if np.all(np.isfinite(q[k])):
+                display_arm(viz, frame, q[k])
+        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
+    k0 = int(frames.indices[0])
+    for viz, q in arms.values():
+        if np.all(np.isfinite(q[k0])):
+            display_arm(viz, vis, q[k0])
+    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
+    return anim
+
+
+def _motion_extent(arm: ArmModel, recording: Recording, frames, arms: dict, circle, body):
+    """Points the camera frames (the shown arms, hands and swivel circles, the body as far
+    down as the motion goes), in the model's base frame [m], and the floor height [m] in the
+    display frame (``None`` without a body)."""
+    shown = [q[frames.indices] for _, q in arms.values()]
+    # the swivel circles too: each as the box of its sphere (centre ± radius)
+    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
+    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
+    rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
+    hands = np.vstack([recording.hand_position[frames.indices], rings])
+    points = motion_points(arm, shown, hands)
+    # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
+    placement = display_transform(arm)
+    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
+    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
+    if len(trunk):
+        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
+        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
+        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
+    return points, floor_z
 
 
 def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
