@@ -61,7 +61,7 @@ def test_every_subcommand_and_option_has_help_and_default():
     text = action.choices["estimate"].format_help()
     assert "estimation method (default: robust)" in " ".join(text.split())
     # --noise/--pose-noise of validate name exactly the methods that use them.
-    from armik_pin.cli import NOISE_MODEL_OPTIONS
+    from armik_pin.cli.common import NOISE_MODEL_OPTIONS
 
     validate = " ".join(action.choices["validate"].format_help().split())
     users = ", ".join(sorted(m for m, k in NOISE_MODEL_OPTIONS.items() if "pose_noise" in k))

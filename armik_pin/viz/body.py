@@ -20,7 +20,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..model.anthropometry import DEFAULT_HEIGHT, SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
 from ..model.arm import ArmModel
+from ..model.body_shapes import mesh_uri
+from ..model.packages import package_dirs
+from .meshes import prepare_visual_urdf
+from .world import display_transform
 
 #: Path of the body (under ``/meshcat``).
 BODY_PATH = "armik/body"
@@ -72,12 +77,6 @@ def generic_trunk(arm: ArmModel) -> pin.GeometryModel:
     trunk is medial to the shoulder: toward the base origin, or toward +y
     (a right arm) when the shoulder is at the origin.
     """
-    from ..model.anthropometry import DEFAULT_HEIGHT, SHOULDER_WIDTH_FRACTION, UPPER_ARM_FRACTION
-    from ..model.body_shapes import mesh_uri
-    from ..model.packages import package_dirs
-    from .meshes import prepare_visual_urdf
-    from .scene import display_transform
-
     rows = display_transform(arm)[:3, :3]  # world axes (forward, left, up) in base coordinates
     fwd, left, up = rows
     s = np.asarray(arm.shoulder_position, dtype=float)

@@ -33,8 +33,8 @@ from .scene import (
     reach_points,
     readout_errors,
     set_camera,
-    three_position,
 )
+from .world import three_position
 
 
 class LiveView:

@@ -60,6 +60,7 @@ from ..model.arm import ArmModel
 from ..io.recording import Recording
 from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
 from .overlay import OVERLAY_PATH, payload, set_overlay
+from .world import aligned, display_transform, homogeneous, three_position
 
 #: Root of every armik-pin node in the meshcat tree (under ``/meshcat``).
 ROOT = "armik"
@@ -187,22 +188,6 @@ def display_arm(viz, target, q: npt.ArrayLike) -> None:
         viz.viewer = own
 
 
-def _aligned(axis: npt.ArrayLike, direction: npt.ArrayLike) -> np.ndarray:
-    """Rotation taking the unit vector ``axis`` to the direction of ``direction``."""
-    d = np.asarray(direction, dtype=float)
-    n = np.linalg.norm(d)
-    if not np.isfinite(n) or n < 1e-12:
-        return np.eye(3)
-    return pin.Quaternion.FromTwoVectors(np.asarray(axis, dtype=float), d / n).toRotationMatrix()
-
-
-def _homogeneous(rotation: npt.ArrayLike, translation: npt.ArrayLike) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, :3] = rotation
-    m[:3, 3] = translation
-    return m
-
-
 def _set_scale(node, scale, animated: bool) -> None:
     value = [float(s) for s in scale]
     if animated:
@@ -312,18 +297,18 @@ def _load_static_objects(vis, arm: ArmModel) -> dict[str, str]:
         across, along = SENSOR_BOX
         vis[f"{p}/box"].set_object(g.Box([across, across, along]), g.MeshLambertMaterial(color=0xFFAA00))
         # thin side along the upper arm (acc.axis, in the sensor frame): a collar around the limb
-        vis[f"{p}/box"].set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], acc.axis), np.zeros(3)))
+        vis[f"{p}/box"].set_transform(homogeneous(aligned([0.0, 0.0, 1.0], acc.axis), np.zeros(3)))
         # Arrow of unit length along +y of the "force" node (meshcat cylinders are along y).
         shaft = f"{p}/force/shaft"
         vis[shaft].set_object(g.Cylinder(0.8, 0.003), g.MeshLambertMaterial(color=0xFF3300))
-        vis[shaft].set_transform(_homogeneous(np.eye(3), [0.0, 0.4, 0.0]))
+        vis[shaft].set_transform(homogeneous(np.eye(3), [0.0, 0.4, 0.0]))
         head = f"{p}/force/head"
         vis[head].set_object(g.Cylinder(0.2, radiusTop=0.0, radiusBottom=0.008), g.MeshLambertMaterial(color=0xFF3300))
-        vis[head].set_transform(_homogeneous(np.eye(3), [0.0, 0.9, 0.0]))
+        vis[head].set_transform(homogeneous(np.eye(3), [0.0, 0.9, 0.0]))
         paths[acc.name] = p
     line = f"{GEOMETRY_PATH}/shoulder_wrist"
     vis[f"{line}/rod"].set_object(g.Cylinder(1.0, 0.002), g.MeshBasicMaterial(color=0x333333))
-    vis[f"{line}/rod"].set_transform(_homogeneous(np.eye(3), [0.0, 0.5, 0.0]))
+    vis[f"{line}/rod"].set_transform(homogeneous(np.eye(3), [0.0, 0.5, 0.0]))
     paths["shoulder_wrist"] = line
     circle = f"{GEOMETRY_PATH}/swivel_circle"
     phi = np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False)
@@ -343,7 +328,7 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
     rot = rotations[k]
     pos = recording.hand_position[k]
     if np.all(np.isfinite(pos)) and np.all(np.isfinite(rot)):
-        target[f"{MEASURED_PATH}/hand"].set_transform(_homogeneous(rot, pos))
+        target[f"{MEASURED_PATH}/hand"].set_transform(homogeneous(rot, pos))
     if q_sensor is not None and np.all(np.isfinite(q_sensor)):
         data = arm.forward(q_sensor)
         for acc, f in zip(arm.accelerometers, (recording.acc_a[k], recording.acc_b[k])):
@@ -351,19 +336,19 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
             node.set_transform(data.oMf[acc.frame_id].homogeneous)
             if np.all(np.isfinite(f)):
                 arrow = target[f"{MEASURED_PATH}/{acc.name}/force"]
-                arrow.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], f), np.zeros(3)))
+                arrow.set_transform(homogeneous(aligned([0.0, 1.0, 0.0], f), np.zeros(3)))
                 length = max(FORCE_SCALE * float(np.linalg.norm(f)), _HIDDEN)
                 _set_scale(arrow, (1.0, length, 1.0), animated)
     s = arm.shoulder_position
     w = wrist[k]
     if np.all(np.isfinite(w)):
         node = target[f"{GEOMETRY_PATH}/shoulder_wrist"]
-        node.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], w - s), s))
+        node.set_transform(homogeneous(aligned([0.0, 1.0, 0.0], w - s), s))
         _set_scale(node, (1.0, max(float(np.linalg.norm(w - s)), _HIDDEN), 1.0), animated)
     c, n, r = circle.centre[k], circle.normal[k], float(circle.radius[k])
     node = target[f"{GEOMETRY_PATH}/swivel_circle"]
     if np.all(np.isfinite(c)) and np.all(np.isfinite(n)) and np.isfinite(r):
-        node.set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], n), c))
+        node.set_transform(homogeneous(aligned([0.0, 0.0, 1.0], n), c))
         _set_scale(node, (max(r, _HIDDEN), max(r, _HIDDEN), 1.0), animated)
     else:
         _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
@@ -371,29 +356,10 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
         e = candidates[k, i]
         node = target[f"{GEOMETRY_PATH}/elbow_candidate_{i}"]
         if np.all(np.isfinite(e)):
-            node.set_transform(_homogeneous(np.eye(3), e))
+            node.set_transform(homogeneous(np.eye(3), e))
             _set_scale(node, (1.0, 1.0, 1.0), animated)
         else:
             _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
-
-
-def display_transform(arm: ArmModel) -> np.ndarray:
-    """Placement of the model's base frame in the viewer's world (4×4, metres).
-
-    meshcat's world is z up and its camera orbits the origin: the base frame
-    is rotated so that the model's "up" (``-gravity``) is the world's z and
-    the base x axis, made horizontal, the world's x (the base y axis where x
-    is vertical), and moved so that the shoulder centre is at the origin. For
-    the shipped arm (x forward, z up) that is a translation only; a y-up
-    model (OpenSim's convention) is shown upright too.
-    """
-    up = np.asarray(arm.up, dtype=float)
-    fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
-    if np.linalg.norm(fwd) < 1e-6:
-        fwd = np.array([0.0, 1.0, 0.0]) - up[1] * up
-    fwd /= np.linalg.norm(fwd)
-    rot = np.vstack([fwd, np.cross(up, fwd), up])  # rows: the world axes in base coordinates
-    return _homogeneous(rot, -rot @ np.asarray(arm.shoulder_position, dtype=float))
 
 
 def motion_points(arm: ArmModel, configurations: list[np.ndarray], hand_positions: np.ndarray | None = None) -> np.ndarray:
@@ -480,14 +446,6 @@ def reach_points(arm: ArmModel) -> np.ndarray:
     return np.vstack([s - reach, s + reach])
 
 
-def three_position(world: npt.ArrayLike) -> list[float]:
-    """A camera position in meshcat's z-up world [m] as the three.js (y up) position of its
-    camera node: the "rotated" node turns three.js axes into the world's, world (x, y, z) =
-    three (x, -z, y)."""
-    w = np.asarray(world, dtype=float)
-    return [float(w[0]), float(w[2]), float(-w[1])]
-
-
 def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float | None = None) -> None:
     """Place the arm upright (:func:`display_transform`, on the :data:`ROOT`
     node) with the centre of ``frame``'s box at the origin the camera orbits,
@@ -502,7 +460,7 @@ def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float 
     placement = display_transform(arm)
     if frame is None:
         frame = framing(arm, reach_points(arm))
-    shift = _homogeneous(np.eye(3), -frame.centre)
+    shift = homogeneous(np.eye(3), -frame.centre)
     vis[ROOT].set_transform(shift @ placement)
     vis["/Cameras/default/rotated/<object>"].set_property("position", three_position(frame.camera))
     import meshcat.geometry as g
@@ -519,7 +477,7 @@ def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float 
         segments += [(v, -half, 0.0), (v, half, 0.0), (-half, v, 0.0), (half, v, 0.0)]
     points = np.array(segments, dtype=np.float32).T
     vis[FLOOR_PATH].set_object(g.LineSegments(g.PointsGeometry(points), g.LineBasicMaterial(color=0xAAAAAA)))
-    vis[FLOOR_PATH].set_transform(_homogeneous(np.eye(3), [0.0, 0.0, floor]))
+    vis[FLOOR_PATH].set_transform(homogeneous(np.eye(3), [0.0, 0.0, floor]))
 
 
 def build_scene(
