@@ -12,7 +12,7 @@ from ...exceptions import ArmikError
 from ...observability import PLACEMENT_FRACTIONS, PLACEMENT_OFFSETS, placement_map, task_bounds, workspace_map
 from ...sim.motions import TASKS
 from ...solvers.filters.kalman import SensorNoise
-from ...viz.plots import save_figure
+from ...viz import plots
 from ..common import add_anatomy_options, add_noise_options, float_list, load_arm, noise_presets, subparser
 
 NAME = "observability"
@@ -56,7 +56,7 @@ def run(args) -> int:
     print(f"noise per axis: accelerometers {noise.accel_std:.4g} m/s^2, hand position {noise.position_std * 1e3:.3g} mm, "
           f"orientation {deg(noise.orientation_std):.3g} deg ({args.noise} / {args.pose_noise})")  # fmt: skip
     ws = workspace_map(arm, noise, n=args.samples, seed=args.seed, thorax=args.thorax)
-    save_figure(workspace_figure(ws), out / "workspace.png")
+    plots.save_figure(workspace_figure(ws), out / "workspace.png")
     for info in ("paper", "full"):
         vals = np.concatenate([ws.median_std[info][p].ravel() for p in ws.planes])
         vals = vals[np.isfinite(vals)]
@@ -64,7 +64,7 @@ def run(args) -> int:
             print(f"workspace, {info}: swivel bound median {deg(np.median(vals)):.3f} deg over the bins, "
                   f"90th percentile {deg(np.percentile(vals, 90)):.3f} deg")  # fmt: skip
     tb = task_bounds(arm, noise, args.task, seed=args.seed)
-    save_figure(task_figure(tb, arm.joint_names), out / "task.png")
+    plots.save_figure(task_figure(tb, arm.joint_names), out / "task.png")
     for info in ("paper", "full"):
         med = np.degrees(np.median(tb.bound[info], axis=0))
         print(f"task {args.task}, {info}: median bound per joint [deg] " + " ".join(f"{x:.3f}" for x in med))
@@ -72,7 +72,7 @@ def run(args) -> int:
     offsets = [x / 100.0 for x in float_list(args.offsets, "--offsets")] if args.offsets else PLACEMENT_OFFSETS
     pm = placement_map(arm, noise, args.task, seed=args.seed, fractions=fractions, offsets=offsets,
                        thorax=args.thorax, side=args.side)  # fmt: skip
-    save_figure(placement_figure(pm), out / "placement.png")
+    plots.save_figure(placement_figure(pm), out / "placement.png")
     _print_placement(arm, pm)
     print(f"wrote {out / 'workspace.png'}, {out / 'task.png'}, {out / 'placement.png'}")
     return 0

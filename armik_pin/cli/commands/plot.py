@@ -8,7 +8,7 @@ from ...estimate import estimate
 from ...exceptions import ArmikError
 from ...io import check_output_file
 from ...report import Progress
-from ...viz.plots import FORMATS, save_figure, session_figure
+from ...viz import plots
 from ..common import check_overlap, load_inputs, parse_methods, subparser
 
 NAME = "plot"
@@ -25,8 +25,8 @@ def add(sub) -> None:
 
 def run(args) -> int:
     """Estimate with each method and write the figure."""
-    if Path(args.output).suffix.lower() not in FORMATS:
-        raise ArmikError(f"-o {args.output}: the extension must be one of {list(FORMATS)}")
+    if Path(args.output).suffix.lower() not in plots.FORMATS:
+        raise ArmikError(f"-o {args.output}: the extension must be one of {list(plots.FORMATS)}")
     check_output_file(args.output, "-o")
     methods = parse_methods(args.methods)
     arm, rec = load_inputs(args.setup, args.recording)
@@ -39,8 +39,8 @@ def run(args) -> int:
         if q_ref is not None:
             check_overlap(rec, q_ref, estimates[-1])
     progress.step("plotting")
-    fig = session_figure(rec.t, estimates, q_ref, arm.joint_names)
-    save_figure(fig, args.output)
+    fig = plots.session_figure(rec.t, estimates, q_ref, arm.joint_names)
+    plots.save_figure(fig, args.output)
     progress.finish()
     print(f"wrote {args.output}: {len(fig.axes)} panels, methods {', '.join(methods)}" + ("" if q_ref is not None else " (no reference)"))
     return 0
