@@ -10,15 +10,8 @@ import numpy as np
 from ...coordinates import load_coordinate_map
 from ...estimate import DEFAULT_METHOD, available_methods, estimate
 from ...exceptions import ArmikError
-from ...io import (
-    ESTIMATE_FORMATS,
-    check_output_file,
-    write_estimate,
-    write_estimate_npz,
-    write_estimate_storage,
-    write_estimate_trc,
-    write_isb_csv,
-)
+from ...io import ESTIMATE_FORMATS, check_output_file, write_estimate, write_estimate_npz, write_isb_csv
+from ...io.anatomical import write_estimate_storage, write_estimate_trc
 from ...isb import VIRTUAL_MARKERS, isb_angles
 from ..common import (
     INITIAL_HELP,
