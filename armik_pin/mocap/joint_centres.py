@@ -224,6 +224,33 @@ class ElbowFit:
         )
 
 
+def _plane_normals(rot: np.ndarray, s: np.ndarray, e: np.ndarray, w: np.ndarray, sgn: float) -> np.ndarray:
+    """Medial normals of the shoulder-elbow-wrist planes in the technical frame, (N, 3), norm ~ sin(flexion) [m²]."""
+    return np.einsum("nji,nj->ni", rot, np.cross(s - e, w - e)) * sgn
+
+
+def _mean_flexion_axis(rot: np.ndarray, s: np.ndarray, e: np.ndarray, w: np.ndarray, sgn: float) -> np.ndarray:
+    """Unit mean of the plane normals (each weighted by the sine of the flexion), technical frame, (3,)."""
+    normal = _plane_normals(rot, s, e, w, sgn)
+    ok = np.all(np.isfinite(normal), axis=1)
+    if not ok.any():
+        raise InputError("no frame shows the shoulder, elbow and wrist centres with the technical frame")
+    total = normal[ok].sum(axis=0)
+    if np.linalg.norm(total) < 1e-12:
+        raise InputError("the elbow never flexes: the flexion axis is undefined")
+    return total / np.linalg.norm(total)
+
+
+def _normal_spread(rot: np.ndarray, s: np.ndarray, centres: np.ndarray, w: np.ndarray, sgn: float,
+                   axis: np.ndarray) -> float:  # fmt: skip
+    """Weighted RMS angle [deg] of the per-frame plane normals (through the final centres) about the axis."""
+    normal = _plane_normals(rot, s, centres, w, sgn)
+    ok = np.all(np.isfinite(normal), axis=1) & (np.linalg.norm(normal, axis=1) > 0)
+    unit = normal[ok] / np.linalg.norm(normal[ok], axis=1, keepdims=True)
+    weights = np.linalg.norm(normal[ok], axis=1)
+    return float(np.degrees(np.sqrt(np.average(np.arccos(np.clip(unit @ axis, -1.0, 1.0)) ** 2, weights=weights))))
+
+
 def functional_elbow(
     shoulder: npt.ArrayLike,
     lateral: npt.ArrayLike,
@@ -280,14 +307,7 @@ def functional_elbow(
     axis = None
     hinge = None
     for _ in range(iterations if width is not None else 1):
-        normal = np.einsum("nji,nj->ni", rot, np.cross(s - e, w - e)) * sgn  # medial, |.| ~ sin(flexion)
-        ok = np.all(np.isfinite(normal), axis=1)
-        if not ok.any():
-            raise InputError("no frame shows the shoulder, elbow and wrist centres with the technical frame")
-        total = normal[ok].sum(axis=0)
-        if np.linalg.norm(total) < 1e-12:
-            raise InputError("the elbow never flexes: the flexion axis is undefined")
-        new = total / np.linalg.norm(total)
+        new = _mean_flexion_axis(rot, s, e, w, sgn)
         done = axis is not None and np.linalg.norm(new - axis) < 1e-13
         axis = new
         if width is None:
@@ -306,12 +326,7 @@ def functional_elbow(
             break
     residual = None if width is None else float(np.linalg.norm(c_local - hinge.centre))
     centres = np.einsum("nij,j->ni", rot, c_local) + org
-    # Spread of the per-frame plane normals (through the final centre) about the axis.
-    normal = np.einsum("nji,nj->ni", rot, np.cross(s - centres, w - centres)) * sgn
-    ok = np.all(np.isfinite(normal), axis=1) & (np.linalg.norm(normal, axis=1) > 0)
-    unit = normal[ok] / np.linalg.norm(normal[ok], axis=1, keepdims=True)
-    weights = np.linalg.norm(normal[ok], axis=1)
-    spread = float(np.degrees(np.sqrt(np.average(np.arccos(np.clip(unit @ axis, -1.0, 1.0)) ** 2, weights=weights))))
+    spread = _normal_spread(rot, s, centres, w, sgn, axis)
     undefined = ~np.all(np.isfinite(centres), axis=1)
     return centres, ElbowFit("functional", hinge, width, c_local, residual, undefined, spread,
                              float(np.linalg.norm(c_local - lat_l)))  # fmt: skip

@@ -253,69 +253,76 @@ def widen_limits(
     out = {}
     data = {}
     for i, name in enumerate(names):
-        a, b = (float(v) for v in limits_deg[name])
-        x = qd[:, i][np.isfinite(qd[:, i])]
-        data[name] = x
-        want = (a, b)
-        if x.size:
-            want = (min(a, float(math.floor(x.min() - margin_deg))), max(b, float(math.ceil(x.max() + margin_deg))))
-        new, why = want, ""
-        if want[1] - want[0] >= MAX_RANGE_DEG:
-            new = _window(x, MAX_RANGE_DEG - 1.0, (a, b), want)
-            why = f"kept under {MAX_RANGE_DEG:g} deg (a full turn less the margin)"
-        if i == 3 and new[0] < min(a, ELBOW_LOWEST_DEG):
-            new = (min(a, ELBOW_LOWEST_DEG), new[1])
-            why = f"lower limit kept at {new[0]:g} deg (a negative flexion fits the other elbow bend too)"
-        out[name] = LimitChange((a, b), new, want, 0, why)
+        data[name] = qd[:, i][np.isfinite(qd[:, i])]
+        out[name] = _widened(i, tuple(float(v) for v in limits_deg[name]), data[name], margin_deg)
     for g in groups:
-        gn = [names[i] for i in g]
-        rng = [out[k].new for k in gn]
-        if not _ambiguous(*rng, m):
-            continue
-        # Narrow the one joint whose cap leaves the fewest samples outside.
-        options = []
-        for pos, k in enumerate(gn):
-            ch = out[k]
-            if pos in (0, 2):
-                width = 180.0 - m
-                if ch.old[1] - ch.old[0] > width:
-                    continue
-                new = _window(data[k], width, ch.old, ch.new)
-            else:
-                # Middle angle: keep the side of +-90 deg the default range holds.
-                lo, hi = ch.new
-                new = None
-                for c in (-90.0, 90.0):
-                    if ch.old[1] <= c - m / 2:
-                        new = (lo, min(hi, c - m / 2))
-                    elif ch.old[0] >= c + m / 2:
-                        new = (max(lo, c + m / 2), hi)
-                if new is None:
-                    continue
-            trial = list(rng)
-            trial[pos] = new
-            if _ambiguous(*trial, m):
-                continue
-            x = data[k]
-            options.append((int(np.sum((x < new[0]) | (x > new[1]))), pos, new))
-        if not options:
-            continue
-        _, pos, new = min(options)
-        k = gn[pos]
-        out[k].new = new
-        out[k].capped = (
-            f"narrowed so that two decompositions of the {'/'.join(gn)} rotation cannot both fit "
-            f"(margin {m:g} deg)"
-        )
+        _narrow_group(out, data, [names[i] for i in g], m)
     for name, ch in out.items():
         x = data[name]
         ch.outside = int(np.sum((x < ch.new[0] - 1e-9) | (x > ch.new[1] + 1e-9)))
     return out
 
 
+def _widened(i: int, old: tuple[float, float], x: np.ndarray, margin_deg: float) -> LimitChange:
+    """Joint ``i``'s limits [deg] widened to its observed angles ``x`` [deg] plus the margin, capped (full turn, elbow)."""
+    a, b = old
+    want = (a, b)
+    if x.size:
+        want = (min(a, float(math.floor(x.min() - margin_deg))), max(b, float(math.ceil(x.max() + margin_deg))))
+    new, why = want, ""
+    if want[1] - want[0] >= MAX_RANGE_DEG:
+        new = _window(x, MAX_RANGE_DEG - 1.0, (a, b), want)
+        why = f"kept under {MAX_RANGE_DEG:g} deg (a full turn less the margin)"
+    if i == 3 and new[0] < min(a, ELBOW_LOWEST_DEG):
+        new = (min(a, ELBOW_LOWEST_DEG), new[1])
+        why = f"lower limit kept at {new[0]:g} deg (a negative flexion fits the other elbow bend too)"
+    return LimitChange((a, b), new, want, 0, why)
+
+
+def _narrow_group(out: dict, data: dict, gn: list[str], m: float) -> None:
+    """If a group's widened ranges let both decompositions fit, narrow the one joint whose cap leaves the fewest samples outside."""
+    rng = [out[k].new for k in gn]
+    if not _ambiguous(*rng, m):
+        return
+    options = []
+    for pos, k in enumerate(gn):
+        ch = out[k]
+        if pos in (0, 2):
+            width = 180.0 - m
+            if ch.old[1] - ch.old[0] > width:
+                continue
+            new = _window(data[k], width, ch.old, ch.new)
+        else:
+            # Middle angle: keep the side of +-90 deg the default range holds.
+            lo, hi = ch.new
+            new = None
+            for c in (-90.0, 90.0):
+                if ch.old[1] <= c - m / 2:
+                    new = (lo, min(hi, c - m / 2))
+                elif ch.old[0] >= c + m / 2:
+                    new = (max(lo, c + m / 2), hi)
+            if new is None:
+                continue
+        trial = list(rng)
+        trial[pos] = new
+        if _ambiguous(*trial, m):
+            continue
+        x = data[k]
+        options.append((int(np.sum((x < new[0]) | (x > new[1]))), pos, new))
+    if not options:
+        return
+    _, pos, new = min(options)
+    k = gn[pos]
+    out[k].new = new
+    out[k].capped = (
+        f"narrowed so that two decompositions of the {'/'.join(gn)} rotation cannot both fit "
+        f"(margin {m:g} deg)"
+    )
+
 __all__ = [
     "DECOMPOSITION_MARGIN_DEG",
     "ELBOW_LOWEST_DEG",
+    "LIMIT_MARGIN_DEG",
     "MAX_RANGE_DEG",
     "DecompositionChoice",
     "LimitChange",
