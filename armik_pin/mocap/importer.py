@@ -702,15 +702,9 @@ def import_c3d(
     hand_pos, hand_quat = _hand_pose(ref.arm, wrist, lm.hand_rotation)
     acc, acc_invalid, noise = _accelerometers(ref, lm, mmap, base_origin, shift, moving_shoulder, noise, seed, markers,
                                               cutoff)  # fmt: skip
-    rec = Recording(
-        t=markers.t,
-        hand_position=hand_pos,
-        hand_quaternion=hand_quat,
-        acc_a=acc[0],
-        acc_b=acc[1],
-        reference={name: ref.q_ref[:, i] for i, name in enumerate(ref.arm.joint_names)},
-        source=markers.source,
-    )
+    rec = Recording(t=markers.t, hand_position=hand_pos, hand_quaternion=hand_quat, acc_a=acc[0], acc_b=acc[1],
+                    reference={name: ref.q_ref[:, i] for i, name in enumerate(ref.arm.joint_names)},
+                    source=markers.source)  # fmt: skip
     report_segments(report, mmap, scaling, ref.arm, src, 2)
     report_limits(report, ref.choice, ref.changes, src, 2)
     report_trunk(report, lm, mmap, centre.fixed, scaling, src, 2)
@@ -718,26 +712,11 @@ def import_c3d(
     counts = {"samples": n, "missing": int(rec.missing.sum()), "no_reference": int(ref.missing.sum()),
               "no_accelerometer": int(acc_invalid.sum())}  # fmt: skip
     report_samples(report, lm, accelerometer_line(cutoff, noise, seed), markers.rate, fill_gap, ref.status, counts)
-    return MocapImport(
-        recording=rec,
-        arm=ref.arm,
-        params=ref.params,
-        urdf_xml=ref.xml,
-        scaling=scaling,
-        landmarks=lm,
-        shoulder_fit=centre.fit,
-        base_origin=base_origin,
-        shoulder_displacement=shift,
-        filled=lm.filled.copy(),
-        reference_status=ref.status,
-        accelerometer_invalid=acc_invalid,
-        cutoff=cutoff,
-        moving_shoulder=moving_shoulder,
-        report=report,
-        shoulder_motion=shoulder_motion,
-        limit_changes=ref.changes,
-        elbow_fit=lm.elbow_fit,
-    )
+    return MocapImport(recording=rec, arm=ref.arm, params=ref.params, urdf_xml=ref.xml, scaling=scaling, landmarks=lm,
+                       shoulder_fit=centre.fit, base_origin=base_origin, shoulder_displacement=shift,
+                       filled=lm.filled.copy(), reference_status=ref.status, accelerometer_invalid=acc_invalid,
+                       cutoff=cutoff, moving_shoulder=moving_shoulder, report=report, shoulder_motion=shoulder_motion,
+                       limit_changes=ref.changes, elbow_fit=lm.elbow_fit)  # fmt: skip
 
 
 def setup_text(result: MocapImport, urdf_path: str) -> str:
