@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import STANDARD_GRAVITY
 from .exceptions import InputError
 from .metrics import ErrorReport, error_report
 
@@ -97,7 +98,7 @@ def calibration_note(noise) -> str:
     from .solvers.filters.kalman import SensorNoise
 
     parts = [
-        f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",
+        f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / STANDARD_GRAVITY * 1000:.0f} mg)",
         f"scale {noise.scale_error_std * 100:.1f} %",
         f"misalignment {np.degrees(noise.misalignment_std):.1f} deg",
         f"placement {noise.placement_std * 1000:.0f} mm",

@@ -41,6 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from timing import fk_us, median_us  # noqa: E402
 
 from armik_pin import ArmModel, AccelerometerPlacement, Recording, estimate  # noqa: E402
+from armik_pin.constants import GRAVITY  # noqa: E402
 from armik_pin.crlb import BoundModel, crlb  # noqa: E402
 from armik_pin.metrics import angle_error, bound_report  # noqa: E402
 from armik_pin.model.noise import exp_so3  # noqa: E402
@@ -142,7 +143,7 @@ def human_arm() -> ArmModel | None:
     joints = ["right_shoulder_Z", "right_shoulder_X", "right_shoulder_Y", "right_elbow_Z", "right_elbow_Y",
               "right_wrist_Z", "right_wrist_X"]  # fmt: skip
     sensors = [AccelerometerPlacement(name, "right_upperarm", (0.0, -f * upper, 0.0)) for name, f in (("acc_a", 0.25), ("acc_b", 0.8))]
-    return ArmModel.from_urdf(path, joints=joints, hand_frame="right_hand", gravity=(0.0, -9.81, 0.0), accelerometers=sensors)
+    return ArmModel.from_urdf(path, joints=joints, hand_frame="right_hand", gravity=(0.0, -GRAVITY, 0.0), accelerometers=sensors)
 
 
 def default_method() -> str:

@@ -66,6 +66,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..constants import GRAVITY
 from ..model.anthropometry import FOREARM_FRACTION, HAND_FRACTION, ArmParameters, generate_urdf
 from .c3d import MarkerData, gap_runs
 from ..exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError
@@ -84,8 +85,6 @@ FILTER_ORDER = 4
 #: Shortest run of valid samples that is filtered and differentiated; shorter
 #: runs get NaN accelerometer readings (filtfilt needs 3 × (order + 1) samples).
 MIN_SEGMENT = 3 * (FILTER_ORDER + 1) + 1
-#: Standard gravity [m/s²].
-GRAVITY = 9.81
 #: Margin [deg] added beyond the observed reference range when the subject's
 #: joint limits are widened.
 LIMIT_MARGIN_DEG = 5.0

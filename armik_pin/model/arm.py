@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..constants import DEFAULT_GRAVITY
 from .anthropometry import JOINT_NAMES, generate_urdf
 from ..exceptions import FrameNotFound, InputError, JointNotFound, ModelError, NotSRSError
 
@@ -493,7 +494,7 @@ class ArmModel:
                 shipped on-axis frames ``acc_a`` and ``acc_b``.
         """
         xml = generate_urdf()
-        return cls(pin.buildModelFromXML(xml), xml, None, None, "hand", (0.0, 0.0, -9.81), accelerometers)
+        return cls(pin.buildModelFromXML(xml), xml, None, None, "hand", DEFAULT_GRAVITY, accelerometers)
 
     @classmethod
     def from_urdf(
@@ -501,7 +502,7 @@ class ArmModel:
         path: str | Path,
         joints: list[str] | None = None,
         hand_frame: str = "hand",
-        gravity: npt.ArrayLike = (0.0, 0.0, -9.81),
+        gravity: npt.ArrayLike = DEFAULT_GRAVITY,
         accelerometers: list | None = None,
         srs_tolerance: float = SRS_TOLERANCE,
         locked: dict[str, float] | None = None,

@@ -31,10 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..constants import STANDARD_GRAVITY
 from ..exceptions import InputError
 
-#: Standard gravity [m/s²], the "g" of datasheet units.
-STANDARD_GRAVITY = 9.80665
 
 
 def _vec3(value, name: str) -> tuple[float, float, float]:

@@ -46,6 +46,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..constants import DEFAULT_GRAVITY
 from ..exceptions import ArmikError, SetupError
 from .arm import AccelerometerPlacement, ArmModel
 
@@ -58,9 +59,6 @@ _FRAME_KEYS = ("frame",)
 #: Per-run errors of an accelerometer (written by ``armik-pin calibrate``):
 #: reading = (1 + scale) ∘ f + bias, removed by :meth:`Setup.read_recording`.
 _ERROR_KEYS = ("bias", "scale")
-
-#: Gravity [m/s²] in the base frame when the setup does not give one.
-DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 
 @dataclass(frozen=True)
