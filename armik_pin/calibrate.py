@@ -1074,7 +1074,7 @@ def write_calibrated_setup(result: CalibrationResult, setup, path: str | Path) -
     Returns:
         The files written.
     """
-    from .model.device import xyz_rpy_from_se3
+    from .model.urdf import xyz_rpy_from_se3
     from .model.arm import AccelerometerPlacement
 
     path = Path(path)

@@ -51,7 +51,8 @@ sys.path.insert(0, str(ROOT))
 
 from armik_pin import ADXL202, ROBOT_ENCODERS, ArmModel, Recording, estimate, load_setup, simulate_session  # noqa: E402
 from armik_pin.calibrate import CalibrationError, base_error_split, calibrate, edited_arm, perturbed_device  # noqa: E402
-from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy  # noqa: E402
+from armik_pin.model.device import DeviceModel  # noqa: E402
+from armik_pin.model.urdf import se3_from_xyz_rpy  # noqa: E402
 from armik_pin.metrics import error_report  # noqa: E402
 from armik_pin.sim.motions import REST_POSE, sample_times  # noqa: E402
 from armik_pin.model.packages import package_dirs, resolve_package_uri  # noqa: E402

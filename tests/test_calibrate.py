@@ -292,7 +292,8 @@ PANDA = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 
 def test_panda_calibration_converges():
     from armik_pin import ArmModel
-    from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy
+    from armik_pin.model.device import DeviceModel
+    from armik_pin.model.urdf import se3_from_xyz_rpy
     from armik_pin.model.packages import package_dirs, resolve_package_uri
 
     urdf = resolve_package_uri(PANDA, package_dirs())

@@ -32,7 +32,8 @@ from armik_pin import (
 )
 from armik_pin.model.anthropometry import JOINT_NAMES
 from armik_pin.cli import main
-from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy
+from armik_pin.model.device import DeviceModel
+from armik_pin.model.urdf import se3_from_xyz_rpy
 from armik_pin.model.packages import example_robot_data_share, package_dirs, resolve_package_uri
 from armik_pin.sim.simulate import device_recording
 

@@ -35,7 +35,8 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..exceptions import FrameNotFound, InputError, JointNotFound, ModelError
-from .arm import _rpy_se3, load_urdf, lock_values
+from .packages import package_dirs as default_dirs
+from .urdf import load_urdf, lock_values
 
 #: Name of the frame added to the device model at the arm's hand.
 HAND_FRAME = "armik_hand"
@@ -50,18 +51,6 @@ REACH_MARGIN = 0.02
 _SUPPORTED = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
               "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
               "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned")  # fmt: skip
-
-
-def se3_from_xyz_rpy(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> pin.SE3:
-    """A placement from a translation [m] and URDF roll-pitch-yaw angles [rad]."""
-    return _rpy_se3(xyz, rpy)
-
-
-def xyz_rpy_from_se3(m: pin.SE3) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """Translation [m] and URDF roll-pitch-yaw [rad] of a placement."""
-    xyz = tuple(float(x) for x in m.translation)
-    rpy = tuple(float(x) for x in pin.rpy.matrixToRpy(m.rotation))
-    return xyz, rpy  # type: ignore[return-value]
 
 
 @dataclass
@@ -495,8 +484,7 @@ class DeviceModel:
             package_dirs: Folders searched for ``package://`` meshes
                 (default :func:`armik_pin.model.packages.package_dirs`).
         """
-        from .packages import package_dirs as default_dirs
-        from ..viz.meshes import prepare_visual_urdf
+        from ..viz.meshes import prepare_visual_urdf  # the viewer package, loaded only for viewers
 
         xml = prepare_visual_urdf(self.urdf_xml, self.urdf_path)
         dirs = package_dirs if package_dirs is not None else default_dirs(self.urdf_path)
