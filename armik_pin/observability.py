@@ -273,7 +273,7 @@ def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None,
     """Sensors A and B at fractions ``fa``, ``fb`` of the upper arm, ``offset`` [m] lateral of its axis,
     oriented as the arm's sensor A."""
     from .isb import IsbModel
-    from .sim.simulate import link_of
+    from .model.sensors import link_of
 
     mid = np.clip(0.5 * (arm.lower + arm.upper), arm.lower, arm.upper)
     from .exceptions import ModelError
@@ -285,7 +285,7 @@ def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None,
     h, _, _ = isb.rotations(mid)
     lateral = isb.to_thorax.T @ h[:, 2]
     data = arm.forward(mid)
-    link = link_of(arm, arm.accelerometers[0].frame_id)
+    link = link_of(arm.model, arm.accelerometers[0].frame_id)
     o_link = data.oMf[arm.model.getFrameId(link.name)]
     rel = link.placement.inverse() * arm.model.frames[arm.accelerometers[0].frame_id].placement
     rpy = tuple(float(x) for x in pin.rpy.matrixToRpy(rel.rotation))

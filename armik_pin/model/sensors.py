@@ -12,8 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
-from ..exceptions import ModelError
+from ..exceptions import InputError, ModelError
 
 
 @dataclass(frozen=True)
@@ -145,3 +146,25 @@ def sensor_geometry(name: str, frame_id: int, placement, shoulder: np.ndarray, a
         offset=placement.rotation.T @ perp,
         position_upper_arm=upper_arm.actInv(p),
     )
+
+
+def link_of(model: pin.Model, frame_id: int) -> pin.Frame:
+    """The link (BODY frame) a frame is fixed to: the first BODY frame up the
+    frame tree whose parent is a moving joint's frame.
+
+    Args:
+        model: A Pinocchio model (e.g. :attr:`ArmModel.model <armik_pin.model.arm.ArmModel.model>`).
+        frame_id: The frame's index in it.
+
+    Raises:
+        InputError: The frame is not on a link moved by a joint.
+    """
+    frames = model.frames
+    f = frames[frame_id]
+    while True:
+        if f.type == pin.FrameType.BODY and frames[f.parentFrame].type == pin.FrameType.JOINT:
+            return f
+        if f.parentFrame == 0 or frames[f.parentFrame] is f:
+            break
+        f = frames[f.parentFrame]
+    raise InputError(f"frame {frames[frame_id].name!r} is not on a link moved by a joint")

@@ -32,7 +32,8 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..exceptions import InputError
-from ..model.arm import AccelerometerPlacement, ArmModel
+from ..model.arm import ArmModel
+from ..model.sensors import AccelerometerPlacement, link_of
 from .motions import Motion, sample_times, task_motion
 from ..model.noise import (
     ADXL202,
@@ -519,20 +520,6 @@ def reachable_random_motion(
 
 
 # -------------------------------------------------------------- placements
-def link_of(arm: ArmModel, frame_id: int) -> pin.Frame:
-    """The link (BODY frame) a frame is fixed to: the first BODY frame up the
-    frame tree whose parent is a moving joint's frame."""
-    frames = arm.model.frames
-    f = frames[frame_id]
-    while True:
-        if f.type == pin.FrameType.BODY and frames[f.parentFrame].type == pin.FrameType.JOINT:
-            return f
-        if f.parentFrame == 0 or frames[f.parentFrame] is f:
-            break
-        f = frames[f.parentFrame]
-    raise InputError(f"frame {frames[frame_id].name!r} is not on a link moved by a joint")
-
-
 def off_axis_placements(
     arm: ArmModel, offset: float = 0.01, direction: npt.ArrayLike = (1.0, 0.0, 0.0)
 ) -> list[AccelerometerPlacement]:
@@ -567,7 +554,7 @@ def off_axis_placements(
         if norm < 1e-9:
             raise InputError(f"direction {d.tolist()} is along the upper-arm axis of sensor {acc.name!r}")
         frame = arm.model.frames[acc.frame_id]
-        link = link_of(arm, acc.frame_id)
+        link = link_of(arm.model, acc.frame_id)
         m = link.placement.inverse() * frame.placement * pin.SE3(np.eye(3), offset * perp / norm)
         out.append(
             AccelerometerPlacement(
