@@ -39,7 +39,8 @@ from .mocap.markers import Landmarks, MarkerMap, compute_landmarks, load_marker_
 from .metrics import BoundReport, ErrorReport, ErrorStats, bound_report, error_report
 from .mocap.importer import MocapImport, SubjectScaling, import_c3d
 from .model.arm import Accelerometer, AccelerometerPlacement, ArmModel
-from .sim.motions import TASKS, Motion, Trajectory, minimum_jerk, task_motion, task_trajectory
+from .sim.motions import Motion, Trajectory, minimum_jerk
+from .sim.tasks import TASKS, task_motion, task_trajectory
 from .model.noise import (
     ACCELEROMETER_NOISE,
     ADXL202,

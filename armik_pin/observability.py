@@ -230,7 +230,7 @@ def task_bounds(arm: ArmModel, noise=None, task: str = "reach_forward", seed: in
         seed: Seed of the task's variation.
         rate: Sampling rate [Hz] of the evaluation.
     """
-    from .sim.motions import task_trajectory
+    from .sim.tasks import task_trajectory
 
     traj = task_trajectory(arm, task, rate=rate, seed=seed)
     models = {info: BoundModel(arm, noise, info) for info in ("paper", "full")}
@@ -348,7 +348,7 @@ def placement_map(
         thorax: Thorax frame for the lateral direction (see :func:`armik_pin.isb_angles`).
         side: ``"right"``/``"left"`` (``None``: inferred, else the thorax's right).
     """
-    from .sim.motions import task_trajectory
+    from .sim.tasks import task_trajectory
 
     fr = np.asarray(fractions, dtype=float)
     off = np.asarray(offsets, dtype=float)

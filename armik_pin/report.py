@@ -145,7 +145,7 @@ def run_demo(
 
     Args:
         out_dir: Folder to write (created if needed).
-        task: Simulated task (:data:`armik_pin.sim.motions.TASKS`).
+        task: Simulated task (:data:`armik_pin.sim.tasks.TASKS`).
         duration: Session length [s].
         rate: Sampling rate [Hz].
         seed: Seed of the motion and the noise.

@@ -12,7 +12,7 @@ same run):
 Accuracy with both sensors 1 cm off the upper-arm axis
 (:func:`armik_pin.sim.simulate.off_axis_placements`), noise-free otherwise:
 per-joint RMS and maximum angle error [deg] and elbow position error [cm]
-for every task of :data:`armik_pin.sim.motions.TASKS` (100 Hz) and a fast
+for every task of :data:`armik_pin.sim.tasks.TASKS` (100 Hz) and a fast
 multi-sine motion; on-axis sensors give 0 (to 1e-8 rad) on the same motions.
 
 Run: ``python benchmarks/bench_analytic.py [--samples 200000] [--runs 5]``
@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from armik_pin.model.arm import ArmModel, angle_wrap
-from armik_pin.sim.motions import TASKS, task_trajectory
+from armik_pin.sim.tasks import TASKS, task_trajectory
 from armik_pin.io.recording import Recording, quaternion_from_rotation
 from armik_pin.sim.simulate import off_axis_placements, recording_from_trajectory
 from armik_pin.solvers.closed_form.analytic import AnalyticEstimator, estimate

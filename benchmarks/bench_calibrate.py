@@ -54,7 +54,8 @@ from armik_pin.calibrate import CalibrationError, base_error_split, calibrate, e
 from armik_pin.model.device import DeviceModel  # noqa: E402
 from armik_pin.model.urdf import se3_from_xyz_rpy  # noqa: E402
 from armik_pin.metrics import error_report  # noqa: E402
-from armik_pin.sim.motions import REST_POSE, sample_times  # noqa: E402
+from armik_pin.sim.motions import sample_times  # noqa: E402
+from armik_pin.sim.tasks import REST_POSE  # noqa: E402
 from armik_pin.model.packages import package_dirs, resolve_package_uri  # noqa: E402
 from armik_pin.io.recording import quaternion_from_rotation  # noqa: E402
 from armik_pin.sim.simulate import device_recording, reachable_random_motion, simulate_motion  # noqa: E402

@@ -1,6 +1,6 @@
 """Accuracy and speed of the filters: ``analytic``, ``kalman``, ``smoother``, ``ekf``.
 
-Simulated rehabilitation sessions (every task of :data:`armik_pin.sim.motions.TASKS`,
+Simulated rehabilitation sessions (every task of :data:`armik_pin.sim.tasks.TASKS`,
 100 Hz, ADXL202 accelerometers, robot-encoder hand pose, both sensors 1 cm
 off the upper-arm axis via :func:`armik_pin.sim.simulate.off_axis_placements`),
 several seeds each. Prints per-joint RMS angle error [deg] per task (mean
@@ -22,7 +22,7 @@ import pinocchio as pin
 from armik_pin.estimate import estimate
 from armik_pin.metrics import error_report
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import TASKS
+from armik_pin.sim.tasks import TASKS
 from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
 from armik_pin.sim.simulate import off_axis_placements, simulate_session
 from armik_pin.solvers.filters.ekf import EKFEstimator

@@ -35,7 +35,7 @@ from armik_pin.model.anthropometry import ArmParameters, generate_urdf
 from armik_pin.estimate import METHODS, estimate
 from armik_pin.metrics import error_report
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import TASKS
+from armik_pin.sim.tasks import TASKS
 from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
 from armik_pin.sim.simulate import off_axis_placements, simulate_session
 from armik_pin.solvers.refine import pointwise as refine

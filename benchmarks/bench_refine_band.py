@@ -1,6 +1,6 @@
 """Method ``refined`` with the elbow-height band against ``analytic`` and the exact equality.
 
-Sessions: every task of :data:`armik_pin.sim.motions.TASKS` with the default
+Sessions: every task of :data:`armik_pin.sim.tasks.TASKS` with the default
 presets (ADXL202 accelerometers with calibration errors, robot-encoder hand
 pose), a few seeds. For each method: per-joint RMS error [deg] of the worst
 session, the share of samples more than 5 deg off on some joint, the largest
@@ -27,7 +27,7 @@ from timing import fk_us  # noqa: E402
 
 import armik_pin as ap  # noqa: E402
 from armik_pin.metrics import angle_error  # noqa: E402
-from armik_pin.sim.motions import TASKS  # noqa: E402
+from armik_pin.sim.tasks import TASKS  # noqa: E402
 
 METHODS = {
     "analytic": dict(method="analytic"),

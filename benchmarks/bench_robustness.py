@@ -1,7 +1,7 @@
 """Robustness of every method on simulated sessions: noise, sensor placement, rate, mis-tuned presets.
 
 Sessions (shipped right arm, :func:`armik_pin.sim.simulate.simulate_motion`):
-the seven tasks of :data:`armik_pin.sim.motions.TASKS` (five rehabilitation
+the seven tasks of :data:`armik_pin.sim.tasks.TASKS` (five rehabilitation
 tasks, the overhead throw and wheelchair propulsion), seeds 0-3, each motion
 ``--duration`` seconds long (default 6 s; the task's timing is scaled to it,
 the throw keeps its 9 m/s wrist peak, the push its 1 Hz).
@@ -72,7 +72,8 @@ from armik_pin.estimate import METHODS, estimate
 from armik_pin.exceptions import ArmikError
 from armik_pin.metrics import error_report
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import TASKS, sample_times, task_motion
+from armik_pin.sim.motions import sample_times
+from armik_pin.sim.tasks import TASKS, task_motion
 from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, OPTICAL_TRACKER, ROBOT_ENCODERS
 from armik_pin.sim.simulate import off_axis_placements, simulate_motion
 from timing import fk_us

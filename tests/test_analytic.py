@@ -282,7 +282,7 @@ def test_fast_motion_on_axis_sensors_exact(arms, name):
 
 
 def test_task_trajectories_exact(arm):
-    from armik_pin.sim.motions import TASKS, task_trajectory
+    from armik_pin.sim.tasks import TASKS, task_trajectory
 
     for task in TASKS:
         tr = task_trajectory(arm, task, rate=100.0, seed=1)
@@ -295,7 +295,7 @@ def test_task_trajectories_exact(arm):
 
 @pytest.mark.parametrize("task", ["reach_forward", "hand_to_mouth", "lateral_raise", "circle_drawing"])
 def test_off_axis_sensors_bounded_error(arm, task):
-    from armik_pin.sim.motions import task_trajectory
+    from armik_pin.sim.tasks import task_trajectory
 
     off = ArmModel.default(accelerometers=off_axis_placements(arm, 0.01))
     tr = task_trajectory(off, task, rate=100.0, seed=0)

@@ -24,7 +24,7 @@ from armik_pin.mocap.functional import fit_sphere
 from armik_pin.mocap.markers import load_marker_map
 from armik_pin.mocap.importer import import_c3d
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import task_trajectory
+from armik_pin.sim.tasks import task_trajectory
 from armik_pin.sim.simulate import measure
 
 REPO = Path(__file__).resolve().parents[1]

@@ -24,7 +24,8 @@ from armik_pin.calibrate import (
 )
 from armik_pin.cli import main
 from armik_pin.io import write_recording
-from armik_pin.sim.motions import REST_POSE, sample_times
+from armik_pin.sim.motions import sample_times
+from armik_pin.sim.tasks import REST_POSE
 from armik_pin.sim.simulate import device_recording, measure, reachable_random_motion, simulate_motion
 
 REPO = Path(__file__).resolve().parents[1]

@@ -345,7 +345,7 @@ PANDA_BASE = ([0.8, -0.25, -0.2], [0.0, 0.0, math.pi])
 
 def test_panda_whole_path(tmp_path, arm):
     _panda_urdf()
-    from armik_pin.sim.motions import REST_POSE
+    from armik_pin.sim.tasks import REST_POSE
 
     base = se3_from_xyz_rpy(*PANDA_BASE)
     dev = DeviceModel.from_urdf(_panda_urdf(), PANDA_JOINTS, "panda_hand", base, None, {"panda_finger_joint1": 0.02})
@@ -481,7 +481,7 @@ def test_view_html_draws_the_device_under_5_mb(tmp_path, which, arm, exo, exo_se
     if which == "exo":
         setup_path, dev, rec = EXO_SETUP, exo, exo_session[1].slice(0, 300)
     else:
-        from armik_pin.sim.motions import REST_POSE
+        from armik_pin.sim.tasks import REST_POSE
 
         base = se3_from_xyz_rpy(*PANDA_BASE)
         dev = DeviceModel.from_urdf(_panda_urdf(), PANDA_JOINTS, "panda_hand", base, None, {"panda_finger_joint1": 0.02})

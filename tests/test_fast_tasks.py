@@ -14,7 +14,7 @@ import pytest
 
 from armik_pin.model.anthropometry import RANGE_OF_MOTION_DEG, ArmParameters, generate_urdf
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import FAST_TASKS, LIMIT_MARGIN, TASKS, task_trajectory
+from armik_pin.sim.tasks import FAST_TASKS, LIMIT_MARGIN, TASKS, task_trajectory
 
 from urdf_variants import left, unaligned, y_up
 

@@ -25,7 +25,8 @@ import pytest
 
 from armik_pin.estimate import estimate
 from armik_pin.model.arm import ArmModel, angle_wrap
-from armik_pin.sim.motions import sample_times, task_motion
+from armik_pin.sim.motions import sample_times
+from armik_pin.sim.tasks import task_motion
 from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, ROBOT_ENCODERS
 from armik_pin.sim.simulate import off_axis_placements, simulate_motion
 from armik_pin.solvers.filters.kalman import JointKalmanFilter, motion_psd

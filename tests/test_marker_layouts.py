@@ -35,7 +35,7 @@ from armik_pin.mocap.joint_ranges import (
 from armik_pin.mocap.markers import load_marker_map
 from armik_pin.mocap.importer import import_c3d
 from armik_pin.model.arm import ArmModel
-from armik_pin.sim.motions import task_trajectory
+from armik_pin.sim.tasks import task_trajectory
 from armik_pin.mocap.trc import read_trc
 
 SIM = ArmParameters(upper_arm=0.30, forearm=0.25, hand=0.18, shoulder_width=0.36)

@@ -19,7 +19,8 @@ from urdf_variants import off_axis_placements, y_up
 import armik_pin as ap
 from armik_pin.exceptions import InputError
 from armik_pin.model.noise import ADXL202, NOISY_TRACKER
-from armik_pin.sim.motions import sample_times, task_motion
+from armik_pin.sim.motions import sample_times
+from armik_pin.sim.tasks import task_motion
 from armik_pin.sim.simulate import off_axis_placements as off_axis, simulate_motion
 from armik_pin.solvers.robust import offline as robust
 from armik_pin.solvers.closed_form.analytic import angles_from_swivel

@@ -20,15 +20,8 @@ from armik_pin import ArmModel
 from armik_pin.cli import main
 from armik_pin.exceptions import InputError
 from armik_pin.io import read_recording
-from armik_pin.sim.motions import (
-    LIMIT_MARGIN,
-    TASKS,
-    CircleSegment,
-    minimum_jerk,
-    task_motion,
-    task_trajectory,
-    via_point_motion,
-)
+from armik_pin.sim.motions import CircleSegment, minimum_jerk, via_point_motion
+from armik_pin.sim.tasks import LIMIT_MARGIN, TASKS, task_motion, task_trajectory
 from armik_pin.model.noise import (
     ADXL202,
     ADXL202_WHITE,

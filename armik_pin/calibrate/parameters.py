@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InputError
+from ..model.arm import ArmModel
 from ..model.noise import AccelerometerNoise
 
 #: The parameter groups, in the order of the parameter vector.

@@ -337,7 +337,7 @@ def _cmd_estimate(args) -> int:
 
 # ------------------------------------------------------------------- simulate
 def _add_simulate(sub) -> None:
-    from ..sim.motions import TASKS
+    from ..sim.tasks import TASKS
     from ..model.noise import ACCELEROMETER_NOISE, POSE_NOISE
 
     p = _parser(sub, "simulate", "write a simulated recording of a rehabilitation task (CSV or NPZ)")
@@ -833,7 +833,7 @@ def _cmd_plot(args) -> int:
 
 # -------------------------------------------------------------- observability
 def _add_observability(sub) -> None:
-    from ..sim.motions import TASKS
+    from ..sim.tasks import TASKS
     from ..model.noise import ACCELEROMETER_NOISE, POSE_NOISE
 
     p = _parser(

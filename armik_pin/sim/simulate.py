@@ -11,7 +11,7 @@ sensor frame, in m/s². At rest an axis pointing straight up reads +|g|.
 * :func:`recording_from_trajectory` — a noise-free :class:`Recording`;
 * :func:`simulate_motion` / :func:`simulate_session` — a recording of a
   :class:`~armik_pin.sim.motions.Motion` / of a named task
-  (:data:`~armik_pin.sim.motions.TASKS`) with sensor and pose noise;
+  (:data:`~armik_pin.sim.tasks.TASKS`) with sensor and pose noise;
 * :func:`add_noise` — the noise models applied to an existing exact
   recording (e.g. synthesised from motion capture);
 * :func:`off_axis_placements` — the model's sensors moved off the
@@ -31,19 +31,23 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..checks import as_number
 from ..exceptions import InputError
+from ..io.recording import Recording, quaternion_from_rotation
 from ..model.arm import ArmModel
-from ..model.sensors import AccelerometerPlacement, link_of
-from .motions import Motion, sample_times, task_motion
 from ..model.noise import (
     ADXL202,
     ROBOT_ENCODERS,
     AccelerometerNoise,
     PoseNoise,
+    as_accelerometer_noise,
+    as_pose_noise,
     held_index,
     sensor_times,
 )
-from ..io.recording import Recording, quaternion_from_rotation
+from ..model.sensors import AccelerometerPlacement, link_of
+from .motions import Motion, sample_times, via_point_motion
+from .tasks import LIMIT_MARGIN, MIN_SWIVEL_TILT, RANDOM_BOX_DEG, REST_POSE, task_motion
 
 
 @dataclass
@@ -171,8 +175,6 @@ def recording_from_trajectory(
 # ------------------------------------------------------------------ noise
 def _check_noise(accel_noise, pose_noise) -> tuple[AccelerometerNoise, PoseNoise]:
     """The two error models, preset names resolved (:func:`armik_pin.model.noise.as_accelerometer_noise`)."""
-    from ..model.noise import as_accelerometer_noise, as_pose_noise
-
     return as_accelerometer_noise(accel_noise), as_pose_noise(pose_noise)
 
 
@@ -260,14 +262,14 @@ def simulate_session(
 ) -> Recording:
     """A simulated recording of a rehabilitation task.
 
-    The motion is :func:`armik_pin.sim.motions.task_motion` ``(arm, task,
-    duration, seed)`` (the same as :func:`~armik_pin.sim.motions.task_trajectory`
+    The motion is :func:`armik_pin.sim.tasks.task_motion` ``(arm, task,
+    duration, seed)`` (the same as :func:`~armik_pin.sim.tasks.task_trajectory`
     with that seed), sampled at ``rate`` from t = 0; the measurements are
     made by :func:`simulate_motion`.
 
     Args:
         arm: The arm model.
-        task: One of :data:`armik_pin.sim.motions.TASKS`.
+        task: One of :data:`armik_pin.sim.tasks.TASKS`.
         duration: Duration [s]; ``None`` for the task's nominal length.
         rate: Recording rate [Hz].
         accel_noise: Accelerometer model (e.g. :data:`~armik_pin.model.noise.ADXL202`).
@@ -277,8 +279,6 @@ def simulate_session(
     Returns:
         The recording with the true angles as reference.
     """
-    from ..checks import as_number
-
     _rngs(seed)  # checks the seed before the motion uses it
     rate = as_number(rate, "rate")
     if duration is not None:
@@ -315,8 +315,6 @@ def apply_accelerometer_noise(
     Returns:
         The readings [m/s²], shape (N, 3).
     """
-    from ..model.noise import as_accelerometer_noise
-
     noise = as_accelerometer_noise(noise, "noise")
     f = np.asarray(specific_force, dtype=float)
     if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0:
@@ -450,9 +448,9 @@ def reachable_random_motion(
     """Random reaches (as the ``random_reaches`` task) that ``device`` can follow.
 
     Minimum-jerk reaches from the rest pose between random via-points of
-    :data:`~armik_pin.sim.motions.RANDOM_BOX_DEG` (within the arm's limits less
-    :data:`~armik_pin.sim.motions.LIMIT_MARGIN`, the shoulder-wrist line at least
-    :data:`~armik_pin.sim.motions.MIN_SWIVEL_TILT` from the vertical), 0.7-2.5 s
+    :data:`~armik_pin.sim.tasks.RANDOM_BOX_DEG` (within the arm's limits less
+    :data:`~armik_pin.sim.tasks.LIMIT_MARGIN`, the shoulder-wrist line at least
+    :data:`~armik_pin.sim.tasks.MIN_SWIVEL_TILT` from the vertical), 0.7-2.5 s
     each by distance and 0.2-0.6 s holds; a reach is kept only when the
     device's inverse kinematics follows it (checked at ``check_rate``,
     warm-started from the end of the previous reach, residual below
@@ -475,7 +473,6 @@ def reachable_random_motion(
         InputError: The device cannot hold the rest pose, or no reachable
             via-point was found in ``attempts`` draws (names the reach).
     """
-    from .motions import LIMIT_MARGIN, MIN_SWIVEL_TILT, RANDOM_BOX_DEG, REST_POSE, via_point_motion
 
     rng = np.random.default_rng(seed)
     lo = np.asarray(arm.lower, dtype=float) + LIMIT_MARGIN
