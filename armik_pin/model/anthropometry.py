@@ -38,7 +38,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..checks import as_number
 from ..exceptions import InputError
+from .body_shapes import mesh_uri
 
 #: Winter (2009) segment length fractions of body height.
 UPPER_ARM_FRACTION = 0.186
@@ -150,8 +152,6 @@ class ArmParameters:
         Returns:
             The parameters.
         """
-        from ..checks import as_number
-
         height = as_number(height, "height")
         for name, value in (("upper_arm", upper_arm), ("forearm", forearm), ("hand", hand)):
             if value is not None:
@@ -200,17 +200,25 @@ def build_robot(params: ArmParameters):
     """
     from yourdfpy import urdf as yu
 
-    from .body_shapes import mesh_uri
+    materials = {
+        "skin": yu.Material(name="skin", color=yu.Color(rgba=np.array([0.87, 0.72, 0.60, 1.0]))),
+        "body": yu.Material(name="body", color=yu.Color(rgba=np.array([0.80, 0.70, 0.62, 1.0]))),
+        "sensor": yu.Material(name="sensor", color=yu.Color(rgba=np.array([0.10, 0.45, 0.85, 1.0]))),
+    }
+    return yu.Robot(
+        name=f"human_arm_{params.side}",
+        links=_links(params, materials),
+        joints=_joints(params),
+        materials=list(materials.values()),
+    )
 
-    sgn = 1.0 if params.side == "right" else -1.0
-    axes = dict(_RIGHT_AXES)
-    if params.side == "left":
-        axes = {k: _mirror_axis(v) for k, v in axes.items()}
+
+def _links(params: ArmParameters, materials: dict) -> list:
+    """The links of the arm (``yourdfpy`` links): shipped meshes scaled to the segments, point-mass inertias."""
+    from yourdfpy import urdf as yu
 
     lu, lf, lh = (_fmt(params.upper_arm), _fmt(params.forearm), _fmt(params.hand))
-    skin = yu.Material(name="skin", color=yu.Color(rgba=np.array([0.87, 0.72, 0.60, 1.0])))
-    body_mat = yu.Material(name="body", color=yu.Color(rgba=np.array([0.80, 0.70, 0.62, 1.0])))
-    sensor_mat = yu.Material(name="sensor", color=yu.Color(rgba=np.array([0.10, 0.45, 0.85, 1.0])))
+    skin, body_mat, sensor_mat = materials["skin"], materials["body"], materials["sensor"]
 
     def shape(name, size, default, material=skin):
         # A shipped anatomical mesh (armik_pin.model.body_shapes), scaled from the default arm's segment.
@@ -224,14 +232,17 @@ def build_robot(params: ArmParameters):
         # estimator does not use it.
         return yu.Inertial(origin=_origin((0.0, 0.0, com_z)), mass=mass, inertia=np.eye(3) * 1e-3)
 
-    links = [
+    def sensor(name):
+        box = yu.Geometry(box=yu.Box(size=np.array([0.03, 0.015, 0.03])))
+        return yu.Link(name=name, visuals=[yu.Visual(geometry=box, material=sensor_mat)])
+
+    shoulder_width = SHOULDER_WIDTH_FRACTION * DEFAULT_HEIGHT
+    return [
         yu.Link(
             name="thorax",
-            visuals=[
-                shape("thorax", params.shoulder_width, SHOULDER_WIDTH_FRACTION * DEFAULT_HEIGHT, body_mat),
-                shape("head", params.shoulder_width, SHOULDER_WIDTH_FRACTION * DEFAULT_HEIGHT, body_mat),
-            ],
-        ),
+            visuals=[shape("thorax", params.shoulder_width, shoulder_width, body_mat),
+                     shape("head", params.shoulder_width, shoulder_width, body_mat)],
+        ),  # fmt: skip
         yu.Link(name="shoulder_link1", inertial=inertial(0.01, 0.0)),
         yu.Link(name="shoulder_link2", inertial=inertial(0.01, 0.0)),
         yu.Link(
@@ -252,15 +263,20 @@ def build_robot(params: ArmParameters):
             inertial=inertial(0.45, _fmt(-0.4 * lh)),
         ),
         yu.Link(name="hand"),
-        yu.Link(
-            name="acc_a",
-            visuals=[yu.Visual(geometry=yu.Geometry(box=yu.Box(size=np.array([0.03, 0.015, 0.03]))), material=sensor_mat)],
-        ),
-        yu.Link(
-            name="acc_b",
-            visuals=[yu.Visual(geometry=yu.Geometry(box=yu.Box(size=np.array([0.03, 0.015, 0.03]))), material=sensor_mat)],
-        ),
+        sensor("acc_a"),
+        sensor("acc_b"),
     ]
+
+
+def _joints(params: ArmParameters) -> list:
+    """The joints of the arm (``yourdfpy`` joints): seven revolute, the hand and the two sensors fixed."""
+    from yourdfpy import urdf as yu
+
+    sgn = 1.0 if params.side == "right" else -1.0
+    axes = dict(_RIGHT_AXES)
+    if params.side == "left":
+        axes = {k: _mirror_axis(v) for k, v in axes.items()}
+    lu, lf, lh = (_fmt(params.upper_arm), _fmt(params.forearm), _fmt(params.hand))
 
     def revolute(name, parent, child, xyz):
         lo, hi = params.limits_deg[name]
@@ -282,7 +298,7 @@ def build_robot(params: ArmParameters):
     # Sensor frames: y along the upper arm towards the shoulder (+z of the
     # upper_arm link at q = 0), from a rotation of +90 deg about x.
     sensor_rpy = (math.pi / 2.0, 0.0, 0.0)
-    joints = [
+    return [
         revolute("shoulder_flexion", "thorax", "shoulder_link1", shoulder),
         revolute("shoulder_abduction", "shoulder_link1", "shoulder_link2", zero),
         revolute("shoulder_rotation", "shoulder_link2", "upper_arm", zero),
@@ -294,12 +310,6 @@ def build_robot(params: ArmParameters):
         fixed("acc_a_fixed", "upper_arm", "acc_a", (0.0, 0.0, _fmt(-params.acc_a_fraction * lu)), sensor_rpy),
         fixed("acc_b_fixed", "upper_arm", "acc_b", (0.0, 0.0, _fmt(-params.acc_b_fraction * lu)), sensor_rpy),
     ]
-    return yu.Robot(
-        name=f"human_arm_{params.side}",
-        links=links,
-        joints=joints,
-        materials=[skin, body_mat, sensor_mat],
-    )
 
 
 def generate_urdf(params: ArmParameters | None = None) -> str:

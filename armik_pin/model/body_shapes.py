@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..exceptions import InputError
+
 #: Cross-section rings of a loft: (position along the local axis [m], centre x, centre y,
 #: half-axis x, half-axis y, superellipse exponent).
 Ring = tuple[float, float, float, float, float, float]
@@ -267,7 +269,5 @@ def write_meshes(folder: str | Path = MESH_DIR) -> list[Path]:
 def mesh_uri(name: str) -> str:
     """``package://`` URI of a shipped mesh (resolved by :func:`armik_pin.model.packages.package_dirs`)."""
     if name not in MESH_NAMES:
-        from ..exceptions import InputError
-
-        raise InputError(f"no shipped mesh {name!r}; valid: {list(MESH_NAMES)}")
+            raise InputError(f"no shipped mesh {name!r}; valid: {list(MESH_NAMES)}")
     return f"{MESH_URI}/{name}.obj"
