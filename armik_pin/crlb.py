@@ -48,6 +48,8 @@ from scipy.linalg.lapack import dpotri as _dpotri
 
 from .exceptions import InputError
 from .model.arm import ArmModel
+from .solvers.filters.ekf import predict_measurements
+from .solvers.filters.kalman import SensorNoise, height_std
 
 #: Information sets of :func:`crlb`.
 INFORMATION = ("paper", "full")
@@ -65,8 +67,6 @@ _NULL_SHARE = 1e-12
 
 
 def _default_noise(noise):
-    from .solvers.filters.kalman import SensorNoise
-
     if noise is None:
         return SensorNoise.from_models()
     if not isinstance(noise, SensorNoise):
@@ -90,8 +90,6 @@ class BoundModel:
     """
 
     def __init__(self, arm: ArmModel, noise=None, information: str = "paper") -> None:
-        from .solvers.filters.kalman import height_std
-
         if information not in INFORMATION:
             raise InputError(f"information {information!r} is not one of {list(INFORMATION)}")
         noise = _default_noise(noise)
@@ -123,8 +121,6 @@ class BoundModel:
             (velocity is not None and np.any(velocity != 0.0)) or (acceleration is not None and np.any(acceleration != 0.0))
         )
         if dynamic:
-            from .solvers.filters.ekf import predict_measurements
-
             x = np.concatenate([q, np.zeros(7) if velocity is None else velocity, np.zeros(7) if acceleration is None else acceleration])
             pred = predict_measurements(arm, x, data)
             rows[:6] = pred.jac_hand_local

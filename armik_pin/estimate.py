@@ -9,13 +9,21 @@ so heavy backends (CasADi) load only when used.
 from __future__ import annotations
 
 import importlib
+import inspect
+import numbers
+import sys
+import time
+
 import numpy as np
 import numpy.typing as npt
 
+from .checks import as_float_array
+from .crlb import crlb_along
 from .exceptions import InputError, MethodNotFound
-from .result import Estimate
-from .model.arm import ArmModel
 from .io.recording import Recording
+from .model.arm import ArmModel
+from .result import Estimate
+from .solvers.filters.kalman import SensorNoise
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {
@@ -80,8 +88,6 @@ def estimate(
     if not isinstance(recording, Recording):
         raise InputError(f"recording must be a Recording (see armik_pin.read_recording), got {type(recording).__name__}")
     if initial is not None:
-        from .checks import as_float_array
-
         hint = as_float_array(initial, "initial")
         if hint.shape not in ((7,), (len(recording), 7)):
             raise InputError(
@@ -97,8 +103,6 @@ def estimate(
     est = module.estimate(arm, recording, initial=initial, **options)
     information = getattr(module, "BOUND_INFORMATION", FILTER_BOUNDS.get(method))
     if information is not None:
-        import time
-
         t0 = time.perf_counter()
         est.extra["crlb"] = _bound(arm, est, information, options)
         est.timing["crlb"] = time.perf_counter() - t0
@@ -107,9 +111,6 @@ def estimate(
 
 def _bound(arm: ArmModel, est: Estimate, information: str, options: dict) -> np.ndarray:
     """``extra["crlb"]`` of a filter's estimate (see :func:`estimate`)."""
-    from .crlb import crlb_along
-    from .solvers.filters.kalman import SensorNoise
-
     noise = options.get("noise")
     if not isinstance(noise, SensorNoise):
         noise = SensorNoise.from_models(options.get("accel_noise"), options.get("pose_noise"))
@@ -124,9 +125,6 @@ def _option_defaults(module) -> dict:
     modules it is built on (itself and those it imports functions from, e.g.
     ``smoother`` runs ``kalman``'s filter with its options).
     """
-    import inspect
-    import sys
-
     defaults: dict = {}
     modules = {module.__name__}
     for obj in vars(module).values():
@@ -163,8 +161,6 @@ def check_option_types(defaults: dict, options: dict, method: str) -> None:
     Raises:
         InputError: Names the option, the method, the value and the expected type.
     """
-    import numbers
-
     for key, value in options.items():
         default = defaults.get(key)
         if default is None:

@@ -33,6 +33,7 @@ Positions in the model's base frame [m], angles [rad] (the figures show degrees)
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,8 +41,15 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .crlb import SINGULAR_TOLERANCE, BoundModel
-from .exceptions import InputError
-from .model.arm import AccelerometerPlacement, ArmModel
+from .estimate import estimate
+from .exceptions import InputError, ModelError, SensorGeometryWarning
+from .isb import IsbModel, thorax_rotation
+from .metrics import angle_error
+from .model.arm import ArmModel
+from .model.sensors import AccelerometerPlacement, link_of
+from .sim.simulate import recording_from_trajectory
+from .sim.tasks import task_trajectory
+from .solvers.filters.kalman import closed_form_covariance
 
 #: Half-thickness [m] of the slab around each plane whose configurations a workspace bin takes.
 SLAB = 0.06
@@ -158,8 +166,6 @@ def workspace_map(
         thorax: Thorax frame giving the planes (see :func:`armik_pin.isb_angles`;
             ``None``: the base frame's x made horizontal is anterior).
     """
-    from .isb import thorax_rotation
-
     if n < 1 or bins < 2 or not slab > 0:
         raise InputError(f"n >= 1, bins >= 2 and slab > 0 expected, got n={n}, bins={bins}, slab={slab}")
     rt, _ = thorax_rotation(arm, thorax)
@@ -230,8 +236,6 @@ def task_bounds(arm: ArmModel, noise=None, task: str = "reach_forward", seed: in
         seed: Seed of the task's variation.
         rate: Sampling rate [Hz] of the evaluation.
     """
-    from .sim.tasks import task_trajectory
-
     traj = task_trajectory(arm, task, rate=rate, seed=seed)
     models = {info: BoundModel(arm, noise, info) for info in ("paper", "full")}
     n = len(traj)
@@ -272,12 +276,7 @@ class PlacementMap:
 def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None, side=None) -> list[AccelerometerPlacement]:
     """Sensors A and B at fractions ``fa``, ``fb`` of the upper arm, ``offset`` [m] lateral of its axis,
     oriented as the arm's sensor A."""
-    from .isb import IsbModel
-    from .model.sensors import link_of
-
     mid = np.clip(0.5 * (arm.lower + arm.upper), arm.lower, arm.upper)
-    from .exceptions import ModelError
-
     try:
         isb = IsbModel(arm, thorax, side)
     except ModelError:  # the side cannot be told: "lateral" is then the thorax's right
@@ -298,14 +297,6 @@ def _placements(arm: ArmModel, fa: float, fb: float, offset: float, thorax=None,
 
 
 def _expected_errors(arm: ArmModel, noise, traj, stride: int) -> dict[str, float]:
-    import warnings
-
-    from .estimate import estimate
-    from .exceptions import SensorGeometryWarning
-    from .metrics import angle_error
-    from .sim.simulate import recording_from_trajectory
-    from .solvers.filters.kalman import closed_form_covariance
-
     rec = recording_from_trajectory(arm, traj.t, traj.q, traj.v, traj.a)
     with warnings.catch_warnings():
         # the map tries sensors close together on purpose: their noise gain is what it shows
@@ -348,8 +339,6 @@ def placement_map(
         thorax: Thorax frame for the lateral direction (see :func:`armik_pin.isb_angles`).
         side: ``"right"``/``"left"`` (``None``: inferred, else the thorax's right).
     """
-    from .sim.tasks import task_trajectory
-
     fr = np.asarray(fractions, dtype=float)
     off = np.asarray(offsets, dtype=float)
     if fr.ndim != 1 or fr.size < 2 or np.any(fr <= 0) or np.any(fr > 1):
