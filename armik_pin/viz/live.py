@@ -21,6 +21,7 @@ from ..exceptions import InputError
 from ..model.arm import ArmModel
 from .body import body_model, body_visualizer, split_visual_model
 from .overlay import payload, set_overlay
+from .server import ViewerServer
 from .scene import (
     CAMERA_PRESETS,
     COINCIDE,
@@ -63,8 +64,6 @@ class LiveView:
         self._server = None
         self.url = None
         if vis is None:
-            from .server import ViewerServer
-
             self._server = ViewerServer(port=port)
             self.url = self._server.web_url
             vis = self._server.visualizer()

@@ -26,7 +26,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ..result import Estimate
-from ..exceptions import InputError
+from ..exceptions import InputError, OutputError
+from ..io import check_output_file
 from ..metrics import ErrorReport, angle_error, error_report
 
 #: Name of the unfiltered (closed-form) method, drawn dotted.
@@ -262,9 +263,6 @@ def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"figure file {str(path)!r}: extension must be one of {list(FORMATS)}")
-    from ..exceptions import OutputError
-    from ..io import check_output_file
-
     check_output_file(path, "figure file")
     try:
         fig.savefig(path, dpi=dpi)

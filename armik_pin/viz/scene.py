@@ -48,6 +48,7 @@ at real speed even for irregular sampling.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,8 +57,9 @@ import pinocchio as pin
 
 from ..result import Estimate
 from ..exceptions import InputError
-from ..model.arm import ArmModel
+from ..model.arm import ArmModel, angle_wrap
 from ..io.recording import Recording
+from ..solvers.closed_form import analytic, swivel
 from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
 from .overlay import OVERLAY_PATH, payload, set_overlay
 from .world import aligned, display_transform, homogeneous, three_position
@@ -273,9 +275,6 @@ def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
     estimate when it has one (closed form and its filters), else from the
     closed form run on the recording.
     """
-    from ..solvers.closed_form import analytic
-    from ..solvers.closed_form import swivel
-
     wrist = analytic.wrist_from_hand(arm, recording.hand_position, recording.hand_rotation())
     circle = swivel.swivel_circle(arm, wrist)
     height = estimate.elbow_height
@@ -513,11 +512,46 @@ def build_scene(
     Raises:
         InputError: The estimate does not have the recording's samples.
     """
-    import time
-
     from meshcat.animation import Animation
 
     t0 = time.perf_counter()
+    _check_scene_inputs(recording, estimate, camera)
+    q_ref = recording.reference_array(arm.joint_names)
+    frames = scene_frames(recording.t, max_fps)
+    loaded = _load_scene(vis, arm, recording, estimate, q_ref, device)
+    t1 = time.perf_counter()
+    anim = Animation(default_framerate=frames.fps)
+    for k, key in zip(frames.indices, frames.times):
+        _show_sample(anim.at_frame(vis, float(key)), True, arm, int(k), recording, loaded)
+    # The scene as of the first sample, for viewers that do not animate.
+    _show_sample(vis, False, arm, int(frames.indices[0]), recording, loaded)
+    points, floor_z = _framed_points(arm, recording, frames.indices, loaded)
+    frame_box = framing(arm, points, camera)
+    set_camera(vis, arm, frame_box, floor_z)
+    t2 = time.perf_counter()
+    vis.set_animation(anim, play=play, repetitions=1)
+    t3 = time.perf_counter()
+    info = SceneInfo(
+        paths=loaded.paths,
+        frames=frames,
+        has_reference=q_ref is not None,
+        n_arm_objects=loaded.n_arm_objects,
+        n_body_objects=len(loaded.body.geometryObjects),
+        generic_trunk=loaded.generic_trunk,
+        timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
+        framing=frame_box,
+        error=_errors(arm, estimate.q, q_ref),
+    )
+    errors = None if q_ref is None else readout_errors(arm, estimate.q[frames.indices], q_ref[frames.indices])
+    cameras = {name: three_position(framing(arm, points, name).camera) for name in CAMERA_PRESETS}
+    info.overlay = payload(frames.times / frames.fps, errors, cameras, camera, legend(info, estimate.method), COINCIDE)
+    set_overlay(vis, info.overlay)
+    loaded.paths["overlay"] = OVERLAY_PATH
+    return info
+
+
+def _check_scene_inputs(recording: Recording, estimate: Estimate, camera: str) -> None:
+    """Refuse an estimate of other sample times, or an unknown camera preset."""
     if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
         raise InputError(
             f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
@@ -525,8 +559,24 @@ def build_scene(
         )
     if camera not in CAMERA_PRESETS:
         raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
-    q_ref = recording.reference_array(arm.joint_names)
-    frames = scene_frames(recording.t, max_fps)
+
+
+@dataclass
+class _LoadedScene:
+    """What :func:`build_scene` loaded: the animated models with their configurations per sample, the
+    body, the meshcat paths, and the swivel geometry of every sample (base frame, m)."""
+
+    arms: dict[str, tuple]  # name -> (visualizer, configurations (N, nq))
+    paths: dict[str, str]
+    body: pin.GeometryModel
+    generic_trunk: bool
+    n_arm_objects: int
+    geometry: tuple  # wrist centres, swivel circles, elbow candidates, hand rotations
+    q_sensor: np.ndarray  # the angles placing the accelerometers: the reference, else the estimate
+
+
+def _load_scene(vis, arm: ArmModel, recording: Recording, estimate: Estimate, q_ref, device) -> _LoadedScene:
+    """Clear the scene and load the arms, the body, the device and the static objects."""
     vis[ROOT].delete()
     vis[FLOOR_PATH].delete()
     limb, body = split_visual_model(arm.build_visual_model())
@@ -546,66 +596,42 @@ def build_scene(
     wrist, circle, candidates = _swivel(arm, recording, estimate)
     geometry = (wrist, circle, candidates, recording.hand_rotation())
     q_sensor = q_ref if q_ref is not None else estimate.q
-    t1 = time.perf_counter()
+    return _LoadedScene(arms, paths, body, generic, len(limb.geometryObjects), geometry, q_sensor)
 
-    anim = Animation(default_framerate=frames.fps)
-    for k, key in zip(frames.indices, frames.times):
-        frame = anim.at_frame(vis, float(key))
-        for viz, q in arms.values():
-            if np.all(np.isfinite(q[k])):
-                display_arm(viz, frame, q[k])
-        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
-    # The scene as of the first sample, for viewers that do not animate.
-    k0 = int(frames.indices[0])
-    for viz, q in arms.values():
-        if np.all(np.isfinite(q[k0])):
-            display_arm(viz, vis, q[k0])
-    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
-    shown = [q[frames.indices] for _, q in arms.values()]
+
+def _show_sample(target, animated: bool, arm: ArmModel, k: int, recording: Recording, loaded: _LoadedScene) -> None:
+    """Every model and measurement at sample ``k`` (a keyframe when ``animated``, else the scene itself)."""
+    for viz, q in loaded.arms.values():
+        if np.all(np.isfinite(q[k])):
+            display_arm(viz, target, q[k])
+    _place_sample(target, animated, arm, k, recording, loaded.q_sensor[k], loaded.geometry)
+
+
+def _framed_points(arm: ArmModel, recording: Recording, shown: np.ndarray, loaded: _LoadedScene):
+    """The points the view holds (base frame, m) over the ``shown`` samples, and the body's lowest world z [m]
+    (``None`` without a body): the arms, the measured hand, the swivel circles and the body down to the motion."""
+    configurations = [q[shown] for _, q in loaded.arms.values()]
     # the swivel circles too: each as the box of its sphere (centre ± radius)
-    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
+    circle = loaded.geometry[1]
+    c, r = circle.centre[shown], circle.radius[shown]
     ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
     rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
-    hands = np.vstack([recording.hand_position[frames.indices], rings])
-    points = motion_points(arm, shown, hands)
+    points = motion_points(arm, configurations, np.vstack([recording.hand_position[shown], rings]))
     # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
     placement = display_transform(arm)
-    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
-    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
-    if len(trunk):
-        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
-        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
-        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
-    frame_box = framing(arm, points, camera)
-    set_camera(vis, arm, frame_box, floor_z)
-    t2 = time.perf_counter()
-    vis.set_animation(anim, play=play, repetitions=1)
-    t3 = time.perf_counter()
-    info = SceneInfo(
-        paths=paths,
-        frames=frames,
-        has_reference=q_ref is not None,
-        n_arm_objects=len(limb.geometryObjects),
-        n_body_objects=len(body.geometryObjects),
-        generic_trunk=generic,
-        timing={"load": t1 - t0, "keyframes": t2 - t1, "send": t3 - t2, "total": t3 - t0},
-        framing=frame_box,
-        error=_errors(arm, estimate.q, q_ref),
-    )
-    errors = None if q_ref is None else readout_errors(arm, estimate.q[frames.indices], q_ref[frames.indices])
-    cameras = {name: three_position(framing(arm, points, name).camera) for name in CAMERA_PRESETS}
-    info.overlay = payload(frames.times / frames.fps, errors, cameras, camera, legend(info, estimate.method), COINCIDE)
-    set_overlay(vis, info.overlay)
-    paths["overlay"] = OVERLAY_PATH
-    return info
+    trunk = body_points(arm, loaded.body) @ placement[:3, :3].T + placement[:3, 3]
+    if not len(trunk):
+        return points, None
+    floor_z = float(trunk[:, 2].min())
+    lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
+    trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
+    return np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]]), floor_z
 
 
 def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Per sample: absolute joint errors [deg], (K, 7), and elbow position error [cm], (K,),
     of the estimate against the reference (angles wrapped to (-180, 180] deg); NaN rows where
     either has a missing value."""
-    from ..model.arm import angle_wrap
-
     q_est, q_ref = np.asarray(q_est, dtype=float), np.asarray(q_ref, dtype=float)
     joint = np.full(q_est.shape, np.nan)
     elbow = np.full(len(q_est), np.nan)

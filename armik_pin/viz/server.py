@@ -24,6 +24,7 @@ import sys
 import time
 
 from ..exceptions import InputError
+from .overlay import SCRIPT
 
 #: Host the viewer binds to by default.
 DEFAULT_HOST = "127.0.0.1"
@@ -77,8 +78,6 @@ def _bridge_class():
         WebSocketHandler,
         ZMQWebSocketBridge,
     )
-
-    from .overlay import SCRIPT
 
     page = (Path(VIEWER_ROOT) / VIEWER_HTML).read_text(encoding="utf-8")
     tag = "<script>\n" + SCRIPT.replace("</script", "<\\/script") + "\n</script>\n"

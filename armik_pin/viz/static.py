@@ -15,6 +15,9 @@ from pathlib import Path
 
 import umsgpack
 
+from ..io import write_text_file
+from .overlay import SCRIPT
+
 #: Page template; ``{script}`` is the meshcat viewer bundle, ``{commands}`` the scene.
 _PAGE = """<!DOCTYPE html>
 <html>
@@ -120,8 +123,6 @@ class StaticWindow:
 
         import meshcat
 
-        from .overlay import SCRIPT
-
         script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
         lines = [
             'armik_commands.push(fetch("data:application/octet-binary;base64,'
@@ -162,7 +163,5 @@ def write_static_html(vis, path: str | Path, title: str = "armik-pin", legend: l
         The path written.
     """
     path = Path(path)
-    from ..io import write_text_file
-
     write_text_file(path, vis.window.get_scene(title=title, legend=legend), "viewer file")
     return path
