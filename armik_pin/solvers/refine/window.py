@@ -46,12 +46,16 @@ import numpy as np
 import numpy.typing as npt
 
 from ...estimate import METHODS
+from ...estimate import estimate as estimate_any
 from ...result import Estimate
 from ...solvers.options import option_names
 from ...exceptions import InputError, SolverError
 from ...model.arm import ArmModel
+from ...model.noise import ADXL202, as_accelerometer_noise
 from ...io.recording import Recording
+from ..closed_form.analytic import height_noise_gain
 from . import pointwise as refine
+from .problem import RefinementProblem
 from .symbolic import se3_residual
 
 #: Default standard deviation of the joint accelerations [rad/s²] of the
@@ -75,15 +79,9 @@ def height_std(arm: ArmModel, accel_noise=None) -> float:
     Returns:
         ``l_u / |g| · k · sqrt(white_std² + bias_std²)`` [m], at least 1e-6 m.
     """
-    from ..closed_form.analytic import height_noise_gain
-
     if accel_noise is None:
-        from ...model.noise import ADXL202
-
         accel_noise = ADXL202
     elif isinstance(accel_noise, str):
-        from ...model.noise import as_accelerometer_noise
-
         accel_noise = as_accelerometer_noise(accel_noise)
     try:
         sigma = math.hypot(float(accel_noise.white_std), float(accel_noise.bias_std))
@@ -108,7 +106,7 @@ class WindowProblem:
 
     def __init__(
         self,
-        problem: refine.RefinementProblem,
+        problem: RefinementProblem,
         length: int,
         height_std: float | None,
         acc_std: float = ACC_STD,
@@ -263,48 +261,15 @@ def estimate(
     valid = per.status != "missing"
     if not valid.any():
         raise InputError("the recording has no valid sample")
-    # Initial guess: the per-sample solution (or another method's estimate
-    # projected into the limits), held across missing samples.
-    if guess is None:
-        guess = "smoother" if "smoother" in METHODS else "refined"
-    if guess == "refined":
-        q0 = per.q.copy()
-    else:
-        from ...estimate import estimate as estimate_any
-
-        other = estimate_any(arm, recording, method=guess, initial=initial)
-        q0 = np.where(np.isfinite(other.q), np.clip(other.q, arm.lower, arm.upper), per.q)
-    vi = np.flatnonzero(valid)
-    fill = vi[np.clip(np.searchsorted(vi, np.arange(n)), 0, vi.size - 1)]
-    q0[~valid] = per.q[fill[~valid]]
+    q0 = _initial_guess(arm, recording, per, valid, guess, initial)
     pos = np.where(valid[:, None], recording.hand_position, 0.0)
     rot = np.where(valid[:, None, None], recording.hand_rotation(), np.eye(3))
     h = np.where(valid, per.elbow_height, 0.0)
-    t = recording.t
-    q = q0.copy()
-    problems: dict[int, WindowProblem] = {}
-    statuses = []
-    length = min(window, n)
     if n < 3:
-        q = q0
+        q, statuses = q0, []
     else:
-        start = 0
-        step = length - 2 * overlap
-        while True:
-            stop = min(start + length, n)
-            begin = max(stop - length, 0)
-            w = stop - begin
-            if w not in problems:
-                problems[w] = WindowProblem(problem, w, sigma_h, acc_std, ipopt_options)
-            sl = slice(begin, stop)
-            qw, st = problems[w].solve(q0[sl], pos[sl], rot[sl], h[sl], valid[sl].astype(float), t[sl])
-            statuses.append(st)
-            keep_from = begin if begin == 0 else begin + overlap
-            keep_to = stop if stop == n else stop - overlap
-            q[keep_from:keep_to] = qw[keep_from - begin : keep_to - begin]
-            if stop == n:
-                break
-            start = begin + step
+        q, statuses = _solve_windows(problem, min(window, n), overlap, sigma_h, acc_std, ipopt_options, q0, pos, rot, h,
+                                     valid, recording.t)  # fmt: skip
     status = np.where(valid, "ok", "missing").astype(object)
     seed_status = np.asarray(per.status).astype(object)
     status[valid & (seed_status == "reach_clamped")] = "reach_clamped"
@@ -312,16 +277,59 @@ def estimate(
     slack = valid & ((hv < problem.h_min - problem.height_tol) | (hv > problem.h_max + problem.height_tol))
     status[slack] = "height_slack"
     t_end = time.perf_counter()
-    return Estimate(
-        t=recording.t.copy(),
-        q=q,
-        status=status.astype(str),
-        joint_names=arm.joint_names,
-        method="refined_window",
-        elbow_height=per.elbow_height,
-        timing={"total": t_end - t_start, "per_sample_refined": per.timing["total"], "per_sample": (t_end - t_start) / n},
-        extra={"per_sample": per.q, "guess": q0, "windows": np.array(len(statuses)), "ipopt_status": np.array(statuses)},
-    )
+    timing = {"total": t_end - t_start, "per_sample_refined": per.timing["total"], "per_sample": (t_end - t_start) / n}
+    extra = {"per_sample": per.q, "guess": q0, "windows": np.array(len(statuses)), "ipopt_status": np.array(statuses)}
+    return refine.method_estimate(arm, recording, "refined_window", q, status, per.elbow_height, timing, extra)
+
+
+def _initial_guess(arm: ArmModel, recording: Recording, per: Estimate, valid: np.ndarray, guess: str | None,
+                   initial) -> np.ndarray:
+    """The windows' initial guess [rad], (N, 7): the per-sample solution ``per`` or another method's estimate
+    projected into the limits (``guess``, see :func:`estimate`), held across missing samples."""
+    n = valid.shape[0]
+    if guess is None:
+        guess = "smoother" if "smoother" in METHODS else "refined"
+    if guess == "refined":
+        q0 = per.q.copy()
+    else:
+        other = estimate_any(arm, recording, method=guess, initial=initial)
+        q0 = np.where(np.isfinite(other.q), np.clip(other.q, arm.lower, arm.upper), per.q)
+    vi = np.flatnonzero(valid)
+    fill = vi[np.clip(np.searchsorted(vi, np.arange(n)), 0, vi.size - 1)]
+    q0[~valid] = per.q[fill[~valid]]
+    return q0
+
+
+def _solve_windows(problem: RefinementProblem, length: int, overlap: int, sigma_h: float | None, acc_std: float,
+                   ipopt_options: dict | None, q0: np.ndarray, pos: np.ndarray, rot: np.ndarray, h: np.ndarray,
+                   valid: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Solve the overlapping windows of ``length`` samples in turn, each keeping its central part.
+
+    Returns:
+        (the angles [rad], (N, 7); IPOPT's return status per window).
+    """
+    n = q0.shape[0]
+    q = q0.copy()
+    problems: dict[int, WindowProblem] = {}
+    statuses = []
+    start = 0
+    step = length - 2 * overlap
+    while True:
+        stop = min(start + length, n)
+        begin = max(stop - length, 0)
+        w = stop - begin
+        if w not in problems:
+            problems[w] = WindowProblem(problem, w, sigma_h, acc_std, ipopt_options)
+        sl = slice(begin, stop)
+        qw, st = problems[w].solve(q0[sl], pos[sl], rot[sl], h[sl], valid[sl].astype(float), t[sl])
+        statuses.append(st)
+        keep_from = begin if begin == 0 else begin + overlap
+        keep_to = stop if stop == n else stop - overlap
+        q[keep_from:keep_to] = qw[keep_from - begin : keep_to - begin]
+        if stop == n:
+            break
+        start = begin + step
+    return q, statuses
 
 
 #: Options of method ``refined_window``: the keyword arguments of
