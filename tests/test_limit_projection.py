@@ -28,7 +28,7 @@ from armik_pin.model.arm import ArmModel, angle_wrap
 from armik_pin.model.noise import ADXL202, ROBOT_ENCODERS
 from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import recording_from_trajectory, simulate_session
-from armik_pin.solvers.robust import offline as robust_mod
+from armik_pin.solvers.robust import global_stage as robust_mod
 from armik_pin.solvers.filters.ekf import EKFEstimator
 from armik_pin.solvers.filters.kalman import JointKalmanFilter, KalmanEstimator
 

@@ -21,7 +21,8 @@ from armik_pin.exceptions import InputError
 from armik_pin.model.noise import ADXL202, NOISY_TRACKER
 from armik_pin.sim.motions import sample_times, task_motion
 from armik_pin.sim.simulate import off_axis_placements as off_axis, simulate_motion
-from armik_pin.solvers.robust import offline as robust
+from armik_pin.solvers.robust import global_stage
+from armik_pin.solvers.robust import track as robust
 from armik_pin.solvers.closed_form.analytic import angles_from_swivel
 from armik_pin.solvers.jit import have_compiler
 from armik_pin.solvers.closed_form.swivel import SCALAR
@@ -142,13 +143,13 @@ def test_compiled_closed_form_batch_equals_the_numpy_kernels(arms):
     rng = np.random.default_rng(11)
     for arm in arms:
         rec = ap.simulate_session(arm, task="random_reaches", seed=2, duration=6.0)
-        tr = robust._Track(arm, rec)
+        tr = robust.Track(arm, rec)
         psi = rng.uniform(-math.pi, math.pi, len(rec))
-        d = robust._directions(tr, psi)
+        d = robust.directions(tr, psi)
         d[::50] = tr.n[::50]  # along the line: the closed form falls back on the circle's x_u
         ref = rec.reference_array(arm.joint_names) + rng.normal(0.0, 0.4, (len(rec), 7))
         for slack in (0.0, robust.LIMIT_SLACK):
-            fast = robust._swivel_angles(arm, tr.wrist, d, tr.rot, ref, slack, jit=True)
+            fast = global_stage.swivel_angles(arm, tr.wrist, d, tr.rot, ref, slack, jit=True)
             slow = angles_from_swivel(arm, tr.wrist, d, tr.rot, previous=ref, limit_slack=slack)[0]
             np.testing.assert_allclose(fast, slow, atol=KERNEL, rtol=0)
 
@@ -221,22 +222,22 @@ def test_per_sample_windows_take_each_window_where_chosen():
 
 
 def test_window_choice_is_the_smallest_local_residual():
-    """The per-sample window of :func:`robust._select_window` recomputed here from its rule:
+    """The per-sample window of :func:`robust.select_window` recomputed here from its rule:
     the candidate whose log residual near the path, averaged over ``SELECT_SPAN``, is smallest;
     its motion terms and quadratic forms are that window's."""
     arm = ap.ArmModel.default()
     rec = ap.simulate_session(arm, task="overhead_throw", seed=4, duration=3.0, pose_noise=NOISY_TRACKER)
-    tr = robust._Track(arm, rec)
+    tr = robust.Track(arm, rec)
     psi = np.random.default_rng(8).uniform(-0.2, 0.2, len(rec)) + 0.4
     w0 = 11
-    u2 = robust._motion_terms(tr, w0)
-    window, u2_sel, wq_sel = robust._select_window(tr, psi, w0, u2, robust._form(tr, u2))
+    u2 = robust.motion_terms(tr, w0)
+    window, u2_sel, wq_sel = robust.select_window(tr, psi, w0, u2, robust.form(tr, u2))
     cands, choice = window
     assert cands == tuple(sorted({w0} | {max(5, int(round(s_ * tr.rate)) | 1) for s_ in robust.WINDOWS}))
     half = max(1, int(round(0.5 * robust.SELECT_SPAN * tr.rate)))
     scores = []
     for w in cands:
-        res = robust.local_measurement(robust._form(tr, robust._motion_terms(tr, w)), psi, robust.SELECT_NEWTON)[1]
+        res = robust.local_measurement(robust.form(tr, robust.motion_terms(tr, w)), psi, robust.SELECT_NEWTON)[1]
         lg = np.log(res)
         scores.append([lg[max(0, t - half):t + half + 1].mean() for t in range(len(rec))])
     want = np.argmin(np.array(scores), axis=0)
@@ -244,7 +245,7 @@ def test_window_choice_is_the_smallest_local_residual():
     assert len(np.unique(choice)) > 1  # the throw and the rest do not share one window
     for i, w in enumerate(cands):
         rows = choice == i
-        wq_w = robust._form(tr, robust._motion_terms(tr, w))
+        wq_w = robust.form(tr, robust.motion_terms(tr, w))
         np.testing.assert_array_equal(wq_sel[rows], wq_w[rows])
 
 

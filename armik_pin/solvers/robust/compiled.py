@@ -78,7 +78,7 @@ def front_function(arm, sensors, limit_slack: float) -> ca.Function:
         arm: The arm model.
         sensors: Per sensor ``(d, r0)``: origin minus shoulder centre at ``q = 0`` [m] and the
             sensor frame's rotation at ``q = 0`` (base frame), as from
-            :func:`~armik_pin.solvers.robust.offline.sensor_geometry`.
+            :func:`~armik_pin.solvers.robust.track.sensor_geometry`.
         limit_slack: The closed form's limit slack [rad] of the elbow bend's choice.
     """
     G, Gs = geometry(arm), geometry(arm, limit_slack)

@@ -1,6 +1,6 @@
 """Gauss-Newton on the whole swivel trajectory, with the swivel's own motion in the model (method ``robust``).
 
-The local stage of :mod:`armik_pin.solvers.robust.offline` measures ``psi`` sample by
+The local stage of :mod:`armik_pin.solvers.robust.offline` (:mod:`~armik_pin.solvers.robust.smoothing`) measures ``psi`` sample by
 sample with the sensor accelerations of a *constant* swivel. During fast
 motion the swivel itself moves, and the accelerometers see
 ``2 psi' dv/dpsi/dt + psi'' dv/dpsi + psi'² d²v/dpsi²`` more

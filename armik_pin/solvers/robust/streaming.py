@@ -12,7 +12,7 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   1.8° with 0.5 mm hand-pose noise); so the measurement refers to the sample
   half a window back;
 * at the end of each block the grid's max-product scores are advanced
-  (:func:`~armik_pin.solvers.robust.offline.max_product_step`: the forward half of
+  (:func:`~armik_pin.solvers.robust.global_stage.max_product_step`: the forward half of
   the offline Viterbi), with the soft joint-limit prior refreshed every
   :data:`LIMIT_REFRESH` seconds;
 * a Kalman filter on ``(psi, psi')`` (white-acceleration prior) is updated
@@ -53,21 +53,9 @@ from ..closed_form.analytic import (
     shoulder_rotation_for,
     solve_swivel_sample,
 )
-from .offline import (
-    LIMIT_BINS,
-    LIMIT_SLACK,
-    LOCAL_NEWTON,
-    LOCAL_SPAN,
-    LOCAL_STEP,
-    STUDENT_NU,
-    RobustOptions,
-    band_key,
-    limit_log_prior,
-    limit_prior_from_angles,
-    max_product_step,
-    sensor_geometry,
-    transition_band,
-)
+from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
+from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
+from .track import sensor_geometry
 from ..closed_form.swivel import SCALAR, circle_kernel, geometry
 from .grid import (
     derivative_coefficients,
@@ -357,7 +345,7 @@ class RobustEstimator:
         return q, ss or ds
 
     def _limit_prior(self, wrist, n, x_ref, rot) -> np.ndarray:
-        """The grid's joint-limit log-prior at this sample (:func:`~armik_pin.solvers.robust.offline.limit_log_prior`)."""
+        """The grid's joint-limit log-prior at this sample (:func:`~armik_pin.solvers.robust.global_stage.limit_log_prior`)."""
         if self._kern is not None:
             centre = self._G.centre
             qs = []
