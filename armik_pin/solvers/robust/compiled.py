@@ -39,26 +39,9 @@ from ..closed_form.hinted import CASADI, best_bend
 from ..jit import compile_function
 from ..closed_form.swivel import circle_kernel, geometry, transport_kernel
 from .grid import TRANSPORT_TOLERANCE, local_minimum, quadratic_form, sensor_terms
+from .kernel_io import CLOSED, CLOSED_IN, CLOSED_OUT, FRONT, FRONT_IN, MEASURE, MEASURE_IN, size
 
-__all__ = ["CLOSED", "FRONT", "MEASURE", "ClosedBatch", "RobustKernels"]
-
-#: Outputs of the front function: name → (start, length). Inputs: hand position [m] (3), hand
-#: rotation base ← hand row-major (9), both specific forces [m/s²] (3 + 3, sensor frames), the
-#: previous reference direction (3, base frame), whether there is one (1), the reference elbow angle [rad] (1).
-FRONT = {"wrist": (0, 3), "n": (3, 3), "reach": (6, 1), "x_ref": (7, 3), "row": (10, 18), "z": (28, 6)}
-FRONT_IN = 23
-
-#: Outputs of the measure function. Inputs: both sensors' ``S0 R(0) f`` [m/s²] (6), the unit
-#: shoulder-wrist direction (3) and the 18 second derivatives of ``u, n × u, (n·u) n`` (base frame)
-#: at the measurement sample, and the local search's start [rad] (1).
-MEASURE = {"wq": (0, 6), "psi": (6, 1), "res": (7, 1), "radius": (8, 1)}
-MEASURE_IN = 28
-
-#: Outputs of the closed function. Inputs: wrist centre [m] (3), elbow direction (3, base frame),
-#: hand rotation (9), reference angles [rad] (7), singular tolerance (1).
-CLOSED = {"q": (0, 7), "singular": (7, 1)}
-CLOSED_IN = 23
-
+__all__ = ["ClosedBatch", "RobustKernels", "closed_function", "front_function", "measure_function"]
 
 def _pack(layout: dict, parts: dict) -> ca.SX:
     size = max(start + n for start, n in layout.values())
@@ -72,7 +55,7 @@ def _pack(layout: dict, parts: dict) -> ca.SX:
 
 
 def front_function(arm, sensors, limit_slack: float) -> ca.Function:
-    """The front piece as an ``SX`` function (see the module docstring; layout :data:`FRONT`).
+    """The front piece as an ``SX`` function (see the module docstring; layout :data:`~armik_pin.solvers.robust.kernel_io.FRONT`).
 
     Args:
         arm: The arm model.
@@ -99,13 +82,13 @@ def front_function(arm, sensors, limit_slack: float) -> ca.Function:
         r0f = tuple(r[3 * i] * f[0] + r[3 * i + 1] * f[1] + r[3 * i + 2] * f[2] for i in range(3))
         u, nu, pu, zi = sensor_terms(s0, n, tuple(float(c) for c in d), r0f)
         row += [*u, *nu, *pu]
-        z += list(zi)
-    parts = {"wrist": wrist, "n": n, "reach": [circ["reach"]], "x_ref": x_ref, "row": row, "z": z}
+        z.append(list(zi))
+    parts = {"wrist": wrist, "n": n, "reach": [circ["reach"]], "x_ref": x_ref, "row": row, "z_a": z[0], "z_b": z[1]}
     return ca.Function("armik_robust_front", [x], [_pack(FRONT, parts)], ["x"], ["y"])
 
 
 def measure_function(gravity, span: float, step: float, iterations: int) -> ca.Function:
-    """The measure piece as an ``SX`` function (layout :data:`MEASURE`; the local search's constants baked in)."""
+    """The measure piece as an ``SX`` function (layout :data:`~armik_pin.solvers.robust.kernel_io.MEASURE`; the local search's constants baked in)."""
     x = ca.SX.sym("x", MEASURE_IN)
     v = [x[i] for i in range(MEASURE_IN)]
     z, n, d2, start = (v[0:3], v[3:6]), v[6:9], v[9:27], v[27]
@@ -121,7 +104,7 @@ def measure_function(gravity, span: float, step: float, iterations: int) -> ca.F
 
 
 def closed_function(arm, limit_slack: float) -> ca.Function:
-    """The closed piece as an ``SX`` function (layout :data:`CLOSED`) for the closed form with ``limit_slack`` [rad]."""
+    """The closed piece as an ``SX`` function (layout :data:`~armik_pin.solvers.robust.kernel_io.CLOSED`) for the closed form with ``limit_slack`` [rad]."""
     G = geometry(arm, limit_slack)
     x = ca.SX.sym("x", CLOSED_IN)
     v = [x[i] for i in range(CLOSED_IN)]
@@ -195,7 +178,7 @@ class RobustKernels:
             _function(arm, ("closed", 0.0), lambda: closed_function(arm, 0.0), jit),
         )
         self.compiled = all(c for _, c in funs)
-        sizes = ((FRONT_IN, 34), (MEASURE_IN, 9), (CLOSED_IN, 8), (CLOSED_IN, 8))
+        sizes = ((FRONT_IN, size(FRONT)), (MEASURE_IN, size(MEASURE)), (CLOSED_IN, size(CLOSED)), (CLOSED_IN, size(CLOSED)))
         self.front, self.measure, self.closed, self.closed_limits = (
             _Compiled(f, n_in, n_out) for (f, _), (n_in, n_out) in zip(funs, sizes)
         )
@@ -218,7 +201,7 @@ class ClosedBatch:
 
     def __init__(self, arm, limit_slack: float, jit: bool | None = None) -> None:
         fun, self.compiled = _function(arm, ("closed", float(limit_slack)), lambda: closed_function(arm, limit_slack), jit)
-        self._fun = _Compiled(fun.map(self.CHUNK, "serial"), CLOSED_IN * self.CHUNK, 8 * self.CHUNK) if self.compiled else None
+        self._fun = _Compiled(fun.map(self.CHUNK, "serial"), CLOSED_IN * self.CHUNK, size(CLOSED) * self.CHUNK) if self.compiled else None
 
     def __call__(self, wrist: np.ndarray, direction: np.ndarray, rot: np.ndarray, ref: np.ndarray,
                  singular_tolerance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -236,14 +219,15 @@ class ClosedBatch:
         n = wrist.shape[0]
         x = np.empty((n, CLOSED_IN))
         x[:, 0:3], x[:, 3:6], x[:, 6:15], x[:, 15:22], x[:, 22] = wrist, direction, rot.reshape(n, 9), ref, singular_tolerance
-        out = np.empty((n, 8))
+        width = size(CLOSED)
+        out = np.empty((n, width))
         c = self.CHUNK
         buf_in = self._fun.inputs.reshape(c, CLOSED_IN)
-        buf_out = self._fun.outputs.reshape(c, 8)
+        buf_out = self._fun.outputs.reshape(c, width)
         for a in range(0, n, c):
             m = min(c, n - a)
             buf_in[:m] = x[a:a + m]
             buf_in[m:] = x[a]
             self._fun.run()
             out[a:a + m] = buf_out[:m]
-        return out[:, 0:7], out[:, 7] > 0.5
+        return out[:, CLOSED_OUT.q], out[:, CLOSED_OUT.singular] > 0.5

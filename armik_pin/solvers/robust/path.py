@@ -75,6 +75,173 @@ def _stencils(runs, n: int, half: int):
     return start, c1, c2
 
 
+def _long_runs(runs, n: int, dt: float) -> np.ndarray:
+    """Samples in a run of at least :data:`MIN_RUN_SAMPLES` samples and :data:`MIN_RUN_TIME` seconds, (N,) bool.
+
+    Short runs (between marker gaps, say) keep the constant-swivel estimate:
+    their edges make the rate and acceleration fits ill-determined.
+    """
+    in_run = np.zeros(n, dtype=bool)
+    for a, b in runs:
+        if b - a >= max(MIN_RUN_SAMPLES, int(MIN_RUN_TIME / dt)):
+            in_run[a:b] = True
+    return in_run
+
+
+class _Stencils:
+    """Each sample's window of ``2 half + 1`` angles and the weights that give its angle, rate and acceleration.
+
+    Attributes:
+        c1, c2: First and second derivative weights [1/s, 1/s²], (N, W).
+        cols: The window's sample indices, (N, W) (kept in range outside the runs).
+        cmat: ``[own; c1; c2]`` per sample, (N, 3, W).
+        edge: Samples whose window is not centred on them (near the ends of a run).
+        outer6: ``Cᵀ G C`` of the interior stencil, upper triangle, per distinct entry of
+            the symmetric 3 × 3 ``G``, (6, W(W+1)/2).
+        ku, lu: Upper-triangle indices of a W × W block; bw: the normal matrix's half-bandwidth.
+    """
+
+    def __init__(self, runs, n: int, half: int, dt: float) -> None:
+        w = 2 * half + 1
+        start, c1, c2 = _stencils(runs, n, half)
+        self.c1 = c1 / dt
+        self.c2 = c2 / (dt * dt)
+        # (samples outside a long enough run are not solved; their columns are only kept in range)
+        self.cols = np.minimum(start[:, None] + np.arange(w)[None, :], n - 1)
+        own = (np.arange(n) - start)[:, None] == np.arange(w)[None, :]
+        self.ku, self.lu = np.triu_indices(w)
+        centred = np.arange(n) - start == half
+        c_mid = np.stack([(np.arange(w) == half).astype(float), derivative_coefficients(w, 2, half, 1) / dt,
+                          derivative_coefficients(w, 2, half, 2) / (dt * dt)])  # fmt: skip
+        self.cmat = np.stack([own.astype(float), self.c1, self.c2], axis=1)  # (N, 3, W)
+        self.edge = np.flatnonzero(~centred)
+        ku, lu = self.ku, self.lu
+        # C^T G C of the interior stencil, upper triangle, by the six distinct entries of the symmetric G
+        self.outer6 = np.stack([c_mid[p_, ku] * c_mid[q_, lu] + (c_mid[q_, ku] * c_mid[p_, lu] if p_ != q_ else 0.0)
+                                for p_, q_ in PAIRS])  # fmt: skip
+        self.bw = 2 * half
+
+    def scatter(self, runs, in_run: np.ndarray) -> dict:
+        """Per solved run: where each sample's block goes in the banded normal matrix, its columns, the prior's bands.
+
+        Upper banded storage ``ab[bw + i - j, j] = H[i, j]`` (``i <= j``): the
+        pairs ``k <= l`` of each sample's columns; the prior's ``DᵀD`` (second
+        differences) has three upper bands.
+        """
+        bw, ku, lu = self.bw, self.ku, self.lu
+        out = {}
+        for ri, (a, b) in enumerate(runs):
+            if not in_run[a]:
+                continue
+            m = b - a
+            ca = self.cols[a:b] - a
+            flat = ((bw + ca[:, ku] - ca[:, lu]) * m + ca[:, lu]).ravel()
+            band = np.zeros((3, m))
+            band[2] = 6.0
+            band[2, [0, -1]] = 1.0
+            band[2, [1, -2]] = 5.0
+            band[1, 1:] = -4.0
+            band[1, [1, -1]] = -2.0
+            band[0, 2:] = 1.0
+            out[ri] = (flat, ca, band)
+        return out
+
+    def normal_blocks(self, vecs, rr: np.ndarray, wts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every sample's upper-triangle block of the normal matrix and its gradient, (N, W(W+1)/2), (N, W).
+
+        Each sample's Jacobian row over its window is ``C_tᵀ [A; B; D]`` with
+        ``C_t = [own; c1; c2]`` (3 × W) and A, B, D the residual's derivatives by
+        the angle, its rate and its acceleration (6 each): the normal matrix is
+        ``Cᵀ G C`` and the gradient ``Cᵀ g``, with the 3 × 3 Gram matrix G and g
+        of (A, B, D) (weighted), so nothing of size W × 6 is formed. Interior
+        samples share one C (one (N, 6) × (6, W(W+1)/2) product); the samples
+        near the ends of a run their own.
+        """
+        gram6 = np.stack([wts * np.einsum("ij,ij->j", vecs[p_], vecs[q_]) for p_, q_ in PAIRS], axis=1)
+        gvec3 = np.stack([wts * np.einsum("ij,ij->j", v, rr) for v in vecs], axis=1)
+        vals = gram6 @ self.outer6
+        edge, cmat = self.edge, self.cmat
+        if edge.size:
+            ge = gram6[edge][:, SYM].reshape(-1, 3, 3)
+            vals[edge] = np.einsum("tpk,tpq,tql->tkl", cmat[edge], ge, cmat[edge])[:, self.ku, self.lu]
+        return vals, np.einsum("tpk,tp->tk", cmat, gvec3)
+
+
+def _fixed_terms(terms, z, nc, gravity) -> tuple[np.ndarray, ...]:
+    """The parts of the residual and its derivatives that do not depend on the path, (6, N) each.
+
+    Stacked over the six axes (two sensors × three base-frame components):
+    ``(a0, b0, g0, nu1, pmu, du1, nu0)`` with
+    ``alpha = a0 - 2 rate nu1 - accel nu0 - rate² pmu``,
+    ``beta = b0 - 2 rate du1 - accel pmu + rate² nu0``,
+    ``r = cos(psi) alpha + sin(psi) beta + g0``.
+    """
+    nx, ny, nz = nc
+    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = ([] for _ in range(7))
+    for ((u, nu_, pu), (u1, nu1, pu1), (uu, nu2, pu2)), zi in zip(terms, z):
+        dz = nx * zi[0] + ny * zi[1] + nz * zi[2]
+        nzv = (ny * zi[2] - nz * zi[1], nz * zi[0] - nx * zi[2], nx * zi[1] - ny * zi[0])
+        for k in range(3):
+            pzk = dz * nc[k]
+            a0.append(zi[k] - uu[k] - pzk + pu2[k])
+            b0.append(nzv[k] - nu2[k])
+            g0.append(pzk - pu2[k] + gravity[k])
+            nu1_.append(nu1[k])
+            pmu_.append(pu[k] - u[k])
+            du1_.append(pu1[k] - u1[k])
+            nu0_.append(nu_[k])
+    return tuple(np.array(v) for v in (a0, b0, g0, nu1_, pmu_, du1_, nu0_))
+
+
+def _residual(x: np.ndarray, st: _Stencils, fixed) -> tuple[np.ndarray, tuple]:
+    """The six residuals of every sample at path ``x`` [rad], (6, N) [m/s²], and their derivatives by
+    (psi, rate, accel), three (6, N)."""
+    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = fixed
+    xs = x[st.cols]
+    rate = np.sum(st.c1 * xs, axis=1)
+    accel = np.sum(st.c2 * xs, axis=1)
+    c, s = np.cos(x), np.sin(x)
+    r2 = rate * rate
+    alpha = a0 - (2.0 * rate) * nu1_ - accel * nu0_ - r2 * pmu_
+    beta = b0 - (2.0 * rate) * du1_ - accel * pmu_ + r2 * nu0_
+    rr = c * alpha + s * beta + g0  # (6, N)
+    da = -2.0 * (nu1_ + rate * pmu_)
+    db = -2.0 * (du1_ - rate * nu0_)
+    return rr, (c * beta - s * alpha, c * da + s * db, -(c * nu0_ + s * pmu_))
+
+
+def _step(x: np.ndarray, runs, scatter: dict, vals: np.ndarray, grad_t: np.ndarray, psd: list, dt: float,
+          bw: int) -> tuple[np.ndarray, float]:
+    """One Gauss-Newton step of every solved run (a banded Cholesky solve each, the prior added): (new path, largest step)."""
+    new = x.copy()
+    largest = 0.0
+    for ri, (a, b) in enumerate(runs):
+        if ri not in scatter:
+            continue
+        m = b - a
+        tau_p = 2.0 / 3.0 * psd[ri] * dt**3
+        flat, ca, prior_band = scatter[ri]
+        ab = np.bincount(flat, weights=vals[a:b].ravel(), minlength=(bw + 1) * m).reshape(bw + 1, m)
+        gvec = np.bincount(ca.ravel(), weights=grad_t[a:b].ravel(), minlength=m)
+        # prior: second differences
+        xr = x[a:b]
+        d2 = xr[:-2] - 2.0 * xr[1:-1] + xr[2:]
+        gp = np.zeros(m)
+        gp[:-2] += d2
+        gp[1:-1] -= 2.0 * d2
+        gp[2:] += d2
+        gvec += gp / tau_p
+        ab[bw - 2:] += prior_band / tau_p
+        ab[bw] += 1e-9
+        try:
+            step = cho_solve_banded((cholesky_banded(ab), False), -gvec)
+        except np.linalg.LinAlgError:
+            continue
+        new[a:b] = xr + np.clip(step, -MAX_STEP, MAX_STEP)
+        largest = max(largest, float(np.max(np.abs(step))))
+    return new, largest
+
+
 def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2: float, psd: list,
                 usable: np.ndarray, nu: float, iterations: int = 4) -> tuple[np.ndarray, float]:
     """The swivel trajectory by Gauss-Newton with the moving-swivel model (see the module docstring).
@@ -100,127 +267,23 @@ def refine_path(terms, z, nc, gravity, psi: np.ndarray, runs, dt: float, sigma2:
     """
     n = psi.shape[0]
     half = int(min(HALF_MAX, max(HALF_MIN, round(HALF_TIME / dt))))
-    w = 2 * half + 1
-    start, c1, c2 = _stencils(runs, n, half)
-    c1 = c1 / dt
-    c2 = c2 / (dt * dt)
+    st = _Stencils(runs, n, half, dt)
     x0 = np.where(np.isfinite(psi), psi, 0.0)
     x = x0.copy()
-    # (samples outside a long enough run are not solved; their columns are only kept in range)
-    cols = np.minimum(start[:, None] + np.arange(w)[None, :], n - 1)
-    own = (np.arange(n) - start)[:, None] == np.arange(w)[None, :]
-    # short runs (between marker gaps, say) keep the constant-swivel estimate: their edges
-    # make the rate and acceleration fits ill-determined
-    long_runs = [(a, b) for a, b in runs if b - a >= max(MIN_RUN_SAMPLES, int(MIN_RUN_TIME / dt))]
-    in_run = np.zeros(n, dtype=bool)
-    for a, b in long_runs:
-        in_run[a:b] = True
+    in_run = _long_runs(runs, n, dt)
     use = usable & in_run
-    ku, lu = np.triu_indices(w)
-    pos = np.arange(n) - start
-    centred = pos == half
-    c_mid = np.stack([(np.arange(w) == half).astype(float), derivative_coefficients(w, 2, half, 1) / dt,
-                      derivative_coefficients(w, 2, half, 2) / (dt * dt)])  # fmt: skip
-    cmat = np.stack([own.astype(float), c1, c2], axis=1)  # (N, 3, W)
-    edge = np.flatnonzero(~centred)
-    # C^T G C of the interior stencil, upper triangle, by the six distinct entries of the symmetric G
-    outer6 = np.stack([c_mid[p_, ku] * c_mid[q_, lu] + (c_mid[q_, ku] * c_mid[p_, lu] if p_ != q_ else 0.0)
-                       for p_, q_ in PAIRS])  # fmt: skip
-    bw = 2 * half
-    scatter = {}
-    for ri, (a, b) in enumerate(runs):
-        if not in_run[a]:
-            continue
-        m = b - a
-        ca = cols[a:b] - a
-        # upper banded storage ab[bw + i - j, j] = H[i, j] (i <= j): the pairs k <= l of each sample's columns
-        flat = ((bw + ca[:, ku] - ca[:, lu]) * m + ca[:, lu]).ravel()
-        # the prior's D^T D (second differences), its three upper bands
-        band = np.zeros((3, m))
-        band[2] = 6.0
-        band[2, [0, -1]] = 1.0
-        band[2, [1, -2]] = 5.0
-        band[1, 1:] = -4.0
-        band[1, [1, -1]] = -2.0
-        band[0, 2:] = 1.0
-        scatter[ri] = (flat, ca, band)
-    # The parts of the residual and its derivatives that do not depend on the path, stacked over
-    # the six axes (two sensors x three base-frame components), (6, N) each:
-    #   alpha = a0 - 2 rate nu1 - accel nu - rate² pmu,   beta = b0 - 2 rate du1 - accel pmu + rate² nu,
-    #   r = cos(psi) alpha + sin(psi) beta + g0.
-    nx, ny, nz = nc
-    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = ([] for _ in range(7))
-    for ((u, nu_, pu), (u1, nu1, pu1), (uu, nu2, pu2)), zi in zip(terms, z):
-        dz = nx * zi[0] + ny * zi[1] + nz * zi[2]
-        nzv = (ny * zi[2] - nz * zi[1], nz * zi[0] - nx * zi[2], nx * zi[1] - ny * zi[0])
-        for k in range(3):
-            pzk = dz * nc[k]
-            a0.append(zi[k] - uu[k] - pzk + pu2[k])
-            b0.append(nzv[k] - nu2[k])
-            g0.append(pzk - pu2[k] + gravity[k])
-            nu1_.append(nu1[k])
-            pmu_.append(pu[k] - u[k])
-            du1_.append(pu1[k] - u1[k])
-            nu0_.append(nu_[k])
-    a0, b0, g0, nu1_, pmu_, du1_, nu0_ = (np.array(v) for v in (a0, b0, g0, nu1_, pmu_, du1_, nu0_))
+    scatter = st.scatter(runs, in_run)
+    fixed = _fixed_terms(terms, z, nc, gravity)
     for it in range(iterations):
-        xs = x[cols]
-        rate = np.sum(c1 * xs, axis=1)
-        accel = np.sum(c2 * xs, axis=1)
-        c, s = np.cos(x), np.sin(x)
-        r2 = rate * rate
-        alpha = a0 - (2.0 * rate) * nu1_ - accel * nu0_ - r2 * pmu_
-        beta = b0 - (2.0 * rate) * du1_ - accel * pmu_ + r2 * nu0_
-        rr = c * alpha + s * beta + g0  # (6, N)
-        da = -2.0 * (nu1_ + rate * pmu_)
-        db = -2.0 * (du1_ - rate * nu0_)
-        vecs = (c * beta - s * alpha, c * da + s * db, -(c * nu0_ + s * pmu_))  # d r / d (psi, rate, accel)
+        rr, vecs = _residual(x, st, fixed)
         res = np.einsum("ij,ij->j", rr, rr)
         ok = use & np.isfinite(res)
         level = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else sigma2
         sigma2 = max(min(sigma2, level) if it == 0 else level, 1e-12)
         wt = np.where(ok, (nu + 6.0) / (nu + np.where(ok, res, 0.0) / sigma2) / sigma2, 0.0)
         rr = np.where(ok[None, :], rr, 0.0)
-        # Each sample's Jacobian row over its window is C_t^T [A; B; D] with C_t = [own; c1; c2] (3 x W)
-        # and A, B, D the residual's derivatives by the angle, its rate and its acceleration (6 each):
-        # the normal matrix is C^T G C and the gradient C^T g, with the 3 x 3 Gram matrix G and g of
-        # (A, B, D) (weighted), so nothing of size W x 6 is formed.
-        wts = np.where(ok, wt, 0.0)
-        gram6 = np.stack([wts * np.einsum("ij,ij->j", vecs[p_], vecs[q_]) for p_, q_ in PAIRS], axis=1)
-        gvec3 = np.stack([wts * np.einsum("ij,ij->j", v, rr) for v in vecs], axis=1)
-        # the upper triangle (k <= l) of every sample's W x W block: interior samples share one C,
-        # so one (N, 6) x (6, W(W+1)/2) product; the samples near the ends of a run their own C
-        vals = gram6 @ outer6
-        if edge.size:
-            ge = gram6[edge][:, SYM].reshape(-1, 3, 3)
-            vals[edge] = np.einsum("tpk,tpq,tql->tkl", cmat[edge], ge, cmat[edge])[:, ku, lu]
-        grad_t = np.einsum("tpk,tp->tk", cmat, gvec3)
-        new = x.copy()
-        largest = 0.0
-        for ri, (a, b) in enumerate(runs):
-            if ri not in scatter:
-                continue
-            m = b - a
-            tau_p = 2.0 / 3.0 * psd[ri] * dt**3
-            flat, ca, prior_band = scatter[ri]
-            ab = np.bincount(flat, weights=vals[a:b].ravel(), minlength=(bw + 1) * m).reshape(bw + 1, m)
-            gvec = np.bincount(ca.ravel(), weights=grad_t[a:b].ravel(), minlength=m)
-            # prior: second differences
-            xr = x[a:b]
-            d2 = xr[:-2] - 2.0 * xr[1:-1] + xr[2:]
-            gp = np.zeros(m)
-            gp[:-2] += d2
-            gp[1:-1] -= 2.0 * d2
-            gp[2:] += d2
-            gvec += gp / tau_p
-            ab[bw - 2:] += prior_band / tau_p
-            ab[bw] += 1e-9
-            try:
-                step = cho_solve_banded((cholesky_banded(ab), False), -gvec)
-            except np.linalg.LinAlgError:
-                continue
-            new[a:b] = xr + np.clip(step, -MAX_STEP, MAX_STEP)
-            largest = max(largest, float(np.max(np.abs(step))))
+        vals, grad_t = st.normal_blocks(vecs, rr, np.where(ok, wt, 0.0))
+        new, largest = _step(x, runs, scatter, vals, grad_t, psd, dt, st.bw)
         x = np.clip(new, x0 - MAX_CHANGE, x0 + MAX_CHANGE)
         if largest < TOLERANCE:
             break

@@ -54,6 +54,7 @@ from ..closed_form.analytic import (
     solve_swivel_sample,
 )
 from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
+from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
 from .track import sensor_geometry
 from ..closed_form.swivel import SCALAR, circle_kernel, geometry
@@ -145,7 +146,7 @@ class RobustEstimator:
             raise InputError(f"jit must be True, False or None, got {jit!r}")
         self._kern = None
         if jit is not False:
-            from .compiled import RobustKernels
+            from .compiled import RobustKernels  # (CasADi, loaded on first use)
 
             kern = RobustKernels(arm, self._sensors_raw, LIMIT_SLACK, (LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON), jit)
             self._kern = kern if kern.compiled else None
@@ -216,45 +217,78 @@ class RobustEstimator:
             self.reset()
         gap, self._gap = self._gap, 0.0
         self._clock += gap
-        kern = self._kern
-        if kern is not None:
-            o = kern.front((*pos, *rot, *fa, *fb, *(self._x_ref or (0.0, 0.0, 0.0)),
-                            0.0 if self._x_ref is None else 1.0, self._q_prev[3]))  # fmt: skip
-            wrist, n, reach, x_ref, row, z = o[0:3], o[3:6], o[6] > 0.5, tuple(o[7:10]), o[10:28], (o[28:31], o[31:34])
-            circ = None
-        else:
-            wrist, circ, x_ref, row, z = self._front_python(pos, rot, fa, fb)
-            n, reach = circ["n"], circ["reach"]
+        wrist, circ, n, reach, x_ref, row, z = self._front(pos, rot, fa, fb)
         self._x_ref = x_ref
+        zm, nm, gapm, d2, lag_time = self._buffer(row, z, n, gap)
+        # the filter's prediction to the measurement sample, where the local search starts
+        if self._kf is not None:
+            self._predict(gapm)
+        wq, local = self._measure(zm, nm, d2, self._kf[0] if self._kf is not None else 0.0)
+        self._advance_scores(wq, h, wrist, n, x_ref, rot)
+        self._filter(wq, local, gapm)
+        psi = self._kf[0] + lag_time * self._kf[1]
+        self.swivel = psi
+        direction = self._direction(n, x_ref, math.cos(psi), math.sin(psi))
+        q, singular = self._closed(wrist, circ, direction, rot, self._q_prev, limits=False)
+        self._q_prev = q
+        status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
+        return np.array(q), status
+
+    # ------------------------------------------------------------------ steps
+    def _front(self, pos, rot, fa, fb):
+        """The sample's circle, reference direction and sensor terms: ``(wrist, circ, n, reach, x_ref, row, z)``.
+
+        ``circ`` is the Python circle kernel's output (``None`` from the compiled kernel);
+        ``row`` the 18 components of ``u, n × u, (n·u) n`` of both sensors, ``z`` both
+        sensors' ``S0 R(0) f`` [m/s²] (base frame).
+        """
+        kern = self._kern
+        if kern is None:
+            wrist, circ, x_ref, row, z = self._front_python(pos, rot, fa, fb)
+            return wrist, circ, circ["n"], circ["reach"], x_ref, row, z
+        o = kern.front((*pos, *rot, *fa, *fb, *(self._x_ref or (0.0, 0.0, 0.0)),
+                        0.0 if self._x_ref is None else 1.0, self._q_prev[3]))  # fmt: skip
+        return (o[FRONT_OUT.wrist], None, o[FRONT_OUT.n], o[FRONT_OUT.reach] > 0.5, tuple(o[FRONT_OUT.x_ref]),
+                o[FRONT_OUT.row], (o[FRONT_OUT.z_a], o[FRONT_OUT.z_b]))  # fmt: skip
+
+    def _buffer(self, row, z, n, gap: float):
+        """Push the sample into the window's ring buffer; the measurement sample: ``(z, n, gap, d2, lag)``.
+
+        The measurement is taken at the window's centre (``lag`` [s] back), where the
+        polynomial fit's derivatives ``d2`` (18, base frame [m/s²]) are accurate; the
+        output is extrapolated to now. Until the window is full it is the current
+        sample, without motion terms.
+        """
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
         self._hist[self._ptr] = (z, n, self._clock, gap)
         self._nbuf = min(self._nbuf + 1, self._window)
-        # The measurement is taken at the window's centre (``lag`` samples back), where the
-        # polynomial fit's derivatives are accurate; the output is extrapolated to now.
         if self._nbuf == self._window:
             zm, nm, clock_m, gapm = self._hist[(self._ptr - self._half) % self._window]
-            d2 = (self._coeffs[self._ptr] @ self._buf).tolist()
-            lag_time = self._clock - clock_m
-        else:
-            d2 = [0.0] * 18
-            zm, nm, gapm = z, n, gap
-            lag_time = 0.0
-        # the filter's prediction to the measurement sample, where the local search starts
-        if self._kf is not None:
-            self._predict(gapm)
-        start = self._kf[0] if self._kf is not None else 0.0
-        if kern is not None:
-            o = kern.measure((*zm[0], *zm[1], *nm, *d2, start))
-            wq, local = o[0:6], (o[6], o[7], o[8])
-        else:
-            wq = [0.0] * 6
-            for i in range(2):
-                b = 9 * i
-                wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
-                wq = [a + c for a, c in zip(wq, wi)]
-            local = local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
-        # ---- global scores
+            return zm, nm, gapm, (self._coeffs[self._ptr] @ self._buf).tolist(), self._clock - clock_m
+        return z, n, gap, [0.0] * 18, 0.0
+
+    def _measure(self, zm, nm, d2, start: float):
+        """Both sensors' quadratic form at the measurement sample and its local minimum near ``start`` [rad].
+
+        Returns:
+            (the form's six coefficients [m²/s⁴], ``(psi [rad], residual [m²/s⁴], half curvature)``).
+        """
+        if self._kern is not None:
+            o = self._kern.measure((*zm[0], *zm[1], *nm, *d2, start))
+            return o[MEASURE_OUT.wq], (o[MEASURE_OUT.psi], o[MEASURE_OUT.res], o[MEASURE_OUT.radius])
+        wq = [0.0] * 6
+        for i in range(2):
+            b = 9 * i
+            wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
+            wq = [a + c for a, c in zip(wq, wi)]
+        return wq, local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
+
+    def _advance_scores(self, wq, h: float, wrist, n, x_ref, rot) -> None:
+        """Accumulate the grid's log-likelihood of this sample; at a block's end, one max-product step.
+
+        The joint-limit prior is refreshed every :data:`LIMIT_REFRESH` seconds.
+        """
         sq = np.maximum(np.array(wq) @ self._basis, 0.0)
         self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
         self._limit_age += h
@@ -265,42 +299,35 @@ class RobustEstimator:
         self._block_gap += h
         if self._delta is None:
             self._delta = self._acc_ll + self._limit
-            self._delta -= self._delta.max()
-            self._acc_ll[:] = 0.0
-            self._in_block = 0
-            self._block_gap = 0.0
         elif self._in_block >= self._per:
             band = transition_band(self._k, band_key(self._block_gap, self._bin), self._bin)
             pred, _ = max_product_step(self._delta, band, self._k)
             self._delta = pred + self._acc_ll + self._limit * self._in_block
-            self._delta -= self._delta.max()
-            self._acc_ll[:] = 0.0
-            self._in_block = 0
-            self._block_gap = 0.0
+        else:
+            return
+        self._delta -= self._delta.max()
+        self._acc_ll[:] = 0.0
+        self._in_block = 0
+        self._block_gap = 0.0
+
+    def _filter(self, wq, local, gapm: float) -> None:
+        """The local filter at the measurement sample: started, restarted at the grid's best angle, or updated."""
         j = int(np.argmax(self._delta))
         best = float(self._grid[j])
-        # ---- local filter (at the measurement sample)
         if self._kf is None:
             self._start(wq, best)
+            return
+        diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
+        here = int(round(self._kf[0] / self._bin)) % self._k
+        far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
+        self._disagree = self._disagree + gapm if far else 0.0
+        if self._disagree >= SWITCH_TIME:
+            self._start(wq, best)
+            self.switches += 1
         else:
-            diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
-            here = int(round(self._kf[0] / self._bin)) % self._k
-            far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
-            self._disagree = self._disagree + gapm if far else 0.0
-            if self._disagree >= SWITCH_TIME:
-                self._start(wq, best)
-                self.switches += 1
-            else:
-                self._update(*local)
-        psi = self._kf[0] + lag_time * self._kf[1]
-        self.swivel = psi
-        direction = self._direction(n, x_ref, math.cos(psi), math.sin(psi))
-        q, singular = self._closed(wrist, circ, direction, rot, self._q_prev, limits=False)
-        self._q_prev = q
-        status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
-        return np.array(q), status
+            self._update(*local)
 
-    # ------------------------------------------------------------------ pieces
+    # ------------------------------------------------------------------ kernels
     def _front_python(self, pos, rot, fa, fb):
         """The step's front piece by the Python kernels (see :mod:`armik_pin.solvers.robust.compiled`)."""
         G = self._G
@@ -337,8 +364,8 @@ class RobustEstimator:
         if self._kern is not None:
             f = self._kern.closed_limits if limits else self._kern.closed
             o = f((*wrist, *direction, *rot, *ref, SINGULAR_TOLERANCE))
-            if o[7] < 0.5:
-                return tuple(o[0:7]), False
+            if o[CLOSED_OUT.singular] < 0.5:
+                return tuple(o[CLOSED_OUT.q]), False
         if circ is None:
             circ = circle_kernel(SCALAR, self._G, *wrist)
         q, ss, ds = solve_swivel_sample(G, circ, direction, rot, ref, SINGULAR_TOLERANCE)
@@ -351,9 +378,9 @@ class RobustEstimator:
             qs = []
             for c, s in self._limit_dirs:
                 o = self._kern.closed_limits((*wrist, *self._direction(n, x_ref, c, s), *rot, *centre, SINGULAR_TOLERANCE))
-                if o[7] > 0.5:
+                if o[CLOSED_OUT.singular] > 0.5:
                     break
-                qs.append(o[0:7])
+                qs.append(o[CLOSED_OUT.q])
             else:
                 return limit_prior_from_angles(np.array(qs)[None], *self._limits, self._k)[0]
         y = self._direction(n, x_ref, 0.0, 1.0)  # n × x_ref
