@@ -39,7 +39,19 @@ from ..closed_form.hinted import CASADI, best_bend
 from ..jit import compile_function
 from ..closed_form.swivel import circle_kernel, geometry, transport_kernel
 from .grid import TRANSPORT_TOLERANCE, local_minimum, quadratic_form, sensor_terms
-from .kernel_io import CLOSED, CLOSED_IN, CLOSED_OUT, FRONT, FRONT_IN, MEASURE, MEASURE_IN, size
+from .kernel_io import (
+    CLOSED,
+    CLOSED_ARG,
+    CLOSED_IN,
+    CLOSED_OUT,
+    FRONT,
+    FRONT_ARG,
+    FRONT_IN,
+    MEASURE,
+    MEASURE_ARG,
+    MEASURE_IN,
+    size,
+)
 
 __all__ = ["ClosedBatch", "RobustKernels", "closed_function", "front_function", "measure_function"]
 
@@ -67,7 +79,9 @@ def front_function(arm, sensors, limit_slack: float) -> ca.Function:
     G, Gs = geometry(arm), geometry(arm, limit_slack)
     x = ca.SX.sym("x", FRONT_IN)
     v = [x[i] for i in range(FRONT_IN)]
-    pos, rot, fa, fb, prev, has_prev, q4 = v[0:3], v[3:12], v[12:15], v[15:18], v[18:21], v[21], v[22]
+    arg = FRONT_ARG
+    pos, rot, fa, fb = v[arg.position], v[arg.rotation], v[arg.acc_a], v[arg.acc_b]
+    prev, has_prev, q4 = v[arg.x_ref], v[arg.has_x_ref], v[arg.elbow]
     wh = G.wrist_in_hand
     wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
     circ = circle_kernel(CASADI, G, *wrist)
@@ -91,7 +105,8 @@ def measure_function(gravity, span: float, step: float, iterations: int) -> ca.F
     """The measure piece as an ``SX`` function (layout :data:`~armik_pin.solvers.robust.kernel_io.MEASURE`; the local search's constants baked in)."""
     x = ca.SX.sym("x", MEASURE_IN)
     v = [x[i] for i in range(MEASURE_IN)]
-    z, n, d2, start = (v[0:3], v[3:6]), v[6:9], v[9:27], v[27]
+    arg = MEASURE_ARG
+    z, n, d2, start = (v[arg.z_a], v[arg.z_b]), v[arg.n], v[arg.d2], v[arg.start]
     g = tuple(float(c) for c in gravity)
     wq = [0.0] * 6
     for i in range(2):
@@ -108,7 +123,9 @@ def closed_function(arm, limit_slack: float) -> ca.Function:
     G = geometry(arm, limit_slack)
     x = ca.SX.sym("x", CLOSED_IN)
     v = [x[i] for i in range(CLOSED_IN)]
-    wrist, direction, rot, ref, sing_tol = v[0:3], v[3:6], tuple(v[6:15]), tuple(v[15:22]), v[22]
+    arg = CLOSED_ARG
+    wrist, direction, rot, ref = v[arg.wrist], v[arg.direction], tuple(v[arg.rotation]), tuple(v[arg.reference])
+    sing_tol = v[arg.singular_tolerance]
     circ = circle_kernel(CASADI, G, *wrist)
     m = transport_kernel(CASADI, circ, *direction)
     q, _, _, singular, _ = best_bend(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, sing_tol)
@@ -218,7 +235,9 @@ class ClosedBatch:
         """
         n = wrist.shape[0]
         x = np.empty((n, CLOSED_IN))
-        x[:, 0:3], x[:, 3:6], x[:, 6:15], x[:, 15:22], x[:, 22] = wrist, direction, rot.reshape(n, 9), ref, singular_tolerance
+        arg = CLOSED_ARG
+        x[:, arg.wrist], x[:, arg.direction], x[:, arg.rotation], x[:, arg.reference] = wrist, direction, rot.reshape(n, 9), ref
+        x[:, arg.singular_tolerance] = singular_tolerance
         width = size(CLOSED)
         out = np.empty((n, width))
         c = self.CHUNK
