@@ -74,6 +74,16 @@ PAR_TARGET = 21
 N_PAR = 22
 
 
+def elbow_height_std(arm: ArmModel, sigma: float) -> float:
+    """Standard deviation [m] of the elbow height the accelerometers measure, for a reading noise ``sigma``.
+
+    ``σ_h = l_u / |g| · k · σ``: the height is ``l_u`` times the gravity
+    term over ``|g|``, whose noise is ``k σ`` with ``σ`` [m/s²] per axis
+    (:func:`armik_pin.solvers.closed_form.analytic.height_noise_gain`).
+    """
+    return float(arm.upper_arm_length / float(np.linalg.norm(arm.gravity)) * height_noise_gain(arm) * sigma)
+
+
 def height_band_std(arm: ArmModel, accel_noise=None) -> float:
     """Standard deviation σ_h [m] of the elbow height the accelerometers measure.
 
@@ -91,8 +101,7 @@ def height_band_std(arm: ArmModel, accel_noise=None) -> float:
     Returns:
         σ_h [m].
     """
-    sigma_f = SensorNoise.from_models(accel_noise).accel_std
-    return float(arm.upper_arm_length / float(np.linalg.norm(arm.gravity)) * height_noise_gain(arm) * sigma_f)
+    return elbow_height_std(arm, SensorNoise.from_models(accel_noise).accel_std)
 
 
 def band_half_width(arm: ArmModel, accel_noise, height_band) -> float:

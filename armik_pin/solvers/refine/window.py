@@ -1,6 +1,6 @@
 """Method ``refined_window``: moving-horizon refinement of a whole recording.
 
-The per-sample problem of :mod:`armik_pin.solvers.refine.pointwise` over a window of
+The per-sample problem of :mod:`armik_pin.solvers.refine.problem` over a window of
 ``W`` consecutive samples solved as one sparse NLP (IPOPT, exact Hessian of
 the expanded CasADi graph), with a smoothness term on the joint
 accelerations:
@@ -53,9 +53,8 @@ from ...exceptions import InputError, SolverError
 from ...model.arm import ArmModel
 from ...model.noise import ADXL202, as_accelerometer_noise
 from ...io.recording import Recording
-from ..closed_form.analytic import height_noise_gain
 from . import pointwise as refine
-from .problem import RefinementProblem
+from .problem import RefinementProblem, elbow_height_std
 from .symbolic import se3_residual
 
 #: Default standard deviation of the joint accelerations [rad/s²] of the
@@ -87,15 +86,14 @@ def height_std(arm: ArmModel, accel_noise=None) -> float:
         sigma = math.hypot(float(accel_noise.white_std), float(accel_noise.bias_std))
     except AttributeError:
         raise InputError(f"accel_noise must be an AccelerometerNoise (white_std, bias_std), got {accel_noise!r}") from None
-    g = float(np.linalg.norm(arm.gravity))
-    return max(arm.upper_arm_length / g * height_noise_gain(arm) * sigma, 1e-6)
+    return max(elbow_height_std(arm, sigma), 1e-6)
 
 
 class WindowProblem:
     """The sparse NLP of one window length, built once and reused.
 
     Args:
-        problem: The per-sample :class:`~armik_pin.solvers.refine.pointwise.RefinementProblem`
+        problem: The per-sample :class:`~armik_pin.solvers.refine.problem.RefinementProblem`
             (weights, symbolic arm, reachable heights).
         length: Samples per window.
         height_std: Standard deviation of the height residual [m]; ``None``
