@@ -24,7 +24,8 @@ from armik_pin.calibrate import (
 )
 from armik_pin.cli import main
 from armik_pin.io import write_recording
-from armik_pin.sim.motions import REST_POSE, sample_times
+from armik_pin.sim.motions import sample_times
+from armik_pin.sim.tasks import REST_POSE
 from armik_pin.sim.simulate import device_recording, measure, reachable_random_motion, simulate_motion
 
 REPO = Path(__file__).resolve().parents[1]
@@ -292,7 +293,8 @@ PANDA = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 
 def test_panda_calibration_converges():
     from armik_pin import ArmModel
-    from armik_pin.model.device import DeviceModel, se3_from_xyz_rpy
+    from armik_pin.model.device import DeviceModel
+    from armik_pin.model.urdf import se3_from_xyz_rpy
     from armik_pin.model.packages import package_dirs, resolve_package_uri
 
     urdf = resolve_package_uri(PANDA, package_dirs())

@@ -68,6 +68,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..constants import GRAVITY
 from ..exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError
 from ..io.recording import Recording, quaternion_from_rotation
 from ..model.anthropometry import (
@@ -96,7 +97,7 @@ from .report import (
     report_warning,
 )
 from .segments import cluster_frames
-from .synthesis import CUTOFF_HZ, GRAVITY, sensor_poses, synthesize_accelerometers
+from .synthesis import CUTOFF_HZ, sensor_poses, synthesize_accelerometers
 from .trc import read_markers, select_frames
 
 #: Band around the anthropometric segment length a functional centre must
