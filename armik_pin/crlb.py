@@ -17,12 +17,12 @@ measurement Jacobian). Two sets of measurements (``information=``):
   regularisation at the swivel extrema, where the bound is infinite).
 * ``"full"`` — the hand pose and all three axes of both accelerometers
   (σ_f per axis): the EKF's measurement model
-  (:func:`armik_pin.solvers.filters.ekf.measurement_residual`), Jacobian with
+  (:func:`armik_pin.solvers.filters.ekf_model.measurement_residual`), Jacobian with
   respect to ``q`` at known joint velocity and acceleration. At rest (the
   default) the specific force is ``-Rᵀ g`` and its Jacobian is
   ``-[Rᵀg]× J_ω`` (``J_ω`` the sensor's angular Jacobian in its frame); with
   ``velocity``/``acceleration`` given the EKF's own prediction
-  (:func:`armik_pin.solvers.filters.ekf.predict_measurements`) supplies it.
+  (:func:`armik_pin.solvers.filters.ekf_model.predict_measurements`) supplies it.
 
 The result is the per-joint standard-deviation bound ``sqrt(diag(I⁻¹))``
 [rad]; a joint that touches a direction the sample does not observe
@@ -123,7 +123,7 @@ class BoundModel:
             (velocity is not None and np.any(velocity != 0.0)) or (acceleration is not None and np.any(acceleration != 0.0))
         )
         if dynamic:
-            from .solvers.filters.ekf import predict_measurements
+            from .solvers.filters.ekf_model import predict_measurements
 
             x = np.concatenate([q, np.zeros(7) if velocity is None else velocity, np.zeros(7) if acceleration is None else acceleration])
             pred = predict_measurements(arm, x, data)

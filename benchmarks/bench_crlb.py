@@ -8,7 +8,7 @@ Tables:
    ``--trials`` noisy samples, divided by the bound with the paper's
    information; and of a per-sample Gauss–Newton fit of all twelve
    measurements (the EKF's measurement model,
-   :func:`armik_pin.solvers.filters.ekf.measurement_residual`, started from the
+   :func:`armik_pin.solvers.filters.ekf_model.measurement_residual`, started from the
    closed form) divided by the bound with the full information. Target:
    median ratio within 15 % of 1. Poses where the bound is infinite are left
    out and counted.
@@ -46,7 +46,7 @@ from armik_pin.metrics import angle_error, bound_report  # noqa: E402
 from armik_pin.model.noise import exp_so3  # noqa: E402
 from armik_pin.io.recording import quaternion_from_rotation  # noqa: E402
 from armik_pin.sim.simulate import measure  # noqa: E402
-from armik_pin.solvers.filters.ekf import measurement_residual  # noqa: E402
+from armik_pin.solvers.filters.ekf_model import measurement_residual  # noqa: E402
 from armik_pin.solvers.filters.kalman import SensorNoise  # noqa: E402
 
 #: The issue's noise: hand pose 1 mm / 0.5° per axis, accelerometers 0.0176 m/s² per axis.

@@ -14,7 +14,7 @@ from armik_pin.metrics import angle_error, bound_report
 from armik_pin.model.noise import exp_so3
 from armik_pin.io.recording import quaternion_from_rotation
 from armik_pin.sim.simulate import measure
-from armik_pin.solvers.filters.ekf import measurement_residual
+from armik_pin.solvers.filters.ekf_model import measurement_residual
 from armik_pin.solvers.filters.kalman import SensorNoise, height_std
 
 NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))

@@ -26,7 +26,8 @@ from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import measure, off_axis_placements, simulate_session
 from armik_pin.solvers.filters import ekf as ekf_mod
 from armik_pin.solvers.filters import kalman as kalman_mod
-from armik_pin.solvers.filters.ekf import EKFEstimator, measurement_residual, predict_measurements
+from armik_pin.solvers.filters.ekf import EKFEstimator
+from armik_pin.solvers.filters.ekf_model import measurement_residual, predict_measurements
 from armik_pin.solvers.filters.kalman import KalmanEstimator, SensorNoise, closed_form_covariance, height_std
 
 

@@ -1,8 +1,12 @@
-"""Filters over the closed form and over the full model.
+"""Filters over the closed form and over the full model (methods ``kalman``, ``smoother``, ``ekf``).
 
 - :mod:`.kalman`: the paper's Kalman filter on the closed-form angles (method ``kalman``).
 - :mod:`.smoother`: Rauch–Tung–Striebel smoother over it (method ``smoother``).
+- :mod:`.motion`: the filters' time base (rate and time-step checks).
 - :mod:`.mirror`: which elbow candidate the accelerometers' transverse axes favour.
 - :mod:`.noise_level`: the measurements' white-noise level from their fourth differences.
 - :mod:`.ekf`: extended Kalman filter on the full Pinocchio model (method ``ekf``).
+- :mod:`.ekf_model`: the EKF's measurement model (hand pose, accelerometers) and its Jacobians.
+- :mod:`.ekf_noise`: the EKF's measurement noise, adapted to the data, and its warning.
+- :mod:`.ekf_reacquire`: the EKF's divergence check and the hypothesis it restarts at.
 """
