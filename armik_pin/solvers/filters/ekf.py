@@ -462,10 +462,9 @@ class EKFEstimator:
         """One sample: predict, then update with the hand pose and both accelerometers.
 
         Args:
-            hand_pose: Hand pose in the base frame (``pin.SE3`` or
-                ``(position [m], quaternion x, y, z, w)``).
-            acc_a: Specific force of sensor A in its frame [m/s²], (3,).
-            acc_b: Specific force of sensor B in its frame [m/s²], (3,).
+            hand_pose: The hand's pose (``pin.SE3`` or ``(position [m], quaternion x, y, z, w)``),
+                base frame.
+            acc_a, acc_b: Specific forces of sensors A and B [m/s²], (3,) each, in their frames.
             dt: Time since the previous sample [s] (default ``1 / rate``).
 
         Returns:
