@@ -70,7 +70,8 @@ from .sim.simulate import (
 )
 from .solvers.closed_form.analytic import AnalyticEstimator, angles_from_elbow, angles_from_swivel
 from .solvers.filters.ekf import EKFEstimator
-from .solvers.filters.kalman import KalmanEstimator, SensorNoise
+from .solvers.filters.kalman import KalmanEstimator
+from .solvers.filters.noise_model import SensorNoise
 from .solvers.robust.streaming import RobustEstimator
 from .mocap.trc import read_markers, read_trc
 

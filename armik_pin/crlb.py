@@ -10,10 +10,10 @@ measurement Jacobian). Two sets of measurements (``information=``):
   rotation vector in the hand frame, σ_r per axis; Jacobian: the hand frame
   Jacobian in the hand frame, Pinocchio ``LOCAL``) and the elbow height
   above the shoulder, ``h = upᵀ (e - s)``, from the two accelerometers' axial
-  readings with σ_h of :func:`~armik_pin.solvers.filters.kalman.height_std`
+  readings with σ_h of :func:`~armik_pin.solvers.filters.noise_model.height_std`
   (Jacobian ``upᵀ J_elbow``). ``H`` is 7×7: the bound is the first-order
   covariance of the closed form (``A⁻¹ Σ A⁻ᵀ`` of
-  :func:`~armik_pin.solvers.filters.kalman.closed_form_covariance`, without its
+  :func:`~armik_pin.solvers.filters.noise_model.closed_form_covariance`, without its
   regularisation at the swivel extrema, where the bound is infinite).
 * ``"full"`` — the hand pose and all three axes of both accelerometers
   (σ_f per axis): the EKF's measurement model
@@ -48,6 +48,8 @@ from scipy.linalg.lapack import dpotri as _dpotri
 
 from .exceptions import InputError
 from .model.arm import ArmModel
+from .solvers.filters.ekf_model import predict_measurements
+from .solvers.filters.noise_model import SensorNoise, height_std
 
 #: Information sets of :func:`crlb`.
 INFORMATION = ("paper", "full")
@@ -65,8 +67,6 @@ _NULL_SHARE = 1e-12
 
 
 def _default_noise(noise):
-    from .solvers.filters.kalman import SensorNoise
-
     if noise is None:
         return SensorNoise.from_models()
     if not isinstance(noise, SensorNoise):
@@ -82,7 +82,7 @@ class BoundModel:
 
     Args:
         arm: The arm model.
-        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.kalman.SensorNoise`;
+        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.noise_model.SensorNoise`;
             ``None``: the ADXL202 and robot-encoder presets).
         information: ``"paper"`` or ``"full"``.
 
@@ -90,8 +90,6 @@ class BoundModel:
     """
 
     def __init__(self, arm: ArmModel, noise=None, information: str = "paper") -> None:
-        from .solvers.filters.kalman import height_std
-
         if information not in INFORMATION:
             raise InputError(f"information {information!r} is not one of {list(INFORMATION)}")
         noise = _default_noise(noise)
@@ -123,8 +121,6 @@ class BoundModel:
             (velocity is not None and np.any(velocity != 0.0)) or (acceleration is not None and np.any(acceleration != 0.0))
         )
         if dynamic:
-            from .solvers.filters.ekf_model import predict_measurements
-
             x = np.concatenate([q, np.zeros(7) if velocity is None else velocity, np.zeros(7) if acceleration is None else acceleration])
             pred = predict_measurements(arm, x, data)
             rows[:6] = pred.jac_hand_local
@@ -195,7 +191,7 @@ def crlb(
     Args:
         arm: The arm model (its hand frame, accelerometer frames and gravity).
         q: Joint angles [rad], shape (7,) or (N, 7).
-        noise: Per-axis noise, a :class:`~armik_pin.solvers.filters.kalman.SensorNoise`
+        noise: Per-axis noise, a :class:`~armik_pin.solvers.filters.noise_model.SensorNoise`
             (hand position [m] in the base frame, orientation [rad] in the hand
             frame, specific force [m/s²] in the sensor frames); ``None``: the
             ADXL202 and robot-encoder presets.

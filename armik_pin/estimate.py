@@ -16,6 +16,7 @@ from .exceptions import InputError, MethodNotFound
 from .result import Estimate
 from .model.arm import ArmModel
 from .io.recording import Recording
+from .solvers.filters.noise_model import SensorNoise
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {
@@ -108,7 +109,6 @@ def estimate(
 def _bound(arm: ArmModel, est: Estimate, information: str, options: dict) -> np.ndarray:
     """``extra["crlb"]`` of a filter's estimate (see :func:`estimate`)."""
     from .crlb import crlb_along
-    from .solvers.filters.kalman import SensorNoise
 
     noise = options.get("noise")
     if not isinstance(noise, SensorNoise):

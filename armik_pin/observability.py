@@ -22,7 +22,7 @@ Three analyses behind ``armik-pin observability`` (figures in
   samples and joints: ``bias`` the closed form's error on the exact
   (noise-free) measurements of the task — what its static model neglects,
   which grows with the off-axis mount — and ``var`` its propagated
-  covariance (:func:`armik_pin.solvers.filters.kalman.closed_form_covariance`,
+  covariance (:func:`armik_pin.solvers.filters.noise_model.closed_form_covariance`,
   regularised at the swivel extrema and capped). For the full information
   it is the RMS of the dynamic bound. The recommended placement is the
   minimum of each.
@@ -150,7 +150,7 @@ def workspace_map(
 
     Args:
         arm: The arm model.
-        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.kalman.SensorNoise`; ``None``: presets).
+        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.noise_model.SensorNoise`; ``None``: presets).
         n: Random configurations inside the limits (seeded).
         seed: Seed.
         bins: Bins per axis.
@@ -304,7 +304,7 @@ def _expected_errors(arm: ArmModel, noise, traj, stride: int) -> dict[str, float
     from .exceptions import SensorGeometryWarning
     from .metrics import angle_error
     from .sim.simulate import recording_from_trajectory
-    from .solvers.filters.kalman import closed_form_covariance
+    from .solvers.filters.noise_model import closed_form_covariance
 
     rec = recording_from_trajectory(arm, traj.t, traj.q, traj.v, traj.a)
     with warnings.catch_warnings():

@@ -94,7 +94,7 @@ def calibration_note(noise) -> str:
     the swivel angle and of the joints it moves (shoulder abduction and
     rotation, pronation, wrist), which filtering cannot remove.
     """
-    from .solvers.filters.kalman import SensorNoise
+    from .solvers.filters.noise_model import SensorNoise
 
     parts = [
         f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",

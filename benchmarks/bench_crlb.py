@@ -47,7 +47,7 @@ from armik_pin.model.noise import exp_so3  # noqa: E402
 from armik_pin.io.recording import quaternion_from_rotation  # noqa: E402
 from armik_pin.sim.simulate import measure  # noqa: E402
 from armik_pin.solvers.filters.ekf_model import measurement_residual  # noqa: E402
-from armik_pin.solvers.filters.kalman import SensorNoise  # noqa: E402
+from armik_pin.solvers.filters.noise_model import SensorNoise  # noqa: E402
 
 #: The issue's noise: hand pose 1 mm / 0.5° per axis, accelerometers 0.0176 m/s² per axis.
 ISSUE_NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))

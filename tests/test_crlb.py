@@ -15,7 +15,7 @@ from armik_pin.model.noise import exp_so3
 from armik_pin.io.recording import quaternion_from_rotation
 from armik_pin.sim.simulate import measure
 from armik_pin.solvers.filters.ekf_model import measurement_residual
-from armik_pin.solvers.filters.kalman import SensorNoise, height_std
+from armik_pin.solvers.filters.noise_model import SensorNoise, height_std
 
 NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))
 
@@ -89,7 +89,7 @@ def test_full_bound_with_motion_uses_the_ekf_model(arm):
 
 def test_paper_bound_is_the_closed_forms_first_order_covariance(arm):
     """Away from the swivel extrema the closed form's propagated covariance (kalman) is the bound."""
-    from armik_pin.solvers.filters.kalman import closed_form_covariance
+    from armik_pin.solvers.filters.noise_model import closed_form_covariance
 
     q = np.radians([40.0, 30.0, 20.0, 80.0, 10.0, 5.0, -5.0])
     cov = closed_form_covariance(arm, q, NOISE)

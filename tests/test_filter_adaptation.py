@@ -8,7 +8,7 @@ or bottom of the swivel circle, the arm nearly straight) a per-sample weight
 taken at the sample biases the average. Both made ``kalman`` worse than the
 closed form it filters on some sessions of ``benchmarks/bench_robustness.py``
 (up to 6 %). The process noise now adapts to the innovations' whiteness
-(:meth:`armik_pin.solvers.filters.kalman.JointKalmanFilter._adapt`) and the
+(:func:`armik_pin.solvers.filters.joint_kf._adapt_joint`) and the
 closed-form variance is taken at the prediction.
 
 The expected values are the closed form's own errors on the same data (an
@@ -28,7 +28,8 @@ from armik_pin.model.arm import ArmModel, angle_wrap
 from armik_pin.sim.motions import sample_times, task_motion
 from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, ROBOT_ENCODERS
 from armik_pin.sim.simulate import off_axis_placements, simulate_motion
-from armik_pin.solvers.filters.kalman import JointKalmanFilter, motion_psd
+from armik_pin.solvers.filters.joint_kf import JointKalmanFilter
+from armik_pin.solvers.filters.motion import motion_psd
 
 DURATION = 6.0
 
@@ -136,7 +137,9 @@ def test_rts_over_the_adaptive_filter_is_the_exact_smoother_of_its_model():
     """With the process noise adapted per step, RTS over the forward pass = the MAP of the
     linear-Gaussian model with those per-step process covariances (recovered from the
     recorded covariances, ``Q_k = P_k|k-1 - F P_k-1|k-1 Fᵀ``), solved by normal equations."""
-    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings, SensorNoise, white_jerk_matrices
+    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings
+    from armik_pin.solvers.filters.motion import white_jerk_matrices
+    from armik_pin.solvers.filters.noise_model import SensorNoise
     from armik_pin.solvers.filters.smoother import smooth
 
     rng = np.random.default_rng(4)

@@ -28,7 +28,8 @@ from armik_pin.solvers.filters import ekf as ekf_mod
 from armik_pin.solvers.filters import kalman as kalman_mod
 from armik_pin.solvers.filters.ekf import EKFEstimator
 from armik_pin.solvers.filters.ekf_model import measurement_residual, predict_measurements
-from armik_pin.solvers.filters.kalman import KalmanEstimator, SensorNoise, closed_form_covariance, height_std
+from armik_pin.solvers.filters.kalman import KalmanEstimator
+from armik_pin.solvers.filters.noise_model import SensorNoise, closed_form_covariance, height_std
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +190,7 @@ def test_every_filter_reports_a_std(arm, session, results):
 def _white_jerk_path(arm, q0, psd, n, dt, rng):
     """A sample path of the filters' own motion model: per joint a white-jerk integrator chain of
     density ``psd`` [rad²/s⁵], discretised exactly (white_jerk_matrices), from rest at ``q0``."""
-    from armik_pin.solvers.filters.kalman import white_jerk_matrices
+    from armik_pin.solvers.filters.motion import white_jerk_matrices
 
     f, q1 = white_jerk_matrices(dt, 3)
     chol = np.linalg.cholesky(psd * q1)
@@ -241,7 +242,9 @@ def test_ekf_std_is_consistent_with_its_errors(arm):
 def test_rts_smoother_equals_the_batch_least_squares_solution():
     """RTS over the joint filter = the exact MAP of the linear-Gaussian model over the whole
     sequence (normal equations of every prior, process and measurement term)."""
-    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings, JointKalmanFilter, white_jerk_matrices
+    from armik_pin.solvers.filters.joint_kf import JointKalmanFilter
+    from armik_pin.solvers.filters.kalman import FilterRun, FilterSettings
+    from armik_pin.solvers.filters.motion import white_jerk_matrices
     from armik_pin.solvers.filters.smoother import smooth
 
     rng = np.random.default_rng(4)
@@ -376,7 +379,7 @@ def test_missing_samples_are_prediction_steps(arm, session, results, method):
 
 
 def test_kalman_missing_sample_is_a_prediction_step(arm):
-    from armik_pin.solvers.filters.kalman import white_jerk_matrices
+    from armik_pin.solvers.filters.motion import white_jerk_matrices
 
     kf = KalmanEstimator(arm, rate=100.0)
     q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
@@ -393,7 +396,8 @@ def test_kalman_missing_sample_is_a_prediction_step(arm):
 def test_kalman_degenerate_samples_are_weighted_updates(arm, status):
     """A degenerate sample is an update weighted by the closed form's propagated variance at it
     (a straight arm: the rank-deficient hand Jacobian's null directions get MAX_VARIANCE)."""
-    from armik_pin.solvers.filters.kalman import MAX_VARIANCE, white_jerk_matrices
+    from armik_pin.solvers.filters.motion import white_jerk_matrices
+    from armik_pin.solvers.filters.noise_model import MAX_VARIANCE
 
     kf = KalmanEstimator(arm, rate=100.0)
     q0 = np.radians([30.0, 20.0, 10.0, 60.0, 0.0, 10.0, 0.0])
@@ -777,7 +781,8 @@ def test_straight_arm_covariance_keeps_only_the_swivel_unobservable(arm):
     """At a straight arm the hand Jacobian has rank 5; the reach clamp observes the elbow to
     second order (q4² = |δd| / H4), so the only unobservable direction is the swivel: a
     self-motion that keeps the hand pose and the elbow angle."""
-    from armik_pin.solvers.filters.kalman import _EXTREMUM, _CovarianceModel
+    from armik_pin.solvers.filters.noise_model import EXTREMUM as _EXTREMUM
+    from armik_pin.solvers.filters.noise_model import CovarianceModel as _CovarianceModel
 
     noise = SensorNoise.from_models()
     q = np.radians([40.0, 30.0, 10.0, 0.0, 10.0, 5.0, 0.0])

@@ -302,7 +302,8 @@ def test_recording_checks_quaternions_once_for_every_method(arm, rec):
 # -------------------------------------------------------------- API arguments
 def test_preset_names_are_accepted_wherever_a_preset_is(arm, rec):
     from armik_pin.model.noise import ADXL202, OPTICAL_TRACKER, as_accelerometer_noise, as_pose_noise
-    from armik_pin.solvers.filters.kalman import KalmanEstimator, SensorNoise
+    from armik_pin.solvers.filters.kalman import KalmanEstimator
+    from armik_pin.solvers.filters.noise_model import SensorNoise
 
     assert as_accelerometer_noise("adxl202") is ADXL202 and as_pose_noise("optical") is OPTICAL_TRACKER
     assert SensorNoise.from_models("adxl202", "optical") == SensorNoise.from_models(ADXL202, OPTICAL_TRACKER)

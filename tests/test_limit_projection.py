@@ -30,7 +30,8 @@ from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import recording_from_trajectory, simulate_session
 from armik_pin.solvers.robust import offline as robust_mod
 from armik_pin.solvers.filters.ekf import EKFEstimator
-from armik_pin.solvers.filters.kalman import JointKalmanFilter, KalmanEstimator
+from armik_pin.solvers.filters.joint_kf import JointKalmanFilter
+from armik_pin.solvers.filters.kalman import KalmanEstimator
 
 #: Distance [rad] of the data from every joint limit (the tasks' own margin, 5°).
 MARGIN = math.radians(5.0)

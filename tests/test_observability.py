@@ -12,7 +12,7 @@ from armik_pin import ArmModel, angles_from_elbow
 from armik_pin.cli import main
 from armik_pin.crlb import BoundModel
 from armik_pin.observability import placement_map, swivel_angle, swivel_gradient, swivel_std
-from armik_pin.solvers.filters.kalman import SensorNoise
+from armik_pin.solvers.filters.noise_model import SensorNoise
 
 NOISE = SensorNoise(accel_std=0.0176, position_std=1e-3, orientation_std=math.radians(0.5))
 

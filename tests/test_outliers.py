@@ -173,7 +173,7 @@ def test_ekf_reinitialises_only_where_the_arm_moves_slowly(arm):
     then better than without re-acquisition."""
     from armik_pin.metrics import error_report
     from armik_pin.sim.simulate import off_axis_placements
-    from armik_pin.solvers.filters.kalman import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD
+    from armik_pin.solvers.filters.motion import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD
     from armik_pin.solvers.filters.mirror import MirrorTest
 
     off = ArmModel.default(accelerometers=off_axis_placements(arm, 0.01))

@@ -11,7 +11,7 @@ import numpy as np
 from ...exceptions import ArmikError
 from ...observability import PLACEMENT_FRACTIONS, PLACEMENT_OFFSETS, placement_map, task_bounds, workspace_map
 from ...sim.motions import TASKS
-from ...solvers.filters.kalman import SensorNoise
+from ...solvers.filters.noise_model import SensorNoise
 from ...viz import plots
 from ..common import add_anatomy_options, add_noise_options, float_list, load_arm, noise_presets, subparser
 

@@ -14,7 +14,7 @@ from ...exceptions import RecordingError
 from ...metrics import angle_error, bound_report, error_report
 from ...model.noise import ACCELEROMETER_NOISE, POSE_NOISE
 from ...report import Progress
-from ...solvers.filters.kalman import SensorNoise
+from ...solvers.filters.noise_model import SensorNoise
 from ..common import (
     INITIAL_HELP,
     OPTION_HELP,

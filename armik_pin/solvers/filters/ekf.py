@@ -2,7 +2,7 @@
 
 State: ``x = (q, q̇, q̈)`` of the seven joints (21 values: [rad], [rad/s],
 [rad/s²]) with a white-jerk motion model per joint (the same motion prior as
-:mod:`armik_pin.solvers.filters.kalman`, see :func:`~armik_pin.solvers.filters.kalman.motion_psd`).
+:mod:`armik_pin.solvers.filters.kalman`, see :func:`~armik_pin.solvers.filters.motion.motion_psd`).
 The measurement (hand pose on SE(3) and all six accelerometer axes) and its
 analytic Jacobians are the model's own (:mod:`armik_pin.solvers.filters.ekf_model`);
 the measurement noise, adapted to the data, is
@@ -22,7 +22,7 @@ Why an EKF (and not an error-state filter or a UKF):
 
 Accelerometer errors: the per-run bias, scale and misalignment errors of
 the sensor model are treated as white noise of the same variance
-(:meth:`~armik_pin.solvers.filters.kalman.SensorNoise.from_models`). Adding the six
+(:meth:`~armik_pin.solvers.filters.noise_model.SensorNoise.from_models`). Adding the six
 offsets to the state (27 states) was tried: over 8-10 s sessions the
 offsets and the swivel angle are hard to separate while the arm moves
 little, and the angles got worse on four of the five benchmark tasks (e.g.
@@ -44,7 +44,7 @@ Initialisation: from the closed-form solution
 (:class:`~armik_pin.solvers.closed_form.analytic.AnalyticEstimator`) at the first
 complete sample, zero velocity and acceleration; the angle covariance is the
 closed form's own at that sample, propagated from the sensor noise
-(:func:`~armik_pin.solvers.filters.kalman.closed_form_covariance`, a full 7×7 matrix
+(:func:`~armik_pin.solvers.filters.noise_model.closed_form_covariance`, a full 7×7 matrix
 mostly along the swivel direction), the velocity and acceleration variances
 ``σ_v0²``, ``σ_a0²``. An explicit ``initial_state`` replaces all that; it
 is the state at the first sample, which is an update without a prediction
@@ -138,20 +138,19 @@ from ..closed_form.analytic import AnalyticEstimator, acc_floats, hand_pose_floa
 from .ekf_model import ANGLES, BLOCKS, MEASUREMENT_SIZE, RATES, STATE_SIZE, chi2_quantile_6dof, residual
 from .ekf_noise import ADAPTIVE_TIME, GATED_WARNING_SHARE, NOISE_WARNING_RATIO, MeasurementNoise, warn_noise_model
 from .ekf_reacquire import Reacquisition
-from .kalman import (
+from .mirror import MirrorTest
+from .motion import (
     INITIAL_ACCELERATION_STD,
     INITIAL_VELOCITY_STD,
-    MAX_VARIANCE,
     MOVEMENT_AMPLITUDE,
     MOVEMENT_DURATION,
-    SensorNoise,
-    closed_form_covariance,
-    measurement_variance,
+    check_dt,
+    check_rate,
     motion_psd,
+    prior_horizon,
     white_jerk_matrices,
 )
-from .mirror import MirrorTest
-from .motion import check_dt, check_rate
+from .noise_model import SensorNoise, closed_form_covariance, measurement_variance
 
 __all__ = ["GATED", "GATED_WARNING_SHARE", "NOISE_WARNING_RATIO", "ESTIMATE_OPTIONS", "EKFEstimator", "estimate",
            "chi2_quantile_6dof"]  # fmt: skip
@@ -238,9 +237,9 @@ class EKFEstimator:
         initial: Configuration hint [rad] for the closed-form initialisation.
         rate: Sampling rate [Hz] (time step of :meth:`step` when ``dt`` is not given).
         movement_amplitude: Amplitude [rad] of the minimum-jerk movement of
-            the white-jerk prior (:func:`~armik_pin.solvers.filters.kalman.motion_psd`).
+            the white-jerk prior (:func:`~armik_pin.solvers.filters.motion.motion_psd`).
         movement_duration: Its duration [s].
-        noise: Sensor noise (:class:`~armik_pin.solvers.filters.kalman.SensorNoise`;
+        noise: Sensor noise (:class:`~armik_pin.solvers.filters.noise_model.SensorNoise`;
             default from ``accel_noise`` and ``pose_noise``).
         jerk_density: Per-joint white-jerk density [rad²/s⁵] (overrides the movement).
         gate_probability: Chi-square gate of each 6-dim measurement block
@@ -261,7 +260,7 @@ class EKFEstimator:
             angles (7,) [rad] at rest, or the full (21,) state.
         initial_std: Std [rad] of the initial angles when ``initial_state``
             is given (default: the typical closed-form std,
-            :func:`~armik_pin.solvers.filters.kalman.measurement_variance`).
+            :func:`~armik_pin.solvers.filters.noise_model.measurement_variance`).
         initial_velocity_std: Prior std of the initial velocity [rad/s].
         initial_acceleration_std: Prior std of the initial acceleration [rad/s²].
         accel_noise: Accelerometer error model
@@ -329,7 +328,7 @@ class EKFEstimator:
         if not isinstance(reacquire, bool):
             raise InputError(f"reacquire must be True or False, got {reacquire!r}")
         self.reacquire = reacquire
-        self.restart_gap = (20.0 * MAX_VARIANCE / float(np.max(self.jerk_density))) ** 0.2
+        self.restart_gap = prior_horizon(float(np.max(self.jerk_density)), 3)
         self._shoulder = tuple(float(v) for v in arm.shoulder_position)
         self._analytic = AnalyticEstimator(arm, initial=initial, jit=jit)
         # the acceleration field [1/s²] a restart at rest covers: |α| + |ω|² within the

@@ -53,7 +53,7 @@ import numpy as np
 from ...exceptions import NoiseModelWarning
 from ...model.noise import OPTICAL_TRACKER
 from .ekf_model import GROUPS, MEASUREMENT_SIZE, noise_variances
-from .kalman import SensorNoise
+from .noise_model import SensorNoise
 from .noise_level import NOISE_REJECT_RATIO, NoiseLevel
 
 #: Default time constant [s] of the adaptive measurement noise: each group's

@@ -103,7 +103,7 @@ class MirrorTest:
     Args:
         arm: The arm model (sensor frames and distances, gravity).
         accel_std: Accelerometer noise per axis [m/s²] (white plus the
-            per-run errors, :class:`armik_pin.solvers.filters.kalman.SensorNoise`).
+            per-run errors, :class:`armik_pin.solvers.filters.noise_model.SensorNoise`).
         evidence: :data:`BRANCH_EVIDENCE` [nats].
         persistence: :data:`BRANCH_PERSISTENCE` [s].
 

@@ -29,7 +29,8 @@ from ...result import Estimate
 from ...model.arm import ArmModel, angle_wrap
 from ...io.recording import Recording
 from .kalman import ESTIMATE_OPTIONS as kalman_options
-from .kalman import run_filter, white_jerk_matrices
+from .kalman import run_filter
+from .motion import white_jerk_matrices
 
 
 def smooth(run) -> tuple[np.ndarray, np.ndarray]:

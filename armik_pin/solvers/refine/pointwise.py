@@ -161,7 +161,7 @@ def height_band_std(arm: ArmModel, accel_noise=None) -> float:
         σ_h [m].
     """
     from ..closed_form.analytic import height_noise_gain
-    from ..filters.kalman import SensorNoise
+    from ..filters.noise_model import SensorNoise
 
     sigma_f = SensorNoise.from_models(accel_noise).accel_std
     return float(arm.upper_arm_length / float(np.linalg.norm(arm.gravity)) * height_noise_gain(arm) * sigma_f)
