@@ -56,8 +56,9 @@ import pinocchio as pin
 
 from ..result import Estimate
 from ..exceptions import InputError
-from ..model.arm import ArmModel
+from ..model.arm import ArmModel, angle_wrap
 from ..io.recording import Recording
+from ..solvers.closed_form import analytic, swivel
 from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
 from .overlay import OVERLAY_PATH, payload, set_overlay
 from .world import aligned, display_transform, homogeneous, three_position
@@ -273,9 +274,6 @@ def _swivel(arm: ArmModel, recording: Recording, estimate: Estimate):
     estimate when it has one (closed form and its filters), else from the
     closed form run on the recording.
     """
-    from ..solvers.closed_form import analytic
-    from ..solvers.closed_form import swivel
-
     wrist = analytic.wrist_from_hand(arm, recording.hand_position, recording.hand_rotation())
     circle = swivel.swivel_circle(arm, wrist)
     height = estimate.elbow_height
@@ -633,8 +631,6 @@ def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> 
     """Per sample: absolute joint errors [deg], (K, 7), and elbow position error [cm], (K,),
     of the estimate against the reference (angles wrapped to (-180, 180] deg); NaN rows where
     either has a missing value."""
-    from ..model.arm import angle_wrap
-
     q_est, q_ref = np.asarray(q_est, dtype=float), np.asarray(q_ref, dtype=float)
     joint = np.full(q_est.shape, np.nan)
     elbow = np.full(len(q_est), np.nan)
