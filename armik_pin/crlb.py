@@ -10,19 +10,19 @@ measurement Jacobian). Two sets of measurements (``information=``):
   rotation vector in the hand frame, σ_r per axis; Jacobian: the hand frame
   Jacobian in the hand frame, Pinocchio ``LOCAL``) and the elbow height
   above the shoulder, ``h = upᵀ (e - s)``, from the two accelerometers' axial
-  readings with σ_h of :func:`~armik_pin.solvers.filters.noise_model.height_std`
+  readings with σ_h of :func:`~armik_pin.solvers.filters.kalman.height_std`
   (Jacobian ``upᵀ J_elbow``). ``H`` is 7×7: the bound is the first-order
   covariance of the closed form (``A⁻¹ Σ A⁻ᵀ`` of
-  :func:`~armik_pin.solvers.filters.noise_model.closed_form_covariance`, without its
+  :func:`~armik_pin.solvers.filters.kalman.closed_form_covariance`, without its
   regularisation at the swivel extrema, where the bound is infinite).
 * ``"full"`` — the hand pose and all three axes of both accelerometers
   (σ_f per axis): the EKF's measurement model
-  (:func:`armik_pin.solvers.filters.ekf_model.measurement_residual`), Jacobian with
+  (:func:`armik_pin.solvers.filters.ekf.measurement_residual`), Jacobian with
   respect to ``q`` at known joint velocity and acceleration. At rest (the
   default) the specific force is ``-Rᵀ g`` and its Jacobian is
   ``-[Rᵀg]× J_ω`` (``J_ω`` the sensor's angular Jacobian in its frame); with
   ``velocity``/``acceleration`` given the EKF's own prediction
-  (:func:`armik_pin.solvers.filters.ekf_model.predict_measurements`) supplies it.
+  (:func:`armik_pin.solvers.filters.ekf.predict_measurements`) supplies it.
 
 The result is the per-joint standard-deviation bound ``sqrt(diag(I⁻¹))``
 [rad]; a joint that touches a direction the sample does not observe
@@ -82,7 +82,7 @@ class BoundModel:
 
     Args:
         arm: The arm model.
-        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.noise_model.SensorNoise`;
+        noise: Per-axis sensor noise (:class:`~armik_pin.solvers.filters.kalman.SensorNoise`;
             ``None``: the ADXL202 and robot-encoder presets).
         information: ``"paper"`` or ``"full"``.
 
@@ -191,7 +191,7 @@ def crlb(
     Args:
         arm: The arm model (its hand frame, accelerometer frames and gravity).
         q: Joint angles [rad], shape (7,) or (N, 7).
-        noise: Per-axis noise, a :class:`~armik_pin.solvers.filters.noise_model.SensorNoise`
+        noise: Per-axis noise, a :class:`~armik_pin.solvers.filters.kalman.SensorNoise`
             (hand position [m] in the base frame, orientation [rad] in the hand
             frame, specific force [m/s²] in the sensor frames); ``None``: the
             ADXL202 and robot-encoder presets.

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import STANDARD_GRAVITY
 from .estimate import DEFAULT_METHOD, available_methods, estimate
 from .exceptions import InputError, MethodNotFound
 from .io import make_output_folder, write_estimate, write_recording
@@ -105,7 +106,7 @@ def calibration_note(noise) -> str:
     rotation, pronation, wrist), which filtering cannot remove.
     """
     parts = [
-        f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / 9.80665 * 1000:.0f} mg)",
+        f"bias {noise.bias_std * 1000:.0f} mm/s² ({noise.bias_std / STANDARD_GRAVITY * 1000:.0f} mg)",
         f"scale {noise.scale_error_std * 100:.1f} %",
         f"misalignment {np.degrees(noise.misalignment_std):.1f} deg",
         f"placement {noise.placement_std * 1000:.0f} mm",
@@ -152,7 +153,7 @@ def run_demo(
 
     Args:
         out_dir: Folder to write (created if needed).
-        task: Simulated task (:data:`armik_pin.sim.motions.TASKS`).
+        task: Simulated task (:data:`armik_pin.sim.tasks.TASKS`).
         duration: Session length [s].
         rate: Sampling rate [Hz].
         seed: Seed of the motion and the noise.

@@ -6,7 +6,7 @@ import sys
 
 from ...exceptions import ArmikError
 from ...io import check_output_file, write_recording
-from ...sim.motions import TASKS
+from ...sim.tasks import TASKS
 from ...sim.simulate import device_recording, simulate_session
 from ..common import add_noise_options, load_arm, load_device, noise_presets, subparser
 

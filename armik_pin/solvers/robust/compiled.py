@@ -39,26 +39,21 @@ from ..closed_form.hinted import CASADI, best_bend
 from ..jit import compile_function
 from ..closed_form.swivel import circle_kernel, geometry, transport_kernel
 from .grid import TRANSPORT_TOLERANCE, local_minimum, quadratic_form, sensor_terms
+from .kernel_io import (
+    CLOSED,
+    CLOSED_ARG,
+    CLOSED_IN,
+    CLOSED_OUT,
+    FRONT,
+    FRONT_ARG,
+    FRONT_IN,
+    MEASURE,
+    MEASURE_ARG,
+    MEASURE_IN,
+    size,
+)
 
-__all__ = ["CLOSED", "FRONT", "MEASURE", "ClosedBatch", "RobustKernels"]
-
-#: Outputs of the front function: name → (start, length). Inputs: hand position [m] (3), hand
-#: rotation base ← hand row-major (9), both specific forces [m/s²] (3 + 3, sensor frames), the
-#: previous reference direction (3, base frame), whether there is one (1), the reference elbow angle [rad] (1).
-FRONT = {"wrist": (0, 3), "n": (3, 3), "reach": (6, 1), "x_ref": (7, 3), "row": (10, 18), "z": (28, 6)}
-FRONT_IN = 23
-
-#: Outputs of the measure function. Inputs: both sensors' ``S0 R(0) f`` [m/s²] (6), the unit
-#: shoulder-wrist direction (3) and the 18 second derivatives of ``u, n × u, (n·u) n`` (base frame)
-#: at the measurement sample, and the local search's start [rad] (1).
-MEASURE = {"wq": (0, 6), "psi": (6, 1), "res": (7, 1), "radius": (8, 1)}
-MEASURE_IN = 28
-
-#: Outputs of the closed function. Inputs: wrist centre [m] (3), elbow direction (3, base frame),
-#: hand rotation (9), reference angles [rad] (7), singular tolerance (1).
-CLOSED = {"q": (0, 7), "singular": (7, 1)}
-CLOSED_IN = 23
-
+__all__ = ["ClosedBatch", "RobustKernels", "closed_function", "front_function", "measure_function"]
 
 def _pack(layout: dict, parts: dict) -> ca.SX:
     size = max(start + n for start, n in layout.values())
@@ -72,19 +67,21 @@ def _pack(layout: dict, parts: dict) -> ca.SX:
 
 
 def front_function(arm, sensors, limit_slack: float) -> ca.Function:
-    """The front piece as an ``SX`` function (see the module docstring; layout :data:`FRONT`).
+    """The front piece as an ``SX`` function (see the module docstring; layout :data:`~armik_pin.solvers.robust.kernel_io.FRONT`).
 
     Args:
         arm: The arm model.
         sensors: Per sensor ``(d, r0)``: origin minus shoulder centre at ``q = 0`` [m] and the
             sensor frame's rotation at ``q = 0`` (base frame), as from
-            :func:`~armik_pin.solvers.robust.offline.sensor_geometry`.
+            :func:`~armik_pin.solvers.robust.track.sensor_geometry`.
         limit_slack: The closed form's limit slack [rad] of the elbow bend's choice.
     """
     G, Gs = geometry(arm), geometry(arm, limit_slack)
     x = ca.SX.sym("x", FRONT_IN)
     v = [x[i] for i in range(FRONT_IN)]
-    pos, rot, fa, fb, prev, has_prev, q4 = v[0:3], v[3:12], v[12:15], v[15:18], v[18:21], v[21], v[22]
+    arg = FRONT_ARG
+    pos, rot, fa, fb = v[arg.position], v[arg.rotation], v[arg.acc_a], v[arg.acc_b]
+    prev, has_prev, q4 = v[arg.x_ref], v[arg.has_x_ref], v[arg.elbow]
     wh = G.wrist_in_hand
     wrist = tuple(pos[i] + rot[3 * i] * wh[0] + rot[3 * i + 1] * wh[1] + rot[3 * i + 2] * wh[2] for i in range(3))
     circ = circle_kernel(CASADI, G, *wrist)
@@ -99,16 +96,17 @@ def front_function(arm, sensors, limit_slack: float) -> ca.Function:
         r0f = tuple(r[3 * i] * f[0] + r[3 * i + 1] * f[1] + r[3 * i + 2] * f[2] for i in range(3))
         u, nu, pu, zi = sensor_terms(s0, n, tuple(float(c) for c in d), r0f)
         row += [*u, *nu, *pu]
-        z += list(zi)
-    parts = {"wrist": wrist, "n": n, "reach": [circ["reach"]], "x_ref": x_ref, "row": row, "z": z}
+        z.append(list(zi))
+    parts = {"wrist": wrist, "n": n, "reach": [circ["reach"]], "x_ref": x_ref, "row": row, "z_a": z[0], "z_b": z[1]}
     return ca.Function("armik_robust_front", [x], [_pack(FRONT, parts)], ["x"], ["y"])
 
 
 def measure_function(gravity, span: float, step: float, iterations: int) -> ca.Function:
-    """The measure piece as an ``SX`` function (layout :data:`MEASURE`; the local search's constants baked in)."""
+    """The measure piece as an ``SX`` function (layout :data:`~armik_pin.solvers.robust.kernel_io.MEASURE`; the local search's constants baked in)."""
     x = ca.SX.sym("x", MEASURE_IN)
     v = [x[i] for i in range(MEASURE_IN)]
-    z, n, d2, start = (v[0:3], v[3:6]), v[6:9], v[9:27], v[27]
+    arg = MEASURE_ARG
+    z, n, d2, start = (v[arg.z_a], v[arg.z_b]), v[arg.n], v[arg.d2], v[arg.start]
     g = tuple(float(c) for c in gravity)
     wq = [0.0] * 6
     for i in range(2):
@@ -121,11 +119,13 @@ def measure_function(gravity, span: float, step: float, iterations: int) -> ca.F
 
 
 def closed_function(arm, limit_slack: float) -> ca.Function:
-    """The closed piece as an ``SX`` function (layout :data:`CLOSED`) for the closed form with ``limit_slack`` [rad]."""
+    """The closed piece as an ``SX`` function (layout :data:`~armik_pin.solvers.robust.kernel_io.CLOSED`) for the closed form with ``limit_slack`` [rad]."""
     G = geometry(arm, limit_slack)
     x = ca.SX.sym("x", CLOSED_IN)
     v = [x[i] for i in range(CLOSED_IN)]
-    wrist, direction, rot, ref, sing_tol = v[0:3], v[3:6], tuple(v[6:15]), tuple(v[15:22]), v[22]
+    arg = CLOSED_ARG
+    wrist, direction, rot, ref = v[arg.wrist], v[arg.direction], tuple(v[arg.rotation]), tuple(v[arg.reference])
+    sing_tol = v[arg.singular_tolerance]
     circ = circle_kernel(CASADI, G, *wrist)
     m = transport_kernel(CASADI, circ, *direction)
     q, _, _, singular, _ = best_bend(G, circ["n"], m, circ["c4"], circ["s4"], rot, ref, sing_tol)
@@ -195,7 +195,7 @@ class RobustKernels:
             _function(arm, ("closed", 0.0), lambda: closed_function(arm, 0.0), jit),
         )
         self.compiled = all(c for _, c in funs)
-        sizes = ((FRONT_IN, 34), (MEASURE_IN, 9), (CLOSED_IN, 8), (CLOSED_IN, 8))
+        sizes = ((FRONT_IN, size(FRONT)), (MEASURE_IN, size(MEASURE)), (CLOSED_IN, size(CLOSED)), (CLOSED_IN, size(CLOSED)))
         self.front, self.measure, self.closed, self.closed_limits = (
             _Compiled(f, n_in, n_out) for (f, _), (n_in, n_out) in zip(funs, sizes)
         )
@@ -218,7 +218,7 @@ class ClosedBatch:
 
     def __init__(self, arm, limit_slack: float, jit: bool | None = None) -> None:
         fun, self.compiled = _function(arm, ("closed", float(limit_slack)), lambda: closed_function(arm, limit_slack), jit)
-        self._fun = _Compiled(fun.map(self.CHUNK, "serial"), CLOSED_IN * self.CHUNK, 8 * self.CHUNK) if self.compiled else None
+        self._fun = _Compiled(fun.map(self.CHUNK, "serial"), CLOSED_IN * self.CHUNK, size(CLOSED) * self.CHUNK) if self.compiled else None
 
     def __call__(self, wrist: np.ndarray, direction: np.ndarray, rot: np.ndarray, ref: np.ndarray,
                  singular_tolerance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -235,15 +235,18 @@ class ClosedBatch:
         """
         n = wrist.shape[0]
         x = np.empty((n, CLOSED_IN))
-        x[:, 0:3], x[:, 3:6], x[:, 6:15], x[:, 15:22], x[:, 22] = wrist, direction, rot.reshape(n, 9), ref, singular_tolerance
-        out = np.empty((n, 8))
+        arg = CLOSED_ARG
+        x[:, arg.wrist], x[:, arg.direction], x[:, arg.rotation], x[:, arg.reference] = wrist, direction, rot.reshape(n, 9), ref
+        x[:, arg.singular_tolerance] = singular_tolerance
+        width = size(CLOSED)
+        out = np.empty((n, width))
         c = self.CHUNK
         buf_in = self._fun.inputs.reshape(c, CLOSED_IN)
-        buf_out = self._fun.outputs.reshape(c, 8)
+        buf_out = self._fun.outputs.reshape(c, width)
         for a in range(0, n, c):
             m = min(c, n - a)
             buf_in[:m] = x[a:a + m]
             buf_in[m:] = x[a]
             self._fun.run()
             out[a:a + m] = buf_out[:m]
-        return out[:, 0:7], out[:, 7] > 0.5
+        return out[:, CLOSED_OUT.q], out[:, CLOSED_OUT.singular] > 0.5
