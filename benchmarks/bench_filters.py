@@ -81,14 +81,14 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     # The hinted closed form as the filter calls it (its predictions recorded in one run).
     hints: list = []
     probe = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings)
-    step_fn = probe._analytic._step
+    step_fn = probe._analytic.step_floats
 
     def _record(hp, a, b, hint, hold=None):
         if hint is not None:
             hints.append((hint, hold))
         return step_fn(hp, a, b, hint, hold)
 
-    probe._analytic._step = _record
+    probe._analytic.step_floats = _record
     for k in range(n):
         probe.step(poses[k], rec.acc_a[k], rec.acc_b[k])
     hinted = AnalyticEstimator(arm)
@@ -100,10 +100,10 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
         "framesForwardKinematics": median_us(lambda i: pin.framesForwardKinematics(model, data, qs[i]), n),
         "analytic step": median_us(lambda i: an.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "analytic step hinted by the prediction": median_us(
-            lambda i: hinted._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
+            lambda i: hinted.step_floats(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
         ),
         "  hinted, Python kernels (jit=False)": median_us(
-            lambda i: hinted_py._step(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
+            lambda i: hinted_py.step_floats(poses[i + 1], rec.acc_a[i + 1], rec.acc_b[i + 1], *hints[i]), n - 1
         ),
         "kalman step (closed form + filter)": median_us(lambda i: kf.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),
         "  kalman step, Python kernels (jit=False)": median_us(lambda i: kf_py.step(poses[i], rec.acc_a[i], rec.acc_b[i]), n),

@@ -185,7 +185,7 @@ def test_ok_samples_meet_the_hand_pose_and_unreachable_rotations_are_flagged(gen
     and a candidate imposed by continuity (here: :meth:`AnalyticEstimator.mirror_last`) whose
     rotation is out of reach is flagged ``reach_clamped`` (flag bit 64), its hand rotation off.
     The streaming step with the same hint (compiled and Python kernels) agrees with the batch."""
-    from armik_pin.solvers.closed_form.analytic import FLAG_ROTATION, FLAG_UNOBSERVABLE
+    from armik_pin.solvers.closed_form.flags import FLAG_ROTATION, FLAG_UNOBSERVABLE
 
     flagged_mirrors = 0
     for key, (design, arm) in general_arms.items():

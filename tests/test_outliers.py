@@ -15,7 +15,8 @@ from armik_pin.exceptions import InputError
 from armik_pin.model.arm import ArmModel
 from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import simulate_session
-from armik_pin.solvers.closed_form.analytic import MAX_SPECIFIC_FORCE, decompositions
+from armik_pin.inputs import MAX_SPECIFIC_FORCE
+from armik_pin.solvers.closed_form.euler import decompositions
 from armik_pin.solvers.filters.ekf import EKFEstimator
 from armik_pin.solvers.filters.kalman import KalmanEstimator, restart_gap
 from armik_pin.solvers.closed_form.swivel import geometry

@@ -345,7 +345,7 @@ def reference_angles(
     Returns:
         (angles [rad] (N, 7), NaN where an input is missing; status per sample).
     """
-    from ..solvers.closed_form.analytic import angles_from_elbow
+    from ..solvers.closed_form.known_elbow import angles_from_elbow
 
     q, status = angles_from_elbow(arm, np.asarray(elbow), np.asarray(wrist), np.asarray(hand_rotation))
     return np.asarray(q, dtype=float), np.asarray(status)

@@ -1,6 +1,17 @@
-"""The closed-form estimator (method ``analytic``, the paper's) and its kernels.
+"""The closed form of Mihelj & Munih for any S-R-S arm (method ``analytic``, the paper's) and its kernels.
 
-- :mod:`.swivel`: the swivel circle of an S-R-S arm and the elbow on it at a measured height.
-- :mod:`.analytic`: elbow height from the radial accelerations, the elbow candidates, the angles.
-- :mod:`.hinted`: the hinted closed form compiled to machine code (the filters' hot path).
+Modules, in the order the data flows through them:
+
+- :mod:`.swivel`: the arm's constants (:class:`~.swivel.Geometry`), the backends, the wrist, the swivel circle and the two elbow candidates.
+- :mod:`.height`: the elbow height from the two upper-arm accelerometers and its noise gain.
+- :mod:`.euler`: three-axis rotation groups (shoulder, wrist): both angle triples of a rotation.
+- :mod:`.bend`: the seven angles for one elbow direction and bend (:class:`~.bend.BendSolution`).
+- :mod:`.branch`: the discrete choices (solution by limits then reference, candidate by continuity), each rule once.
+- :mod:`.flags`: the per-sample flag bits and the one flags → status table.
+- :mod:`.sample`: one whole sample on plain floats (circle, candidate, angles).
+- :mod:`.streaming`: :class:`~.streaming.AnalyticEstimator`, one sample at a time with state.
+- :mod:`.hinted`: the hinted sample compiled to machine code through CasADi (the filters' hot path).
+- :mod:`.batch`: a whole recording, vectorised over samples.
+- :mod:`.known_elbow`: the angles for a known elbow point or swivel direction.
+- :mod:`.analytic`: the method's entry (``estimate``, ``AnalyticEstimator`` and the public functions).
 """

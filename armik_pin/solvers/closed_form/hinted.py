@@ -1,11 +1,12 @@
 """The hinted closed form compiled to machine code (the filters' hot path).
 
-:meth:`AnalyticEstimator.step(..., hint=...) <armik_pin.solvers.closed_form.analytic.AnalyticEstimator.step>`
+:meth:`AnalyticEstimator.step(..., hint=...) <armik_pin.solvers.closed_form.streaming.AnalyticEstimator.step>`
 solves one sample as a first sample with that hint: both elbow candidates,
 each with both elbow bends, the full angle set of each, the choice by limit
 violation then by distance to the hint. In plain Python that is 26–39 µs a
 sample — the larger part of a ``kalman`` step. This module runs the very
-same kernels of :mod:`armik_pin.solvers.closed_form.analytic` and
+same kernels of :mod:`armik_pin.solvers.closed_form.bend`,
+:mod:`armik_pin.solvers.closed_form.sample` and
 :mod:`armik_pin.solvers.closed_form.swivel` on a third backend, :data:`CASADI`, whose
 values are CasADi ``SX`` expressions: the kernels then build one expression
 graph of the whole hinted solve (all four bend solutions and the choices as
@@ -36,6 +37,10 @@ import numpy as np
 
 from ...exceptions import SolverError
 from ..jit import compile_function
+from .bend import elbow_violation, solve_bend
+from .branch import TIE_TOLERANCE, continuity_choice, predicted_elbow, prefer_second
+from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION, STATUS_OF_FLAGS
+from .sample import Sample, sample_circle
 from .swivel import Geometry
 
 #: Layout of the kernel's output vector: name → (start, length).
@@ -65,10 +70,17 @@ OUTPUT = {
 }
 N_OUT = 44
 
+# The output slots by name (an index for one value, a slice for several), read by HintedKernel.sample.
+(_Q, _BRANCH, _PSI0, _FALLBACK, _REACH, _CLAMPED, _E0, _E1, _M, _N, _D, _C, _RHO, _X, _C4, _S4, _NU, _HR, _XU, _YU,
+ _WRIST, _ROTATION) = (slice(a, a + n) if n > 1 else a for a, n in OUTPUT.values())  # fmt: skip
+
 #: Layout of the input vector: hand position [m] (3) and rotation (9,
 #: row-major) in the base frame, elbow height above the shoulder [m],
-#: hint [rad] (7), singular tolerance, swivel tolerance [m].
-N_IN = 22
+#: hint or reference [rad] (7), singular tolerance, swivel tolerance [m];
+#: then the candidate choice: 1 for a hinted (or first) sample, 0 for a
+#: continuing one, the predicted elbow [m] (3), the previous elbow [m] (3)
+#: and the threshold [m] of :func:`~armik_pin.solvers.closed_form.branch.continuity_choice`.
+N_IN = 30
 
 
 class _Casadi:
@@ -89,6 +101,7 @@ class _Casadi:
     minimum = staticmethod(ca.fmin)
     floor = staticmethod(ca.floor)
     logic_or = staticmethod(ca.logic_or)
+    logic_and = staticmethod(ca.logic_and)
 
     @staticmethod
     def where(c, a, b):
@@ -112,28 +125,28 @@ CASADI = _Casadi()
 
 
 def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
-    """:func:`armik_pin.solvers.closed_form.analytic._solve_scalar` (with distances) as an expression.
+    """:func:`armik_pin.solvers.closed_form.bend.solve_best_bend` (with distances) as an expression.
 
     Returns:
         (q (7), violation, distance, singular, missed rotation [rad] of the
         chosen bend): ``singular`` is true when either bend's shoulder or
         distal group is singular.
     """
-    from .analytic import TIE_TOLERANCE, _q4_violation, _solve_bend
-
     xp = CASADI
-    vp = _q4_violation(xp, G, c4, s4m, 1.0, ref[3])
-    vm = _q4_violation(xp, G, c4, s4m, -1.0, ref[3])
-    a = _solve_bend(xp, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
-    b = _solve_bend(xp, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
+    vp = elbow_violation(xp, G, c4, s4m, 1.0, ref[3])
+    vm = elbow_violation(xp, G, c4, s4m, -1.0, ref[3])
+    a = solve_bend(xp, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
+    b = solve_bend(xp, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
     # clear q4 preference: the bend with the smaller elbow violation; else the
     # better full solution (violation, then distance on a tie)
     clear = ca.fabs(vp - vm) > TIE_TOLERANCE
-    tie = ca.fabs(a[1] - b[1]) <= TIE_TOLERANCE
-    take_b = ca.if_else(clear, vm < vp, ca.if_else(tie, b[2] < a[2], b[1] < a[1]))
-    q = [ca.if_else(take_b, y, x) for x, y in zip(a[0], b[0])]
-    singular = ca.logic_or(ca.logic_or(a[4], a[5]), ca.logic_or(b[4], b[5]))
-    return q, ca.if_else(take_b, b[1], a[1]), ca.if_else(take_b, b[2], a[2]), singular, ca.if_else(take_b, b[6], a[6])
+    better_b, _ = prefer_second(xp, a.violation, a.distance, b.violation, b.distance)
+    take_b = ca.if_else(clear, vm < vp, better_b)
+    q = [ca.if_else(take_b, y, x) for x, y in zip(a.q, b.q)]
+    singular = ca.logic_or(ca.logic_or(a.shoulder_singular, a.distal_singular),
+                           ca.logic_or(b.shoulder_singular, b.distal_singular))  # fmt: skip
+    pick = lambda x, y: ca.if_else(take_b, y, x)  # noqa: E731
+    return q, pick(a.violation, b.violation), pick(a.distance, b.distance), singular, pick(a.missed, b.missed)
 
 
 def hinted_function(G: Geometry) -> ca.Function:
@@ -141,21 +154,21 @@ def hinted_function(G: Geometry) -> ca.Function:
 
     Input ``x`` (:data:`N_IN`), output ``y`` (:data:`N_OUT`, layout :data:`OUTPUT`).
     """
-    from .analytic import TIE_TOLERANCE, _sample_circle
-
     x = ca.SX.sym("x", N_IN)
     xs = [x[i] for i in range(N_IN)]
     p, rot, h, ref, sing_tol, swivel_tol = xs[0:3], tuple(xs[3:12]), xs[12], tuple(xs[13:20]), xs[20], xs[21]
-    wrist, circ, _, _, m0, m1, clamped, psi0 = _sample_circle(CASADI, G, p, rot, h)
+    hinted, pred, prev, threshold = xs[22], xs[23:26], xs[26:29], xs[29]
+    wrist, circ, _, _, m0, m1, clamped, psi0 = sample_circle(CASADI, G, p, rot, h)
     cx, cy, cz = circ["c"]
     rho, n = circ["rho"], circ["n"]
     e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
     qa, va, da, sing_a, miss_a = best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
     qb, vb, db, sing_b, miss_b = best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
-    # the candidate choice of analytic._finish_scalar with a hint
-    tie = ca.fabs(va - vb) <= TIE_TOLERANCE
-    branch = ca.if_else(tie, db < da, vb < va)
+    # the candidate choice of sample.finish_sample: with a hint (or a first sample), the
+    # better full solution; continuing, the candidate continuing the elbow's motion
+    better_b, _ = prefer_second(CASADI, va, da, vb, db)
+    branch = ca.if_else(hinted, better_b, continuity_choice(CASADI, e0, e1, pred, prev, threshold))
     q = [ca.if_else(branch, b, a) for a, b in zip(qa, qb)]
     m = [ca.if_else(branch, b, a) for a, b in zip(m0, m1)]
     fallback = ca.logic_or(circ["hr"] < swivel_tol, ca.logic_or(sing_a, sing_b))
@@ -176,6 +189,9 @@ def hinted_function(G: Geometry) -> ca.Function:
 
 
 _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+#: The candidate-choice inputs of a hinted (or first) sample.
+_HINTED = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)
 
 
 def compiled_function(G: Geometry, jit: bool | None = None) -> tuple[ca.Function, bool]:
@@ -214,23 +230,70 @@ class HintedKernel:
         self._buf.set_arg(0, memoryview(self.inputs))
         self._buf.set_res(0, memoryview(self.outputs))
 
-    def solve(self, p, rot, h: float, ref, sing_tol: float, swivel_tol: float) -> list[float]:
+    def solve(self, p, rot, h: float, ref, sing_tol: float, swivel_tol: float, choice=_HINTED) -> list[float]:
         """Evaluate one sample; the output vector as a list (layout :data:`OUTPUT`).
 
         Args:
             p: Hand position in the base frame [m] (3 floats).
             rot: Hand rotation base ← hand, row-major (9 floats).
             h: Elbow height above the shoulder along ``up`` [m].
-            ref: Hint [rad] (7 floats).
+            ref: Hint or reference [rad] (7 floats).
             sing_tol: Singular tolerance (sine).
             swivel_tol: Swivel tolerance [m].
+            choice: The candidate choice (see :data:`N_IN`): 8 floats (hinted
+                flag, predicted elbow, previous elbow, threshold).
 
         Raises:
             SolverError: The evaluation failed (CasADi's return code kept).
         """
-        self.inputs[:] = (*p, *rot, h, *ref, sing_tol, swivel_tol)
+        self.inputs[:] = (*p, *rot, h, *ref, sing_tol, swivel_tol, *choice)
         self._trigger()
         if self._buf.ret() != 0:
             raise SolverError("evaluation of the hinted closed form failed", solver="casadi",
                               backend_message=f"{self.function.name()} returned {self._buf.ret()}")  # fmt: skip
         return self.outputs.tolist()
+
+    def sample(self, p, rot, h: float, ref, opts, prev_e=None, hist=(), k: int = 0) -> Sample | None:
+        """One sample as a :class:`~armik_pin.solvers.closed_form.sample.Sample` (``acc`` not set).
+
+        Args:
+            p, rot, h, ref: As in :meth:`solve`.
+            opts: The estimator's :class:`~armik_pin.solvers.closed_form.sample.ClosedFormOptions`.
+            prev_e: The previous elbow [m] of a continuing sample (``None``:
+                a hinted or first sample, the candidate by its full solution).
+            hist, k: The chosen elbows ``(index, elbow)`` of the last samples
+                and this sample's index (see
+                :func:`~armik_pin.solvers.closed_form.branch.predicted_elbow`).
+
+        Returns:
+            ``None`` where the kernel leaves the sample to the Python kernels
+            (a held swivel, a singular group: output ``fallback``).
+        """
+        if prev_e is None:
+            choice = _HINTED
+        else:
+            pred, threshold = predicted_elbow(prev_e, hist, k)
+            choice = (0.0, *pred, *prev_e, threshold)
+        o = self.solve(p, rot, h, ref, opts.singular_tolerance, opts.swivel_tolerance, choice)
+        if o[_FALLBACK]:
+            return None
+        out = Sample()
+        out.q = tuple(o[_Q])
+        branch = 1 if o[_BRANCH] else 0
+        reach = bool(o[_REACH])
+        flags = (FLAG_REACH if reach else 0) | (FLAG_HEIGHT if o[_CLAMPED] else 0) | (FLAG_ROTATION if o[_ROTATION] else 0)
+        out.flags = flags
+        out.status = STATUS_OF_FLAGS[flags]
+        out.m = tuple(o[_M])
+        e0, e1 = tuple(o[_E0]), tuple(o[_E1])
+        out.elbow = e1 if branch else e0
+        out.cands = (e0, e1)
+        out.branch = branch
+        out.swivel = -o[_PSI0] if branch else o[_PSI0]
+        out.height = h
+        out.wrist = tuple(o[_WRIST])
+        out.circ = {
+            "n": tuple(o[_N]), "d": o[_D], "c": tuple(o[_C]), "rho": o[_RHO], "x": o[_X], "c4": o[_C4],
+            "s4": o[_S4], "nu": o[_NU], "hr": o[_HR], "xu": tuple(o[_XU]), "yu": tuple(o[_YU]), "reach": reach,
+        }  # fmt: skip
+        return out

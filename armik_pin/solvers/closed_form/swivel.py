@@ -38,6 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError, ModelError
+from ...inputs import as_rotations
 
 #: Guard against division by zero in the kernels (values below it are
 #: treated as zero by the callers' tests).
@@ -91,6 +92,10 @@ class _Scalar:
     def logic_or(a, b):
         return a or b
 
+    @staticmethod
+    def logic_and(a, b):
+        return a and b
+
     floor = staticmethod(math.floor)
 
 
@@ -109,6 +114,7 @@ class _Vector:
     mod = staticmethod(np.mod)
     floor = staticmethod(np.floor)
     logic_or = staticmethod(np.logical_or)
+    logic_and = staticmethod(np.logical_and)
 
     @staticmethod
     def clip(x, lo, hi):
@@ -188,10 +194,6 @@ class Geometry:
         self.centre = tuple(0.5 * (lo + hi) for lo, hi in zip(self.lower, self.upper))
         self.wide = tuple(hi - lo >= 2.0 * math.pi - 1e-12 for lo, hi in zip(self.lower, self.upper))
         self.any_wide = any(self.wide)
-        # wrapping constants (see analytic._wrap): range middle, half width, cut
-        self.wrap_mid = tuple(0.5 * (lo + hi) for lo, hi in zip(self.lower, self.upper))
-        self.wrap_half = tuple(0.5 * (hi - lo) for lo, hi in zip(self.lower, self.upper))
-        self.wrap_c0 = tuple(mid - math.pi for mid in self.wrap_mid)
         self.e0 = _f3(e0)
         self.u0 = _f3(e0 - s)
 
@@ -258,6 +260,20 @@ def geometry(arm, slack: float = 0.0) -> Geometry:
 
 
 # --------------------------------------------------------------------- kernels
+def wrist_kernel(G: Geometry, p, rot):
+    """Wrist centre from the hand pose (components, base frame): ``p + R w_h`` [m].
+
+    ``p``: hand position (3 components [m]); ``rot``: rotation base ← hand
+    (9 components, row-major); floats, arrays or expressions.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    wh = G.wrist_in_hand
+    wx = p[0] + r00 * wh[0] + r01 * wh[1] + r02 * wh[2]
+    wy = p[1] + r10 * wh[0] + r11 * wh[1] + r12 * wh[2]
+    wz = p[2] + r20 * wh[0] + r21 * wh[1] + r22 * wh[2]
+    return wx, wy, wz
+
+
 def circle_kernel(xp, G: Geometry, wx, wy, wz):
     """Swivel circle from the wrist centre (components, base frame).
 
@@ -350,6 +366,14 @@ def transport_kernel(xp, circ: dict, mx, my, mz, tolerance: float = 1e-9):
     return xp.where(ok, px * inv, xux), xp.where(ok, py * inv, xuy), xp.where(ok, pz * inv, xuz)
 
 
+def circle_at(circ: dict, j: int) -> dict:
+    """Sample ``j`` of a vectorised circle (:func:`circle_kernel` on arrays) as plain floats."""
+    out = {}
+    for k, v in circ.items():
+        out[k] = tuple(float(c[j]) for c in v) if isinstance(v, tuple) else (bool(v[j]) if k == "reach" else float(v[j]))
+    return out
+
+
 # ------------------------------------------------------------------ public API
 @dataclass
 class SwivelCircle:
@@ -384,6 +408,22 @@ def as_points(x: npt.ArrayLike, name: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != 3:
         raise InputError(f"{name} must have shape (N, 3) [m, base frame], got {np.shape(x)}")
     return a
+
+
+def wrist_from_hand(arm, hand_position: npt.ArrayLike, hand_rotation: npt.ArrayLike) -> np.ndarray:
+    """Wrist centre from the measured hand pose.
+
+    Args:
+        arm: The arm model.
+        hand_position: Hand-frame origin in the base frame [m], shape (N, 3).
+        hand_rotation: Rotation base ← hand, shape (N, 3, 3).
+
+    Returns:
+        Wrist centres in the base frame [m], shape (N, 3).
+    """
+    p = as_points(hand_position, "hand_position")
+    r = as_rotations(hand_rotation, p.shape[0])
+    return np.column_stack(wrist_kernel(geometry(arm), p.T, r.reshape(-1, 9).T))
 
 
 def _rows(a: np.ndarray):

@@ -177,7 +177,7 @@ from ...solvers.options import option_names
 from ...exceptions import InputError, NoiseModelWarning
 from ...model.arm import ArmModel
 from ...io.recording import Recording
-from ..closed_form.analytic import acc_floats, hand_pose_floats, plausible_acc, plausible_position
+from ...inputs import acc_floats, hand_pose_floats, plausible_acc, plausible_position
 from .noise_level import NOISE_REJECT_RATIO, NoiseLevel
 from .kalman import (
     INITIAL_ACCELERATION_STD,
@@ -492,7 +492,7 @@ class EKFEstimator:
         adaptive_noise: float | None = ADAPTIVE_TIME,
         reacquire: bool = True,
     ) -> None:
-        from ..closed_form.analytic import AnalyticEstimator
+        from ..closed_form.streaming import AnalyticEstimator
         from .kalman import _check_rate
         from .mirror import MirrorTest
 
@@ -889,25 +889,25 @@ class EKFEstimator:
         Returns:
             The best configuration [rad] (7,), or ``None`` (keep the state).
         """
-        from ..closed_form.analytic import _rotation, decompositions
+        from ..closed_form.euler import decompositions, rotation_matrix
 
         an = self._analytic
         q = np.clip(self.x[:7], self.arm.lower, self.arm.upper)
         hint = tuple(float(v) for v in q)
-        z, status = an._step(hand_pose, acc_a, acc_b, hint)
+        z, status = an.step_floats(hand_pose, acc_a, acc_b, hint)
         if status == "missing":
             return None
         elbows = [z]
         if an.last is not None and an.last.branch >= 0:
             elbows.append(an.mirror_last(hand_pose, hint)[0])
-        G = an._g
+        G = an.geometry
         gamma = self._mirror.gravity_term(acc[:3], acc[3:])
         var = self._mirror.variance
         down = -np.asarray(self.arm.gravity, dtype=float)
         b = [np.asarray(v, dtype=float) for v in G.b[:3]]
 
         def score(qq):
-            s = _rotation(b[0], qq[0]) @ _rotation(b[1], qq[1]) @ _rotation(b[2], qq[2])
+            s = rotation_matrix(b[0], qq[0]) @ rotation_matrix(b[1], qq[1]) @ rotation_matrix(b[2], qq[2])
             d = gamma - s.T @ down
             return float(d @ d) / var
 

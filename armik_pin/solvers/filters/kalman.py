@@ -131,6 +131,7 @@ from ...solvers.options import option_names
 from ...exceptions import InputError
 from ...model.arm import ArmModel
 from ...io.recording import Recording
+from ..closed_form.height import height_std as closed_form_height_std
 from ..closed_form.swivel import SCALAR, circle_kernel, geometry
 
 #: Motion models: name → number of states per joint.
@@ -267,9 +268,7 @@ def height_std(arm: ArmModel, accel_std: float) -> float:
     Returns:
         ``σ_h = (l_u / |g|) σ_f √(r_a² + r_b²) / |r_b - r_a|``.
     """
-    ra, rb = (s.distance for s in arm.accelerometers)
-    g = float(np.linalg.norm(arm.gravity))
-    return arm.upper_arm_length / g * accel_std * math.hypot(ra, rb) / abs(rb - ra)
+    return closed_form_height_std(arm, accel_std)
 
 
 def closed_form_covariance(
@@ -1394,7 +1393,7 @@ class KalmanEstimator:
         mirror_test: bool = True,
         adapt_time: float | None = ADAPT_TIME,
     ) -> None:
-        from ..closed_form.analytic import AnalyticEstimator
+        from ..closed_form.streaming import AnalyticEstimator
         from .mirror import MirrorTest
 
         self.arm = arm
@@ -1568,7 +1567,7 @@ class KalmanEstimator:
             # prior predicts nothing: restart from this sample's closed form, hinted
             # by the last estimate (where the arm was, not where it was heading).
             hint = f.angles_floats()
-            z, status = an._step(hand_pose, acc_a, acc_b, hint)
+            z, status = an.step_floats(hand_pose, acc_a, acc_b, hint)
             self._z = z
             if status not in UPDATE_STATUSES:
                 self._gap += step
@@ -1579,7 +1578,7 @@ class KalmanEstimator:
             self.event = "restart"
             return f.angles, status
         if not f.started:
-            z, status = an._step(hand_pose, acc_a, acc_b, None)
+            z, status = an.step_floats(hand_pose, acc_a, acc_b, None)
             self._z = z
             if self._start(z, status, an.last):
                 self.event = "start"
@@ -1595,7 +1594,7 @@ class KalmanEstimator:
         # free Euler angle, 2π representative); a held swivel is held from the
         # previous estimate (see _hold_variance).
         try:
-            z, status = an._step(hand_pose, acc_a, acc_b, predicted, previous)
+            z, status = an.step_floats(hand_pose, acc_a, acc_b, predicted, previous)
         except BaseException:
             if not self.record:
                 f._predict_cov()

@@ -76,7 +76,7 @@ import numpy as np
 import pinocchio as pin
 
 from ...exceptions import InputError
-from ..closed_form.analytic import height_noise_gain
+from ..closed_form.height import height_noise_gain
 from ..closed_form.swivel import geometry
 
 #: Log-likelihood ratio [nats] at which the mirror candidate wins (odds of

@@ -160,7 +160,7 @@ def height_band_std(arm: ArmModel, accel_noise=None) -> float:
     Returns:
         σ_h [m].
     """
-    from ..closed_form.analytic import height_noise_gain
+    from ..closed_form.height import height_noise_gain
     from ..filters.kalman import SensorNoise
 
     sigma_f = SensorNoise.from_models(accel_noise).accel_std
@@ -947,7 +947,7 @@ def estimate(
         The estimate (method ``"refined"``; see the module docstring for
         ``status`` and ``extra``).
     """
-    from ..closed_form.analytic import estimate as analytic_estimate
+    from ..closed_form.batch import estimate as analytic_estimate
 
     t_start = time.perf_counter()
     tol = _check_consistent_tol(consistent_tol)
@@ -1109,7 +1109,7 @@ class RefinedEstimator:
         accel_noise=None,
         height_band: float | None = None,
     ) -> None:
-        from ..closed_form.analytic import AnalyticEstimator
+        from ..closed_form.streaming import AnalyticEstimator
 
         self.arm = arm
         self._tol = _check_consistent_tol(consistent_tol)
@@ -1139,7 +1139,7 @@ class RefinedEstimator:
         Returns:
             (q [rad] (7,), status). A non-finite input gives NaN and ``"missing"``.
         """
-        from ..closed_form.analytic import hand_pose_floats
+        from ...inputs import hand_pose_floats
 
         q0, st = self._analytic.step(hand_pose, acc_a, acc_b)
         if st == "missing":

@@ -75,7 +75,7 @@ def height_std(arm: ArmModel, accel_noise=None) -> float:
     Returns:
         ``l_u / |g| · k · sqrt(white_std² + bias_std²)`` [m], at least 1e-6 m.
     """
-    from ..closed_form.analytic import height_noise_gain
+    from ..closed_form.height import height_noise_gain
 
     if accel_noise is None:
         from ...model.noise import ADXL202

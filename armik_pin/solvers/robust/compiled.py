@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ...exceptions import SolverError
-from ..closed_form.analytic import elbow_bend, shoulder_rotation_for
+from ..closed_form.bend import elbow_bend, shoulder_rotation_for
 from ..closed_form.hinted import CASADI, best_bend
 from ..jit import compile_function
 from ..closed_form.swivel import circle_kernel, geometry, transport_kernel

@@ -85,7 +85,10 @@ from ...solvers.options import option_names
 from ...exceptions import InputError
 from ...model.noise import ADXL202, STANDARD_GRAVITY, AccelerometerNoise, PoseNoise, as_accelerometer_noise, as_pose_noise
 from ...io.recording import Recording
-from ..closed_form.analytic import SINGULAR_TOLERANCE, _check_initial, angles_from_swivel, elbow_bend, shoulder_rotation_for, wrist_from_hand
+from ...inputs import check_initial
+from ..closed_form.bend import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for
+from ..closed_form.known_elbow import angles_from_swivel
+from ..closed_form.swivel import wrist_from_hand
 from ..closed_form.swivel import VECTOR, circle_kernel, geometry
 from .path import refine_path
 from .grid import (
@@ -600,7 +603,7 @@ def _blas_controller() -> ThreadpoolController:
 
 def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
     """Body of :func:`estimate` (arguments as there, the options validated)."""
-    init = _check_initial(arm, initial)
+    init = check_initial(arm, initial)
     n = len(recording)
     tr = _Track(arm, recording)
     valid = tr.valid

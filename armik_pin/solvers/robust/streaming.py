@@ -45,14 +45,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError
-from ..closed_form.analytic import (
-    SINGULAR_TOLERANCE,
-    acc_floats,
-    elbow_bend,
-    hand_pose_floats,
-    shoulder_rotation_for,
-    solve_swivel_sample,
-)
+from ...inputs import acc_floats, hand_pose_floats
+from ..closed_form.bend import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for
+from ..closed_form.known_elbow import solve_swivel_sample
 from .offline import (
     LIMIT_BINS,
     LIMIT_SLACK,

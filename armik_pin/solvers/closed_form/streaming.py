@@ -1,0 +1,329 @@
+"""The streaming closed-form estimator :class:`AnalyticEstimator`: one sample at a time, with state.
+
+Each :meth:`~AnalyticEstimator.step` parses the sample
+(:mod:`armik_pin.inputs`), solves it with :func:`~armik_pin.solvers.closed_form.sample.solve_sample`
+(the candidate continuing the previous elbows; the discrete choices referred
+to the previous estimates extrapolated, :func:`~armik_pin.solvers.closed_form.branch.sequence_reference`)
+and keeps the history. A hinted step (a filter's prediction) runs the
+compiled kernel of :mod:`armik_pin.solvers.closed_form.hinted` when a C
+compiler is available. Base frame, metres, radians.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from ...exceptions import InputError
+from ...inputs import acc_floats, check_initial, hand_pose_floats, plausible_sample
+from .bend import SINGULAR_TOLERANCE, solve_best_bend
+from .branch import HISTORY_SPAN, sequence_reference
+from .euler import rodrigues
+from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
+from .height import height_coefficients, height_from_readings
+from .hinted import HintedKernel
+from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
+from .swivel import SWIVEL_TOLERANCE, geometry
+
+__all__ = ["AnalyticEstimator"]
+
+
+class AnalyticEstimator:
+    """Streaming closed-form estimator: one sample at a time, with state.
+
+    Args:
+        arm: The arm model.
+        initial: Optional configuration hint [rad], shape (7,): chooses the
+            elbow branch and the free choices of the first sample (and after
+            :meth:`reset`).
+        swivel_tolerance: Half vertical range of the swivel circle [m] below
+            which the swivel is held (status ``swivel_unobservable``).
+        singular_tolerance: Sine of the angle between the first and third
+            axes of a three-axis group below which it is singular.
+        jit: Run each step (continuing or hinted, ``step(..., hint=...)``,
+            the filters' hot path) as machine code
+            (:mod:`armik_pin.solvers.closed_form.hinted`: the same kernels
+            compiled once per arm, about 0.5-1 s at the first step or at
+            :meth:`compile_hinted`; a held swivel or a singular group runs
+            the Python kernels): ``None`` when a C compiler is on the
+            ``PATH`` (else the Python kernels, the same numbers to rounding,
+            1e-12 rad), ``True`` required, ``False`` never.
+
+    Attributes:
+        elbow: Elbow point of the last valid sample in the base frame [m] (3-tuple).
+        candidates: The two elbow candidates of the last valid sample [m].
+        branch: Index of the chosen candidate (-1: swivel held).
+        swivel: Swivel angle of the last valid sample [rad] (0: elbow lowest on the circle).
+        height: Last measured elbow height above the shoulder [m].
+        last: The intermediates of the last sample (its swivel circle
+            ``last.circ``, chosen elbow ``last.elbow`` [m], swivel angle
+            ``last.swivel`` [rad], ...; ``None`` after a missing sample), as
+            the filters use them.
+
+    Raises:
+        SensorGeometryError: The accelerometers are at the same distance from the shoulder.
+    """
+
+    def __init__(
+        self,
+        arm,
+        initial: npt.ArrayLike | None = None,
+        swivel_tolerance: float = SWIVEL_TOLERANCE,
+        singular_tolerance: float = SINGULAR_TOLERANCE,
+        jit: bool | None = None,
+    ) -> None:
+        self.arm = arm
+        self._g = geometry(arm)
+        self._jit = jit
+        self._kernel = None  # the compiled hinted solve (None: not built yet; False: none, see compile_hinted)
+        self._opts = ClosedFormOptions(swivel_tolerance, singular_tolerance)
+        self._ca, self._cb = height_coefficients(arm)
+        init = check_initial(arm, initial)
+        self._initial = None if init is None else tuple(float(x) for x in init)
+        self._hint = self._initial if self._initial is not None else self._g.centre
+        self._hint_elbow = reference_elbow(arm, np.array(self._hint))
+        self._nan = (math.nan,) * 7
+        # Elbow minus shoulder centre at q = 0 (base frame) [m]: the elbow of a
+        # hint is Rot(b1, q1) Rot(b2, q2) Rot(b3, q3) of it (the three shoulder
+        # axes pass through the shoulder centre).
+        self._elbow0 = reference_elbow(arm, np.zeros(7))
+        # Forearm (wrist minus elbow) at q = 0 with the elbow bent to the middle of
+        # its range (base frame) [m]: with it a hint's elbow side is defined even
+        # when the hint's arm is straight (see _hint_side).
+        bent = np.zeros(7)
+        bent[3] = self._g.centre[3]
+        fb = arm.wrist_position(bent) - arm.elbow_position(bent)
+        self._forearm_bent = (float(fb[0]), float(fb[1]), float(fb[2]))
+        self.reset()
+
+    @property
+    def geometry(self):
+        """The arm's closed-form constants (:class:`~armik_pin.solvers.closed_form.swivel.Geometry`)."""
+        return self._g
+
+    def reset(self) -> None:
+        """Forget the previous samples (the next one uses ``initial`` or the limits)."""
+        self._prev_e = None
+        self._hist = []
+        self._count = 0
+        self._prev_m = None
+        self._prev_q = None
+        self._q_hist = []  # (sample index, q) of the last three estimates, oldest first
+        self.elbow = None
+        self.candidates = None
+        self.branch = -1
+        self.swivel = math.nan
+        self.height = math.nan
+        self.last = None
+
+    def hint_elbow(self, hint) -> tuple[float, float, float]:
+        """Elbow point of configuration ``hint`` [rad] in the base frame [m] (plain floats).
+
+        ``s + Rot(b1, q1) Rot(b2, q2) Rot(b3, q3) (e0 - s)`` with ``b_i`` the
+        shoulder axes and ``e0`` the elbow at ``q = 0`` (equal to
+        :meth:`armik_pin.model.arm.ArmModel.elbow_position` to rounding).
+        """
+        b = self._g.b
+        cos, sin = math.cos, math.sin
+        q1, q2, q3 = hint[0], hint[1], hint[2]
+        v = rodrigues(b[2], self._elbow0, cos(q3), sin(q3))
+        v = rodrigues(b[1], v, cos(q2), sin(q2))
+        vx, vy, vz = rodrigues(b[0], v, cos(q1), sin(q1))
+        s = self._g.s
+        return (s[0] + vx, s[1] + vy, s[2] + vz)
+
+    def _hint_side(self, hint) -> tuple[float, float, float]:
+        """Direction from the shoulder-wrist line to the elbow of ``hint`` with its elbow bent to mid-range.
+
+        The held swivel of a hinted sample (``swivel_unobservable``, or a
+        straight arm, where the hint's own elbow lies on the shoulder-wrist
+        line) is carried over from this direction: it is the hint's elbow
+        side in its bending plane, defined for any hint (the upper arm's
+        rotation about its own axis), unlike the hint's elbow point.
+        """
+        b = self._g.b
+        q1, q2, q3 = hint[0], hint[1], hint[2]
+        c1, s1, c2, s2, c3, s3 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3)
+        u = rodrigues(b[0], rodrigues(b[1], rodrigues(b[2], self._elbow0, c3, s3), c2, s2), c1, s1)
+        f = rodrigues(b[0], rodrigues(b[1], rodrigues(b[2], self._forearm_bent, c3, s3), c2, s2), c1, s1)
+        wx, wy, wz = u[0] + f[0], u[1] + f[1], u[2] + f[2]
+        k = (u[0] * wx + u[1] * wy + u[2] * wz) / (wx * wx + wy * wy + wz * wz)
+        return (u[0] - k * wx, u[1] - k * wy, u[2] - k * wz)
+
+    def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, hint=None) -> tuple[np.ndarray, str]:
+        """Estimate one sample.
+
+        Args:
+            hand_pose: Hand pose in the base frame: a ``pinocchio.SE3`` or
+                ``(position (3,) [m], quaternion (4,) x, y, z, w)``.
+            acc_a: Specific force of accelerometer A in its frame [m/s²], (3,).
+            acc_b: Specific force of accelerometer B in its frame [m/s²], (3,).
+            hint: Optional configuration hint [rad] (7,) for this sample
+                only, e.g. a filter's prediction: the sample is solved as a
+                first sample with ``initial=hint`` would be, without
+                constructing an estimator — the elbow candidate whose full
+                solution has the smaller limit violation, then is nearest
+                the hint (sum of squared angle differences), is taken
+                instead of the one continuing the previous samples; a held
+                swivel is carried over from the hint's elbow side (its
+                upper arm's rotation about its axis, defined also for a
+                straight hint), and the free
+                choices (elbow bend and Euler branches on a limit tie, the
+                free angle at a singularity, the 2π representative of a
+                joint range wider than a turn) refer to the hint. The state
+                is updated as without a hint, so later samples continue
+                from this one.
+
+        Returns:
+            (q [rad] shape (7,), status). A non-finite or implausible input
+            (:func:`plausible_sample`) gives NaN angles
+            and ``"missing"`` and leaves the state unchanged.
+
+        Samples are taken as equally spaced in time: every call, a missing
+        sample too, is one step of the elbow prediction that picks the branch.
+        """
+        q, status = self.step_floats(hand_pose, acc_a, acc_b, hint)
+        return np.array(q), status
+
+    def step_floats(self, hand_pose, acc_a, acc_b, hint=None, hold=None) -> tuple[tuple[float, ...], str]:
+        """:meth:`step` with the angles as a tuple of 7 floats [rad] (the filters' hot path).
+
+        ``hold`` (7 floats [rad], with ``hint``): a held swivel is carried over
+        from this configuration's elbow side instead of the hint's.
+        """
+        p, rot = hand_pose_floats(hand_pose)
+        fa = acc_floats(acc_a, "acc_a")
+        fb = acc_floats(acc_b, "acc_b")
+        k = self._count
+        self._count = k + 1
+        if not plausible_sample(p, rot, fa, fb, self._g.s):
+            self.last = None
+            return self._nan, "missing"
+        hist = self._hist
+        if hist and k - hist[0][0] > HISTORY_SPAN:
+            hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
+        if hint is None:
+            ref, hold = sequence_reference(self._q_hist, k, self._hint)
+            out = None
+            if self.compile_hinted():
+                h = height_from_readings(self._ca, self._cb, fa, fb)
+                out = self._kernel.sample(p, rot, h, ref, self._opts, self._prev_e, hist, k)
+            if out is None:
+                out = solve_sample(
+                    self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, self._prev_e, hist, k, self._prev_m,
+                    ref, self._hint_elbow, hold=hold,
+                )  # fmt: skip
+        else:
+            try:
+                ref = tuple(map(float, hint))
+            except (TypeError, ValueError):
+                ref = ()
+            if len(ref) != 7 or not math.isfinite(sum(ref)):
+                raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
+            out = None
+            if self.compile_hinted():
+                out = self._kernel.sample(p, rot, height_from_readings(self._ca, self._cb, fa, fb), ref, self._opts)
+            if out is None:
+                held = ref if hold is None else hold
+                out = solve_sample(
+                    self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
+                    lambda: self._hint_side(held), self.hint_elbow(ref),
+                )  # fmt: skip
+        out.acc = (fa, fb)
+        self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
+        self._prev_e = out.elbow
+        self._prev_m = out.m
+        self._prev_q = out.q
+        self._q_hist = (self._q_hist + [(k, out.q)])[-3:]
+        self.elbow = out.elbow
+        self.candidates = out.cands
+        self.branch = out.branch
+        self.swivel = out.swivel
+        self.height = out.height
+        self.last = out
+        return out.q, out.status
+
+    def mirror_last(self, hand_pose, hint) -> tuple[tuple[float, ...], str]:
+        """Solve the last sample again with its other elbow candidate, and continue from it.
+
+        For a filter whose branch test (:mod:`armik_pin.solvers.filters.mirror`)
+        found that the readings favour the mirror candidate: the same
+        circle, the other candidate, the seven angles chosen as in
+        :meth:`step` with ``hint`` (limit violation, then distance to the
+        hint); the state (:attr:`last`, the elbow history) then continues
+        from the mirror.
+
+        Args:
+            hand_pose: The last sample's hand pose (as given to :meth:`step`).
+            hint: Configuration hint [rad] (7 floats) for the free choices.
+
+        Returns:
+            ``(q, status)``: the angles [rad] (tuple of 7 floats) and status.
+
+        Raises:
+            InputError: The last sample has no chosen candidate (missing, or its swivel held).
+        """
+        last = self.last
+        if last is None or last.branch < 0:
+            raise InputError("the last sample has no elbow candidate to mirror (missing, or its swivel was held)")
+        _, rot = hand_pose_floats(hand_pose)
+        other = 1 - last.branch
+        circ = last.circ
+        cx, cy, cz = circ["c"]
+        rho = circ["rho"]
+        e = last.cands[other]
+        m = ((e[0] - cx) / rho, (e[1] - cy) / rho, (e[2] - cz) / rho)
+        ref = tuple(float(x) for x in hint)
+        sol = solve_best_bend(self._g, circ["n"], m, circ["c4"], circ["s4"], rot, ref, self._opts.singular_tolerance)
+        flags = last.flags & (FLAG_REACH | FLAG_HEIGHT)
+        flags |= solution_flags(sol)
+        out = Sample()
+        out.q = tuple(sol.q)
+        out.flags = flags
+        out.status = STATUS_OF_FLAGS[flags]
+        out.m = m
+        out.elbow = e
+        out.cands = last.cands
+        out.branch = other
+        out.swivel = -last.swivel
+        out.height = last.height
+        out.wrist = last.wrist
+        out.circ = circ
+        out.acc = last.acc
+        if self._hist:
+            self._hist = self._hist[:-1] + [(self._hist[-1][0], e)]
+        self._prev_e = e
+        self._prev_m = m
+        self._prev_q = out.q
+        if self._q_hist:
+            self._q_hist = self._q_hist[:-1] + [(self._q_hist[-1][0], out.q)]
+        self.elbow = e
+        self.branch = other
+        self.swivel = out.swivel
+        self.last = out
+        return out.q, out.status
+
+    def compile_hinted(self) -> bool:
+        """Build the compiled step (continuing and hinted samples) now rather than at the first step.
+
+        Compiling takes about 0.5 s once per arm and process (later estimators
+        of the arm reuse it); a control loop calls this before its first
+        sample (:class:`~armik_pin.solvers.filters.kalman.KalmanEstimator` and
+        :class:`~armik_pin.solvers.filters.ekf.EKFEstimator` do it when constructed).
+
+        Returns:
+            Whether the steps run as machine code (``False``: ``jit=False``,
+            or no C compiler with ``jit=None``).
+
+        Raises:
+            SolverError: ``jit=True`` and the compilation failed.
+        """
+        if self._kernel is None:
+            if self._jit is False:
+                self._kernel = False
+            else:
+                kern = HintedKernel(self._g, self._jit)
+                self._kernel = kern if kern.compiled else False
+        return self._kernel is not False
