@@ -1,13 +1,16 @@
 """Speed and accuracy of the closed-form estimator (``method="analytic"``).
 
-Speed (median of runs, one process; the baseline is one
+Speed (medians, one process; the baseline is one
 ``pinocchio.framesForwardKinematics`` call on the same arm, measured in the
-same run):
+same run just before each row):
 
-* batch :func:`armik_pin.solvers.closed_form.analytic.estimate` on a long recording:
-  samples per second and the cost of one sample as a multiple of one
-  forward-kinematics call;
-* streaming :meth:`AnalyticEstimator.step`: median µs per call and the same ratio.
+* batch :func:`armik_pin.solvers.closed_form.analytic.estimate` on long
+  recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.motions.TASKS`
+  (concatenated and repeated) and a fast full-range multi-sine; samples per
+  second and the cost of one sample as a multiple of one FK call;
+* streaming :meth:`AnalyticEstimator.step` (compiled kernel, and the Python
+  kernels with ``jit=False``): median µs per call and the same ratio;
+* agreement of the streaming estimator (both kernels) with the batch [rad].
 
 Accuracy with both sensors 1 cm off the upper-arm axis
 (:func:`armik_pin.sim.simulate.off_axis_placements`), noise-free otherwise:
@@ -15,7 +18,7 @@ per-joint RMS and maximum angle error [deg] and elbow position error [cm]
 for every task of :data:`armik_pin.sim.motions.TASKS` (100 Hz) and a fast
 multi-sine motion; on-axis sensors give 0 (to 1e-8 rad) on the same motions.
 
-Run: ``python benchmarks/bench_analytic.py [--samples 200000] [--runs 5]``
+Run: ``python benchmarks/bench_analytic.py [--samples 200000] [--runs 5] [--no-accuracy]``
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from armik_pin.model.arm import ArmModel, angle_wrap
-from armik_pin.sim.motions import TASKS, task_trajectory
-from armik_pin.io.recording import Recording, quaternion_from_rotation
+from armik_pin.sim.motions import FAST_TASKS, TASKS, task_trajectory
+from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import off_axis_placements, recording_from_trajectory
 from armik_pin.solvers.closed_form.analytic import AnalyticEstimator, estimate
 
@@ -53,12 +56,9 @@ def _fk_seconds(arm: ArmModel, q: np.ndarray, runs: int) -> float:
     return float(np.median(out))
 
 
-def _long_recording(arm: ArmModel, n: int, base: int = 20000) -> tuple[Recording, np.ndarray]:
-    """``n`` samples at 100 Hz: a simulated multi-sine of ``base`` samples, repeated."""
-    t = np.arange(base) * 0.01
-    q, v, a = _multisine(arm, t)
-    rec = recording_from_trajectory(arm, t, q, v, a, with_reference=False)
-    reps = -(-n // base)
+def _tile(rec: Recording, q: np.ndarray, n: int) -> tuple[Recording, np.ndarray]:
+    """``rec`` repeated to ``n`` samples at 100 Hz (and its true angles ``q``)."""
+    reps = -(-n // len(rec))
     tile = lambda x: np.concatenate([x] * reps)[:n]  # noqa: E731
     big = Recording(
         t=np.arange(n) * 0.01,
@@ -70,8 +70,29 @@ def _long_recording(arm: ArmModel, n: int, base: int = 20000) -> tuple[Recording
     return big, tile(q)
 
 
-def speed(arm: ArmModel, samples: int, runs: int) -> list[tuple[str, str, str]]:
-    rec, q = _long_recording(arm, samples)
+def _fast_recording(arm: ArmModel, n: int, base: int = 20000) -> tuple[Recording, np.ndarray]:
+    """``n`` samples at 100 Hz: a fast full-range multi-sine of ``base`` samples, repeated."""
+    t = np.arange(base) * 0.01
+    q, v, a = _multisine(arm, t)
+    return _tile(recording_from_trajectory(arm, t, q, v, a, with_reference=False), q, n)
+
+
+def _smooth_recording(arm: ArmModel, n: int) -> tuple[Recording, np.ndarray]:
+    """``n`` samples at 100 Hz: the smooth rehabilitation tasks (seed 0) one after another, repeated."""
+    parts = [task_trajectory(arm, task, rate=100.0, seed=0) for task in TASKS if task not in FAST_TASKS]
+    q = np.concatenate([p.q for p in parts])
+    recs = [recording_from_trajectory(arm, p.t, p.q, p.v, p.a, with_reference=False) for p in parts]
+    one = Recording(
+        t=np.arange(len(q)) * 0.01,
+        hand_position=np.concatenate([r.hand_position for r in recs]),
+        hand_quaternion=np.concatenate([r.hand_quaternion for r in recs]),
+        acc_a=np.concatenate([r.acc_a for r in recs]),
+        acc_b=np.concatenate([r.acc_b for r in recs]),
+    )
+    return _tile(one, q, n)
+
+
+def _batch_row(arm, name, rec, q, runs) -> tuple[tuple[str, str, str], object]:
     estimate(arm, rec.slice(0, 1000), initial=q[0])  # warm up
     times = []
     for _ in range(runs):
@@ -79,44 +100,57 @@ def speed(arm: ArmModel, samples: int, runs: int) -> list[tuple[str, str, str]]:
         est = estimate(arm, rec, initial=q[0])
         times.append(time.perf_counter() - t0)
     batch = float(np.median(times))
-    err = np.abs(angle_wrap(est.q - q))[est.status == "ok"].max()
     fk = _fk_seconds(arm, q[:20000], runs)
-    # streaming: one step per sample, inputs prepared beforehand
-    m = 5000
+    n = len(rec)
+    return (
+        f"batch, {name} ({n} samples)",
+        f"{n / batch / 1e6:.2f} M samples/s ({batch / n * 1e6:.3f} µs/sample)",
+        f"{batch / n / fk:.2f}",
+    ), est
+
+
+def _stream(arm, rec, q0, m, jit, runs) -> tuple[float, np.ndarray]:
+    """Median µs per step over ``m`` samples (median of runs) and the angles of the last run."""
     rot = rec.hand_rotation()[:m]
     poses = [pin.SE3(rot[k], rec.hand_position[k]) for k in range(m)]
     fa, fb = rec.acc_a[:m], rec.acc_b[:m]
     step_us = []
     for _ in range(runs):
-        s = AnalyticEstimator(arm, initial=q[0])
+        s = AnalyticEstimator(arm, initial=q0, jit=jit)
+        s.compile_hinted()
         ts = np.empty(m)
+        out = np.empty((m, 7))
         for k in range(m):
             t0 = time.perf_counter()
-            s.step(poses[k], fa[k], fb[k])
+            out[k] = s.step(poses[k], fa[k], fb[k])[0]
             ts[k] = time.perf_counter() - t0
         step_us.append(np.median(ts) * 1e6)
-    step = float(np.median(step_us))
-    # the (position, quaternion) input form, for completeness
-    quat = quaternion_from_rotation(rot)
-    s = AnalyticEstimator(arm, initial=q[0])
-    ts = np.empty(m)
-    for k in range(m):
-        t0 = time.perf_counter()
-        s.step((rec.hand_position[k], quat[k]), fa[k], fb[k])
-        ts[k] = time.perf_counter() - t0
-    step_q = float(np.median(ts) * 1e6)
-    fk_us = fk * 1e6
-    return [
-        ("framesForwardKinematics (baseline)", f"{fk_us:.2f} µs/call", "1.0"),
-        (
-            f"batch estimate, {samples} samples",
-            f"{samples / batch / 1e6:.2f} M samples/s ({batch / samples * 1e6:.3f} µs/sample)",
-            f"{batch / samples / fk:.2f}",
-        ),
-        ("streaming step (SE3 input)", f"{step:.1f} µs/step", f"{step / fk_us:.1f}"),
-        ("streaming step (position, quaternion)", f"{step_q:.1f} µs/step", f"{step_q / fk_us:.1f}"),
-        ("batch max error vs truth (on-axis)", f"{err:.1e} rad", ""),
-    ]
+    return float(np.median(step_us)), out
+
+
+def speed(arm: ArmModel, samples: int, runs: int) -> list[tuple[str, str, str]]:
+    rows = []
+    fk_us = _fk_seconds(arm, _fast_recording(arm, 2000)[1], runs) * 1e6
+    rows.append(("framesForwardKinematics (baseline)", f"{fk_us:.2f} µs/call", "1.0"))
+    smooth, q_s = _smooth_recording(arm, samples)
+    fast, q_f = _fast_recording(arm, samples)
+    row, est_s = _batch_row(arm, "smooth tasks", smooth, q_s, runs)
+    rows.append(row)
+    row, est_f = _batch_row(arm, "fast full-range multi-sine", fast, q_f, runs)
+    rows.append(row)
+    m = 5000
+    agree = []
+    for jit, label in ((None, "compiled kernel"), (False, "Python kernels, jit=False")):
+        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
+        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs)
+        rows.append((f"streaming step, {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
+        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1)
+        agree.append((label, max(np.nanmax(np.abs(q_str - est_s.q[:m])), np.nanmax(np.abs(q_fast - est_f.q[:m])))))
+    for label, d in agree:
+        rows.append((f"max |streaming ({label.split(',')[0]}) - batch|", f"{d:.1e} rad", ""))
+    err = np.abs(angle_wrap(est_f.q - q_f))[est_f.status == "ok"].max()
+    rows.append(("batch max error vs truth (on-axis, fast)", f"{err:.1e} rad", ""))
+    return rows
 
 
 def accuracy_off_axis(arm: ArmModel, offset: float) -> list[tuple]:
@@ -154,6 +188,7 @@ def main() -> None:
     p.add_argument("--samples", type=int, default=200_000)
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--offset", type=float, default=0.01, help="sensor offset from the upper-arm axis [m]")
+    p.add_argument("--no-accuracy", action="store_true", help="the speed table only")
     args = p.parse_args()
     arm = ArmModel.default()
     print("Speed (shipped arm, one core; ratio = cost / one framesForwardKinematics call)")
@@ -162,6 +197,8 @@ def main() -> None:
     print(f"{'':{w}}  {'median':<48} ratio")
     for r in rows:
         print(f"{r[0]:{w}}  {r[1]:<48} {r[2]}")
+    if args.no_accuracy:
+        return
     print()
     print(f"Accuracy with both sensors {args.offset * 100:.1f} cm off the upper-arm axis (noise-free, 100 Hz)")
     names = ["flex", "abd", "rot", "elbow", "pron", "wflex", "wdev"]

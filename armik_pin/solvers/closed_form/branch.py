@@ -31,6 +31,8 @@ __all__ = [
     "pick_solution",
     "predicted_elbow",
     "prefer_second",
+    "reference_extrapolation",
+    "sequence_history",
     "sequence_reference",
     "sq_distance",
 ]
@@ -70,11 +72,13 @@ HISTORY_SPAN = 10
 
 
 def min_step(hist) -> float:
-    """The elbow's motion per sample [m]: the smaller of the last two steps of ``hist``."""
-    steps = []
-    for (ta, a), (tb, b) in zip(hist[:-1], hist[1:]):
-        steps.append(sq_distance(*a, *b) ** 0.5 / (tb - ta))
-    return min(steps[-2:])
+    """The elbow's motion per sample [m]: the smaller of the last two steps of ``hist`` (two or three entries)."""
+    (ta, a), (tb, b) = hist[-2], hist[-1]
+    step = sq_distance(*a, *b) ** 0.5 / (tb - ta)
+    if len(hist) < 3:
+        return step
+    t0, z = hist[-3]
+    return min(sq_distance(*z, *a) ** 0.5 / (ta - t0), step)
 
 
 def nearest_candidate(e0, e1, prev_e, hist, k) -> int:
@@ -103,19 +107,21 @@ def predicted_elbow(prev_e, hist, k: int):
     Returns:
         (prediction (3 floats), threshold).
     """
-    if len(hist) < 2:
+    n = len(hist)
+    if n < 2:
         return prev_e, -1.0
-    t = float(k)
-    if len(hist) == 3:
+    if n == 3:
         (t1, a), (t2, b), (t3, c) = hist
         if t3 == k - 1 and t1 == k - 3:
             w1, w2, w3 = 1.0, -3.0, 3.0  # consecutive samples (what the formula gives exactly)
         else:
+            t = float(k)
             w1 = (t - t2) * (t - t3) / ((t1 - t2) * (t1 - t3))
             w2 = (t - t1) * (t - t3) / ((t2 - t1) * (t2 - t3))
             w3 = (t - t1) * (t - t2) / ((t3 - t1) * (t3 - t2))
         pred = (w1 * a[0] + w2 * b[0] + w3 * c[0], w1 * a[1] + w2 * b[1] + w3 * c[1], w1 * a[2] + w2 * b[2] + w3 * c[2])
     else:
+        t = float(k)
         (t1, a), (t2, b) = hist
         w1 = (t - t2) / (t1 - t2)
         w2 = (t - t1) / (t2 - t1)
@@ -165,29 +171,58 @@ def sequence_reference(hist, k: int, first):
     oldest first; ``first``: the hint of a first sample. ``hold`` (what the
     free angle of a singular group keeps) is the previous estimate; ``ref``
     (what the choices between solutions are nearest to) is its extrapolation
-    to sample ``k`` — quadratic in sample index from three consecutive
-    estimates ``a, b, c`` (newest first): ``3a - 3b + c``, linear from two:
-    ``2a - b`` (differences wrapped to [-π, π)), else the previous estimate.
+    to sample ``k`` (:func:`sequence_history`, :func:`reference_extrapolation`).
     Where the two solutions of a non-orthogonal three-axis group meet
-    (``q2`` crossing ``gamma``, :func:`euler_solutions`) they are equally near the
-    previous estimate; the motion's continuation tells which one the arm
-    moves on to (as the elbow's extrapolation does for the two candidates).
+    (``q2`` crossing ``gamma``, :func:`~armik_pin.solvers.closed_form.euler.euler_solutions`)
+    they are equally near the previous estimate; the motion's continuation
+    tells which one the arm moves on to (as the elbow's extrapolation does
+    for the two candidates).
+    """
+    a, b, c, order = sequence_history(hist, k, first)
+    return reference_extrapolation(SCALAR, a, b, c, order), a
+
+
+def sequence_history(hist, k: int, first):
+    """The estimates the reference of sample ``k`` extrapolates: ``(a, b, c, order)``.
+
+    ``a, b, c``: the last three estimates [rad] (newest first; 7 floats each,
+    ``first`` where missing); ``order``: 2 (three consecutive estimates), 1
+    (two), else 0 (``a``: the previous estimate, or ``first`` without one).
     """
     if not hist:
-        return first, first
+        return first, first, first, 0
     ka, a = hist[-1]
     if ka != k - 1 or len(hist) < 2 or hist[-2][0] != k - 2:
-        return a, a
+        return a, a, a, 0
     b = hist[-2][1]
-    two_pi, pi = _TWO_PI, _PI
     if len(hist) < 3 or hist[-3][0] != k - 3:
-        return tuple(x + ((x - y + pi) % two_pi - pi) for x, y in zip(a, b)), a
-    c = hist[-3][1]
+        return a, b, b, 1
+    return a, b, hist[-3][1], 2
+
+
+def reference_extrapolation(xp, a, b, c, order):
+    """Estimates ``a, b, c`` [rad] (newest first) extrapolated one sample on, in sample index (backend ``xp``).
+
+    ``order`` 2: quadratic, ``3a - 3b + c``; 1: linear, ``2a - b``; 0: ``a``
+    (differences wrapped to [-π, π)). With the scalar backend ``order`` is an
+    int; else a number or expression chosen per sample.
+
+    Returns:
+        7 angles [rad].
+    """
+    pi, tp, mod = _PI, _TWO_PI, xp.mod
+    if not xp.vector:
+        if order == 0:
+            return a
+        if order == 1:
+            return tuple(x + (mod(x - y + pi, tp) - pi) for x, y in zip(a, b))
+        return tuple(x + 2.0 * (mod(x - y + pi, tp) - pi) - (mod(y - z + pi, tp) - pi) for x, y, z in zip(a, b, c))
     out = []
     for x, y, z in zip(a, b, c):
-        d1 = (x - y + pi) % two_pi - pi
-        out.append(x + 2.0 * d1 - ((y - z + pi) % two_pi - pi))
-    return tuple(out), a
+        d1 = mod(x - y + pi, tp) - pi
+        quad = x + 2.0 * d1 - (mod(y - z + pi, tp) - pi)
+        out.append(xp.where(order == 2, quad, xp.where(order == 1, x + d1, x)))
+    return tuple(out)
 
 
 def sq_distance(ax, ay, az, bx, by, bz):

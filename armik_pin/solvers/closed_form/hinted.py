@@ -30,6 +30,8 @@ could differ; the tests count none over 11,000 samples (11 arms).
 
 from __future__ import annotations
 
+import math
+import struct
 import weakref
 
 import casadi as ca
@@ -38,7 +40,7 @@ import numpy as np
 from ...exceptions import SolverError
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
-from .branch import TIE_TOLERANCE, continuity_choice, predicted_elbow, prefer_second
+from .branch import TIE_TOLERANCE, continuity_choice, predicted_elbow, prefer_second, reference_extrapolation
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION, STATUS_OF_FLAGS
 from .sample import Sample, sample_circle
 from .swivel import Geometry
@@ -76,11 +78,14 @@ N_OUT = 44
 
 #: Layout of the input vector: hand position [m] (3) and rotation (9,
 #: row-major) in the base frame, elbow height above the shoulder [m],
-#: hint or reference [rad] (7), singular tolerance, swivel tolerance [m];
+#: singular tolerance, swivel tolerance [m]; the reference of the discrete
+#: choices: the last three estimates or the hint [rad] (3 × 7, newest first)
+#: and the order of their extrapolation
+#: (:func:`~armik_pin.solvers.closed_form.branch.reference_extrapolation`);
 #: then the candidate choice: 1 for a hinted (or first) sample, 0 for a
 #: continuing one, the predicted elbow [m] (3), the previous elbow [m] (3)
 #: and the threshold [m] of :func:`~armik_pin.solvers.closed_form.branch.continuity_choice`.
-N_IN = 30
+N_IN = 45
 
 
 class _Casadi:
@@ -117,7 +122,9 @@ class _Casadi:
 
     @staticmethod
     def mod(x, p):
-        return x - p * ca.floor(x / p)
+        """``x mod p`` as Python's float ``%`` for ``p > 0`` (C ``fmod``, then into ``[0, p)``)."""
+        r = ca.fmod(x, p)
+        return ca.if_else(r < 0, r + p, r)
 
 
 #: The CasADi backend of the kernels.
@@ -156,8 +163,10 @@ def hinted_function(G: Geometry) -> ca.Function:
     """
     x = ca.SX.sym("x", N_IN)
     xs = [x[i] for i in range(N_IN)]
-    p, rot, h, ref, sing_tol, swivel_tol = xs[0:3], tuple(xs[3:12]), xs[12], tuple(xs[13:20]), xs[20], xs[21]
-    hinted, pred, prev, threshold = xs[22], xs[23:26], xs[26:29], xs[29]
+    p, rot, h, sing_tol, swivel_tol = xs[0:3], tuple(xs[3:12]), xs[12], xs[13], xs[14]
+    a, b, c, order = tuple(xs[15:22]), tuple(xs[22:29]), tuple(xs[29:36]), xs[36]
+    hinted, pred, prev, threshold = xs[37], xs[38:41], xs[41:44], xs[44]
+    ref = reference_extrapolation(CASADI, a, b, c, order)
     wrist, circ, _, _, m0, m1, clamped, psi0 = sample_circle(CASADI, G, p, rot, h)
     cx, cy, cz = circ["c"]
     rho, n = circ["rho"], circ["n"]
@@ -229,15 +238,19 @@ class HintedKernel:
         self._buf, self._trigger = self.function.buffer()
         self._buf.set_arg(0, memoryview(self.inputs))
         self._buf.set_res(0, memoryview(self.outputs))
+        self._pack = struct.Struct(f"{N_IN}d").pack_into
+        self._unpack = struct.Struct(f"{N_OUT}d").unpack_from
 
-    def solve(self, p, rot, h: float, ref, sing_tol: float, swivel_tol: float, choice=_HINTED) -> list[float]:
-        """Evaluate one sample; the output vector as a list (layout :data:`OUTPUT`).
+    def solve(self, p, rot, h: float, history, sing_tol: float, swivel_tol: float, choice=_HINTED) -> tuple:
+        """Evaluate one sample; the output vector as a tuple (layout :data:`OUTPUT`).
 
         Args:
             p: Hand position in the base frame [m] (3 floats).
             rot: Hand rotation base ← hand, row-major (9 floats).
             h: Elbow height above the shoulder along ``up`` [m].
-            ref: Hint or reference [rad] (7 floats).
+            history: The reference's ``(a, b, c, order)``
+                (:func:`~armik_pin.solvers.closed_form.branch.sequence_history`;
+                a hint is ``(hint, hint, hint, 0)``).
             sing_tol: Singular tolerance (sine).
             swivel_tol: Swivel tolerance [m].
             choice: The candidate choice (see :data:`N_IN`): 8 floats (hinted
@@ -246,18 +259,22 @@ class HintedKernel:
         Raises:
             SolverError: The evaluation failed (CasADi's return code kept).
         """
-        self.inputs[:] = (*p, *rot, h, *ref, sing_tol, swivel_tol, *choice)
+        a, b, c, order = history
+        self._pack(self.inputs, 0, *p, *rot, h, sing_tol, swivel_tol, *a, *b, *c, order, *choice)
         self._trigger()
-        if self._buf.ret() != 0:
+        o = self._unpack(self.outputs)
+        # The generated straight-line code has nothing that can fail; the return code
+        # (a swig call, 1.5 µs) is read only when an output is not finite.
+        if not math.isfinite(sum(o)) and self._buf.ret() != 0:
             raise SolverError("evaluation of the hinted closed form failed", solver="casadi",
                               backend_message=f"{self.function.name()} returned {self._buf.ret()}")  # fmt: skip
-        return self.outputs.tolist()
+        return o
 
-    def sample(self, p, rot, h: float, ref, opts, prev_e=None, hist=(), k: int = 0) -> Sample | None:
+    def sample(self, p, rot, h: float, history, opts, prev_e=None, hist=(), k: int = 0) -> Sample | None:
         """One sample as a :class:`~armik_pin.solvers.closed_form.sample.Sample` (``acc`` not set).
 
         Args:
-            p, rot, h, ref: As in :meth:`solve`.
+            p, rot, h, history: As in :meth:`solve`.
             opts: The estimator's :class:`~armik_pin.solvers.closed_form.sample.ClosedFormOptions`.
             prev_e: The previous elbow [m] of a continuing sample (``None``:
                 a hinted or first sample, the candidate by its full solution).
@@ -274,26 +291,41 @@ class HintedKernel:
         else:
             pred, threshold = predicted_elbow(prev_e, hist, k)
             choice = (0.0, *pred, *prev_e, threshold)
-        o = self.solve(p, rot, h, ref, opts.singular_tolerance, opts.swivel_tolerance, choice)
+        o = self.solve(p, rot, h, history, opts.singular_tolerance, opts.swivel_tolerance, choice)
         if o[_FALLBACK]:
             return None
-        out = Sample()
-        out.q = tuple(o[_Q])
+        out = _KernelSample()
+        out.q = o[_Q]
         branch = 1 if o[_BRANCH] else 0
-        reach = bool(o[_REACH])
-        flags = (FLAG_REACH if reach else 0) | (FLAG_HEIGHT if o[_CLAMPED] else 0) | (FLAG_ROTATION if o[_ROTATION] else 0)
+        flags = (FLAG_REACH if o[_REACH] else 0) | (FLAG_HEIGHT if o[_CLAMPED] else 0) | (FLAG_ROTATION if o[_ROTATION] else 0)
         out.flags = flags
         out.status = STATUS_OF_FLAGS[flags]
-        out.m = tuple(o[_M])
-        e0, e1 = tuple(o[_E0]), tuple(o[_E1])
+        out.m = o[_M]
+        e0, e1 = o[_E0], o[_E1]
         out.elbow = e1 if branch else e0
         out.cands = (e0, e1)
         out.branch = branch
         out.swivel = -o[_PSI0] if branch else o[_PSI0]
         out.height = h
-        out.wrist = tuple(o[_WRIST])
-        out.circ = {
-            "n": tuple(o[_N]), "d": o[_D], "c": tuple(o[_C]), "rho": o[_RHO], "x": o[_X], "c4": o[_C4],
-            "s4": o[_S4], "nu": o[_NU], "hr": o[_HR], "xu": tuple(o[_XU]), "yu": tuple(o[_YU]), "reach": reach,
-        }  # fmt: skip
+        out.wrist = o[_WRIST]
+        out.outputs = o
         return out
+
+
+class _KernelSample(Sample):
+    """A :class:`~armik_pin.solvers.closed_form.sample.Sample` from the kernel's outputs; its circle built when read."""
+
+    __slots__ = ("outputs", "_circ")
+
+    @property
+    def circ(self) -> dict:
+        """The swivel circle (``circle_kernel``'s dict, plain floats)."""
+        try:
+            return self._circ
+        except AttributeError:
+            o = self.outputs
+            self._circ = {
+                "n": o[_N], "d": o[_D], "c": o[_C], "rho": o[_RHO], "x": o[_X], "c4": o[_C4], "s4": o[_S4],
+                "nu": o[_NU], "hr": o[_HR], "xu": o[_XU], "yu": o[_YU], "reach": bool(o[_REACH]),
+            }  # fmt: skip
+            return self._circ

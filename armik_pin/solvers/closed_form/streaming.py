@@ -19,13 +19,13 @@ import numpy.typing as npt
 from ...exceptions import InputError
 from ...inputs import acc_floats, check_initial, hand_pose_floats, plausible_sample
 from .bend import SINGULAR_TOLERANCE, solve_best_bend
-from .branch import HISTORY_SPAN, sequence_reference
+from .branch import HISTORY_SPAN, reference_extrapolation, sequence_history
 from .euler import rodrigues
 from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
 from .height import height_coefficients, height_from_readings
 from .hinted import HintedKernel
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
-from .swivel import SWIVEL_TOLERANCE, geometry
+from .swivel import SCALAR, SWIVEL_TOLERANCE, geometry
 
 __all__ = ["AnalyticEstimator"]
 
@@ -205,12 +205,13 @@ class AnalyticEstimator:
         if hist and k - hist[0][0] > HISTORY_SPAN:
             hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
         if hint is None:
-            ref, hold = sequence_reference(self._q_hist, k, self._hint)
+            history = sequence_history(self._q_hist, k, self._hint)
             out = None
             if self.compile_hinted():
                 h = height_from_readings(self._ca, self._cb, fa, fb)
-                out = self._kernel.sample(p, rot, h, ref, self._opts, self._prev_e, hist, k)
+                out = self._kernel.sample(p, rot, h, history, self._opts, self._prev_e, hist, k)
             if out is None:
+                ref, hold = reference_extrapolation(SCALAR, *history), history[0]
                 out = solve_sample(
                     self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, self._prev_e, hist, k, self._prev_m,
                     ref, self._hint_elbow, hold=hold,
@@ -224,7 +225,8 @@ class AnalyticEstimator:
                 raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
             out = None
             if self.compile_hinted():
-                out = self._kernel.sample(p, rot, height_from_readings(self._ca, self._cb, fa, fb), ref, self._opts)
+                h = height_from_readings(self._ca, self._cb, fa, fb)
+                out = self._kernel.sample(p, rot, h, (ref, ref, ref, 0), self._opts)
             if out is None:
                 held = ref if hold is None else hold
                 out = solve_sample(

@@ -132,8 +132,8 @@ marks those samples, :attr:`EKFEstimator.reinitialisations` counts them.
 
 Outliers: a sample with a non-finite value is ``"missing"`` (prediction
 only); a finite block no sensor can produce (a specific-force component
-above :data:`~armik_pin.solvers.closed_form.analytic.MAX_SPECIFIC_FORCE`, a hand farther
-than :data:`~armik_pin.solvers.closed_form.analytic.MAX_HAND_DISTANCE` from the
+above :data:`~armik_pin.inputs.MAX_SPECIFIC_FORCE`, a hand farther
+than :data:`~armik_pin.inputs.MAX_HAND_DISTANCE` from the
 shoulder) is left out like a gated one (status ``"gated"``), and an update
 that fails numerically leaves the prediction as the state (both blocks
 gated): the state never turns NaN.
@@ -868,7 +868,7 @@ class EKFEstimator:
         Hypotheses: both elbow candidates of the closed form at the measured
         height (hinted by the current angles), each with the other solution
         of either three-axis group where it fits the limits
-        (:func:`~armik_pin.solvers.closed_form.analytic.decompositions`). They all fit
+        (:func:`~armik_pin.solvers.closed_form.euler.decompositions`). They all fit
         the hand pose exactly (by construction) and differ in the upper
         arm's orientation, which all six accelerometer axes measure: the
         combination of the two sensors that cancels the centripetal and
