@@ -60,6 +60,7 @@ from ..model.arm import ArmModel
 from ..io.recording import Recording
 from .body import BODY_PATH, body_model, body_points, body_visualizer, split_visual_model
 from .overlay import OVERLAY_PATH, payload, set_overlay
+from .world import aligned, display_transform, homogeneous, three_position
 
 #: Root of every armik-pin node in the meshcat tree (under ``/meshcat``).
 ROOT = "armik"
@@ -187,22 +188,6 @@ def display_arm(viz, target, q: npt.ArrayLike) -> None:
         viz.viewer = own
 
 
-def _aligned(axis: npt.ArrayLike, direction: npt.ArrayLike) -> np.ndarray:
-    """Rotation taking the unit vector ``axis`` to the direction of ``direction``."""
-    d = np.asarray(direction, dtype=float)
-    n = np.linalg.norm(d)
-    if not np.isfinite(n) or n < 1e-12:
-        return np.eye(3)
-    return pin.Quaternion.FromTwoVectors(np.asarray(axis, dtype=float), d / n).toRotationMatrix()
-
-
-def _homogeneous(rotation: npt.ArrayLike, translation: npt.ArrayLike) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, :3] = rotation
-    m[:3, 3] = translation
-    return m
-
-
 def _set_scale(node, scale, animated: bool) -> None:
     value = [float(s) for s in scale]
     if animated:
@@ -312,18 +297,18 @@ def _load_static_objects(vis, arm: ArmModel) -> dict[str, str]:
         across, along = SENSOR_BOX
         vis[f"{p}/box"].set_object(g.Box([across, across, along]), g.MeshLambertMaterial(color=0xFFAA00))
         # thin side along the upper arm (acc.axis, in the sensor frame): a collar around the limb
-        vis[f"{p}/box"].set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], acc.axis), np.zeros(3)))
+        vis[f"{p}/box"].set_transform(homogeneous(aligned([0.0, 0.0, 1.0], acc.axis), np.zeros(3)))
         # Arrow of unit length along +y of the "force" node (meshcat cylinders are along y).
         shaft = f"{p}/force/shaft"
         vis[shaft].set_object(g.Cylinder(0.8, 0.003), g.MeshLambertMaterial(color=0xFF3300))
-        vis[shaft].set_transform(_homogeneous(np.eye(3), [0.0, 0.4, 0.0]))
+        vis[shaft].set_transform(homogeneous(np.eye(3), [0.0, 0.4, 0.0]))
         head = f"{p}/force/head"
         vis[head].set_object(g.Cylinder(0.2, radiusTop=0.0, radiusBottom=0.008), g.MeshLambertMaterial(color=0xFF3300))
-        vis[head].set_transform(_homogeneous(np.eye(3), [0.0, 0.9, 0.0]))
+        vis[head].set_transform(homogeneous(np.eye(3), [0.0, 0.9, 0.0]))
         paths[acc.name] = p
     line = f"{GEOMETRY_PATH}/shoulder_wrist"
     vis[f"{line}/rod"].set_object(g.Cylinder(1.0, 0.002), g.MeshBasicMaterial(color=0x333333))
-    vis[f"{line}/rod"].set_transform(_homogeneous(np.eye(3), [0.0, 0.5, 0.0]))
+    vis[f"{line}/rod"].set_transform(homogeneous(np.eye(3), [0.0, 0.5, 0.0]))
     paths["shoulder_wrist"] = line
     circle = f"{GEOMETRY_PATH}/swivel_circle"
     phi = np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False)
@@ -343,7 +328,7 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
     rot = rotations[k]
     pos = recording.hand_position[k]
     if np.all(np.isfinite(pos)) and np.all(np.isfinite(rot)):
-        target[f"{MEASURED_PATH}/hand"].set_transform(_homogeneous(rot, pos))
+        target[f"{MEASURED_PATH}/hand"].set_transform(homogeneous(rot, pos))
     if q_sensor is not None and np.all(np.isfinite(q_sensor)):
         data = arm.forward(q_sensor)
         for acc, f in zip(arm.accelerometers, (recording.acc_a[k], recording.acc_b[k])):
@@ -351,19 +336,19 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
             node.set_transform(data.oMf[acc.frame_id].homogeneous)
             if np.all(np.isfinite(f)):
                 arrow = target[f"{MEASURED_PATH}/{acc.name}/force"]
-                arrow.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], f), np.zeros(3)))
+                arrow.set_transform(homogeneous(aligned([0.0, 1.0, 0.0], f), np.zeros(3)))
                 length = max(FORCE_SCALE * float(np.linalg.norm(f)), _HIDDEN)
                 _set_scale(arrow, (1.0, length, 1.0), animated)
     s = arm.shoulder_position
     w = wrist[k]
     if np.all(np.isfinite(w)):
         node = target[f"{GEOMETRY_PATH}/shoulder_wrist"]
-        node.set_transform(_homogeneous(_aligned([0.0, 1.0, 0.0], w - s), s))
+        node.set_transform(homogeneous(aligned([0.0, 1.0, 0.0], w - s), s))
         _set_scale(node, (1.0, max(float(np.linalg.norm(w - s)), _HIDDEN), 1.0), animated)
     c, n, r = circle.centre[k], circle.normal[k], float(circle.radius[k])
     node = target[f"{GEOMETRY_PATH}/swivel_circle"]
     if np.all(np.isfinite(c)) and np.all(np.isfinite(n)) and np.isfinite(r):
-        node.set_transform(_homogeneous(_aligned([0.0, 0.0, 1.0], n), c))
+        node.set_transform(homogeneous(aligned([0.0, 0.0, 1.0], n), c))
         _set_scale(node, (max(r, _HIDDEN), max(r, _HIDDEN), 1.0), animated)
     else:
         _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
@@ -371,29 +356,10 @@ def _place_sample(target, animated: bool, arm: ArmModel, k: int, recording: Reco
         e = candidates[k, i]
         node = target[f"{GEOMETRY_PATH}/elbow_candidate_{i}"]
         if np.all(np.isfinite(e)):
-            node.set_transform(_homogeneous(np.eye(3), e))
+            node.set_transform(homogeneous(np.eye(3), e))
             _set_scale(node, (1.0, 1.0, 1.0), animated)
         else:
             _set_scale(node, (_HIDDEN, _HIDDEN, _HIDDEN), animated)
-
-
-def display_transform(arm: ArmModel) -> np.ndarray:
-    """Placement of the model's base frame in the viewer's world (4×4, metres).
-
-    meshcat's world is z up and its camera orbits the origin: the base frame
-    is rotated so that the model's "up" (``-gravity``) is the world's z and
-    the base x axis, made horizontal, the world's x (the base y axis where x
-    is vertical), and moved so that the shoulder centre is at the origin. For
-    the shipped arm (x forward, z up) that is a translation only; a y-up
-    model (OpenSim's convention) is shown upright too.
-    """
-    up = np.asarray(arm.up, dtype=float)
-    fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
-    if np.linalg.norm(fwd) < 1e-6:
-        fwd = np.array([0.0, 1.0, 0.0]) - up[1] * up
-    fwd /= np.linalg.norm(fwd)
-    rot = np.vstack([fwd, np.cross(up, fwd), up])  # rows: the world axes in base coordinates
-    return _homogeneous(rot, -rot @ np.asarray(arm.shoulder_position, dtype=float))
 
 
 def motion_points(arm: ArmModel, configurations: list[np.ndarray], hand_positions: np.ndarray | None = None) -> np.ndarray:
@@ -480,14 +446,6 @@ def reach_points(arm: ArmModel) -> np.ndarray:
     return np.vstack([s - reach, s + reach])
 
 
-def three_position(world: npt.ArrayLike) -> list[float]:
-    """A camera position in meshcat's z-up world [m] as the three.js (y up) position of its
-    camera node: the "rotated" node turns three.js axes into the world's, world (x, y, z) =
-    three (x, -z, y)."""
-    w = np.asarray(world, dtype=float)
-    return [float(w[0]), float(w[2]), float(-w[1])]
-
-
 def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float | None = None) -> None:
     """Place the arm upright (:func:`display_transform`, on the :data:`ROOT`
     node) with the centre of ``frame``'s box at the origin the camera orbits,
@@ -502,7 +460,7 @@ def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float 
     placement = display_transform(arm)
     if frame is None:
         frame = framing(arm, reach_points(arm))
-    shift = _homogeneous(np.eye(3), -frame.centre)
+    shift = homogeneous(np.eye(3), -frame.centre)
     vis[ROOT].set_transform(shift @ placement)
     vis["/Cameras/default/rotated/<object>"].set_property("position", three_position(frame.camera))
     import meshcat.geometry as g
@@ -519,7 +477,7 @@ def set_camera(vis, arm: ArmModel, frame: Framing | None = None, floor_z: float 
         segments += [(v, -half, 0.0), (v, half, 0.0), (-half, v, 0.0), (half, v, 0.0)]
     points = np.array(segments, dtype=np.float32).T
     vis[FLOOR_PATH].set_object(g.LineSegments(g.PointsGeometry(points), g.LineBasicMaterial(color=0xAAAAAA)))
-    vis[FLOOR_PATH].set_transform(_homogeneous(np.eye(3), [0.0, 0.0, floor]))
+    vis[FLOOR_PATH].set_transform(homogeneous(np.eye(3), [0.0, 0.0, floor]))
 
 
 def build_scene(
@@ -557,67 +515,17 @@ def build_scene(
     """
     import time
 
-    from meshcat.animation import Animation
-
     t0 = time.perf_counter()
-    if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
-        raise InputError(
-            f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
-            f"recording's {len(recording)} sample times"
-        )
-    if camera not in CAMERA_PRESETS:
-        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
+    _check_scene_inputs(recording, estimate, camera)
     q_ref = recording.reference_array(arm.joint_names)
     frames = scene_frames(recording.t, max_fps)
-    vis[ROOT].delete()
-    vis[FLOOR_PATH].delete()
-    limb, body = split_visual_model(arm.build_visual_model())
-    body, generic = body_model(arm, body)
-    arms = {}
-    if q_ref is not None:
-        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH, limb=limb), q_ref)
-    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb), estimate.q)
-    paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
-    if len(body.geometryObjects):
-        body_visualizer(arm, vis, body)
-        paths["body"] = BODY_PATH
-    if device is not None and recording.device:
-        arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
-        paths["device"] = DEVICE_PATH
-    paths.update(_load_static_objects(vis, arm))
+    arms, paths, limb, body, generic = _add_objects(vis, arm, recording, estimate, q_ref, device)
     wrist, circle, candidates = _swivel(arm, recording, estimate)
     geometry = (wrist, circle, candidates, recording.hand_rotation())
     q_sensor = q_ref if q_ref is not None else estimate.q
     t1 = time.perf_counter()
-
-    anim = Animation(default_framerate=frames.fps)
-    for k, key in zip(frames.indices, frames.times):
-        frame = anim.at_frame(vis, float(key))
-        for viz, q in arms.values():
-            if np.all(np.isfinite(q[k])):
-                display_arm(viz, frame, q[k])
-        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
-    # The scene as of the first sample, for viewers that do not animate.
-    k0 = int(frames.indices[0])
-    for viz, q in arms.values():
-        if np.all(np.isfinite(q[k0])):
-            display_arm(viz, vis, q[k0])
-    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
-    shown = [q[frames.indices] for _, q in arms.values()]
-    # the swivel circles too: each as the box of its sphere (centre ± radius)
-    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
-    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
-    rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
-    hands = np.vstack([recording.hand_position[frames.indices], rings])
-    points = motion_points(arm, shown, hands)
-    # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
-    placement = display_transform(arm)
-    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
-    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
-    if len(trunk):
-        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
-        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
-        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
+    anim = _animation(vis, arm, recording, frames, arms, q_sensor, geometry)
+    points, floor_z = _motion_extent(arm, recording, frames, arms, circle, body)
     frame_box = framing(arm, points, camera)
     set_camera(vis, arm, frame_box, floor_z)
     t2 = time.perf_counter()
@@ -640,6 +548,85 @@ def build_scene(
     set_overlay(vis, info.overlay)
     paths["overlay"] = OVERLAY_PATH
     return info
+
+
+def _check_scene_inputs(recording: Recording, estimate: Estimate, camera: str) -> None:
+    """Refuse an estimate of other samples than the recording's, or an unknown camera preset."""
+    if len(estimate) != len(recording) or not np.allclose(estimate.t, recording.t, rtol=0.0, atol=1e-9):
+        raise InputError(
+            f"the estimate ({len(estimate)} samples, method {estimate.method!r}) does not have the "
+            f"recording's {len(recording)} sample times"
+        )
+    if camera not in CAMERA_PRESETS:
+        raise InputError(f"camera preset {camera!r} not in {sorted(CAMERA_PRESETS)}")
+
+
+def _add_objects(vis, arm: ArmModel, recording: Recording, estimate: Estimate, q_ref, device):
+    """Put the arms (reference, estimate), the body, the device and the static objects into ``vis``.
+
+    Returns:
+        ``(arms, paths, limb, body, generic)``: the animated arms (name → (visualizer,
+        angles [rad] (N, 7))), what was put where, the limb and body visual models, and
+        whether the trunk is the generic one.
+    """
+    vis[ROOT].delete()
+    vis[FLOOR_PATH].delete()
+    limb, body = split_visual_model(arm.build_visual_model())
+    body, generic = body_model(arm, body)
+    arms = {}
+    if q_ref is not None:
+        arms["reference"] = (arm_visualizer(arm, vis, REFERENCE_PATH, limb=limb), q_ref)
+    arms["estimate"] = (arm_visualizer(arm, vis, ESTIMATE_PATH, ESTIMATE_COLOR, limb=limb), estimate.q)
+    paths = {name: (REFERENCE_PATH if name == "reference" else ESTIMATE_PATH) for name in arms}
+    if len(body.geometryObjects):
+        body_visualizer(arm, vis, body)
+        paths["body"] = BODY_PATH
+    if device is not None and recording.device:
+        arms["device"] = (device_visualizer(device, vis, DEVICE_PATH), _device_configurations(device, recording))
+        paths["device"] = DEVICE_PATH
+    paths.update(_load_static_objects(vis, arm))
+    return arms, paths, limb, body, generic
+
+
+def _animation(vis, arm: ArmModel, recording: Recording, frames, arms: dict, q_sensor, geometry):
+    """The keyframes of every animated object, and the scene as of the first sample (for viewers that do not animate)."""
+    from meshcat.animation import Animation
+
+    anim = Animation(default_framerate=frames.fps)
+    for k, key in zip(frames.indices, frames.times):
+        frame = anim.at_frame(vis, float(key))
+        for viz, q in arms.values():
+            if np.all(np.isfinite(q[k])):
+                display_arm(viz, frame, q[k])
+        _place_sample(frame, True, arm, int(k), recording, q_sensor[k], geometry)
+    k0 = int(frames.indices[0])
+    for viz, q in arms.values():
+        if np.all(np.isfinite(q[k0])):
+            display_arm(viz, vis, q[k0])
+    _place_sample(vis, False, arm, k0, recording, q_sensor[k0], geometry)
+    return anim
+
+
+def _motion_extent(arm: ArmModel, recording: Recording, frames, arms: dict, circle, body):
+    """Points the camera frames (the shown arms, hands and swivel circles, the body as far
+    down as the motion goes), in the model's base frame [m], and the floor height [m] in the
+    display frame (``None`` without a body)."""
+    shown = [q[frames.indices] for _, q in arms.values()]
+    # the swivel circles too: each as the box of its sphere (centre ± radius)
+    c, r = circle.centre[frames.indices], circle.radius[frames.indices]
+    ok = np.all(np.isfinite(c), axis=1) & np.isfinite(r)
+    rings = (c[ok][:, None, :] + r[ok][:, None, None] * np.vstack([np.eye(3), -np.eye(3)])[None]).reshape(-1, 3)
+    hands = np.vstack([recording.hand_position[frames.indices], rings])
+    points = motion_points(arm, shown, hands)
+    # the body as far down as the motion goes (a whole-body model's legs stay out of the framing)
+    placement = display_transform(arm)
+    trunk = body_points(arm, body) @ placement[:3, :3].T + placement[:3, 3]
+    floor_z = float(trunk[:, 2].min()) if len(trunk) else None
+    if len(trunk):
+        lowest = float((points @ placement[:3, :3].T + placement[:3, 3])[:, 2].min())
+        trunk[:, 2] = np.maximum(trunk[:, 2], lowest)
+        points = np.vstack([points, (trunk - placement[:3, 3]) @ placement[:3, :3]])
+    return points, floor_z
 
 
 def sample_errors(arm: ArmModel, q_est: npt.ArrayLike, q_ref: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
