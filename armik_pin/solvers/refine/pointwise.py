@@ -1115,7 +1115,10 @@ class RefinedEstimator:
         self._tol = _check_consistent_tol(consistent_tol)
         self.height_band = _band(arm, accel_noise, height_band)
         self.problem = problem_for(arm, pose_noise, prior_std, height_tol, max_iter, self.height_band)
-        self._analytic = AnalyticEstimator(arm, initial=initial)
+        # The Python kernels of the closed form (jit=False), as the batch's seed: the refinement amplifies
+        # rounding of its seed by its conditioning (~4e6), so its stream equals its batch only on
+        # bitwise-equal seeds (the compiled kernel agrees to ~1e-15); its steps cost milliseconds anyway.
+        self._analytic = AnalyticEstimator(arm, initial=initial, jit=False)
         self._initial = None if initial is None else np.clip(arm.check_q(initial, "initial"), arm.lower, arm.upper)
         self.last: RefineResult | None = None
         self.reset()
