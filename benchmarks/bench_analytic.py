@@ -5,7 +5,7 @@ Speed (medians, one process; the baseline is one
 same run just before each row):
 
 * batch :func:`armik_pin.solvers.closed_form.analytic.estimate` on long
-  recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.motions.TASKS`
+  recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.tasks.TASKS`
   (concatenated and repeated) and a fast full-range multi-sine; samples per
   second and the cost of one sample as a multiple of one FK call;
 * streaming :meth:`AnalyticEstimator.step` (compiled kernel, and the Python
@@ -15,7 +15,7 @@ same run just before each row):
 Accuracy with both sensors 1 cm off the upper-arm axis
 (:func:`armik_pin.sim.simulate.off_axis_placements`), noise-free otherwise:
 per-joint RMS and maximum angle error [deg] and elbow position error [cm]
-for every task of :data:`armik_pin.sim.motions.TASKS` (100 Hz) and a fast
+for every task of :data:`armik_pin.sim.tasks.TASKS` (100 Hz) and a fast
 multi-sine motion; on-axis sensors give 0 (to 1e-8 rad) on the same motions.
 
 Run: ``python benchmarks/bench_analytic.py [--samples 200000] [--runs 5] [--no-accuracy]``
@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from armik_pin.model.arm import ArmModel, angle_wrap
-from armik_pin.sim.motions import FAST_TASKS, TASKS, task_trajectory
+from armik_pin.sim.tasks import FAST_TASKS, TASKS, task_trajectory
 from armik_pin.io.recording import Recording
 from armik_pin.sim.simulate import off_axis_placements, recording_from_trajectory
 from armik_pin.solvers.closed_form.analytic import AnalyticEstimator, estimate

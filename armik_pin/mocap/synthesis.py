@@ -29,8 +29,6 @@ FILTER_ORDER = 4
 #: Shortest run of valid samples that is filtered and differentiated; shorter
 #: runs get NaN accelerometer readings (filtfilt needs 3 × (order + 1) samples).
 MIN_SEGMENT = 3 * (FILTER_ORDER + 1) + 1
-#: Standard gravity [m/s²].
-GRAVITY = 9.81
 
 
 def _lowpass(x: np.ndarray, rate: float, cutoff: float, order: int) -> np.ndarray:
