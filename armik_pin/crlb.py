@@ -48,8 +48,8 @@ from scipy.linalg.lapack import dpotri as _dpotri
 
 from .exceptions import InputError
 from .model.arm import ArmModel
-from .solvers.filters.ekf import predict_measurements
-from .solvers.filters.kalman import SensorNoise, height_std
+from .solvers.filters.ekf_model import predict_measurements
+from .solvers.filters.noise_model import SensorNoise, height_std
 
 #: Information sets of :func:`crlb`.
 INFORMATION = ("paper", "full")

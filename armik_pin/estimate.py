@@ -23,7 +23,7 @@ from .exceptions import InputError, MethodNotFound
 from .io.recording import Recording
 from .model.arm import ArmModel
 from .result import Estimate
-from .solvers.filters.kalman import SensorNoise
+from .solvers.filters.noise_model import SensorNoise
 
 #: Estimation methods: name → module implementing ``estimate(arm, recording, initial=None, **options)``.
 METHODS: dict[str, str] = {

@@ -49,7 +49,7 @@ from .model.arm import ArmModel
 from .model.sensors import AccelerometerPlacement, link_of
 from .sim.simulate import recording_from_trajectory
 from .sim.tasks import task_trajectory
-from .solvers.filters.kalman import closed_form_covariance
+from .solvers.filters.noise_model import closed_form_covariance
 
 #: Half-thickness [m] of the slab around each plane whose configurations a workspace bin takes.
 SLAB = 0.06

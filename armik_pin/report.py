@@ -32,7 +32,7 @@ from .metrics import ErrorReport, error_report
 from .model.arm import ArmModel
 from .model.noise import ADXL202, ROBOT_ENCODERS
 from .sim.simulate import simulate_session
-from .solvers.filters.kalman import SensorNoise
+from .solvers.filters.noise_model import SensorNoise
 from .viz import plots
 from .viz.scene import build_scene
 from .viz.static import static_visualizer, write_static_html

@@ -44,7 +44,7 @@ from ...exceptions import InputError
 from ...model.arm import ArmModel
 from ...model.noise import ROBOT_ENCODERS, as_pose_noise
 from ..closed_form.analytic import height_noise_gain
-from ..filters.kalman import SensorNoise
+from ..filters.noise_model import SensorNoise
 from ..jit import compile_function
 from . import sqp
 from .symbolic import SymbolicArm, se3_residual
