@@ -91,8 +91,8 @@ marks those samples, :attr:`EKFEstimator.reinitialisations` counts them.
 
 Outliers: a sample with a non-finite value is ``"missing"`` (prediction
 only); a finite block no sensor can produce (a specific-force component
-above :data:`~armik_pin.solvers.closed_form.analytic.MAX_SPECIFIC_FORCE`, a hand farther
-than :data:`~armik_pin.solvers.closed_form.analytic.MAX_HAND_DISTANCE` from the
+above :data:`~armik_pin.inputs.MAX_SPECIFIC_FORCE`, a hand farther
+than :data:`~armik_pin.inputs.MAX_HAND_DISTANCE` from the
 shoulder) is left out like a gated one (status ``"gated"``), and an update
 that fails numerically leaves the prediction as the state (both blocks
 gated): the state never turns NaN.
@@ -134,7 +134,8 @@ from ...io.recording import Recording
 from ...model.arm import ArmModel
 from ...result import Estimate
 from ...solvers.options import option_names
-from ..closed_form.analytic import AnalyticEstimator, acc_floats, hand_pose_floats, plausible_acc, plausible_position
+from ...inputs import acc_floats, hand_pose_floats, plausible_acc, plausible_position
+from ..closed_form.analytic import AnalyticEstimator
 from .ekf_model import ANGLES, BLOCKS, MEASUREMENT_SIZE, RATES, STATE_SIZE, chi2_quantile_6dof, residual
 from .ekf_noise import ADAPTIVE_TIME, GATED_WARNING_SHARE, NOISE_WARNING_RATIO, MeasurementNoise, warn_noise_model
 from .ekf_reacquire import Reacquisition

@@ -17,7 +17,8 @@ import numpy as np
 import pinocchio as pin
 
 from ...model.arm import ArmModel, angle_wrap
-from ..closed_form.analytic import AnalyticEstimator, decompositions
+from ..closed_form.analytic import AnalyticEstimator
+from ..closed_form.euler import decompositions
 from ..closed_form.swivel import geometry
 from .mirror import MirrorTest
 
@@ -118,7 +119,7 @@ class Reacquisition:
         Hypotheses: both elbow candidates of the closed form at the measured
         height (hinted by the current angles), each with the other solution
         of either three-axis group where it fits the limits
-        (:func:`~armik_pin.solvers.closed_form.analytic.decompositions`). They all fit
+        (:func:`~armik_pin.solvers.closed_form.euler.decompositions`). They all fit
         the hand pose exactly (by construction) and differ in the upper
         arm's orientation, which all six accelerometer axes measure: the
         combination of the two sensors that cancels the centripetal and

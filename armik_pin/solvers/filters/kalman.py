@@ -469,7 +469,7 @@ class KalmanEstimator:
         # Closed form of this sample with the prediction as its hint (branch,
         # free Euler angle, 2π representative); a held swivel is held from the
         # previous estimate (see _hold_variance).
-        z, status = an._step(hand_pose, acc_a, acc_b, predicted, previous)
+        z, status = an.step_floats(hand_pose, acc_a, acc_b, predicted, previous)
         self._z = z
         if status not in UPDATE_STATUSES:
             self._gap += step
@@ -499,7 +499,7 @@ class KalmanEstimator:
         (where the arm was, not where it was heading)."""
         f = self.filter
         hint = f.angles_floats()
-        z, status = self._analytic._step(hand_pose, acc_a, acc_b, hint)
+        z, status = self._analytic.step_floats(hand_pose, acc_a, acc_b, hint)
         self._z = z
         if status not in UPDATE_STATUSES:
             self._gap += step
@@ -513,7 +513,7 @@ class KalmanEstimator:
     def _first(self, hand_pose, acc_a, acc_b) -> tuple[np.ndarray, str]:
         """Before the filter starts: the closed form on its own, until a sample it can start from."""
         an = self._analytic
-        z, status = an._step(hand_pose, acc_a, acc_b, None)
+        z, status = an.step_floats(hand_pose, acc_a, acc_b, None)
         self._z = z
         if self._start(z, status, an.last):
             self.event = "start"

@@ -74,7 +74,8 @@ from ...model.arm import ArmModel
 from ...result import Estimate
 from ...solvers.options import option_names
 from ...exceptions import InputError
-from ..closed_form.analytic import AnalyticEstimator, hand_pose_floats
+from ...inputs import hand_pose_floats
+from ..closed_form.analytic import AnalyticEstimator
 from ..closed_form.analytic import estimate as analytic_estimate
 from . import sqp
 from .problem import (
@@ -379,7 +380,10 @@ class RefinedEstimator:
         self._tol = _check_consistent_tol(consistent_tol)
         self.height_band = band_half_width(arm, accel_noise, height_band)
         self.problem = problem_for(arm, pose_noise, prior_std, height_tol, max_iter, self.height_band)
-        self._analytic = AnalyticEstimator(arm, initial=initial)
+        # The Python kernels of the closed form (jit=False), as the batch's seed: the refinement amplifies
+        # rounding of its seed by its conditioning (~4e6), so its stream equals its batch only on
+        # bitwise-equal seeds (the compiled kernel agrees to ~1e-15); its steps cost milliseconds anyway.
+        self._analytic = AnalyticEstimator(arm, initial=initial, jit=False)
         self._initial = None if initial is None else np.clip(arm.check_q(initial, "initial"), arm.lower, arm.upper)
         self.last: RefineResult | None = None
         self.reset()

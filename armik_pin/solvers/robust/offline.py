@@ -80,7 +80,8 @@ from threadpoolctl import ThreadpoolController
 from ...result import Estimate
 from ...solvers.options import option_names
 from ...io.recording import Recording
-from ..closed_form.analytic import _check_initial, angles_from_swivel
+from ...inputs import check_initial
+from ..closed_form.analytic import angles_from_swivel
 from ..closed_form.swivel import geometry
 from .global_stage import global_path, swivel_angles
 from .grid import poe_poses
@@ -142,7 +143,7 @@ def _blas_controller() -> ThreadpoolController:
 
 def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
     """Body of :func:`estimate` (arguments as there, the options validated)."""
-    init = _check_initial(arm, initial)
+    init = check_initial(arm, initial)
     n = len(recording)
     tr = Track(arm, recording)
     psi = np.full(n, np.nan)

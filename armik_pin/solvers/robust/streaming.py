@@ -45,14 +45,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError
-from ..closed_form.analytic import (
-    SINGULAR_TOLERANCE,
-    acc_floats,
-    elbow_bend,
-    hand_pose_floats,
-    shoulder_rotation_for,
-    solve_swivel_sample,
-)
+from ...inputs import acc_floats, hand_pose_floats
+from ..closed_form.analytic import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for, solve_swivel_sample
 from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
