@@ -60,7 +60,6 @@ accelerometer noise model of :mod:`armik_pin.model.noise`
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -69,7 +68,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..constants import GRAVITY
-from ..exceptions import FunctionalFitError, InputError, MocapWarning, RecordingError
+from ..exceptions import FunctionalFitError, InputError, RecordingError
 from ..io.recording import Recording, quaternion_from_rotation
 from ..model.anthropometry import (
     FOREARM_FRACTION,

@@ -11,7 +11,7 @@ two roles. The landmarks a map defines are computed by
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
