@@ -30,7 +30,7 @@ def have_compiler() -> bool:
     return shutil.which("cc") is not None or shutil.which("gcc") is not None
 
 
-def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.Function, bool]:
+def compile_function(fun: ca.Function, jit: bool | None, what: str, flags: tuple[str, ...] = FLAGS) -> tuple[ca.Function, bool]:
     """``fun`` compiled by CasADi's JIT through the shell compiler, or as is.
 
     Args:
@@ -39,6 +39,7 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
             compile when a compiler is on the ``PATH``, and fall back to
             ``fun`` with a ``RuntimeWarning`` when the compilation fails.
         what: What the function is, for the messages ("the refinement function").
+        flags: The C compiler's flags (default :data:`FLAGS`).
 
     Returns:
         ``(function, compiled)``.
@@ -64,7 +65,7 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str) -> tuple[ca.
         "jit": True,
         "compiler": "shell",
         "jit_name": "armik_jit",
-        "jit_options": {"flags": list(FLAGS), "verbose": False, "directory": folder + os.sep},
+        "jit_options": {"flags": list(flags), "verbose": False, "directory": folder + os.sep},
     }
     try:
         out = ca.Function(fun.name(), ins, fun.call(ins), fun.name_in(), fun.name_out(), options)

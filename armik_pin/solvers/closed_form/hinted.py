@@ -1,25 +1,30 @@
-"""The hinted closed form compiled to machine code (the filters' hot path).
+"""The closed form's step compiled to machine code: the CasADi backend and the compiled kernels.
 
-:meth:`AnalyticEstimator.step(..., hint=...) <armik_pin.solvers.closed_form.streaming.AnalyticEstimator.step>`
-solves one sample as a first sample with that hint: both elbow candidates,
-each with both elbow bends, the full angle set of each, the choice by limit
-violation then by distance to the hint. In plain Python that is 26–39 µs a
-sample — the larger part of a ``kalman`` step. This module runs the very
-same kernels of :mod:`armik_pin.solvers.closed_form.bend`,
-:mod:`armik_pin.solvers.closed_form.sample` and
-:mod:`armik_pin.solvers.closed_form.swivel` on a third backend, :data:`CASADI`, whose
-values are CasADi ``SX`` expressions: the kernels then build one expression
-graph of the whole hinted solve (all four bend solutions and the choices as
-``if_else``), which CasADi's JIT compiles through the system C compiler
-(:mod:`armik_pin.solvers.jit`). There is no second copy of the formulas;
-the tests check the compiled result against the Python one sample by sample.
+The kernels of :mod:`armik_pin.solvers.closed_form.bend`,
+:mod:`armik_pin.solvers.closed_form.sample`, :mod:`armik_pin.solvers.closed_form.swivel`
+and the state rules of :mod:`armik_pin.solvers.closed_form.state` run on a
+third backend, :data:`CASADI`, whose values are CasADi ``SX`` expressions:
+they build one expression graph of a whole streaming step, which CasADi's
+JIT compiles through the system C compiler (:mod:`armik_pin.solvers.jit`).
+There is no second copy of the formulas; the tests check the compiled
+results against the Python ones sample by sample.
 
-What the graph cannot express in closed form is left to the Python kernels,
-which are then run instead (the output ``fallback`` says so): a held swivel
-(half vertical range of the circle below ``swivel_tolerance``: the swivel
-comes from the hint's elbow side) and an Euler singularity in any of the
-four solutions (the free angle is set from the hint). Both are rare away
-from a straight arm.
+- :func:`step_function`: one step of
+  :class:`~armik_pin.solvers.closed_form.streaming.AnalyticEstimator`
+  (state vector in, next state and the sample's results out): the sample's
+  plausibility and elbow height, both elbow candidates each with both
+  bends, and the choice — with a hint (or for a first sample) the better
+  full solution, else the candidate continuing the elbow's motion.
+  :class:`StepKernel` runs it through zero-copy buffers.
+- :func:`continuing_function`: the lean step of a continuing sample (the
+  candidate by continuity first, then only its bend): what the batch runs
+  over a recording (:mod:`~armik_pin.solvers.closed_form.loop`).
+
+What the graph leaves to the Python kernels (the output ``fallback`` says
+so; the Python step then solves the sample from the same state): a held
+swivel (half vertical range of the circle below ``swivel_tolerance``), an
+Euler singularity, and in :func:`continuing_function` also a first sample
+and an elbow-bend tie. These are rare away from a straight arm.
 
 The solve is exact in the sense of the Python kernels: the same operations
 in the same order on IEEE doubles (no fast-math), so the angles agree to
@@ -40,53 +45,12 @@ import numpy as np
 from ...exceptions import SolverError
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
-from .branch import TIE_TOLERANCE, continuity_choice, predicted_elbow, prefer_second, reference_extrapolation
-from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION, STATUS_OF_FLAGS
+from .branch import TIE_TOLERANCE, continuity_choice, prefer_second, reference_extrapolation
+from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION
+from .height import height_from_readings
 from .sample import Sample, sample_circle
+from .state import NS, advanced, elbow_prediction, missed, reference_history
 from .swivel import Geometry
-
-#: Layout of the kernel's output vector: name → (start, length).
-OUTPUT = {
-    "q": (0, 7),
-    "branch": (7, 1),
-    "psi0": (8, 1),
-    "fallback": (9, 1),
-    "reach": (10, 1),
-    "clamped": (11, 1),
-    "e0": (12, 3),
-    "e1": (15, 3),
-    "m": (18, 3),
-    "n": (21, 3),
-    "d": (24, 1),
-    "c": (25, 3),
-    "rho": (28, 1),
-    "x": (29, 1),
-    "c4": (30, 1),
-    "s4": (31, 1),
-    "nu": (32, 1),
-    "hr": (33, 1),
-    "xu": (34, 3),
-    "yu": (37, 3),
-    "wrist": (40, 3),
-    "rotation": (43, 1),
-}
-N_OUT = 44
-
-# The output slots by name (an index for one value, a slice for several), read by HintedKernel.sample.
-(_Q, _BRANCH, _PSI0, _FALLBACK, _REACH, _CLAMPED, _E0, _E1, _M, _N, _D, _C, _RHO, _X, _C4, _S4, _NU, _HR, _XU, _YU,
- _WRIST, _ROTATION) = (slice(a, a + n) if n > 1 else a for a, n in OUTPUT.values())  # fmt: skip
-
-#: Layout of the input vector: hand position [m] (3) and rotation (9,
-#: row-major) in the base frame, elbow height above the shoulder [m],
-#: singular tolerance, swivel tolerance [m]; the reference of the discrete
-#: choices: the last three estimates or the hint [rad] (3 × 7, newest first)
-#: and the order of their extrapolation
-#: (:func:`~armik_pin.solvers.closed_form.branch.reference_extrapolation`);
-#: then the candidate choice: 1 for a hinted (or first) sample, 0 for a
-#: continuing one, the predicted elbow [m] (3), the previous elbow [m] (3)
-#: and the threshold [m] of :func:`~armik_pin.solvers.closed_form.branch.continuity_choice`.
-N_IN = 45
-
 
 class _Casadi:
     """Backend of CasADi ``SX`` scalars (builds the expression graph).
@@ -156,70 +120,234 @@ def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     return q, pick(a.violation, b.violation), pick(a.distance, b.distance), singular, pick(a.missed, b.missed)
 
 
-def hinted_function(G: Geometry) -> ca.Function:
-    """The hinted solve of one sample as a CasADi ``SX`` function (see the module docstring).
+def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
+    """:func:`armik_pin.solvers.closed_form.bend.solve_best_bend` (with distances) as an expression.
 
-    Input ``x`` (:data:`N_IN`), output ``y`` (:data:`N_OUT`, layout :data:`OUTPUT`).
+    Returns:
+        (q (7), violation, distance, singular, missed rotation [rad] of the
+        chosen bend): ``singular`` is true when either bend's shoulder or
+        distal group is singular.
     """
-    x = ca.SX.sym("x", N_IN)
-    xs = [x[i] for i in range(N_IN)]
-    p, rot, h, sing_tol, swivel_tol = xs[0:3], tuple(xs[3:12]), xs[12], xs[13], xs[14]
-    a, b, c, order = tuple(xs[15:22]), tuple(xs[22:29]), tuple(xs[29:36]), xs[36]
-    hinted, pred, prev, threshold = xs[37], xs[38:41], xs[41:44], xs[44]
-    ref = reference_extrapolation(CASADI, a, b, c, order)
+    xp = CASADI
+    vp = elbow_violation(xp, G, c4, s4m, 1.0, ref[3])
+    vm = elbow_violation(xp, G, c4, s4m, -1.0, ref[3])
+    a = solve_bend(xp, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
+    b = solve_bend(xp, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
+    # clear q4 preference: the bend with the smaller elbow violation; else the
+    # better full solution (violation, then distance on a tie)
+    clear = ca.fabs(vp - vm) > TIE_TOLERANCE
+    better_b, _ = prefer_second(xp, a.violation, a.distance, b.violation, b.distance)
+    take_b = ca.if_else(clear, vm < vp, better_b)
+    q = [ca.if_else(take_b, y, x) for x, y in zip(a.q, b.q)]
+    singular = ca.logic_or(ca.logic_or(a.shoulder_singular, a.distal_singular),
+                           ca.logic_or(b.shoulder_singular, b.distal_singular))  # fmt: skip
+    pick = lambda x, y: ca.if_else(take_b, y, x)  # noqa: E731
+    return q, pick(a.violation, b.violation), pick(a.distance, b.distance), singular, pick(a.missed, b.missed)
+
+
+
+#: Layout of a step's input vector (name → (start, length)): the hand pose
+#: in the base frame as the 4×4 homogeneous matrix, row-major (rotation
+#: base ← hand and position [m]; the last row unread), the two specific
+#: forces [m/s²] (sensor frames) and the height coefficients of
+#: :func:`~armik_pin.solvers.closed_form.height.height_coefficients`, the
+#: singular and swivel [m] tolerances, whether the sample is hinted and the
+#: hint [rad], the estimator's first-sample hint [rad], and 1 where the
+#: sample is to be solved (0: missing).
+INPUT = {
+    "pose": (0, 16), "fa": (16, 3), "fb": (19, 3), "ca": (22, 3), "cb": (25, 3), "sing_tol": (28, 1),
+    "swivel_tol": (29, 1), "hinted": (30, 1), "hint": (31, 7), "first": (38, 7), "valid": (45, 1),
+}  # fmt: skip
+#: Length of the input vector.
+NX = 46
+
+#: Layout of :func:`step_function`'s output vector: name → (start, length)
+#: (``flags``: the sample's flag bits of :mod:`~armik_pin.solvers.closed_form.flags`).
+OUTPUT = {
+    "q": (0, 7), "branch": (7, 1), "psi0": (8, 1), "fallback": (9, 1), "missing": (10, 1), "flags": (11, 1),
+    "e0": (12, 3), "e1": (15, 3), "m": (18, 3), "n": (21, 3), "d": (24, 1), "c": (25, 3), "rho": (28, 1),
+    "x": (29, 1), "c4": (30, 1), "s4": (31, 1), "nu": (32, 1), "hr": (33, 1), "xu": (34, 3), "yu": (37, 3),
+    "wrist": (40, 3), "height": (43, 1), "fa": (44, 3), "fb": (47, 3),
+}  # fmt: skip
+N_OUT = 50
+
+#: Layout of :func:`continuing_function`'s output vector (the batch's columns).
+CONTINUING_OUTPUT = {
+    "q": (0, 7), "branch": (7, 1), "psi0": (8, 1), "fallback": (9, 1), "missing": (10, 1), "flags": (11, 1),
+    "e0": (12, 3), "e1": (15, 3), "m": (18, 3), "n": (21, 3), "c": (24, 3), "rho": (27, 1),
+}  # fmt: skip
+N_CONTINUING_OUT = 28
+
+#: Largest finite double: ``|x| <= DBL_MAX`` is false for NaN and ±inf.
+_DBL_MAX = 1.7976931348623157e308
+
+
+def _slots(layout):
+    """The slots of a layout by name: an index for one value, a slice for several."""
+    return {k: (slice(a, a + n) if n > 1 else a) for k, (a, n) in layout.items()}
+
+
+_O = _slots(OUTPUT)
+
+
+def _front(G: Geometry, x):
+    """What both kernels start with: the inputs by name, plausibility, height, circle and both candidates."""
+    xs = [x[i] for i in range(NX)]
+    get = {k: (xs[a] if n == 1 else tuple(xs[a : a + n])) for k, (a, n) in INPUT.items()}
+    h44 = get["pose"]
+    p = (h44[3], h44[7], h44[11])
+    rot = (h44[0], h44[1], h44[2], h44[4], h44[5], h44[6], h44[8], h44[9], h44[10])
+    fa, fb = get["fa"], get["fb"]
+    plausible = ca.logic_and(get["valid"] > 0.5, _plausible(G, p, rot, fa, fb))
+    h = height_from_readings(get["ca"], get["cb"], fa, fb)
     wrist, circ, _, _, m0, m1, clamped, psi0 = sample_circle(CASADI, G, p, rot, h)
     cx, cy, cz = circ["c"]
-    rho, n = circ["rho"], circ["n"]
+    rho = circ["rho"]
     e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
+    return get, p, rot, plausible, h, wrist, circ, m0, m1, e0, e1, clamped, psi0
+
+
+def _plausible(G: Geometry, p, rot, fa, fb):
+    """:func:`armik_pin.inputs.plausible_sample` as an expression (the same sums, the same bounds)."""
+    from ...inputs import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
+
+    total = 0.0
+    for part in (p, rot, fa, fb):
+        sub = 0.0
+        for v in part:
+            sub = sub + v
+        total = total + sub
+    ok = ca.fabs(total) <= _DBL_MAX
+    for v in (*fa, *fb):
+        ok = ca.logic_and(ok, ca.logic_and(v <= MAX_SPECIFIC_FORCE, v >= -MAX_SPECIFIC_FORCE))
+    for v, s in zip(p, G.s):
+        ok = ca.logic_and(ok, ca.fabs(v - s) <= MAX_HAND_DISTANCE)
+    return ok
+
+
+def _flags(circ, clamped, missed_rotation):
+    """The flag bits a kernel's solved sample carries (reach, height clamped, rotation out of reach)."""
+    return (ca.if_else(circ["reach"], float(FLAG_REACH), 0.0) + ca.if_else(clamped, float(FLAG_HEIGHT), 0.0)
+            + ca.if_else(missed_rotation > 0.0, float(FLAG_ROTATION), 0.0))  # fmt: skip
+
+
+def _pack(layout, size, parts, what):
+    y = [None] * size
+    for name, (start, n) in layout.items():
+        vals = parts[name]
+        if len(vals) != n:
+            raise SolverError(f"{what} output {name!r} has {len(vals)} values, expected {n}")
+        y[start : start + n] = vals
+    return ca.vertcat(*y)
+
+
+def step_function(G: Geometry) -> ca.Function:
+    """One streaming step as a CasADi ``SX`` function ``(s, x) -> (s_next, y)``.
+
+    ``s``: the state (:mod:`~armik_pin.solvers.closed_form.state`, :data:`~armik_pin.solvers.closed_form.state.NS`);
+    ``x``: the inputs (:data:`INPUT`); ``y``: the results (:data:`OUTPUT`).
+    A missing sample moves only the sample index on; on a ``fallback`` the
+    next state is left to the Python step.
+    """
+    s = ca.SX.sym("s", NS)
+    x = ca.SX.sym("x", NX)
+    ss = [s[i] for i in range(NS)]
+    get, p, rot, plausible, h, wrist, circ, m0, m1, e0, e1, clamped, psi0 = _front(G, x)
+    hinted = get["hinted"] > 0.5
+    use_hint = ca.logic_or(hinted, ss[14] < 0.5)  # a hint, or no sample solved yet (has_e)
+    a, b, c, order = reference_history(CASADI, ss, get["first"])
+    a = tuple(ca.if_else(hinted, hv, av) for hv, av in zip(get["hint"], a))
+    ref = reference_extrapolation(CASADI, a, b, c, ca.if_else(hinted, 0.0, order))
+    pred, prev, threshold = elbow_prediction(CASADI, ss)
+    sing_tol = get["sing_tol"]
+    n = circ["n"]
     qa, va, da, sing_a, miss_a = best_bend(G, n, m0, circ["c4"], circ["s4"], rot, ref, sing_tol)
     qb, vb, db, sing_b, miss_b = best_bend(G, n, m1, circ["c4"], circ["s4"], rot, ref, sing_tol)
     # the candidate choice of sample.finish_sample: with a hint (or a first sample), the
     # better full solution; continuing, the candidate continuing the elbow's motion
     better_b, _ = prefer_second(CASADI, va, da, vb, db)
-    branch = ca.if_else(hinted, better_b, continuity_choice(CASADI, e0, e1, pred, prev, threshold))
-    q = [ca.if_else(branch, b, a) for a, b in zip(qa, qb)]
-    m = [ca.if_else(branch, b, a) for a, b in zip(m0, m1)]
-    fallback = ca.logic_or(circ["hr"] < swivel_tol, ca.logic_or(sing_a, sing_b))
+    branch = ca.if_else(use_hint, better_b, continuity_choice(CASADI, e0, e1, pred, prev, threshold))
+    q = [ca.if_else(branch, y, z) for z, y in zip(qa, qb)]
+    m = [ca.if_else(branch, y, z) for z, y in zip(m0, m1)]
+    e = [ca.if_else(branch, y, z) for z, y in zip(e0, e1)]
+    fallback = ca.logic_or(circ["hr"] < get["swivel_tol"], ca.logic_or(sing_a, sing_b))
+    solved = ca.logic_and(plausible, ca.logic_not(fallback))
+    s_next = [ca.if_else(solved, u, v) for u, v in zip(advanced(CASADI, ss, q, e, m), missed(ss))]
     parts = {
-        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "reach": [circ["reach"]],
-        "clamped": [clamped], "e0": e0, "e1": e1, "m": m, "n": n, "d": [circ["d"]], "c": circ["c"],
-        "rho": [rho], "x": [circ["x"]], "c4": [circ["c4"]], "s4": [circ["s4"]], "nu": [circ["nu"]],
-        "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"], "wrist": wrist,
-        "rotation": [ca.if_else(branch, miss_b, miss_a) > 0.0],
+        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "missing": [ca.logic_not(plausible)],
+        "flags": [_flags(circ, clamped, ca.if_else(branch, miss_b, miss_a))], "e0": e0, "e1": e1, "m": m,
+        "n": n, "d": [circ["d"]], "c": circ["c"], "rho": [circ["rho"]], "x": [circ["x"]], "c4": [circ["c4"]],
+        "s4": [circ["s4"]], "nu": [circ["nu"]], "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"],
+        "wrist": wrist, "height": [h], "fa": get["fa"], "fb": get["fb"],
     }  # fmt: skip
-    y = [None] * N_OUT
-    for name, (start, size) in OUTPUT.items():
-        vals = parts[name]
-        if len(vals) != size:
-            raise SolverError(f"hinted kernel output {name!r} has {len(vals)} values, expected {size}")
-        y[start : start + size] = vals
-    return ca.Function("armik_hinted_closed_form", [x], [ca.vertcat(*y)], ["x"], ["y"])
+    y = _pack(OUTPUT, N_OUT, parts, "step kernel")
+    return ca.Function("armik_closed_form_step", [s, x], [ca.vertcat(*s_next), y], ["s", "x"], ["s_next", "y"])
+
+
+def continuing_function(G: Geometry) -> ca.Function:
+    """The lean step of a continuing sample, ``(s, x) -> (s_next, y)`` (layouts as :func:`step_function`, :data:`CONTINUING_OUTPUT`).
+
+    The candidate continuing the elbow's motion is chosen first and only it
+    is solved, with the elbow bend its limits prefer (one bend, where
+    :func:`step_function` solves four): the choices of the Python step for
+    such a sample. A first sample (no elbow yet), a held swivel, a bend tie
+    (both bends' elbow angles equally inside the limits) or a singular group
+    is a ``fallback`` (left to the Python step). Hints are not read.
+    """
+    s = ca.SX.sym("s", NS)
+    x = ca.SX.sym("x", NX)
+    ss = [s[i] for i in range(NS)]
+    get, p, rot, plausible, h, wrist, circ, m0, m1, e0, e1, clamped, psi0 = _front(G, x)
+    ref = reference_extrapolation(CASADI, *reference_history(CASADI, ss, get["first"]))
+    pred, prev, threshold = elbow_prediction(CASADI, ss)
+    branch = continuity_choice(CASADI, e0, e1, pred, prev, threshold)
+    m = [ca.if_else(branch, y, z) for z, y in zip(m0, m1)]
+    e = [ca.if_else(branch, y, z) for z, y in zip(e0, e1)]
+    c4, s4m = circ["c4"], circ["s4"]
+    vp = elbow_violation(CASADI, G, c4, s4m, 1.0, ref[3])
+    vm = elbow_violation(CASADI, G, c4, s4m, -1.0, ref[3])
+    sigma = ca.if_else(vp < vm, 1.0, -1.0)
+    sol = solve_bend(CASADI, G, circ["n"], m, c4, s4m, sigma, rot, ref, get["sing_tol"])
+    fallback = ca.logic_or(ca.logic_or(ss[14] < 0.5, circ["hr"] < get["swivel_tol"]),
+                           ca.logic_or(ca.fabs(vp - vm) <= TIE_TOLERANCE,
+                                       ca.logic_or(sol.shoulder_singular, sol.distal_singular)))  # fmt: skip
+    solved = ca.logic_and(plausible, ca.logic_not(fallback))
+    q = list(sol.q)
+    s_next = [ca.if_else(solved, u, v) for u, v in zip(advanced(CASADI, ss, q, e, m), missed(ss))]
+    parts = {
+        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "missing": [ca.logic_not(plausible)],
+        "flags": [_flags(circ, clamped, sol.missed)], "e0": e0, "e1": e1, "m": m, "n": circ["n"],
+        "c": circ["c"], "rho": [circ["rho"]],
+    }  # fmt: skip
+    y = _pack(CONTINUING_OUTPUT, N_CONTINUING_OUT, parts, "continuing kernel")
+    return ca.Function("armik_closed_form_continuing", [s, x], [ca.vertcat(*s_next), y], ["s", "x"], ["s_next", "y"])
 
 
 _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
-#: The candidate-choice inputs of a hinted (or first) sample.
-_HINTED = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)
-
 
 def compiled_function(G: Geometry, jit: bool | None = None) -> tuple[ca.Function, bool]:
-    """:func:`hinted_function` of ``G`` through :func:`armik_pin.solvers.jit.compile_function`.
+    """:func:`step_function` of ``G`` through :func:`armik_pin.solvers.jit.compile_function`.
 
-    Built once per geometry and JIT choice (about 0.5 s to compile) and shared
-    by every estimator of that arm; each :class:`HintedKernel` has its own
-    buffers, so estimators in different threads do not share memory.
+    Built once per geometry and JIT choice (about 0.5-1 s to compile) and
+    shared by every estimator of that arm; each :class:`StepKernel` has its
+    own buffers, so estimators in different threads do not share memory.
     """
     per = _FUNCTIONS.setdefault(G, {})
     key = None if jit is None else bool(jit)
     out = per.get(key)
     if out is None:
-        out = per[key] = compile_function(hinted_function(G), jit, "the hinted closed form")
+        out = per[key] = compile_function(step_function(G), jit, "the hinted closed form")
     return out
 
 
-class HintedKernel:
-    """The compiled hinted solve of one arm, with its own zero-copy buffers.
+class StepKernel:
+    """The compiled step of one arm, with its own zero-copy buffers.
+
+    The state lives in two vectors the kernel reads and writes by turns
+    (:attr:`state` is the current one), so a step copies nothing but its
+    inputs in and its results out.
 
     Args:
         G: The arm's closed-form constants (:func:`armik_pin.solvers.closed_form.swivel.geometry`).
@@ -227,95 +355,105 @@ class HintedKernel:
 
     Attributes:
         compiled: Whether the function runs as machine code.
-        inputs: Input vector (:data:`N_IN`), written by :meth:`solve`.
-        outputs: Output vector (:data:`N_OUT`).
+        inputs: Input vector (:data:`INPUT`), written by the estimator.
+        outputs: Output vector of the last step (:data:`OUTPUT`).
+        state: The current state vector (after the last step).
+        previous: The state vector before the last step.
     """
 
     def __init__(self, G: Geometry, jit: bool | None = None) -> None:
         self.function, self.compiled = compiled_function(G, jit)
-        self.inputs = np.zeros(N_IN)
+        self.inputs = np.zeros(NX)
         self.outputs = np.zeros(N_OUT)
-        self._buf, self._trigger = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self.inputs))
-        self._buf.set_res(0, memoryview(self.outputs))
-        self._pack = struct.Struct(f"{N_IN}d").pack_into
-        self._unpack = struct.Struct(f"{N_OUT}d").unpack_from
+        self._states = (np.zeros(NS), np.zeros(NS))
+        self._calls = []
+        for i in (0, 1):
+            buf, trigger = self.function.buffer()
+            buf.set_arg(0, memoryview(self._states[i]))
+            buf.set_arg(1, memoryview(self.inputs))
+            buf.set_res(0, memoryview(self._states[1 - i]))
+            buf.set_res(1, memoryview(self.outputs))
+            self._calls.append((buf, trigger))
+        self._turn = 0
+        self.state = self._states[0]
+        self.previous = self._states[1]
+        self.pose = self.inputs[0:16].reshape(4, 4)  # a view: a pinocchio.SE3's homogeneous matrix goes in as is
+        self._head = struct.Struct("12d").unpack_from
 
-    def solve(self, p, rot, h: float, history, sing_tol: float, swivel_tol: float, choice=_HINTED) -> tuple:
-        """Evaluate one sample; the output vector as a tuple (layout :data:`OUTPUT`).
-
-        Args:
-            p: Hand position in the base frame [m] (3 floats).
-            rot: Hand rotation base ← hand, row-major (9 floats).
-            h: Elbow height above the shoulder along ``up`` [m].
-            history: The reference's ``(a, b, c, order)``
-                (:func:`~armik_pin.solvers.closed_form.branch.sequence_history`;
-                a hint is ``(hint, hint, hint, 0)``).
-            sing_tol: Singular tolerance (sine).
-            swivel_tol: Swivel tolerance [m].
-            choice: The candidate choice (see :data:`N_IN`): 8 floats (hinted
-                flag, predicted elbow, previous elbow, threshold).
+    def run(self) -> tuple:
+        """Evaluate the step on :attr:`inputs` and the current state; the first 12 outputs (``q`` … ``flags``).
 
         Raises:
             SolverError: The evaluation failed (CasADi's return code kept).
         """
-        a, b, c, order = history
-        self._pack(self.inputs, 0, *p, *rot, h, sing_tol, swivel_tol, *a, *b, *c, order, *choice)
-        self._trigger()
-        o = self._unpack(self.outputs)
+        buf, trigger = self._calls[self._turn]
+        trigger()
+        self.previous = self._states[self._turn]
+        self._turn = 1 - self._turn
+        self.state = self._states[self._turn]
+        o = self._head(self.outputs)
         # The generated straight-line code has nothing that can fail; the return code
-        # (a swig call, 1.5 µs) is read only when an output is not finite.
-        if not math.isfinite(sum(o)) and self._buf.ret() != 0:
+        # (a swig call, 1.5 µs) is read only when an angle is not finite.
+        if not math.isfinite(o[0] + o[1] + o[2] + o[3] + o[4] + o[5] + o[6]) and not o[10] and buf.ret() != 0:
             raise SolverError("evaluation of the hinted closed form failed", solver="casadi",
-                              backend_message=f"{self.function.name()} returned {self._buf.ret()}")  # fmt: skip
+                              backend_message=f"{self.function.name()} returned {buf.ret()}")  # fmt: skip
         return o
 
-    def sample(self, p, rot, h: float, history, opts, prev_e=None, hist=(), k: int = 0) -> Sample | None:
-        """One sample as a :class:`~armik_pin.solvers.closed_form.sample.Sample` (``acc`` not set).
-
-        Args:
-            p, rot, h, history: As in :meth:`solve`.
-            opts: The estimator's :class:`~armik_pin.solvers.closed_form.sample.ClosedFormOptions`.
-            prev_e: The previous elbow [m] of a continuing sample (``None``:
-                a hinted or first sample, the candidate by its full solution).
-            hist, k: The chosen elbows ``(index, elbow)`` of the last samples
-                and this sample's index (see
-                :func:`~armik_pin.solvers.closed_form.branch.predicted_elbow`).
-
-        Returns:
-            ``None`` where the kernel leaves the sample to the Python kernels
-            (a held swivel, a singular group: output ``fallback``).
-        """
-        if prev_e is None:
-            choice = _HINTED
-        else:
-            pred, threshold = predicted_elbow(prev_e, hist, k)
-            choice = (0.0, *pred, *prev_e, threshold)
-        o = self.solve(p, rot, h, history, opts.singular_tolerance, opts.swivel_tolerance, choice)
-        if o[_FALLBACK]:
-            return None
+    def sample(self, head: tuple, status: str) -> Sample:
+        """The last step's :class:`~armik_pin.solvers.closed_form.sample.Sample` (fields built when read)."""
         out = _KernelSample()
-        out.q = o[_Q]
-        branch = 1 if o[_BRANCH] else 0
-        flags = (FLAG_REACH if o[_REACH] else 0) | (FLAG_HEIGHT if o[_CLAMPED] else 0) | (FLAG_ROTATION if o[_ROTATION] else 0)
-        out.flags = flags
-        out.status = STATUS_OF_FLAGS[flags]
-        out.m = o[_M]
-        e0, e1 = o[_E0], o[_E1]
-        out.elbow = e1 if branch else e0
-        out.cands = (e0, e1)
-        out.branch = branch
-        out.swivel = -o[_PSI0] if branch else o[_PSI0]
-        out.height = h
-        out.wrist = o[_WRIST]
-        out.outputs = o
+        out.outputs = self.outputs.copy()
+        out.q = head[0:7]
+        out.flags = int(head[11])
+        out.status = status
+        out.branch = 1 if head[7] else 0
         return out
 
 
 class _KernelSample(Sample):
-    """A :class:`~armik_pin.solvers.closed_form.sample.Sample` from the kernel's outputs; its circle built when read."""
+    """A :class:`~armik_pin.solvers.closed_form.sample.Sample` from the kernel's outputs, its fields built when read."""
 
     __slots__ = ("outputs", "_circ")
+
+    def _get(self, name):
+        return tuple(self.outputs[_O[name]].tolist())
+
+    @property
+    def elbow(self):
+        """Chosen elbow point [m] (base frame)."""
+        return self._get("e1" if self.branch else "e0")
+
+    @property
+    def m(self):
+        """Unit direction of the chosen elbow from the circle's centre."""
+        return self._get("m")
+
+    @property
+    def cands(self):
+        """The two elbow candidates [m]."""
+        return (self._get("e0"), self._get("e1"))
+
+    @property
+    def swivel(self):
+        """Swivel angle [rad] (0: elbow lowest on the circle)."""
+        psi0 = float(self.outputs[_O["psi0"]])
+        return -psi0 if self.branch else psi0
+
+    @property
+    def height(self):
+        """Measured elbow height above the shoulder [m]."""
+        return float(self.outputs[_O["height"]])
+
+    @property
+    def wrist(self):
+        """Wrist centre [m]."""
+        return self._get("wrist")
+
+    @property
+    def acc(self):
+        """The two readings [m/s²] (sensor frames)."""
+        o = self.outputs
+        return (o[_O["fa"]].tolist(), o[_O["fb"]].tolist())
 
     @property
     def circ(self) -> dict:
@@ -323,9 +461,10 @@ class _KernelSample(Sample):
         try:
             return self._circ
         except AttributeError:
-            o = self.outputs
+            o = self.outputs.tolist()
+            v = lambda name: o[_O[name]] if isinstance(_O[name], int) else tuple(o[_O[name]])  # noqa: E731
             self._circ = {
-                "n": o[_N], "d": o[_D], "c": o[_C], "rho": o[_RHO], "x": o[_X], "c4": o[_C4], "s4": o[_S4],
-                "nu": o[_NU], "hr": o[_HR], "xu": o[_XU], "yu": o[_YU], "reach": bool(o[_REACH]),
+                "n": v("n"), "d": v("d"), "c": v("c"), "rho": v("rho"), "x": v("x"), "c4": v("c4"), "s4": v("s4"),
+                "nu": v("nu"), "hr": v("hr"), "xu": v("xu"), "yu": v("yu"), "reach": bool(int(o[11]) & FLAG_REACH),
             }  # fmt: skip
             return self._circ

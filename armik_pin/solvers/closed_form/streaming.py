@@ -1,20 +1,27 @@
 """The streaming closed-form estimator :class:`AnalyticEstimator`: one sample at a time, with state.
 
-Each :meth:`~AnalyticEstimator.step` parses the sample
-(:mod:`armik_pin.inputs`), solves it with :func:`~armik_pin.solvers.closed_form.sample.solve_sample`
-(the candidate continuing the previous elbows; the discrete choices referred
-to the previous estimates extrapolated, :func:`~armik_pin.solvers.closed_form.branch.sequence_reference`)
-and keeps the history. A hinted step (a filter's prediction) runs the
-compiled kernel of :mod:`armik_pin.solvers.closed_form.hinted` when a C
-compiler is available. Base frame, metres, radians.
+Each :meth:`~AnalyticEstimator.step` runs the compiled step of
+:mod:`armik_pin.solvers.closed_form.hinted` when a C compiler is available:
+the sample's inputs go straight into the kernel's input vector, the kernel
+reads the estimator's state vector (:mod:`~armik_pin.solvers.closed_form.state`)
+and writes the next one, and the sample's intermediates (:attr:`AnalyticEstimator.last`)
+are built only when read. Without a compiler, and for the samples the kernel
+leaves to Python (a held swivel, a singular group), :func:`solve_step` solves
+the sample from the same state with the Python kernels
+(:func:`~armik_pin.solvers.closed_form.sample.solve_sample`: the candidate
+continuing the previous elbows; the discrete choices referred to the previous
+estimates extrapolated, :func:`~armik_pin.solvers.closed_form.branch.sequence_reference`).
+Base frame, metres, radians.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 
 from ...exceptions import InputError
 from ...inputs import acc_floats, check_initial, hand_pose_floats, plausible_sample
@@ -22,12 +29,54 @@ from .bend import SINGULAR_TOLERANCE, solve_best_bend
 from .branch import HISTORY_SPAN, reference_extrapolation, sequence_history
 from .euler import rodrigues
 from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
-from .height import height_coefficients, height_from_readings
-from .hinted import HintedKernel
+from .height import height_coefficients
+from .hinted import INPUT, StepKernel
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
+from .state import NS, pack, unpack
 from .swivel import SCALAR, SWIVEL_TOLERANCE, geometry
 
-__all__ = ["AnalyticEstimator"]
+__all__ = ["AnalyticEstimator", "solve_step"]
+
+_SE3 = pin.SE3
+_POSE = struct.Struct("12d").pack_into  # rotation rows and position into the homogeneous layout
+_HINT = struct.Struct("8d").pack_into  # the hinted flag and the hint
+_FA, _FB, _HINTED = INPUT["fa"][0], INPUT["fb"][0], INPUT["hinted"][0]
+
+
+def solve_step(G, opts, ca, cb, first, first_elbow, s_old, s_new, p, rot, fa, fb, ref=None, held_side=None,
+               ref_elbow=None) -> Sample | None:  # fmt: skip
+    """One streaming step with the Python kernels, from state vector ``s_old`` to ``s_new`` (may be the same array).
+
+    Args:
+        G, opts, ca, cb: The arm's constants, the tolerances and the height coefficients.
+        first, first_elbow: The estimator's first-sample hint [rad] (7) and its
+            elbow minus the shoulder centre [m] (the direction a first held swivel takes).
+        s_old, s_new: State vectors (:mod:`~armik_pin.solvers.closed_form.state`).
+        p, rot, fa, fb: The sample (plain floats: position [m], rotation row-major, specific forces [m/s²]).
+        ref: A hint [rad] (7 floats) for this sample only (see :meth:`AnalyticEstimator.step`).
+        held_side: With ``ref``: a callable giving the direction a held swivel takes.
+        ref_elbow: With ``ref``: the hint's elbow point [m].
+
+    Returns:
+        The :class:`~armik_pin.solvers.closed_form.sample.Sample`, or ``None``
+        for an implausible (missing) sample (only the sample index moves on).
+    """
+    k, hist, prev_e, prev_m, q_hist = unpack(s_old)
+    if not plausible_sample(p, rot, fa, fb, G.s):
+        pack(s_new, k + 1, hist, prev_e, prev_m, q_hist)
+        return None
+    if hist and k - hist[0][0] > HISTORY_SPAN:
+        hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
+    if ref is None:
+        history = sequence_history(q_hist, k, first)
+        out = solve_sample(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m,
+                           reference_extrapolation(SCALAR, *history), first_elbow, hold=history[0])  # fmt: skip
+    else:
+        out = solve_sample(G, opts, ca, cb, p, rot, fa, fb, None, [], k, None, ref, held_side, ref_elbow)
+    out.acc = (fa, fb)
+    hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
+    pack(s_new, k + 1, hist, out.elbow, out.m, (q_hist + [(k, out.q)])[-3:])
+    return out
 
 
 class AnalyticEstimator:
@@ -96,6 +145,7 @@ class AnalyticEstimator:
         bent[3] = self._g.centre[3]
         fb = arm.wrist_position(bent) - arm.elbow_position(bent)
         self._forearm_bent = (float(fb[0]), float(fb[1]), float(fb[2]))
+        self._state = np.zeros(NS)  # the Python kernels' state (the compiled kernel keeps its own)
         self.reset()
 
     @property
@@ -105,18 +155,39 @@ class AnalyticEstimator:
 
     def reset(self) -> None:
         """Forget the previous samples (the next one uses ``initial`` or the limits)."""
-        self._prev_e = None
-        self._hist = []
-        self._count = 0
-        self._prev_m = None
-        self._prev_q = None
-        self._q_hist = []  # (sample index, q) of the last three estimates, oldest first
-        self.elbow = None
-        self.candidates = None
-        self.branch = -1
-        self.swivel = math.nan
-        self.height = math.nan
+        self._state[:] = 0.0
+        if self._kernel:
+            self._kernel.state[:] = 0.0
         self.last = None
+        self._valid = None  # the last sample that was not missing
+
+    def _current_state(self) -> np.ndarray:
+        return self._kernel.state if self._kernel else self._state
+
+    @property
+    def elbow(self):
+        """Elbow point of the last valid sample in the base frame [m] (3-tuple; ``None`` before one)."""
+        return None if self._valid is None else self._valid.elbow
+
+    @property
+    def candidates(self):
+        """The two elbow candidates of the last valid sample [m] (``None`` before one)."""
+        return None if self._valid is None else self._valid.cands
+
+    @property
+    def branch(self) -> int:
+        """Index of the chosen candidate of the last valid sample (-1: swivel held, or none yet)."""
+        return -1 if self._valid is None else self._valid.branch
+
+    @property
+    def swivel(self) -> float:
+        """Swivel angle of the last valid sample [rad] (0: elbow lowest on the circle; NaN before one)."""
+        return math.nan if self._valid is None else self._valid.swivel
+
+    @property
+    def height(self) -> float:
+        """Last measured elbow height above the shoulder [m] (NaN before one)."""
+        return math.nan if self._valid is None else self._valid.height
 
     def hint_elbow(self, hint) -> tuple[float, float, float]:
         """Elbow point of configuration ``hint`` [rad] in the base frame [m] (plain floats).
@@ -193,58 +264,95 @@ class AnalyticEstimator:
         ``hold`` (7 floats [rad], with ``hint``): a held swivel is carried over
         from this configuration's elbow side instead of the hint's.
         """
+        kern = self._kernel
+        if kern is None:
+            self.compile_hinted()
+            kern = self._kernel
+        if not kern:
+            return self._python_step(hand_pose, acc_a, acc_b, hint, hold)
+        x = kern.inputs
+        if isinstance(hand_pose, _SE3):
+            kern.pose[...] = hand_pose.homogeneous
+        else:
+            p, r = hand_pose_floats(hand_pose)
+            _POSE(x, 0, r[0], r[1], r[2], p[0], r[3], r[4], r[5], p[1], r[6], r[7], r[8], p[2])
+        if type(acc_a) is np.ndarray and acc_a.shape == (3,) and acc_a.dtype == np.float64:
+            x[_FA : _FA + 3] = acc_a
+        else:
+            x[_FA : _FA + 3] = acc_floats(acc_a, "acc_a")
+        if type(acc_b) is np.ndarray and acc_b.shape == (3,) and acc_b.dtype == np.float64:
+            x[_FB : _FB + 3] = acc_b
+        else:
+            x[_FB : _FB + 3] = acc_floats(acc_b, "acc_b")
+        if hint is None:
+            x[_HINTED] = 0.0
+        else:
+            ref = self._hint_tuple(hint)
+            if ref is None:
+                self._bad_hint(hint, *self._floats(x), kern.state)
+                return self._nan, "missing"
+            _HINT(x, 8 * _HINTED, 1.0, *ref)
+        o = kern.run()
+        if o[10]:  # missing
+            self.last = None
+            return self._nan, "missing"
+        if o[9]:  # left to the Python kernels: solved from the state before the step
+            out = self._solve(kern.previous, kern.state, *self._floats(x), hint, hold)
+        else:
+            out = kern.sample(o, STATUS_OF_FLAGS[int(o[11])])
+        self.last = self._valid = out
+        return out.q, out.status
+
+    @staticmethod
+    def _floats(x: np.ndarray):
+        """The sample in the kernel's input vector as plain floats: (position, rotation row-major, fa, fb)."""
+        v = x[0:22].tolist()
+        return (v[3], v[7], v[11]), (*v[0:3], *v[4:7], *v[8:11]), v[16:19], v[19:22]
+
+    @staticmethod
+    def _hint_tuple(hint) -> tuple | None:
+        """``hint`` as 7 floats [rad], ``None`` when it is not 7 finite numbers."""
+        try:
+            ref = tuple(map(float, hint))
+        except (TypeError, ValueError):
+            return None
+        return ref if len(ref) == 7 and math.isfinite(sum(ref)) else None
+
+    def _bad_hint(self, hint, p, rot, fa, fb, state) -> None:
+        """A bad hint: the sample counts (as every call does); a missing sample returns, else raise.
+
+        Raises:
+            InputError: The sample is not missing.
+        """
+        state[0] += 1.0  # the sample index moves on (see state.LAYOUT)
+        self.last = None
+        if plausible_sample(p, rot, fa, fb, self._g.s):
+            raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
+
+    def _solve(self, s_old, s_new, p, rot, fa, fb, hint, hold) -> Sample | None:
+        """:func:`solve_step` with this estimator's constants (``hint``: 7 floats or ``None``)."""
+        if hint is None:
+            return solve_step(self._g, self._opts, self._ca, self._cb, self._hint, self._hint_elbow, s_old, s_new,
+                              p, rot, fa, fb)  # fmt: skip
+        ref = tuple(map(float, hint))
+        held = ref if hold is None else hold
+        return solve_step(self._g, self._opts, self._ca, self._cb, self._hint, self._hint_elbow, s_old, s_new,
+                          p, rot, fa, fb, ref, lambda: self._hint_side(held), self.hint_elbow(ref))  # fmt: skip
+
+    def _python_step(self, hand_pose, acc_a, acc_b, hint, hold) -> tuple[tuple[float, ...], str]:
+        """:meth:`step_floats` with the Python kernels only (no compiled step)."""
         p, rot = hand_pose_floats(hand_pose)
         fa = acc_floats(acc_a, "acc_a")
         fb = acc_floats(acc_b, "acc_b")
-        k = self._count
-        self._count = k + 1
-        if not plausible_sample(p, rot, fa, fb, self._g.s):
-            self.last = None
+        s = self._state
+        if hint is not None and self._hint_tuple(hint) is None:
+            self._bad_hint(hint, p, rot, fa, fb, s)
             return self._nan, "missing"
-        hist = self._hist
-        if hist and k - hist[0][0] > HISTORY_SPAN:
-            hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
-        if hint is None:
-            history = sequence_history(self._q_hist, k, self._hint)
-            out = None
-            if self.compile_hinted():
-                h = height_from_readings(self._ca, self._cb, fa, fb)
-                out = self._kernel.sample(p, rot, h, history, self._opts, self._prev_e, hist, k)
-            if out is None:
-                ref, hold = reference_extrapolation(SCALAR, *history), history[0]
-                out = solve_sample(
-                    self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, self._prev_e, hist, k, self._prev_m,
-                    ref, self._hint_elbow, hold=hold,
-                )  # fmt: skip
-        else:
-            try:
-                ref = tuple(map(float, hint))
-            except (TypeError, ValueError):
-                ref = ()
-            if len(ref) != 7 or not math.isfinite(sum(ref)):
-                raise InputError(f"hint must be 7 finite joint angles [rad], got {hint!r}")
-            out = None
-            if self.compile_hinted():
-                h = height_from_readings(self._ca, self._cb, fa, fb)
-                out = self._kernel.sample(p, rot, h, (ref, ref, ref, 0), self._opts)
-            if out is None:
-                held = ref if hold is None else hold
-                out = solve_sample(
-                    self._g, self._opts, self._ca, self._cb, p, rot, fa, fb, None, [], k, None, ref,
-                    lambda: self._hint_side(held), self.hint_elbow(ref),
-                )  # fmt: skip
-        out.acc = (fa, fb)
-        self._hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
-        self._prev_e = out.elbow
-        self._prev_m = out.m
-        self._prev_q = out.q
-        self._q_hist = (self._q_hist + [(k, out.q)])[-3:]
-        self.elbow = out.elbow
-        self.candidates = out.cands
-        self.branch = out.branch
-        self.swivel = out.swivel
-        self.height = out.height
+        out = self._solve(s, s, p, rot, fa, fb, hint, hold)
         self.last = out
+        if out is None:
+            return self._nan, "missing"
+        self._valid = out
         return out.q, out.status
 
     def mirror_last(self, hand_pose, hint) -> tuple[tuple[float, ...], str]:
@@ -294,17 +402,14 @@ class AnalyticEstimator:
         out.wrist = last.wrist
         out.circ = circ
         out.acc = last.acc
-        if self._hist:
-            self._hist = self._hist[:-1] + [(self._hist[-1][0], e)]
-        self._prev_e = e
-        self._prev_m = m
-        self._prev_q = out.q
-        if self._q_hist:
-            self._q_hist = self._q_hist[:-1] + [(self._q_hist[-1][0], out.q)]
-        self.elbow = e
-        self.branch = other
-        self.swivel = out.swivel
-        self.last = out
+        s = self._current_state()
+        k, hist, _, _, q_hist = unpack(s)
+        if hist:
+            hist[-1] = (hist[-1][0], e)
+        if q_hist:
+            q_hist[-1] = (q_hist[-1][0], out.q)
+        pack(s, k, hist, e, m, q_hist)
+        self.last = self._valid = out
         return out.q, out.status
 
     def compile_hinted(self) -> bool:
@@ -326,6 +431,16 @@ class AnalyticEstimator:
             if self._jit is False:
                 self._kernel = False
             else:
-                kern = HintedKernel(self._g, self._jit)
-                self._kernel = kern if kern.compiled else False
+                kern = StepKernel(self._g, self._jit)
+                if kern.compiled:
+                    x = kern.inputs
+                    for name, value in (("ca", self._ca), ("cb", self._cb), ("first", self._hint),
+                                        ("sing_tol", (self._opts.singular_tolerance,)),
+                                        ("swivel_tol", (self._opts.swivel_tolerance,)), ("valid", (1.0,))):  # fmt: skip
+                        start, n = INPUT[name]
+                        x[start : start + n] = value
+                    kern.state[:] = self._state
+                    self._kernel = kern
+                else:
+                    self._kernel = False
         return self._kernel is not False
