@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import tempfile
 import warnings
 
@@ -75,6 +76,52 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str, flags: tuple
             return fun, False
         raise SolverError(f"JIT compilation of {what} failed (use jit=False)", solver="casadi", backend_message=str(exc)) from None
     return out, True
+
+
+#: Flags of the C compiler for :func:`compile_library` (the closed form's
+#: loop over samples: ``-O2`` runs it about 1.5 times faster than ``-O1``
+#: and compiles in about the same time). No ``-ffast-math``.
+LIBRARY_FLAGS = ("-O2",)
+
+
+def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLAGS) -> str:
+    """Compile C ``source`` into a shared library with the shell compiler; the library's path.
+
+    The files go to a private folder of the temporary directory (as
+    :func:`compile_function`'s); the caller loads the library and then
+    removes the folder (:func:`remove_library`).
+
+    Args:
+        source: The C source (e.g. CasADi-generated code and a driver around it).
+        what: What it is, for the messages.
+        flags: The compiler's flags (default :data:`LIBRARY_FLAGS`).
+
+    Raises:
+        SolverError: No compiler, or the compilation failed (its message kept in ``backend_message``).
+    """
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise SolverError(f"no C compiler (cc/gcc) on the PATH to compile {what}", solver="casadi")
+    _remove_stale_folders()
+    folder = tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}_")
+    src = os.path.join(folder, "armik_lib.c")
+    lib = os.path.join(folder, "armik_lib.so")
+    with open(src, "w", encoding="utf-8") as fh:
+        fh.write(source)
+    try:
+        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", lib, src, "-lm"], capture_output=True, text=True)
+    except OSError as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise SolverError(f"compilation of {what} failed", solver="casadi", backend_message=str(exc)) from None
+    if proc.returncode != 0:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise SolverError(f"compilation of {what} failed", solver="casadi", backend_message=proc.stderr.strip())
+    return lib
+
+
+def remove_library(path: str) -> None:
+    """Remove the folder of a library :func:`compile_library` built (once it is loaded)."""
+    shutil.rmtree(os.path.dirname(path), ignore_errors=True)
 
 
 #: Name prefix of the compilation folders (followed by the process id).

@@ -15,10 +15,12 @@ results against the Python ones sample by sample.
   plausibility and elbow height, both elbow candidates each with both
   bends, and the choice — with a hint (or for a first sample) the better
   full solution, else the candidate continuing the elbow's motion.
-  :class:`StepKernel` runs it through zero-copy buffers.
+  :class:`~armik_pin.solvers.closed_form.compiled.StepKernel` runs it
+  through zero-copy buffers.
 - :func:`continuing_function`: the lean step of a continuing sample (the
   candidate by continuity first, then only its bend): what the batch runs
-  over a recording (:mod:`~armik_pin.solvers.closed_form.loop`).
+  over a recording and the streaming step for such a sample
+  (:mod:`~armik_pin.solvers.closed_form.compiled`).
 
 What the graph leaves to the Python kernels (the output ``fallback`` says
 so; the Python step then solves the sample from the same state): a held
@@ -35,12 +37,9 @@ could differ; the tests count none over 11,000 samples (11 arms).
 
 from __future__ import annotations
 
-import math
-import struct
 import weakref
 
 import casadi as ca
-import numpy as np
 
 from ...exceptions import SolverError
 from ..jit import compile_function
@@ -48,7 +47,7 @@ from .bend import elbow_violation, solve_bend
 from .branch import TIE_TOLERANCE, continuity_choice, prefer_second, reference_extrapolation
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION
 from .height import height_from_readings
-from .sample import Sample, sample_circle
+from .sample import sample_circle
 from .state import NS, advanced, elbow_prediction, missed, reference_history
 from .swivel import Geometry
 
@@ -171,23 +170,8 @@ OUTPUT = {
 }  # fmt: skip
 N_OUT = 50
 
-#: Layout of :func:`continuing_function`'s output vector (the batch's columns).
-CONTINUING_OUTPUT = {
-    "q": (0, 7), "branch": (7, 1), "psi0": (8, 1), "fallback": (9, 1), "missing": (10, 1), "flags": (11, 1),
-    "e0": (12, 3), "e1": (15, 3), "m": (18, 3), "n": (21, 3), "c": (24, 3), "rho": (27, 1),
-}  # fmt: skip
-N_CONTINUING_OUT = 28
-
 #: Largest finite double: ``|x| <= DBL_MAX`` is false for NaN and ±inf.
 _DBL_MAX = 1.7976931348623157e308
-
-
-def _slots(layout):
-    """The slots of a layout by name: an index for one value, a slice for several."""
-    return {k: (slice(a, a + n) if n > 1 else a) for k, (a, n) in layout.items()}
-
-
-_O = _slots(OUTPUT)
 
 
 def _front(G: Geometry, x):
@@ -232,6 +216,17 @@ def _flags(circ, clamped, missed_rotation):
             + ca.if_else(missed_rotation > 0.0, float(FLAG_ROTATION), 0.0))  # fmt: skip
 
 
+def _parts(q, branch, psi0, fallback, plausible, flags, e0, e1, m, circ, wrist, h, get) -> dict:
+    """The values of :data:`OUTPUT` by name."""
+    return {
+        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "missing": [ca.logic_not(plausible)],
+        "flags": [flags], "e0": e0, "e1": e1, "m": m, "n": circ["n"], "d": [circ["d"]], "c": circ["c"],
+        "rho": [circ["rho"]], "x": [circ["x"]], "c4": [circ["c4"]], "s4": [circ["s4"]], "nu": [circ["nu"]],
+        "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"], "wrist": wrist, "height": [h], "fa": get["fa"],
+        "fb": get["fb"],
+    }  # fmt: skip
+
+
 def _pack(layout, size, parts, what):
     y = [None] * size
     for name, (start, n) in layout.items():
@@ -247,8 +242,9 @@ def step_function(G: Geometry) -> ca.Function:
 
     ``s``: the state (:mod:`~armik_pin.solvers.closed_form.state`, :data:`~armik_pin.solvers.closed_form.state.NS`);
     ``x``: the inputs (:data:`INPUT`); ``y``: the results (:data:`OUTPUT`).
-    A missing sample moves only the sample index on; on a ``fallback`` the
-    next state is left to the Python step.
+    A missing sample moves only the sample index on; on a ``fallback``
+    (only set for a sample that is not missing) the next state is left to
+    the Python step.
     """
     s = ca.SX.sym("s", NS)
     x = ca.SX.sym("x", NX)
@@ -274,19 +270,14 @@ def step_function(G: Geometry) -> ca.Function:
     fallback = ca.logic_or(circ["hr"] < get["swivel_tol"], ca.logic_or(sing_a, sing_b))
     solved = ca.logic_and(plausible, ca.logic_not(fallback))
     s_next = [ca.if_else(solved, u, v) for u, v in zip(advanced(CASADI, ss, q, e, m), missed(ss))]
-    parts = {
-        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "missing": [ca.logic_not(plausible)],
-        "flags": [_flags(circ, clamped, ca.if_else(branch, miss_b, miss_a))], "e0": e0, "e1": e1, "m": m,
-        "n": n, "d": [circ["d"]], "c": circ["c"], "rho": [circ["rho"]], "x": [circ["x"]], "c4": [circ["c4"]],
-        "s4": [circ["s4"]], "nu": [circ["nu"]], "hr": [circ["hr"]], "xu": circ["xu"], "yu": circ["yu"],
-        "wrist": wrist, "height": [h], "fa": get["fa"], "fb": get["fb"],
-    }  # fmt: skip
+    flags = _flags(circ, clamped, ca.if_else(branch, miss_b, miss_a))
+    parts = _parts(q, branch, psi0, ca.logic_and(plausible, fallback), plausible, flags, e0, e1, m, circ, wrist, h, get)
     y = _pack(OUTPUT, N_OUT, parts, "step kernel")
     return ca.Function("armik_closed_form_step", [s, x], [ca.vertcat(*s_next), y], ["s", "x"], ["s_next", "y"])
 
 
 def continuing_function(G: Geometry) -> ca.Function:
-    """The lean step of a continuing sample, ``(s, x) -> (s_next, y)`` (layouts as :func:`step_function`, :data:`CONTINUING_OUTPUT`).
+    """The lean step of a continuing sample, ``(s, x) -> (s_next, y)`` (layouts as :func:`step_function`).
 
     The candidate continuing the elbow's motion is chosen first and only it
     is solved, with the elbow bend its limits prefer (one bend, where
@@ -315,12 +306,8 @@ def continuing_function(G: Geometry) -> ca.Function:
     solved = ca.logic_and(plausible, ca.logic_not(fallback))
     q = list(sol.q)
     s_next = [ca.if_else(solved, u, v) for u, v in zip(advanced(CASADI, ss, q, e, m), missed(ss))]
-    parts = {
-        "q": q, "branch": [branch], "psi0": [psi0], "fallback": [fallback], "missing": [ca.logic_not(plausible)],
-        "flags": [_flags(circ, clamped, sol.missed)], "e0": e0, "e1": e1, "m": m, "n": circ["n"],
-        "c": circ["c"], "rho": [circ["rho"]],
-    }  # fmt: skip
-    y = _pack(CONTINUING_OUTPUT, N_CONTINUING_OUT, parts, "continuing kernel")
+    parts = _parts(q, branch, psi0, ca.logic_and(plausible, fallback), plausible, _flags(circ, clamped, sol.missed), e0, e1, m, circ, wrist, h, get)
+    y = _pack(OUTPUT, N_OUT, parts, "continuing kernel")
     return ca.Function("armik_closed_form_continuing", [s, x], [ca.vertcat(*s_next), y], ["s", "x"], ["s_next", "y"])
 
 
@@ -331,7 +318,8 @@ def compiled_function(G: Geometry, jit: bool | None = None) -> tuple[ca.Function
     """:func:`step_function` of ``G`` through :func:`armik_pin.solvers.jit.compile_function`.
 
     Built once per geometry and JIT choice (about 0.5-1 s to compile) and
-    shared by every estimator of that arm; each :class:`StepKernel` has its
+    shared by every estimator of that arm; each
+    :class:`~armik_pin.solvers.closed_form.compiled.StepKernel` has its
     own buffers, so estimators in different threads do not share memory.
     """
     per = _FUNCTIONS.setdefault(G, {})
@@ -340,131 +328,3 @@ def compiled_function(G: Geometry, jit: bool | None = None) -> tuple[ca.Function
     if out is None:
         out = per[key] = compile_function(step_function(G), jit, "the hinted closed form")
     return out
-
-
-class StepKernel:
-    """The compiled step of one arm, with its own zero-copy buffers.
-
-    The state lives in two vectors the kernel reads and writes by turns
-    (:attr:`state` is the current one), so a step copies nothing but its
-    inputs in and its results out.
-
-    Args:
-        G: The arm's closed-form constants (:func:`armik_pin.solvers.closed_form.swivel.geometry`).
-        jit: See :func:`armik_pin.solvers.jit.compile_function`.
-
-    Attributes:
-        compiled: Whether the function runs as machine code.
-        inputs: Input vector (:data:`INPUT`), written by the estimator.
-        outputs: Output vector of the last step (:data:`OUTPUT`).
-        state: The current state vector (after the last step).
-        previous: The state vector before the last step.
-    """
-
-    def __init__(self, G: Geometry, jit: bool | None = None) -> None:
-        self.function, self.compiled = compiled_function(G, jit)
-        self.inputs = np.zeros(NX)
-        self.outputs = np.zeros(N_OUT)
-        self._states = (np.zeros(NS), np.zeros(NS))
-        self._calls = []
-        for i in (0, 1):
-            buf, trigger = self.function.buffer()
-            buf.set_arg(0, memoryview(self._states[i]))
-            buf.set_arg(1, memoryview(self.inputs))
-            buf.set_res(0, memoryview(self._states[1 - i]))
-            buf.set_res(1, memoryview(self.outputs))
-            self._calls.append((buf, trigger))
-        self._turn = 0
-        self.state = self._states[0]
-        self.previous = self._states[1]
-        self.pose = self.inputs[0:16].reshape(4, 4)  # a view: a pinocchio.SE3's homogeneous matrix goes in as is
-        self._head = struct.Struct("12d").unpack_from
-
-    def run(self) -> tuple:
-        """Evaluate the step on :attr:`inputs` and the current state; the first 12 outputs (``q`` … ``flags``).
-
-        Raises:
-            SolverError: The evaluation failed (CasADi's return code kept).
-        """
-        buf, trigger = self._calls[self._turn]
-        trigger()
-        self.previous = self._states[self._turn]
-        self._turn = 1 - self._turn
-        self.state = self._states[self._turn]
-        o = self._head(self.outputs)
-        # The generated straight-line code has nothing that can fail; the return code
-        # (a swig call, 1.5 µs) is read only when an angle is not finite.
-        if not math.isfinite(o[0] + o[1] + o[2] + o[3] + o[4] + o[5] + o[6]) and not o[10] and buf.ret() != 0:
-            raise SolverError("evaluation of the hinted closed form failed", solver="casadi",
-                              backend_message=f"{self.function.name()} returned {buf.ret()}")  # fmt: skip
-        return o
-
-    def sample(self, head: tuple, status: str) -> Sample:
-        """The last step's :class:`~armik_pin.solvers.closed_form.sample.Sample` (fields built when read)."""
-        out = _KernelSample()
-        out.outputs = self.outputs.copy()
-        out.q = head[0:7]
-        out.flags = int(head[11])
-        out.status = status
-        out.branch = 1 if head[7] else 0
-        return out
-
-
-class _KernelSample(Sample):
-    """A :class:`~armik_pin.solvers.closed_form.sample.Sample` from the kernel's outputs, its fields built when read."""
-
-    __slots__ = ("outputs", "_circ")
-
-    def _get(self, name):
-        return tuple(self.outputs[_O[name]].tolist())
-
-    @property
-    def elbow(self):
-        """Chosen elbow point [m] (base frame)."""
-        return self._get("e1" if self.branch else "e0")
-
-    @property
-    def m(self):
-        """Unit direction of the chosen elbow from the circle's centre."""
-        return self._get("m")
-
-    @property
-    def cands(self):
-        """The two elbow candidates [m]."""
-        return (self._get("e0"), self._get("e1"))
-
-    @property
-    def swivel(self):
-        """Swivel angle [rad] (0: elbow lowest on the circle)."""
-        psi0 = float(self.outputs[_O["psi0"]])
-        return -psi0 if self.branch else psi0
-
-    @property
-    def height(self):
-        """Measured elbow height above the shoulder [m]."""
-        return float(self.outputs[_O["height"]])
-
-    @property
-    def wrist(self):
-        """Wrist centre [m]."""
-        return self._get("wrist")
-
-    @property
-    def acc(self):
-        """The two readings [m/s²] (sensor frames)."""
-        o = self.outputs
-        return (o[_O["fa"]].tolist(), o[_O["fb"]].tolist())
-
-    @property
-    def circ(self) -> dict:
-        """The swivel circle (``circle_kernel``'s dict, plain floats)."""
-        try:
-            return self._circ
-        except AttributeError:
-            o = self.outputs.tolist()
-            v = lambda name: o[_O[name]] if isinstance(_O[name], int) else tuple(o[_O[name]])  # noqa: E731
-            self._circ = {
-                "n": v("n"), "d": v("d"), "c": v("c"), "rho": v("rho"), "x": v("x"), "c4": v("c4"), "s4": v("s4"),
-                "nu": v("nu"), "hr": v("hr"), "xu": v("xu"), "yu": v("yu"), "reach": bool(int(o[11]) & FLAG_REACH),
-            }  # fmt: skip
-            return self._circ

@@ -30,9 +30,10 @@ from .branch import HISTORY_SPAN, reference_extrapolation, sequence_history
 from .euler import rodrigues
 from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
 from .height import height_coefficients
-from .hinted import INPUT, StepKernel
+from .compiled import StepKernel
+from .hinted import INPUT
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
-from .state import NS, pack, unpack
+from .state import LAYOUT, NS, pack, unpack
 from .swivel import SCALAR, SWIVEL_TOLERANCE, geometry
 
 __all__ = ["AnalyticEstimator", "solve_step"]
@@ -41,6 +42,7 @@ _SE3 = pin.SE3
 _POSE = struct.Struct("12d").pack_into  # rotation rows and position into the homogeneous layout
 _HINT = struct.Struct("8d").pack_into  # the hinted flag and the hint
 _FA, _FB, _HINTED = INPUT["fa"][0], INPUT["fb"][0], INPUT["hinted"][0]
+_HAS_E = LAYOUT["has_e"][0]
 
 
 def solve_step(G, opts, ca, cb, first, first_elbow, s_old, s_new, p, rot, fa, fb, ref=None, held_side=None,
@@ -292,7 +294,7 @@ class AnalyticEstimator:
                 self._bad_hint(hint, *self._floats(x), kern.state)
                 return self._nan, "missing"
             _HINT(x, 8 * _HINTED, 1.0, *ref)
-        o = kern.run()
+        o = kern.run(hint is None and kern.state[_HAS_E] > 0.5)
         if o[10]:  # missing
             self.last = None
             return self._nan, "missing"
