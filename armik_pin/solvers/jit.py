@@ -79,9 +79,9 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str, flags: tuple
 
 
 #: Flags of the C compiler for :func:`compile_library` (the closed form's
-#: loop over samples: ``-O2`` runs it about 1.5 times faster than ``-O1``
-#: and compiles in about the same time). No ``-ffast-math``.
-LIBRARY_FLAGS = ("-O2",)
+#: loop over samples: ``-O2``, ``-O3`` or ``-march=native`` run it at most
+#: 5 % faster and compile up to twice as long). No ``-ffast-math``.
+LIBRARY_FLAGS = ("-O1",)
 
 
 def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLAGS) -> str:

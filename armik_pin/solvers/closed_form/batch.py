@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError
-from ...inputs import check_initial, plausible_rows
+from ...inputs import QUATERNION_NORM, check_initial, plausible_rows
 from ...io.recording import Recording
 from ...result import Estimate
 from .bend import SINGULAR_TOLERANCE, solve_best_bend, solve_best_bend_vector
@@ -28,7 +28,11 @@ from .branch import HISTORY_SPAN, continuing_samples, nearest_candidate, prefer_
 from .flags import (FLAG_MISSING, SOLUTION_FLAGS, STATUS_ARRAY, circle_flags, solution_flags,
                     solution_flags_vector)  # fmt: skip
 from .height import height_coefficients, height_from_readings
+from .compiled import continuing_library, has_library
+from .hinted import INPUT, N_OUT, NX, OUTPUT
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
+from .state import NS
+from .streaming import solve_step
 from .swivel import (SCALAR, SWIVEL_TOLERANCE, VECTOR, candidates_kernel, circle_at, circle_kernel, geometry,
                      transport_kernel, wrist_kernel)  # fmt: skip
 
@@ -49,6 +53,10 @@ class _Batch:
         self.centre = np.empty((n, 3))
         self.normal = np.empty((n, 3))
         self.radius = np.empty(n)
+        self.mark_missing(missing)
+
+    def mark_missing(self, missing: np.ndarray) -> None:
+        """NaN, ``FLAG_MISSING`` and branch -1 on the rows ``missing`` ((N,) bool)."""
         if missing.any():
             for a in (self.q, self.cands, self.elbow, self.m, self.swivel, self.centre, self.normal, self.radius):
                 a[missing] = np.nan
@@ -70,6 +78,7 @@ ESTIMATE_OPTIONS = {
     "singular_tolerance": SINGULAR_TOLERANCE,
     "independent": False,
     "chunk_size": 8192,
+    "jit": None,
 }
 
 
@@ -88,7 +97,14 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
         **options: ``swivel_tolerance`` [m] and ``singular_tolerance`` (see
             :class:`AnalyticEstimator`); ``independent`` (bool: every sample
             on its own, each with ``initial`` or the limits' centre as hint);
-            ``chunk_size`` (samples per vectorised block, default 8192).
+            ``chunk_size`` (samples per vectorised block, default 8192);
+            ``jit`` (run a sequence through the compiled loop over samples of
+            :mod:`~armik_pin.solvers.closed_form.compiled`, the streaming
+            step's kernel: ``None`` when a C compiler is on the ``PATH`` and
+            the recording has at least :data:`COMPILE_SAMPLES` valid samples
+            or the loop is compiled for the arm already, ``True`` always
+            (compiling it, about 1 s, once per arm and process), ``False``
+            never: the numpy kernels; the same numbers to 1e-12 rad).
 
     Raises:
         InputError: Bad recording, ``initial`` or option.
@@ -104,7 +120,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
         ``circle_radius`` (N,) [m] and ``flags`` (N,) (bits, see the module).
     """
     t_start = time.perf_counter()
-    opts, independent, chunk_size = _parse_options(recording, options)
+    opts, independent, chunk_size, jit = _parse_options(recording, options)
     n = len(recording)
     G = geometry(arm)
     ca, cb = height_coefficients(arm)
@@ -112,27 +128,32 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     if independent and (init is None or init.ndim == 1):
         init = np.broadcast_to(np.array(G.centre) if init is None else init, (n, 7))
     per_sample = init is not None and init.ndim == 2
-    valid = plausible_rows(recording, G.s)
     rot_all = recording.hand_rotation()
-    pos = recording.hand_position
-    fa, fb = recording.acc_a, recording.acc_b
-    # the streaming step's formulas, on columns
-    height = height_from_readings(ca, cb, fa.T, fb.T)
-    wrist = np.column_stack(wrist_kernel(G, pos.T, rot_all.reshape(n, 9).T))
-    height[~valid] = np.nan
-    wrist[~valid] = np.nan
-    out = _Batch(n, ~valid)
-    idx = np.flatnonzero(valid)
     hint = tuple(init) if (init is not None and not per_sample) else G.centre
     hint = tuple(float(x) for x in hint)
     hint_elbow = reference_elbow(arm, np.array(hint))
-    state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
-    for start in range(0, idx.size, chunk_size):
-        ci = idx[start : start + chunk_size]
-        if per_sample:
-            _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
-        else:
-            _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
+    loop = None if per_sample else _loop_for(G, jit, n)
+    if loop is not None:
+        out, height, wrist = _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow,
+                                                  chunk_size)  # fmt: skip
+    else:
+        valid = plausible_rows(recording, G.s)
+        pos = recording.hand_position
+        fa, fb = recording.acc_a, recording.acc_b
+        # the streaming step's formulas, on columns
+        height = height_from_readings(ca, cb, fa.T, fb.T)
+        wrist = np.column_stack(wrist_kernel(G, pos.T, rot_all.reshape(n, 9).T))
+        height[~valid] = np.nan
+        wrist[~valid] = np.nan
+        out = _Batch(n, ~valid)
+        idx = np.flatnonzero(valid)
+        state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
+        for start in range(0, idx.size, chunk_size):
+            ci = idx[start : start + chunk_size]
+            if per_sample:
+                _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
+            else:
+                _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
     status = STATUS_ARRAY[out.flags]
     elapsed = time.perf_counter() - t_start
     return Estimate(
@@ -157,8 +178,8 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     )
 
 
-def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, int]:
-    """The options of :func:`estimate` checked: (tolerances, independent, chunk size).
+def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, int, bool | None]:
+    """The options of :func:`estimate` checked: (tolerances, independent, chunk size, jit).
 
     Raises:
         InputError: An unknown option, a bad value, or not a recording.
@@ -172,7 +193,104 @@ def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, i
         raise InputError(f"recording must be an armik_pin.Recording, got {type(recording).__name__}")
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise InputError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    return ClosedFormOptions(opt["swivel_tolerance"], opt["singular_tolerance"]), bool(opt["independent"]), chunk_size
+    jit = opt["jit"]
+    if jit not in (None, True, False):
+        raise InputError(f"jit must be None, True or False, got {jit!r}")
+    opts = ClosedFormOptions(opt["swivel_tolerance"], opt["singular_tolerance"])
+    return opts, bool(opt["independent"]), chunk_size, jit
+
+
+#: With ``jit=None`` a recording of at least this many valid samples compiles
+#: the loop over samples (about 1 s once per arm and process); a shorter one
+#: runs it only when it is compiled already (else the numpy kernels).
+COMPILE_SAMPLES = 100_000
+
+
+def _loop_for(G, jit, n_valid: int):
+    """The compiled loop over samples to run a sequence with (``None``: the numpy kernels)."""
+    if jit is False or n_valid == 0:
+        return None
+    if jit is None and n_valid < COMPILE_SAMPLES and not has_library(G):
+        return None
+    return continuing_library(G, jit)
+
+
+def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow, block):
+    """The whole recording in order through the compiled loop (the streaming step's kernel).
+
+    Blocks of ``block`` rows: the loop runs the continuing kernel row after
+    row (the plausibility test of :func:`~armik_pin.inputs.plausible_sample`
+    included) and stops at a sample it leaves to Python (a first sample, a
+    held swivel, a bend tie, a singular group), which
+    :func:`~armik_pin.solvers.closed_form.streaming.solve_step` solves from
+    the same state, as the streaming estimator does; then the loop goes on.
+
+    Returns:
+        (the :class:`_Batch`, elbow heights (N,) [m], wrist centres (N, 3) [m]), NaN where missing.
+    """
+    n = len(recording)
+    b = min(block, n)
+    out = _Batch(n, np.zeros(n, dtype=bool))
+    height = np.empty(n)
+    wrist = np.empty((n, 3))
+    missing = np.empty(n, dtype=bool)
+    x = np.zeros((b, NX))
+    y = np.empty((b, N_OUT))
+    for name, value in (("ca", ca), ("cb", cb), ("first", hint), ("sing_tol", (opts.singular_tolerance,)),
+                        ("swivel_tol", (opts.swivel_tolerance,))):  # fmt: skip
+        start, size = INPUT[name]
+        x[:, start : start + size] = value
+    s = np.zeros(NS)
+    pos, fa, fb, quat = recording.hand_position, recording.acc_a, recording.acc_b, recording.hand_quaternion
+    col = {k: slice(a, a + size) if size > 1 else a for k, (a, size) in OUTPUT.items()}
+    for b0 in range(0, n, b):
+        b1 = min(b0 + b, n)
+        m = b1 - b0
+        h44 = x[:m, 0:16].reshape(m, 4, 4)
+        h44[:, :3, :3] = rot_all[b0:b1]
+        h44[:, :3, 3] = pos[b0:b1]
+        x[:m, 16:19] = fa[b0:b1]
+        x[:m, 19:22] = fb[b0:b1]
+        with np.errstate(invalid="ignore", over="ignore"):
+            n2 = np.einsum("ij,ij->i", quat[b0:b1], quat[b0:b1])  # the quaternion rule of plausible_rows
+        x[:m, INPUT["valid"][0]] = (n2 >= QUATERNION_NORM[0]) & (n2 <= QUATERNION_NORM[1])
+        python = []
+        i = 0
+        while i < m:
+            j = loop.run(x, y, s, i, m)
+            if j >= m:
+                break
+            p, r, a, c = _sample_inputs(recording, rot_all, b0 + j)
+            python.append((b0 + j, solve_step(G, opts, ca, cb, hint, hint_elbow, s, s, p, r, a, c)))
+            i = j + 1
+        yb = y[:m]
+        rows = slice(b0, b1)
+        branch = yb[:, col["branch"]] != 0.0
+        e0, e1 = yb[:, col["e0"]], yb[:, col["e1"]]
+        psi0 = yb[:, col["psi0"]]
+        out.q[rows] = yb[:, col["q"]]
+        out.flags[rows] = yb[:, col["flags"]]
+        out.branch[rows] = branch
+        out.swivel[rows] = np.where(branch, -psi0, psi0)
+        out.cands[rows, 0] = e0
+        out.cands[rows, 1] = e1
+        out.elbow[rows] = np.where(branch[:, None], e1, e0)
+        out.m[rows] = yb[:, col["m"]]
+        out.centre[rows] = yb[:, col["c"]]
+        out.normal[rows] = yb[:, col["n"]]
+        out.radius[rows] = yb[:, col["rho"]]
+        height[rows] = yb[:, col["height"]]
+        wrist[rows] = yb[:, col["wrist"]]
+        missing[rows] = yb[:, col["missing"]] != 0.0
+        for i, res in python:
+            if res is None:  # not plausible after all: a missing sample
+                missing[i] = True
+            else:
+                out.put_scalar(i, res)
+    out.mark_missing(missing)
+    height[missing] = np.nan
+    wrist[missing] = np.nan
+    return out, height, wrist
 
 
 def _sel(ci: np.ndarray):
