@@ -90,7 +90,7 @@ def local_triad(xp, G: Geometry, c4, s4m, sigma):
     else:
         qq = xp.sqrt(py * py + G.a * G.a)
         yh, zh = py / qq, G.a / qq
-    dinv = 1.0 / xp.sqrt(px * px + qq * qq)
+    dinv = xp.inv(xp.sqrt(px * px + qq * qq))
     # Local triad in the elbow basis (columns of L): n0, m0, k0 = (0, zh, -yh).
     n0 = (px * dinv, qq * yh * dinv, qq * zh * dinv)
     m0 = (qq * dinv, -px * yh * dinv, -px * zh * dinv)

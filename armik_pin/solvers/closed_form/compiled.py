@@ -190,6 +190,9 @@ class StepKernel:
 
     Attributes:
         compiled: Whether the function runs as machine code.
+        loop: Whether continuing samples run the lean kernel (:func:`continuing_library`:
+            when the arm's library is built already, or after :meth:`use_loop`),
+            else the step kernel.
         inputs: Input vector (:data:`INPUT`), written by the estimator.
         outputs: Output vector of the last step (:data:`OUTPUT`).
         state: The current state vector (after the last step).
@@ -198,27 +201,37 @@ class StepKernel:
 
     def __init__(self, G: Geometry, jit: bool | None = None) -> None:
         self.function, self.compiled = compiled_function(G, jit)
-        loop = continuing_library(G, jit) if self.compiled else None
+        self._G = G
         self.inputs = np.zeros(NX)
         self.outputs = np.zeros(N_OUT)
         self._states = (np.zeros(NS), np.zeros(NS))
-        self._calls = {}
-        for kind, fun in (("step", self.function), ("continuing", self.function if loop is None else loop.function)):
-            calls = []
-            for i in (0, 1):
-                buf, trigger = fun.buffer()
-                buf.set_arg(0, memoryview(self._states[i]))
-                buf.set_arg(1, memoryview(self.inputs))
-                buf.set_res(0, memoryview(self._states[1 - i]))
-                buf.set_res(1, memoryview(self.outputs))
-                calls.append((buf, trigger))
-            self._calls[kind] = calls
-        self._step, self._continuing = self._calls["step"], self._calls["continuing"]
+        self._step = self._buffers(self.function)
+        self._continuing = self._step
+        self.loop = False
+        if self.compiled and has_library(G):
+            self.use_loop(continuing_library(G))
         self._turn = 0
         self.state = self._states[0]
         self.previous = self._states[1]
         self.pose = self.inputs[0:16].reshape(4, 4)  # a view: a pinocchio.SE3's homogeneous matrix goes in as is
         self._head = struct.Struct("12d").unpack_from
+
+    def _buffers(self, fun: ca.Function) -> list:
+        """Two zero-copy buffers of ``fun``: state 0 → 1 and state 1 → 0 (the inputs and outputs shared)."""
+        calls = []
+        for i in (0, 1):
+            buf, trigger = fun.buffer()
+            buf.set_arg(0, memoryview(self._states[i]))
+            buf.set_arg(1, memoryview(self.inputs))
+            buf.set_res(0, memoryview(self._states[1 - i]))
+            buf.set_res(1, memoryview(self.outputs))
+            calls.append((buf, trigger))
+        return calls
+
+    def use_loop(self, library: ContinuingLibrary) -> None:
+        """Run continuing samples with the lean kernel of ``library`` (the batch's) instead of the step kernel."""
+        self._continuing = self._buffers(library.function)
+        self.loop = True
 
     def run(self, continuing: bool) -> tuple:
         """Evaluate a step on :attr:`inputs` and the current state; the first 12 outputs (``q`` … ``flags``).

@@ -84,6 +84,12 @@ class _Casadi:
         return ca.fmin(ca.fmax(x, lo), hi)
 
     @staticmethod
+    def inv(x):
+        """``1 / x`` as a factor: ``fmin(1 / x, DBL_MAX)``, which CasADi does not fold into a
+        division when it is multiplied (``a * (1 / x)`` would become ``a / x``, another rounding)."""
+        return ca.fmin(1.0 / x, _DBL_MAX)
+
+    @staticmethod
     def mod(x, p):
         """``x mod p`` as Python's float ``%`` for ``p > 0`` (C ``fmod``, then into ``[0, p)``)."""
         r = ca.fmod(x, p)

@@ -30,7 +30,7 @@ from .branch import HISTORY_SPAN, reference_extrapolation, sequence_history
 from .euler import rodrigues
 from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
 from .height import height_coefficients
-from .compiled import StepKernel
+from .compiled import StepKernel, continuing_library
 from .hinted import INPUT
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
 from .state import LAYOUT, NS, pack, unpack
@@ -414,13 +414,20 @@ class AnalyticEstimator:
         self.last = self._valid = out
         return out.q, out.status
 
-    def compile_hinted(self) -> bool:
+    def compile_hinted(self, loop: bool = False) -> bool:
         """Build the compiled step (continuing and hinted samples) now rather than at the first step.
 
-        Compiling takes about 0.5 s once per arm and process (later estimators
+        Compiling takes about 1 s once per arm and process (later estimators
         of the arm reuse it); a control loop calls this before its first
         sample (:class:`~armik_pin.solvers.filters.kalman.KalmanEstimator` and
         :class:`~armik_pin.solvers.filters.ekf.EKFEstimator` do it when constructed).
+
+        Args:
+            loop: Also build the lean kernel of continuing samples (the batch's
+                compiled loop, :mod:`~armik_pin.solvers.closed_form.compiled`:
+                about 1 s more, once per arm's constants and process; a
+                continuing step then costs about 15 % less). Without it the
+                lean kernel runs when the arm's loop is built already.
 
         Returns:
             Whether the steps run as machine code (``False``: ``jit=False``,
@@ -445,4 +452,8 @@ class AnalyticEstimator:
                     self._kernel = kern
                 else:
                     self._kernel = False
+        if loop and self._kernel and not self._kernel.loop:
+            library = continuing_library(self._g, self._jit)
+            if library is not None:
+                self._kernel.use_loop(library)
         return self._kernel is not False

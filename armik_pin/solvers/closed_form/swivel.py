@@ -23,7 +23,9 @@ Reach: the elbow joint can only make ``D`` between ``D_min`` and ``D_max``
 ``r_f = sqrt(l_f² - a²)``); a wrist outside is clamped along ``n``.
 
 The geometry kernels are written on components (x, y, z separately) with a
-backend ``xp`` — :data:`SCALAR` (plain floats and :mod:`math`, for the
+backend ``xp`` (its functions, ``xp.inv(x)`` the reciprocal ``1 / x`` a
+kernel multiplies by: CasADi would otherwise fold ``a * (1 / x)`` into
+``a / x``, a different rounding) — :data:`SCALAR` (plain floats and :mod:`math`, for the
 streaming estimator) or :data:`VECTOR` (numpy arrays of shape (N,)) — so the
 batch and streaming estimators run the very same formulas.
 """
@@ -98,6 +100,11 @@ class _Scalar:
 
     floor = staticmethod(math.floor)
 
+    @staticmethod
+    def inv(x):
+        """``1 / x``, a factor the callers multiply by."""
+        return 1.0 / x
+
 
 class _Vector:
     """Backend of numpy arrays of shape (N,) (batch estimator)."""
@@ -123,6 +130,11 @@ class _Vector:
     @staticmethod
     def where3(c, a, b):
         return tuple(np.where(c, x, y) for x, y in zip(a, b))
+
+    @staticmethod
+    def inv(x):
+        """``1 / x``, a factor the callers multiply by."""
+        return 1.0 / x
 
 
 SCALAR = _Scalar()
@@ -288,7 +300,7 @@ def circle_kernel(xp, G: Geometry, wx, wy, wz):
     dx, dy, dz = wx - sx, wy - sy, wz - sz
     d = xp.sqrt(dx * dx + dy * dy + dz * dz)
     ok = d > 1e-12
-    inv = 1.0 / xp.maximum(d, 1e-12)
+    inv = xp.inv(xp.maximum(d, 1e-12))
     ux, uy, uz = G.up
     nx, ny, nz = xp.where3(ok, (dx * inv, dy * inv, dz * inv), (-ux, -uy, -uz))
     dc = xp.clip(d, G.d_min, G.d_max)
@@ -305,11 +317,11 @@ def circle_kernel(xp, G: Geometry, wx, wy, wz):
     tx, ty, tz = ux - nu * nx, uy - nu * ny, uz - nu * nz
     tn = xp.sqrt(tx * tx + ty * ty + tz * tz)
     tok = tn > 1e-12
-    tinv = 1.0 / xp.maximum(tn, 1e-12)
+    tinv = xp.inv(xp.maximum(tn, 1e-12))
     fx, fy, fz = G.perp
     fd = fx * nx + fy * ny + fz * nz
     gx, gy, gz = fx - fd * nx, fy - fd * ny, fz - fd * nz
-    ginv = 1.0 / xp.maximum(xp.sqrt(gx * gx + gy * gy + gz * gz), 1e-12)
+    ginv = xp.inv(xp.maximum(xp.sqrt(gx * gx + gy * gy + gz * gz), 1e-12))
     xux, xuy, xuz = xp.where3(tok, (-tx * tinv, -ty * tinv, -tz * tinv), (gx * ginv, gy * ginv, gz * ginv))
     yux, yuy, yuz = ny * xuz - nz * xuy, nz * xux - nx * xuz, nx * xuy - ny * xux
     return {
@@ -361,7 +373,7 @@ def transport_kernel(xp, circ: dict, mx, my, mz, tolerance: float = 1e-9):
     px, py, pz = mx - dn * nx, my - dn * ny, mz - dn * nz
     pn = xp.sqrt(px * px + py * py + pz * pz)
     ok = pn > tolerance
-    inv = 1.0 / xp.maximum(pn, tolerance)
+    inv = xp.inv(xp.maximum(pn, tolerance))
     xux, xuy, xuz = circ["xu"]
     return xp.where(ok, px * inv, xux), xp.where(ok, py * inv, xuy), xp.where(ok, pz * inv, xuz)
 
