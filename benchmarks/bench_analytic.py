@@ -8,9 +8,15 @@ same run just before each row):
   recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.tasks.TASKS`
   (concatenated and repeated) and a fast full-range multi-sine; samples per
   second and the cost of one sample as a multiple of one FK call;
-* streaming :meth:`AnalyticEstimator.step` (compiled kernel, and the Python
-  kernels with ``jit=False``): median µs per call and the same ratio;
-* agreement of the streaming estimator (both kernels) with the batch [rad].
+  with the numpy kernels (``jit=False``) and through the compiled loop over
+  samples (``jit=True``, its compile time on its own row);
+* streaming :meth:`AnalyticEstimator.step` (the compiled step kernel, the
+  lean kernel of continuing samples after ``compile_hinted(loop=True)``, and
+  the Python kernels with ``jit=False``) and the hinted step a filter runs
+  (``step_floats(..., hint, hold)``): median µs per call and the same ratio;
+* agreement of the streaming estimator (every kernel) and of the compiled
+  batch with the numpy batch [rad];
+* the targets of issue 17 with their verdict.
 
 Accuracy with both sensors 1 cm off the upper-arm axis
 (:func:`armik_pin.sim.simulate.off_axis_placements`), noise-free otherwise:
@@ -92,65 +98,111 @@ def _smooth_recording(arm: ArmModel, n: int) -> tuple[Recording, np.ndarray]:
     return _tile(one, q, n)
 
 
-def _batch_row(arm, name, rec, q, runs) -> tuple[tuple[str, str, str], object]:
-    estimate(arm, rec.slice(0, 1000), initial=q[0])  # warm up
+def _batch_row(arm, name, rec, q, runs, jit) -> tuple[tuple[str, str, str], object, float]:
+    estimate(arm, rec.slice(0, 1000), initial=q[0], jit=jit)  # warm up (jit=True: compiles the loop)
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        est = estimate(arm, rec, initial=q[0])
+        est = estimate(arm, rec, initial=q[0], jit=jit)
         times.append(time.perf_counter() - t0)
     batch = float(np.median(times))
     fk = _fk_seconds(arm, q[:20000], runs)
     n = len(rec)
+    label = "compiled loop, jit=True" if jit else "numpy kernels, jit=False"
     return (
-        f"batch, {name} ({n} samples)",
+        f"batch, {name}, {label} ({n} samples)",
         f"{n / batch / 1e6:.2f} M samples/s ({batch / n * 1e6:.3f} µs/sample)",
         f"{batch / n / fk:.2f}",
-    ), est
+    ), est, n / batch
 
 
-def _stream(arm, rec, q0, m, jit, runs) -> tuple[float, np.ndarray]:
-    """Median µs per step over ``m`` samples (median of runs) and the angles of the last run."""
+def _stream(arm, rec, q0, m, jit, runs, loop=False, hinted=None) -> tuple[float, np.ndarray]:
+    """Median µs per step over ``m`` samples (median of runs) and the angles of the last run.
+
+    ``hinted``: the hints (m, 7) of a filter's step (``step_floats(..., hint, hold)``), else continuing steps.
+    """
     rot = rec.hand_rotation()[:m]
     poses = [pin.SE3(rot[k], rec.hand_position[k]) for k in range(m)]
     fa, fb = rec.acc_a[:m], rec.acc_b[:m]
+    hints = None if hinted is None else [tuple(h) for h in hinted[:m]]
     step_us = []
     for _ in range(runs):
         s = AnalyticEstimator(arm, initial=q0, jit=jit)
-        s.compile_hinted()
+        s.compile_hinted(loop=loop)
         ts = np.empty(m)
         out = np.empty((m, 7))
-        for k in range(m):
-            t0 = time.perf_counter()
-            out[k] = s.step(poses[k], fa[k], fb[k])[0]
-            ts[k] = time.perf_counter() - t0
+        if hints is None:
+            for k in range(m):
+                t0 = time.perf_counter()
+                out[k] = s.step(poses[k], fa[k], fb[k])[0]
+                ts[k] = time.perf_counter() - t0
+        else:
+            for k in range(m):
+                h = hints[k]
+                t0 = time.perf_counter()
+                out[k] = s.step_floats(poses[k], fa[k], fb[k], h, h)[0]
+                ts[k] = time.perf_counter() - t0
         step_us.append(np.median(ts) * 1e6)
     return float(np.median(step_us)), out
 
 
-def speed(arm: ArmModel, samples: int, runs: int) -> list[tuple[str, str, str]]:
+#: Targets of issue 17: streaming step [µs] and its ratio to one FK call; batch [samples/s].
+TARGETS = {"stream_us": 15.0, "stream_fk": 10.0, "batch_smooth": 2.0e6, "batch_fast": 1.0e6}
+
+
+def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, str]], list[tuple[str, str, str]]]:
     rows = []
     fk_us = _fk_seconds(arm, _fast_recording(arm, 2000)[1], runs) * 1e6
     rows.append(("framesForwardKinematics (baseline)", f"{fk_us:.2f} µs/call", "1.0"))
     smooth, q_s = _smooth_recording(arm, samples)
     fast, q_f = _fast_recording(arm, samples)
-    row, est_s = _batch_row(arm, "smooth tasks", smooth, q_s, runs)
-    rows.append(row)
-    row, est_f = _batch_row(arm, "fast full-range multi-sine", fast, q_f, runs)
-    rows.append(row)
+    rate = {}
+    ests = {}
+    for jit in (False, True):
+        for key, name, rec, q in (("smooth", "smooth tasks", smooth, q_s), ("fast", "fast full-range multi-sine", fast, q_f)):
+            if jit:
+                t0 = time.perf_counter()
+                estimate(arm, rec.slice(0, 10), initial=q[0], jit=True)  # compiles the loop (once per arm and process)
+                if key == "smooth":
+                    rows.append(("compiling the batch's loop (once per arm and process)", f"{time.perf_counter() - t0:.2f} s", ""))
+            row, est, r = _batch_row(arm, name, rec, q, runs, jit)
+            rows.append(row)
+            rate[key, jit] = r
+            ests[key, jit] = est
     m = 5000
     agree = []
-    for jit, label in ((None, "compiled kernel"), (False, "Python kernels, jit=False")):
+    stream = {}
+    for jit, loop, label in ((None, False, "compiled step kernel"), (None, True, "compiled lean kernel, compile_hinted(loop=True)"),
+                             (False, False, "Python kernels, jit=False")):  # fmt: skip
         fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
-        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs)
+        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs, loop)
         rows.append((f"streaming step, {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
-        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1)
-        agree.append((label, max(np.nanmax(np.abs(q_str - est_s.q[:m])), np.nanmax(np.abs(q_fast - est_f.q[:m])))))
+        stream[label] = (step, step / fk)
+        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1, loop)
+        agree.append((label, max(np.nanmax(np.abs(q_str - ests["smooth", False].q[:m])),
+                                 np.nanmax(np.abs(q_fast - ests["fast", False].q[:m])))))  # fmt: skip
+    for jit, label in ((None, "compiled"), (False, "Python kernels, jit=False")):
+        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
+        step, _ = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s)
+        rows.append((f"hinted step (a filter's), {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
     for label, d in agree:
-        rows.append((f"max |streaming ({label.split(',')[0]}) - batch|", f"{d:.1e} rad", ""))
-    err = np.abs(angle_wrap(est_f.q - q_f))[est_f.status == "ok"].max()
+        rows.append((f"max |streaming ({label.split(',')[0]}) - batch (numpy)|", f"{d:.1e} rad", ""))
+    for key in ("smooth", "fast"):
+        d = np.nanmax(np.abs(ests[key, True].q - ests[key, False].q))
+        rows.append((f"max |batch compiled loop - batch numpy|, {key}", f"{d:.1e} rad", ""))
+    err = np.abs(angle_wrap(ests["fast", False].q - q_f))[ests["fast", False].status == "ok"].max()
     rows.append(("batch max error vs truth (on-axis, fast)", f"{err:.1e} rad", ""))
-    return rows
+    best_us, best_fk = min(stream[k] for k in stream if "Python" not in k)
+    verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
+    targets = [
+        ("streaming step <= 15 µs (best compiled)", f"{best_us:.1f} µs", verdict(best_us <= TARGETS["stream_us"])),
+        ("streaming step <= 10x FK (best compiled)", f"{best_fk:.1f}x", verdict(best_fk <= TARGETS["stream_fk"])),
+        ("batch >= 2 M samples/s, smooth (best path)", f"{max(rate['smooth', False], rate['smooth', True]) / 1e6:.2f} M/s",
+         verdict(max(rate["smooth", False], rate["smooth", True]) >= TARGETS["batch_smooth"])),
+        ("batch >= 1 M samples/s, fast (best path)", f"{max(rate['fast', False], rate['fast', True]) / 1e6:.2f} M/s",
+         verdict(max(rate["fast", False], rate["fast", True]) >= TARGETS["batch_fast"])),
+    ]  # fmt: skip
+    return rows, targets
 
 
 def accuracy_off_axis(arm: ArmModel, offset: float) -> list[tuple]:
@@ -192,10 +244,13 @@ def main() -> None:
     args = p.parse_args()
     arm = ArmModel.default()
     print("Speed (shipped arm, one core; ratio = cost / one framesForwardKinematics call)")
-    rows = speed(arm, args.samples, args.runs)
-    w = max(len(r[0]) for r in rows)
+    rows, targets = speed(arm, args.samples, args.runs)
+    w = max(len(r[0]) for r in rows + targets)
     print(f"{'':{w}}  {'median':<48} ratio")
     for r in rows:
+        print(f"{r[0]:{w}}  {r[1]:<48} {r[2]}")
+    print(f"{'target (issue 17)':{w}}  {'measured':<48} verdict")
+    for r in targets:
         print(f"{r[0]:{w}}  {r[1]:<48} {r[2]}")
     if args.no_accuracy:
         return

@@ -9,9 +9,11 @@ Modules, in the order the data flows through them:
 - :mod:`.branch`: the discrete choices (solution by limits then reference, candidate by continuity), each rule once.
 - :mod:`.flags`: the per-sample flag bits and the one flags → status table.
 - :mod:`.sample`: one whole sample on plain floats (circle, candidate, angles).
+- :mod:`.state`: the streaming state as one float vector (what the compiled kernels carry on).
 - :mod:`.streaming`: :class:`~.streaming.AnalyticEstimator`, one sample at a time with state.
-- :mod:`.hinted`: the hinted sample compiled to machine code through CasADi (the filters' hot path).
-- :mod:`.batch`: a whole recording, vectorised over samples.
+- :mod:`.hinted`: the CasADi backend and the step kernels built from the same formulas (compiled through CasADi).
+- :mod:`.compiled`: the kernels' zero-copy buffers and the C loop over samples the batch runs.
+- :mod:`.batch`: a whole recording, through the compiled loop or vectorised over samples with numpy.
 - :mod:`.known_elbow`: the angles for a known elbow point or swivel direction.
 - :mod:`.analytic`: the method's entry (``estimate``, ``AnalyticEstimator`` and the public functions).
 """

@@ -67,12 +67,14 @@ hint). ``Estimate.extra`` has every flag as a bit of ``"flags"`` (1 reach,
 Among the discrete solutions, one that meets the hand rotation wins over one
 that cannot (the missed angle counts as a limit violation).
 
-The batch :func:`estimate` is vectorised with numpy over samples (blocks
-of ``chunk_size``); the few samples whose result depends on the previous one
-in a way the vectorised pass cannot know (the candidates nearly meeting, a
-held swivel, a limit tie, a singularity) are redone one by one with the same
-scalar kernel that :class:`AnalyticEstimator` uses, so batch and streaming
-agree to rounding (the tests hold them to 1e-12 rad).
+The batch :func:`estimate` runs a sequence either through the compiled loop
+over samples (``jit``; the continuing kernel the streaming step runs, with
+the same Python step for the samples it leaves to Python: a first sample, a
+held swivel, a bend tie, a singularity) or vectorised with numpy over
+samples (blocks of ``chunk_size``; the few samples whose result depends on
+the previous one in a way the vectorised pass cannot know are redone one by
+one with the same scalar kernel that :class:`AnalyticEstimator` uses), so
+batch and streaming agree to rounding (the tests hold them to 1e-12 rad).
 
 Per-sample estimation: ``estimate(arm, recording, initial=Q)`` with ``Q`` of
 shape (N, 7) (or ``independent=True``) treats every sample on its own with

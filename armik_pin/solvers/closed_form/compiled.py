@@ -32,7 +32,7 @@ import numpy as np
 from ...exceptions import SolverError
 from ..jit import compile_library, have_compiler, remove_library
 from .flags import FLAG_REACH
-from .hinted import N_OUT, NX, OUTPUT, compiled_function, continuing_function
+from .hinted import INPUT, N_OUT, NX, OUTPUT, compiled_function, continuing_function
 from .sample import Sample
 from .state import NS
 from .swivel import Geometry
@@ -214,6 +214,8 @@ class StepKernel:
         self.state = self._states[0]
         self.previous = self._states[1]
         self.pose = self.inputs[0:16].reshape(4, 4)  # a view: a pinocchio.SE3's homogeneous matrix goes in as is
+        self.fa = self.inputs[INPUT["fa"][0] : INPUT["fa"][0] + 3]  # views of the specific forces
+        self.fb = self.inputs[INPUT["fb"][0] : INPUT["fb"][0] + 3]
         self._head = struct.Struct("12d").unpack_from
 
     def _buffers(self, fun: ca.Function) -> list:

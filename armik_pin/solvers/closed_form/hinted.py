@@ -125,32 +125,6 @@ def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     return q, pick(a.violation, b.violation), pick(a.distance, b.distance), singular, pick(a.missed, b.missed)
 
 
-def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
-    """:func:`armik_pin.solvers.closed_form.bend.solve_best_bend` (with distances) as an expression.
-
-    Returns:
-        (q (7), violation, distance, singular, missed rotation [rad] of the
-        chosen bend): ``singular`` is true when either bend's shoulder or
-        distal group is singular.
-    """
-    xp = CASADI
-    vp = elbow_violation(xp, G, c4, s4m, 1.0, ref[3])
-    vm = elbow_violation(xp, G, c4, s4m, -1.0, ref[3])
-    a = solve_bend(xp, G, n, m, c4, s4m, 1.0, rot, ref, sing_tol)
-    b = solve_bend(xp, G, n, m, c4, s4m, -1.0, rot, ref, sing_tol)
-    # clear q4 preference: the bend with the smaller elbow violation; else the
-    # better full solution (violation, then distance on a tie)
-    clear = ca.fabs(vp - vm) > TIE_TOLERANCE
-    better_b, _ = prefer_second(xp, a.violation, a.distance, b.violation, b.distance)
-    take_b = ca.if_else(clear, vm < vp, better_b)
-    q = [ca.if_else(take_b, y, x) for x, y in zip(a.q, b.q)]
-    singular = ca.logic_or(ca.logic_or(a.shoulder_singular, a.distal_singular),
-                           ca.logic_or(b.shoulder_singular, b.distal_singular))  # fmt: skip
-    pick = lambda x, y: ca.if_else(take_b, y, x)  # noqa: E731
-    return q, pick(a.violation, b.violation), pick(a.distance, b.distance), singular, pick(a.missed, b.missed)
-
-
-
 #: Layout of a step's input vector (name → (start, length)): the hand pose
 #: in the base frame as the 4×4 homogeneous matrix, row-major (rotation
 #: base ← hand and position [m]; the last row unread), the two specific

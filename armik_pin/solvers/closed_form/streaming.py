@@ -41,8 +41,9 @@ __all__ = ["AnalyticEstimator", "solve_step"]
 _SE3 = pin.SE3
 _POSE = struct.Struct("12d").pack_into  # rotation rows and position into the homogeneous layout
 _HINT = struct.Struct("8d").pack_into  # the hinted flag and the hint
-_FA, _FB, _HINTED = INPUT["fa"][0], INPUT["fb"][0], INPUT["hinted"][0]
+_HINTED = INPUT["hinted"][0]
 _HAS_E = LAYOUT["has_e"][0]
+_ND, _F64, _S3 = np.ndarray, np.dtype(np.float64), (3,)
 
 
 def solve_step(G, opts, ca, cb, first, first_elbow, s_old, s_new, p, rot, fa, fb, ref=None, held_side=None,
@@ -96,8 +97,9 @@ class AnalyticEstimator:
         jit: Run each step (continuing or hinted, ``step(..., hint=...)``,
             the filters' hot path) as machine code
             (:mod:`armik_pin.solvers.closed_form.hinted`: the same kernels
-            compiled once per arm, about 0.5-1 s at the first step or at
-            :meth:`compile_hinted`; a held swivel or a singular group runs
+            compiled once per arm, about 1 s at the first step or at
+            :meth:`compile_hinted`; the state stays in the kernel's buffers
+            from step to step; a held swivel or a singular group runs
             the Python kernels): ``None`` when a C compiler is on the
             ``PATH`` (else the Python kernels, the same numbers to rounding,
             1e-12 rad), ``True`` required, ``False`` never.
@@ -278,14 +280,14 @@ class AnalyticEstimator:
         else:
             p, r = hand_pose_floats(hand_pose)
             _POSE(x, 0, r[0], r[1], r[2], p[0], r[3], r[4], r[5], p[1], r[6], r[7], r[8], p[2])
-        if type(acc_a) is np.ndarray and acc_a.shape == (3,) and acc_a.dtype == np.float64:
-            x[_FA : _FA + 3] = acc_a
+        if type(acc_a) is _ND and acc_a.dtype is _F64 and acc_a.shape == _S3:
+            kern.fa[...] = acc_a
         else:
-            x[_FA : _FA + 3] = acc_floats(acc_a, "acc_a")
-        if type(acc_b) is np.ndarray and acc_b.shape == (3,) and acc_b.dtype == np.float64:
-            x[_FB : _FB + 3] = acc_b
+            kern.fa[...] = acc_floats(acc_a, "acc_a")
+        if type(acc_b) is _ND and acc_b.dtype is _F64 and acc_b.shape == _S3:
+            kern.fb[...] = acc_b
         else:
-            x[_FB : _FB + 3] = acc_floats(acc_b, "acc_b")
+            kern.fb[...] = acc_floats(acc_b, "acc_b")
         if hint is None:
             x[_HINTED] = 0.0
         else:
