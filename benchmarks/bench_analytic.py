@@ -192,7 +192,8 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
         rows.append((f"max |batch compiled loop - batch numpy|, {key}", f"{d:.1e} rad", ""))
     err = np.abs(angle_wrap(ests["fast", False].q - q_f))[ests["fast", False].status == "ok"].max()
     rows.append(("batch max error vs truth (on-axis, fast)", f"{err:.1e} rad", ""))
-    best_us, best_fk = min(stream[k] for k in stream if "Python" not in k)
+    best_us = min(v[0] for k, v in stream.items() if "Python" not in k)
+    best_fk = min(v[1] for k, v in stream.items() if "Python" not in k)
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
     targets = [
         ("streaming step <= 15 µs (best compiled)", f"{best_us:.1f} µs", verdict(best_us <= TARGETS["stream_us"])),
