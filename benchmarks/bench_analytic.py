@@ -156,8 +156,28 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
     rows.append(("framesForwardKinematics (baseline)", f"{fk_us:.2f} µs/call", "1.0"))
     smooth, q_s = _smooth_recording(arm, samples)
     fast, q_f = _fast_recording(arm, samples)
+    m = 5000
+    agree = []
+    stream = {}
     rate = {}
     ests = {}
+
+    def stream_rows(jit, loop, label):
+        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
+        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs, loop)
+        rows.append((f"streaming step, {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
+        stream[label] = (step, step / fk)
+        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1, loop)
+        agree.append((label, q_str, q_fast))
+
+    # the streaming step's kernels before the batch's loop is compiled (then every
+    # estimator of the arm runs continuing samples with the lean kernel)
+    stream_rows(None, False, "compiled step kernel (default)")
+    stream_rows(False, False, "Python kernels, jit=False")
+    for jit, label in ((None, "compiled"), (False, "Python kernels, jit=False")):
+        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
+        step, _ = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s)
+        rows.append((f"hinted step (a filter's), {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
     for jit in (False, True):
         for key, name, rec, q in (("smooth", "smooth tasks", smooth, q_s), ("fast", "fast full-range multi-sine", fast, q_f)):
             if jit:
@@ -169,22 +189,9 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
             rows.append(row)
             rate[key, jit] = r
             ests[key, jit] = est
-    m = 5000
-    agree = []
-    stream = {}
-    for jit, loop, label in ((None, False, "compiled step kernel"), (None, True, "compiled lean kernel, compile_hinted(loop=True)"),
-                             (False, False, "Python kernels, jit=False")):  # fmt: skip
-        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
-        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs, loop)
-        rows.append((f"streaming step, {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
-        stream[label] = (step, step / fk)
-        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1, loop)
-        agree.append((label, max(np.nanmax(np.abs(q_str - ests["smooth", False].q[:m])),
-                                 np.nanmax(np.abs(q_fast - ests["fast", False].q[:m])))))  # fmt: skip
-    for jit, label in ((None, "compiled"), (False, "Python kernels, jit=False")):
-        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
-        step, _ = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s)
-        rows.append((f"hinted step (a filter's), {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
+    stream_rows(None, True, "compiled lean kernel, compile_hinted(loop=True)")
+    agree = [(label, max(np.nanmax(np.abs(a - ests["smooth", False].q[:m])), np.nanmax(np.abs(b - ests["fast", False].q[:m]))))
+             for label, a, b in agree]  # fmt: skip
     for label, d in agree:
         rows.append((f"max |streaming ({label.split(',')[0]}) - batch (numpy)|", f"{d:.1e} rad", ""))
     for key in ("smooth", "fast"):
@@ -192,12 +199,13 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
         rows.append((f"max |batch compiled loop - batch numpy|, {key}", f"{d:.1e} rad", ""))
     err = np.abs(angle_wrap(ests["fast", False].q - q_f))[ests["fast", False].status == "ok"].max()
     rows.append(("batch max error vs truth (on-axis, fast)", f"{err:.1e} rad", ""))
-    best_us = min(v[0] for k, v in stream.items() if "Python" not in k)
-    best_fk = min(v[1] for k, v in stream.items() if "Python" not in k)
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
-    targets = [
-        ("streaming step <= 15 µs (best compiled)", f"{best_us:.1f} µs", verdict(best_us <= TARGETS["stream_us"])),
-        ("streaming step <= 10x FK (best compiled)", f"{best_fk:.1f}x", verdict(best_fk <= TARGETS["stream_fk"])),
+    targets = []
+    for label, short in (("compiled step kernel (default)", "default"), ("compiled lean kernel, compile_hinted(loop=True)", "lean")):
+        us, fk = stream[label]
+        targets.append((f"streaming step <= 15 µs ({short})", f"{us:.1f} µs", verdict(us <= TARGETS["stream_us"])))
+        targets.append((f"streaming step <= 10x FK ({short})", f"{fk:.1f}x", verdict(fk <= TARGETS["stream_fk"])))
+    targets += [
         ("batch >= 2 M samples/s, smooth (best path)", f"{max(rate['smooth', False], rate['smooth', True]) / 1e6:.2f} M/s",
          verdict(max(rate["smooth", False], rate["smooth", True]) >= TARGETS["batch_smooth"])),
         ("batch >= 1 M samples/s, fast (best path)", f"{max(rate['fast', False], rate['fast', True]) / 1e6:.2f} M/s",

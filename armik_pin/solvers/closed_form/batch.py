@@ -98,13 +98,12 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
             :class:`AnalyticEstimator`); ``independent`` (bool: every sample
             on its own, each with ``initial`` or the limits' centre as hint);
             ``chunk_size`` (samples per vectorised block, default 8192);
-            ``jit`` (run a sequence through the compiled loop over samples of
-            :mod:`~armik_pin.solvers.closed_form.compiled`, the streaming
-            step's kernel: ``None`` when a C compiler is on the ``PATH`` and
-            the recording has at least :data:`COMPILE_SAMPLES` valid samples
-            or the loop is compiled for the arm already, ``True`` always
-            (compiling it, about 1 s, once per arm and process), ``False``
-            never: the numpy kernels; the same numbers to 1e-12 rad).
+            ``jit`` (``True``: run a sequence through the compiled loop over
+            samples of :mod:`~armik_pin.solvers.closed_form.compiled`, the
+            streaming step's kernel, compiled once per arm and process in
+            about 1 s; ``None``, the default, or ``False``: the numpy
+            kernels, which on a 2-core machine run as fast; the same
+            numbers to 1e-12 rad).
 
     Raises:
         InputError: Bad recording, ``initial`` or option.
@@ -132,7 +131,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     hint = tuple(init) if (init is not None and not per_sample) else G.centre
     hint = tuple(float(x) for x in hint)
     hint_elbow = reference_elbow(arm, np.array(hint))
-    loop = None if per_sample else _loop_for(G, jit, n)
+    loop = None if per_sample else _loop_for(G, jit)
     if loop is not None:
         out, height, wrist = _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow,
                                                   chunk_size)  # fmt: skip
@@ -200,19 +199,9 @@ def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, i
     return opts, bool(opt["independent"]), chunk_size, jit
 
 
-#: With ``jit=None`` a recording of at least this many valid samples compiles
-#: the loop over samples (about 1 s once per arm and process); a shorter one
-#: runs it only when it is compiled already (else the numpy kernels).
-COMPILE_SAMPLES = 100_000
-
-
-def _loop_for(G, jit, n_valid: int):
+def _loop_for(G, jit):
     """The compiled loop over samples to run a sequence with (``None``: the numpy kernels)."""
-    if jit is False or n_valid == 0:
-        return None
-    if jit is None and n_valid < COMPILE_SAMPLES and not has_library(G):
-        return None
-    return continuing_library(G, jit)
+    return continuing_library(G, True) if jit else None
 
 
 def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow, block):

@@ -146,7 +146,7 @@ _BY_GEOMETRY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def continuing_library(G: Geometry, jit: bool | None = None) -> ContinuingLibrary | None:
-    """The arm's :class:`ContinuingLibrary`, built once per geometry (about 0.5 s).
+    """The arm's :class:`ContinuingLibrary`, built once per geometry (about 1 s; arms with the same constants share it).
 
     Args:
         G: The arm's closed-form constants.
