@@ -3,14 +3,14 @@
 All angles are in radians.
 
 - :func:`wrap`: the representative of an angle in ``[centre - π, centre + π)``
-  (floats or numpy arrays).
+  (floats, numpy arrays, or a backend's expressions).
 - :func:`limit_representative`: the representative of a joint angle in its
   joint range and its distance outside the range (the closed form's discrete
   choices), written for a backend ``xp`` (plain floats, numpy arrays or
   CasADi expressions: see :mod:`armik_pin.solvers.closed_form.swivel`), with
   :func:`shift_into` and :func:`turn_distance_sq` beneath it.
-- :func:`clip_to_limits`: a filter state (angle and its derivatives) projected
-  onto a joint range.
+- :func:`project_state`: a filter state (angle and its derivatives) projected
+  onto a joint range (backend ``xp``: the joint Kalman filter's kernel).
 """
 
 from __future__ import annotations
@@ -18,9 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 
-__all__ = ["TWO_PI", "clip_to_limits", "limit_representative", "shift_into", "turn_distance_sq", "wrap"]
+__all__ = ["TWO_PI", "limit_representative", "project_state", "shift_into", "turn_distance_sq", "wrap"]
 
 #: A full turn [rad].
 TWO_PI = 2.0 * math.pi
@@ -28,12 +27,22 @@ _INV_TWO_PI = 1.0 / TWO_PI
 _PI = math.pi
 
 
-def wrap(x: npt.ArrayLike | float, centre: npt.ArrayLike | float = 0.0):
+def wrap(x, centre=0.0, xp=None):
     """Angle(s) ``x`` [rad] wrapped into ``[centre - π, centre + π)``.
 
-    Plain floats stay floats (the streaming hot paths); anything else gives a
-    numpy array.
+    Args:
+        x: Angle(s) [rad]: a float, an array-like, or an expression of backend ``xp``.
+        centre: Centre(s) of the interval [rad].
+        xp: ``None`` (floats and numpy), or a backend whose ``rem(x, p)`` is
+            Python's float remainder (the sign of the divisor), e.g. the
+            CasADi backend of :mod:`armik_pin.solvers.filters.joint_kf`.
+
+    Returns:
+        Plain floats stay floats (the streaming hot paths); anything else
+        without ``xp`` gives a numpy array.
     """
+    if xp is not None:
+        return xp.rem(x - centre + _PI, TWO_PI) - _PI + centre
     if isinstance(x, float) and isinstance(centre, float):
         return (x - centre + _PI) % TWO_PI - _PI + centre
     x = np.asarray(x, dtype=float)
@@ -80,24 +89,33 @@ def turn_distance_sq(xp, a, ref):
     return d * d
 
 
-def clip_to_limits(state: list[float], lo: float, hi: float, wrapped: float) -> float:
-    """Project a joint's filter state onto its range (in place); the overshoot [rad].
+def project_state(xp, m, over, c, lo, hi, bounded):
+    """Estimate projection of one joint onto its limits ``[lo, hi]`` (where ``bounded``).
+
+    An angle outside (wrapped about the range's centre ``c``) is set to the
+    limit and the velocity and acceleration components pointing further out
+    to zero — the joint is at its stop (D. Simon and T. Chia, "Kalman
+    filtering with state equality constraints", IEEE TAES 38(1), 2002: the
+    constrained estimate nearest the unconstrained one).
 
     Args:
-        state: ``[angle, derivatives...]`` [rad, rad/s, ...]; changed in place
-            where ``wrapped`` is outside ``[lo, hi]``: the angle is set to the
-            bound and the derivatives that point further out are zeroed.
-        lo, hi: Joint range [rad].
-        wrapped: The state's angle wrapped to the range's turn [rad].
+        xp: Backend with ``where`` and ``rem`` (see :func:`wrap`).
+        m: The joint's state ``[angle [rad], velocity [rad/s], (acceleration [rad/s²])]``.
+        over: The largest distance [rad] beyond a limit seen so far.
+        c: Centre of the joint's range [rad] (the angle is wrapped about it).
+        lo, hi: The joint's limits [rad].
+        bounded: Whether the range is narrower than a full turn (else nothing is projected).
 
     Returns:
-        How far ``wrapped`` was outside the range [rad] (0 inside, state unchanged).
+        ``(m, over, w)``: the projected state, the updated overshoot [rad] and
+        the projected angle wrapped about ``c`` [rad].
     """
-    if lo <= wrapped <= hi:
-        return 0.0
-    below = wrapped < lo
-    state[0] = lo if below else hi
-    for i in range(1, len(state)):
-        if (state[i] < 0.0) if below else (state[i] > 0.0):
-            state[i] = 0.0
-    return lo - wrapped if below else wrapped - hi
+    w = wrap(m[0], c, xp)
+    below = xp.where(bounded, w < lo, 0.0)
+    above = xp.where(bounded, w > hi, 0.0)
+    d = xp.where(below, lo - w, xp.where(above, w - hi, 0.0))
+    over = xp.where(d > over, d, over)
+    out = [xp.where(below, lo, xp.where(above, hi, m[0]))]
+    for x in m[1:]:
+        out.append(xp.where(below, xp.where(x < 0.0, 0.0, x), xp.where(above, xp.where(x > 0.0, 0.0, x), x)))
+    return out, over, wrap(out[0], c, xp)

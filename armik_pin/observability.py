@@ -46,6 +46,7 @@ from .exceptions import InputError, ModelError, SensorGeometryWarning
 from .isb import IsbModel, thorax_rotation
 from .metrics import angle_error
 from .model.arm import ArmModel
+from .angles import wrap
 from .model.sensors import AccelerometerPlacement, link_of
 from .sim.simulate import recording_from_trajectory
 from .sim.tasks import task_trajectory
@@ -109,7 +110,7 @@ def swivel_gradient(arm: ArmModel, q: np.ndarray, data: pin.Data) -> np.ndarray:
             m[k] -= h
             a = _psi(p, other, up) if first else _psi(other, p, up)
             b = _psi(m, other, up) if first else _psi(other, m, up)
-            grad[k] = ((a - b + math.pi) % (2.0 * math.pi) - math.pi) / (2.0 * h)
+            grad[k] = wrap(a - b) / (2.0 * h)
     return ge @ je + gw @ jw
 
 

@@ -18,6 +18,7 @@ import pinocchio as pin
 from ..model.anthropometry import generate_urdf
 from ..model.arm import ArmModel
 from ..model.sensors import AccelerometerPlacement, link_of
+from ..angles import wrap
 from ..model.urdf import xyz_rpy_from_se3
 from .parameters import (
     ABOUT, ALONG, ARM_EDITS, BASE, FOREARM, GRASP, GROUP_OF, NAMES, SENSOR_EDITS, SHOULDER, UPPER_ARM, sensor_errors,
@@ -251,7 +252,7 @@ def heading(rotation: npt.ArrayLike, up: npt.ArrayLike) -> float:
     quat = pin.Quaternion(np.asarray(rotation, dtype=float))
     u = np.asarray(up, dtype=float)
     ang = 2.0 * math.atan2(float(quat.vec() @ u), quat.w)
-    return (ang + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap(ang)
 
 
 def base_error_split(estimated: pin.SE3, reference: pin.SE3, arm: ArmModel) -> dict[str, float]:

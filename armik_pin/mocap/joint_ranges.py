@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from .c3d import gap_runs
 from ..exceptions import InputError
+from ..angles import wrap
 
 #: Margin [deg] kept from a range where two decompositions both fit.
 DECOMPOSITION_MARGIN_DEG = 5.0
@@ -86,14 +87,10 @@ def alternative_decomposition(q: npt.ArrayLike, group: tuple[int, int, int]) -> 
     return q
 
 
-def _wrap(x: np.ndarray) -> np.ndarray:
-    return (x + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _violation(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Limit violation [rad] of angles x (..., 3) taken at their representative nearest each range."""
     mid = 0.5 * (lo + hi)
-    r = mid + _wrap(x - mid)
+    r = mid + wrap(x - mid)
     return np.sum(np.maximum(np.abs(r - mid) - 0.5 * (hi - lo), 0.0), axis=-1)
 
 
@@ -155,10 +152,10 @@ def continuous_decomposition(
             unary = VIOLATION_WEIGHT * _violation(cand, lo[gi], hi[gi])  # (m, 2)
             cost = unary[0].copy()
             if last is not None:
-                cost += np.sum(_wrap(cand[0] - last) ** 2, axis=1)
+                cost += np.sum(wrap(cand[0] - last) ** 2, axis=1)
             back = np.zeros((m, 2), dtype=np.int64)
             for k in range(1, m):
-                d = _wrap(cand[k][None, :, :] - cand[k - 1][:, None, :])  # (prev, cur, 3)
+                d = wrap(cand[k][None, :, :] - cand[k - 1][:, None, :])  # (prev, cur, 3)
                 tot = cost[:, None] + np.sum(d * d, axis=2)
                 back[k] = np.argmin(tot, axis=0)
                 cost = tot[back[k], [0, 1]] + unary[k]
@@ -168,8 +165,8 @@ def continuous_decomposition(
                 path[k - 1] = back[k, path[k]]
             chosen = cand[np.arange(m), path]
             # Input flips: consecutive input samples nearer the other decomposition.
-            d_same = np.sum(_wrap(np.diff(cand[:, 0], axis=0)) ** 2, axis=1)
-            d_cross = np.sum(_wrap(cand[1:, 1] - cand[:-1, 0]) ** 2, axis=1)
+            d_same = np.sum(wrap(np.diff(cand[:, 0], axis=0)) ** 2, axis=1)
+            d_cross = np.sum(wrap(cand[1:, 1] - cand[:-1, 0]) ** 2, axis=1)
             flips += int(np.sum(d_cross < d_same))
             chosen = np.unwrap(chosen, axis=0)
             if last is None:

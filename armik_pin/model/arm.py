@@ -13,13 +13,13 @@ angles in radians.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..angles import wrap
 from ..checks import as_float_array
 from ..constants import DEFAULT_GRAVITY
 from ..exceptions import ArmikError, FrameNotFound, InputError, ModelError
@@ -518,5 +518,4 @@ class ArmModel:
 
 def angle_wrap(x: npt.ArrayLike, center: npt.ArrayLike = 0.0) -> np.ndarray:
     """Wrap angles [rad] into ``[center - pi, center + pi)``."""
-    x = np.asarray(x, dtype=float)
-    return (x - center + math.pi) % (2.0 * math.pi) - math.pi + center
+    return wrap(np.asarray(x, dtype=float), center)

@@ -6,7 +6,7 @@ driven by white noise in the last one (:func:`~armik_pin.solvers.filters.motion.
 The measurement is the angle (or, for a held swivel, the pseudo-measurement
 "the velocity is zero"). The algebra of one step is written once, generic in
 the order, against a backend (:func:`_predict_joint`, :func:`_update_joint`,
-:func:`_adapt_joint`, :func:`_project_joint`); :func:`kernels` builds CasADi
+:func:`_adapt_joint`, and the limit projection :func:`armik_pin.angles.project_state`); :func:`kernels` builds CasADi
 functions of the seven joints from it, compiled to machine code where a C
 compiler exists (:mod:`armik_pin.solvers.jit`) and run by CasADi's virtual
 machine otherwise, and :class:`JointKalmanFilter` calls them through zero-copy
@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
+from ...angles import project_state, wrap
 from ...exceptions import InputError, SolverError
 from ..jit import compile_function, have_compiler
 from .motion import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD, MOVEMENT_DURATION, white_jerk_matrices
@@ -42,8 +43,6 @@ ADAPT_TIME = 0.1
 #: outlier or a switch of the elbow branch would count as much as a lag).
 INNOVATION_CLIP = 3.0
 
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 
 # ---------------------------------------------------------------- backend
@@ -67,11 +66,6 @@ class _Casadi:
 
 #: The backend the kernels are built with.
 CASADI = _Casadi()
-
-
-def _wrap(xp, x, c):
-    """``x`` [rad] wrapped into ``[c - π, c + π)``."""
-    return xp.rem(x - c + _PI, _TWO_PI) - _PI + c
 
 
 def triangle(order: int) -> dict[tuple[int, int], int]:
@@ -181,30 +175,6 @@ def _adapt_joint(xp, y, si, sc, nu_mean, v, top, g):
     return scale, nu_mean + beta * (nu - nu_mean), v + beta * (y * y - v)
 
 
-def _project_joint(xp, m, over, c, lo, hi, bounded):
-    """Estimate projection of one joint onto its limits ``[lo, hi]`` (where ``bounded``).
-
-    An angle outside (wrapped about the range's centre ``c``) is set to the
-    limit and the velocity and acceleration components pointing further out
-    to zero — the joint is at its stop (D. Simon and T. Chia, "Kalman
-    filtering with state equality constraints", IEEE TAES 38(1), 2002: the
-    constrained estimate nearest the unconstrained one). ``over``: the
-    largest distance [rad] beyond a limit seen so far.
-
-    Returns:
-        ``(m, over, w)``: the state, the overshoot and the wrapped angle.
-    """
-    w = _wrap(xp, m[0], c)
-    below = xp.where(bounded, w < lo, 0.0)
-    above = xp.where(bounded, w > hi, 0.0)
-    d = xp.where(below, lo - w, xp.where(above, w - hi, 0.0))
-    over = xp.where(d > over, d, over)
-    out = [xp.where(below, lo, xp.where(above, hi, m[0]))]
-    for x in m[1:]:
-        out.append(xp.where(below, xp.where(x < 0.0, 0.0, x), xp.where(above, xp.where(x > 0.0, 0.0, x), x)))
-    return out, over, _wrap(xp, out[0], c)
-
-
 # ---------------------------------------------------------------- layout and kernels
 class Layout:
     """Named slices of the flat state vector of :class:`JointKalmanFilter` for one order.
@@ -288,15 +258,15 @@ def joint_step(xp, state, params, meas, layout: Layout) -> tuple[list, list, lis
         m, p = _predict_joint(ms[j], ps[j], c, qs, scale[j], tri)
         pred_m.append(m)
         pred_p.append(p)
-        pred_w.append(_wrap(xp, m[0], centre[j]))
-        y = xp.rem(z[j] - m[0] + _PI, _TWO_PI) - _PI
+        pred_w.append(wrap(m[0], centre[j], xp))
+        y = wrap(z[j] - m[0], 0.0, xp)
         si = 1.0 / (p[0] + r[j])
         new = _adapt_joint(xp, y, si, scale[j], nus[j], vs[j], top[j], g)
         scale[j], nus[j], vs[j] = (xp.where(adapt, a, b) for a, b in zip(new, (scale[j], nus[j], vs[j])))
         m, p = _update_joint(m, p, 0, y, si, tri)
-        m, over, _ = _project_joint(xp, m, overs[j], centre[j], lo[j], hi[j], bounded[j])
+        m, over, _ = project_state(xp, m, overs[j], centre[j], lo[j], hi[j], bounded[j])
         m, p = _update_joint(m, p, 1, -m[1], 1.0 / (p[tri[1, 1]] + rr[j]), tri)
-        m, overs[j], w = _project_joint(xp, m, over, centre[j], lo[j], hi[j], bounded[j])
+        m, overs[j], w = project_state(xp, m, over, centre[j], lo[j], hi[j], bounded[j])
         out_m.append(m)
         out_p.append(p)
         out_w.append(w)
@@ -333,7 +303,7 @@ class JointKalmanFilter:
     """Seven independent linear Kalman filters on joint angles (the kernel of this module).
 
     Joint limits (``lower``/``upper``, optional): after each update an angle
-    outside its joint's range is projected back onto it (:func:`_project_joint`).
+    outside its joint's range is projected back onto it (:func:`~armik_pin.angles.project_state`).
     Joints whose range spans a full turn are not projected. :attr:`overshoot`
     says how far beyond its limits each angle was before a projection.
 

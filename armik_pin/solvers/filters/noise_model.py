@@ -47,9 +47,11 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ...angles import wrap
 from ...exceptions import InputError
 from ...model.arm import ArmModel
-from ...model.noise import ADXL202, ROBOT_ENCODERS, STANDARD_GRAVITY, as_accelerometer_noise, as_pose_noise
+from ...constants import STANDARD_GRAVITY
+from ...model.noise import ADXL202, ROBOT_ENCODERS, as_accelerometer_noise, as_pose_noise
 from ..closed_form.analytic import height_noise_gain
 
 #: Cap of a closed-form angle variance [rad²] (a 1 rad std: the sample then
@@ -366,12 +368,12 @@ class VarianceCache:
         ux, uy, uz = self.model.up_t
         dh = ux * (ny * rz - nz * ry) + uy * (nz * rx - nx * rz) + uz * (nx * ry - ny * rx)
         if predicted is not None and self.t is not None:
-            two_pi, pi = 2.0 * math.pi, math.pi
+            pi = math.pi
             num = 0.0
             for tj, a, b in zip(self.tvec, predicted, q):
                 d = a - b
                 if not -pi < d < pi:
-                    d = (d + pi) % two_pi - pi
+                    d = wrap(d)
                 num += tj * d
             delta = num / self.tnorm2
             dh = dh * math.cos(delta) - (ux * rx + uy * ry + uz * rz) * math.sin(delta)
@@ -396,7 +398,7 @@ class VarianceCache:
         directions) weights the zero-velocity pseudo-measurement of the hold.
         """
         qc = self.q
-        two_pi, pi, lim = 2.0 * math.pi, math.pi, VARIANCE_REFRESH
+        lim = VARIANCE_REFRESH
         near = lim - 1e-9  # a plain difference this small wraps to itself within 1e-15
         if qc is None:
             self._refresh(q)
@@ -408,7 +410,7 @@ class VarianceCache:
             append = out.append
             for qa, qb, b, tt, ct in zip(q, qc, self.base, self.tt, self.ct):
                 d = qa - qb
-                if not -near < d < near and abs((d + pi) % two_pi - pi) > lim:
+                if not -near < d < near and abs(wrap(d)) > lim:
                     break
                 v = b + a * tt - c * ct
                 append(v if v < cap else cap)
@@ -418,7 +420,7 @@ class VarianceCache:
         else:
             for a, b in zip(q, qc):
                 d = a - b
-                if not -near < d < near and abs((d + pi) % two_pi - pi) > lim:
+                if not -near < d < near and abs(wrap(d)) > lim:
                     self._refresh(q)
                     break
         if hold is not None:

@@ -85,6 +85,7 @@ from ..closed_form.analytic import angles_from_swivel
 from ..closed_form.swivel import geometry
 from .global_stage import global_path, swivel_angles
 from .grid import poe_poses
+from ...angles import wrap
 from .options import LIMIT_SLACK, PATH_ITERATIONS, STUDENT_NU, RobustOptions, combine_with_prior
 from .path import refine_path
 from .smoothing import local_pass
@@ -226,7 +227,7 @@ def _angles(arm, tr: Track, psi: np.ndarray, psi_var: np.ndarray, init, jit: boo
         ref = np.where(np.isfinite(q), q, 0.0)
         q_eps = swivel_angles(arm, wrist, directions(tr, np.where(np.isfinite(psi), psi + eps, 0.0)), tr.rot, ref,
                               LIMIT_SLACK, jit)  # fmt: skip
-        dq = np.angle(np.exp(1j * (q_eps - q))) / eps
+        dq = wrap(q_eps - q) / eps
         std = np.abs(dq) * np.sqrt(np.where(np.isfinite(psi_var), psi_var, np.nan))[:, None]
     return q, status, std
 

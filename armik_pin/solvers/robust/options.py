@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from ...exceptions import InputError
-from ...model.noise import ADXL202, STANDARD_GRAVITY, AccelerometerNoise, PoseNoise, as_accelerometer_noise, as_pose_noise
+from ...constants import STANDARD_GRAVITY
+from ...model.noise import ADXL202, AccelerometerNoise, PoseNoise, as_accelerometer_noise, as_pose_noise
 
 #: Degrees of freedom of the Student-t likelihood of the six accelerometer axes.
 STUDENT_NU = 4.0

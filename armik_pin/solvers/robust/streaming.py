@@ -51,6 +51,7 @@ from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, ma
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
 from .track import sensor_geometry
+from ...angles import wrap
 from ..closed_form.swivel import SCALAR, circle_kernel, geometry
 from .grid import (
     derivative_coefficients,
@@ -311,7 +312,7 @@ class RobustEstimator:
         if self._kf is None:
             self._start(wq, best)
             return
-        diff = abs(math.remainder(self._kf[0] - best, 2.0 * math.pi))
+        diff = abs(wrap(self._kf[0] - best))
         here = int(round(self._kf[0] / self._bin)) % self._k
         far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
         self._disagree = self._disagree + gapm if far else 0.0
