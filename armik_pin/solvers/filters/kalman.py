@@ -521,6 +521,11 @@ class KalmanEstimator:
         return np.array(z), status
 
     @property
+    def closed_form(self) -> AnalyticEstimator:
+        """The streaming closed form the filter measures with (hinted by its prediction; replaced by :meth:`reset`)."""
+        return self._analytic
+
+    @property
     def std(self) -> np.ndarray:
         """Standard deviation of the current angles [rad], (7,) (NaN before the filter starts)."""
         if not self.filter.started:
