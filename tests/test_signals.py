@@ -87,8 +87,10 @@ def _start_view(rec_path: Path, port: int) -> tuple[subprocess.Popen, int]:
 
 
 def _gone(child: int, port: int, wait: float = 20.0) -> bool:
+    # The kernel closes a dead process's sockets a little after the process is gone (the
+    # listening socket's teardown is not synchronous with the exit), so poll both.
     deadline = time.monotonic() + wait
-    while _alive(child) and time.monotonic() < deadline:
+    while (_alive(child) or not _port_free(port)) and time.monotonic() < deadline:
         time.sleep(0.1)
     return not _alive(child) and _port_free(port)
 
