@@ -81,14 +81,14 @@ def speed(arm: ArmModel) -> tuple[int, dict[str, float]]:
     # The hinted closed form as the filter calls it (its predictions recorded in one run).
     hints: list = []
     probe = KalmanEstimator(arm, rate=rec.rate, settings=kf.settings)
-    step_fn = probe.closed_form.step_floats
+    step_fn = probe.analytic.step_floats
 
     def _record(hp, a, b, hint, hold=None):
         if hint is not None:
             hints.append((hint, hold))
         return step_fn(hp, a, b, hint, hold)
 
-    probe.closed_form.step_floats = _record
+    probe.analytic.step_floats = _record
     for k in range(n):
         probe.step(poses[k], rec.acc_a[k], rec.acc_b[k])
     hinted = AnalyticEstimator(arm)

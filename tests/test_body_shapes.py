@@ -39,7 +39,7 @@ def test_a_loft_is_closed_and_wound_outward():
 
 def test_vertex_normals_point_outward_and_fit_the_viewer_as_they_are():
     from armik_pin.model.body_shapes import vertex_normals
-    from armik_pin.viz.meshes import MAX_FACES
+    from armik_pin.model.meshes import MAX_FACES
 
     for name, (v, f) in shipped_meshes().items():
         assert len(f) <= MAX_FACES, name

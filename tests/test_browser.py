@@ -524,7 +524,7 @@ def test_human_urdf_meshes_for_both_arms_and_its_body(browser, tmp_path):
     stays under 5 MB."""
     import trimesh
 
-    from armik_pin.viz.meshes import MAX_FACES
+    from armik_pin.model.meshes import MAX_FACES
 
     arm = _human_arm()
     rec = simulate_session(arm, task="reach_forward", duration=1.0, rate=100.0, seed=2)

@@ -509,7 +509,7 @@ def test_view_html_draws_the_device_under_5_mb(tmp_path, which, arm, exo, exo_se
 
 def test_missing_mesh_is_a_warning_and_a_box(tmp_path, arm):
     from armik_pin.exceptions import MeshNotFoundWarning
-    from armik_pin.viz.meshes import MISSING_BOX
+    from armik_pin.model.meshes import MISSING_BOX
 
     text = EXO_URDF.read_text().replace(
         '<visual><geometry><box size="0.035 0.035 0.035"/></geometry><material name="exo_joint"/></visual>',
@@ -528,7 +528,7 @@ def test_missing_mesh_is_a_warning_and_a_box(tmp_path, arm):
 def test_decimate_keeps_the_shape():
     import trimesh
 
-    from armik_pin.viz.meshes import decimate
+    from armik_pin.model.meshes import decimate
 
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.1)  # 20480 faces
     v, f = decimate(sphere.vertices, sphere.faces, 2000)

@@ -9,5 +9,6 @@
 - :mod:`.device`: the robot or exoskeleton that holds the hand (its URDF and encoders).
 - :mod:`.anthropometry`: anthropometric segment lengths and the URDF generator.
 - :mod:`.noise`: noise models (presets) of the accelerometers and of the hand-pose source.
-- :mod:`.packages`: where ``package://`` URIs point; :mod:`.body_shapes`: the shipped arm's visuals.
+- :mod:`.packages`: where ``package://`` URIs point; :mod:`.body_shapes`: the shipped arm's visuals;
+  :mod:`.meshes`: a URDF's meshes resolved and decimated (what the viewers load).
 """

@@ -24,6 +24,7 @@ from ..checks import as_float_array
 from ..constants import DEFAULT_GRAVITY
 from ..exceptions import ArmikError, FrameNotFound, InputError, ModelError
 from .anthropometry import generate_urdf
+from .meshes import prepare_visual_urdf
 from .packages import package_dirs
 from .setup_schema import SetupTables, load_setup_tables
 from .sensors import Accelerometer, AccelerometerPlacement, checked_placement, checked_sensor_list, sensor_geometry
@@ -496,10 +497,8 @@ class ArmModel:
 
         Meshes are resolved (``package://`` too), decimated and, when
         missing, drawn as boxes with a warning
-        (:func:`armik_pin.viz.meshes.prepare_visual_urdf`).
+        (:func:`armik_pin.model.meshes.prepare_visual_urdf`).
         """
-        from ..viz.meshes import prepare_visual_urdf  # the viewer package, loaded only for viewers
-
         xml = prepare_visual_urdf(self.urdf_xml, self.urdf_path)
         geom = pin.buildGeomFromUrdfString(
             self._full_model, xml, pin.GeometryType.VISUAL, package_dirs=package_dirs(self.urdf_path)

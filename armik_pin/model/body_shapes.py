@@ -11,7 +11,7 @@ Every shape is a loft: superellipse cross-sections (half-axes along x and
 y, exponent 2 = ellipse, larger = boxier) stacked along a local axis,
 closed by flat caps, faces wound counter-clockwise seen from outside
 (outward normals), with smooth vertex normals; each has fewer triangles than
-:data:`armik_pin.viz.meshes.MAX_FACES`, so the viewer draws it as it is. Sizes are those of the default arm
+:data:`armik_pin.model.meshes.MAX_FACES`, so the viewer draws it as it is. Sizes are those of the default arm
 (:data:`armik_pin.model.anthropometry.DEFAULT_HEIGHT`, 1.75 m) in metres; the URDF
 scales each mesh uniformly by the ratio of its segment to the default one.
 

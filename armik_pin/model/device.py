@@ -35,6 +35,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..exceptions import FrameNotFound, InputError, JointNotFound, ModelError
+from .meshes import prepare_visual_urdf
 from .packages import package_dirs as default_dirs
 from .urdf import load_urdf, lock_values
 
@@ -478,14 +479,12 @@ class DeviceModel:
         """Visual geometry of :attr:`model` (base folded in), for viewers.
 
         Meshes are resolved, decimated and, when missing, drawn as boxes with
-        a warning (:func:`armik_pin.viz.meshes.prepare_visual_urdf`).
+        a warning (:func:`armik_pin.model.meshes.prepare_visual_urdf`).
 
         Args:
             package_dirs: Folders searched for ``package://`` meshes
                 (default :func:`armik_pin.model.packages.package_dirs`).
         """
-        from ..viz.meshes import prepare_visual_urdf  # the viewer package, loaded only for viewers
-
         xml = prepare_visual_urdf(self.urdf_xml, self.urdf_path)
         dirs = package_dirs if package_dirs is not None else default_dirs(self.urdf_path)
         geom = pin.buildGeomFromUrdfString(self._full_model, xml, pin.GeometryType.VISUAL, package_dirs=dirs)

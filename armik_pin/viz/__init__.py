@@ -5,7 +5,6 @@
 - :mod:`armik_pin.viz.world`: where the model's base sits in meshcat's world
   (upright, shoulder at the origin), placements and camera positions;
 - :mod:`armik_pin.viz.body`: the body the arm belongs to (trunk, head), drawn static;
-- :mod:`armik_pin.viz.meshes`: URDF meshes resolved and decimated for the viewer;
 - :mod:`armik_pin.viz.overlay`: the page's overlay (readout, legend, camera buttons);
 - :mod:`armik_pin.viz.observability`: the Cramér–Rao figures of ``armik-pin observability``;
 - :mod:`armik_pin.viz.static`: a server-less meshcat visualizer and the

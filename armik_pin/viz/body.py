@@ -24,7 +24,7 @@ from ..model.anthropometry import DEFAULT_HEIGHT, SHOULDER_WIDTH_FRACTION, UPPER
 from ..model.arm import ArmModel
 from ..model.body_shapes import mesh_uri
 from ..model.packages import package_dirs
-from .meshes import prepare_visual_urdf
+from ..model.meshes import prepare_visual_urdf
 from .world import display_transform
 
 #: Path of the body (under ``/meshcat``).

@@ -8,7 +8,7 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
 - ``armik/estimate``: the estimated arm, translucent, in :data:`ESTIMATE_COLOR`.
   Both are built from the URDF visual geometry carried by the seven arm
   joints (the URDF's meshes where it has them, decimated by
-  :mod:`armik_pin.viz.meshes`) by :class:`pinocchio.visualize.MeshcatVisualizer`.
+  :mod:`armik_pin.model.meshes`) by :class:`pinocchio.visualize.MeshcatVisualizer`.
 - ``armik/body``: the body, drawn once and static (:mod:`armik_pin.viz.body`):
   the URDF's geometry fixed to the base (thorax, head, ...), or the shipped
   thorax and head when the URDF has no trunk.
@@ -17,7 +17,7 @@ Scene layout (meshcat paths; every path is under ``/meshcat``):
 - ``armik/device``: the device holding the hand (robot or exoskeleton of the
   set-up's ``[device]``), animated from the recording's encoders, when the
   recording has ``dev_*`` columns (meshes resolved and decimated by
-  :mod:`armik_pin.viz.meshes`, a missing one drawn as a box with a warning).
+  :mod:`armik_pin.model.meshes`, a missing one drawn as a box with a warning).
 - ``armik/measured/hand``: the measured hand frame (triad; x red, y green, z blue).
 - ``armik/measured/<sensor name>``: each accelerometer as an orange collar
   around the upper arm at its frame on the reference arm (the estimated arm

@@ -521,7 +521,7 @@ class KalmanEstimator:
         return np.array(z), status
 
     @property
-    def closed_form(self) -> AnalyticEstimator:
+    def analytic(self) -> AnalyticEstimator:
         """The streaming closed form the filter measures with (hinted by its prediction; replaced by :meth:`reset`)."""
         return self._analytic
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import MeshNotFoundWarning
-from ..model.packages import package_dirs, resolve_package_uri
+from .packages import package_dirs, resolve_package_uri
 
 #: Largest number of triangles kept per mesh.
 MAX_FACES = 1200
