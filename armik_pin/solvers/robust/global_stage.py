@@ -22,6 +22,7 @@ import numpy as np
 
 from ..closed_form.analytic import SINGULAR_TOLERANCE, angles_from_swivel
 from ..closed_form.swivel import geometry
+from .compiled import ClosedBatch
 from .grid import grid_basis
 from .options import JUMP_PROBABILITY, LIMIT_BINS, LIMIT_PERIOD, LIMIT_STD, STUDENT_NU, SWIVEL_RATE, RobustOptions, combine_with_prior
 from .track import Track
@@ -131,8 +132,6 @@ def swivel_angles(arm, wrist: np.ndarray, direction: np.ndarray, rot: np.ndarray
         batch = None
     else:
         if (slack, jit) not in batches:
-            from .compiled import ClosedBatch  # (CasADi, loaded on first use)
-
             made = ClosedBatch(arm, slack, jit)
             batches[(slack, jit)] = made if made.compiled else None
         batch = batches[(slack, jit)]

@@ -48,6 +48,7 @@ from ...exceptions import InputError
 from ...inputs import acc_floats, hand_pose_floats
 from ..closed_form.analytic import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for, solve_swivel_sample
 from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
+from .compiled import RobustKernels
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
 from .track import sensor_geometry
@@ -141,8 +142,6 @@ class RobustEstimator:
             raise InputError(f"jit must be True, False or None, got {jit!r}")
         self._kern = None
         if jit is not False:
-            from .compiled import RobustKernels  # (CasADi, loaded on first use)
-
             kern = RobustKernels(arm, self._sensors_raw, LIMIT_SLACK, (LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON), jit)
             self._kern = kern if kern.compiled else None
         self.compiled = self._kern is not None
