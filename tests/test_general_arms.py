@@ -26,7 +26,7 @@ from armik_pin.estimate import estimate as estimate_any
 from armik_pin.exceptions import NotSRSError
 from armik_pin.model.arm import ArmModel, angle_wrap
 from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE, OPTICAL_TRACKER
-from armik_pin.sim.simulate import measure, recording_from_trajectory
+from armik_pin.sim.simulate import recording_from_trajectory
 from armik_pin.solvers.closed_form.analytic import AnalyticEstimator
 from armik_pin.solvers.closed_form.analytic import estimate as analytic_estimate
 from armik_pin.solvers.filters.ekf import EKFEstimator
