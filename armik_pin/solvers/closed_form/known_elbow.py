@@ -26,13 +26,9 @@ __all__ = ["angles_from_elbow", "angles_from_swivel", "solve_swivel_sample"]
 
 
 def angles_from_elbow(
-    arm,
-    elbow: npt.ArrayLike,
-    wrist: npt.ArrayLike,
-    hand_rotation: npt.ArrayLike,
-    previous: npt.ArrayLike | None = None,
-    singular_tolerance: float = SINGULAR_TOLERANCE,
-) -> tuple[np.ndarray, np.ndarray]:
+    arm, elbow: npt.ArrayLike, wrist: npt.ArrayLike, hand_rotation: npt.ArrayLike,
+    previous: npt.ArrayLike | None = None, singular_tolerance: float = SINGULAR_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Closed-form joint angles when the elbow position is known (e.g. from markers).
 
     Only the elbow's swivel direction is used: the elbow is projected onto
