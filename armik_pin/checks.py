@@ -8,6 +8,7 @@ naming the argument.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Callable
 
@@ -49,3 +50,13 @@ def as_number(value, name: str, error: Callable[[str], Exception] = InputError) 
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise error(f"{name} must be a number, got {type(value).__name__} {_short(value)}")
     return float(value)
+
+
+def check_rate(rate: float) -> float:
+    """A sampling rate [Hz]: a positive finite number (not a bool), else :class:`InputError`; as a float."""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
+        raise InputError(f"rate must be a positive sampling rate [Hz] (a number), got {type(rate).__name__} {rate!r}")
+    rate = float(rate)
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise InputError(f"rate must be a positive sampling rate [Hz], got {rate!r}")
+    return rate

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..checks import check_rate
 from ..constants import STANDARD_GRAVITY
 from ..exceptions import InputError
 
@@ -53,14 +54,8 @@ def _nonneg(value, name: str, allow_inf: bool = False) -> float:
 
 
 def _check_rate(rate) -> float | None:
-    if rate is None:
-        return None
-    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
-        raise InputError(f"rate must be a positive number of samples per second or None, got {rate!r}")
-    r = float(rate)
-    if not (math.isfinite(r) and r > 0.0):
-        raise InputError(f"rate must be a positive number of samples per second or None, got {rate!r}")
-    return r
+    """A sampling rate [Hz] (:func:`armik_pin.checks.check_rate`) or ``None``."""
+    return None if rate is None else check_rate(rate)
 
 
 def exp_so3(w: npt.ArrayLike) -> np.ndarray:

@@ -129,6 +129,7 @@ from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dtrtrs as _dtrtrs
 
+from ...checks import check_rate
 from ...exceptions import InputError
 from ...io.recording import Recording
 from ...model.arm import ArmModel
@@ -146,7 +147,6 @@ from .motion import (
     MOVEMENT_AMPLITUDE,
     MOVEMENT_DURATION,
     check_dt,
-    check_rate,
     motion_psd,
     prior_horizon,
     white_jerk_matrices,

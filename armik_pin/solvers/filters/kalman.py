@@ -72,6 +72,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ...checks import check_rate
 from ...exceptions import InputError
 from ...io.recording import Recording
 from ...model.arm import ArmModel
@@ -81,7 +82,7 @@ from ..closed_form.analytic import AnalyticEstimator
 from ..closed_form.swivel import SCALAR, circle_kernel, geometry
 from .joint_kf import ADAPT_TIME, JointKalmanFilter
 from .mirror import MirrorTest
-from .motion import MOTION_MODELS, MOVEMENT_AMPLITUDE, MOVEMENT_DURATION, check_dt, check_rate, motion_psd
+from .motion import MOTION_MODELS, MOVEMENT_AMPLITUDE, MOVEMENT_DURATION, check_dt, motion_psd
 from .motion import prior_horizon, white_jerk_matrices
 from .noise_model import CovarianceModel, SensorNoise, VarianceCache, measurement_variance
 

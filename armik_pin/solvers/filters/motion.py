@@ -21,8 +21,8 @@ fixes).
 the integrator chain (white jerk: angle, rate, acceleration; constant
 velocity: angle, rate), :func:`prior_horizon` the time over which the prior
 alone says nothing about the angle (a filter restarts after a gap that
-long), :func:`check_rate` and :func:`check_dt` check a sampling rate and a
-streaming step's time step.
+long), :func:`check_dt` checks a streaming step's time step (a sampling rate:
+:func:`armik_pin.checks.check_rate`).
 """
 
 from __future__ import annotations
@@ -70,8 +70,6 @@ def motion_psd(
     if order == 2:
         return 120.0 / 7.0 * a * a / t**3
     raise InputError(f"order must be 2 or 3, got {order!r}")
-
-
 
 
 def white_jerk_matrices(dt: float, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -143,11 +141,3 @@ def check_dt(dt, index: int) -> float:
     return t
 
 
-def check_rate(rate: float) -> float:
-    """A sampling rate [Hz]: a positive finite number, else :class:`InputError`; as a float."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
-        raise InputError(f"rate must be a positive sampling rate [Hz] (a number), got {type(rate).__name__} {rate!r}")
-    rate = float(rate)
-    if not (math.isfinite(rate) and rate > 0.0):
-        raise InputError(f"rate must be a positive sampling rate [Hz], got {rate!r}")
-    return rate
