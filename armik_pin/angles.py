@@ -33,16 +33,16 @@ def wrap(x, centre=0.0, xp=None):
     Args:
         x: Angle(s) [rad]: a float, an array-like, or an expression of backend ``xp``.
         centre: Centre(s) of the interval [rad].
-        xp: ``None`` (floats and numpy), or a backend whose ``rem(x, p)`` is
-            Python's float remainder (the sign of the divisor), e.g. the
-            CasADi backend of :mod:`armik_pin.solvers.filters.joint_kf`.
+        xp: ``None`` (floats and numpy), or a backend of
+            :mod:`armik_pin.solvers.backends` (its ``mod`` is Python's float
+            ``%``), e.g. ``CASADI`` in the joint Kalman filter's kernel.
 
     Returns:
         Plain floats stay floats (the streaming hot paths); anything else
         without ``xp`` gives a numpy array.
     """
     if xp is not None:
-        return xp.rem(x - centre + _PI, TWO_PI) - _PI + centre
+        return xp.mod(x - centre + _PI, TWO_PI) - _PI + centre
     if isinstance(x, float) and isinstance(centre, float):
         return (x - centre + _PI) % TWO_PI - _PI + centre
     x = np.asarray(x, dtype=float)
@@ -99,7 +99,7 @@ def project_state(xp, m, over, c, lo, hi, bounded):
     constrained estimate nearest the unconstrained one).
 
     Args:
-        xp: Backend with ``where`` and ``rem`` (see :func:`wrap`).
+        xp: Backend (:mod:`armik_pin.solvers.backends`).
         m: The joint's state ``[angle [rad], velocity [rad/s], (acceleration [rad/s²])]``.
         over: The largest distance [rad] beyond a limit seen so far.
         c: Centre of the joint's range [rad] (the angle is wrapped about it).

@@ -22,7 +22,8 @@ from armik_pin.model.arm import angle_wrap
 from armik_pin.model.noise import NOISELESS_ACC, NOISELESS_POSE
 from armik_pin.solvers.robust import options as robust
 from armik_pin.solvers.closed_form.analytic import angles_from_elbow, angles_from_swivel, wrist_from_hand
-from armik_pin.solvers.closed_form.swivel import SCALAR, VECTOR, circle_kernel, geometry
+from armik_pin.solvers.backends import SCALAR, VECTOR
+from armik_pin.solvers.closed_form.swivel import circle_kernel, geometry
 from armik_pin.solvers.robust.grid import (
     grid_basis,
     local_minimum,

@@ -26,7 +26,7 @@ from armik_pin.solvers.robust import global_stage
 from armik_pin.solvers.robust import track as robust
 from armik_pin.solvers.closed_form.analytic import angles_from_swivel
 from armik_pin.solvers.jit import have_compiler
-from armik_pin.solvers.closed_form.swivel import SCALAR
+from armik_pin.solvers.backends import SCALAR
 from armik_pin.solvers.robust.grid import derivative_coefficients, local_minimum, quadratic_form, second_derivative
 
 needs_compiler = pytest.mark.skipif(not have_compiler(), reason="no C compiler (cc/gcc) on the PATH: nothing is compiled")

@@ -28,13 +28,14 @@ from .branch import HISTORY_SPAN, continuing_samples, nearest_candidate, prefer_
 from .flags import (FLAG_MISSING, SOLUTION_FLAGS, STATUS_ARRAY, circle_flags, solution_flags,
                     solution_flags_vector)  # fmt: skip
 from .height import height_coefficients, height_from_readings
-from .compiled import continuing_library, has_library
+from .compiled import continuing_library
 from .hinted import INPUT, N_OUT, NX, OUTPUT
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
 from .state import NS
 from .streaming import solve_step
-from .swivel import (SCALAR, SWIVEL_TOLERANCE, VECTOR, candidates_kernel, circle_at, circle_kernel, geometry,
-                     transport_kernel, wrist_kernel)  # fmt: skip
+from ..backends import SCALAR, VECTOR
+from .swivel import (SWIVEL_TOLERANCE, candidates_kernel, circle_at, circle_kernel, geometry, transport_kernel,
+                     wrist_kernel)  # fmt: skip
 
 __all__ = ["ESTIMATE_OPTIONS", "estimate"]
 

@@ -28,7 +28,8 @@ import numpy as np
 from ...angles import limit_representative, turn_distance_sq
 from .branch import TIE_TOLERANCE, pick_solution, prefer_second
 from .euler import euler_solutions, singular_third
-from .swivel import SCALAR, VECTOR, Geometry
+from ..backends import SCALAR, VECTOR
+from .swivel import Geometry
 
 __all__ = [
     "SINGULAR_TOLERANCE",

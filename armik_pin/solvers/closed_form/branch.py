@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .swivel import SCALAR, VECTOR
+from ..backends import SCALAR, VECTOR
 
 __all__ = [
     "HISTORY_SPAN",

@@ -22,7 +22,8 @@ import numpy as np
 
 from ...angles import limit_representative, wrap
 from .branch import TIE_TOLERANCE
-from .swivel import SCALAR, Geometry
+from ..backends import SCALAR
+from .swivel import Geometry
 
 __all__ = ["REACH_TOLERANCE", "decompositions", "euler_solutions", "rodrigues", "rotation_matrix", "singular_third",
            "subproblem_angle"]  # fmt: skip

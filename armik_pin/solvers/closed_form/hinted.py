@@ -42,6 +42,7 @@ import weakref
 import casadi as ca
 
 from ...exceptions import SolverError
+from ..backends import CASADI, DBL_MAX
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
 from .branch import TIE_TOLERANCE, continuity_choice, prefer_second, reference_extrapolation
@@ -51,53 +52,6 @@ from .sample import sample_circle
 from .state import NS, advanced, elbow_prediction, missed, reference_history
 from .swivel import Geometry
 
-class _Casadi:
-    """Backend of CasADi ``SX`` scalars (builds the expression graph).
-
-    Like the numpy backend (``vector = True``): choices are ``if_else``
-    expressions, nothing branches on a value in Python. CasADi's SX
-    ``if_else`` evaluates as ``c ? a : b``, exactly the chosen operand.
-    """
-
-    vector = True
-    sqrt = staticmethod(ca.sqrt)
-    cos = staticmethod(ca.cos)
-    sin = staticmethod(ca.sin)
-    atan2 = staticmethod(ca.atan2)
-    abs = staticmethod(ca.fabs)
-    maximum = staticmethod(ca.fmax)
-    minimum = staticmethod(ca.fmin)
-    floor = staticmethod(ca.floor)
-    logic_or = staticmethod(ca.logic_or)
-    logic_and = staticmethod(ca.logic_and)
-
-    @staticmethod
-    def where(c, a, b):
-        return ca.if_else(c, a, b)
-
-    @staticmethod
-    def where3(c, a, b):
-        return tuple(ca.if_else(c, x, y) for x, y in zip(a, b))
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return ca.fmin(ca.fmax(x, lo), hi)
-
-    @staticmethod
-    def inv(x):
-        """``1 / x`` as a factor: ``fmin(1 / x, DBL_MAX)``, which CasADi does not fold into a
-        division when it is multiplied (``a * (1 / x)`` would become ``a / x``, another rounding)."""
-        return ca.fmin(1.0 / x, _DBL_MAX)
-
-    @staticmethod
-    def mod(x, p):
-        """``x mod p`` as Python's float ``%`` for ``p > 0`` (C ``fmod``, then into ``[0, p)``)."""
-        r = ca.fmod(x, p)
-        return ca.if_else(r < 0, r + p, r)
-
-
-#: The CasADi backend of the kernels.
-CASADI = _Casadi()
 
 
 def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
@@ -150,8 +104,6 @@ OUTPUT = {
 }  # fmt: skip
 N_OUT = 50
 
-#: Largest finite double: ``|x| <= DBL_MAX`` is false for NaN and ±inf.
-_DBL_MAX = 1.7976931348623157e308
 
 
 def _front(G: Geometry, x):
@@ -182,7 +134,7 @@ def _plausible(G: Geometry, p, rot, fa, fb):
         for v in part:
             sub = sub + v
         total = total + sub
-    ok = ca.fabs(total) <= _DBL_MAX
+    ok = ca.fabs(total) <= DBL_MAX
     for v in (*fa, *fb):
         ok = ca.logic_and(ok, ca.logic_and(v <= MAX_SPECIFIC_FORCE, v >= -MAX_SPECIFIC_FORCE))
     for v, s in zip(p, G.s):

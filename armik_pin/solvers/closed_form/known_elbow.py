@@ -20,7 +20,8 @@ from ...inputs import as_rotations
 from .bend import SINGULAR_TOLERANCE, solve_best_bend, solve_best_bend_vector
 from .flags import FLAG_MISSING, FLAG_REACH, FLAG_UNOBSERVABLE, SOLUTION_FLAGS, STATUS_ARRAY, solution_flags, solution_flags_vector
 from .sample import ClosedFormOptions
-from .swivel import SCALAR, SWIVEL_TOLERANCE, VECTOR, Geometry, as_points, circle_at, circle_kernel, geometry, transport_kernel
+from ..backends import SCALAR, VECTOR
+from .swivel import SWIVEL_TOLERANCE, Geometry, as_points, circle_at, circle_kernel, geometry, transport_kernel
 
 __all__ = ["angles_from_elbow", "angles_from_swivel", "solve_swivel_sample"]
 

@@ -23,7 +23,8 @@ from .bend import SINGULAR_TOLERANCE, solve_best_bend
 from .branch import nearest_candidate, prefer_second
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_UNOBSERVABLE, STATUS_OF_FLAGS, solution_flags
 from .height import height_from_readings
-from .swivel import SCALAR, SWIVEL_TOLERANCE, candidates_kernel, circle_kernel, transport_kernel, wrist_kernel
+from ..backends import SCALAR
+from .swivel import SWIVEL_TOLERANCE, candidates_kernel, circle_kernel, transport_kernel, wrist_kernel
 
 __all__ = ["ClosedFormOptions", "Sample", "finish_sample", "reference_elbow", "sample_circle", "solve_sample"]
 

@@ -34,7 +34,8 @@ from .compiled import StepKernel, continuing_library
 from .hinted import INPUT
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
 from .state import LAYOUT, NS, pack, unpack
-from .swivel import SCALAR, SWIVEL_TOLERANCE, geometry
+from ..backends import SCALAR
+from .swivel import SWIVEL_TOLERANCE, geometry
 
 __all__ = ["AnalyticEstimator", "solve_step"]
 

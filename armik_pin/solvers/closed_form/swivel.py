@@ -23,11 +23,10 @@ Reach: the elbow joint can only make ``D`` between ``D_min`` and ``D_max``
 ``r_f = sqrt(l_f² - a²)``); a wrist outside is clamped along ``n``.
 
 The geometry kernels are written on components (x, y, z separately) with a
-backend ``xp`` (its functions, ``xp.inv(x)`` the reciprocal ``1 / x`` a
-kernel multiplies by: CasADi would otherwise fold ``a * (1 / x)`` into
-``a / x``, a different rounding) — :data:`SCALAR` (plain floats and :mod:`math`, for the
-streaming estimator) or :data:`VECTOR` (numpy arrays of shape (N,)) — so the
-batch and streaming estimators run the very same formulas.
+backend ``xp`` (:mod:`armik_pin.solvers.backends`: ``SCALAR``, plain floats,
+for the streaming estimator; ``VECTOR``, numpy arrays of shape (N,); ``CASADI``
+for the compiled kernels), so the batch, streaming and compiled estimators
+run the very same formulas.
 """
 
 from __future__ import annotations
@@ -41,6 +40,7 @@ import numpy.typing as npt
 
 from ...exceptions import InputError, ModelError
 from ...inputs import as_rotations
+from ..backends import VECTOR
 
 #: Guard against division by zero in the kernels (values below it are
 #: treated as zero by the callers' tests).
@@ -56,89 +56,6 @@ CLAMP_TOLERANCE = 1e-9
 SWIVEL_TOLERANCE = 1e-3
 
 
-class _Scalar:
-    """Backend of plain Python floats (streaming estimator)."""
-
-    vector = False
-    sqrt = staticmethod(math.sqrt)
-    cos = staticmethod(math.cos)
-    sin = staticmethod(math.sin)
-    atan2 = staticmethod(math.atan2)
-    abs = staticmethod(abs)
-
-    @staticmethod
-    def maximum(a, b):
-        return a if a > b else b
-
-    @staticmethod
-    def minimum(a, b):
-        return a if a < b else b
-
-    @staticmethod
-    def where(c, a, b):
-        return a if c else b
-
-    @staticmethod
-    def where3(c, a, b):
-        return a if c else b
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return lo if x < lo else (hi if x > hi else x)
-
-    @staticmethod
-    def mod(x, p):
-        return x % p
-
-    @staticmethod
-    def logic_or(a, b):
-        return a or b
-
-    @staticmethod
-    def logic_and(a, b):
-        return a and b
-
-    floor = staticmethod(math.floor)
-
-    @staticmethod
-    def inv(x):
-        """``1 / x``, a factor the callers multiply by."""
-        return 1.0 / x
-
-
-class _Vector:
-    """Backend of numpy arrays of shape (N,) (batch estimator)."""
-
-    vector = True
-    sqrt = staticmethod(np.sqrt)
-    cos = staticmethod(np.cos)
-    sin = staticmethod(np.sin)
-    atan2 = staticmethod(np.arctan2)
-    abs = staticmethod(np.abs)
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-    where = staticmethod(np.where)
-    mod = staticmethod(np.mod)
-    floor = staticmethod(np.floor)
-    logic_or = staticmethod(np.logical_or)
-    logic_and = staticmethod(np.logical_and)
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return np.minimum(np.maximum(x, lo), hi)
-
-    @staticmethod
-    def where3(c, a, b):
-        return tuple(np.where(c, x, y) for x, y in zip(a, b))
-
-    @staticmethod
-    def inv(x):
-        """``1 / x``, a factor the callers multiply by."""
-        return 1.0 / x
-
-
-SCALAR = _Scalar()
-VECTOR = _Vector()
 
 
 def _f3(v) -> tuple[float, float, float]:

@@ -28,6 +28,7 @@ import numpy.typing as npt
 
 from ...angles import project_state, wrap
 from ...exceptions import InputError, SolverError
+from ..backends import CASADI
 from ..jit import compile_function, have_compiler
 from .motion import INITIAL_ACCELERATION_STD, INITIAL_VELOCITY_STD, MOVEMENT_DURATION, white_jerk_matrices
 from .noise_model import MAX_VARIANCE
@@ -45,27 +46,6 @@ INNOVATION_CLIP = 3.0
 
 
 
-# ---------------------------------------------------------------- backend
-class _Casadi:
-    """CasADi ``SX`` backend of the joint algebra."""
-
-    @staticmethod
-    def where(c, a, b):
-        return ca.if_else(c, a, b)
-
-    @staticmethod
-    def rem(x, p):
-        # Python's float remainder (sign of the divisor) from C's fmod (sign of the dividend):
-        # the numbers of ``x % p`` on floats.
-        r = ca.fmod(x, p)
-        return ca.if_else(r < 0, r + p, r)
-
-    sqrt = staticmethod(ca.sqrt)
-    exp = staticmethod(ca.exp)
-
-
-#: The backend the kernels are built with.
-CASADI = _Casadi()
 
 
 def triangle(order: int) -> dict[tuple[int, int], int]:

@@ -79,7 +79,8 @@ from ...model.arm import ArmModel
 from ...result import Estimate
 from ...solvers.options import option_names
 from ..closed_form.analytic import AnalyticEstimator
-from ..closed_form.swivel import SCALAR, circle_kernel, geometry
+from ..backends import SCALAR
+from ..closed_form.swivel import circle_kernel, geometry
 from .joint_kf import ADAPT_TIME, JointKalmanFilter
 from .mirror import MirrorTest
 from .motion import MOTION_MODELS, MOVEMENT_AMPLITUDE, MOVEMENT_DURATION, check_dt, motion_psd

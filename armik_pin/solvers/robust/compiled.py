@@ -35,7 +35,8 @@ import numpy as np
 
 from ...exceptions import SolverError
 from ..closed_form.bend import elbow_bend, shoulder_rotation_for
-from ..closed_form.hinted import CASADI, best_bend
+from ..backends import CASADI
+from ..closed_form.hinted import best_bend
 from ..jit import compile_function
 from ..closed_form.swivel import circle_kernel, geometry, transport_kernel
 from .grid import TRANSPORT_TOLERANCE, local_minimum, quadratic_form, sensor_terms

@@ -53,7 +53,8 @@ from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
 from .track import sensor_geometry
 from ...angles import wrap
-from ..closed_form.swivel import SCALAR, circle_kernel, geometry
+from ..backends import SCALAR
+from ..closed_form.swivel import circle_kernel, geometry
 from .grid import (
     derivative_coefficients,
     grid_basis,

@@ -21,7 +21,8 @@ import numpy as np
 
 from ...io.recording import Recording
 from ..closed_form.analytic import elbow_bend, shoulder_rotation_for, wrist_from_hand
-from ..closed_form.swivel import VECTOR, circle_kernel, geometry
+from ..backends import VECTOR
+from ..closed_form.swivel import circle_kernel, geometry
 from .grid import (
     derivative_coefficients,
     local_minimum,
