@@ -137,25 +137,39 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
         out, height, wrist = _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow,
                                                   chunk_size)  # fmt: skip
     else:
-        valid = plausible_rows(recording, G.s)
-        pos = recording.hand_position
-        fa, fb = recording.acc_a, recording.acc_b
-        # the streaming step's formulas, on columns
-        height = height_from_readings(ca, cb, fa.T, fb.T)
-        wrist = np.column_stack(wrist_kernel(G, pos.T, rot_all.reshape(n, 9).T))
-        height[~valid] = np.nan
-        wrist[~valid] = np.nan
-        out = _Batch(n, ~valid)
-        idx = np.flatnonzero(valid)
-        state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
-        for start in range(0, idx.size, chunk_size):
-            ci = idx[start : start + chunk_size]
-            if per_sample:
-                _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
-            else:
-                _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
+        out, height, wrist = _numpy_batch(arm, G, opts, ca, cb, recording, rot_all, init if per_sample else None,
+                                          hint, hint_elbow, chunk_size)  # fmt: skip
+    return _as_estimate(arm, recording, out, height, wrist, time.perf_counter() - t_start)
+
+
+def _numpy_batch(arm, G, opts, ca, cb, recording, rot_all, init, hint, hint_elbow, chunk_size):
+    """The numpy kernels over the recording in chunks: a sequence (``init`` None) or every
+    sample on its own with its own hint (``init`` (N, 7) [rad]). Returns ``(out, height [m], wrist [m])``."""
+    n = len(recording)
+    valid = plausible_rows(recording, G.s)
+    pos = recording.hand_position
+    fa, fb = recording.acc_a, recording.acc_b
+    # the streaming step's formulas, on columns
+    height = height_from_readings(ca, cb, fa.T, fb.T)
+    wrist = np.column_stack(wrist_kernel(G, pos.T, rot_all.reshape(n, 9).T))
+    height[~valid] = np.nan
+    wrist[~valid] = np.nan
+    out = _Batch(n, ~valid)
+    idx = np.flatnonzero(valid)
+    state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
+    for start in range(0, idx.size, chunk_size):
+        ci = idx[start : start + chunk_size]
+        if init is not None:
+            _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
+        else:
+            _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
+    return out, height, wrist
+
+
+def _as_estimate(arm, recording: Recording, out: _Batch, height, wrist, elapsed: float) -> Estimate:
+    """The batch's results as the method's :class:`~armik_pin.result.Estimate` (``elapsed`` [s])."""
+    n = len(recording)
     status = STATUS_ARRAY[out.flags]
-    elapsed = time.perf_counter() - t_start
     return Estimate(
         t=recording.t.copy(),
         q=out.q,

@@ -42,6 +42,7 @@ import weakref
 import casadi as ca
 
 from ...exceptions import SolverError
+from ...inputs import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
 from ..backends import CASADI, DBL_MAX
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
@@ -126,8 +127,6 @@ def _front(G: Geometry, x):
 
 def _plausible(G: Geometry, p, rot, fa, fb):
     """:func:`armik_pin.inputs.plausible_sample` as an expression (the same sums, the same bounds)."""
-    from ...inputs import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
-
     total = 0.0
     for part in (p, rot, fa, fb):
         sub = 0.0
