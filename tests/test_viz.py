@@ -407,6 +407,7 @@ def test_view_serves_the_scene_and_ctrl_c_exits_cleanly(rec_csv):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env=dict(os.environ, PYTHONFAULTHANDLER="1"),  # SIGABRT dumps every thread's stack
     )
     try:
         lines = []
@@ -427,7 +428,13 @@ def test_view_serves_the_scene_and_ctrl_c_exits_cleanly(rec_csv):
             s.sendall(b"GET /static/ HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
             assert b"HTTP/1.1 200" in s.recv(65536)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
+        try:
+            out, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            # Say where it hangs (a CI run once timed out here; it never did when run alone).
+            proc.send_signal(signal.SIGABRT)
+            out, err = proc.communicate(timeout=30)
+            pytest.fail(f"armik-pin view did not exit within 30 s of SIGINT; stdout:\n{out}\nits threads:\n{err}")
     finally:
         if proc.poll() is None:
             proc.kill()
