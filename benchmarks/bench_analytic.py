@@ -2,7 +2,10 @@
 
 Speed (medians, one process; the baseline is one
 ``pinocchio.framesForwardKinematics`` call on the same arm, measured in the
-same run just before each row):
+same run just before each batch row, and for the streaming rows in the same
+loop as the steps, a block of FK calls after every 50 steps: a shared machine's
+speed drifts by up to 2× over seconds, which a baseline timed elsewhere does
+not see):
 
 * batch :func:`armik_pin.solvers.closed_form.analytic.estimate` on long
   recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.tasks.TASKS`
@@ -116,8 +119,25 @@ def _batch_row(arm, name, rec, q, runs, jit) -> tuple[tuple[str, str, str], obje
     ), est, n / batch
 
 
-def _stream(arm, rec, q0, m, jit, runs, loop=False, hinted=None) -> tuple[float, np.ndarray]:
-    """Median µs per step over ``m`` samples (median of runs) and the angles of the last run.
+#: Steps between two blocks of as many FK calls in :func:`_stream`.
+FK_BLOCK = 50
+
+
+def _fk_block(fk_pass, model, data, qf, k, tf) -> None:
+    """Time one FK call at each of the configurations of the block ending at sample ``k`` into ``tf``."""
+    for j in range(k - FK_BLOCK + 1, k + 1):
+        t0 = time.perf_counter()
+        fk_pass(model, data, qf[j])
+        tf[j] = time.perf_counter() - t0
+
+
+def _stream(arm, rec, q0, m, jit, runs, loop=False, hinted=None, q_fk=None) -> tuple[float, np.ndarray, float]:
+    """Median µs per step over ``m`` samples (median of runs), the angles of the last run, and
+    the median µs of one ``framesForwardKinematics`` call (at ``q_fk[k]``, default ``q0``)
+    timed in the same loop: after every block of :data:`FK_BLOCK` steps, the same number of
+    FK calls back to back (warm, as the baseline elsewhere). The machine's speed drifts over
+    seconds on a shared host, so the ratio of the two is steadier than a step against an FK
+    timed at another moment.
 
     ``hinted``: the hints (m, 7) of a filter's step (``step_floats(..., hint, hold)``), else continuing steps.
     """
@@ -125,25 +145,34 @@ def _stream(arm, rec, q0, m, jit, runs, loop=False, hinted=None) -> tuple[float,
     poses = [pin.SE3(rot[k], rec.hand_position[k]) for k in range(m)]
     fa, fb = rec.acc_a[:m], rec.acc_b[:m]
     hints = None if hinted is None else [tuple(h) for h in hinted[:m]]
-    step_us = []
+    model, data = arm.model, arm.model.createData()
+    qf = [np.asarray(q0, dtype=float)] * m if q_fk is None else list(q_fk[:m])
+    fk_pass = pin.framesForwardKinematics
+    step_us, fk_us = [], []
     for _ in range(runs):
         s = AnalyticEstimator(arm, initial=q0, jit=jit)
         s.compile_hinted(loop=loop)
         ts = np.empty(m)
+        tf = np.empty(m)
         out = np.empty((m, 7))
         if hints is None:
             for k in range(m):
                 t0 = time.perf_counter()
                 out[k] = s.step(poses[k], fa[k], fb[k])[0]
                 ts[k] = time.perf_counter() - t0
+                if k % FK_BLOCK == FK_BLOCK - 1:
+                    _fk_block(fk_pass, model, data, qf, k, tf)
         else:
             for k in range(m):
                 h = hints[k]
                 t0 = time.perf_counter()
                 out[k] = s.step_floats(poses[k], fa[k], fb[k], h, h)[0]
                 ts[k] = time.perf_counter() - t0
+                if k % FK_BLOCK == FK_BLOCK - 1:
+                    _fk_block(fk_pass, model, data, qf, k, tf)
         step_us.append(np.median(ts) * 1e6)
-    return float(np.median(step_us)), out
+        fk_us.append(np.median(tf[: m - m % FK_BLOCK]) * 1e6)
+    return float(np.median(step_us)), out, float(np.median(fk_us))
 
 
 #: Targets of issue 17: streaming step [µs] and its ratio to one FK call; batch [samples/s].
@@ -163,11 +192,10 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
     ests = {}
 
     def stream_rows(jit, loop, label):
-        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
-        step, q_str = _stream(arm, smooth, q_s[0], m, jit, runs, loop)
+        step, q_str, fk = _stream(arm, smooth, q_s[0], m, jit, runs, loop, q_fk=q_s)
         rows.append((f"streaming step, {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
         stream[label] = (step, step / fk)
-        _, q_fast = _stream(arm, fast, q_f[0], m, jit, 1, loop)
+        _, q_fast, _ = _stream(arm, fast, q_f[0], m, jit, 1, loop)
         agree.append((label, q_str, q_fast))
 
     # the streaming step's kernels before the batch's loop is compiled (then every
@@ -175,8 +203,7 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
     stream_rows(None, False, "compiled step kernel (default)")
     stream_rows(False, False, "Python kernels, jit=False")
     for jit, label in ((None, "compiled"), (False, "Python kernels, jit=False")):
-        fk = _fk_seconds(arm, q_s[:m], runs) * 1e6
-        step, _ = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s)
+        step, _, fk = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s, q_fk=q_s)
         rows.append((f"hinted step (a filter's), {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
     for jit in (False, True):
         for key, name, rec, q in (("smooth", "smooth tasks", smooth, q_s), ("fast", "fast full-range multi-sine", fast, q_f)):
