@@ -408,6 +408,10 @@ def test_view_serves_the_scene_and_ctrl_c_exits_cleanly(rec_csv):
         stderr=subprocess.PIPE,
         text=True,
         env=dict(os.environ, PYTHONFAULTHANDLER="1"),  # SIGABRT dumps every thread's stack
+        # Ctrl-C as in a terminal: a test run started in the background of a non-interactive
+        # shell (as a CI runner may start it) ignores SIGINT, and so would the child (Python
+        # keeps an inherited SIG_IGN): then it rightly never sees the Ctrl-C.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         lines = []
