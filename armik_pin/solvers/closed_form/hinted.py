@@ -54,7 +54,6 @@ from .state import NS, advanced, elbow_prediction, missed, reference_history
 from .swivel import Geometry
 
 
-
 def best_bend(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol):
     """:func:`armik_pin.solvers.closed_form.bend.solve_best_bend` (with distances) as an expression.
 
@@ -104,7 +103,6 @@ OUTPUT = {
     "wrist": (40, 3), "height": (43, 1), "fa": (44, 3), "fb": (47, 3),
 }  # fmt: skip
 N_OUT = 50
-
 
 
 def _front(G: Geometry, x):

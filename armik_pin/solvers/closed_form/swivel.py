@@ -56,8 +56,6 @@ CLAMP_TOLERANCE = 1e-9
 SWIVEL_TOLERANCE = 1e-3
 
 
-
-
 def _f3(v) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
 

@@ -45,9 +45,6 @@ ADAPT_TIME = 0.1
 INNOVATION_CLIP = 3.0
 
 
-
-
-
 def triangle(order: int) -> dict[tuple[int, int], int]:
     """Index of entry ``(i, j)`` (either order) of a symmetric ``order × order`` matrix in its row-major upper triangle."""
     idx, k = {}, 0
