@@ -138,16 +138,23 @@ def plausible_position(p, shoulder) -> bool:
     return abs(p[0] - shoulder[0]) <= dm and abs(p[1] - shoulder[1]) <= dm and abs(p[2] - shoulder[2]) <= dm
 
 
-def plausible_rows(recording: Recording, shoulder) -> np.ndarray:
-    """:func:`plausible_sample` of every row of a recording, (N,) bool (vectorised)."""
+def plausible_rows(recording: Recording, shoulder, rows: slice = slice(None)) -> np.ndarray:
+    """:func:`plausible_sample` of every row of a recording (or of the rows ``rows``), (N,) bool (vectorised).
+
+    Column by column (a recording's arrays are row-major): the same tests,
+    the quaternion's squared norm summed in the order ``x, y, z, w``.
+    """
     fm, dm = MAX_SPECIFIC_FORCE, MAX_HAND_DISTANCE
-    ok = finite_rows(recording)
-    with np.errstate(invalid="ignore"):
-        for a in (recording.acc_a, recording.acc_b):
-            ok &= np.all(np.abs(a) <= fm, axis=1)
-        ok &= np.all(np.abs(recording.hand_position - np.asarray(shoulder, dtype=float)) <= dm, axis=1)
-        with np.errstate(over="ignore"):
-            n2 = np.sum(recording.hand_quaternion**2, axis=1)  # see hand_pose_floats
+    ok = finite_rows(recording, rows)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for a in (recording.acc_a[rows], recording.acc_b[rows]):
+            for j in range(3):
+                ok &= np.abs(a[:, j]) <= fm
+        p = recording.hand_position[rows]
+        for j in range(3):
+            ok &= np.abs(p[:, j] - float(shoulder[j])) <= dm
+        q = recording.hand_quaternion[rows]
+        n2 = q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3]  # see hand_pose_floats
         ok &= (n2 >= QUATERNION_NORM[0]) & (n2 <= QUATERNION_NORM[1])
     return ok
 
@@ -185,12 +192,14 @@ def check_initial(arm, initial, n: int | None = None) -> np.ndarray | None:
     raise InputError(f"initial must have shape {want} [rad], got {q.shape}")
 
 
-def finite_rows(recording: Recording) -> np.ndarray:
-    """``~recording.missing`` (rows without NaN/inf), faster: a row with any NaN/inf has a non-finite column sum."""
+def finite_rows(recording: Recording, rows: slice = slice(None)) -> np.ndarray:
+    """``~recording.missing`` (rows without NaN/inf; of the rows ``rows``), faster: a row with any NaN/inf
+    has a non-finite column sum."""
     cols = [recording.hand_position, recording.hand_quaternion, recording.acc_a, recording.acc_b]
-    total = np.zeros(len(recording))
-    for a in cols:
-        for j in range(a.shape[1]):
+    total = cols[0][rows, 0].copy()
+    for i, a in enumerate(cols):
+        a = a[rows]
+        for j in range(1 if i == 0 else 0, a.shape[1]):
             total += a[:, j]
     return np.isfinite(total)
 

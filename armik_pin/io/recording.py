@@ -226,22 +226,24 @@ class Recording:
         return np.column_stack([table[j] for j in names])
 
 
+def rotation_components(x, y, z, w):
+    """The nine entries (row-major) of the rotation base←hand of unit quaternion(s) ``(x, y, z, w)``
+    (floats or arrays of samples; NaN stays NaN)."""
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    )  # fmt: skip
+
+
 def rotation_from_quaternion(quat: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices from unit quaternions (x, y, z, w), shape (N, 4) → (N, 3, 3) (NaN rows stay NaN)."""
     q = np.asarray(quat, dtype=float)
     if q.ndim != 2 or q.shape[1] != 4:
         raise InputError(f"quaternions must have shape (N, 4) (x, y, z, w), got {q.shape}")
-    x, y, z, w = (q[:, i] for i in range(4))
     r = np.empty((q.shape[0], 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - z * w)
-    r[:, 0, 2] = 2 * (x * z + y * w)
-    r[:, 1, 0] = 2 * (x * y + z * w)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - x * w)
-    r[:, 2, 0] = 2 * (x * z - y * w)
-    r[:, 2, 1] = 2 * (y * z + x * w)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    for k, c in enumerate(rotation_components(*(q[:, i] for i in range(4)))):
+        r[:, k // 3, k % 3] = c
     return r
 
 

@@ -1,74 +1,88 @@
 """The closed form over a whole recording (method ``analytic``'s :func:`estimate`), vectorised over samples.
 
-Blocks of ``chunk_size`` samples run the kernels on numpy arrays: the swivel
-circles and candidates, the candidate choice (runs of samples whose branch
-carries on, :func:`~armik_pin.solvers.closed_form.branch.continuing_samples`;
-the others by the scalar rule in order), then the angles of every sample at
-once. Samples whose angles depend on the previous estimates (a held swivel,
-a limit tie, a singular group, a first sample) are redone in order by the
-scalar kernel of :mod:`~armik_pin.solvers.closed_form.sample`, so the result
-is that of feeding the samples to
+Blocks of ``chunk_size`` samples run the kernels on numpy arrays, in four phases:
+
+1. geometry (:func:`_chunk_geometry`, independent per block): plausibility,
+   height, hand rotation, wrist, the swivel circles and candidates, and which
+   samples continue their branch
+   (:func:`~armik_pin.solvers.closed_form.branch.continuing_samples`) or read
+   their choice from the table of every history
+   (:func:`~armik_pin.solvers.closed_form.branch.history_table`);
+2. the candidate choice, in order (:func:`~armik_pin.solvers.closed_form.labels.block_labels`);
+3. the angles of every sample given its choice (:func:`_chunk_angles`, independent per block);
+4. in order: samples whose angles depend on the previous estimates (a held
+   swivel, a limit tie, a singular group, a first sample) are redone by the
+   scalar kernel of :mod:`~armik_pin.solvers.closed_form.sample`.
+
+Phases 1 and 3 run on ``threads`` threads (numpy releases the GIL in its
+loops), 2 and 4 on the caller's; the blocks are the same whatever the thread
+count, so is every number. The result is that of feeding the samples to
 :class:`~armik_pin.solvers.closed_form.streaming.AnalyticEstimator` (to rounding).
 Base frame, metres, radians.
 """
 
 from __future__ import annotations
 
+import os
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError
 from ...inputs import QUATERNION_NORM, check_initial, plausible_rows
-from ...io.recording import Recording
+from ...io.recording import Recording, rotation_components
 from ...result import Estimate
 from .bend import SINGULAR_TOLERANCE, solve_best_bend, solve_best_bend_vector
-from .branch import HISTORY_SPAN, continuing_samples, nearest_candidate, prefer_second, sequence_reference
+from .branch import continuing_samples, history_samples, history_table, prefer_second, sequence_reference
 from .flags import (FLAG_MISSING, SOLUTION_FLAGS, STATUS_ARRAY, circle_flags, solution_flags,
                     solution_flags_vector)  # fmt: skip
 from .height import height_coefficients, height_from_readings
 from .compiled import continuing_library
 from .hinted import INPUT, N_OUT, NX, OUTPUT
+from .labels import block_labels
 from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
 from .state import NS
 from .streaming import solve_step
-from ..backends import SCALAR, VECTOR
-from .swivel import (SWIVEL_TOLERANCE, candidates_kernel, circle_at, circle_kernel, geometry, transport_kernel,
-                     wrist_kernel)  # fmt: skip
+from ..backends import VECTOR
+from .swivel import SWIVEL_TOLERANCE, candidates_kernel, circle_at, circle_kernel, geometry, wrist_kernel
 
-__all__ = ["ESTIMATE_OPTIONS", "estimate"]
+__all__ = ["ESTIMATE_OPTIONS", "MAX_THREADS", "estimate"]
+
+#: Default of the ``threads`` option: ``os.cpu_count()``, at most this.
+MAX_THREADS = 4
 
 
 class _Batch:
-    """Output arrays of the batch estimator, filled chunk by chunk."""
+    """Output arrays of the batch estimator, filled block by block (rows of different blocks by different threads)."""
 
-    def __init__(self, n: int, missing: np.ndarray) -> None:
+    def __init__(self, n: int) -> None:
         self.q = np.empty((n, 7))
         self.flags = np.empty(n, dtype=np.int64)
         self.cands = np.empty((n, 2, 3))
         self.elbow = np.empty((n, 3))
-        self.m = np.empty((n, 3))
         self.branch = np.empty(n, dtype=np.int64)
         self.swivel = np.empty(n)
         self.centre = np.empty((n, 3))
         self.normal = np.empty((n, 3))
         self.radius = np.empty(n)
-        self.mark_missing(missing)
+        self.height = np.empty(n)
+        self.wrist = np.empty((n, 3))
 
-    def mark_missing(self, missing: np.ndarray) -> None:
-        """NaN, ``FLAG_MISSING`` and branch -1 on the rows ``missing`` ((N,) bool)."""
-        if missing.any():
-            for a in (self.q, self.cands, self.elbow, self.m, self.swivel, self.centre, self.normal, self.radius):
-                a[missing] = np.nan
-            self.flags[missing] = FLAG_MISSING
-            self.branch[missing] = -1
+    def mark_missing(self, missing) -> None:
+        """NaN, ``FLAG_MISSING`` and branch -1 on the rows ``missing`` ((N,) bool or indices)."""
+        for a in (self.q, self.cands, self.elbow, self.swivel, self.centre, self.normal, self.radius, self.height,
+                  self.wrist):  # fmt: skip
+            a[missing] = np.nan
+        self.flags[missing] = FLAG_MISSING
+        self.branch[missing] = -1
 
     def put_scalar(self, i: int, out: Sample) -> None:
         self.q[i] = out.q
         self.flags[i] = out.flags
         self.elbow[i] = out.elbow
-        self.m[i] = out.m
         self.branch[i] = out.branch
         self.swivel[i] = out.swivel
 
@@ -80,6 +94,7 @@ ESTIMATE_OPTIONS = {
     "independent": False,
     "chunk_size": 8192,
     "jit": None,
+    "threads": None,
 }
 
 
@@ -99,12 +114,14 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
             :class:`AnalyticEstimator`); ``independent`` (bool: every sample
             on its own, each with ``initial`` or the limits' centre as hint);
             ``chunk_size`` (samples per vectorised block, default 8192);
-            ``jit`` (``True``: run a sequence through the compiled loop over
-            samples of :mod:`~armik_pin.solvers.closed_form.compiled`, the
-            streaming step's kernel, compiled once per arm and process in
-            about 1 s; ``None``, the default, or ``False``: the numpy
-            kernels, which on a 2-core machine run as fast; the same
-            numbers to 1e-12 rad).
+            ``threads`` (threads of the numpy kernels' independent phases,
+            default ``os.cpu_count()`` up to :data:`MAX_THREADS`; 1: none;
+            the same numbers whatever the count); ``jit`` (``True``: run a
+            sequence through the compiled loop over samples of
+            :mod:`~armik_pin.solvers.closed_form.compiled`, the streaming
+            step's kernel, compiled once per arm and process in about 1 s,
+            on one thread; ``None``, the default, or ``False``: the numpy
+            kernels, faster on a 2-core machine; the same numbers to 1e-12 rad).
 
     Raises:
         InputError: Bad recording, ``initial`` or option.
@@ -120,7 +137,7 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
         ``circle_radius`` (N,) [m] and ``flags`` (N,) (bits, see the module).
     """
     t_start = time.perf_counter()
-    opts, independent, chunk_size, jit = _parse_options(recording, options)
+    opts, independent, chunk_size, jit, threads = _parse_options(recording, options)
     n = len(recording)
     G = geometry(arm)
     ca, cb = height_coefficients(arm)
@@ -128,45 +145,84 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
     if independent and (init is None or init.ndim == 1):
         init = np.broadcast_to(np.array(G.centre) if init is None else init, (n, 7))
     per_sample = init is not None and init.ndim == 2
-    rot_all = recording.hand_rotation()
     hint = tuple(init) if (init is not None and not per_sample) else G.centre
     hint = tuple(float(x) for x in hint)
     hint_elbow = reference_elbow(arm, np.array(hint))
     loop = None if per_sample else _loop_for(G, jit)
     if loop is not None:
-        out, height, wrist = _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow,
-                                                  chunk_size)  # fmt: skip
+        out = _sequential_compiled(loop, G, opts, ca, cb, recording, hint, hint_elbow, chunk_size)
     else:
-        out, height, wrist = _numpy_batch(arm, G, opts, ca, cb, recording, rot_all, init if per_sample else None,
-                                          hint, hint_elbow, chunk_size)  # fmt: skip
-    return _as_estimate(arm, recording, out, height, wrist, time.perf_counter() - t_start)
+        out = _numpy_batch(arm, G, opts, ca, cb, recording, init if per_sample else None, hint, hint_elbow,
+                           chunk_size, threads)  # fmt: skip
+    return _as_estimate(arm, recording, out, time.perf_counter() - t_start)
 
 
-def _numpy_batch(arm, G, opts, ca, cb, recording, rot_all, init, hint, hint_elbow, chunk_size):
-    """The numpy kernels over the recording in chunks: a sequence (``init`` None) or every
-    sample on its own with its own hint (``init`` (N, 7) [rad]). Returns ``(out, height [m], wrist [m])``."""
+def _numpy_batch(arm, G, opts, ca, cb, recording, init, hint, hint_elbow, chunk_size, threads) -> _Batch:
+    """The numpy kernels over the recording in blocks: a sequence (``init`` None) or every
+    sample on its own with its own hint (``init`` (N, 7) [rad])."""
     n = len(recording)
-    valid = plausible_rows(recording, G.s)
-    pos = recording.hand_position
-    fa, fb = recording.acc_a, recording.acc_b
-    # the streaming step's formulas, on columns
-    height = height_from_readings(ca, cb, fa.T, fb.T)
-    wrist = np.column_stack(wrist_kernel(G, pos.T, rot_all.reshape(n, 9).T))
-    height[~valid] = np.nan
-    wrist[~valid] = np.nan
-    out = _Batch(n, ~valid)
-    idx = np.flatnonzero(valid)
-    state = {"e": None, "hist": [], "m": None, "q": None, "last": None, "q_hist": []}
-    for start in range(0, idx.size, chunk_size):
-        ci = idx[start : start + chunk_size]
-        if init is not None:
-            _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out)
-        else:
-            _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow)
-    return out, height, wrist
+    out = _Batch(n)
+    starts = range(0, n, chunk_size)
+
+    def block(i):
+        a = starts[i]
+        return _chunk_geometry(G, opts, ca, cb, recording, a, min(a + chunk_size, n), out, init is None)
+
+    if init is not None:
+        _pipeline(len(starts), block, lambda blk: None, lambda blk, _: _chunk_independent(G, opts, blk, init, out),
+                  lambda blk, redo: _redo_independent(arm, G, opts, ca, cb, blk, init, redo, out), threads)  # fmt: skip
+        return out
+    state = {"e": None, "hist": [], "m": None, "q_hist": []}
+
+    def labels(blk):
+        return block_labels(G, opts, ca, cb, blk, state, hint, hint_elbow)
+
+    def angles(blk, chosen):
+        return _chunk_angles(G, opts, blk, *chosen, out)
+
+    def finish(blk, done):
+        _redo_in_order(G, opts, blk, *done, out, state, hint)
+
+    _pipeline(len(starts), block, labels, angles, finish, threads)
+    return out
 
 
-def _as_estimate(arm, recording: Recording, out: _Batch, height, wrist, elapsed: float) -> Estimate:
+def _pipeline(n_blocks: int, geometry_of, labels_of, angles_of, finish, threads: int) -> None:
+    """The four phases of every block: ``geometry_of(i)`` and ``angles_of(blk, labels)`` on a pool of
+    ``threads`` threads (independent per block), ``labels_of(blk)`` and ``finish(blk, angles)`` (``None``:
+    nothing) in block order on this thread. A block ``None`` (every sample missing) is skipped."""
+    if threads <= 1 or n_blocks < 2:
+        for i in range(n_blocks):
+            blk = geometry_of(i)
+            if blk is not None:
+                done = angles_of(blk, labels_of(blk))
+                if finish is not None:
+                    finish(blk, done)
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        ahead = deque(pool.submit(geometry_of, i) for i in range(min(threads + 1, n_blocks)))
+        submitted = len(ahead)
+        pending = deque()
+        for _ in range(n_blocks):
+            blk = ahead.popleft().result()
+            if submitted < n_blocks:
+                ahead.append(pool.submit(geometry_of, submitted))
+                submitted += 1
+            if blk is not None:
+                pending.append((blk, pool.submit(angles_of, blk, labels_of(blk))))
+            while pending and (len(pending) > threads or pending[0][1].done()):
+                blk, fut = pending.popleft()
+                done = fut.result()
+                if finish is not None:
+                    finish(blk, done)
+        while pending:
+            blk, fut = pending.popleft()
+            done = fut.result()
+            if finish is not None:
+                finish(blk, done)
+
+
+def _as_estimate(arm, recording: Recording, out: _Batch, elapsed: float) -> Estimate:
     """The batch's results as the method's :class:`~armik_pin.result.Estimate` (``elapsed`` [s])."""
     n = len(recording)
     status = STATUS_ARRAY[out.flags]
@@ -176,14 +232,14 @@ def _as_estimate(arm, recording: Recording, out: _Batch, height, wrist, elapsed:
         status=status,
         joint_names=tuple(arm.joint_names),
         method="analytic",
-        elbow_height=height,
+        elbow_height=out.height,
         timing={"total": elapsed, "per_sample": elapsed / max(n, 1)},
         extra={
             "elbow_candidates": out.cands,
             "branch": out.branch,
             "swivel_angle": out.swivel,
             "elbow": out.elbow,
-            "wrist": wrist,
+            "wrist": out.wrist,
             "circle_centre": out.centre,
             "circle_normal": out.normal,
             "circle_radius": out.radius,
@@ -192,8 +248,8 @@ def _as_estimate(arm, recording: Recording, out: _Batch, height, wrist, elapsed:
     )
 
 
-def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, int, bool | None]:
-    """The options of :func:`estimate` checked: (tolerances, independent, chunk size, jit).
+def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, int, bool | None, int]:
+    """The options of :func:`estimate` checked: (tolerances, independent, chunk size, jit, threads).
 
     Raises:
         InputError: An unknown option, a bad value, or not a recording.
@@ -210,8 +266,13 @@ def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, i
     jit = opt["jit"]
     if jit not in (None, True, False):
         raise InputError(f"jit must be None, True or False, got {jit!r}")
+    threads = opt["threads"]
+    if threads is None:
+        threads = min(os.cpu_count() or 1, MAX_THREADS)
+    elif isinstance(threads, bool) or not (isinstance(threads, int) and threads >= 1):
+        raise InputError(f"threads must be None or a positive integer, got {threads!r}")
     opts = ClosedFormOptions(opt["swivel_tolerance"], opt["singular_tolerance"])
-    return opts, bool(opt["independent"]), chunk_size, jit
+    return opts, bool(opt["independent"]), chunk_size, jit, threads
 
 
 def _loop_for(G, jit):
@@ -219,7 +280,7 @@ def _loop_for(G, jit):
     return continuing_library(G, True) if jit else None
 
 
-def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_elbow, block):
+def _sequential_compiled(loop, G, opts, ca, cb, recording, hint, hint_elbow, block) -> _Batch:
     """The whole recording in order through the compiled loop (the streaming step's kernel).
 
     Blocks of ``block`` rows: the loop runs the continuing kernel row after
@@ -230,13 +291,13 @@ def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_e
     the same state, as the streaming estimator does; then the loop goes on.
 
     Returns:
-        (the :class:`_Batch`, elbow heights (N,) [m], wrist centres (N, 3) [m]), NaN where missing.
+        The :class:`_Batch` (NaN where missing).
     """
     n = len(recording)
     b = min(block, n)
-    out = _Batch(n, np.zeros(n, dtype=bool))
-    height = np.empty(n)
-    wrist = np.empty((n, 3))
+    rot_all = recording.hand_rotation()
+    out = _Batch(n)
+    height, wrist = out.height, out.wrist
     missing = np.empty(n, dtype=bool)
     x = np.zeros((b, NX))
     y = np.empty((b, N_OUT))
@@ -279,7 +340,6 @@ def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_e
         out.cands[rows, 0] = e0
         out.cands[rows, 1] = e1
         out.elbow[rows] = np.where(branch[:, None], e1, e0)
-        out.m[rows] = yb[:, col["m"]]
         out.centre[rows] = yb[:, col["c"]]
         out.normal[rows] = yb[:, col["n"]]
         out.radius[rows] = yb[:, col["rho"]]
@@ -292,41 +352,7 @@ def _sequential_compiled(loop, G, opts, ca, cb, recording, rot_all, hint, hint_e
             else:
                 out.put_scalar(i, res)
     out.mark_missing(missing)
-    height[missing] = np.nan
-    wrist[missing] = np.nan
-    return out, height, wrist
-
-
-def _sel(ci: np.ndarray):
-    """A slice for a contiguous block of indices (faster indexing), else the indices."""
-    return slice(int(ci[0]), int(ci[-1]) + 1) if int(ci[-1]) - int(ci[0]) + 1 == ci.size else ci
-
-
-def _chunk_inputs(G, recording, rot_all, height, wrist, ci):
-    ci = _sel(ci)
-    rot = rot_all[ci].reshape(-1, 9).T.copy()
-    rot = tuple(rot[k] for k in range(9))
-    w = wrist[ci].T.copy()
-    circ = circle_kernel(VECTOR, G, w[0], w[1], w[2])
-    cp, sp, m0, m1, hcl = candidates_kernel(VECTOR, circ, height[ci])
-    return rot, circ, cp, sp, m0, m1, hcl
-
-
-def _store_geometry(out: _Batch, ci, circ, m0, m1) -> None:
-    ci = _sel(ci)
-    cx, cy, cz = circ["c"]
-    rho = circ["rho"]
-    for k, (c, a, b) in enumerate(zip((cx, cy, cz), m0, m1)):
-        out.cands[ci, 0, k] = c + rho * a
-        out.cands[ci, 1, k] = c + rho * b
-        out.centre[ci, k] = c
-        out.normal[ci, k] = circ["n"][k]
-    out.radius[ci] = rho
-
-
-def _swivel(circ, mx, my, mz):
-    xu, yu = circ["xu"], circ["yu"]
-    return np.arctan2(mx * yu[0] + my * yu[1] + mz * yu[2], mx * xu[0] + my * xu[1] + mz * xu[2])
+    return out
 
 
 def _sample_inputs(recording, rot_all, i):
@@ -335,179 +361,183 @@ def _sample_inputs(recording, rot_all, i):
     return p, (*r[0], *r[1], *r[2]), recording.acc_a[i].tolist(), recording.acc_b[i].tolist()
 
 
-def _chunk_sequential(G, opts, ca, cb, recording, rot_all, height, wrist, ci, out, state, hint, hint_elbow) -> None:
-    """One block of samples in order, continuing from ``state`` (updated), as the streaming estimator would."""
-    rot, circ, cp, sp, m0, m1, hcl = _chunk_inputs(G, recording, rot_all, height, wrist, ci)
-    _store_geometry(out, ci, circ, m0, m1)
-    unobs = circ["hr"] < opts.swivel_tolerance
-    label, mm, ch, special = _block_labels(G, opts, ca, cb, recording, rot_all, ci, circ, m0, m1, unobs, state,
-                                           hint, hint_elbow)  # fmt: skip
-    psi0 = np.arctan2(sp, cp)
-    psi = np.where(label >= 0, np.where(label == 1, -psi0, psi0), np.nan)
-    mx, my, mz = mm[0], mm[1], mm[2]
-    sol = solve_best_bend_vector(
-        G, circ["n"], (mx, my, mz), circ["c4"], circ["s4"], rot, G.centre, opts.singular_tolerance, need_dist=False
-    )
-    flags = circle_flags(circ, hcl, unobs) | solution_flags_vector(sol.shoulder_singular, sol.distal_singular, sol.missed)
-    sel = _sel(ci)
-    out.q[sel] = np.column_stack(sol.q)
+class _Chunk:
+    """One block of valid samples (phase 1, :func:`_chunk_geometry`): inputs as component rows and geometry.
+
+    Attributes:
+        ci: Sample indices (M,); sel: the same as a slice where contiguous.
+        pos, fa, fb: Hand position [m] and readings [m/s²] (3 rows (M,) each); rot: hand rotation (9 rows).
+        circ, cp, sp, m0, m1, hcl: :func:`~armik_pin.solvers.closed_form.swivel.circle_kernel` and
+            :func:`~armik_pin.solvers.closed_form.swivel.candidates_kernel` of the block.
+        e0, e1: The two elbow candidates (3 rows) [m]; unobs: (M,) swivel held.
+        continuing, table_rows, table: See :func:`~armik_pin.solvers.closed_form.labels.block_labels`
+            (a sequence only).
+    """
+
+    def sample_inputs(self, j: int):
+        """Sample ``j`` of the block as the scalar kernels take it: (p, rot, fa, fb) (floats)."""
+        return ([float(c[j]) for c in self.pos], tuple(float(c[j]) for c in self.rot), [float(c[j]) for c in self.fa],
+                [float(c[j]) for c in self.fb])  # fmt: skip
+
+
+def _rows_of(a: np.ndarray, sel) -> tuple:
+    """The columns of ``a[sel]`` ((M, k)) as k contiguous rows (M,)."""
+    t = a[sel].T.copy()
+    return tuple(t)
+
+
+def _chunk_geometry(G, opts, ca, cb, recording, a: int, b: int, out: _Batch, sequence: bool) -> _Chunk | None:
+    """Phase 1 of the samples ``a:b``: the independent per-sample work, its outputs written into ``out``.
+
+    Returns:
+        The :class:`_Chunk` of the valid samples (``None``: none).
+    """
+    valid = plausible_rows(recording, G.s, slice(a, b))
+    blk = _Chunk()
+    if valid.all():
+        blk.ci, blk.sel = np.arange(a, b), slice(a, b)
+    else:
+        out.mark_missing(a + np.flatnonzero(~valid))
+        blk.ci = blk.sel = a + np.flatnonzero(valid)
+        if not blk.ci.size:
+            return None
+    sel = blk.sel
+    blk.pos, blk.fa, blk.fb = (_rows_of(x, sel) for x in (recording.hand_position, recording.acc_a, recording.acc_b))
+    blk.rot = rotation_components(*_rows_of(recording.hand_quaternion, sel))
+    h = height_from_readings(ca, cb, blk.fa, blk.fb)
+    w = wrist_kernel(G, blk.pos, blk.rot)
+    circ = blk.circ = circle_kernel(VECTOR, G, *w)
+    blk.cp, blk.sp, m0, m1, blk.hcl = candidates_kernel(VECTOR, circ, h)
+    blk.m0, blk.m1 = m0, m1
+    rho = circ["rho"]
+    blk.e0 = tuple(c + rho * x for c, x in zip(circ["c"], m0))
+    blk.e1 = tuple(c + rho * x for c, x in zip(circ["c"], m1))
+    out.height[sel] = h
+    out.radius[sel] = rho
+    for k in range(3):
+        out.wrist[sel, k] = w[k]
+        out.cands[sel, 0, k] = blk.e0[k]
+        out.cands[sel, 1, k] = blk.e1[k]
+        out.centre[sel, k] = circ["c"][k]
+        out.normal[sel, k] = circ["n"][k]
+    blk.unobs = circ["hr"] < opts.swivel_tolerance
+    if sequence:
+        gap = np.zeros(blk.ci.size, dtype=bool)
+        gap[1:] = np.diff(blk.ci) > 1
+        blk.continuing = continuing_samples(blk.e0, blk.e1, gap, blk.unobs)
+        # samples taken one by one (not continuing, or just after one: their history may have switched)
+        one = ~blk.continuing
+        one[1:] |= ~blk.continuing[:-1]
+        one[2:] |= ~blk.continuing[:-2]
+        blk.table_rows = np.flatnonzero(one & history_samples(gap, blk.unobs))
+        blk.table = history_table(blk.e0, blk.e1, blk.table_rows)
+    return blk
+
+
+def _swivel(circ, mx, my, mz):
+    xu, yu = circ["xu"], circ["yu"]
+    return np.arctan2(mx * yu[0] + my * yu[1] + mz * yu[2], mx * xu[0] + my * xu[1] + mz * xu[2])
+
+
+def _put_angles(out: _Batch, sel, sol, flags) -> None:
+    for j in range(7):
+        out.q[sel, j] = sol.q[j]
     out.flags[sel] = flags
-    out.elbow[sel] = ch.T
-    out.m[sel] = mm.T
+
+
+def _chunk_angles(G, opts, blk: _Chunk, label, held, special, out: _Batch):
+    """Phase 3: the angles of every sample of a block given its chosen candidate (``label``, ``held``:
+    :func:`~armik_pin.solvers.closed_form.labels.block_labels`), written into ``out``.
+
+    Returns:
+        (elbow directions (3 rows), block indices whose angles phase 4 redoes).
+    """
+    circ = blk.circ
+    one = label == 1
+    mm = tuple(np.where(one, b, a) for a, b in zip(blk.m0, blk.m1))
+    ch = tuple(np.where(one, b, a) for a, b in zip(blk.e0, blk.e1))
+    for j, (m, e) in held.items():
+        for d in range(3):
+            mm[d][j] = m[d]
+            ch[d][j] = e[d]
+    psi0 = np.arctan2(blk.sp, blk.cp)
+    psi = np.where(label >= 0, np.where(one, -psi0, psi0), np.nan)
+    if held:
+        h = np.fromiter(held, dtype=np.int64, count=len(held))
+        circ_h = {"xu": tuple(c[h] for c in circ["xu"]), "yu": tuple(c[h] for c in circ["yu"])}
+        psi[h] = _swivel(circ_h, mm[0][h], mm[1][h], mm[2][h])
+    sol = solve_best_bend_vector(G, circ["n"], mm, circ["c4"], circ["s4"], blk.rot, G.centre, opts.singular_tolerance,
+                                 need_dist=False)  # fmt: skip
+    sel = blk.sel
+    flags = circle_flags(circ, blk.hcl, blk.unobs) | solution_flags_vector(sol.shoulder_singular, sol.distal_singular,
+                                                                            sol.missed)  # fmt: skip
+    _put_angles(out, sel, sol, flags)
+    for d in range(3):
+        out.elbow[sel, d] = ch[d]
     out.branch[sel] = label
-    held = np.flatnonzero(label < 0)
-    if held.size:
-        circ_h = {"xu": tuple(c[held] for c in circ["xu"]), "yu": tuple(c[held] for c in circ["yu"])}
-        psi[held] = _swivel(circ_h, mx[held], my[held], mz[held])
     out.swivel[sel] = psi
-    _redo_in_order(G, opts, ci, circ, mm, rot, np.flatnonzero(special | sol.tie), out, state, hint)
-    nc = ci.size
-    tail = [(int(ci[b]), tuple(out.q[int(ci[b])].tolist())) for b in range(max(nc - 3, 0), nc)]
-    state["q_hist"] = (state["q_hist"] + tail)[-3:]
-    state.update(q=tuple(out.q[int(ci[-1])].tolist()), last=int(ci[-1]))
+    return mm, np.flatnonzero(special | sol.tie)
 
 
-def _redo_in_order(G, opts, ci, circ, mm, rot, redo, out, state, hint) -> None:
-    """Samples ``redo`` of a block whose angles depend on the previous estimates: solved in order by the scalar kernel.
+def _redo_in_order(G, opts, blk: _Chunk, mm, redo, out: _Batch, state, hint) -> None:
+    """Phase 4: samples ``redo`` of a block whose angles depend on the previous estimates, solved in order by
+    the scalar kernel (``state``'s estimate history updated).
 
     The same elbow direction; the reference of the discrete choices is the
     previous estimates' extrapolation, as in the streaming step.
     """
-    for j in redo:
+    ci, circ = blk.ci, blk.circ
+    for j in redo.tolist():
         i = int(ci[j])
         past = [(int(ci[b]), tuple(out.q[int(ci[b])].tolist())) for b in range(max(j - 3, 0), j)]
         ref, hold = sequence_reference((state["q_hist"] + past)[-3:], i, hint)
         sol = solve_best_bend(
-            G, circle_at(circ, j)["n"], tuple(mm[:, j].tolist()), float(circ["c4"][j]), float(circ["s4"][j]),
-            tuple(float(c[j]) for c in rot), ref, opts.singular_tolerance, True, hold,
+            G, circle_at(circ, j)["n"], tuple(float(c[j]) for c in mm), float(circ["c4"][j]), float(circ["s4"][j]),
+            tuple(float(c[j]) for c in blk.rot), ref, opts.singular_tolerance, True, hold,
         )  # fmt: skip
         out.q[i] = sol.q
         out.flags[i] = (int(out.flags[i]) & ~SOLUTION_FLAGS) | solution_flags(sol)
+    nc = ci.size
+    tail = [(int(ci[b]), tuple(out.q[int(ci[b])].tolist())) for b in range(max(nc - 3, 0), nc)]
+    state["q_hist"] = (state["q_hist"] + tail)[-3:]
 
 
-def _block_labels(G, opts, ca, cb, recording, rot_all, ci, circ, m0, m1, unobs, state, hint, hint_elbow):
-    """The chosen candidate of every sample of a block, in order (``state``'s elbow history updated).
-
-    The samples :func:`~armik_pin.solvers.closed_form.branch.continuing_samples`
-    marks keep the previous samples' branch in runs; the others go through
-    the scalar rule one by one (plain floats, as the streaming step).
+def _chunk_independent(G, opts, blk: _Chunk, init, out: _Batch) -> np.ndarray:
+    """Phase 3 of a block of samples, each on its own with its own hint ``init[i]`` [rad].
 
     Returns:
-        (label (N,) (-1: swivel held), elbow directions (3, N), elbows (3, N) [m],
-        special (N,) bool: angles to redo by the scalar kernel).
+        The block indices phase 4 (:func:`_redo_independent`) solves by the scalar kernel.
     """
-    nc = ci.size
-    cx, cy, cz = circ["c"]
-    rho = circ["rho"]
-    e0 = (cx + rho * m0[0], cy + rho * m0[1], cz + rho * m0[2])
-    e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
-    last = state["last"]
-    prev_idx = np.concatenate(([ci[0] - 1 if last is None else last], ci[:-1]))
-    continuing = continuing_samples(e0, e1, (ci - prev_idx) > 1, unobs)
-    label = np.full(nc, -1, dtype=np.int64)
-    ch = np.empty((3, nc))
-    mm = np.empty((3, nc))
-    sp_idx, sp_lab, sp_m, sp_e = [], [], [], []  # results of the sequential samples
-    special = np.zeros(nc, dtype=bool)  # angles redone by the scalar kernel afterwards
-    prev_e, prev_m, hist = state["e"], state["m"], list(state["hist"])
-    others = np.flatnonzero(~continuing).tolist()
-    continuing_l = continuing.tolist()
-    unobs_l = unobs.tolist()
-    cil = ci.tolist()
-    ptr = 0
-    k = 0
-    force = False
-    lab_1 = lab_2 = -1  # labels of the two previous samples
-    while k < nc:
-        if force or not continuing_l[k]:
-            now = cil[k]
-            if hist and now - hist[0][0] > HISTORY_SPAN:
-                hist = [h for h in hist if now - h[0] <= HISTORY_SPAN]
-            if unobs_l[k]:
-                m = transport_kernel(SCALAR, circle_at(circ, k), *(prev_m if prev_m is not None else hint_elbow))
-                lab = -1
-                special[k] = True
-            else:
-                if prev_e is None:
-                    p, r, fa, fb = _sample_inputs(recording, rot_all, now)
-                    lab = solve_sample(G, opts, ca, cb, p, r, fa, fb, None, [], now, None, hint, hint_elbow).branch
-                    special[k] = True
-                else:
-                    a0 = (float(e0[0][k]), float(e0[1][k]), float(e0[2][k]))
-                    a1 = (float(e1[0][k]), float(e1[1][k]), float(e1[2][k]))
-                    lab = nearest_candidate(a0, a1, prev_e, hist, now)
-                src = m1 if lab else m0
-                m = (float(src[0][k]), float(src[1][k]), float(src[2][k]))
-            rk = float(rho[k])
-            prev_e = (float(cx[k]) + rk * m[0], float(cy[k]) + rk * m[1], float(cz[k]) + rk * m[2])
-            prev_m = m
-            sp_idx.append(k)
-            sp_lab.append(lab)
-            sp_m.append(m)
-            sp_e.append(prev_e)
-            hist = [] if lab < 0 else (hist + [(now, prev_e)])[-3:]
-            force = lab == -1 or k < 2 or not (lab == lab_1 == lab_2)
-            lab_2, lab_1 = lab_1, lab
-            k += 1
-            continue
-        # a run of continuing samples: the previous branch carries on
-        while ptr < len(others) and others[ptr] <= k:
-            ptr += 1
-        stop = others[ptr] if ptr < len(others) else nc
-        lab = lab_1
-        label[k:stop] = lab
-        src_m, src_e = (m1, e1) if lab else (m0, e0)
-        for d in range(3):
-            mm[d, k:stop] = src_m[d][k:stop]
-            ch[d, k:stop] = src_e[d][k:stop]
-        end = stop - 1
-        prev_e = (float(src_e[0][end]), float(src_e[1][end]), float(src_e[2][end]))
-        prev_m = (float(src_m[0][end]), float(src_m[1][end]), float(src_m[2][end]))
-        tail = [
-            (cil[j], (float(src_e[0][j]), float(src_e[1][j]), float(src_e[2][j]))) for j in range(max(k, stop - 3), stop)
-        ]
-        hist = (hist + tail)[-3:]
-        lab_2 = lab_1 = lab
-        k = stop
-    if sp_idx:
-        label[sp_idx] = sp_lab
-        mm[:, sp_idx] = np.array(sp_m).T
-        ch[:, sp_idx] = np.array(sp_e).T
-    state.update(e=prev_e, hist=hist, m=prev_m)
-    return label, mm, ch, special
-
-
-def _chunk_independent(arm, G, opts, ca, cb, recording, rot_all, height, wrist, init, ci, out) -> None:
-    """One block of samples, each on its own with its own hint ``init[i]``."""
-    rot, circ, cp, sp, m0, m1, hcl = _chunk_inputs(G, recording, rot_all, height, wrist, ci)
-    _store_geometry(out, ci, circ, m0, m1)
-    unobs = circ["hr"] < opts.swivel_tolerance
-    psi0 = np.arctan2(sp, cp)
+    circ, rot, ci = blk.circ, blk.rot, blk.ci
+    psi0 = np.arctan2(blk.sp, blk.cp)
     ref = tuple(np.ascontiguousarray(init[ci, k]) for k in range(7))
     tol = opts.singular_tolerance
-    a = solve_best_bend_vector(G, circ["n"], m0, circ["c4"], circ["s4"], rot, ref, tol)
-    b = solve_best_bend_vector(G, circ["n"], m1, circ["c4"], circ["s4"], rot, ref, tol)
+    a = solve_best_bend_vector(G, circ["n"], blk.m0, circ["c4"], circ["s4"], rot, ref, tol)
+    b = solve_best_bend_vector(G, circ["n"], blk.m1, circ["c4"], circ["s4"], rot, ref, tol)
     take_b, _ = prefer_second(VECTOR, a.violation, a.distance, b.violation, b.distance)
     q = np.where(take_b[:, None], np.column_stack(b.q), np.column_stack(a.q))
     ss = np.where(take_b, b.shoulder_singular, a.shoulder_singular)
     ds = np.where(take_b, b.distal_singular, a.distal_singular)
     miss = np.where(take_b, b.missed, a.missed)
-    mx, my, mz = (np.where(take_b, y, x) for x, y in zip(m0, m1))
-    cx, cy, cz = circ["c"]
-    rho = circ["rho"]
-    sel = _sel(ci)
+    sel = blk.sel
     out.q[sel] = q
-    out.flags[sel] = circle_flags(circ, hcl, unobs) | solution_flags_vector(ss, ds, miss)
-    out.elbow[sel] = np.column_stack((cx + rho * mx, cy + rho * my, cz + rho * mz))
-    out.m[sel] = np.column_stack((mx, my, mz))
+    out.flags[sel] = circle_flags(circ, blk.hcl, blk.unobs) | solution_flags_vector(ss, ds, miss)
+    for d in range(3):
+        out.elbow[sel, d] = np.where(take_b, blk.e1[d], blk.e0[d])
     out.branch[sel] = take_b.astype(np.int64)
     out.swivel[sel] = np.where(take_b, -psi0, psi0)
-    special = unobs | a.shoulder_singular | a.distal_singular | b.shoulder_singular | b.distal_singular
+    special = blk.unobs | a.shoulder_singular | a.distal_singular | b.shoulder_singular | b.distal_singular
     if any(G.wide):
         special[:] = True
-    for j in np.flatnonzero(special):
+    return np.flatnonzero(special)
+
+
+def _redo_independent(arm, G, opts, ca, cb, blk: _Chunk, init, redo, out: _Batch) -> None:
+    """Phase 4 of a block of independent samples: ``redo`` by the scalar kernel (this thread: the arm's FK)."""
+    ci = blk.ci
+    for j in redo.tolist():
         i = int(ci[j])
         h = tuple(float(x) for x in init[i])
-        p, r, fa, fb = _sample_inputs(recording, rot_all, i)
+        p, r, fa, fb = blk.sample_inputs(j)
         res = solve_sample(G, opts, ca, cb, p, r, fa, fb, None, [], i, None, h, reference_elbow(arm, np.array(h)))
         out.put_scalar(i, res)

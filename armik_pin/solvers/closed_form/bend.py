@@ -137,7 +137,8 @@ def elbow_bend(xp, G: Geometry, c4, s4m, ref4):
     take_minus, _ = prefer_second(xp, vp, xp.abs(qp - ref4), vm, xp.abs(qm - ref4))
     return xp.where(take_minus, -1.0, 1.0)
 
-def solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True, hold=None) -> BendSolution:
+def solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist=True, hold=None,
+               q4raw=None) -> BendSolution:
     """All seven angles for one elbow direction ``m`` and one elbow bend ``sigma`` (±1).
 
     Args:
@@ -153,6 +154,8 @@ def solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_d
         need_dist: Form the distances to ``ref`` (else only where a tie needs them; scalars).
         hold: (7 floats [rad], default ``ref``): the free first angle of a
             singular group keeps its value from it (scalars).
+        q4raw: The elbow angle of bend ``sigma`` before wrapping [rad]
+            (:func:`elbow_angle`), when the caller has it (else computed).
 
     Returns:
         The :class:`BendSolution`.
@@ -164,7 +167,8 @@ def solve_bend(xp, G: Geometry, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_d
     sa, sb, ssing, smiss = euler_solutions(xp, G.shoulder_euler, *_shoulder_target(G, w, triad))
     # --- elbow
     s4 = triad[0]
-    q4raw = xp.atan2(s4, c4) - G.phi0
+    if q4raw is None:
+        q4raw = elbow_angle(xp, G, c4, s4m, sigma)
     cphi, sphi = math.cos(G.phi0), math.sin(G.phi0)
     cq4 = c4 * cphi + s4 * sphi
     sq4 = s4 * cphi - c4 * sphi
@@ -323,9 +327,20 @@ def _choose(xp, G: Geometry, sa, sb, da, db, q4raw, ref, need_dist):
     return qs, vs, ds, tie_s, qd, vd, dd, tie_d, q4, v4, d4
 
 
-def elbow_violation(xp, G: Geometry, c4, s4m, sigma, ref3):
-    """Limit violation [rad] of the elbow angle for bend ``sigma`` (±1)."""
-    r, v = limit_representative(xp, xp.atan2(sigma * s4m, c4) - G.phi0, G.lower[3], G.upper[3], G.wide[3], ref3)
+def elbow_angle(xp, G: Geometry, c4, s4m, sigma):
+    """The elbow angle [rad] of bend ``sigma`` (±1), before wrapping into its range.
+
+    ``atan2(sigma s4m, c4) - phi0``; ``atan2`` is odd in its first argument
+    (bitwise, also at ±0), so ``-atan2(s4m, c4) - phi0`` is the same number
+    for ``sigma = -1`` (what the batch uses: one ``atan2`` for both bends).
+    """
+    return xp.atan2(sigma * s4m, c4) - G.phi0
+
+
+def elbow_violation(xp, G: Geometry, c4, s4m, sigma, ref3, q4raw=None):
+    """Limit violation [rad] of the elbow angle for bend ``sigma`` (±1) (``q4raw``: that angle, if known)."""
+    q = elbow_angle(xp, G, c4, s4m, sigma) if q4raw is None else q4raw
+    r, v = limit_representative(xp, q, G.lower[3], G.upper[3], G.wide[3], ref3)
     return v
 
 
@@ -356,27 +371,31 @@ def solve_best_bend_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_
     """Vectorised :func:`solve_best_bend` (same choices; ``ref`` floats or arrays).
 
     With ``need_dist=False`` the distances to ``ref`` are not computed (the
-    caller redoes every tie).
+    caller redoes every tie). One ``atan2`` gives the elbow angle of both
+    bends (:func:`elbow_angle`).
 
     Returns:
         A :class:`BendSolution` of (N,) arrays.
     """
     xp = VECTOR
-    vp = elbow_violation(xp, G, c4, s4m, 1.0, ref[3])
-    vm = elbow_violation(xp, G, c4, s4m, -1.0, ref[3])
+    t4 = np.arctan2(s4m, c4)
+    qp, qm = t4 - G.phi0, -t4 - G.phi0
+    vp = elbow_violation(xp, G, c4, s4m, 1.0, ref[3], qp)
+    vm = elbow_violation(xp, G, c4, s4m, -1.0, ref[3], qm)
     both = np.abs(vp - vm) <= TIE_TOLERANCE
-    sigma = np.where(vp <= vm, 1.0, -1.0)
-    sigma[both] = 1.0
-    q, v, d, tie, ss, ds, miss = solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist)
-    q = [np.array(x, dtype=float) for x in q]
-    v = np.array(v, dtype=float)
-    d = np.array(np.broadcast_to(d, c4.shape), dtype=float)
-    miss = np.array(np.broadcast_to(miss, c4.shape), dtype=float)
-    tie, ss, ds = (np.array(np.broadcast_to(x, c4.shape)) for x in (tie, ss, ds))
+    plus = (vp <= vm) | both
+    sigma = np.where(plus, 1.0, -1.0)
+    q4raw = np.where(plus, qp, qm)
+    q, v, d, tie, ss, ds, miss = solve_bend(xp, G, n, m, c4, s4m, sigma, rot, ref, sing_tol, need_dist, q4raw=q4raw)
+    shape = c4.shape
+    v, d, miss, tie, ss, ds = (np.broadcast_to(x, shape) for x in (v, d, miss, tie, ss, ds))
     idx = np.flatnonzero(both)
     if idx.size:
+        q = [np.array(np.broadcast_to(x, shape), dtype=float) for x in q]
+        v, d, miss = (np.array(x, dtype=float) for x in (v, d, miss))
+        tie, ss, ds = (np.array(x) for x in (tie, ss, ds))
         sub = _take(idx, n, m, c4, s4m, rot, ref)
-        b = solve_bend(xp, G, *sub[:4], -1.0, sub[4], sub[5], sing_tol, need_dist)
+        b = solve_bend(xp, G, *sub[:4], -1.0, sub[4], sub[5], sing_tol, need_dist, q4raw=qm[idx])
         bq = [np.broadcast_to(x, idx.shape) for x in b.q]
         take_b, t2 = prefer_second(xp, v[idx], d[idx], b.violation, b.distance)
         sel = idx[take_b]
@@ -386,7 +405,7 @@ def solve_best_bend_vector(G: Geometry, n, m, c4, s4m, rot, ref, sing_tol, need_
                              (ds, b.distal_singular), (miss, b.missed)):  # fmt: skip
             mine[sel] = np.broadcast_to(theirs, idx.shape)[take_b]
         tie[idx] |= t2
-    return BendSolution(q, v, d, tie, ss, ds, miss)
+    return BendSolution(tuple(q), v, d, tie, ss, ds, miss)
 
 
 def _take(idx, n, m, c4, s4m, rot, ref):

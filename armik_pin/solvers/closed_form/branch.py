@@ -26,6 +26,8 @@ __all__ = [
     "TIE_TOLERANCE",
     "continuing_samples",
     "continuity_choice",
+    "history_samples",
+    "history_table",
     "min_step",
     "nearest_candidate",
     "pick_solution",
@@ -231,14 +233,45 @@ def sq_distance(ax, ay, az, bx, by, bz):
     return dx * dx + dy * dy + dz * dz
 
 
+def history_samples(gap, unobservable) -> np.ndarray:
+    """Samples of a block whose last three predecessors in the block are observable and consecutive with it.
+
+    For those, the history of :func:`nearest_candidate` is exactly the three
+    previous samples' chosen elbows (vectorised rule: :func:`continuing_samples`,
+    :func:`history_table`).
+
+    Args:
+        gap: (N,) bool, a sample missing before this one.
+        unobservable: (N,) bool, swivel held.
+
+    Returns:
+        (N,) bool (the first three samples are never marked).
+    """
+    nc = unobservable.shape[0]
+    out = np.zeros(nc, dtype=bool)
+    if nc > 3:
+        out[3:] = (~gap[3:] & ~gap[2:-1] & ~gap[1:-2] & ~unobservable[3:] & ~unobservable[2:-1] & ~unobservable[1:-2]
+                   & ~unobservable[:-3])  # fmt: skip
+    return out
+
+
+def _history_choice(h3, h2, h1, c0, c1):
+    """The rule of :func:`nearest_candidate` with the chosen elbows ``h3, h2, h1`` of the three consecutive
+    previous samples (oldest first) and the candidates ``c0, c1`` (components, arrays): whether 1 wins."""
+    pred = tuple(1.0 * a + -3.0 * b + 3.0 * c for a, b, c in zip(h3, h2, h1))  # w = (1, -3, 3): consecutive
+    step = np.minimum(np.sqrt(sq_distance(*h1, *h2)), np.sqrt(sq_distance(*h2, *h3)))
+    return continuity_choice(VECTOR, c0, c1, pred, h1, 2.0 * step)
+
+
 def continuing_samples(e0, e1, gap, unobservable) -> np.ndarray:
     """Samples of a block whose candidate :func:`nearest_candidate` keeps, whatever the history's branch (vectorised).
 
     A sample qualifies when it and the three before it are observable and
-    consecutive (no gap) and, with the history on either branch (the same
-    one for the three previous samples), the rule of :func:`nearest_candidate`
-    picks the candidate of that branch: then the branch carries on from the
-    previous samples and the sample needs no sequential work.
+    consecutive (no gap, :func:`history_samples`) and, with the history on
+    either branch (the same one for the three previous samples), the rule of
+    :func:`nearest_candidate` picks the candidate of that branch: then the
+    branch carries on from the previous samples and the sample needs no
+    sequential work.
 
     Args:
         e0, e1: The two candidates' components [m] (3 arrays (N,) each).
@@ -248,20 +281,38 @@ def continuing_samples(e0, e1, gap, unobservable) -> np.ndarray:
     Returns:
         (N,) bool (the first three samples are never marked).
     """
-    nc = unobservable.shape[0]
-    out = np.zeros(nc, dtype=bool)
-    if nc <= 3:
+    out = history_samples(gap, unobservable)
+    if out.shape[0] <= 3:
         return out
-    ok = ~gap[3:] & ~gap[2:-1] & ~gap[1:-2] & ~unobservable[3:] & ~unobservable[2:-1] & ~unobservable[1:-2] & ~unobservable[:-3]
+    ok = out[3:]
     c0 = tuple(c[3:] for c in e0)
     c1 = tuple(c[3:] for c in e1)
     for lab, eb in ((0, e0), (1, e1)):
-        # the rule of nearest_candidate for a history on branch ``lab`` (consecutive samples)
-        pred = tuple(1.0 * c[:-3] + -3.0 * c[1:-2] + 3.0 * c[2:-1] for c in eb)
-        prev = tuple(c[2:-1] for c in eb)
-        e3, e2, e1_ = (tuple(c[sl] for c in eb) for sl in (slice(2, -1), slice(1, -2), slice(None, -3)))
-        step = np.minimum(np.sqrt(sq_distance(*e3, *e2)), np.sqrt(sq_distance(*e2, *e1_)))
-        pick1 = continuity_choice(VECTOR, c0, c1, pred, prev, 2.0 * step)
+        h3, h2, h1 = (tuple(c[sl] for c in eb) for sl in (slice(None, -3), slice(1, -2), slice(2, -1)))
+        pick1 = _history_choice(h3, h2, h1, c0, c1)
         ok &= pick1 if lab else ~pick1
-    out[3:] = ok
     return out
+
+
+def history_table(e0, e1, rows) -> np.ndarray:
+    """The choice of :func:`nearest_candidate` at samples ``rows`` of a block for each of the eight histories.
+
+    Args:
+        e0, e1: The two candidates' components [m] (3 arrays (N,) each).
+        rows: (M,) indices of samples marked by :func:`history_samples`.
+
+    Returns:
+        (M,) int: bit ``4 l3 + 2 l2 + l1`` is the candidate chosen (0 or 1)
+        when the samples ``k - 3``, ``k - 2``, ``k - 1`` chose ``l3, l2, l1``.
+    """
+    if not rows.size:
+        return np.zeros(0, dtype=np.int64)
+    code = np.arange(8)[:, None]  # the eight histories at once: arrays (8, M)
+
+    def chosen(back: int, shift: int):
+        lab = (code[:, 0] >> shift) & 1
+        return tuple(np.stack((e0[d][rows - back], e1[d][rows - back]))[lab] for d in range(3))
+
+    h3, h2, h1 = chosen(3, 2), chosen(2, 1), chosen(1, 0)
+    c0, c1 = (tuple(c[rows] for c in e) for e in (e0, e1))
+    return (_history_choice(h3, h2, h1, c0, c1).astype(np.int64) << code).sum(axis=0)
