@@ -14,16 +14,15 @@ Blocks of ``chunk_size`` samples run the kernels on numpy arrays, in four phases
    swivel, a limit tie, a singular group, a first sample) are redone by the
    scalar kernel of :mod:`~armik_pin.solvers.closed_form.sample`.
 
-Phases 1 and 3 run on ``threads`` threads (numpy releases the GIL in its
-loops), 2 and 4 on the caller's; the blocks are the same whatever the thread
-count, so is every number. The result is that of feeding the samples to
+With the option ``threads`` above 1, phases 1 and 3 run on a pool of threads
+(numpy releases the GIL in its loops), 2 and 4 on the caller's; the blocks
+are the same whatever the thread count, so is every number. The result is that of feeding the samples to
 :class:`~armik_pin.solvers.closed_form.streaming.AnalyticEstimator` (to rounding).
 Base frame, metres, radians.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -49,10 +48,7 @@ from .streaming import solve_step
 from ..backends import VECTOR
 from .swivel import SWIVEL_TOLERANCE, candidates_kernel, circle_at, circle_kernel, geometry, wrist_kernel
 
-__all__ = ["ESTIMATE_OPTIONS", "MAX_THREADS", "estimate"]
-
-#: Default of the ``threads`` option: ``os.cpu_count()``, at most this.
-MAX_THREADS = 4
+__all__ = ["ESTIMATE_OPTIONS", "estimate"]
 
 
 class _Batch:
@@ -94,7 +90,7 @@ ESTIMATE_OPTIONS = {
     "independent": False,
     "chunk_size": 8192,
     "jit": None,
-    "threads": None,
+    "threads": 1,
 }
 
 
@@ -115,8 +111,10 @@ def estimate(arm, recording: Recording, initial: npt.ArrayLike | None = None, **
             on its own, each with ``initial`` or the limits' centre as hint);
             ``chunk_size`` (samples per vectorised block, default 8192);
             ``threads`` (threads of the numpy kernels' independent phases,
-            default ``os.cpu_count()`` up to :data:`MAX_THREADS`; 1: none;
-            the same numbers whatever the count); ``jit`` (``True``: run a
+            default 1: none; the same numbers whatever the count; on a
+            shared 2-core machine 2 threads were no faster: numpy's loops
+            over a block are short, and the threads queue for the GIL
+            between them); ``jit`` (``True``: run a
             sequence through the compiled loop over samples of
             :mod:`~armik_pin.solvers.closed_form.compiled`, the streaming
             step's kernel, compiled once per arm and process in about 1 s,
@@ -267,10 +265,8 @@ def _parse_options(recording, options: dict) -> tuple[ClosedFormOptions, bool, i
     if jit not in (None, True, False):
         raise InputError(f"jit must be None, True or False, got {jit!r}")
     threads = opt["threads"]
-    if threads is None:
-        threads = min(os.cpu_count() or 1, MAX_THREADS)
-    elif isinstance(threads, bool) or not (isinstance(threads, int) and threads >= 1):
-        raise InputError(f"threads must be None or a positive integer, got {threads!r}")
+    if isinstance(threads, bool) or not (isinstance(threads, int) and threads >= 1):
+        raise InputError(f"threads must be a positive integer, got {threads!r}")
     opts = ClosedFormOptions(opt["swivel_tolerance"], opt["singular_tolerance"])
     return opts, bool(opt["independent"]), chunk_size, jit, threads
 
