@@ -11,8 +11,9 @@ not see):
   recordings: the smooth rehabilitation tasks of :data:`armik_pin.sim.tasks.TASKS`
   (concatenated and repeated) and a fast full-range multi-sine; samples per
   second and the cost of one sample as a multiple of one FK call;
-  with the numpy kernels (``jit=False``) and through the compiled loop over
-  samples (``jit=True``, its compile time on its own row);
+  with the numpy kernels (``jit=False``, the default, one thread; and with
+  ``threads=2``, checked to give the same numbers) and through the compiled
+  loop over samples (``jit=True``, its compile time on its own row);
 * streaming :meth:`AnalyticEstimator.step` (the compiled step kernel, the
   lean kernel of continuing samples after ``compile_hinted(loop=True)``, and
   the Python kernels with ``jit=False``) and the hinted step a filter runs
@@ -101,17 +102,17 @@ def _smooth_recording(arm: ArmModel, n: int) -> tuple[Recording, np.ndarray]:
     return _tile(one, q, n)
 
 
-def _batch_row(arm, name, rec, q, runs, jit) -> tuple[tuple[str, str, str], object, float]:
+def _batch_row(arm, name, rec, q, runs, jit, threads=1) -> tuple[tuple[str, str, str], object, float]:
     estimate(arm, rec.slice(0, 1000), initial=q[0], jit=jit)  # warm up (jit=True: compiles the loop)
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        est = estimate(arm, rec, initial=q[0], jit=jit)
+        est = estimate(arm, rec, initial=q[0], jit=jit, threads=threads)
         times.append(time.perf_counter() - t0)
     batch = float(np.median(times))
     fk = _fk_seconds(arm, q[:20000], runs)
     n = len(rec)
-    label = "compiled loop, jit=True" if jit else "numpy kernels, jit=False"
+    label = "compiled loop, jit=True" if jit else "numpy kernels" + (f", threads={threads}" if threads > 1 else ", jit=False")
     return (
         f"batch, {name}, {label} ({n} samples)",
         f"{n / batch / 1e6:.2f} M samples/s ({batch / n * 1e6:.3f} µs/sample)",
@@ -205,17 +206,20 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
     for jit, label in ((None, "compiled"), (False, "Python kernels, jit=False")):
         step, _, fk = _stream(arm, smooth, q_s[0], m, jit, runs, hinted=q_s, q_fk=q_s)
         rows.append((f"hinted step (a filter's), {label}", f"{step:.1f} µs/step", f"{step / fk:.1f}"))
-    for jit in (False, True):
+    for jit, threads in ((False, 1), (False, 2), (True, 1)):
         for key, name, rec, q in (("smooth", "smooth tasks", smooth, q_s), ("fast", "fast full-range multi-sine", fast, q_f)):
             if jit:
                 t0 = time.perf_counter()
                 estimate(arm, rec.slice(0, 10), initial=q[0], jit=True)  # compiles the loop (once per arm and process)
                 if key == "smooth":
                     rows.append(("compiling the batch's loop (once per arm and process)", f"{time.perf_counter() - t0:.2f} s", ""))
-            row, est, r = _batch_row(arm, name, rec, q, runs, jit)
+            row, est, r = _batch_row(arm, name, rec, q, runs, jit, threads)
             rows.append(row)
-            rate[key, jit] = r
-            ests[key, jit] = est
+            rate[key, jit if threads == 1 else threads] = r
+            if threads == 1:
+                ests[key, jit] = est
+            elif not np.array_equal(est.q, ests[key, False].q, equal_nan=True):
+                rows.append((f"batch {key}: threads={threads} differs from threads=1", "ERROR", ""))
     stream_rows(None, True, "compiled lean kernel, compile_hinted(loop=True)")
     agree = [(label, max(np.nanmax(np.abs(a - ests["smooth", False].q[:m])), np.nanmax(np.abs(b - ests["fast", False].q[:m]))))
              for label, a, b in agree]  # fmt: skip
@@ -232,12 +236,13 @@ def speed(arm: ArmModel, samples: int, runs: int) -> tuple[list[tuple[str, str, 
         us, fk = stream[label]
         targets.append((f"streaming step <= 15 µs ({short})", f"{us:.1f} µs", verdict(us <= TARGETS["stream_us"])))
         targets.append((f"streaming step <= 10x FK ({short})", f"{fk:.1f}x", verdict(fk <= TARGETS["stream_fk"])))
-    targets += [
-        ("batch >= 2 M samples/s, smooth (best path)", f"{max(rate['smooth', False], rate['smooth', True]) / 1e6:.2f} M/s",
-         verdict(max(rate["smooth", False], rate["smooth", True]) >= TARGETS["batch_smooth"])),
-        ("batch >= 1 M samples/s, fast (best path)", f"{max(rate['fast', False], rate['fast', True]) / 1e6:.2f} M/s",
-         verdict(max(rate["fast", False], rate["fast", True]) >= TARGETS["batch_fast"])),
-    ]  # fmt: skip
+    for key, label, target in (("smooth", "batch >= 2 M samples/s, smooth", "batch_smooth"),
+                               ("fast", "batch >= 1 M samples/s, fast", "batch_fast")):  # fmt: skip
+        best = max((r, path) for (k, path), r in rate.items() if k == key)
+        path = {False: "numpy", True: "compiled loop", 2: "numpy, threads=2"}[best[1]]
+        default = rate[key, False]
+        targets.append((f"{label} (default: numpy, 1 thread)", f"{default / 1e6:.2f} M/s", verdict(default >= TARGETS[target])))
+        targets.append((f"{label} (best path: {path})", f"{best[0] / 1e6:.2f} M/s", verdict(best[0] >= TARGETS[target])))
     return rows, targets
 
 

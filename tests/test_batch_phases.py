@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_analytic import _stream
 
 from armik_pin.exceptions import InputError
 from armik_pin.inputs import plausible_rows
@@ -50,16 +51,6 @@ def recording(arm) -> tuple[Recording, np.ndarray]:
     return rec, q
 
 
-def _stream(arm, rec: Recording, initial) -> tuple[np.ndarray, np.ndarray]:
-    est = AnalyticEstimator(arm, initial=initial, jit=False)
-    qs, st = [], []
-    for k in range(len(rec)):
-        q, s = est.step((rec.hand_position[k], rec.hand_quaternion[k]), rec.acc_a[k], rec.acc_b[k])
-        qs.append(q)
-        st.append(s)
-    return np.array(qs), np.array(st)
-
-
 def _same(a, b) -> None:
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.status, b.status)
@@ -71,7 +62,7 @@ def _same(a, b) -> None:
 def test_batch_equals_streaming_for_every_block_size_and_thread_count(arm, recording):
     rec, q = recording
     ref = estimate(arm, rec, initial=q[0])
-    qs, st = _stream(arm, rec, q[0])
+    qs, st = _stream(arm, rec, initial=q[0], jit=False)
     np.testing.assert_array_equal(st, ref.status)
     assert np.array_equal(np.isnan(qs), np.isnan(ref.q))
     assert np.nanmax(np.abs(qs - ref.q)) <= 1e-12

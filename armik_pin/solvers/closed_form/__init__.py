@@ -13,6 +13,7 @@ Modules, in the order the data flows through them:
 - :mod:`.streaming`: :class:`~.streaming.AnalyticEstimator`, one sample at a time with state.
 - :mod:`.hinted`: the CasADi backend and the step kernels built from the same formulas (compiled through CasADi).
 - :mod:`.compiled`: the kernels' zero-copy buffers and the C loop over samples the batch runs.
+- :mod:`.labels`: the batch's one sequential phase, the chosen candidate of every sample of a block in order.
 - :mod:`.batch`: a whole recording, through the compiled loop or vectorised over samples with numpy.
 - :mod:`.known_elbow`: the angles for a known elbow point or swivel direction.
 - :mod:`.analytic`: the method's entry (``estimate``, ``AnalyticEstimator`` and the public functions).
