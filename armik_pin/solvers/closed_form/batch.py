@@ -36,8 +36,8 @@ from ...io.recording import Recording, rotation_components
 from ...result import Estimate
 from .bend import SINGULAR_TOLERANCE, solve_best_bend, solve_best_bend_vector
 from .branch import continuing_samples, history_samples, history_table, prefer_second, sequence_reference
-from .flags import (FLAG_MISSING, SOLUTION_FLAGS, STATUS_ARRAY, circle_flags, solution_flags,
-                    solution_flags_vector)  # fmt: skip
+from .flags import (FLAG_MISSING, SOLUTION_FLAGS, circle_flags, solution_flags, solution_flags_vector,
+                    status_array)  # fmt: skip
 from .height import height_coefficients, height_from_readings
 from .compiled import continuing_library
 from .hinted import INPUT, N_OUT, NX, OUTPUT
@@ -223,7 +223,7 @@ def _pipeline(n_blocks: int, geometry_of, labels_of, angles_of, finish, threads:
 def _as_estimate(arm, recording: Recording, out: _Batch, elapsed: float) -> Estimate:
     """The batch's results as the method's :class:`~armik_pin.result.Estimate` (``elapsed`` [s])."""
     n = len(recording)
-    status = STATUS_ARRAY[out.flags]
+    status = status_array(out.flags)
     return Estimate(
         t=recording.t.copy(),
         q=out.q,

@@ -26,6 +26,7 @@ __all__ = [
     "circle_flags",
     "solution_flags",
     "solution_flags_vector",
+    "status_array",
     "status_of_flags",
 ]
 
@@ -66,8 +67,14 @@ def status_of_flags(flags: int) -> str:
 #: :func:`status_of_flags` of every combination of the flag bits (the streaming step's lookup).
 STATUS_OF_FLAGS = tuple(status_of_flags(f) for f in range(128))
 
-#: :data:`STATUS_OF_FLAGS` as an array (the batch's lookup: ``STATUS_ARRAY[flags]``).
+#: :data:`STATUS_OF_FLAGS` as an array (the batch's lookup: :func:`status_array`).
 STATUS_ARRAY = np.array(STATUS_OF_FLAGS)
+
+
+def status_array(flags: np.ndarray) -> np.ndarray:
+    """``STATUS_ARRAY[flags]``: the status strings of an array of flag bits (``np.take``: 2-3x faster
+    than indexing for a string array)."""
+    return np.take(STATUS_ARRAY, flags)
 
 
 def solution_flags(sol) -> int:

@@ -18,7 +18,7 @@ import numpy.typing as npt
 from ...exceptions import InputError
 from ...inputs import as_rotations
 from .bend import SINGULAR_TOLERANCE, solve_best_bend, solve_best_bend_vector
-from .flags import FLAG_MISSING, FLAG_REACH, FLAG_UNOBSERVABLE, SOLUTION_FLAGS, STATUS_ARRAY, solution_flags, solution_flags_vector
+from .flags import FLAG_MISSING, FLAG_REACH, FLAG_UNOBSERVABLE, SOLUTION_FLAGS, solution_flags, solution_flags_vector, status_array
 from .sample import ClosedFormOptions
 from ..backends import SCALAR, VECTOR
 from .swivel import SWIVEL_TOLERANCE, Geometry, as_points, circle_at, circle_kernel, geometry, transport_kernel
@@ -118,7 +118,7 @@ def _angles_from_direction(arm, d_all, wrist, hand_rotation, previous, singular_
     ci = np.flatnonzero(valid)
     if ci.size:
         _solve_valid(G, d_all[ci].T.copy(), w[ci].T.copy(), r_all[ci], prev, ci, singular_tolerance, q_out, flags)
-    return q_out, STATUS_ARRAY[flags]
+    return q_out, status_array(flags)
 
 
 def _solve_valid(G, d, wt, r, prev, ci, singular_tolerance, q_out, flags) -> None:
