@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ..backends import SCALAR, VECTOR
+from ..backends import SCALAR, VECTOR, sdot
 
 __all__ = [
     "HISTORY_SPAN",
@@ -258,7 +258,7 @@ def history_samples(gap, unobservable) -> np.ndarray:
 def _history_choice(h3, h2, h1, c0, c1):
     """The rule of :func:`nearest_candidate` with the chosen elbows ``h3, h2, h1`` of the three consecutive
     previous samples (oldest first) and the candidates ``c0, c1`` (components, arrays): whether 1 wins."""
-    pred = tuple(1.0 * a + -3.0 * b + 3.0 * c for a, b, c in zip(h3, h2, h1))  # w = (1, -3, 3): consecutive
+    pred = tuple(sdot((1.0, -3.0, 3.0), (a, b, c)) for a, b, c in zip(h3, h2, h1))  # w = (1, -3, 3): consecutive
     step = np.minimum(np.sqrt(sq_distance(*h1, *h2)), np.sqrt(sq_distance(*h2, *h3)))
     return continuity_choice(VECTOR, c0, c1, pred, h1, 2.0 * step)
 
