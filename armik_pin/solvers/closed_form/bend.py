@@ -28,7 +28,7 @@ import numpy as np
 from ...angles import limit_representative, turn_distance_sq
 from .branch import TIE_TOLERANCE, pick_solution, prefer_second
 from .euler import euler_solutions, singular_third
-from ..backends import SCALAR, VECTOR, sdot
+from ..backends import SCALAR, VECTOR
 from .swivel import Geometry
 
 __all__ = [
@@ -202,25 +202,22 @@ def _shoulder_target(G: Geometry, w, triad):
     """
     _, yh, zh, (n00, n01, n02), (m00, m01, m02), _ = triad
     (nx, ny, nz), (mx, my, mz), (kx, ky, kz) = w
-    # dot products with the arm's constants by sdot (terms with a 0 or ±1 factor simplified)
     w0, w1, w2 = G.b_basis[2]
     if G.planar:
-        l1, l2, l3 = sdot((n00, n01), (w0, w1)), sdot((m00, m01), (w0, w1)), sdot((-yh,), (w2,))
+        l1, l2, l3 = n00 * w0 + n01 * w1, m00 * w0 + m01 * w1, -yh * w2
     else:
-        l1, l2 = sdot((n00, n01, n02), (w0, w1, w2)), sdot((m00, m01, m02), (w0, w1, w2))
-        l3 = sdot((zh, yh), (w1, -w2))
-    ls = (l1, l2, l3)
-    ux, uy, uz = sdot(ls, (nx, mx, kx)), sdot(ls, (ny, my, ky)), sdot(ls, (nz, mz, kz))
-    b1 = G.b[0]
-    c1, c2, c3 = sdot((nx, ny, nz), b1), sdot((mx, my, mz), b1), sdot((kx, ky, kz), b1)
+        l1, l2, l3 = n00 * w0 + n01 * w1 + n02 * w2, m00 * w0 + m01 * w1 + m02 * w2, zh * w1 - yh * w2
+    ux, uy, uz = l1 * nx + l2 * mx + l3 * kx, l1 * ny + l2 * my + l3 * ky, l1 * nz + l2 * mz + l3 * kz
+    b1x, b1y, b1z = G.b[0]
+    c1, c2, c3 = nx * b1x + ny * b1y + nz * b1z, mx * b1x + my * b1y + mz * b1z, kx * b1x + ky * b1y + kz * b1z
     if G.planar:
-        v0, v1, v2 = sdot((n00, m00), (c1, c2)), sdot((n01, m01), (c1, c2)), sdot((-yh,), (c3,))
+        v0, v1, v2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2, -yh * c3
     else:
-        v0, v1 = sdot((n00, m00), (c1, c2)), sdot((n01, m01, zh), (c1, c2, c3))
-        v2 = sdot((n02, m02, -yh), (c1, c2, c3))
+        v0, v1, v2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2 + zh * c3, n02 * c1 + m02 * c2 - yh * c3
     e0, e1, e2 = G.basis_rows
-    v = (v0, v1, v2)
-    xx, xy, xz = sdot(e0, v), sdot(e1, v), sdot(e2, v)
+    xx = e0[0] * v0 + e0[1] * v1 + e0[2] * v2
+    xy = e1[0] * v0 + e1[1] * v1 + e1[2] * v2
+    xz = e2[0] * v0 + e2[1] * v1 + e2[2] * v2
     return ux, uy, uz, xx, xy, xz
 
 
@@ -230,8 +227,10 @@ def _distal_target(G: Geometry, w, triad, cq4, sq4, rot):
     (nx, ny, nz), (mx, my, mz), (kx, ky, kz) = w
     planar = G.planar
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
-    h7 = G.h7
-    zx, zy, zz = sdot((r00, r01, r02), h7), sdot((r10, r11, r12), h7), sdot((r20, r21, r22), h7)
+    h0, h1, h2 = G.h7
+    zx = r00 * h0 + r01 * h1 + r02 * h2
+    zy = r10 * h0 + r11 * h1 + r12 * h2
+    zz = r20 * h0 + r21 * h1 + r22 * h2
     c1, c2, c3 = nx * zx + ny * zy + nz * zz, mx * zx + my * zy + mz * zz, kx * zx + ky * zy + kz * zz
     if planar:
         t0, t1, t2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2, -yh * c3
@@ -239,20 +238,19 @@ def _distal_target(G: Geometry, w, triad, cq4, sq4, rot):
         t0, t1, t2 = n00 * c1 + m00 * c2, n01 * c1 + m01 * c2 + zh * c3, n02 * c1 + m02 * c2 - yh * c3
     dux, duy, duz = t0 * cq4 + t1 * sq4, -t0 * sq4 + t1 * cq4, t2
     b5 = G.b_basis[4]
-    w0, w1, w2 = sdot((b5[0], -b5[1]), (cq4, sq4)), sdot((b5[0], b5[1]), (sq4, cq4)), b5[2]
+    w0, w1, w2 = b5[0] * cq4 - b5[1] * sq4, b5[0] * sq4 + b5[1] * cq4, b5[2]
     if planar:
-        g1, g2, g3 = n00 * w0 + n01 * w1, m00 * w0 + m01 * w1, sdot((-yh,), (w2,))
+        g1, g2, g3 = n00 * w0 + n01 * w1, m00 * w0 + m01 * w1, -yh * w2
     else:
-        g1, g2 = sdot((n00, n01, n02), (w0, w1, w2)), sdot((m00, m01, m02), (w0, w1, w2))
-        g3 = sdot((zh, yh), (w1, -w2))
-    gs = (g1, g2, g3)
-    wx, wy, wz = sdot(gs, (nx, mx, kx)), sdot(gs, (ny, my, ky)), sdot(gs, (nz, mz, kz))
+        g1, g2, g3 = n00 * w0 + n01 * w1 + n02 * w2, m00 * w0 + m01 * w1 + m02 * w2, zh * w1 - yh * w2
+    wx, wy, wz = g1 * nx + g2 * mx + g3 * kx, g1 * ny + g2 * my + g3 * ky, g1 * nz + g2 * mz + g3 * kz
     hx = r00 * wx + r10 * wy + r20 * wz
     hy = r01 * wx + r11 * wy + r21 * wz
     hz = r02 * wx + r12 * wy + r22 * wz
     f0, f1, f2 = G.basis_from_hand0
-    hv = (hx, hy, hz)
-    dxx, dxy, dxz = sdot(f0, hv), sdot(f1, hv), sdot(f2, hv)
+    dxx = f0[0] * hx + f0[1] * hy + f0[2] * hz
+    dxy = f1[0] * hx + f1[1] * hy + f1[2] * hz
+    dxz = f2[0] * hx + f2[1] * hy + f2[2] * hz
     return dux, duy, duz, dxx, dxy, dxz
 
 

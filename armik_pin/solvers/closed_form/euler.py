@@ -22,7 +22,7 @@ import numpy as np
 
 from ...angles import limit_representative, wrap
 from .branch import TIE_TOLERANCE
-from ..backends import SCALAR, sdot
+from ..backends import SCALAR
 from .swivel import Geometry
 
 __all__ = ["REACH_TOLERANCE", "decompositions", "euler_solutions", "rodrigues", "rotation_matrix", "singular_third",
@@ -60,10 +60,11 @@ def euler_solutions(xp, E, ux, uy, uz, xx, xy, xz):
         ``|a1 × u|`` (0 at the singularity, where only q1 ± q3 is defined),
         the missed angle [rad] (0 where the rotation is reachable)).
     """
-    u = (ux, uy, uz)
-    au = sdot(E.a1, u)
-    cx, cy, cz = _cross_cv(E.a1, u)
-    sing = xp.sqrt(sdot((cx, cy, cz), (cx, cy, cz)))
+    a1x, a1y, a1z = E.a1
+    a3x, a3y, a3z = E.a3
+    au = a1x * ux + a1y * uy + a1z * uz
+    cx, cy, cz = a1y * uz - a1z * uy, a1z * ux - a1x * uz, a1x * uy - a1y * ux
+    sing = xp.sqrt(cx * cx + cy * cy + cz * cz)
     if E.orthogonal:
         cd, sd = au, sing
         miss = 0.0
@@ -82,58 +83,44 @@ def euler_solutions(xp, E, ux, uy, uz, xx, xy, xz):
         else:
             miss = 0.0
     delta = xp.atan2(sd, cd)
-    ax_ = sdot(E.a3, (xx, xy, xz))
+    ax_ = a3x * xx + a3y * xy + a3z * xz
     # perpendicular parts of u (to a1) and x (to a3)
-    u_p = _minus_scaled(u, au, E.a1)
-    x_p = _minus_scaled((xx, xy, xz), ax_, E.a3)
+    upx, upy, upz = ux - au * a1x, uy - au * a1y, uz - au * a1z
+    xpx, xpy, xpz = xx - ax_ * a3x, xy - ax_ * a3y, xz - ax_ * a3z
     # g = u_perp × a1, h = a3 × x_perp: q1 = atan2(v_perp·g, v_perp·u_perp), q3 = atan2(y_perp·h, y_perp·x_perp)
-    g = _cross_vc(u_p, E.a1)
-    h = _cross_cv(E.a3, x_p)
+    gx, gy, gz = upy * a1z - upz * a1y, upz * a1x - upx * a1z, upx * a1y - upy * a1x
+    hx, hy, hz = a3y * xpz - a3z * xpy, a3z * xpx - a3x * xpz, a3x * xpy - a3y * xpx
     # v_perp = A c2 + B s2 + C, y_perp = D c2 + F s2 + H
-    c0 = _minus_scaled(E.p3, au, E.a1)
-    h0 = _minus_scaled(E.p1, ax_, E.a3)
-    n1 = _dots(E.v_c, E.v_s, c0, g)
-    d1 = _dots(E.v_c, E.v_s, c0, u_p)
-    n3 = _dots(E.y_c, E.y_s, h0, h)
-    d3 = _dots(E.y_c, E.y_s, h0, x_p)
+    (p3x, p3y, p3z), (p1x, p1y, p1z) = E.p3, E.p1
+    c0 = (p3x - au * a1x, p3y - au * a1y, p3z - au * a1z)
+    h0 = (p1x - ax_ * a3x, p1y - ax_ * a3y, p1z - ax_ * a3z)
+    n1c, n1s, n10 = _dots(E.v_c, E.v_s, c0, (gx, gy, gz))
+    d1c, d1s, d10 = _dots(E.v_c, E.v_s, c0, (upx, upy, upz))
+    n3c, n3s, n30 = _dots(E.y_c, E.y_s, h0, (hx, hy, hz))
+    d3c, d3s, d30 = _dots(E.y_c, E.y_s, h0, (xpx, xpy, xpz))
     k1, k2 = E.cg * cd, E.sg * sd
     k3, k4 = E.sg * cd, E.cg * sd
     atan2, gamma = xp.atan2, E.gamma
     # q2 = gamma + delta (the sign ±1 of the formula written out)
-    cs = (k1 - k2, k3 + k4, 1.0)
-    q1 = atan2(sdot(n1, cs), sdot(d1, cs))
-    q3 = atan2(sdot(n3, cs), sdot(d3, cs))
+    c2, s2 = k1 - k2, k3 + k4
+    q1 = atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
+    q3 = atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
     first = (q1, gamma + delta, q3)
     if E.orthogonal:
         # a1 ⟂ a2 ⟂ a3: Rot(a1, π) Rot(a3, π) = Rot(a2, 2 gamma), so the second
         # solution is (q1 + π, 2 gamma - q2, q3 + π)
         return first, (q1 + _PI, gamma - delta, q3 + _PI), sing, miss
     # q2 = gamma - delta
-    cs = (k1 + k2, k3 - k4, 1.0)
-    q1 = atan2(sdot(n1, cs), sdot(d1, cs))
-    q3 = atan2(sdot(n3, cs), sdot(d3, cs))
+    c2, s2 = k1 + k2, k3 - k4
+    q1 = atan2(n1c * c2 + n1s * s2 + n10, d1c * c2 + d1s * s2 + d10)
+    q3 = atan2(n3c * c2 + n3s * s2 + n30, d3c * c2 + d3s * s2 + d30)
     return first, (q1, gamma - delta, q3), sing, miss
 
 
 def _dots(a, b, c, u):
-    """The dot products ``(a·u, b·u, c·u)`` (components; floats, arrays or expressions; :func:`~armik_pin.solvers.backends.sdot`)."""
-    return sdot(a, u), sdot(b, u), sdot(c, u)
-
-
-def _cross_cv(c, v):
-    """``c × v`` for a constant ``c`` (floats) and components ``v`` (:func:`~armik_pin.solvers.backends.sdot`)."""
-    return (sdot((c[1], -c[2]), (v[2], v[1])), sdot((c[2], -c[0]), (v[0], v[2])), sdot((c[0], -c[1]), (v[1], v[0])))
-
-
-def _cross_vc(v, c):
-    """``v × c`` for components ``v`` and a constant ``c`` (floats) (:func:`~armik_pin.solvers.backends.sdot`)."""
-    return (sdot((v[1], v[2]), (c[2], -c[1])), sdot((v[2], v[0]), (c[0], -c[2])), sdot((v[0], v[1]), (c[1], -c[0])))
-
-
-def _minus_scaled(v, s, c):
-    """``v - s c`` for a constant ``c`` (floats): a component with ``c_i = 0`` is ``v_i`` (the same number
-    but for the sign of a zero), with ``c_i = ±1`` ``v_i ∓ s``."""
-    return tuple(x if k == 0.0 else (x - s if k == 1.0 else (x + s if k == -1.0 else x - s * k)) for x, k in zip(v, c))
+    """The dot products ``(a·u, b·u, c·u)`` (components; floats, arrays or expressions)."""
+    ux, uy, uz = u
+    return (a[0] * ux + a[1] * uy + a[2] * uz, b[0] * ux + b[1] * uy + b[2] * uz, c[0] * ux + c[1] * uy + c[2] * uz)
 
 
 def rodrigues(ax, v, c, s):
