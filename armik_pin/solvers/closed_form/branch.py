@@ -6,11 +6,18 @@
   reference (:func:`prefer_second`, :func:`pick_solution`).
 - **Between the two elbow candidates of a continuing sequence**: the one
   nearest the elbow extrapolated from the last chosen elbows
-  (:func:`nearest_candidate`; vectorised over a block: :func:`continuing_samples`).
+  (:func:`elbow_prediction`, :func:`continuity_choice`,
+  :func:`continuing_candidate`; vectorised over a block: :func:`continuing_samples`).
 - **The reference of the discrete choices** in a sequence: the previous
-  estimates extrapolated to this sample (:func:`sequence_reference`).
+  estimates extrapolated to this sample (:func:`reference_history`,
+  :func:`reference_extrapolation`).
 
-Elbow points in metres (base frame), angles in radians.
+The histories are read from the streaming state vector
+(:mod:`~armik_pin.solvers.closed_form.state`), one copy of each rule for
+every backend (the compiled kernels and the Python ones);
+:func:`nearest_candidate` and :func:`sequence_reference` are the same rules
+on the histories as lists (the batch's sequential samples). Elbow points in
+metres (base frame), angles in radians.
 """
 
 from __future__ import annotations
@@ -20,19 +27,20 @@ import math
 import numpy as np
 
 from ..backends import SCALAR, VECTOR
+from .state import ELBOW_SLOTS, ESTIMATE_SLOTS, HISTORY_SPAN, LAYOUT, history_state, history_valid
 
 __all__ = [
     "HISTORY_SPAN",
     "TIE_TOLERANCE",
+    "continuing_candidate",
     "continuing_samples",
     "continuity_choice",
-    "min_step",
+    "elbow_prediction",
     "nearest_candidate",
     "pick_solution",
-    "predicted_elbow",
     "prefer_second",
     "reference_extrapolation",
-    "sequence_history",
+    "reference_history",
     "sequence_reference",
     "sq_distance",
 ]
@@ -67,70 +75,78 @@ def pick_solution(xp, qa, va, da, qb, vb, db):
     return q, xp.where(take_b, vb, va), xp.where(take_b, db, da), tie
 
 
-#: Chosen elbows at most this many samples old are extrapolated (across missing samples).
-HISTORY_SPAN = 10
+_K, _NQ, _E = LAYOUT["k"][0], LAYOUT["nq"][0], LAYOUT["e"][0]
 
 
-def min_step(hist) -> float:
-    """The elbow's motion per sample [m]: the smaller of the last two steps of ``hist`` (two or three entries)."""
-    (ta, a), (tb, b) = hist[-2], hist[-1]
-    step = sq_distance(*a, *b) ** 0.5 / (tb - ta)
-    if len(hist) < 3:
-        return step
-    t0, z = hist[-3]
-    return min(sq_distance(*z, *a) ** 0.5 / (ta - t0), step)
+def elbow_prediction(xp, s):
+    """The elbow predicted at the next sample of state ``s`` [m], the previous elbow [m] and the threshold [m].
+
+    Polynomial extrapolation (Lagrange, in sample index) of the chosen elbows
+    of the last observable samples (the history of ``s``,
+    :mod:`~armik_pin.solvers.closed_form.state`, cut to
+    :data:`~armik_pin.solvers.closed_form.state.HISTORY_SPAN`): quadratic
+    with three (weights 1, -3, 3 for consecutive samples, exactly), linear
+    with two, else the previous elbow. The threshold of
+    :func:`continuity_choice` is twice the elbow's motion per sample (the
+    smaller of the last two steps), -1 without two elbows.
+
+    Args:
+        xp: Backend (any: the denominators of an unused extrapolation are guarded).
+        s: The state vector (a sequence of :data:`~armik_pin.solvers.closed_form.state.NS` scalars).
+
+    Returns:
+        (prediction (3), previous elbow (3), threshold).
+    """
+    k = s[_K]
+    _, v1, v2 = history_valid(xp, s)
+    (t3, c3), (t2, c2), (t1, c1) = ELBOW_SLOTS  # newest first: t3 newest
+    ta, tb, tc = s[t1], s[t2], s[t3]
+    a, b, c = tuple(s[c1 : c1 + 3]), tuple(s[c2 : c2 + 3]), tuple(s[c3 : c3 + 3])
+    prev = tuple(s[_E : _E + 3])
+    # three entries (oldest a at ta, then b, newest c): quadratic
+    w1 = (k - tb) * (k - tc) / xp.where(v2, (ta - tb) * (ta - tc), 1.0)
+    w2 = (k - ta) * (k - tc) / xp.where(v2, (tb - ta) * (tb - tc), 1.0)
+    w3 = (k - ta) * (k - tb) / xp.where(v2, (tc - ta) * (tc - tb), 1.0)
+    p3 = tuple(w1 * a[j] + w2 * b[j] + w3 * c[j] for j in range(3))
+    # two entries (b, then c): linear
+    dt = xp.where(v1, tb - tc, 1.0)
+    u1 = (k - tc) / dt
+    u2 = (k - tb) / -dt
+    p2 = tuple(u1 * b[j] + u2 * c[j] for j in range(3))
+    step = xp.sqrt(sq_distance(*b, *c)) / -dt
+    step3 = xp.minimum(xp.sqrt(sq_distance(*a, *b)) / xp.where(v2, tb - ta, 1.0), step)
+    pred = tuple(xp.where(v2, p3[j], xp.where(v1, p2[j], prev[j])) for j in range(3))
+    threshold = xp.where(v2, 2.0 * step3, xp.where(v1, 2.0 * step, -1.0))
+    return pred, prev, threshold
+
+
+def continuing_candidate(e0, e1, s) -> int:
+    """Index of the candidate that continues the motion of state ``s`` (plain floats, the scalar backend).
+
+    The candidate nearest the elbow :func:`elbow_prediction` predicts, by the
+    rule of :func:`continuity_choice`. So a pass through the top or bottom of
+    the circle, where the two candidates meet, is followed, also across
+    missing samples.
+
+    Args:
+        e0, e1: The two candidates [m] (3 floats each).
+        s: The state vector (:mod:`~armik_pin.solvers.closed_form.state`) before the sample.
+    """
+    pred, prev, threshold = elbow_prediction(SCALAR, s)
+    return 1 if continuity_choice(SCALAR, e0, e1, pred, prev, threshold) else 0
 
 
 def nearest_candidate(e0, e1, prev_e, hist, k) -> int:
-    """Index of the candidate that continues the motion at sample index ``k`` (plain floats).
+    """:func:`continuing_candidate` at sample index ``k`` of the history as lists (plain floats).
 
-    The elbow is predicted by polynomial extrapolation (Lagrange, in sample
-    index) of the chosen elbows of the last observable samples in ``hist``
-    (``(index, elbow)``, oldest first; quadratic with three, linear with
-    two), else taken as the previous elbow (:func:`predicted_elbow`); the
-    candidate nearest the prediction wins (:func:`continuity_choice`). So a
-    pass through the top or bottom of the circle, where the two candidates
-    meet, is followed, also across missing samples.
+    ``prev_e``: the previous elbow [m]; ``hist``: ``(index, elbow)`` of the
+    last (up to three) chosen elbows of observable samples, oldest first.
     """
-    pred, threshold = predicted_elbow(prev_e, hist, k)
-    return 1 if continuity_choice(SCALAR, e0, e1, pred, prev_e, threshold) else 0
-
-
-def predicted_elbow(prev_e, hist, k: int):
-    """The elbow predicted at sample ``k`` [m] and the threshold of :func:`continuity_choice` [m].
-
-    ``hist``: ``(index, elbow)`` of the last (up to three) chosen elbows of
-    observable samples, oldest first; ``prev_e``: the previous elbow. The
-    threshold is twice the elbow's motion per sample (the smaller of the last
-    two steps, :func:`min_step`), -1 without two elbows in ``hist``.
-
-    Returns:
-        (prediction (3 floats), threshold).
-    """
-    n = len(hist)
-    if n < 2:
-        return prev_e, -1.0
-    if n == 3:
-        (t1, a), (t2, b), (t3, c) = hist
-        if t3 == k - 1 and t1 == k - 3:
-            w1, w2, w3 = 1.0, -3.0, 3.0  # consecutive samples (what the formula gives exactly)
-        else:
-            t = float(k)
-            w1 = (t - t2) * (t - t3) / ((t1 - t2) * (t1 - t3))
-            w2 = (t - t1) * (t - t3) / ((t2 - t1) * (t2 - t3))
-            w3 = (t - t1) * (t - t2) / ((t3 - t1) * (t3 - t2))
-        pred = (w1 * a[0] + w2 * b[0] + w3 * c[0], w1 * a[1] + w2 * b[1] + w3 * c[1], w1 * a[2] + w2 * b[2] + w3 * c[2])
-    else:
-        t = float(k)
-        (t1, a), (t2, b) = hist
-        w1 = (t - t2) / (t1 - t2)
-        w2 = (t - t1) / (t2 - t1)
-        pred = (w1 * a[0] + w2 * b[0], w1 * a[1] + w2 * b[1], w1 * a[2] + w2 * b[2])
-    return pred, 2.0 * min_step(hist)
+    return continuing_candidate(e0, e1, history_state(k, hist, prev_e))
 
 
 def continuity_choice(xp, e0, e1, pred, prev, threshold):
-    """Whether candidate 1 (not 0) continues the motion: the rule of :func:`nearest_candidate` (backend ``xp``).
+    """Whether candidate 1 (not 0) continues the motion: the rule of :func:`continuing_candidate` (backend ``xp``).
 
     The candidate nearest the prediction ``pred`` [m] wins, except where the
     two candidates' distances to the previous elbow ``prev`` [m] differ by
@@ -164,6 +180,30 @@ def continuity_choice(xp, e0, e1, pred, prev, threshold):
     return xp.where(far, s0 > s1, lab)
 
 
+def reference_history(xp, s, first):
+    """The estimates the reference of the next sample of state ``s`` extrapolates: ``(a, b, c, order)``.
+
+    ``a, b, c``: the last three estimates [rad] (newest first; 7 each;
+    ``a`` is ``first``, the hint of a first sample, before any estimate);
+    ``order``: 2 (three consecutive estimates before this sample), 1 (two),
+    else 0 (``a`` alone: the previous estimate). What
+    :func:`reference_extrapolation` takes; ``b`` and ``c`` are read only by
+    the orders that use them.
+
+    Args:
+        xp: Backend.
+        s: The state vector (a sequence of :data:`~armik_pin.solvers.closed_form.state.NS` scalars).
+        first: 7 angles [rad].
+    """
+    k, nq = s[_K], s[_NQ]
+    (t0, a0), (t1, b0), (t2, c0) = ESTIMATE_SLOTS
+    lin = xp.logic_and(xp.logic_and(nq >= 2, s[t0] == k - 1.0), s[t1] == k - 2.0)
+    quad = xp.logic_and(lin, xp.logic_and(nq >= 3, s[t2] == k - 3.0))
+    order = xp.where(quad, 2.0, xp.where(lin, 1.0, 0.0))
+    a = tuple(xp.where(nq >= 1, s[a0 + j], first[j]) for j in range(7))
+    return a, tuple(s[b0 : b0 + 7]), tuple(s[c0 : c0 + 7]), order
+
+
 def sequence_reference(hist, k: int, first):
     """The references of sample ``k``'s discrete choices in a sequence: ``(ref, hold)`` [rad] (7 floats each).
 
@@ -171,33 +211,15 @@ def sequence_reference(hist, k: int, first):
     oldest first; ``first``: the hint of a first sample. ``hold`` (what the
     free angle of a singular group keeps) is the previous estimate; ``ref``
     (what the choices between solutions are nearest to) is its extrapolation
-    to sample ``k`` (:func:`sequence_history`, :func:`reference_extrapolation`).
+    to sample ``k`` (:func:`reference_history`, :func:`reference_extrapolation`).
     Where the two solutions of a non-orthogonal three-axis group meet
     (``q2`` crossing ``gamma``, :func:`~armik_pin.solvers.closed_form.euler.euler_solutions`)
     they are equally near the previous estimate; the motion's continuation
     tells which one the arm moves on to (as the elbow's extrapolation does
     for the two candidates).
     """
-    a, b, c, order = sequence_history(hist, k, first)
+    a, b, c, order = reference_history(SCALAR, history_state(k, q_hist=hist), first)
     return reference_extrapolation(SCALAR, a, b, c, order), a
-
-
-def sequence_history(hist, k: int, first):
-    """The estimates the reference of sample ``k`` extrapolates: ``(a, b, c, order)``.
-
-    ``a, b, c``: the last three estimates [rad] (newest first; 7 floats each,
-    ``first`` where missing); ``order``: 2 (three consecutive estimates), 1
-    (two), else 0 (``a``: the previous estimate, or ``first`` without one).
-    """
-    if not hist:
-        return first, first, first, 0
-    ka, a = hist[-1]
-    if ka != k - 1 or len(hist) < 2 or hist[-2][0] != k - 2:
-        return a, a, a, 0
-    b = hist[-2][1]
-    if len(hist) < 3 or hist[-3][0] != k - 3:
-        return a, b, b, 1
-    return a, b, hist[-3][1], 2
 
 
 def reference_extrapolation(xp, a, b, c, order):

@@ -1,8 +1,9 @@
 """The closed form's step compiled to machine code: the CasADi backend and the compiled kernels.
 
 The kernels of :mod:`armik_pin.solvers.closed_form.bend`,
-:mod:`armik_pin.solvers.closed_form.sample`, :mod:`armik_pin.solvers.closed_form.swivel`
-and the state rules of :mod:`armik_pin.solvers.closed_form.state` run on a
+:mod:`armik_pin.solvers.closed_form.sample`, :mod:`armik_pin.solvers.closed_form.swivel`,
+the history rules of :mod:`armik_pin.solvers.closed_form.branch` and the
+state's of :mod:`armik_pin.solvers.closed_form.state` run on a
 third backend, :data:`CASADI`, whose values are CasADi ``SX`` expressions:
 they build one expression graph of a whole streaming step, which CasADi's
 JIT compiles through the system C compiler (:mod:`armik_pin.solvers.jit`).
@@ -46,11 +47,11 @@ from ...inputs import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
 from ..backends import CASADI, DBL_MAX
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
-from .branch import TIE_TOLERANCE, continuity_choice, prefer_second, reference_extrapolation
+from .branch import TIE_TOLERANCE, continuity_choice, elbow_prediction, prefer_second, reference_extrapolation, reference_history
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION
 from .height import height_from_readings
 from .sample import sample_circle
-from .state import NS, advanced, elbow_prediction, missed, reference_history
+from .state import NS, advanced, missed
 from .swivel import Geometry
 
 

@@ -2,11 +2,13 @@
 
 - :func:`sample_circle` (backend-generic): wrist centre, swivel circle and the
   two elbow candidates at the measured height.
-- :func:`solve_sample` / :func:`finish_sample`: the whole sample — the
-  candidate continuing the previous elbows (:func:`~armik_pin.solvers.closed_form.branch.nearest_candidate`),
+- :func:`solve_from_state` / :func:`finish_sample`: the whole sample — the
+  candidate continuing the previous elbows of the streaming state
+  (:func:`~armik_pin.solvers.closed_form.branch.continuing_candidate`),
   or for a first or hinted sample the one whose full solution wins
   (:func:`~armik_pin.solvers.closed_form.branch.prefer_second`), or a held
   swivel — and its angles; the result is a :class:`Sample`.
+  :func:`solve_sample`: the same with the history as lists.
 - :class:`ClosedFormOptions`: the two tolerances, validated.
 
 Base frame, metres and radians.
@@ -20,13 +22,17 @@ import numpy as np
 
 from ...exceptions import InputError
 from .bend import SINGULAR_TOLERANCE, solve_best_bend
-from .branch import nearest_candidate, prefer_second
+from .branch import continuing_candidate, prefer_second
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_UNOBSERVABLE, STATUS_OF_FLAGS, solution_flags
 from .height import height_from_readings
 from ..backends import SCALAR
+from .state import LAYOUT, history_state
 from .swivel import SWIVEL_TOLERANCE, candidates_kernel, circle_kernel, transport_kernel, wrist_kernel
 
-__all__ = ["ClosedFormOptions", "Sample", "finish_sample", "reference_elbow", "sample_circle", "solve_sample"]
+__all__ = ["ClosedFormOptions", "Sample", "finish_sample", "reference_elbow", "sample_circle", "solve_from_state",
+           "solve_sample"]  # fmt: skip
+
+_HAS_E, _M = LAYOUT["has_e"][0], LAYOUT["m"][0]
 
 
 class ClosedFormOptions:
@@ -87,32 +93,47 @@ def sample_circle(xp, G, p, rot, h):
 
 def solve_sample(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m, ref, ref_elbow, ref_point=None,
                  hold=None):  # fmt: skip
+    """:func:`solve_from_state` with the history as lists.
+
+    ``prev_e``/``hist``/``k``/``prev_m``: the previous elbow [m], the chosen
+    elbows ``(index, elbow)`` of the last samples (oldest first), this
+    sample's index and the previous elbow's direction
+    (:func:`~armik_pin.solvers.closed_form.state.history_state`); ``prev_e``
+    ``None``: a first or hinted sample.
+    """
+    s = None if prev_e is None else history_state(k, hist, prev_e, prev_m)
+    return solve_from_state(G, opts, ca, cb, p, rot, fa, fb, s, ref, ref_elbow, ref_point, hold)
+
+
+def solve_from_state(G, opts, ca, cb, p, rot, fa, fb, s, ref, ref_elbow, ref_point=None, hold=None) -> Sample:
     """One sample of the estimator (plain floats); see :class:`~armik_pin.solvers.closed_form.streaming.AnalyticEstimator`.
 
-    ``ref``: the reference angles [rad] of the discrete choices (the previous
-    estimate, or its prediction :func:`~armik_pin.solvers.closed_form.branch.sequence_reference`); ``hold``: those the free
-    angle of a singular group keeps (default ``ref``).
+    ``s``: the state vector before the sample (:mod:`~armik_pin.solvers.closed_form.state`,
+    a sequence of floats), whose elbows the sample continues; ``None`` (or
+    no sample solved yet) for a first or hinted sample. ``ref``: the
+    reference angles [rad] of the discrete choices (the previous estimate,
+    or its prediction :func:`~armik_pin.solvers.closed_form.branch.reference_history`);
+    ``hold``: those the free angle of a singular group keeps (default ``ref``).
     """
     h = height_from_readings(ca, cb, fa, fb)
     wrist, circ, _, _, m0, m1, hclamp, psi0 = sample_circle(SCALAR, G, p, rot, h)
-    return finish_sample(
-        G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist, ref_point, hold
-    )
+    return finish_sample(G, opts, circ, psi0, m0, m1, hclamp, rot, s, ref, ref_elbow, h, wrist, ref_point, hold)
 
 
-def finish_sample(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, prev_m, ref, ref_elbow, h, wrist,
-                   ref_point=None, hold=None):  # fmt: skip
-    """:func:`solve_sample` from the sample's circle and candidates (:func:`sample_circle`'s outputs) on.
+def finish_sample(G, opts, circ, psi0, m0, m1, hclamp, rot, s, ref, ref_elbow, h, wrist, ref_point=None,
+                  hold=None) -> Sample:  # fmt: skip
+    """:func:`solve_from_state` from the sample's circle and candidates (:func:`sample_circle`'s outputs) on.
 
-    ``prev_e``/``hist``/``k``: the previous elbow, the chosen elbows ``(index,
-    elbow)`` of the last samples and this sample's index (continuity; ``None``
-    for a first or hinted sample); ``prev_m``/``ref_elbow``: the direction a
-    held swivel carries over (``ref_elbow`` may be a callable giving it);
-    ``ref_point``: see :func:`_first_sample_choice`.
+    ``s``: the state vector (continuity and the direction a held swivel
+    carries over; ``None`` for a first or hinted sample);
+    ``ref_elbow``: the direction a held swivel takes without a previous
+    sample (may be a callable giving it); ``ref_point``: see
+    :func:`_first_sample_choice`.
 
     Returns:
         The :class:`Sample` (``acc`` not set).
     """
+    continuing = s is not None and s[_HAS_E] > 0.5
     cx, cy, cz = circ["c"]
     rho = circ["rho"]
     n = circ["n"]
@@ -125,12 +146,12 @@ def finish_sample(G, opts, circ, psi0, m0, m1, hclamp, rot, prev_e, hist, k, pre
     e1 = (cx + rho * m1[0], cy + rho * m1[1], cz + rho * m1[2])
     if circ["hr"] < opts.swivel_tolerance:
         flags |= FLAG_UNOBSERVABLE
-        src = prev_m if prev_m is not None else (ref_elbow() if callable(ref_elbow) else ref_elbow)
+        src = tuple(s[_M : _M + 3]) if continuing else (ref_elbow() if callable(ref_elbow) else ref_elbow)
         m = transport_kernel(SCALAR, circ, *src)
         branch = -1
         sol = solve_best_bend(G, n, m, c4, s4m, rot, ref, tol, False, hold)
-    elif prev_e is not None:
-        branch = nearest_candidate(e0, e1, prev_e, hist, k)
+    elif continuing:
+        branch = continuing_candidate(e0, e1, s)
         m = m0 if branch == 0 else m1
         sol = solve_best_bend(G, n, m, c4, s4m, rot, ref, tol, False, hold)
     else:

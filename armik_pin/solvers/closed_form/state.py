@@ -1,38 +1,46 @@
-"""The streaming closed form's state as one vector of floats (what the compiled kernels carry from sample to sample).
+"""The streaming closed form's state as one vector of floats, and its history rules (written once, on the vector).
 
 :class:`~armik_pin.solvers.closed_form.streaming.AnalyticEstimator` keeps
 what the next sample's choices need in a flat float64 vector, so the
 compiled kernels (:mod:`~armik_pin.solvers.closed_form.hinted`) read it and
-write the next one without Python in between; the batch runs the same
-vector through its compiled loop. Layout (:data:`LAYOUT`, name → (start,
-length)):
+write the next one without Python in between; the Python kernels
+(:func:`~armik_pin.solvers.closed_form.streaming.solve_step`) read and write
+the same vector (as a list of floats), with the same rules; the batch runs
+the same vector through its compiled loop. Layout (:data:`LAYOUT`, name →
+(start, length)):
 
 - ``k``: index of the next sample (every call counts, a missing sample too);
 - ``nh``, ``h0t``/``h0`` … ``h2t``/``h2``: the chosen elbows [m] of the last
-  (up to three) observable samples with their indices, newest first
-  (:func:`~armik_pin.solvers.closed_form.branch.predicted_elbow`'s history);
+  (up to three) observable samples with their indices, newest first (what
+  :func:`~armik_pin.solvers.closed_form.branch.elbow_prediction`
+  extrapolates; the entries older than :data:`HISTORY_SPAN` samples are
+  not read, :func:`history_valid`);
 - ``has_e``, ``e``, ``m``: whether a sample was solved yet, its elbow [m]
   (base frame) and its unit direction from its circle's centre;
 - ``nq``, ``q0t``/``q0`` … ``q2t``/``q2``: the last (up to three) estimates
-  [rad] with their indices, newest first
-  (:func:`~armik_pin.solvers.closed_form.branch.sequence_history`'s history).
+  [rad] with their indices, newest first (what
+  :func:`~armik_pin.solvers.closed_form.branch.reference_history` extrapolates).
 
-The Python kernels use the same history as lists: :func:`unpack` and
-:func:`pack` convert (exactly: indices are small integers, stored exactly
-as floats). The rules on the vector (:func:`reference_history`,
-:func:`elbow_prediction`, :func:`advanced`) are those of
-:mod:`~armik_pin.solvers.closed_form.branch` written on its slots for a
-backend whose choices are expressions (``vector = True``: the CasADi
-backend); the tests hold the compiled and Python steps equal to 1e-12 rad.
+The rules (:func:`history_valid`, :func:`advanced`, :func:`missed` here; the
+choices' :func:`~armik_pin.solvers.closed_form.branch.elbow_prediction` and
+:func:`~armik_pin.solvers.closed_form.branch.reference_history`) are written
+on the vector's slots against a backend ``xp`` (:mod:`armik_pin.solvers.backends`):
+the compiled kernels evaluate them with CasADi, the Python kernels with
+plain floats. Each choice is a ``where`` over both operands, and every
+denominator an unused operand could zero is guarded, so the scalar backend
+evaluates them too. :func:`unpack` and :func:`pack` give the history as lists
+(``(index, value)``, oldest first; exactly: indices are small integers,
+stored exactly as floats), :func:`history_state` the vector of such lists.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .branch import HISTORY_SPAN, sq_distance
+__all__ = ["ELBOW_SLOTS", "ESTIMATE_SLOTS", "HISTORY_SPAN", "LAYOUT", "NS", "advanced", "history_state", "history_valid", "missed", "pack", "unpack"]
 
-__all__ = ["LAYOUT", "NS", "advanced", "elbow_prediction", "missed", "pack", "reference_history", "unpack"]
+#: Chosen elbows at most this many samples old are extrapolated (across missing samples).
+HISTORY_SPAN = 10
 
 #: Layout of the state vector: name → (start, length).
 LAYOUT = {
@@ -44,10 +52,12 @@ LAYOUT = {
 #: Length of the state vector.
 NS = 46
 
-_K, _NH, _HAS_E, _NQ = 0, 1, 14, 21
-_E, _M = 15, 18
-_H = ((2, 3), (6, 7), (10, 11))  # (index slot, elbow start) newest first
-_Q = ((22, 23), (30, 31), (38, 39))  # (index slot, angles start) newest first
+_K, _NH, _HAS_E, _NQ, _E, _M = (LAYOUT[name][0] for name in ("k", "nh", "has_e", "nq", "e", "m"))
+#: (index slot, elbow start) of the elbow history, newest first.
+ELBOW_SLOTS = tuple((LAYOUT[f"h{i}t"][0], LAYOUT[f"h{i}"][0]) for i in range(3))
+#: (index slot, angles start) of the estimates' history, newest first.
+ESTIMATE_SLOTS = tuple((LAYOUT[f"q{i}t"][0], LAYOUT[f"q{i}"][0]) for i in range(3))
+_H, _Q = ELBOW_SLOTS, ESTIMATE_SLOTS
 
 
 def unpack(s) -> tuple[int, list, tuple | None, tuple | None, list]:
@@ -66,8 +76,16 @@ def unpack(s) -> tuple[int, list, tuple | None, tuple | None, list]:
     return int(v[_K]), hist, prev_e, prev_m, q_hist
 
 
-def pack(out: np.ndarray, k: int, hist, prev_e, prev_m, q_hist) -> None:
-    """Write the Python kernels' state (as :func:`unpack` gives it) into the vector ``out`` (in place)."""
+def history_state(k: int, hist=(), prev_e=None, prev_m=None, q_hist=()) -> list:
+    """The state vector (a list of :data:`NS` floats) of the Python kernels' lists (as :func:`unpack` gives them).
+
+    Args:
+        k: Index of the next sample.
+        hist: ``(index, elbow [m])`` of the last (up to three) chosen elbows, oldest first.
+        prev_e: The previous elbow [m] (``None``: no sample solved yet).
+        prev_m: Its unit direction from its circle's centre (``None``: zeros).
+        q_hist: ``(index, q [rad])`` of the last (up to three) estimates, oldest first.
+    """
     v = [0.0] * NS
     v[_K] = float(k)
     v[_NH] = float(len(hist))
@@ -77,33 +95,26 @@ def pack(out: np.ndarray, k: int, hist, prev_e, prev_m, q_hist) -> None:
     if prev_e is not None:
         v[_HAS_E] = 1.0
         v[_E : _E + 3] = prev_e
-        v[_M : _M + 3] = prev_m
+        if prev_m is not None:
+            v[_M : _M + 3] = prev_m
     v[_NQ] = float(len(q_hist))
     for (t, q), (ts, qs) in zip(reversed(q_hist), _Q):
         v[ts] = float(t)
         v[qs : qs + 7] = q
-    out[:] = v
+    return v
 
 
-def reference_history(xp, s, first):
-    """:func:`~armik_pin.solvers.closed_form.branch.sequence_history` of the state ``s`` (sequence of scalars).
+def pack(out: np.ndarray, k: int, hist, prev_e, prev_m, q_hist) -> None:
+    """Write the Python kernels' lists (as :func:`unpack` gives them) into the vector ``out`` (in place)."""
+    out[:] = history_state(k, hist, prev_e, prev_m, q_hist)
 
-    Returns:
-        ``(a, b, c, order)`` for
-        :func:`~armik_pin.solvers.closed_form.branch.reference_extrapolation`
-        (``first``: the estimator's hint, used before any estimate).
+
+def history_valid(xp, s):
+    """Which elbow-history entries of ``s`` are within :data:`HISTORY_SPAN` samples: ``(v0, v1, v2)``, newest first.
+
+    A prefix (the indices decrease from the newest entry), so ``v2`` implies
+    ``v1`` implies ``v0`` (bools, arrays or expressions of backend ``xp``).
     """
-    k, nq = s[_K], s[_NQ]
-    (t0, a0), (t1, b0), (t2, c0) = _Q
-    lin = xp.logic_and(xp.logic_and(nq >= 2, s[t0] == k - 1.0), s[t1] == k - 2.0)
-    quad = xp.logic_and(lin, xp.logic_and(nq >= 3, s[t2] == k - 3.0))
-    order = xp.where(quad, 2.0, xp.where(lin, 1.0, 0.0))
-    a = tuple(xp.where(nq >= 1, s[a0 + j], first[j]) for j in range(7))
-    return a, tuple(s[b0 : b0 + 7]), tuple(s[c0 : c0 + 7]), order
-
-
-def _hist_valid(xp, s):
-    """The history entries still within :data:`~armik_pin.solvers.closed_form.branch.HISTORY_SPAN` (a prefix, newest first)."""
     k, nh = s[_K], s[_NH]
     v0 = xp.logic_and(nh >= 1, k - s[_H[0][0]] <= HISTORY_SPAN)
     v1 = xp.logic_and(v0, xp.logic_and(nh >= 2, k - s[_H[1][0]] <= HISTORY_SPAN))
@@ -111,44 +122,25 @@ def _hist_valid(xp, s):
     return v0, v1, v2
 
 
-def elbow_prediction(xp, s):
-    """:func:`~armik_pin.solvers.closed_form.branch.predicted_elbow` of the state ``s``: ``(prediction, previous, threshold)``.
+def advanced(xp, s, q, e, m, held: bool = False) -> list:
+    """The state after an observable sample with angles ``q`` [rad], elbow ``e`` [m] and direction ``m``.
 
-    The history is cut to :data:`~armik_pin.solvers.closed_form.branch.HISTORY_SPAN`
-    first, as the streaming step does.
+    The elbow history keeps its entries within :data:`HISTORY_SPAN`
+    (:func:`history_valid`) and this sample's elbow; after a held swivel
+    (``held``, a Python bool: the compiled kernels leave such a sample to
+    the Python ones) it starts again, empty. The estimates' history keeps
+    the last three estimates.
     """
     k = s[_K]
-    _, v1, v2 = _hist_valid(xp, s)
-    (t3, c3), (t2, c2), (t1, c1) = _H  # newest first: t3 newest
-    ta, tb, tc = s[t1], s[t2], s[t3]
-    a, b, c = tuple(s[c1 : c1 + 3]), tuple(s[c2 : c2 + 3]), tuple(s[c3 : c3 + 3])
-    prev = tuple(s[_E : _E + 3])
-    # three entries (oldest a at ta, then b, newest c): quadratic
-    consecutive = xp.logic_and(tc == k - 1.0, ta == k - 3.0)
-    w1 = xp.where(consecutive, 1.0, (k - tb) * (k - tc) / ((ta - tb) * (ta - tc)))
-    w2 = xp.where(consecutive, -3.0, (k - ta) * (k - tc) / ((tb - ta) * (tb - tc)))
-    w3 = xp.where(consecutive, 3.0, (k - ta) * (k - tb) / ((tc - ta) * (tc - tb)))
-    p3 = tuple(w1 * a[j] + w2 * b[j] + w3 * c[j] for j in range(3))
-    # two entries (b, then c): linear
-    u1 = (k - tc) / (tb - tc)
-    u2 = (k - tb) / (tc - tb)
-    p2 = tuple(u1 * b[j] + u2 * c[j] for j in range(3))
-    step = xp.sqrt(sq_distance(*b, *c)) / (tc - tb)
-    step3 = xp.minimum(xp.sqrt(sq_distance(*a, *b)) / (tb - ta), step)
-    pred = tuple(xp.where(v2, p3[j], xp.where(v1, p2[j], prev[j])) for j in range(3))
-    threshold = xp.where(v2, 2.0 * step3, xp.where(v1, 2.0 * step, -1.0))
-    return pred, prev, threshold
-
-
-def advanced(xp, s, q, e, m) -> list:
-    """The state after an observable sample with angles ``q`` [rad], elbow ``e`` [m] and direction ``m``."""
-    k = s[_K]
-    v0, v1, v2 = _hist_valid(xp, s)
-    n = xp.where(v2, 3.0, xp.where(v1, 2.0, xp.where(v0, 1.0, 0.0)))
     nq = s[_NQ]
     out = list(s)
     out[_K] = k + 1.0
-    out[_NH] = xp.minimum(n + 1.0, 3.0)
+    if held:
+        out[_NH] = 0.0
+    else:
+        v0, v1, v2 = history_valid(xp, s)
+        n = xp.where(v2, 3.0, xp.where(v1, 2.0, xp.where(v0, 1.0, 0.0)))
+        out[_NH] = xp.minimum(n + 1.0, 3.0)
     (t0, e0), (t1, e1), (t2, e2) = _H
     out[t2 : t2 + 4] = s[t1 : t1 + 4]
     out[t1 : t1 + 4] = s[t0 : t0 + 4]

@@ -8,9 +8,10 @@ and writes the next one, and the sample's intermediates (:attr:`AnalyticEstimato
 are built only when read. Without a compiler, and for the samples the kernel
 leaves to Python (a held swivel, a singular group), :func:`solve_step` solves
 the sample from the same state with the Python kernels
-(:func:`~armik_pin.solvers.closed_form.sample.solve_sample`: the candidate
+(:func:`~armik_pin.solvers.closed_form.sample.solve_from_state`: the candidate
 continuing the previous elbows; the discrete choices referred to the previous
-estimates extrapolated, :func:`~armik_pin.solvers.closed_form.branch.sequence_reference`).
+estimates extrapolated, :func:`~armik_pin.solvers.closed_form.branch.reference_history`),
+reading and writing the same state vector with the same rules.
 Base frame, metres, radians.
 """
 
@@ -26,14 +27,14 @@ import pinocchio as pin
 from ...exceptions import InputError
 from ...inputs import acc_floats, check_initial, hand_pose_floats, plausible_sample
 from .bend import SINGULAR_TOLERANCE, solve_best_bend
-from .branch import HISTORY_SPAN, reference_extrapolation, sequence_history
+from .branch import reference_extrapolation, reference_history
 from .euler import rodrigues
 from .flags import FLAG_HEIGHT, FLAG_REACH, STATUS_OF_FLAGS, solution_flags
 from .height import height_coefficients
 from .compiled import StepKernel, continuing_library
 from .hinted import INPUT
-from .sample import ClosedFormOptions, Sample, reference_elbow, solve_sample
-from .state import LAYOUT, NS, pack, unpack
+from .sample import ClosedFormOptions, Sample, reference_elbow, solve_from_state
+from .state import LAYOUT, NS, advanced, missed, pack, unpack
 from ..backends import SCALAR
 from .swivel import SWIVEL_TOLERANCE, geometry
 
@@ -65,21 +66,18 @@ def solve_step(G, opts, ca, cb, first, first_elbow, s_old, s_new, p, rot, fa, fb
         The :class:`~armik_pin.solvers.closed_form.sample.Sample`, or ``None``
         for an implausible (missing) sample (only the sample index moves on).
     """
-    k, hist, prev_e, prev_m, q_hist = unpack(s_old)
+    v = s_old.tolist()
     if not plausible_sample(p, rot, fa, fb, G.s):
-        pack(s_new, k + 1, hist, prev_e, prev_m, q_hist)
+        s_new[:] = missed(v)
         return None
-    if hist and k - hist[0][0] > HISTORY_SPAN:
-        hist = [h for h in hist if k - h[0] <= HISTORY_SPAN]
     if ref is None:
-        history = sequence_history(q_hist, k, first)
-        out = solve_sample(G, opts, ca, cb, p, rot, fa, fb, prev_e, hist, k, prev_m,
-                           reference_extrapolation(SCALAR, *history), first_elbow, hold=history[0])  # fmt: skip
+        a, b, c, order = reference_history(SCALAR, v, first)
+        out = solve_from_state(G, opts, ca, cb, p, rot, fa, fb, v, reference_extrapolation(SCALAR, a, b, c, order),
+                               first_elbow, hold=a)  # fmt: skip
     else:
-        out = solve_sample(G, opts, ca, cb, p, rot, fa, fb, None, [], k, None, ref, held_side, ref_elbow)
+        out = solve_from_state(G, opts, ca, cb, p, rot, fa, fb, None, ref, held_side, ref_elbow)
     out.acc = (fa, fb)
-    hist = [] if out.branch < 0 else (hist + [(k, out.elbow)])[-3:]
-    pack(s_new, k + 1, hist, out.elbow, out.m, (q_hist + [(k, out.q)])[-3:])
+    s_new[:] = advanced(SCALAR, v, out.q, out.elbow, out.m, out.branch < 0)
     return out
 
 
