@@ -215,6 +215,59 @@ class AccelerometerNoise:
         """Standard deviation of the white noise per sample and axis [m/s²]: density·sqrt(bandwidth)."""
         return self.density * math.sqrt(self.bandwidth)
 
+    def per_run_var(self, along_sq: float, across_sq: float) -> float:
+        """Variance of one axis' per-run error [m²/s⁴] for a specific force of given components.
+
+        The per-run errors of :meth:`draw` as :meth:`apply` applies them
+        (first order in the scale and misalignment), on the axis of a reading
+        of the specific force ``f``: the bias ``b``, the scale error ``s f_i``
+        and the misalignment ``-(w × f)_i``. With the random parts independent
+        and the fixed parts averaged over the three axes::
+
+            σ_b² + |b|²/3 + (σ_s² + |s|²/3) f_along² + (σ_w² + |w|²/3) f_across²
+
+        (``f_along``: the component of ``f`` along the axis, ``f_across``: its
+        magnitude across it; the misalignment's fixed part averaged over the
+        direction of ``f_across`` too). The placement error is not included:
+        it changes the specific force only by the small dynamic terms
+        (:meth:`apply`). :meth:`per_run_var_mean` and :meth:`per_run_var_bound`
+        are the two choices of ``f`` the estimators use.
+
+        Args:
+            along_sq: Squared component of the specific force along the axis [m²/s⁴].
+            across_sq: Squared magnitude of its component across the axis [m²/s⁴].
+        """
+        return (
+            self.bias_std**2
+            + float(np.mean(np.square(self.bias)))
+            + along_sq * (self.scale_error_std**2 + float(np.mean(np.square(self.scale_error))))
+            + across_sq * (self.misalignment_std**2 + float(np.mean(np.square(self.misalignment))))
+        )
+
+    def per_run_var_mean(self) -> float:
+        """:meth:`per_run_var` averaged over the directions of a specific force of magnitude ``g`` [m²/s⁴].
+
+        ``f_along² = g²/3`` and ``f_across² = 2g²/3`` (``g``: standard
+        gravity, about the specific force's magnitude of a slow motion): the
+        expected per-axis variance of the reading error of a sensor in an
+        unknown, varying orientation, what a filter adds to its white
+        measurement noise.
+        """
+        g2 = STANDARD_GRAVITY**2
+        return self.per_run_var(g2 / 3.0, 2.0 * g2 / 3.0)
+
+    def per_run_var_bound(self) -> float:
+        """An upper bound of :meth:`per_run_var` over the directions of a specific force of magnitude ``g`` [m²/s⁴].
+
+        ``f_along² = f_across² = g²``: the scale term with the whole force
+        along the axis and the misalignment term with it across (they cannot
+        both hold, so the bound is not reached; above :meth:`per_run_var_mean`
+        by ``2g²/3 (σ_s² + |s|²/3) + g²/3 (σ_w² + |w|²/3)``): the conservative
+        level of the robust method's calibration prior, whatever the pose.
+        """
+        g2 = STANDARD_GRAVITY**2
+        return self.per_run_var(g2, g2)
+
     def draw(self, rng: np.random.Generator) -> AccelerometerErrors:
         """Draw the per-run constant errors of one sensor.
 

@@ -50,7 +50,6 @@ import pinocchio as pin
 from ...angles import wrap
 from ...exceptions import InputError
 from ...model.arm import ArmModel
-from ...constants import STANDARD_GRAVITY
 from ...model.noise import ADXL202, ROBOT_ENCODERS, as_accelerometer_noise, as_pose_noise
 from ..closed_form.analytic import height_noise_gain
 
@@ -95,14 +94,16 @@ class SensorNoise:
 
         The accelerometer variance per axis adds, as if they were white, the
         per-run constant errors the filter does not estimate (they are
-        unknown and differ between sensors and sessions)::
+        unknown and differ between sensors and sessions), averaged over the
+        directions of the specific force (about ``g`` in magnitude, spread
+        over three axes;
+        :meth:`~armik_pin.model.noise.AccelerometerNoise.per_run_var_mean`)::
 
             σ_f² = σ_white² + σ_bias² + |b|²/3
                    + (g²/3) (σ_scale² + |s|²/3)          scale error on ~g/√3 per axis
                    + (2 g²/3) (σ_mis² + |m|²/3)          axis tilt δ: δ × f, two terms per axis
 
-        with ``g`` standard gravity (the specific force is about ``g`` in
-        magnitude, spread over three axes). The placement error (mm; it only
+        with ``g`` standard gravity. The placement error (mm; it only
         scales the small dynamic terms) is neglected. The hand pose noise is
         taken as it is.
 
@@ -117,14 +118,7 @@ class SensorNoise:
         """
         a = ADXL202 if accel_noise is None else as_accelerometer_noise(accel_noise)
         p = ROBOT_ENCODERS if pose_noise is None else as_pose_noise(pose_noise)
-        g2 = STANDARD_GRAVITY**2
-        var = (
-            a.white_std**2
-            + a.bias_std**2
-            + float(np.mean(np.square(a.bias)))
-            + g2 / 3.0 * (a.scale_error_std**2 + float(np.mean(np.square(a.scale_error))))
-            + 2.0 * g2 / 3.0 * (a.misalignment_std**2 + float(np.mean(np.square(a.misalignment))))
-        )
+        var = a.white_std**2 + a.per_run_var_mean()
         tiny = 1e-12  # a noiseless preset still needs a positive variance
         return cls(
             accel_std=max(math.sqrt(var), tiny),

@@ -126,19 +126,20 @@ class RobustOptions:
         self.jit = None if jit is None else bool(jit)
 
 
-def _per_run_var(noise: AccelerometerNoise) -> float:
-    """Per-axis variance [m²/s⁴] of an accelerometer's calibration errors (drawn once per run)."""
-    g = STANDARD_GRAVITY
-    var = noise.bias_std**2 + (noise.scale_error_std * g) ** 2 + (noise.misalignment_std * g) ** 2
-    return var + float(np.mean(np.square(noise.bias))) + float(np.mean(np.square(noise.scale_error))) * g * g
-
-
 def _accel_prior(noise) -> float | None:
-    """Per-axis standard deviation [m/s²] a preset implies (white noise and per-run errors)."""
+    """Per-axis standard deviation [m/s²] a preset implies: white noise and per-run errors at their bound.
+
+    The per-run errors at :meth:`~armik_pin.model.noise.AccelerometerNoise.per_run_var_bound`
+    (the scale term with the whole of gravity along the axis, the misalignment
+    term with it across), not their average over the sensor's orientation
+    (:meth:`~armik_pin.model.noise.AccelerometerNoise.per_run_var_mean`, what
+    the Kalman filters add): a prior on the residual level that does not
+    depend on the pose.
+    """
     if noise is None:
         return None
     noise = as_accelerometer_noise(noise)
-    return math.sqrt(noise.density**2 * noise.bandwidth + _per_run_var(noise))
+    return math.sqrt(noise.density**2 * noise.bandwidth + noise.per_run_var_bound())
 
 
 def _calibration_var(noise) -> float:
@@ -148,10 +149,12 @@ def _calibration_var(noise) -> float:
     measured gravity by about ``e / g`` [rad]; the two sensors' errors are
     independent, so their mean halves the variance. These errors shift the
     whole estimate and leave no trace in the residuals, so they come from the
-    preset (default :data:`~armik_pin.model.noise.ADXL202`, the method's reference sensor).
+    preset (default :data:`~armik_pin.model.noise.ADXL202`, the method's reference sensor),
+    at their bound over the orientations
+    (:meth:`~armik_pin.model.noise.AccelerometerNoise.per_run_var_bound`, as :func:`_accel_prior`).
     """
     noise = ADXL202 if noise is None else as_accelerometer_noise(noise)
-    return _per_run_var(noise) / STANDARD_GRAVITY**2 / 2.0
+    return noise.per_run_var_bound() / STANDARD_GRAVITY**2 / 2.0
 
 
 def _pose_prior(noise) -> float | None:
