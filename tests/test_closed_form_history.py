@@ -126,5 +126,6 @@ def test_advanced_keeps_the_lists_rule():
         v = history_state(k, hist, prev_e, prev_m, q_hist)
         q, e, m = tuple(rng.normal(size=7)), tuple(rng.normal(size=3)), tuple(rng.normal(size=3))
         kept = [h for h in hist if k - h[0] <= HISTORY_SPAN]
-        assert unpack(advanced(SCALAR, v, q, e, m)) == (k + 1, (kept + [(k, e)])[-3:], e, m, (q_hist + [(k, q)])[-3:])
-        assert unpack(advanced(SCALAR, v, q, e, m, held=True)) == (k + 1, [], e, m, (q_hist + [(k, q)])[-3:])
+        q_next = (q_hist + [(k, q)])[-3:]
+        assert unpack(advanced(SCALAR, v, q, e, m)) == (k + 1, (kept + [(k, e)])[-3:], e, m, q_next)
+        assert unpack(advanced(SCALAR, v, q, e, m, held=True)) == (k + 1, [], e, m, q_next)

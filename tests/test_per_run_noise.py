@@ -61,7 +61,8 @@ def test_per_run_var_mean_matches_draws_over_orientations():
 def test_estimators_use_the_one_formula():
     """The Kalman filters' measurement noise adds the mean, the robust method's priors the bound."""
     white = ADXL202.white_std**2
-    assert math.isclose(SensorNoise.from_models(ADXL202).accel_std ** 2, white + ADXL202.per_run_var_mean(), rel_tol=1e-12)
+    kalman_var = SensorNoise.from_models(ADXL202).accel_std ** 2
+    assert math.isclose(kalman_var, white + ADXL202.per_run_var_mean(), rel_tol=1e-12)
     opts = RobustOptions(accel_noise=ADXL202)
     assert math.isclose(opts.accel_prior**2, white + ADXL202.per_run_var_bound(), rel_tol=1e-12)
     assert math.isclose(opts.calibration_var, ADXL202.per_run_var_bound() / G**2 / 2.0, rel_tol=1e-12)

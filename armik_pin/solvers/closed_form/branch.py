@@ -91,7 +91,9 @@ def elbow_prediction(xp, s):
     smaller of the last two steps), -1 without two elbows.
 
     Args:
-        xp: Backend (any: the denominators of an unused extrapolation are guarded).
+        xp: Backend (any: with a vector backend, both extrapolations are
+            evaluated and the denominators of an unused one guarded; plain
+            floats evaluate only the one that applies).
         s: The state vector (a sequence of :data:`~armik_pin.solvers.closed_form.state.NS` scalars).
 
     Returns:
@@ -99,25 +101,50 @@ def elbow_prediction(xp, s):
     """
     k = s[_K]
     _, v1, v2 = history_valid(xp, s)
-    (t3, c3), (t2, c2), (t1, c1) = ELBOW_SLOTS  # newest first: t3 newest
-    ta, tb, tc = s[t1], s[t2], s[t3]
-    a, b, c = tuple(s[c1 : c1 + 3]), tuple(s[c2 : c2 + 3]), tuple(s[c3 : c3 + 3])
+    (tc_, c_), (tb_, b_), (ta_, a_) = ELBOW_SLOTS  # newest first: c newest
+    ta, tb, tc = s[ta_], s[tb_], s[tc_]
+    a, b, c = s[a_ : a_ + 3], s[b_ : b_ + 3], s[c_ : c_ + 3]
     prev = tuple(s[_E : _E + 3])
-    # three entries (oldest a at ta, then b, newest c): quadratic
-    w1 = (k - tb) * (k - tc) / xp.where(v2, (ta - tb) * (ta - tc), 1.0)
-    w2 = (k - ta) * (k - tc) / xp.where(v2, (tb - ta) * (tb - tc), 1.0)
-    w3 = (k - ta) * (k - tb) / xp.where(v2, (tc - ta) * (tc - tb), 1.0)
-    p3 = tuple(w1 * a[j] + w2 * b[j] + w3 * c[j] for j in range(3))
-    # two entries (b, then c): linear
-    dt = xp.where(v1, tb - tc, 1.0)
+    if xp.vector:
+        step = _step(xp, v1, tb, tc, b, c)
+        step3 = xp.minimum(_step(xp, v2, ta, tb, a, b), step)
+        linear = xp.where3(v1, _linear(xp, v1, k, tb, tc, b, c), prev)
+        pred = xp.where3(v2, _quadratic(xp, v2, k, ta, tb, tc, a, b, c), linear)
+        return pred, prev, xp.where(v2, 2.0 * step3, xp.where(v1, 2.0 * step, -1.0))
+    # plain floats: only the extrapolation that applies (the same formulas, no guard needed)
+    if v2:
+        step3 = xp.minimum(_step(xp, None, ta, tb, a, b), _step(xp, None, tb, tc, b, c))
+        return _quadratic(xp, None, k, ta, tb, tc, a, b, c), prev, 2.0 * step3
+    if v1:
+        return _linear(xp, None, k, tb, tc, b, c), prev, 2.0 * _step(xp, None, tb, tc, b, c)
+    return prev, prev, -1.0
+
+
+def _quadratic(xp, ok, k, ta, tb, tc, a, b, c):
+    """The quadratic through ``a``, ``b``, ``c`` [m] at indices ``ta < tb < tc``, at ``k`` (Lagrange).
+
+    ``ok``: where the indices are those of valid entries (elsewhere the
+    denominators are replaced by 1, so every operand of a ``where`` is
+    finite); ``None``: valid everywhere, no guard.
+    """
+    d1, d2, d3 = (ta - tb) * (ta - tc), (tb - ta) * (tb - tc), (tc - ta) * (tc - tb)
+    if ok is not None:
+        d1, d2, d3 = xp.where(ok, d1, 1.0), xp.where(ok, d2, 1.0), xp.where(ok, d3, 1.0)
+    w1, w2, w3 = (k - tb) * (k - tc) / d1, (k - ta) * (k - tc) / d2, (k - ta) * (k - tb) / d3
+    return (w1 * a[0] + w2 * b[0] + w3 * c[0], w1 * a[1] + w2 * b[1] + w3 * c[1], w1 * a[2] + w2 * b[2] + w3 * c[2])
+
+
+def _linear(xp, ok, k, tb, tc, b, c):
+    """The line through ``b``, ``c`` [m] at indices ``tb < tc``, at ``k`` (``ok`` as :func:`_quadratic`)."""
+    dt = tb - tc if ok is None else xp.where(ok, tb - tc, 1.0)
     u1 = (k - tc) / dt
     u2 = (k - tb) / -dt
-    p2 = tuple(u1 * b[j] + u2 * c[j] for j in range(3))
-    step = xp.sqrt(sq_distance(*b, *c)) / -dt
-    step3 = xp.minimum(xp.sqrt(sq_distance(*a, *b)) / xp.where(v2, tb - ta, 1.0), step)
-    pred = tuple(xp.where(v2, p3[j], xp.where(v1, p2[j], prev[j])) for j in range(3))
-    threshold = xp.where(v2, 2.0 * step3, xp.where(v1, 2.0 * step, -1.0))
-    return pred, prev, threshold
+    return (u1 * b[0] + u2 * c[0], u1 * b[1] + u2 * c[1], u1 * b[2] + u2 * c[2])
+
+
+def _step(xp, ok, t0, t1, p0, p1):
+    """The motion per sample [m] from ``p0`` at index ``t0`` to ``p1`` at ``t1`` (``ok`` as :func:`_quadratic`)."""
+    return xp.sqrt(sq_distance(*p0, *p1)) / (t1 - t0 if ok is None else xp.where(ok, t1 - t0, 1.0))
 
 
 def continuing_candidate(e0, e1, s) -> int:
@@ -200,7 +227,7 @@ def reference_history(xp, s, first):
     lin = xp.logic_and(xp.logic_and(nq >= 2, s[t0] == k - 1.0), s[t1] == k - 2.0)
     quad = xp.logic_and(lin, xp.logic_and(nq >= 3, s[t2] == k - 3.0))
     order = xp.where(quad, 2.0, xp.where(lin, 1.0, 0.0))
-    a = tuple(xp.where(nq >= 1, s[a0 + j], first[j]) for j in range(7))
+    a = xp.where3(nq >= 1, tuple(s[a0 : a0 + 7]), tuple(first))
     return a, tuple(s[b0 : b0 + 7]), tuple(s[c0 : c0 + 7]), order
 
 

@@ -37,7 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ELBOW_SLOTS", "ESTIMATE_SLOTS", "HISTORY_SPAN", "LAYOUT", "NS", "advanced", "history_state", "history_valid", "missed", "pack", "unpack"]
+__all__ = ["ELBOW_SLOTS", "ESTIMATE_SLOTS", "HISTORY_SPAN", "LAYOUT", "NS", "advanced", "history_state", "history_valid",
+           "missed", "pack", "unpack"]  # fmt: skip
 
 #: Chosen elbows at most this many samples old are extrapolated (across missing samples).
 HISTORY_SPAN = 10
