@@ -47,7 +47,8 @@ from ...inputs import MAX_HAND_DISTANCE, MAX_SPECIFIC_FORCE
 from ..backends import CASADI, DBL_MAX
 from ..jit import compile_function
 from .bend import elbow_violation, solve_bend
-from .branch import TIE_TOLERANCE, continuity_choice, elbow_prediction, prefer_second, reference_extrapolation, reference_history
+from .branch import (TIE_TOLERANCE, continuity_choice, elbow_prediction, prefer_second, reference_extrapolation,
+                     reference_history)  # fmt: skip
 from .flags import FLAG_HEIGHT, FLAG_REACH, FLAG_ROTATION
 from .height import height_from_readings
 from .sample import sample_circle

@@ -26,9 +26,10 @@ choices' :func:`~armik_pin.solvers.closed_form.branch.elbow_prediction` and
 :func:`~armik_pin.solvers.closed_form.branch.reference_history`) are written
 on the vector's slots against a backend ``xp`` (:mod:`armik_pin.solvers.backends`):
 the compiled kernels evaluate them with CasADi, the Python kernels with
-plain floats. Each choice is a ``where`` over both operands, and every
-denominator an unused operand could zero is guarded, so the scalar backend
-evaluates them too. :func:`unpack` and :func:`pack` give the history as lists
+plain floats. With CasADi a choice is a ``where`` over both operands (the
+denominators of an operand that does not apply guarded, so every operand is
+finite); plain floats evaluate the operand that applies, by the same helper
+formulas. :func:`unpack` and :func:`pack` give the history as lists
 (``(index, value)``, oldest first; exactly: indices are small integers,
 stored exactly as floats), :func:`history_state` the vector of such lists.
 """
