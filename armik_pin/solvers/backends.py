@@ -29,7 +29,7 @@ import math
 import casadi as ca
 import numpy as np
 
-__all__ = ["CASADI", "DBL_MAX", "OPERATIONS", "SCALAR", "VECTOR", "Backend", "sdot"]
+__all__ = ["CASADI", "DBL_MAX", "OPERATIONS", "SCALAR", "VECTOR", "Backend"]
 
 #: Largest finite double: ``|x| <= DBL_MAX`` is false for NaN and ±inf.
 DBL_MAX = 1.7976931348623157e308
@@ -92,31 +92,3 @@ CASADI = Backend(
     where=ca.if_else, where3=lambda c, a, b: tuple(ca.if_else(c, x, y) for x, y in zip(a, b)),
     logic_or=ca.logic_or, logic_and=ca.logic_and,
 )  # fmt: skip
-
-
-def sdot(a, b, start=None):
-    """``start + a[0] b[0] + a[1] b[1] + ...``, summed left to right, for every backend's numbers.
-
-    A term with a factor that is the float 0 is left out and one with a
-    float factor ±1 is the other factor added or subtracted: the same number
-    as the full sum, bit for bit (``x + (±0) = x``, ``1 · y = y``,
-    ``x + (-1) y = x - y``) but for the sign of an exact zero, with fewer
-    operations where a constant vector has zero or unit components (the
-    axis-aligned joint axes of most arms). ``start``: ``None`` (no first
-    term) or a number; all terms gone: ``0.0``.
-    """
-    acc = start
-    for x, y in zip(a, b):
-        if (isinstance(x, float) and x == 0.0) or (isinstance(y, float) and y == 0.0):
-            continue
-        if isinstance(y, float) and abs(y) == 1.0:
-            x, y = y, x
-        if isinstance(x, float) and abs(x) == 1.0:
-            if acc is None:
-                acc = y if x > 0.0 else -y
-            else:
-                acc = acc + y if x > 0.0 else acc - y
-            continue
-        t = x * y
-        acc = t if acc is None else acc + t
-    return 0.0 if acc is None else acc

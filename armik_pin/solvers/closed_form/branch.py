@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ..backends import SCALAR, VECTOR, sdot
+from ..backends import SCALAR, VECTOR
 from .state import ELBOW_SLOTS, ESTIMATE_SLOTS, HISTORY_SPAN, LAYOUT, history_state, history_valid
 
 __all__ = [
@@ -307,8 +307,9 @@ def history_samples(gap, unobservable) -> np.ndarray:
 def _history_choice(h3, h2, h1, c0, c1):
     """The rule of :func:`nearest_candidate` with the chosen elbows ``h3, h2, h1`` of the three consecutive
     previous samples (oldest first) and the candidates ``c0, c1`` (components, arrays): whether 1 wins."""
-    pred = tuple(sdot((1.0, -3.0, 3.0), (a, b, c)) for a, b, c in zip(h3, h2, h1))  # w = (1, -3, 3): consecutive
-    step = np.minimum(np.sqrt(sq_distance(*h1, *h2)), np.sqrt(sq_distance(*h2, *h3)))
+    # elbow_prediction's extrapolation of three consecutive samples (indices 0, 1, 2 to 3: weights 1, -3, 3)
+    pred = _quadratic(VECTOR, None, 3.0, 0.0, 1.0, 2.0, h3, h2, h1)
+    step = np.minimum(_step(VECTOR, None, 0.0, 1.0, h3, h2), _step(VECTOR, None, 1.0, 2.0, h2, h1))
     return continuity_choice(VECTOR, c0, c1, pred, h1, 2.0 * step)
 
 
