@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .branch import HISTORY_SPAN, nearest_candidate
+from .branch import nearest_candidate
 from .sample import solve_sample
 from ..backends import SCALAR
 from .swivel import circle_at, transport_kernel
@@ -55,8 +55,11 @@ class _Block:
         """The previous direction and elbow and the elbow history ``(index, elbow)`` (oldest first) at sample ``k``.
 
         The history is that of the streaming step: the last (up to three)
-        chosen elbows of observable samples since the last held swivel,
-        those older than :data:`HISTORY_SPAN` samples left out.
+        chosen elbows of observable samples since the last held swivel.
+        Entries older than :data:`~armik_pin.solvers.closed_form.state.HISTORY_SPAN`
+        samples stay in the list: the rule skips them itself
+        (:func:`~armik_pin.solvers.closed_form.state.history_valid`, the
+        oldest entries first, as the streaming state drops them).
         """
         st = self.state
         if k == 0:
@@ -73,9 +76,6 @@ class _Block:
         hist.reverse()
         if j < 0 and len(hist) < 3:
             hist = (list(st["hist"]) + hist)[-3:]
-        now = int(self.blk.ci[k]) if k < self.blk.ci.size else None
-        if now is not None and hist and now - hist[0][0] > HISTORY_SPAN:
-            hist = [h for h in hist if now - h[0] <= HISTORY_SPAN]
         return prev_m, prev_e, hist
 
 
