@@ -177,3 +177,31 @@ def test_jit_option_and_loop_buffers_validated(arm):
     lib = continuing_library(geometry(arm), True)
     with pytest.raises(SolverError, match="C-contiguous float64"):
         lib.run(np.zeros((4, 3)), np.zeros((4, 3)), np.zeros(NS), 0, 4)
+
+
+_SOURCE = "double armik_twice(double x) { return 2.0 * x; }\n"
+
+
+def _twice(path):
+    import ctypes
+
+    lib = ctypes.CDLL(path)
+    lib.armik_twice.restype = ctypes.c_double
+    lib.armik_twice.argtypes = [ctypes.c_double]
+    return lib.armik_twice(1.25)
+
+
+@pytest.mark.skipif(not have_compiler(), reason="no C compiler on the PATH")
+def test_library_flags_a_compiler_refuses_fall_back_to_the_portable_ones():
+    from armik_pin.solvers.jit import compile_library, remove_library
+
+    # a "native" flag no compiler knows: the library is built with the portable flags alone
+    path = compile_library(_SOURCE, "a test library", native=("-fno-such-flag-armik",))
+    try:
+        assert _twice(path) == 2.5
+    finally:
+        remove_library(path)
+    # the portable flags refused as well: our error, with the compiler's message
+    with pytest.raises(SolverError, match="compilation of a test library failed") as info:
+        compile_library(_SOURCE, "a test library", flags=("-fno-such-flag-armik",), native=())
+    assert "no-such-flag-armik" in info.value.backend_message

@@ -21,9 +21,11 @@ from ..exceptions import SolverError
 
 #: Flags of the C compiler: ``-O1`` compiles several times faster than
 #: ``-O3`` for these straight-line functions and runs as fast (measured on
-#: the refinement step). No ``-ffast-math``: IEEE arithmetic, the same
-#: rounding as the Python and numpy kernels.
-FLAGS = ("-O1",)
+#: the refinement step). No ``-ffast-math`` and no contraction of ``a * b + c``
+#: into a fused multiply-add (``-ffp-contract=off``; the default of some
+#: compilers where the base instruction set has one, e.g. arm64): IEEE
+#: arithmetic, the same rounding as the Python and numpy kernels.
+FLAGS = ("-O1", "-ffp-contract=off")
 
 
 def have_compiler() -> bool:
@@ -79,12 +81,22 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str, flags: tuple
 
 
 #: Flags of the C compiler for :func:`compile_library` (the closed form's
-#: loop over samples: ``-O2``, ``-O3`` or ``-march=native`` run it at most
-#: 5 % faster and compile up to twice as long). No ``-ffast-math``.
-LIBRARY_FLAGS = ("-O1",)
+#: loop over samples, run over whole recordings, where the machine code's
+#: speed pays for a longer compile: in one process, interleaved, its time per
+#: sample was 0.94 µs with ``-O1``, 0.81 µs with ``-O2`` and 0.72 µs with
+#: ``-O2`` plus :data:`NATIVE_FLAGS`, compiling in 0.5-0.8 s each). No
+#: ``-ffast-math`` and no fused multiply-add (see :data:`FLAGS`): the loop's
+#: results are bit for bit those of the Python and numpy kernels.
+LIBRARY_FLAGS = ("-O2", "-ffp-contract=off")
+#: Added to :data:`LIBRARY_FLAGS` where the compiler takes them (instructions
+#: of the machine it runs on, e.g. SSE4.1's rounding for ``floor``; the library
+#: is built at run time on that machine and never shipped); a compiler that
+#: refuses them builds with :data:`LIBRARY_FLAGS` alone.
+NATIVE_FLAGS = ("-march=native",)
 
 
-def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLAGS) -> str:
+def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLAGS,
+                    native: tuple[str, ...] = NATIVE_FLAGS) -> str:
     """Compile C ``source`` into a shared library with the shell compiler; the library's path.
 
     The files go to a private folder of the temporary directory (as
@@ -95,6 +107,9 @@ def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLA
         source: The C source (e.g. CasADi-generated code and a driver around it).
         what: What it is, for the messages.
         flags: The compiler's flags (default :data:`LIBRARY_FLAGS`).
+        native: Flags tried first on top of ``flags`` (default
+            :data:`NATIVE_FLAGS`; a compiler that fails with them is run
+            again with ``flags`` alone; ``()``: ``flags`` only).
 
     Raises:
         SolverError: No compiler, or the compilation failed (its message kept in ``backend_message``).
@@ -108,11 +123,15 @@ def compile_library(source: str, what: str, flags: tuple[str, ...] = LIBRARY_FLA
     lib = os.path.join(folder, "armik_lib.so")
     with open(src, "w", encoding="utf-8") as fh:
         fh.write(source)
-    try:
-        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", lib, src, "-lm"], capture_output=True, text=True)
-    except OSError as exc:
-        shutil.rmtree(folder, ignore_errors=True)
-        raise SolverError(f"compilation of {what} failed", solver="casadi", backend_message=str(exc)) from None
+    tries = [(*flags, *native), flags] if native else [flags]
+    for attempt in tries:
+        try:
+            proc = subprocess.run([cc, *attempt, "-shared", "-fPIC", "-o", lib, src, "-lm"], capture_output=True, text=True)
+        except OSError as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise SolverError(f"compilation of {what} failed", solver="casadi", backend_message=str(exc)) from None
+        if proc.returncode == 0:
+            break
     if proc.returncode != 0:
         shutil.rmtree(folder, ignore_errors=True)
         raise SolverError(f"compilation of {what} failed", solver="casadi", backend_message=proc.stderr.strip())
