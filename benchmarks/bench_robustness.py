@@ -48,6 +48,10 @@ the same run, the method's own per-sample figure
 values are pooled over the samples of all sessions of the condition. The
 second table checks the ratios and targets of issue 11 per session.
 
+The row ``robust-stream`` is the default method's streaming form,
+:class:`armik_pin.RobustEstimator`, fed the same recording sample by sample
+(told the presets ``robust`` is told): what a control loop runs.
+
 Run: ``python benchmarks/bench_robustness.py [--quick] [--methods analytic,kalman,...]``
 (the full default run of ``analytic``, ``kalman``, ``smoother`` and ``ekf``:
 292 sessions, 226 000 samples per method, about 5 minutes of CPU time; on
@@ -64,10 +68,12 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
 from armik_pin.estimate import METHODS, estimate
+from armik_pin.solvers.robust.streaming import RobustEstimator
 from armik_pin.exceptions import ArmikError
 from armik_pin.metrics import error_report
 from armik_pin.model.arm import ArmModel
@@ -77,8 +83,12 @@ from armik_pin.model.noise import ADXL202, ADXL202_WHITE, NOISY_TRACKER, OPTICAL
 from armik_pin.sim.simulate import off_axis_placements, simulate_motion
 from timing import fk_us
 
+#: The default method's streaming form, run sample by sample (:class:`armik_pin.RobustEstimator`, told the
+#: same presets as ``robust``): a row of its own, since a control loop runs it and not the offline estimate.
+STREAMING = "robust-stream"
+
 #: Methods compared by default (those not registered are skipped with a note).
-DEFAULT_METHODS = ("analytic", "kalman", "smoother", "ekf", "robust")
+DEFAULT_METHODS = ("analytic", "kalman", "smoother", "ekf", "robust", STREAMING)
 
 #: Tasks of ``--quick``.
 QUICK_TASKS = ("reach_forward", "random_reaches", "overhead_throw", "wheelchair_push")
@@ -220,13 +230,23 @@ class Bench:
 
 
 def _options(method: str, c: Condition) -> dict:
-    takes = importlib.import_module(METHODS[method]).ESTIMATE_OPTIONS
+    takes = importlib.import_module(METHODS["robust" if method == STREAMING else method]).ESTIMATE_OPTIONS
     opts = {}
     if "pose_noise" in takes:
         opts["pose_noise"] = POSES[c.told_pose]
     if "accel_noise" in takes:
         opts["accel_noise"] = ACCELS[c.told_accel]
     return opts
+
+
+def _stream(arm, rec, rate: float, options: dict):
+    """The recording fed to :class:`armik_pin.RobustEstimator` sample by sample, as an estimate (q and timing)."""
+    t0 = time.perf_counter()
+    est = RobustEstimator(arm, rate=rate, **options)
+    q = np.array([est.step((p, x), a, b)[0] for p, x, a, b in
+                  zip(rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b)])  # fmt: skip
+    total = time.perf_counter() - t0
+    return SimpleNamespace(q=q, timing={"per_sample": total / max(len(rec), 1)})
 
 
 def run_session(bench: Bench, method: str, s: Session) -> Result:
@@ -240,7 +260,10 @@ def run_session(bench: Bench, method: str, s: Session) -> Result:
         warnings.simplefilter("always")
         t0 = time.process_time()
         try:
-            est = estimate(arm, rec, method=method, **_options(method, s.condition))
+            if method == STREAMING:
+                est = _stream(arm, rec, s.condition.rate, _options(method, s.condition))
+            else:
+                est = estimate(arm, rec, method=method, **_options(method, s.condition))
         except Exception as exc:  # noqa: BLE001 - a failure is a result of the benchmark, reported
             kind = "" if isinstance(exc, ArmikError) else " (not an ArmikError)"
             res.error = f"{type(exc).__name__}{kind}: {exc}"
@@ -320,18 +343,18 @@ def aggregate(results: list[Result]) -> Row:
 
 
 HEADER = (
-    f"{'condition':<13}{'method':<10}{'n':>4}{'mean':>7}{'worst':>7}{'elbow':>7}{'u-arm':>7}{'f-arm':>7}"
+    f"{'condition':<13}{'method':<14}{'n':>4}{'mean':>7}{'worst':>7}{'elbow':>7}{'u-arm':>7}{'f-arm':>7}"
     f"{'hand':>7}{'res':>7}{'res':>7}{'>20°':>7}{'µs/':>8}{'x FK':>7}{'own':>7}{'fail':>5}{'warn':>5}  worst session"
 )
 UNITS = (
-    f"{'':<13}{'':<10}{'':>4}{'[deg]':>7}{'[deg]':>7}{'[cm]':>7}{'[deg]':>7}{'[deg]':>7}"
+    f"{'':<13}{'':<14}{'':>4}{'[deg]':>7}{'[deg]':>7}{'[cm]':>7}{'[deg]':>7}{'[deg]':>7}"
     f"{'[deg]':>7}{'[mm]':>7}{'[deg]':>7}{'[%]':>7}{'sample':>8}{'':>7}{'[µs]':>7}{'':>5}{'':>5}"
 )
 
 
 def format_row(group: str, method: str, row: Row, fk: float) -> str:
     return (
-        f"{group:<13}{method:<10}{row.sessions:>4}{row.mean:7.2f}{row.worst:7.2f}{row.elbow:7.2f}"
+        f"{group:<13}{method:<14}{row.sessions:>4}{row.mean:7.2f}{row.worst:7.2f}{row.elbow:7.2f}"
         f"{row.orient[0]:7.2f}{row.orient[1]:7.2f}{row.orient[2]:7.2f}{row.residual[0]:7.2f}{row.residual[1]:7.2f}"
         f"{row.far_pct:7.2f}{row.us:8.1f}{row.us / fk:7.0f}{row.own_us:7.1f}{row.failed:>5}{row.warned:>5}  {row.worst_label}"
     )
@@ -408,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
 
     methods = []
     for m in (x.strip() for x in args.methods.split(",") if x.strip()):
-        if m in METHODS:
+        if m in METHODS or m == STREAMING:
             methods.append(m)
         else:
             print(f"note: method {m!r} is not registered in armik_pin.estimate.METHODS yet: skipped")
