@@ -53,9 +53,11 @@ The row ``robust-stream`` is the default method's streaming form,
 (told the presets ``robust`` is told): what a control loop runs.
 
 Run: ``python benchmarks/bench_robustness.py [--quick] [--methods analytic,kalman,...]``
-(the full default run of ``analytic``, ``kalman``, ``smoother`` and ``ekf``:
-292 sessions, 226 000 samples per method, about 5 minutes of CPU time; on
-two cores shared with several other jobs it took 27 minutes of wall time.
+(the full default run of the six rows ``analytic``, ``kalman``, ``smoother``,
+``ekf``, ``robust`` and ``robust-stream``: 292 sessions, 226 000 samples per
+method, 403 s of CPU time and 409 s of wall time on an otherwise idle 2-core
+machine; on two cores shared with several other jobs the first four alone
+took 27 minutes of wall time.
 ``--quick``: one seed of four tasks and 4 random sessions, 40 sessions and
 33 000 samples per method, 42 s of CPU).
 """

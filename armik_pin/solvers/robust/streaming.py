@@ -79,9 +79,9 @@ NOISE_TIME = 2.0
 #: Refresh period [s] of the joint-limit prior of the grid.
 LIMIT_REFRESH = 0.25
 #: Process noise density of the swivel's acceleration [rad²/s³] of the streaming filter. Measured
-#: over 30, 10, 3, 1 and 0.3: 3 gave the lowest mean joint RMS on the 292 sessions of
-#: ``benchmarks/bench_robustness.py`` (1.41° against 1.65° with the former 30; the overhead throws'
-#: worst session 6.7° against 7.5°), 1.30° against 1.51° on 42 sessions of other seeds and
+#: over 30, 10, 3, 1 and 0.3 (the estimator without presets): 3 gave the lowest mean joint RMS on the
+#: 292 sessions of ``benchmarks/bench_robustness.py`` (1.41° against 1.65° with the former 30; the
+#: worst session, an overhead throw, 6.7° against 7.5°), 1.30° against 1.51° on 42 sessions of other seeds and
 #: conditions, and 3.4°/0.69°/0.89° against 13.2°/1.16°/1.36° on the three real trials of
 #: ``shared/data`` (lower values smooth the slow trials more and let the throws run off further;
 #: an interacting-multiple-model bank over 1, 30 and 1000 was worse: 2.1° on the sessions, its
