@@ -19,13 +19,15 @@ import casadi as ca
 
 from ..exceptions import SolverError
 
+#: Flags every compilation here passes: IEEE arithmetic (no ``-ffast-math``), and no contraction
+#: of ``a * b + c`` into a fused multiply-add (the default of some compilers where the base
+#: instruction set has one, e.g. arm64), so the machine code rounds as the Python and numpy kernels.
+IEEE_FLAGS = ("-ffp-contract=off",)
+
 #: Flags of the C compiler: ``-O1`` compiles several times faster than
 #: ``-O3`` for these straight-line functions and runs as fast (measured on
-#: the refinement step). No ``-ffast-math`` and no contraction of ``a * b + c``
-#: into a fused multiply-add (``-ffp-contract=off``; the default of some
-#: compilers where the base instruction set has one, e.g. arm64): IEEE
-#: arithmetic, the same rounding as the Python and numpy kernels.
-FLAGS = ("-O1", "-ffp-contract=off")
+#: the refinement step), plus :data:`IEEE_FLAGS`.
+FLAGS = ("-O1", *IEEE_FLAGS)
 
 
 def have_compiler() -> bool:
@@ -84,10 +86,10 @@ def compile_function(fun: ca.Function, jit: bool | None, what: str, flags: tuple
 #: loop over samples, run over whole recordings, where the machine code's
 #: speed pays for a longer compile: in one process, interleaved, its time per
 #: sample was 0.94 µs with ``-O1``, 0.81 µs with ``-O2`` and 0.72 µs with
-#: ``-O2`` plus :data:`NATIVE_FLAGS`, compiling in 0.5-0.8 s each). No
-#: ``-ffast-math`` and no fused multiply-add (see :data:`FLAGS`): the loop's
-#: results are bit for bit those of the Python and numpy kernels.
-LIBRARY_FLAGS = ("-O2", "-ffp-contract=off")
+#: ``-O2`` plus :data:`NATIVE_FLAGS`, compiling in 0.5-0.8 s each), plus
+#: :data:`IEEE_FLAGS`: the loop's results are bit for bit those of the Python
+#: and numpy kernels.
+LIBRARY_FLAGS = ("-O2", *IEEE_FLAGS)
 #: Added to :data:`LIBRARY_FLAGS` where the compiler takes them (instructions
 #: of the machine it runs on, e.g. SSE4.1's rounding for ``floor``; the library
 #: is built at run time on that machine and never shipped); a compiler that
