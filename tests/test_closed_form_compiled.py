@@ -205,3 +205,12 @@ def test_library_flags_a_compiler_refuses_fall_back_to_the_portable_ones():
     with pytest.raises(SolverError, match="compilation of a test library failed") as info:
         compile_library(_SOURCE, "a test library", flags=("-fno-such-flag-armik",), native=())
     assert "no-such-flag-armik" in info.value.backend_message
+
+
+def test_library_without_a_compiler_is_our_error(monkeypatch):
+    """The other side of the test above, on any machine: no cc/gcc on the PATH gives our error naming what."""
+    from armik_pin.solvers import jit
+
+    monkeypatch.setattr(jit.shutil, "which", lambda name: None)
+    with pytest.raises(SolverError, match="no C compiler .* to compile a test library"):
+        jit.compile_library(_SOURCE, "a test library")
