@@ -17,19 +17,38 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   :data:`LIMIT_REFRESH` seconds;
 * a Kalman filter on ``(psi, psi')`` (white-acceleration prior) is updated
   every sample with the local minimum of that sample's residual near its
-  prediction (:func:`~armik_pin.solvers.robust.grid.local_minimum`), and the
-  output is its state extrapolated to the current sample (``psi + lag psi'``)
-  on the current sample's circle, so the angles reproduce the current hand
-  pose and carry no delay. Feeding the filter's own rate into the motion
-  terms (as the offline trajectory solve does) was tried and made the filter
-  unstable (the rate ran away to 10 rad/s on a fast reach);
+  prediction (:func:`~armik_pin.solvers.robust.grid.local_minimum`,
+  :class:`~armik_pin.solvers.robust.swivel_filter.SwivelFilter`), and the
+  output is its state extrapolated to the current sample (``psi + d psi'``,
+  ``d`` [s] the half window) on the current sample's circle, so the angles
+  reproduce the current hand pose and carry no delay. Feeding the filter's
+  own rate into the motion terms (as the offline trajectory solve does) was
+  tried and made the filter unstable (the rate ran away to 10 rad/s on a fast
+  reach); so was, with a lag, the rate of a second filter of the
+  constant-swivel measurements (no feedback), smoothed over the lag: 0.72°
+  against 0.75° mean on the benchmark's sessions, but the worst session
+  3.7° against 3.2° and 0.16 % of samples far off against 0.10 %;
 * **switching**: when the grid's best angle stays more than
   :data:`SWITCH_ANGLE` from the filter's, with a score better by
   :data:`SWITCH_MARGIN`, for :data:`SWITCH_TIME`, the filter
   is restarted there (``switches`` counts it) — a filter that followed a wrong
   solution is pulled back by the global scores instead of staying lost;
 * a gap longer than :data:`RESTART_GAP` (missing samples or a time step)
-  restarts the track (re-acquisition from the grid).
+  restarts the track (re-acquisition from the grid);
+* **saturation**: a reading at the sensor's range (the preset's ``saturation``,
+  or, without one, an axis beyond 1.5 g repeating its last value exactly, as a
+  clipped axis does) is censored: neither the grid nor the filter uses that
+  sample's accelerometers (``censored`` counts them). On the benchmark's
+  throws (ADXL202, clipping at 2 g for about 0.1 s) the clipped readings had
+  pulled the filter up to 58° off; censored, the session mean goes from
+  4.9° to 4.5° without a lag and the filter coasts through;
+* **fixed lag** (option ``lag``): the output is the sample ``lag`` seconds
+  back, its swivel smoothed by the measurements since (a fixed-lag smoother
+  on the filter's state, :mod:`armik_pin.solvers.robust.swivel_filter`), so
+  a gap in the measurements (a clipped stretch) is bridged from both sides.
+  The lag also lets the motion terms use a longer derivative window
+  (:data:`STREAM_WINDOWS`), chosen per sample by the readings' residual as
+  the offline method does.
 
 The accelerometer residual level is estimated online (exponential average
 of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
@@ -40,17 +59,20 @@ the whole trajectory with the swivel's own motion modelled.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 import numpy.typing as npt
 
 from ...exceptions import InputError
 from ...inputs import acc_floats, hand_pose_floats
+from ...model.noise import as_accelerometer_noise
 from ..closed_form.analytic import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for, solve_swivel_sample
 from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
 from .compiled import RobustKernels
+from .swivel_filter import SwivelFilter
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
-from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, STUDENT_NU, RobustOptions
+from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, SELECT_SPAN, STUDENT_NU, RobustOptions
 from .track import sensor_geometry
 from ...angles import wrap
 from ..backends import SCALAR
@@ -89,8 +111,17 @@ LIMIT_REFRESH = 0.25
 STREAM_PSD = 3.0
 #: Derivative window [s] of the motion terms (causal fit).
 STREAM_WINDOW = 0.07
+#: Candidate derivative windows [s]: the first always, a longer one where the lag allows (see :meth:`RobustEstimator._measure_windows`).
+STREAM_WINDOWS = (STREAM_WINDOW, 0.14)
 #: Residual level [m/s² per axis] assumed before any data (without a preset).
 START_LEVEL = 0.3
+
+
+def _saturation(accel_noise) -> float:
+    """The preset's measurement range per axis [m/s²] (``inf`` without a preset or a range)."""
+    if accel_noise is None:
+        return math.inf
+    return float(as_accelerometer_noise(accel_noise).saturation)
 
 
 class RobustEstimator:
@@ -102,28 +133,41 @@ class RobustEstimator:
         initial: Optional configuration [rad], (7,): the reference for the closed form's discrete choices.
         bins: Grid size of the global search.
         block: Block length of the grid update [s].
-        accel_noise: Optional accelerometer preset (object or name): the residual level's starting value.
-        pose_noise: Accepted for symmetry with the offline method (the streaming window is fixed).
+        accel_noise: Optional accelerometer preset (object or name): the residual level's starting value,
+            and its measurement range (``saturation``): a reading at it is censored.
+        pose_noise: Accepted for symmetry with the offline method (the derivative window is chosen
+            from the readings' residuals, :meth:`_measure_windows`).
         jit: Run the step's arithmetic as machine code (:mod:`armik_pin.solvers.robust.compiled`:
             the same kernels compiled once per arm and process, about 1.5 s at the first
             estimator of an arm): ``None`` when a C compiler is on the ``PATH`` (else the
             Python kernels, the same numbers to 1e-12), ``True`` to require it, ``False`` for
             the Python kernels.
+        lag: Fixed lag [s] (rounded to samples): ``step`` returns the sample this far back,
+            smoothed with the measurements since (a fixed-lag Rauch-Tung-Striebel smoother,
+            :class:`~armik_pin.solvers.robust.swivel_filter.SwivelFilter`), and may use a longer
+            derivative window. ``0`` (default): causal, the current sample.
 
     Raises:
+        InputError: A rate or lag that is not a positive (non-negative) finite number, or another
+            malformed option.
         SolverError: ``jit=True`` and the compilation failed (the compiler's message kept).
 
     Attributes:
+        lag: The fixed lag [samples].
         switches: How many times the filter was restarted at the grid's best angle.
+        censored: How many samples had a reading at the sensor's range (their accelerometers are not
+            used; the swivel is predicted through them and smoothed with a lag).
         compiled: Whether the step's arithmetic runs as machine code.
-        swivel: Current swivel estimate [rad] (from the transported reference direction), or NaN.
+        swivel: Swivel [rad] of the sample last returned (from the transported reference direction), or NaN.
         noise_std: Current residual level per accelerometer axis [m/s²].
     """
 
     def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.08,
-                 accel_noise=None, pose_noise=None, jit: bool | None = None) -> None:
+                 accel_noise=None, pose_noise=None, jit: bool | None = None, lag: float = 0.0) -> None:
         if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate) and rate > 0):
             raise InputError(f"rate must be a positive number [Hz], got {rate!r}")
+        if not (isinstance(lag, (int, float)) and not isinstance(lag, bool) and math.isfinite(lag) and lag >= 0):
+            raise InputError(f"lag must be a non-negative number of seconds, got {lag!r}")
         opts = RobustOptions(bins, block, 1, accel_noise, pose_noise)
         self.arm = arm
         self.rate = float(rate)
@@ -136,11 +180,22 @@ class RobustEstimator:
         self._bin = 2.0 * math.pi / self._k
         self._per = max(1, int(round(opts.block * self.rate)))
         self._level0 = (opts.accel_prior if opts.accel_prior is not None else START_LEVEL) ** 2
-        self._window = max(5, int(round(STREAM_WINDOW * self.rate)) | 1)
+        self.lag = int(round(lag * self.rate))
+        cands = [max(5, int(round(span * self.rate)) | 1) for span in STREAM_WINDOWS]
+        # a longer window only where the lag lets its centre be measured without extrapolating the output
+        self._windows = sorted({w for w in cands if w == cands[0] or w // 2 <= self.lag})
+        self._window = self._windows[-1]
         self._half = self._window // 2
-        coeff = np.asarray(derivative_coefficients(self._window, 3, self._half)) * self.rate**2
+        # measurement times the smoother keeps: the output is lag samples back, the measurement half a window
+        self._depth = max(0, self.lag - self._half) + 2 if self.lag > self._half else 0
+        self._saturation = _saturation(accel_noise)
+        # every window's fit evaluated at the longest one's centre, oldest sample first
+        coeff = np.zeros((len(self._windows), self._window))
+        for i, w in enumerate(self._windows):
+            coeff[i, self._half - w // 2:self._half + w // 2 + 1] = derivative_coefficients(w, 3, w // 2)
+        coeff *= self.rate**2
         # ring buffer: row ptr is the newest, so the oldest is ptr + 1
-        self._coeffs = [np.roll(coeff, p + 1) for p in range(self._window)]
+        self._coeffs = [np.roll(coeff, p + 1, axis=1) for p in range(self._window)]
         self._sensors_raw = sensor_geometry(arm)
         self._sensors = [(d, tuple(float(x) for x in r0.ravel())) for d, r0 in self._sensors_raw]
         self._gravity = tuple(float(x) for x in arm.gravity)
@@ -159,10 +214,12 @@ class RobustEstimator:
         ang = np.arange(kl) * (2.0 * math.pi / kl)
         self._limit_dirs = list(zip(np.cos(ang).tolist(), np.sin(ang).tolist()))
         self.switches = 0
+        self.censored = 0
+        self._pending = deque()  # samples not yet returned (with a lag), each with the filter that tracks it
         self.reset()
 
     def reset(self) -> None:
-        """Forget the track (the next sample starts afresh)."""
+        """Forget the track (the next sample starts afresh; samples still pending keep their track)."""
         self._x_ref = None
         self._q_prev = self._init if self._init is not None else self._G.centre
         self._buf = np.zeros((self._window, 18))
@@ -175,11 +232,14 @@ class RobustEstimator:
         self._block_gap = 0.0
         self._limit = np.zeros(self._k)
         self._limit_age = math.inf
-        self._kf = None  # (psi, rate, p00, p01, p11)
+        self._sf = SwivelFilter(self._depth)
+        self._select = [0.0] * len(self._windows)
+        self._blind = False
         self._disagree = 0.0
         self._gap = 0.0
         self._clock = 0.0
         self._level = self._level0
+        self._last_f = None
         self.swivel = float("nan")
 
     @property
@@ -197,8 +257,10 @@ class RobustEstimator:
             dt: Time since the previous sample [s] (default ``1 / rate``); positive and finite.
 
         Returns:
-            ``(q, status)``: angles [rad] (NaN when ``status`` is ``"missing"``)
-            and ``ok``, ``reach_clamped``, ``euler_singular`` or ``missing``.
+            ``(q, status)`` of the sample ``lag`` samples back (this one without a lag): angles
+            [rad] (NaN when ``status`` is ``"missing"`` or ``"pending"``) and ``ok``,
+            ``reach_clamped``, ``euler_singular``, ``missing``, or ``pending`` for each of the
+            first ``lag`` calls (no sample that far back yet; :meth:`flush` gives the last ones).
 
         Raises:
             InputError: A malformed pose or reading, or a time step that is not positive and finite.
@@ -214,27 +276,78 @@ class RobustEstimator:
         # (a NaN or an infinity makes the sum non-finite; the bounds catch absurd finite values)
         if not (math.isfinite(sum(vals)) and max(vals) < 1e12 and min(vals) > -1e12):
             self._block_gap += h
-            return np.full(7, np.nan), "missing"
+            return self._emit(None)
         if self._gap > RESTART_GAP and self._x_ref is not None:
             self.reset()
         gap, self._gap = self._gap, 0.0
         self._clock += gap
         wrist, circ, n, reach, x_ref, row, z = self._front(pos, rot, fa, fb)
         self._x_ref = x_ref
-        zm, nm, gapm, d2, lag_time = self._buffer(row, z, n, gap)
-        # the filter's prediction to the measurement sample, where the local search starts
-        if self._kf is not None:
-            self._predict(gapm)
-        wq, local = self._measure(zm, nm, d2, self._kf[0] if self._kf is not None else 0.0)
-        self._advance_scores(wq, h, wrist, n, x_ref, rot)
-        self._filter(wq, local, gapm)
-        psi = self._kf[0] + lag_time * self._kf[1]
+        saturated = self._saturated(fa, fb)
+        self.censored += saturated
+        meas = self._buffer(row, z, n, saturated)
+        sf = self._sf
+        if meas is not None:
+            zm, nm, clock_m, d2, censored = meas
+            # the filter's prediction to the measurement sample, where the local search starts
+            h_m = 0.0
+            if sf.x is not None:
+                h_m = clock_m - sf.time
+                sf.predict(h_m, STREAM_PSD)
+            if censored:
+                self._advance_scores(None, h, wrist, n, x_ref, rot)
+                if sf.x is None:
+                    self._blind_start(clock_m)
+                sf.skip()
+            else:
+                wq, local = self._measure_windows(zm, nm, d2, sf.x[0] if sf.x is not None else 0.0, h_m)
+                self._advance_scores(wq, h, wrist, n, x_ref, rot)
+                self._filter(wq, local, clock_m, h_m)
+        elif sf.x is None:
+            self._blind_start(self._clock)
+        return self._emit((sf, self._clock, wrist, circ, n, reach, x_ref, rot))
+
+    def flush(self) -> list[tuple[np.ndarray, str]]:
+        """The samples still pending (the last ``lag`` ones), in order, as ``step`` returns them; then none is."""
+        out = [self._output(e) for e in self._pending]
+        self._pending.clear()
+        return out
+
+    def _emit(self, entry) -> tuple[np.ndarray, str]:
+        """Queue a sample (``None``: missing) and give the one ``lag`` samples back (``pending`` while there is none)."""
+        if not self.lag:
+            return self._output(entry)
+        self._pending.append(entry)
+        if len(self._pending) <= self.lag:
+            return np.full(7, np.nan), "pending"
+        return self._output(self._pending.popleft())
+
+    def _output(self, entry) -> tuple[np.ndarray, str]:
+        """The angles of a queued sample: its swivel from the filter that tracked it, on its own circle."""
+        if entry is None:
+            return np.full(7, np.nan), "missing"
+        sf, clock, wrist, circ, n, reach, x_ref, rot = entry
+        psi = sf.at(clock)
         self.swivel = psi
         direction = self._direction(n, x_ref, math.cos(psi), math.sin(psi))
         q, singular = self._closed(wrist, circ, direction, rot, self._q_prev, limits=False)
         self._q_prev = q
         status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
         return np.array(q), status
+
+    def _saturated(self, fa, fb) -> bool:
+        """Whether a reading is at the sensor's range: the preset's, or an axis repeating its value beyond 1.5 g.
+
+        A clipped axis repeats the range's value exactly; a live one, noisy, does not.
+        """
+        last, self._last_f = self._last_f, (fa, fb)
+        sat = self._saturation
+        for i, f in enumerate((fa, fb)):
+            for j in range(3):
+                v = abs(f[j])
+                if v >= sat or (last is not None and v > 1.5 * self._g and f[j] == last[i][j]):
+                    return True
+        return False
 
     # ------------------------------------------------------------------ steps
     def _front(self, pos, rot, fa, fb):
@@ -253,22 +366,26 @@ class RobustEstimator:
         return (o[FRONT_OUT.wrist], None, o[FRONT_OUT.n], o[FRONT_OUT.reach] > 0.5, tuple(o[FRONT_OUT.x_ref]),
                 o[FRONT_OUT.row], (o[FRONT_OUT.z_a], o[FRONT_OUT.z_b]))  # fmt: skip
 
-    def _buffer(self, row, z, n, gap: float):
-        """Push the sample into the window's ring buffer; the measurement sample: ``(z, n, gap, d2, lag)``.
+    def _buffer(self, row, z, n, saturated: bool):
+        """Push the sample into the window's ring buffer; the measurement sample ``(z, n, clock, d2, censored)`` or ``None``.
 
-        The measurement is taken at the window's centre (``lag`` [s] back), where the
+        The measurement is taken at the window's centre (``half`` samples back), where the
         polynomial fit's derivatives ``d2`` (18, base frame [m/s²]) are accurate; the
-        output is extrapolated to now. Until the window is full it is the current
-        sample, without motion terms.
+        output is extrapolated to its own sample. While the window fills, the first
+        ``half`` samples are measured as they come, without motion terms, and the next
+        ones wait for the window (so the measurement times only move forward).
+        ``censored``: the reading was at the sensor's range (no measurement, only the prediction).
         """
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
-        self._hist[self._ptr] = (z, n, self._clock, gap)
+        self._hist[self._ptr] = (z, n, self._clock, saturated)
         self._nbuf = min(self._nbuf + 1, self._window)
         if self._nbuf == self._window:
-            zm, nm, clock_m, gapm = self._hist[(self._ptr - self._half) % self._window]
-            return zm, nm, gapm, (self._coeffs[self._ptr] @ self._buf).tolist(), self._clock - clock_m
-        return z, n, gap, [0.0] * 18, 0.0
+            zm, nm, clock_m, sat_m = self._hist[(self._ptr - self._half) % self._window]
+            return zm, nm, clock_m, (self._coeffs[self._ptr] @ self._buf).tolist(), sat_m
+        if self._nbuf <= self._half:
+            return z, n, self._clock, [[0.0] * 18], saturated
+        return None
 
     def _measure(self, zm, nm, d2, start: float):
         """Both sensors' quadratic form at the measurement sample and its local minimum near ``start`` [rad].
@@ -286,13 +403,32 @@ class RobustEstimator:
             wq = [a + c for a, c in zip(wq, wi)]
         return wq, local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
 
+    def _measure_windows(self, zm, nm, d2s, start: float, h: float):
+        """:meth:`_measure` with the motion terms of each derivative window (``d2s``); the one that explains the readings best.
+
+        The causal form of the offline choice (:func:`~armik_pin.solvers.robust.track.select_window`):
+        the log-residual of each window's local minimum, averaged with time constant
+        ``SELECT_SPAN / 2`` (an exponential average), and the window with the smallest.
+        A long window trades the hand pose's noise for a bias in fast motion.
+        """
+        if len(d2s) == 1:
+            return self._measure(zm, nm, d2s[0], start)
+        out = [self._measure(zm, nm, d2, start) for d2 in d2s]
+        a = min(1.0, h / (0.5 * SELECT_SPAN)) if h > 0 else 1.0
+        sel = self._select
+        for i, (_, local) in enumerate(out):
+            sel[i] += a * (math.log(max(local[1], 1e-300)) - sel[i])
+        return out[min(range(len(sel)), key=sel.__getitem__)]
+
     def _advance_scores(self, wq, h: float, wrist, n, x_ref, rot) -> None:
         """Accumulate the grid's log-likelihood of this sample; at a block's end, one max-product step.
 
-        The joint-limit prior is refreshed every :data:`LIMIT_REFRESH` seconds.
+        The joint-limit prior is refreshed every :data:`LIMIT_REFRESH` seconds. ``wq``: the
+        sample's quadratic form (:meth:`_measure`), ``None`` for none (the block still advances).
         """
-        sq = np.maximum(np.array(wq) @ self._basis, 0.0)
-        self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
+        if wq is not None:  # (None: a reading at the sensor's range, no likelihood)
+            sq = np.maximum(np.array(wq) @ self._basis, 0.0)
+            self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
         self._limit_age += h
         if self._limit_age >= LIMIT_REFRESH or self._delta is None:
             self._limit = self._limit_prior(wrist, n, x_ref, rot)
@@ -312,19 +448,23 @@ class RobustEstimator:
         self._in_block = 0
         self._block_gap = 0.0
 
-    def _filter(self, wq, local, gapm: float) -> None:
-        """The local filter at the measurement sample: started, restarted at the grid's best angle, or updated."""
+    def _filter(self, wq, local, clock: float, h: float) -> None:
+        """The local filter at the measurement sample (time ``clock`` [s], ``h`` [s] after the previous one).
+
+        Started (or, after a start without a reading, started again), restarted at the grid's best angle, or updated.
+        """
         j = int(np.argmax(self._delta))
         best = float(self._grid[j])
-        if self._kf is None:
-            self._start(wq, best)
+        sf = self._sf
+        if sf.x is None or self._blind:
+            self._start(wq, best, clock)
             return
-        diff = abs(wrap(self._kf[0] - best))
-        here = int(round(self._kf[0] / self._bin)) % self._k
+        diff = abs(wrap(sf.x[0] - best))
+        here = int(round(sf.x[0] / self._bin)) % self._k
         far = diff > SWITCH_ANGLE and float(self._delta[j] - self._delta[here]) > SWITCH_MARGIN
-        self._disagree = self._disagree + gapm if far else 0.0
+        self._disagree = self._disagree + h if far else 0.0
         if self._disagree >= SWITCH_TIME:
-            self._start(wq, best)
+            self._start(wq, best, clock)
             self.switches += 1
         else:
             self._update(*local)
@@ -390,29 +530,27 @@ class RobustEstimator:
                                np.array(rot).reshape(1, 3, 3), self._k, None if self.compiled else False)[0]  # fmt: skip
 
     # ------------------------------------------------------------------ pieces
-    def _start(self, wq, best: float) -> None:
+    def _start(self, wq, best: float, clock: float) -> None:
+        """(Re)start the filter at the local minimum near the grid's best angle ``best`` [rad]."""
         z, _, _ = local_minimum(SCALAR, wq, best, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
-        self._kf = [float(z), 0.0, (2.0 * self._bin) ** 2, 0.0, 4.0]
+        # (the guesses kept from a start without a reading are dropped: the first reading replaces them)
+        self._sf.start(float(z), clock, (2.0 * self._bin) ** 2, 4.0, forget=self._blind)
         self._disagree = 0.0
+        self._blind = False
 
-    def _predict(self, h: float) -> None:
-        a, b, p00, p01, p11 = self._kf
-        q = STREAM_PSD
-        self._kf = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + q * h**3 / 3.0, p01 + h * p11 + q * h * h / 2.0,
-                    p11 + q * h]  # fmt: skip
+    def _blind_start(self, clock: float) -> None:
+        """Start without a reading (the first ones at the sensor's range): anywhere on the circle, until one comes."""
+        self._sf.start(0.0, clock, math.pi**2, 4.0)
+        self._blind = True
 
     def _update(self, z: float, res: float, radius: float) -> None:
         """The filter's update with the local minimum ``z`` [rad] near its prediction (residual, half curvature)."""
-        a, b, p00, p01, p11 = self._kf
         level = self._level
         weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
         # online residual level (robust: a residual counts at most 9 levels)
         alpha = min(1.0, (1.0 / self.rate) / NOISE_TIME)
         self._level = (1 - alpha) * level + alpha * min(res / 6.0 / 0.891, 9.0 * level)
         if radius <= 0.0:
+            self._sf.skip()
             return
-        r = level / (weight * radius)
-        s = p00 + r
-        y = z - a
-        k0, k1 = p00 / s, p01 / s
-        self._kf = [a + k0 * y, b + k1 * y, p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01]
+        self._sf.update(z, level / (weight * radius))

@@ -1,0 +1,136 @@
+"""The streaming swivel filter: ``(psi, psi')`` with a white-acceleration prior, and its fixed-lag smoother.
+
+:class:`SwivelFilter` is the local filter of
+:class:`~armik_pin.solvers.robust.streaming.RobustEstimator`: a Kalman filter on
+the swivel angle ``psi`` [rad] and its rate ``psi'`` [rad/s], driven by a white
+angular acceleration of density ``psd`` [rad²/s³], measured by the local minimum
+of each sample's accelerometer residual (``psi`` alone, ``H = [1, 0]``).
+
+With ``depth > 0`` it also keeps the estimates of the last ``depth``
+measurement times and their cross-covariances with the current state
+(the state-augmentation form of the fixed-lag smoother: each new
+measurement corrects every kept estimate by ``Cov(x_i, x_k) H' / S``), so
+:meth:`SwivelFilter.at` gives the smoothed swivel at a past time, which is
+the Rauch-Tung-Striebel estimate of that time given the measurements up to
+now. With ``depth = 0`` it is the plain filter, at the cost of a few floats.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["SwivelFilter"]
+
+
+class SwivelFilter:
+    """A ``(psi, psi')`` Kalman filter with an optional fixed-lag smoother (see the module docstring).
+
+    Args:
+        depth: How many past measurement times to keep smoothed estimates of (0: none).
+
+    Attributes:
+        x: Current state ``[psi [rad], psi' [rad/s], p00, p01, p11]`` (covariance in rad², rad²/s, rad²/s²),
+            or ``None`` before :meth:`start`.
+        time: Time [s] of the current state (the estimator's clock).
+    """
+
+    def __init__(self, depth: int = 0) -> None:
+        self.depth = int(depth)
+        self.x: list[float] | None = None
+        self.time = 0.0
+        if self.depth:
+            # kept estimates in a ring (entry n at row n % depth): psi and psi' of each, and their
+            # covariances with the current psi (C0) and psi' (C1)
+            self._X = np.zeros((self.depth, 2))
+            self._C0 = np.zeros((self.depth, 2))
+            self._C1 = np.zeros((self.depth, 2))
+            self._T = [math.nan] * self.depth  # their times [s]
+            self._count = 0  # entries kept so far
+            self._first = 0  # the oldest entry still valid
+
+    def start(self, psi: float, time: float, var_psi: float, var_rate: float, forget: bool = False) -> None:
+        """(Re)start at ``psi`` [rad] with zero rate, at ``time`` [s]; the kept estimates stop being corrected.
+
+        ``forget``: drop the kept estimates too (they were not worth keeping: a start without data).
+        """
+        self.x = [float(psi), 0.0, float(var_psi), 0.0, float(var_rate)]
+        self.time = float(time)
+        if self.depth:
+            self._C0[:] = 0.0
+            self._C1[:] = 0.0
+            if forget:
+                self._first = self._count
+            self._keep()
+
+    def predict(self, h: float, psd: float) -> None:
+        """Advance the state by ``h`` [s] (process noise density ``psd`` [rad²/s³])."""
+        a, b, p00, p01, p11 = self.x
+        self.x = [a + h * b, b, p00 + 2 * h * p01 + h * h * p11 + psd * h**3 / 3.0, p01 + h * p11 + psd * h * h / 2.0,
+                  p11 + psd * h]  # fmt: skip
+        self.time += h
+        if self.depth:
+            # Cov(x_i, F x) = Cov(x_i, x) F': the psi column gains h times the rate column
+            self._C0 += h * self._C1
+
+    def update(self, z: float, r: float) -> float:
+        """Measurement ``z`` [rad] of ``psi`` with variance ``r`` [rad²]; returns the innovation [rad].
+
+        The measurement is taken at the current time; the state is then kept
+        (with ``depth > 0``) as this time's estimate.
+        """
+        a, b, p00, p01, p11 = self.x
+        s = p00 + r
+        y = z - a
+        k0, k1 = p00 / s, p01 / s
+        self.x = [a + k0 * y, b + k1 * y, p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01]
+        if self.depth:
+            # gain of the kept estimates Cov(x_i, psi) / s; their covariances lose gain * (p00, p01)
+            c0 = self._C0
+            self._X += (y / s) * c0
+            self._C1 -= k1 * c0
+            c0 *= 1.0 - k0
+            self._keep()
+        return y
+
+    def skip(self) -> None:
+        """No measurement at the current time: keep the prediction as this time's estimate."""
+        if self.depth:
+            self._keep()
+
+    def _keep(self) -> None:
+        a, b, p00, p01, p11 = self.x
+        i = self._count % self.depth
+        self._X[i] = (a, b)
+        self._C0[i] = (p00, p01)
+        self._C1[i] = (p01, p11)
+        self._T[i] = self.time
+        self._count += 1
+
+    def at(self, time: float) -> float:
+        """The swivel [rad] at ``time`` [s]: the newest kept estimate at or before it, moved on by its rate.
+
+        At or after the current time it is the filter's state extrapolated;
+        before the oldest kept time, the oldest extrapolated back.
+        """
+        a, b = self.x[0], self.x[1]
+        if not self.depth or time >= self.time:
+            return a + (time - self.time) * b
+        lo = max(self._first, self._count - self.depth)  # entries lo .. count - 1 are kept, in time order
+        hi = self._count
+        if lo >= hi:
+            return a + (time - self.time) * b
+        T, d = self._T, self.depth
+        if time < T[lo % d]:
+            i = lo % d
+        else:
+            # the last entry at or before time (binary search over the entries' sequence numbers)
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if T[mid % d] <= time:
+                    lo = mid
+                else:
+                    hi = mid
+            i = lo % d
+        return float(self._X[i, 0] + (time - T[i]) * self._X[i, 1])

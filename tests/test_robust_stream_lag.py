@@ -1,0 +1,114 @@
+"""The streaming default (``RobustEstimator``) with a fixed lag, and its censoring of clipped readings.
+
+Expected values come from the recording itself (which samples are missing,
+which readings sit at the sensor's range, from the simulator's clipping) and
+from the reference motion; no number is taken from a run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import armik_pin as ap
+from armik_pin.exceptions import InputError
+from armik_pin.model.noise import ADXL202
+from armik_pin.solvers.robust.streaming import RESTART_GAP
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ap.ArmModel.default()
+
+
+def _run(est, rec, dt=None):
+    out = []
+    for i in range(len(rec)):
+        out.append(est.step((rec.hand_position[i], rec.hand_quaternion[i]), rec.acc_a[i], rec.acc_b[i],
+                            None if dt is None else dt[i]))  # fmt: skip
+    return out
+
+
+def test_lag_returns_every_sample_once_in_order(arm):
+    rec = ap.simulate_session(arm, task="reach_forward", seed=1)
+    ref = rec.reference_array(arm.joint_names)
+    missing = np.zeros(len(rec), bool)
+    missing[[100, 101]] = True
+    gap = int(math.ceil(RESTART_GAP * rec.rate)) + 10  # long enough to restart the track
+    missing[300:300 + gap] = True
+    rec.acc_a[missing, 0] = np.nan
+    est = ap.RobustEstimator(arm, rate=rec.rate, lag=0.2)
+    assert est.lag == round(0.2 * rec.rate)
+    out = _run(est, rec)
+    assert [s for _, s in out[:est.lag]] == ["pending"] * est.lag
+    assert all(np.all(np.isnan(q)) for q, _ in out[:est.lag])
+    out = out[est.lag:] + est.flush()
+    assert est.flush() == []
+    assert len(out) == len(rec)
+    status = np.array([s for _, s in out])
+    q = np.array([q for q, _ in out])
+    np.testing.assert_array_equal(status == "missing", missing)
+    assert np.all(np.isfinite(q[~missing]))
+    # the samples just before the restart were tracked by the filter before it, and are as good as the rest
+    before = slice(300 - est.lag, 300)
+    assert ap.error_report(q[before], ref[before], arm).mean_rms_deg < 1.0
+    assert ap.error_report(q[~missing], ref[~missing], arm).mean_rms_deg < 1.0
+
+
+def test_without_a_lag_flush_is_empty(arm):
+    rec = ap.simulate_session(arm, task="reach_forward", seed=0, duration=0.3)
+    est = ap.RobustEstimator(arm, rate=rec.rate)
+    assert est.lag == 0
+    out = _run(est, rec)
+    assert "pending" not in [s for _, s in out]
+    assert est.flush() == []
+
+
+@pytest.mark.parametrize("lag", [-0.1, float("nan"), float("inf"), True, "0.2"])
+def test_lag_is_checked(arm, lag):
+    with pytest.raises(InputError, match="lag must be"):
+        ap.RobustEstimator(arm, rate=100.0, lag=lag)
+
+
+@pytest.fixture(scope="module")
+def throw(arm):
+    """An overhead throw measured by ADXL202s, which clip at their range (2 g) during the throw."""
+    rec = ap.simulate_session(arm, task="overhead_throw", seed=0)
+    acc = np.stack([rec.acc_a, rec.acc_b], axis=1)  # (N, 2, 3)
+    at_range = np.abs(acc) >= ADXL202.saturation
+    if not at_range.any():
+        pytest.fail("the throw no longer drives the ADXL202 to its range: pick a faster motion")
+    return rec, acc, at_range
+
+
+def test_readings_at_the_range_are_censored(arm, throw):
+    rec, acc, at_range = throw
+    clipped = at_range.any(axis=(1, 2))
+    # told the range: every sample with an axis at it
+    est = ap.RobustEstimator(arm, rate=rec.rate, accel_noise=ADXL202)
+    _run(est, rec)
+    assert est.censored == int(clipped.sum())
+    # not told: an axis beyond 1.5 g repeating its value exactly (the first sample of a clipped run is missed)
+    repeat = np.zeros(len(rec), bool)
+    repeat[1:] = ((np.abs(acc[1:]) > 1.5 * np.linalg.norm(arm.gravity)) & (acc[1:] == acc[:-1])).any(axis=(1, 2))
+    est = ap.RobustEstimator(arm, rate=rec.rate)
+    _run(est, rec)
+    assert est.censored == int(repeat.sum())
+    runs = int(np.sum(clipped[1:] & ~clipped[:-1]) + clipped[0])
+    assert clipped.sum() - runs <= est.censored <= clipped.sum()
+
+
+def test_a_lag_bridges_the_clipped_stretch(arm, throw):
+    """With a lag the clipped stretch is smoothed from both sides: much closer to the truth than causal."""
+    rec, _, _ = throw
+    ref = rec.reference_array(arm.joint_names)
+    err = {}
+    for lag in (0.0, 0.25):
+        est = ap.RobustEstimator(arm, rate=rec.rate, lag=lag)
+        out = _run(est, rec)
+        out = out[est.lag:] + est.flush()
+        err[lag] = ap.error_report(np.array([q for q, _ in out]), ref, arm).mean_rms_deg
+    assert err[0.25] < 0.6 * err[0.0]
+    assert err[0.25] < 3.0  # the issue's bound on any session
