@@ -50,7 +50,8 @@ second table checks the ratios and targets of issue 11 per session.
 
 The row ``robust-stream`` is the default method's streaming form,
 :class:`armik_pin.RobustEstimator`, fed the same recording sample by sample
-(told the presets ``robust`` is told): what a control loop runs.
+(told the presets ``robust`` is told): what a control loop runs. The row
+``robust-lag`` is the same with a fixed lag of :data:`LAG` seconds.
 
 Run: ``python benchmarks/bench_robustness.py [--quick] [--methods analytic,kalman,...]``
 (the full default run of the six rows ``analytic``, ``kalman``, ``smoother``,
@@ -88,9 +89,16 @@ from timing import fk_us
 #: The default method's streaming form, run sample by sample (:class:`armik_pin.RobustEstimator`, told the
 #: same presets as ``robust``): a row of its own, since a control loop runs it and not the offline estimate.
 STREAMING = "robust-stream"
+#: The same with a fixed lag of :data:`LAG` seconds (``RobustEstimator(..., lag=LAG)``): what a display or a
+#: recording that can wait a quarter of a second runs.
+STREAMING_LAG = "robust-lag"
+#: Its lag [s].
+LAG = 0.25
+#: The streaming rows and their lags [s].
+STREAMS = {STREAMING: 0.0, STREAMING_LAG: LAG}
 
 #: Methods compared by default (those not registered are skipped with a note).
-DEFAULT_METHODS = ("analytic", "kalman", "smoother", "ekf", "robust", STREAMING)
+DEFAULT_METHODS = ("analytic", "kalman", "smoother", "ekf", "robust", STREAMING, STREAMING_LAG)
 
 #: Tasks of ``--quick``.
 QUICK_TASKS = ("reach_forward", "random_reaches", "overhead_throw", "wheelchair_push")
@@ -232,7 +240,7 @@ class Bench:
 
 
 def _options(method: str, c: Condition) -> dict:
-    takes = importlib.import_module(METHODS["robust" if method == STREAMING else method]).ESTIMATE_OPTIONS
+    takes = importlib.import_module(METHODS["robust" if method in STREAMS else method]).ESTIMATE_OPTIONS
     opts = {}
     if "pose_noise" in takes:
         opts["pose_noise"] = POSES[c.told_pose]
@@ -241,12 +249,16 @@ def _options(method: str, c: Condition) -> dict:
     return opts
 
 
-def _stream(arm, rec, rate: float, options: dict):
-    """The recording fed to :class:`armik_pin.RobustEstimator` sample by sample, as an estimate (q and timing)."""
+def _stream(arm, rec, rate: float, options: dict, lag: float):
+    """The recording fed to :class:`armik_pin.RobustEstimator` sample by sample, as an estimate (q and timing).
+
+    With a lag [s], the first ``lag`` outputs are ``pending`` and the last ones come from ``flush``.
+    """
     t0 = time.perf_counter()
-    est = RobustEstimator(arm, rate=rate, **options)
-    q = np.array([est.step((p, x), a, b)[0] for p, x, a, b in
-                  zip(rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b)])  # fmt: skip
+    est = RobustEstimator(arm, rate=rate, lag=lag, **options)
+    out = [est.step((p, x), a, b)[0] for p, x, a, b in
+           zip(rec.hand_position, rec.hand_quaternion, rec.acc_a, rec.acc_b)]  # fmt: skip
+    q = np.array(out[est.lag:] + [q for q, _ in est.flush()])
     total = time.perf_counter() - t0
     return SimpleNamespace(q=q, timing={"per_sample": total / max(len(rec), 1)})
 
@@ -262,8 +274,8 @@ def run_session(bench: Bench, method: str, s: Session) -> Result:
         warnings.simplefilter("always")
         t0 = time.process_time()
         try:
-            if method == STREAMING:
-                est = _stream(arm, rec, s.condition.rate, _options(method, s.condition))
+            if method in STREAMS:
+                est = _stream(arm, rec, s.condition.rate, _options(method, s.condition), STREAMS[method])
             else:
                 est = estimate(arm, rec, method=method, **_options(method, s.condition))
         except Exception as exc:  # noqa: BLE001 - a failure is a result of the benchmark, reported
@@ -433,7 +445,7 @@ def main(argv: list[str] | None = None) -> int:
 
     methods = []
     for m in (x.strip() for x in args.methods.split(",") if x.strip()):
-        if m in METHODS or m == STREAMING:
+        if m in METHODS or m in STREAMS:
             methods.append(m)
         else:
             print(f"note: method {m!r} is not registered in armik_pin.estimate.METHODS yet: skipped")
