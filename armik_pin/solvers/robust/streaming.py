@@ -41,7 +41,9 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   sample's accelerometers (``censored`` counts them). On the benchmark's
   throws (ADXL202, clipping at 2 g for about 0.1 s) the clipped readings had
   pulled the filter up to 58° off; censored, the session mean goes from
-  4.9° to 4.5° without a lag and the filter coasts through;
+  4.9° to 4.5° without a lag and the filter coasts through. With a lag the
+  filter assumes the fastest modelled motion through a censored stretch
+  (:data:`CENSORED_PSD`), and the smoother lets the readings after it decide;
 * **fixed lag** (option ``lag``): the output is the sample ``lag`` seconds
   back, its swivel smoothed by the measurements since (a fixed-lag smoother
   on the filter's state, :mod:`armik_pin.solvers.robust.swivel_filter`), so
@@ -72,7 +74,17 @@ from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, ma
 from .compiled import RobustKernels
 from .swivel_filter import SwivelFilter
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
-from .options import LIMIT_BINS, LIMIT_SLACK, LOCAL_NEWTON, LOCAL_SPAN, LOCAL_STEP, SELECT_SPAN, STUDENT_NU, RobustOptions
+from .options import (
+    LIMIT_BINS,
+    LIMIT_SLACK,
+    LOCAL_NEWTON,
+    LOCAL_SPAN,
+    LOCAL_STEP,
+    PROCESS_PSD,
+    SELECT_SPAN,
+    STUDENT_NU,
+    RobustOptions,
+)
 from .track import sensor_geometry
 from ...angles import wrap
 from ..backends import SCALAR
@@ -109,6 +121,17 @@ LIMIT_REFRESH = 0.25
 #: an interacting-multiple-model bank over 1, 30 and 1000 was worse: 2.1° on the sessions, its
 #: fast model taking the hand-pose noise for motion).
 STREAM_PSD = 3.0
+#: Process noise density [rad²/s³] through a censored sample (a reading at the sensor's range: the arm
+#: accelerates hard) when a lag lets the smoother bridge the stretch: the fastest motion the method
+#: models, the largest of the offline grid (:data:`~armik_pin.solvers.robust.options.PROCESS_PSD`), so
+#: the readings after the stretch decide where the swivel went. Measured without presets, lag 0.25 s, on
+#: the 292 sessions of ``benchmarks/bench_robustness.py``: 0.67° mean joint RMS, worst session 2.7°, 0.03 %
+#: of samples more than 20° off, against 0.75°, 3.2° and 0.10 % at :data:`STREAM_PSD` (on 8 throws: 300
+#: gave 1.9° against 1.6°, 30 000 3.8°, the track lost to another local minimum). Without a lag the filter
+#: keeps :data:`STREAM_PSD`: a wide prior there hands the track to the first readings after the stretch,
+#: the worst modelled ones (the swivel turning fastest, the model's swivel constant): 1.37° mean against
+#: 1.32°, a 1 kHz throw 8.4° against 5.1°.
+CENSORED_PSD = PROCESS_PSD[-1]
 #: Derivative window [s] of the motion terms (causal fit).
 STREAM_WINDOW = 0.07
 #: Candidate derivative windows [s]: the first always, a longer one where the lag allows (see :meth:`RobustEstimator._measure_windows`).
@@ -189,6 +212,7 @@ class RobustEstimator:
         # measurement times the smoother keeps: the output is lag samples back, the measurement half a window
         self._depth = max(0, self.lag - self._half) + 2 if self.lag > self._half else 0
         self._saturation = _saturation(accel_noise)
+        self._censored_psd = CENSORED_PSD if self._depth else STREAM_PSD
         # every window's fit evaluated at the longest one's centre, oldest sample first
         coeff = np.zeros((len(self._windows), self._window))
         for i, w in enumerate(self._windows):
@@ -293,7 +317,7 @@ class RobustEstimator:
             h_m = 0.0
             if sf.x is not None:
                 h_m = clock_m - sf.time
-                sf.predict(h_m, STREAM_PSD)
+                sf.predict(h_m, self._censored_psd if censored else STREAM_PSD)
             if censored:
                 self._advance_scores(None, h, wrist, n, x_ref, rot)
                 if sf.x is None:
