@@ -8,6 +8,7 @@
 - :mod:`.path`: Gauss–Newton on the whole swivel trajectory with the swivel's own motion.
 - :mod:`.offline`: method ``robust`` on a whole recording (:func:`~armik_pin.solvers.robust.offline.estimate`).
 - :mod:`.streaming`: one sample at a time (:class:`~armik_pin.solvers.robust.streaming.RobustEstimator`).
+- :mod:`.swivel_filter`: the streaming form's filter on the swivel and its rate, with a fixed-lag smoother.
 - :mod:`.kernel_io`: the compiled kernels' input and output layouts, by name.
 - :mod:`.compiled`: the streaming step's arithmetic compiled to machine code.
 """
