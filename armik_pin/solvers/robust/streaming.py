@@ -6,11 +6,17 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
 * every sample, the squared accelerometer residual of every grid angle is
   accumulated (:func:`~armik_pin.solvers.robust.grid.quadratic_form`, constant
   swivel). The motion terms come from a polynomial fit over the last
-  :data:`STREAM_WINDOW` seconds evaluated at its centre, where the fit's
-  derivatives are accurate (at the newest sample they lag and are noisier:
-  on the throws and reaches of the benchmark, 0.9° mean joint RMS against
-  1.8° with 0.5 mm hand-pose noise); so the measurement refers to the sample
-  half a window back;
+  :data:`STREAM_WINDOW` or 0.14 seconds (:data:`STREAM_WINDOWS`) evaluated at
+  its centre, where the fit's derivatives are accurate (at the newest sample
+  they lag and are noisier: on the throws and reaches of the benchmark, 0.9°
+  mean joint RMS against 1.8° with 0.5 mm hand-pose noise); so the
+  measurement refers to the sample half a window back. The window is chosen
+  by the readings' residual, as the offline method chooses it (the long one
+  where the hand pose is noisy, the short one in fast motion): on the 292
+  sessions of ``benchmarks/bench_robustness.py`` without presets 1.17° mean
+  joint RMS against 1.32° with the short window alone (1 mm hand-pose noise:
+  1.75° against 2.21°; the three real trials 3.1°/0.61°/0.77° against
+  3.4°/0.70°/0.92°);
 * at the end of each block the grid's max-product scores are advanced
   (:func:`~armik_pin.solvers.robust.global_stage.max_product_step`: the forward half of
   the offline Viterbi), with the soft joint-limit prior refreshed every
@@ -48,9 +54,6 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   back, its swivel smoothed by the measurements since (a fixed-lag smoother
   on the filter's state, :mod:`armik_pin.solvers.robust.swivel_filter`), so
   a gap in the measurements (a clipped stretch) is bridged from both sides.
-  The lag also lets the motion terms use a longer derivative window
-  (:data:`STREAM_WINDOWS`), chosen per sample by the readings' residual as
-  the offline method does.
 
 The accelerometer residual level is estimated online (exponential average
 of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
@@ -134,8 +137,10 @@ STREAM_PSD = 3.0
 CENSORED_PSD = PROCESS_PSD[-1]
 #: Derivative window [s] of the motion terms (causal fit).
 STREAM_WINDOW = 0.07
-#: Candidate derivative windows [s]: the first always, a longer one where the lag allows (see :meth:`RobustEstimator._measure_windows`).
+#: Candidate derivative windows [s], each measured at its own centre (see :meth:`RobustEstimator._choose`).
 STREAM_WINDOWS = (STREAM_WINDOW, 0.14)
+#: The derivative window in use changes when another's averaged log-residual is lower by this much.
+SELECT_HYSTERESIS = 0.1
 #: Residual level [m/s² per axis] assumed before any data (without a preset).
 START_LEVEL = 0.3
 
@@ -159,7 +164,7 @@ class RobustEstimator:
         accel_noise: Optional accelerometer preset (object or name): the residual level's starting value,
             and its measurement range (``saturation``): a reading at it is censored.
         pose_noise: Accepted for symmetry with the offline method (the derivative window is chosen
-            from the readings' residuals, :meth:`_measure_windows`).
+            from the readings' residuals, :meth:`_choose`).
         jit: Run the step's arithmetic as machine code (:mod:`armik_pin.solvers.robust.compiled`:
             the same kernels compiled once per arm and process, about 1.5 s at the first
             estimator of an arm): ``None`` when a C compiler is on the ``PATH`` (else the
@@ -206,17 +211,18 @@ class RobustEstimator:
         self.lag = int(round(lag * self.rate))
         cands = [max(5, int(round(span * self.rate)) | 1) for span in STREAM_WINDOWS]
         # a longer window only where the lag lets its centre be measured without extrapolating the output
-        self._windows = sorted({w for w in cands if w == cands[0] or w // 2 <= self.lag})
-        self._window = self._windows[-1]
-        self._half = self._window // 2
-        # measurement times the smoother keeps: the output is lag samples back, the measurement half a window
-        self._depth = max(0, self.lag - self._half) + 2 if self.lag > self._half else 0
+        self._windows = sorted(set(cands))
+        self._window = self._windows[-1]  # the ring buffer's length
+        # measurement times the smoother keeps: the output is lag samples back, the newest measurement
+        # at least half the shortest window
+        short = self._windows[0] // 2
+        self._depth = self.lag - short + 2 if self.lag > short else 0
         self._saturation = _saturation(accel_noise)
         self._censored_psd = CENSORED_PSD if self._depth else STREAM_PSD
-        # every window's fit evaluated at the longest one's centre, oldest sample first
+        # every window's fit over the newest samples, evaluated at its centre; oldest sample first
         coeff = np.zeros((len(self._windows), self._window))
         for i, w in enumerate(self._windows):
-            coeff[i, self._half - w // 2:self._half + w // 2 + 1] = derivative_coefficients(w, 3, w // 2)
+            coeff[i, self._window - w:] = derivative_coefficients(w, 3, w // 2)
         coeff *= self.rate**2
         # ring buffer: row ptr is the newest, so the oldest is ptr + 1
         self._coeffs = [np.roll(coeff, p + 1, axis=1) for p in range(self._window)]
@@ -258,6 +264,7 @@ class RobustEstimator:
         self._limit_age = math.inf
         self._sf = SwivelFilter(self._depth)
         self._select = [0.0] * len(self._windows)
+        self._active = 0
         self._blind = False
         self._disagree = 0.0
         self._gap = 0.0
@@ -309,11 +316,11 @@ class RobustEstimator:
         self._x_ref = x_ref
         saturated = self._saturated(fa, fb)
         self.censored += saturated
-        meas = self._buffer(row, z, n, saturated)
+        meas = self._choose(self._buffer(row, z, n, saturated), h)
         sf = self._sf
         if meas is not None:
-            zm, nm, clock_m, d2, censored = meas
-            # the filter's prediction to the measurement sample, where the local search starts
+            clock_m, censored, wq, local = meas
+            # the filter's prediction to the measurement sample (the local search started there)
             h_m = 0.0
             if sf.x is not None:
                 h_m = clock_m - sf.time
@@ -324,7 +331,6 @@ class RobustEstimator:
                     self._blind_start(clock_m)
                 sf.skip()
             else:
-                wq, local = self._measure_windows(zm, nm, d2, sf.x[0] if sf.x is not None else 0.0, h_m)
                 self._advance_scores(wq, h, wrist, n, x_ref, rot)
                 self._filter(wq, local, clock_m, h_m)
         elif sf.x is None:
@@ -390,26 +396,66 @@ class RobustEstimator:
         return (o[FRONT_OUT.wrist], None, o[FRONT_OUT.n], o[FRONT_OUT.reach] > 0.5, tuple(o[FRONT_OUT.x_ref]),
                 o[FRONT_OUT.row], (o[FRONT_OUT.z_a], o[FRONT_OUT.z_b]))  # fmt: skip
 
-    def _buffer(self, row, z, n, saturated: bool):
-        """Push the sample into the window's ring buffer; the measurement sample ``(z, n, clock, d2, censored)`` or ``None``.
+    def _buffer(self, row, z, n, saturated: bool) -> list:
+        """Push the sample into the ring buffer; the candidate measurements ``(z, n, clock, censored, d2)``.
 
-        The measurement is taken at the window's centre (``half`` samples back), where the
-        polynomial fit's derivatives ``d2`` (18, base frame [m/s²]) are accurate; the
-        output is extrapolated to its own sample. While the window fills, the first
-        ``half`` samples are measured as they come, without motion terms, and the next
-        ones wait for the window (so the measurement times only move forward).
-        ``censored``: the reading was at the sensor's range (no measurement, only the prediction).
+        One per derivative window (:data:`STREAM_WINDOWS`), each at its window's centre,
+        where the polynomial fit's derivatives ``d2`` (18, base frame [m/s²]) are accurate
+        (the output is extrapolated from there to its own sample). While the buffer
+        fills, the first ``half`` samples of the shortest window are candidates as they
+        come, without motion terms, and the next ones none (so the measurement times only
+        move forward). ``censored``: the reading was at the sensor's range.
         """
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
         self._hist[self._ptr] = (z, n, self._clock, saturated)
         self._nbuf = min(self._nbuf + 1, self._window)
         if self._nbuf == self._window:
-            zm, nm, clock_m, sat_m = self._hist[(self._ptr - self._half) % self._window]
-            return zm, nm, clock_m, (self._coeffs[self._ptr] @ self._buf).tolist(), sat_m
-        if self._nbuf <= self._half:
-            return z, n, self._clock, [[0.0] * 18], saturated
-        return None
+            d2s = (self._coeffs[self._ptr] @ self._buf).tolist()
+            return [(*self._hist[(self._ptr - w // 2) % self._window], d2) for w, d2 in zip(self._windows, d2s)]
+        if self._nbuf <= self._windows[0] // 2:
+            return [(z, n, self._clock, saturated, [0.0] * 18)]
+        return []
+
+    def _choose(self, cands: list, h: float):
+        """The measurement of the derivative window that explains the readings best: ``(clock, censored, wq, local)``.
+
+        The causal form of the offline choice (:func:`~armik_pin.solvers.robust.track.select_window`):
+        each window's local minimum near the filter's prediction at the window's centre
+        (:meth:`_measure`), its log-residual averaged with time constant ``SELECT_SPAN / 2``
+        [s], and the window in use changes to the best when it is better by
+        :data:`SELECT_HYSTERESIS`. A long window trades the hand pose's noise for a bias in
+        fast motion and a later measurement. ``None`` when there is none, or when the
+        window's centre is not after the filter's last measurement (just after a change to
+        a longer window). ``wq`` and ``local`` as :meth:`_measure` returns them (``None``
+        when ``censored``). ``h``: the time step [s].
+        """
+        if not cands:
+            return None
+        sf = self._sf
+
+        def start(clock):
+            return 0.0 if sf.x is None else sf.x[0] + (clock - sf.time) * sf.x[1]
+
+        done = {}
+        if len(cands) > 1:
+            a = min(1.0, h / (0.5 * SELECT_SPAN))
+            sel = self._select
+            for i, (zi, ni, ci, censored, d2) in enumerate(cands):
+                if not censored:
+                    done[i] = self._measure(zi, ni, d2, start(ci))
+                    sel[i] += a * (math.log(max(done[i][1][1], 1e-300)) - sel[i])
+            best = min(range(len(sel)), key=sel.__getitem__)
+            if sel[best] < sel[self._active] - SELECT_HYSTERESIS:
+                self._active = best
+        i = self._active if len(cands) > 1 else 0
+        zm, nm, clock_m, censored, d2 = cands[i]
+        if sf.x is not None and clock_m <= sf.time:
+            return None
+        if censored:
+            return clock_m, True, None, None
+        wq, local = done[i] if i in done else self._measure(zm, nm, d2, start(clock_m))
+        return clock_m, False, wq, local
 
     def _measure(self, zm, nm, d2, start: float):
         """Both sensors' quadratic form at the measurement sample and its local minimum near ``start`` [rad].
@@ -426,23 +472,6 @@ class RobustEstimator:
             wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
             wq = [a + c for a, c in zip(wq, wi)]
         return wq, local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
-
-    def _measure_windows(self, zm, nm, d2s, start: float, h: float):
-        """:meth:`_measure` with the motion terms of each derivative window (``d2s``); the one that explains the readings best.
-
-        The causal form of the offline choice (:func:`~armik_pin.solvers.robust.track.select_window`):
-        the log-residual of each window's local minimum, averaged with time constant
-        ``SELECT_SPAN / 2`` (an exponential average), and the window with the smallest.
-        A long window trades the hand pose's noise for a bias in fast motion.
-        """
-        if len(d2s) == 1:
-            return self._measure(zm, nm, d2s[0], start)
-        out = [self._measure(zm, nm, d2, start) for d2 in d2s]
-        a = min(1.0, h / (0.5 * SELECT_SPAN)) if h > 0 else 1.0
-        sel = self._select
-        for i, (_, local) in enumerate(out):
-            sel[i] += a * (math.log(max(local[1], 1e-300)) - sel[i])
-        return out[min(range(len(sel)), key=sel.__getitem__)]
 
     def _advance_scores(self, wq, h: float, wrist, n, x_ref, rot) -> None:
         """Accumulate the grid's log-likelihood of this sample; at a block's end, one max-product step.
