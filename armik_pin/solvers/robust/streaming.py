@@ -213,16 +213,21 @@ class RobustEstimator:
         # a longer window only where the lag lets its centre be measured without extrapolating the output
         self._windows = sorted(set(cands))
         self._window = self._windows[-1]  # the ring buffer's length
+        # where each window's fit is evaluated [samples back from the newest]: with a lag that covers
+        # the longest half window, all at its centre (one sample, compared like for like); else each at its own
+        common = self.lag >= self._window // 2
+        self._centres = [self._window // 2 if common else w // 2 for w in self._windows]
         # measurement times the smoother keeps: the output is lag samples back, the newest measurement
         # at least half the shortest window
-        short = self._windows[0] // 2
+        short = min(self._centres)
         self._depth = self.lag - short + 2 if self.lag > short else 0
         self._saturation = _saturation(accel_noise)
         self._censored_psd = CENSORED_PSD if self._depth else STREAM_PSD
-        # every window's fit over the newest samples, evaluated at its centre; oldest sample first
+        # every window's fit evaluated at its centre, oldest sample first
         coeff = np.zeros((len(self._windows), self._window))
-        for i, w in enumerate(self._windows):
-            coeff[i, self._window - w:] = derivative_coefficients(w, 3, w // 2)
+        for i, (w, c) in enumerate(zip(self._windows, self._centres)):
+            end = self._window - c + w // 2  # one past the fit's newest sample
+            coeff[i, end - w:end] = derivative_coefficients(w, 3, w // 2)
         coeff *= self.rate**2
         # ring buffer: row ptr is the newest, so the oldest is ptr + 1
         self._coeffs = [np.roll(coeff, p + 1, axis=1) for p in range(self._window)]
@@ -399,7 +404,8 @@ class RobustEstimator:
     def _buffer(self, row, z, n, saturated: bool) -> list:
         """Push the sample into the ring buffer; the candidate measurements ``(z, n, clock, censored, d2)``.
 
-        One per derivative window (:data:`STREAM_WINDOWS`), each at its window's centre,
+        One per derivative window (:data:`STREAM_WINDOWS`), each at its window's centre
+        (with a lag of at least the longest half window, all at the longest's centre),
         where the polynomial fit's derivatives ``d2`` (18, base frame [m/s²]) are accurate
         (the output is extrapolated from there to its own sample). While the buffer
         fills, the first ``half`` samples of the shortest window are candidates as they
@@ -412,7 +418,7 @@ class RobustEstimator:
         self._nbuf = min(self._nbuf + 1, self._window)
         if self._nbuf == self._window:
             d2s = (self._coeffs[self._ptr] @ self._buf).tolist()
-            return [(*self._hist[(self._ptr - w // 2) % self._window], d2) for w, d2 in zip(self._windows, d2s)]
+            return [(*self._hist[(self._ptr - c) % self._window], d2) for c, d2 in zip(self._centres, d2s)]
         if self._nbuf <= self._windows[0] // 2:
             return [(z, n, self._clock, saturated, [0.0] * 18)]
         return []
