@@ -112,3 +112,31 @@ def test_a_lag_bridges_the_clipped_stretch(arm, throw):
         err[lag] = ap.error_report(np.array([q for q, _ in out]), ref, arm).mean_rms_deg
     assert err[0.25] < 0.6 * err[0.0]
     assert err[0.25] < 3.0  # the issue's bound on any session
+
+
+def _causal_error(arm, rec, monkeypatch, windows):
+    import armik_pin.solvers.robust.streaming as streaming
+
+    monkeypatch.setattr(streaming, "STREAM_WINDOWS", windows)
+    est = ap.RobustEstimator(arm, rate=rec.rate)
+    q = np.array([q for q, _ in _run(est, rec)])
+    return ap.error_report(q, rec.reference_array(arm.joint_names), arm).mean_rms_deg
+
+
+def test_the_window_follows_the_data(arm, throw, monkeypatch):
+    """Causal: a noisy hand pose takes the long derivative window, a fast throw keeps the short one.
+
+    The long window's fit averages the hand pose's noise down (at 100 Hz, 15 samples
+    against 7: its second-derivative noise gain is 7 times smaller) and delays the
+    measurement; so
+    the choice must beat the short window alone where the pose is noisy, and lose
+    nothing on a throw measured by encoders.
+    """
+    from armik_pin.model.noise import NOISY_TRACKER
+    from armik_pin.solvers.robust.streaming import STREAM_WINDOWS
+
+    noisy = ap.simulate_session(arm, task="lateral_raise", seed=0, pose_noise=NOISY_TRACKER)
+    short = STREAM_WINDOWS[:1]
+    assert _causal_error(arm, noisy, monkeypatch, STREAM_WINDOWS) < 0.8 * _causal_error(arm, noisy, monkeypatch, short)
+    rec, _, _ = throw
+    assert _causal_error(arm, rec, monkeypatch, STREAM_WINDOWS) < 1.05 * _causal_error(arm, rec, monkeypatch, short)
