@@ -56,9 +56,9 @@ The row ``robust-stream`` is the default method's streaming form,
 Run: ``python benchmarks/bench_robustness.py [--quick] [--methods analytic,kalman,...]``
 (the full default run of the seven rows ``analytic``, ``kalman``, ``smoother``,
 ``ekf``, ``robust``, ``robust-stream`` and ``robust-lag``: 292 sessions, 226 000
-samples per method, 552 s of CPU time and 568 s of wall time on a 2-core machine
-whose one FK call took 1.8 µs that day (the six rows before ``robust-lag``: 403 s
-of CPU on an idle day, FK 1.2 µs); on two cores shared with several other jobs the first four alone
+samples per method, 552–608 s of CPU time and 568–630 s of wall time on a 2-core
+machine whose one FK call took 1.8–2.0 µs that day (the six rows before ``robust-lag``:
+403 s of CPU on an idle day, FK 1.2 µs); on two cores shared with several other jobs the first four alone
 took 27 minutes of wall time.
 ``--quick``: one seed of four tasks and 4 random sessions, 40 sessions and
 33 000 samples per method, 42 s of CPU).
