@@ -338,8 +338,12 @@ class RobustEstimator:
             else:
                 self._advance_scores(wq, h, wrist, n, x_ref, rot)
                 self._filter(wq, local, clock_m, h_m)
-        elif sf.x is None:
-            self._blind_start(self._clock)
+        else:
+            # no measurement this sample (the window filling, or just after a change to a longer one):
+            # the grid's block still counts it and its time
+            self._advance_scores(None, h, wrist, n, x_ref, rot)
+            if sf.x is None:
+                self._blind_start(self._clock)
         return self._emit((sf, self._clock, wrist, circ, n, reach, x_ref, rot))
 
     def flush(self) -> list[tuple[np.ndarray, str]]:
