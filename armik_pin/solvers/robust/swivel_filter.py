@@ -74,8 +74,8 @@ class SwivelFilter:
             # Cov(x_i, F x) = Cov(x_i, x) F': the psi column gains h times the rate column
             self._C0 += h * self._C1
 
-    def update(self, z: float, r: float) -> float:
-        """Measurement ``z`` [rad] of ``psi`` with variance ``r`` [rad²]; returns the innovation [rad].
+    def update(self, z: float, r: float) -> None:
+        """Measurement ``z`` [rad] of ``psi`` with variance ``r`` [rad²].
 
         The measurement is taken at the current time; the state is then kept
         (with ``depth > 0``) as this time's estimate.
@@ -92,7 +92,6 @@ class SwivelFilter:
             self._C1 -= k1 * c0
             c0 *= 1.0 - k0
             self._keep()
-        return y
 
     def skip(self) -> None:
         """No measurement at the current time: keep the prediction as this time's estimate."""
