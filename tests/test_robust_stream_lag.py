@@ -7,6 +7,7 @@ from the reference motion; no number is taken from a run.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -112,6 +113,35 @@ def test_a_lag_bridges_the_clipped_stretch(arm, throw):
         err[lag] = ap.error_report(np.array([q for q, _ in out]), ref, arm).mean_rms_deg
     assert err[0.25] < 0.6 * err[0.0]
     assert err[0.25] < 3.0  # the issue's bound on any session
+
+
+def test_causal_keeps_the_sensor_that_is_not_clipped(arm, throw):
+    """Without a lag, a sample with one sensor at its range is still measured by the other's three axes.
+
+    The same throw with the live sensor's reading also put at the range on those samples
+    carries strictly less information: causal, it must be clearly worse (the live reading
+    used); with a lag, where both readings of such a sample are dropped, identical.
+    """
+    rec, acc, at_range = throw
+    clipped = at_range.any(axis=2)  # (N, 2): which sensor is at its range
+    one = clipped.any(axis=1) & ~clipped.all(axis=1)
+    if not one.any():
+        pytest.fail("no sample of the throw has exactly one sensor at its range: pick another seed")
+    hidden = copy.deepcopy(rec)
+    for i in np.flatnonzero(one):
+        live = hidden.acc_a if clipped[i, 1] else hidden.acc_b
+        live[i, 0] = ADXL202.saturation
+    ref = rec.reference_array(arm.joint_names)
+    q = {}
+    for lag in (0.0, 0.25):
+        for name, r in (("live", rec), ("hidden", hidden)):
+            est = ap.RobustEstimator(arm, rate=r.rate, accel_noise=ADXL202, lag=lag)
+            out = _run(est, r)
+            assert est.censored == int(clipped.any(axis=1).sum())
+            q[lag, name] = np.array([q for q, _ in out[est.lag:] + est.flush()])
+    err = {k: ap.error_report(v, ref, arm).mean_rms_deg for k, v in q.items()}
+    assert err[0.0, "live"] < 0.95 * err[0.0, "hidden"]
+    np.testing.assert_array_equal(q[0.25, "live"], q[0.25, "hidden"])
 
 
 def _causal_error(arm, rec, monkeypatch, windows):

@@ -44,12 +44,20 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
 * **saturation**: a reading at the sensor's range (the preset's ``saturation``,
   or, without one, an axis beyond 1.5 g repeating its last value exactly, as a
   clipped axis does) is censored: neither the grid nor the filter uses that
-  sample's accelerometers (``censored`` counts them). On the benchmark's
-  throws (ADXL202, clipping at 2 g for about 0.1 s) the clipped readings had
-  pulled the filter up to 58° off; censored, the session mean goes from
-  4.9° to 4.5° without a lag and the filter coasts through. With a lag the
-  filter assumes the fastest modelled motion through a censored stretch
-  (:data:`CENSORED_PSD`), and the smoother lets the readings after it decide;
+  sensor's reading at that sample (``censored`` counts the samples). On the
+  benchmark's throws (ADXL202, clipping at 2 g for about 0.1 s) the clipped
+  readings had pulled the filter up to 58° off; censored, the session mean
+  goes from 4.9° to 4.5° without a lag and the filter coasts through.
+  Without a lag, the other sensor's reading, when it is not clipped, is still
+  a measurement (three axes): on the 12 throws at 50, 100 and 1000 Hz, 3.8°
+  against 4.9° when both sensors' readings were dropped; on the 292 sessions
+  without presets 1.10° mean joint RMS, worst session 5.2°, 0.64 % of samples
+  more than 20° off, against 1.17°, 5.8° and 0.70 %. With a lag both are
+  dropped: the filter assumes the fastest modelled motion through a censored
+  stretch (:data:`CENSORED_PSD`), and the smoother lets the readings after it
+  decide, better than a reading taken while the swivel turns fastest, which the
+  constant-swivel model misses (that sensor's reading kept: 0.96° mean and a
+  worst session of 17.6° against 0.67° and 2.7°);
 * **fixed lag** (option ``lag``): the output is the sample ``lag`` seconds
   back, its swivel smoothed by the measurements since (a fixed-lag smoother
   on the filter's state, :mod:`armik_pin.solvers.robust.swivel_filter`), so
@@ -141,6 +149,8 @@ STREAM_WINDOW = 0.07
 STREAM_WINDOWS = (STREAM_WINDOW, 0.14)
 #: The derivative window in use changes when another's averaged log-residual is lower by this much.
 SELECT_HYSTERESIS = 0.1
+#: :meth:`RobustEstimator._clipped` of a sample whose two sensors' readings are at their range.
+BOTH_CLIPPED = 3
 #: Residual level [m/s² per axis] assumed before any data (without a preset).
 START_LEVEL = 0.3
 
@@ -183,8 +193,9 @@ class RobustEstimator:
     Attributes:
         lag: The fixed lag [samples].
         switches: How many times the filter was restarted at the grid's best angle.
-        censored: How many samples had a reading at the sensor's range (their accelerometers are not
-            used; the swivel is predicted through them and smoothed with a lag).
+        censored: How many samples had a reading at the sensor's range (that sensor's reading is not
+            used, nor, with a lag, the other's; the swivel is predicted through them and smoothed
+            with a lag).
         compiled: Whether the step's arithmetic runs as machine code.
         swivel: Swivel [rad] of the sample last returned (from the transported reference direction), or NaN.
         noise_std: Current residual level per accelerometer axis [m/s²].
@@ -319,12 +330,17 @@ class RobustEstimator:
         self._clock += gap
         wrist, circ, n, reach, x_ref, row, z = self._front(pos, rot, fa, fb)
         self._x_ref = x_ref
-        saturated = self._saturated(fa, fb)
-        self.censored += saturated
-        meas = self._choose(self._buffer(row, z, n, saturated), h)
+        clipped = self._clipped(fa, fb)
+        self.censored += clipped != 0
+        if clipped and self._depth:
+            # with a lag, the readings after the stretch bridge it better than the other sensor's reading,
+            # taken in the fastest swivel motion the constant-swivel model misses (see CENSORED_PSD)
+            clipped = BOTH_CLIPPED
+        meas = self._choose(self._buffer(row, z, n, clipped), h)
         sf = self._sf
         if meas is not None:
-            clock_m, censored, wq, local = meas
+            clock_m, clipped, wq, local = meas
+            censored = clipped == BOTH_CLIPPED
             # the filter's prediction to the measurement sample (the local search started there)
             h_m = 0.0
             if sf.x is not None:
@@ -336,8 +352,8 @@ class RobustEstimator:
                     self._blind_start(clock_m)
                 sf.skip()
             else:
-                self._advance_scores(wq, h, wrist, n, x_ref, rot)
-                self._filter(wq, local, clock_m, h_m)
+                self._advance_scores(wq, h, wrist, n, x_ref, rot, 3.0 if clipped else 6.0)
+                self._filter(wq, local, clock_m, h_m, clipped)
         else:
             # no measurement this sample (the window filling, or just after a change to a longer one):
             # the grid's block still counts it and its time
@@ -374,19 +390,23 @@ class RobustEstimator:
         status = "reach_clamped" if reach else ("euler_singular" if singular else "ok")
         return np.array(q), status
 
-    def _saturated(self, fa, fb) -> bool:
-        """Whether a reading is at the sensor's range: the preset's, or an axis repeating its value beyond 1.5 g.
+    def _clipped(self, fa, fb) -> int:
+        """Which sensors' readings are at their range: bit 0 sensor A, bit 1 sensor B (:data:`BOTH_CLIPPED`).
 
-        A clipped axis repeats the range's value exactly; a live one, noisy, does not.
+        A reading is at the range when an axis is at the preset's ``saturation``, or beyond 1.5 g
+        and repeating its last value exactly: a clipped axis repeats the range's value; a live
+        one, noisy, does not.
         """
         last, self._last_f = self._last_f, (fa, fb)
         sat = self._saturation
+        mask = 0
         for i, f in enumerate((fa, fb)):
             for j in range(3):
                 v = abs(f[j])
                 if v >= sat or (last is not None and v > 1.5 * self._g and f[j] == last[i][j]):
-                    return True
-        return False
+                    mask |= 1 << i
+                    break
+        return mask
 
     # ------------------------------------------------------------------ steps
     def _front(self, pos, rot, fa, fb):
@@ -405,8 +425,8 @@ class RobustEstimator:
         return (o[FRONT_OUT.wrist], None, o[FRONT_OUT.n], o[FRONT_OUT.reach] > 0.5, tuple(o[FRONT_OUT.x_ref]),
                 o[FRONT_OUT.row], (o[FRONT_OUT.z_a], o[FRONT_OUT.z_b]))  # fmt: skip
 
-    def _buffer(self, row, z, n, saturated: bool) -> list:
-        """Push the sample into the ring buffer; the candidate measurements ``(z, n, clock, censored, d2)``.
+    def _buffer(self, row, z, n, clipped: int) -> list:
+        """Push the sample into the ring buffer; the candidate measurements ``(z, n, clock, clipped, d2)``.
 
         One per derivative window (:data:`STREAM_WINDOWS`), each at its window's centre
         (with a lag of at least the longest half window, all at the longest's centre),
@@ -414,21 +434,21 @@ class RobustEstimator:
         (the output is extrapolated from there to its own sample). While the buffer
         fills, the first ``half`` samples of the shortest window are candidates as they
         come, without motion terms, and the next ones none (so the measurement times only
-        move forward). ``censored``: the reading was at the sensor's range.
+        move forward). ``clipped``: which sensors' readings were at their range (:meth:`_clipped`).
         """
         self._ptr = (self._ptr + 1) % self._window
         self._buf[self._ptr] = row
-        self._hist[self._ptr] = (z, n, self._clock, saturated)
+        self._hist[self._ptr] = (z, n, self._clock, clipped)
         self._nbuf = min(self._nbuf + 1, self._window)
         if self._nbuf == self._window:
             d2s = (self._coeffs[self._ptr] @ self._buf).tolist()
             return [(*self._hist[(self._ptr - c) % self._window], d2) for c, d2 in zip(self._centres, d2s)]
         if self._nbuf <= self._windows[0] // 2:
-            return [(z, n, self._clock, saturated, [0.0] * 18)]
+            return [(z, n, self._clock, clipped, [0.0] * 18)]
         return []
 
     def _choose(self, cands: list, h: float):
-        """The measurement of the derivative window that explains the readings best: ``(clock, censored, wq, local)``.
+        """The measurement of the derivative window that explains the readings best: ``(clock, clipped, wq, local)``.
 
         The causal form of the offline choice (:func:`~armik_pin.solvers.robust.track.select_window`):
         each window's local minimum near the filter's prediction at the window's centre
@@ -437,8 +457,9 @@ class RobustEstimator:
         :data:`SELECT_HYSTERESIS`. A long window trades the hand pose's noise for a bias in
         fast motion and a later measurement. ``None`` when there is none, or when the
         window's centre is not after the filter's last measurement (just after a change to
-        a longer window). ``wq`` and ``local`` as :meth:`_measure` returns them (``None``
-        when ``censored``). ``h``: the time step [s].
+        a longer window). ``wq`` and ``local`` as :meth:`_measure` returns them, of the
+        sensors not clipped (``None`` when both are, :data:`BOTH_CLIPPED`); a window's
+        log-residual is averaged only where neither is. ``h``: the time step [s].
         """
         if not cands:
             return None
@@ -451,47 +472,52 @@ class RobustEstimator:
         if len(cands) > 1:
             a = min(1.0, h / (0.5 * SELECT_SPAN))
             sel = self._select
-            for i, (zi, ni, ci, censored, d2) in enumerate(cands):
-                if not censored:
+            for i, (zi, ni, ci, clipped, d2) in enumerate(cands):
+                if not clipped:
                     done[i] = self._measure(zi, ni, d2, start(ci))
                     sel[i] += a * (math.log(max(done[i][1][1], 1e-300)) - sel[i])
             best = min(range(len(sel)), key=sel.__getitem__)
             if sel[best] < sel[self._active] - SELECT_HYSTERESIS:
                 self._active = best
         i = self._active if len(cands) > 1 else 0
-        zm, nm, clock_m, censored, d2 = cands[i]
+        zm, nm, clock_m, clipped, d2 = cands[i]
         if sf.x is not None and clock_m <= sf.time:
             return None
-        if censored:
-            return clock_m, True, None, None
-        wq, local = done[i] if i in done else self._measure(zm, nm, d2, start(clock_m))
-        return clock_m, False, wq, local
+        if clipped == BOTH_CLIPPED:
+            return clock_m, clipped, None, None
+        wq, local = done[i] if i in done else self._measure(zm, nm, d2, start(clock_m), clipped)
+        return clock_m, clipped, wq, local
 
-    def _measure(self, zm, nm, d2, start: float):
-        """Both sensors' quadratic form at the measurement sample and its local minimum near ``start`` [rad].
+    def _measure(self, zm, nm, d2, start: float, clipped: int = 0):
+        """The sensors' quadratic form at the measurement sample and its local minimum near ``start`` [rad].
+
+        Both sensors, or the one not ``clipped`` (:meth:`_clipped`; by the Python kernels, a rare sample).
 
         Returns:
             (the form's six coefficients [m²/s⁴], ``(psi [rad], residual [m²/s⁴], half curvature)``).
         """
-        if self._kern is not None:
+        if self._kern is not None and not clipped:
             o = self._kern.measure((*zm[0], *zm[1], *nm, *d2, start))
             return o[MEASURE_OUT.wq], (o[MEASURE_OUT.psi], o[MEASURE_OUT.res], o[MEASURE_OUT.radius])
         wq = [0.0] * 6
         for i in range(2):
+            if clipped >> i & 1:
+                continue
             b = 9 * i
             wi = quadratic_form(zm[i], d2[b:b + 3], d2[b + 3:b + 6], d2[b + 6:b + 9], nm, self._gravity)
             wq = [a + c for a, c in zip(wq, wi)]
         return wq, local_minimum(SCALAR, wq, start, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
 
-    def _advance_scores(self, wq, h: float, wrist, n, x_ref, rot) -> None:
+    def _advance_scores(self, wq, h: float, wrist, n, x_ref, rot, axes: float = 6.0) -> None:
         """Accumulate the grid's log-likelihood of this sample; at a block's end, one max-product step.
 
         The joint-limit prior is refreshed every :data:`LIMIT_REFRESH` seconds. ``wq``: the
-        sample's quadratic form (:meth:`_measure`), ``None`` for none (the block still advances).
+        sample's quadratic form (:meth:`_measure`) over ``axes`` accelerometer axes (6, or 3 when
+        one sensor is clipped), ``None`` for none (the block still advances).
         """
         if wq is not None:  # (None: a reading at the sensor's range, no likelihood)
             sq = np.maximum(np.array(wq) @ self._basis, 0.0)
-            self._acc_ll -= 0.5 * (STUDENT_NU + 6.0) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
+            self._acc_ll -= 0.5 * (STUDENT_NU + axes) * np.log1p(sq / (STUDENT_NU * (self._level + self._floor)))
         self._limit_age += h
         if self._limit_age >= LIMIT_REFRESH or self._delta is None:
             self._limit = self._limit_prior(wrist, n, x_ref, rot)
@@ -511,7 +537,7 @@ class RobustEstimator:
         self._in_block = 0
         self._block_gap = 0.0
 
-    def _filter(self, wq, local, clock: float, h: float) -> None:
+    def _filter(self, wq, local, clock: float, h: float, clipped: int = 0) -> None:
         """The local filter at the measurement sample (time ``clock`` [s], ``h`` [s] after the previous one).
 
         Started (or, after a start without a reading, started again), restarted at the grid's best angle, or updated.
@@ -530,7 +556,7 @@ class RobustEstimator:
             self._start(wq, best, clock)
             self.switches += 1
         else:
-            self._update(*local)
+            self._update(*local, clipped)
 
     # ------------------------------------------------------------------ kernels
     def _front_python(self, pos, rot, fa, fb):
@@ -606,13 +632,18 @@ class RobustEstimator:
         self._sf.start(0.0, clock, math.pi**2, 4.0)
         self._blind = True
 
-    def _update(self, z: float, res: float, radius: float) -> None:
-        """The filter's update with the local minimum ``z`` [rad] near its prediction (residual, half curvature)."""
+    def _update(self, z: float, res: float, radius: float, clipped: int = 0) -> None:
+        """The filter's update with the local minimum ``z`` [rad] near its prediction (residual, half curvature).
+
+        ``clipped``: one sensor's reading was at its range, so ``z`` is of the other's three axes,
+        and the residual level is not updated from it.
+        """
         level = self._level
-        weight = (STUDENT_NU + 6.0) / (STUDENT_NU + res / level)
-        # online residual level (robust: a residual counts at most 9 levels)
-        alpha = min(1.0, (1.0 / self.rate) / NOISE_TIME)
-        self._level = (1 - alpha) * level + alpha * min(res / 6.0 / 0.891, 9.0 * level)
+        weight = (STUDENT_NU + (3.0 if clipped else 6.0)) / (STUDENT_NU + res / level)
+        if not clipped:
+            # online residual level (robust: a residual counts at most 9 levels)
+            alpha = min(1.0, (1.0 / self.rate) / NOISE_TIME)
+            self._level = (1 - alpha) * level + alpha * min(res / 6.0 / 0.891, 9.0 * level)
         if radius <= 0.0:
             self._sf.skip()
             return
