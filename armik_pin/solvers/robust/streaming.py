@@ -40,7 +40,18 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   is restarted there (``switches`` counts it) — a filter that followed a wrong
   solution is pulled back by the global scores instead of staying lost;
 * a gap longer than :data:`RESTART_GAP` (missing samples or a time step)
-  restarts the track (re-acquisition from the grid);
+  restarts the track (re-acquisition from the grid); across a shorter one the
+  derivative windows are time spans: each fit is over the samples within its
+  window at their own times, while enough remain (:data:`FIT_ROWS`, two on either
+  side of the centre), and gives no measurement otherwise. (The fits used to
+  take the samples around a gap as evenly spaced. On the real Vicon trial, 49
+  samples missing in runs of 2 to 32: 1.99° mean joint RMS causal against
+  3.06°, 1.30° with a 0.25 s lag against 1.52°. With dropouts of 1 to 4 samples
+  every 8 to 15 on four simulated recordings, the other samples' error is
+  0.99-1.49 times that without dropouts, against 1.15-7.6 times. Restarting
+  the windows after each gap instead gave 1.80° on the Vicon trial, but no
+  measurement at all where dropouts come more often than a window: 8-127
+  times the error on those recordings.)
 * **saturation**: a reading at the sensor's range (the preset's ``saturation``,
   or, without one, an axis beyond 1.5 g repeating its last value exactly, as a
   clipped axis does) is censored: neither the grid nor the filter uses that
@@ -147,6 +158,9 @@ CENSORED_PSD = PROCESS_PSD[-1]
 STREAM_WINDOW = 0.07
 #: Candidate derivative windows [s], each measured at its own centre (see :meth:`RobustEstimator._choose`).
 STREAM_WINDOWS = (STREAM_WINDOW, 0.14)
+#: Share of a derivative window's samples its fit needs when samples are missing (see
+#: :meth:`RobustEstimator._uneven_fits`).
+FIT_ROWS = 0.6
 #: The derivative window in use changes when another's averaged log-residual is lower by this much.
 SELECT_HYSTERESIS = 0.1
 #: :meth:`RobustEstimator._clipped` of a sample whose two sensors' readings are at their range.
@@ -270,6 +284,7 @@ class RobustEstimator:
         self._q_prev = self._init if self._init is not None else self._G.centre
         self._buf = np.zeros((self._window, 18))
         self._hist = [None] * self._window
+        self._times = np.full(self._window, -math.inf)  # each ring row's clock [s]
         self._ptr = -1
         self._nbuf = 0
         self._delta = None
@@ -434,18 +449,54 @@ class RobustEstimator:
         (the output is extrapolated from there to its own sample). While the buffer
         fills, the first ``half`` samples of the shortest window are candidates as they
         come, without motion terms, and the next ones none (so the measurement times only
-        move forward). ``clipped``: which sensors' readings were at their range (:meth:`_clipped`).
+        move forward). Once it is full, steps that are not even (missing samples, a
+        longer ``dt``) take the fits at the samples' own times (:meth:`_uneven_fits`; a
+        window with too few samples gives ``None`` in its place). ``clipped``: which
+        sensors' readings were at their range (:meth:`_clipped`).
         """
-        self._ptr = (self._ptr + 1) % self._window
+        W = self._window
+        self._ptr = (self._ptr + 1) % W
         self._buf[self._ptr] = row
         self._hist[self._ptr] = (z, n, self._clock, clipped)
-        self._nbuf = min(self._nbuf + 1, self._window)
-        if self._nbuf == self._window:
+        self._times[self._ptr] = self._clock
+        self._nbuf = min(self._nbuf + 1, W)
+        if self._nbuf == W and abs((self._clock - self._times[(self._ptr + 1) % W]) * self.rate - (W - 1)) < 0.5:
+            # even steps (the ring spans W - 1 of them): the precomputed fits
             d2s = (self._coeffs[self._ptr] @ self._buf).tolist()
-            return [(*self._hist[(self._ptr - c) % self._window], d2) for c, d2 in zip(self._centres, d2s)]
+            return [(*self._hist[(self._ptr - c) % W], d2) for c, d2 in zip(self._centres, d2s)]
         if self._nbuf <= self._windows[0] // 2:
             return [(z, n, self._clock, clipped, [0.0] * 18)]
-        return []
+        return self._uneven_fits() if self._nbuf == W else []
+
+    def _uneven_fits(self) -> list:
+        """The candidate measurements of :meth:`_buffer` when the ring's steps are not even (missing samples).
+
+        Each window is a time span (its samples' count of steps): its centre is the sample
+        nearest the time it would have with even steps (within half a step), and the
+        polynomial fit is over the samples within the span, at their own times. A window
+        with fewer than :data:`FIT_ROWS` of its samples, or fewer than two on either side
+        of the centre, gives none (no derivative across a long gap; the filter and the grid
+        carry on through it).
+        """
+        W, rate = self._window, self.rate
+        order = (self._ptr + 1 + np.arange(W)) % W  # oldest first
+        t = self._times[order]
+        newest = t[-1]
+        out = []
+        for w, c in zip(self._windows, self._centres):
+            out.append(None)
+            k = int(np.argmin(np.abs(t - (newest - c / rate))))
+            tau = (t - t[k]) * rate  # [steps] from the centre
+            if abs(tau[-1] - c) > 0.5:
+                continue
+            use = np.abs(tau) <= w // 2 + 0.5
+            before, after = int(np.sum(use[:k])), int(np.sum(use[k + 1:]))
+            if before < 2 or after < 2 or before + after + 1 < FIT_ROWS * w:
+                continue
+            V = np.vander(tau[use], 4, increasing=True)
+            coef = 2.0 * rate**2 * np.linalg.pinv(V)[2]  # second derivative of the cubic at the centre
+            out[-1] = (*self._hist[order[k]], (coef @ self._buf[order[use]]).tolist())
+        return out if any(x is not None for x in out) else []
 
     def _choose(self, cands: list, h: float):
         """The measurement of the derivative window that explains the readings best: ``(clock, clipped, wq, local)``.
@@ -472,7 +523,10 @@ class RobustEstimator:
         if len(cands) > 1:
             a = min(1.0, h / (0.5 * SELECT_SPAN))
             sel = self._select
-            for i, (zi, ni, ci, clipped, d2) in enumerate(cands):
+            for i, cand in enumerate(cands):
+                if cand is None:
+                    continue
+                zi, ni, ci, clipped, d2 = cand
                 if not clipped:
                     done[i] = self._measure(zi, ni, d2, start(ci))
                     sel[i] += a * (math.log(max(done[i][1][1], 1e-300)) - sel[i])
@@ -480,6 +534,8 @@ class RobustEstimator:
             if sel[best] < sel[self._active] - SELECT_HYSTERESIS:
                 self._active = best
         i = self._active if len(cands) > 1 else 0
+        if cands[i] is None:  # (missing samples: this window has too few)
+            i = next(j for j, cand in enumerate(cands) if cand is not None)
         zm, nm, clock_m, clipped, d2 = cands[i]
         if sf.x is not None and clock_m <= sf.time:
             return None
