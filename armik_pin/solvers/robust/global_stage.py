@@ -242,7 +242,7 @@ def global_path(arm, tr: Track, wq: np.ndarray, opts: RobustOptions) -> tuple[np
     bin_width = 2.0 * math.pi / k
     g = float(np.linalg.norm(tr.gravity))
     sq = np.maximum(wq @ grid_basis(grid), 0.0)
-    ok = np.flatnonzero(valid & np.all(np.isfinite(sq), axis=1))
+    ok = np.flatnonzero(valid & ~tr.absurd & np.all(np.isfinite(sq), axis=1))  # (absurd: no accelerometer information)
     best = np.min(sq[ok], axis=1) if ok.size else np.array([1.0])
     sigma2 = combine_with_prior(float(np.median(best)) / (6.0 * 0.891), ok.size, opts.accel_prior)
     floor = (g * bin_width) ** 2

@@ -57,7 +57,10 @@ diverge.
 
 Statuses: those of the closed form (``ok``, ``reach_clamped``,
 ``euler_singular``), ``missing`` (non-finite input: NaN out; the swivel
-track continues through the gap) and ``gated`` (an accelerometer reading
+track continues through the gap, and a hole of at most
+:data:`~armik_pin.solvers.robust.options.HOLE_TIME` does not even break the
+derivative windows and the smoothing into runs: :mod:`armik_pin.solvers.robust.holes`)
+and ``gated`` (an accelerometer reading
 beyond :data:`~armik_pin.solvers.robust.options.ACC_LIMIT` or far off the model, :data:`~armik_pin.solvers.robust.options.GATE`: the sample's
 angles come from its hand pose and the swivel track, without its
 accelerometers). ``Estimate.extra``: ``"swivel"``
@@ -180,7 +183,7 @@ def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
 
 def _first_window(arm, tr: Track, opts: RobustOptions) -> tuple[float, int]:
     """The hand position's noise [m] (from the data, the preset as a prior) and the derivative window it allows [samples]."""
-    pos_std, n_pos = position_noise(tr.wrist, tr.runs)
+    pos_std, n_pos = position_noise(tr.wrist, tr.pose_runs)
     pos_std = math.sqrt(max(combine_with_prior(pos_std**2, n_pos, opts.pose_prior), 0.0))
     lever = max(math.hypot(*d) for d, _ in sensor_geometry(arm)) / max(geometry(arm).l_u, 1e-6)
     return pos_std, derivative_window(tr.rate, pos_std, lever)
@@ -216,9 +219,8 @@ def _angles(arm, tr: Track, psi: np.ndarray, psi_var: np.ndarray, init, jit: boo
 
     The standard deviations are ``|dq/dpsi|`` (a finite difference) times the swivel's.
     """
-    valid = tr.valid
     direction = directions(tr, np.where(np.isfinite(psi), psi, 0.0))
-    wrist = np.where(valid[:, None], tr.wrist, np.nan)
+    wrist = np.where(tr.missing[:, None], np.nan, tr.wrist)
     q, status = angles_from_swivel(arm, wrist, direction, tr.rot, previous=init, limit_slack=LIMIT_SLACK)
     status[tr.gated & (status == "ok")] = "gated"
     std = None

@@ -81,6 +81,13 @@ GATE = 40.1
 #: A time step longer than this many median steps breaks the track into runs.
 GAP_FACTOR = 3.0
 
+#: Longest hole [s] of missing samples (from the valid sample before it to the one after) that
+#: does not break the track into runs: its hand pose is interpolated for the derivative windows
+#: (:mod:`~armik_pin.solvers.robust.holes`), its samples stay ``missing``.
+HOLE_TIME = 0.1
+#: Valid samples on either side of a hole that its interpolation fits.
+HOLE_NEIGHBOURS = 4
+
 
 class RobustOptions:
     """Options of method ``robust`` (validated).

@@ -141,7 +141,7 @@ def local_pass(tr: Track, psi: np.ndarray, wq: np.ndarray, opts: RobustOptions, 
         (smoothed swivel [rad], its variance [rad²] (final pass; else NaN), residual variance [m²/s⁴]).
     """
     z, res, radius = local_measurement(wq, psi)
-    ok = tr.valid & np.isfinite(res) & np.isfinite(z)
+    ok = tr.valid & ~tr.absurd & np.isfinite(res) & np.isfinite(z)  # (absurd: no accelerometer information)
     data_var = float(np.median(res[ok])) / (6.0 * 0.891) if np.any(ok) else 1.0
     sigma2 = combine_with_prior(data_var, int(ok.sum()), opts.accel_prior)
     sigma2 = max(sigma2, 1e-10)

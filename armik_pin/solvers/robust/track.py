@@ -19,10 +19,11 @@ import math
 
 import numpy as np
 
-from ...io.recording import Recording
+from ...io.recording import Recording, rotation_from_quaternion
 from ..closed_form.analytic import elbow_bend, shoulder_rotation_for, wrist_from_hand
 from ..backends import VECTOR
 from ..closed_form.swivel import circle_kernel, geometry
+from .holes import filled_pose, short_holes
 from .grid import (
     derivative_coefficients,
     local_minimum,
@@ -36,6 +37,7 @@ from .options import (
     ACC_LIMIT,
     DERIVATIVE_NOISE,
     GAP_FACTOR,
+    HOLE_TIME,
     LIMIT_SLACK,
     LOCAL_NEWTON,
     LOCAL_SPAN,
@@ -113,15 +115,27 @@ class Track:
 
     ``n``, ``x_ref``, ``y_ref`` (N, 3) and their components ``nc``; per sensor
     the components of ``u``, ``n × u``, ``(n·u) n`` (``terms``) and ``z``.
+    ``missing``: samples with non-finite input; ``filled``: those of them in
+    short holes, bridged with an interpolated hand pose
+    (:mod:`~armik_pin.solvers.robust.holes`); ``valid``: the samples with a
+    hand pose (measured or bridged), over which ``runs`` go; ``absurd``: the
+    valid samples without accelerometer information (bridged, or readings
+    beyond :data:`~armik_pin.solvers.robust.options.ACC_LIMIT`).
     """
 
     def __init__(self, arm, recording: Recording) -> None:
         G = geometry(arm)
         n = len(recording)
         self.t = recording.t
-        self.valid = ~recording.missing
-        self.rot = recording.hand_rotation()
-        self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], recording.hand_position, np.nan), self.rot)
+        self.missing = recording.missing
+        # short holes are bridged: their hand pose interpolated, no accelerometer information, status missing
+        self.filled = short_holes(self.missing, self.t, HOLE_TIME)
+        position, quaternion = recording.hand_position, recording.hand_quaternion
+        if self.filled.any():
+            position, quaternion = filled_pose(position, quaternion, self.t, self.missing, self.filled)
+        self.valid = ~self.missing | self.filled
+        self.rot = rotation_from_quaternion(quaternion)
+        self.wrist = wrist_from_hand(arm, np.where(self.valid[:, None], position, np.nan), self.rot)
         self.n = np.full((n, 3), np.nan)
         lowest = np.full((n, 3), np.nan)
         c4 = np.ones(n)
@@ -141,8 +155,8 @@ class Track:
         self.gravity = tuple(float(x) for x in arm.gravity)
         self.nc = _cols(np.nan_to_num(self.n))
         # readings beyond any accelerometer's range carry no information (their samples keep the hand pose)
-        self.absurd = self.valid & ~(np.all(np.abs(recording.acc_a) < ACC_LIMIT, axis=1)
-                                     & np.all(np.abs(recording.acc_b) < ACC_LIMIT, axis=1))  # fmt: skip
+        self.absurd = self.valid & (self.filled | ~(np.all(np.abs(recording.acc_a) < ACC_LIMIT, axis=1)
+                                                    & np.all(np.abs(recording.acc_b) < ACC_LIMIT, axis=1)))  # fmt: skip
         self.gated = self.absurd.copy()
         self.terms, self.z = [], []
         for (d, r0), f in zip(sensor_geometry(arm), (recording.acc_a, recording.acc_b)):
@@ -154,6 +168,7 @@ class Track:
         self.dt = dt
         self.rate = 1.0 / dt
         self.runs = _runs(self.valid, self.t, dt)
+        self.pose_runs = _runs(~self.missing, self.t, dt)  # (measured hand poses only)
         self.psd: list[float | None] = [None] * len(self.runs)
         self.tau: list[float] = [1.0] * len(self.runs)
 

@@ -1,0 +1,94 @@
+"""Short holes in a recording, bridged for the offline default method's track.
+
+A marker dropout of a few samples used to split the track into runs: the
+derivative windows stopped at each hole (short runs got off-centre or no fits),
+and each run was smoothed on its own, with its own process noise. With
+dropouts every few samples, as optical trackers give, that lost most of the
+information (a throw 0.30° → 2.9° mean joint RMS with 1-4 samples missing
+every 8-15). A hole of at most :data:`~armik_pin.solvers.robust.options.HOLE_TIME`
+between valid samples at even steps is now bridged: its missing hand pose is
+interpolated by a local cubic fit of the valid samples around it, for the
+derivative windows and the track's continuity only. Its samples carry no
+accelerometer information and keep status ``missing`` (NaN angles).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .options import GAP_FACTOR, HOLE_NEIGHBOURS
+
+__all__ = ["filled_pose", "short_holes"]
+
+
+def short_holes(missing: np.ndarray, t: np.ndarray, longest: float) -> np.ndarray:
+    """The missing samples that lie in holes to bridge, (N,) bool.
+
+    Args:
+        missing: Samples with any non-finite input, (N,) bool.
+        t: Sample times [s], (N,).
+        longest: Longest time [s] between the valid samples on either side of a bridged hole.
+
+    A hole is bridged when it has a valid sample on both sides, lasts at most
+    ``longest`` from one to the other, and no time step in it is longer than
+    :data:`~armik_pin.solvers.robust.options.GAP_FACTOR` median steps.
+    """
+    n = missing.shape[0]
+    out = np.zeros(n, bool)
+    if n < 3:
+        return out
+    dt = float(np.median(np.diff(t)))
+    i = 0
+    while i < n:
+        if not missing[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and missing[j]:
+            j += 1
+        if i > 0 and j < n and t[j] - t[i - 1] <= longest and np.all(np.diff(t[i - 1:j + 1]) <= GAP_FACTOR * dt):
+            out[i:j] = True
+        i = j
+    return out
+
+
+def filled_pose(position: np.ndarray, quaternion: np.ndarray, t: np.ndarray, missing: np.ndarray,
+                holes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The hand pose with the ``holes``' non-finite values interpolated (base frame; [m], unit quaternions x, y, z, w).
+
+    Each hole's values come from a least-squares polynomial in time (cubic, lower with
+    fewer samples) through up to :data:`~armik_pin.solvers.robust.options.HOLE_NEIGHBOURS`
+    valid samples on either side; the quaternions are first put in one hemisphere and
+    normalised after. Values that are finite (a sample missing only its accelerometer
+    reading) are kept.
+
+    Returns:
+        Copies of ``position`` (N, 3) and ``quaternion`` (N, 4).
+    """
+    pos, quat = position.astype(float), quaternion.astype(float)
+    n = missing.shape[0]
+    i = 0
+    while i < n:
+        if not holes[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and holes[j]:
+            j += 1
+        left = np.flatnonzero(~missing[:i])[-HOLE_NEIGHBOURS:]
+        right = i + np.flatnonzero(~missing[i:])[:HOLE_NEIGHBOURS]
+        near = np.concatenate([left, right])
+        centre = t[i - 1]
+        tau = t[near] - centre
+        deg = min(3, near.size - 1)
+        basis = np.vander(tau, deg + 1, increasing=True)
+        at = np.vander(t[i:j] - centre, deg + 1, increasing=True)
+        fit = at @ np.linalg.pinv(basis)  # (hole, near): the interpolation weights
+        q_near = quat[near] * np.where(quat[near] @ quat[i - 1] < 0.0, -1.0, 1.0)[:, None]
+        bad_p = ~np.all(np.isfinite(pos[i:j]), axis=1)
+        bad_q = ~np.all(np.isfinite(quat[i:j]), axis=1)
+        pos[i:j][bad_p] = (fit @ pos[near])[bad_p]
+        q_fill = fit @ q_near
+        quat[i:j][bad_q] = (q_fill / np.linalg.norm(q_fill, axis=1, keepdims=True))[bad_q]
+        i = j
+    return pos, quat
