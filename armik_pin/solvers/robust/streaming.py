@@ -494,7 +494,8 @@ class RobustEstimator:
             if before < 2 or after < 2 or before + after + 1 < FIT_ROWS * w:
                 continue
             V = np.vander(tau[use], 4, increasing=True)
-            coef = 2.0 * rate**2 * np.linalg.pinv(V)[2]  # second derivative of the cubic at the centre
+            # the least-squares cubic's second derivative at the centre (normal equations: tau within a window)
+            coef = 2.0 * rate**2 * np.linalg.solve(V.T @ V, V.T)[2]
             out[-1] = (*self._hist[order[k]], (coef @ self._buf[order[use]]).tolist())
         return out if any(x is not None for x in out) else []
 
