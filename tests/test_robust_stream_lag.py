@@ -1,4 +1,4 @@
-"""The streaming default (``RobustEstimator``) with a fixed lag, and its censoring of clipped readings.
+"""The streaming default (``RobustEstimator``) with a fixed lag, its censoring of clipped readings, its bandwidth.
 
 Expected values come from the recording itself (which samples are missing,
 which readings sit at the sensor's range, from the simulator's clipping) and
@@ -170,3 +170,26 @@ def test_the_window_follows_the_data(arm, throw, monkeypatch):
     assert _causal_error(arm, noisy, monkeypatch, STREAM_WINDOWS) < 0.8 * _causal_error(arm, noisy, monkeypatch, short)
     rec, _, _ = throw
     assert _causal_error(arm, rec, monkeypatch, STREAM_WINDOWS) < 1.05 * _causal_error(arm, rec, monkeypatch, short)
+
+
+def test_the_bandwidth_follows_the_motion(arm, monkeypatch):
+    """A slow reach with a 1 mm hand pose: the online bandwidth choice settles on the low density, and it pays.
+
+    The constant density (the choice's ceiling) follows the hand pose's noise more;
+    the low one averages it out where the swivel moves slowly.
+    """
+    import armik_pin.solvers.robust.streaming as streaming
+    from armik_pin.model.noise import NOISY_TRACKER
+
+    rec = ap.simulate_session(arm, task="reach_forward", seed=0, pose_noise=NOISY_TRACKER)
+    ref = rec.reference_array(arm.joint_names)
+    err, chosen = {}, {}
+    for psds in (streaming.STREAM_PSDS, (streaming.STREAM_PSD,)):
+        monkeypatch.setattr(streaming, "STREAM_PSDS", psds)
+        est = ap.RobustEstimator(arm, rate=rec.rate)
+        q = np.array([q for q, _ in _run(est, rec)])
+        err[psds], chosen[psds] = ap.error_report(q, ref, arm).mean_rms_deg, est.process_noise
+    chosen_online, constant = chosen
+    assert chosen[chosen_online] == min(chosen_online)
+    assert chosen[constant] == streaming.STREAM_PSD
+    assert err[chosen_online] < 0.85 * err[constant]

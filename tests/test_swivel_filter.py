@@ -1,18 +1,22 @@
-"""The streaming swivel filter and its fixed-lag smoother against the batch posterior of the same linear-Gaussian model.
+"""The streaming swivel filter, its fixed-lag smoother and its bandwidth choice against batch computations of the same model.
 
 The expected values come from a second, independent computation: the joint
 Gaussian of every state of the sequence (white-acceleration prior, built from
 its definition), conditioned on the measurements by one dense solve. A
 Kalman filter gives that posterior's mean of the newest state, and a fixed-lag
 smoother the mean of each kept past state given the measurements so far.
+The bandwidth choice's scores are the measurements' log marginal likelihood,
+computed from the prior's covariance in one dense solve.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from armik_pin.solvers.robust.swivel_filter import SwivelFilter
+from armik_pin.solvers.robust.swivel_filter import ProcessNoiseChoice, SwivelFilter
 
 
 def _posterior(x0, P0, steps, measured):
@@ -122,3 +126,57 @@ def test_restart_stops_the_correction_of_kept_states():
     sf.predict(0.01, 3.0)
     sf.update(2.5, 1e-4)
     assert sf.at(0.0) == kept
+
+
+# ------------------------------------------------------------- the online bandwidth choice
+
+
+def _log_marginal(psi0, var_psi, var_rate, t, z, r, psd):
+    """Log density of measurements ``z`` at times ``t`` (from the start) under the white-acceleration prior.
+
+    Built from the model's definition: ``psi(t) = psi0 + rate0 t + int_0^t (t - u) w(u) du`` with
+    ``psi0 ~ N(psi0, var_psi)``, ``rate0 ~ N(0, var_rate)``, ``w`` white of density ``psd``, so
+    ``Cov(psi(s), psi(t)) = var_psi + s t var_rate + psd m² (3 M - m) / 6`` (``m, M`` the smaller
+    and larger time); ``z = psi + v``, ``v ~ N(0, r)``.
+    """
+    s, u = np.meshgrid(t, t, indexing="ij")
+    m, big = np.minimum(s, u), np.maximum(s, u)
+    cov = var_psi + s * u * var_rate + psd * m**2 * (3.0 * big - m) / 6.0 + np.diag(r)
+    d = z - psi0
+    sign, logdet = np.linalg.slogdet(cov)
+    assert sign > 0
+    return -0.5 * (logdet + d @ np.linalg.solve(cov, d) + len(z) * np.log(2.0 * np.pi))
+
+
+def test_bandwidth_scores_are_the_marginal_likelihoods():
+    """Without forgetting, each candidate's score is the log marginal likelihood of the measurements (+ n/2 log 2 pi)."""
+    rng = np.random.default_rng(11)
+    n = 40
+    t = np.cumsum(rng.uniform(0.005, 0.03, n))
+    z = 0.2 + np.cumsum(rng.normal(0.0, 0.02, n))
+    r = rng.uniform(1e-4, 2e-3, n)
+    psds = (0.3, 3.0, 30.0)
+    choice = ProcessNoiseChoice(psds, math.inf, 2.0, start=1)
+    choice.restart(0.2, 0.0, 0.01, 4.0)
+    for tk, zk, rk in zip(t, z, r):
+        choice.update(zk, rk, tk)
+    for q, score in zip(psds, choice.scores):
+        expect = _log_marginal(0.2, 0.01, 4.0, t, z, r, q) + 0.5 * n * np.log(2.0 * np.pi)
+        assert score == pytest.approx(expect, abs=1e-8)
+    best = int(np.argmax(choice.scores))
+    assert choice.psd == (psds[best] if choice.scores[best] > choice.scores[1] + 2.0 else psds[1])
+
+
+@pytest.mark.parametrize("true_psd, expect", [(0.3, 0.3), (30.0, 3.0)])
+def test_bandwidth_follows_the_motion(true_psd, expect):
+    """Simulated from a white-acceleration swivel: a slow one chooses the low density, a fast one the high."""
+    rng = np.random.default_rng(5)
+    h, n, r = 0.01, 600, 1e-4
+    x = np.zeros(2)
+    choice = ProcessNoiseChoice((0.3, 3.0), 5.0, 2.0, start=1)
+    choice.restart(0.0, 0.0, 1e-4, 1e-2)
+    cov = true_psd * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
+    for k in range(1, n + 1):
+        x = np.array([x[0] + h * x[1], x[1]]) + rng.multivariate_normal(np.zeros(2), cov)
+        choice.update(x[0] + rng.normal(0.0, math.sqrt(r)), r, k * h)
+    assert choice.psd == expect

@@ -75,7 +75,10 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   a gap in the measurements (a clipped stretch) is bridged from both sides.
 
 The accelerometer residual level is estimated online (exponential average
-of the residuals, time constant :data:`NOISE_TIME`, a preset as its start);
+of the residuals, time constant :data:`NOISE_TIME`, a preset as its start),
+and so is the swivel's bandwidth: the filter's process noise density is
+chosen among :data:`STREAM_PSDS` by the likelihood of each one's
+innovations (:class:`~armik_pin.solvers.robust.swivel_filter.ProcessNoiseChoice`);
 the estimate is causal, so it is noisier than the offline one, which solves
 the whole trajectory with the swivel's own motion modelled.
 """
@@ -94,7 +97,7 @@ from ...model.noise import as_accelerometer_noise
 from ..closed_form.analytic import SINGULAR_TOLERANCE, elbow_bend, shoulder_rotation_for, solve_swivel_sample
 from .global_stage import band_key, limit_log_prior, limit_prior_from_angles, max_product_step, transition_band
 from .compiled import RobustKernels
-from .swivel_filter import SwivelFilter
+from .swivel_filter import ProcessNoiseChoice, SwivelFilter
 from .kernel_io import CLOSED_OUT, FRONT_OUT, MEASURE_OUT
 from .options import (
     LIMIT_BINS,
@@ -143,6 +146,20 @@ LIMIT_REFRESH = 0.25
 #: an interacting-multiple-model bank over 1, 30 and 1000 was worse: 2.1° on the sessions, its
 #: fast model taking the hand-pose noise for motion).
 STREAM_PSD = 3.0
+#: Candidate process noise densities [rad²/s³] of the online bandwidth choice (:class:`~armik_pin.solvers.robust.swivel_filter.ProcessNoiseChoice`:
+#: the likelihood of each one's innovations, forgotten over :data:`BANDWIDTH_FORGET`, the best by
+#: :data:`BANDWIDTH_MARGIN`), starting at :data:`STREAM_PSD`. None above it: the likelihood takes the
+#: measurements' correlated errors for motion, which a causal filter then passes on unsmoothed. The
+#: offline method's choice by the same likelihood (its largest run, per recording) given to the causal
+#: filter: 1.17° mean joint RMS on the 292 sessions of ``benchmarks/bench_robustness.py`` without presets,
+#: worst session 24.7°, against 1.10° and 5.2° at :data:`STREAM_PSD`, and the Vicon trial (30 chosen)
+#: 5.5° against 2.0°. With 0.3 as well: 1.07° (1 mm hand-pose noise 1.57° against 1.68°), the two
+#: bioptim trials 0.55°/0.67° against 0.61°/0.77°, the throws and the Vicon trial unchanged.
+STREAM_PSDS = (0.3, STREAM_PSD)
+#: Time constant [s] of the bandwidth scores' forgetting (2 and 10 gave the same to 0.02° on the real trials).
+BANDWIDTH_FORGET = 5.0
+#: Log-likelihood margin [nats] by which another density must win to be chosen.
+BANDWIDTH_MARGIN = 2.0
 #: Process noise density [rad²/s³] through a censored sample (a reading at the sensor's range: the arm
 #: accelerates hard) when a lag lets the smoother bridge the stretch: the fastest motion the method
 #: models, the largest of the offline grid (:data:`~armik_pin.solvers.robust.options.PROCESS_PSD`), so
@@ -213,6 +230,8 @@ class RobustEstimator:
         compiled: Whether the step's arithmetic runs as machine code.
         swivel: Swivel [rad] of the sample last returned (from the transported reference direction), or NaN.
         noise_std: Current residual level per accelerometer axis [m/s²].
+        process_noise: The filter's process noise density now [rad²/s³] (the swivel's bandwidth,
+            chosen online).
     """
 
     def __init__(self, arm, rate: float, initial: npt.ArrayLike | None = None, bins: int = 72, block: float = 0.08,
@@ -276,6 +295,9 @@ class RobustEstimator:
         self.switches = 0
         self.censored = 0
         self._pending = deque()  # samples not yet returned (with a lag), each with the filter that tracks it
+        # the swivel's bandwidth, a property of the motion: kept across restarts of the track
+        self._bandwidth = ProcessNoiseChoice(STREAM_PSDS, BANDWIDTH_FORGET, BANDWIDTH_MARGIN,
+                                             STREAM_PSDS.index(STREAM_PSD))
         self.reset()
 
     def reset(self) -> None:
@@ -303,6 +325,11 @@ class RobustEstimator:
         self._level = self._level0
         self._last_f = None
         self.swivel = float("nan")
+
+    @property
+    def process_noise(self) -> float:
+        """The filter's process noise density [rad²/s³] now (the swivel's bandwidth, chosen online from :data:`STREAM_PSDS`)."""
+        return self._bandwidth.psd
 
     @property
     def noise_std(self) -> float:
@@ -360,7 +387,7 @@ class RobustEstimator:
             h_m = 0.0
             if sf.x is not None:
                 h_m = clock_m - sf.time
-                sf.predict(h_m, self._censored_psd if censored else STREAM_PSD)
+                sf.predict(h_m, self._censored_psd if censored else self._bandwidth.psd)
             if censored:
                 self._advance_scores(None, h, wrist, n, x_ref, rot)
                 if sf.x is None:
@@ -681,6 +708,7 @@ class RobustEstimator:
         z, _, _ = local_minimum(SCALAR, wq, best, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         # (the guesses kept from a start without a reading are dropped: the first reading replaces them)
         self._sf.start(float(z), clock, (2.0 * self._bin) ** 2, 4.0, forget=self._blind)
+        self._bandwidth.restart(float(z), clock, (2.0 * self._bin) ** 2, 4.0)
         self._disagree = 0.0
         self._blind = False
 
@@ -704,4 +732,5 @@ class RobustEstimator:
         if radius <= 0.0:
             self._sf.skip()
             return
+        self._bandwidth.update(z, level / (weight * radius), self._sf.time)
         self._sf.update(z, level / (weight * radius))

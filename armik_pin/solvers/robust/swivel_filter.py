@@ -1,4 +1,4 @@
-"""The streaming swivel filter: ``(psi, psi')`` with a white-acceleration prior, and its fixed-lag smoother.
+"""The streaming swivel filter: ``(psi, psi')`` with a white-acceleration prior, its fixed-lag smoother, its bandwidth.
 
 :class:`SwivelFilter` is the local filter of
 :class:`~armik_pin.solvers.robust.streaming.RobustEstimator`: a Kalman filter on
@@ -13,6 +13,12 @@ measurement corrects every kept estimate by ``Cov(x_i, x_k) H' / S``), so
 :meth:`SwivelFilter.at` gives the smoothed swivel at a past time, which is
 the Rauch-Tung-Striebel estimate of that time given the measurements up to
 now. With ``depth = 0`` it is the plain filter, at the cost of a few floats.
+
+:class:`ProcessNoiseChoice` estimates the filter's process noise density (the
+swivel's motion bandwidth) online: one plain filter per candidate density on
+the same measurements, each scored by the likelihood of its innovations
+(the prediction-error decomposition of the measurements' marginal likelihood,
+forgotten exponentially), and the best candidate chosen with a margin.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import math
 
 import numpy as np
 
-__all__ = ["SwivelFilter"]
+__all__ = ["ProcessNoiseChoice", "SwivelFilter"]
 
 
 class SwivelFilter:
@@ -133,3 +139,61 @@ class SwivelFilter:
                     hi = mid
             i = lo % d
         return float(self._X[i, 0] + (time - T[i]) * self._X[i, 1])
+
+
+class ProcessNoiseChoice:
+    """Online choice among process noise densities [rad²/s³] by the likelihood of each one's innovations.
+
+    Args:
+        psds: Candidate densities [rad²/s³].
+        forget: Time constant [s] of the scores' exponential forgetting (``inf``: none).
+        margin: A candidate is chosen when its score (log-likelihood) beats the chosen one's by this much.
+        start: Index of the candidate chosen before any measurement.
+
+    Attributes:
+        psd: The chosen density [rad²/s³].
+        scores: Each candidate's score (log-likelihood of its innovations, forgotten, up to a constant).
+    """
+
+    def __init__(self, psds, forget: float, margin: float, start: int = 0) -> None:
+        self.psds = tuple(float(q) for q in psds)
+        self.forget = float(forget)
+        self.margin = float(margin)
+        self.scores = [0.0] * len(self.psds)
+        self._chosen = int(start)
+        self._filters: list[SwivelFilter] | None = None
+        self._time = 0.0
+
+    @property
+    def psd(self) -> float:
+        """The chosen density [rad²/s³]."""
+        return self.psds[self._chosen]
+
+    def restart(self, psi: float, time: float, var_psi: float, var_rate: float) -> None:
+        """(Re)start every candidate's filter at ``psi`` [rad] (zero rate) at ``time`` [s]; the scores are kept."""
+        self._filters = []
+        for _ in self.psds:
+            f = SwivelFilter(0)
+            f.start(psi, time, var_psi, var_rate)
+            self._filters.append(f)
+        self._time = float(time)
+
+    def update(self, z: float, r: float, time: float) -> None:
+        """Score and update every candidate with the measurement ``z`` [rad] (variance ``r`` [rad²]) at ``time`` [s].
+
+        Before the first :meth:`restart` it does nothing. The innovation is taken on the circle.
+        """
+        if self._filters is None:
+            return
+        decay = math.exp(-(time - self._time) / self.forget) if math.isfinite(self.forget) else 1.0
+        self._time = float(time)
+        scores = self.scores
+        for j, (f, q) in enumerate(zip(self._filters, self.psds)):
+            f.predict(time - f.time, q)
+            s = f.x[2] + r
+            nu = math.remainder(z - f.x[0], 2.0 * math.pi)
+            scores[j] = decay * scores[j] - 0.5 * (math.log(s) + nu * nu / s)
+            f.update(f.x[0] + nu, r)
+        best = max(range(len(scores)), key=scores.__getitem__)
+        if scores[best] > scores[self._chosen] + self.margin:
+            self._chosen = best
