@@ -193,3 +193,31 @@ def test_the_bandwidth_follows_the_motion(arm, monkeypatch):
     assert chosen[chosen_online] == min(chosen_online)
     assert chosen[constant] == streaming.STREAM_PSD
     assert err[chosen_online] < 0.85 * err[constant]
+
+
+def test_a_clipped_reading_chooses_the_fast_bandwidth(arm, throw, monkeypatch):
+    """A throw after a slow wind-up: the first reading at the range chooses the largest density, losing nothing.
+
+    The wind-up's slow motion chooses the low density; the throw itself would take
+    seconds of evidence to undo that, so the clipped readings (the arm accelerating
+    beyond the range) choose the fastest density at once.
+    """
+    import armik_pin.solvers.robust.streaming as streaming
+
+    rec, _, at_range = throw
+    first = int(np.flatnonzero(at_range.any(axis=(1, 2)))[0])
+    ref = rec.reference_array(arm.joint_names)
+    est = ap.RobustEstimator(arm, rate=rec.rate, accel_noise=ADXL202)
+    chosen = []
+    for i in range(len(rec)):
+        est.step((rec.hand_position[i], rec.hand_quaternion[i]), rec.acc_a[i], rec.acc_b[i])
+        chosen.append(est.process_noise)
+    assert min(chosen[:first]) == min(streaming.STREAM_PSDS)  # the wind-up chose the slow one
+    assert chosen[first] == max(streaming.STREAM_PSDS)
+    online, constant = streaming.STREAM_PSDS, (streaming.STREAM_PSD,)
+    err = {}
+    for psds in (online, constant):
+        monkeypatch.setattr(streaming, "STREAM_PSDS", psds)
+        q = np.array([q for q, _ in _run(ap.RobustEstimator(arm, rate=rec.rate, accel_noise=ADXL202), rec)])
+        err[psds] = ap.error_report(q, ref, arm).mean_rms_deg
+    assert err[online] <= 1.02 * err[constant]

@@ -154,7 +154,8 @@ STREAM_PSD = 3.0
 #: filter: 1.17° mean joint RMS on the 292 sessions of ``benchmarks/bench_robustness.py`` without presets,
 #: worst session 24.7°, against 1.10° and 5.2° at :data:`STREAM_PSD`, and the Vicon trial (30 chosen)
 #: 5.5° against 2.0°. With 0.3 as well: 1.07° (1 mm hand-pose noise 1.57° against 1.68°), the two
-#: bioptim trials 0.55°/0.67° against 0.61°/0.77°, the throws and the Vicon trial unchanged.
+#: bioptim trials 0.55°/0.67° against 0.61°/0.77°, the throws and the Vicon trial unchanged. A reading at
+#: the sensor's range chooses the largest at once (the arm accelerates hard).
 STREAM_PSDS = (0.3, STREAM_PSD)
 #: Time constant [s] of the bandwidth scores' forgetting (2 and 10 gave the same to 0.02° on the real trials).
 BANDWIDTH_FORGET = 5.0
@@ -374,6 +375,10 @@ class RobustEstimator:
         self._x_ref = x_ref
         clipped = self._clipped(fa, fb)
         self.censored += clipped != 0
+        if clipped:
+            # a reading at the sensor's range: the arm accelerates hard, evidence of the fastest motion
+            # (a throw after a slow wind-up: without this the first throw kept 0.3, 12 % worse)
+            self._bandwidth.choose_fastest()
         if clipped and self._depth:
             # with a lag, the readings after the stretch bridge it better than the other sensor's reading,
             # taken in the fastest swivel motion the constant-swivel model misses (see CENSORED_PSD)

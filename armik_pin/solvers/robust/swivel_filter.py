@@ -169,6 +169,12 @@ class ProcessNoiseChoice:
         """The chosen density [rad²/s³]."""
         return self.psds[self._chosen]
 
+    def choose_fastest(self) -> None:
+        """Choose the largest density now, its score leading the others' by the margin (evidence of fast motion)."""
+        j = max(range(len(self.psds)), key=self.psds.__getitem__)
+        self.scores[j] = max(self.scores[j], max(self.scores) + self.margin)
+        self._chosen = j
+
     def restart(self, psi: float, time: float, var_psi: float, var_rate: float) -> None:
         """(Re)start every candidate's filter at ``psi`` [rad] (zero rate) at ``time`` [s]; the scores are kept."""
         self._filters = []
