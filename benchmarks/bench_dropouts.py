@@ -82,12 +82,12 @@ def run(bench, method: str, s, pattern: str) -> dict:
     rec = copy.deepcopy(bench.recording(s))
     drop = dropouts(rec.t, pattern, 1000 + s.seed)
     rec.hand_position[drop] = np.nan
-    opts = B._options(method, s.condition)
+    opts = B.told_options(method, s.condition)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # (the recording warns about its missing samples)
         t0 = time.process_time()
         if method in B.STREAMS:
-            est = B._stream(arm, rec, s.condition.rate, opts, B.STREAMS[method])
+            est = B.stream_estimate(arm, rec, s.condition.rate, opts, B.STREAMS[method])
             q = est.q
             status = np.where(np.all(np.isnan(q), axis=1), "missing", "ok")
         else:

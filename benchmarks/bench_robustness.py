@@ -240,7 +240,8 @@ class Bench:
         self.cache.pop((c.pose, c.accel, c.offset, c.rate, s.task, s.seed), None)
 
 
-def _options(method: str, c: Condition) -> dict:
+def told_options(method: str, c: Condition) -> dict:
+    """The presets of condition ``c`` that ``method`` takes (``pose_noise``, ``accel_noise``), as keyword arguments."""
     takes = importlib.import_module(METHODS["robust" if method in STREAMS else method]).ESTIMATE_OPTIONS
     opts = {}
     if "pose_noise" in takes:
@@ -250,7 +251,7 @@ def _options(method: str, c: Condition) -> dict:
     return opts
 
 
-def _stream(arm, rec, rate: float, options: dict, lag: float):
+def stream_estimate(arm, rec, rate: float, options: dict, lag: float):
     """The recording fed to :class:`armik_pin.RobustEstimator` sample by sample, as an estimate (q and timing).
 
     With a lag [s], the first ``lag`` outputs are ``pending`` and the last ones come from ``flush``.
@@ -276,9 +277,9 @@ def run_session(bench: Bench, method: str, s: Session) -> Result:
         t0 = time.process_time()
         try:
             if method in STREAMS:
-                est = _stream(arm, rec, s.condition.rate, _options(method, s.condition), STREAMS[method])
+                est = stream_estimate(arm, rec, s.condition.rate, told_options(method, s.condition), STREAMS[method])
             else:
-                est = estimate(arm, rec, method=method, **_options(method, s.condition))
+                est = estimate(arm, rec, method=method, **told_options(method, s.condition))
         except Exception as exc:  # noqa: BLE001 - a failure is a result of the benchmark, reported
             kind = "" if isinstance(exc, ArmikError) else " (not an ArmikError)"
             res.error = f"{type(exc).__name__}{kind}: {exc}"
