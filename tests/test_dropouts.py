@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import armik_pin as ap
-from armik_pin.solvers.robust.holes import filled_pose, short_holes
+from armik_pin.io.recording import Recording
+from armik_pin.solvers.robust.holes import filled_pose, on_even_steps, short_holes
 from armik_pin.solvers.robust.options import HOLE_TIME
 
 
@@ -176,3 +177,42 @@ def test_filled_pose_reproduces_smooth_motion():
     dot = np.abs(np.sum(quat * quaternion, axis=1))
     assert np.all(np.degrees(2.0 * np.arccos(np.clip(dot, -1.0, 1.0))) < 1e-4)
     np.testing.assert_array_equal(quat[missing & (np.arange(30) != 12)], quaternion[missing & (np.arange(30) != 12)])
+
+
+def test_rows_left_out_are_bridged_like_missing_ones(arm):
+    """A recording that leaves the lost samples out (time steps of 2-5 periods) gets the estimate of NaN rows.
+
+    The rows put back are the NaN rows of the same samples (their times to rounding,
+    2e-15 s), so the estimates agree to rounding too.
+    """
+    rec = ap.simulate_session(arm, task="random_reaches", seed=0)
+    drop = _dropouts(len(rec))
+    keep = ~drop
+    nan_rows = copy.deepcopy(rec)
+    for a in (nan_rows.hand_position, nan_rows.hand_quaternion, nan_rows.acc_a, nan_rows.acc_b):
+        a[drop] = np.nan  # nothing measured at a lost sample
+    ref = ap.estimate(arm, nan_rows)
+    q_nan, with_nan = ref.q[keep], np.asarray(ref.status)
+    left_out = Recording(rec.t[keep], rec.hand_position[keep], rec.hand_quaternion[keep], rec.acc_a[keep],
+                         rec.acc_b[keep], {k: v[keep] for k, v in rec.reference.items()})  # fmt: skip
+    est = ap.estimate(arm, left_out)
+    np.testing.assert_array_equal(est.t, left_out.t)
+    assert list(est.status) == list(with_nan[keep])
+    np.testing.assert_allclose(est.q, q_nan, rtol=0, atol=1e-9)
+
+
+def test_on_even_steps_puts_back_the_left_out_samples():
+    """Steps of 2 and 3 periods get 1 and 2 NaN rows at even times; a jittered or a long step is left alone."""
+    dt = 0.01
+    t = np.array([0, 1, 2, 4, 5, 8, 9, 10, 11.2, 12.2, 40, 41], float) * dt  # 2, 3 periods; 1.2 (jitter); 27.8 (long)
+    n = t.size
+    rng = np.random.default_rng(3)
+    rec = Recording(t, rng.normal(size=(n, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), rng.normal(size=(n, 3)),
+                    rng.normal(size=(n, 3)))  # fmt: skip
+    full, rows = on_even_steps(rec, HOLE_TIME)
+    np.testing.assert_array_equal(rows, [0, 1, 2, 4, 5, 8, 9, 10, 11, 12, 13, 14])
+    np.testing.assert_allclose(full.t[[3, 6, 7]], np.array([3, 6, 7]) * dt, atol=1e-15)
+    np.testing.assert_array_equal(full.hand_position[rows], rec.hand_position)
+    assert np.all(np.isnan(full.hand_position[[3, 6, 7]])) and np.all(np.isnan(full.acc_a[[3, 6, 7]]))
+    assert on_even_steps(Recording(t[:3], *(a[:3] for a in (rec.hand_position, rec.hand_quaternion, rec.acc_a,
+                                                             rec.acc_b))), HOLE_TIME) is None  # fmt: skip

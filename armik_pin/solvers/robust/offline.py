@@ -59,7 +59,9 @@ Statuses: those of the closed form (``ok``, ``reach_clamped``,
 ``euler_singular``), ``missing`` (non-finite input: NaN out; the swivel
 track continues through the gap, and a hole of at most
 :data:`~armik_pin.solvers.robust.options.HOLE_TIME` does not even break the
-derivative windows and the smoothing into runs: :mod:`armik_pin.solvers.robust.holes`)
+derivative windows and the smoothing into runs: :mod:`armik_pin.solvers.robust.holes`;
+samples a recording leaves out, a time step of two or more periods, are put
+back as missing rows first)
 and ``gated`` (an accelerometer reading
 beyond :data:`~armik_pin.solvers.robust.options.ACC_LIMIT` or far off the model, :data:`~armik_pin.solvers.robust.options.GATE`: the sample's
 angles come from its hand pose and the swivel track, without its
@@ -89,7 +91,8 @@ from ..closed_form.swivel import geometry
 from .global_stage import global_path, swivel_angles
 from .grid import poe_poses
 from ...angles import wrap
-from .options import LIMIT_SLACK, PATH_ITERATIONS, STUDENT_NU, RobustOptions, combine_with_prior
+from .holes import on_even_steps
+from .options import HOLE_TIME, LIMIT_SLACK, PATH_ITERATIONS, STUDENT_NU, RobustOptions, combine_with_prior
 from .path import refine_path
 from .smoothing import local_pass
 from .track import (
@@ -145,9 +148,17 @@ def _blas_controller() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
+def _estimate(arm, given, initial, opts: RobustOptions, t_start: float):
     """Body of :func:`estimate` (arguments as there, the options validated)."""
     init = check_initial(arm, initial)
+    # samples left out by a short time step are put back as missing rows (bridged like holes)
+    regridded = on_even_steps(given, HOLE_TIME)
+    recording, rows = (given, None) if regridded is None else regridded
+
+    def own(a):
+        """A per-sample array at the given recording's rows."""
+        return a if rows is None or a is None else a[rows]
+
     n = len(recording)
     tr = Track(arm, recording)
     psi = np.full(n, np.nan)
@@ -164,18 +175,18 @@ def _estimate(arm, recording, initial, opts: RobustOptions, t_start: float):
     res_mm, res_deg = _hand_residual(arm, q, recording)
     total = time.perf_counter() - t_start
     return Estimate(
-        t=recording.t.copy(),
-        q=q,
-        status=status,
+        t=given.t.copy(),
+        q=own(q),
+        status=own(status),
         joint_names=arm.joint_names,
         method="robust",
-        std=std,
-        timing={"total": total, "per_sample": total / max(n, 1)},
+        std=own(std),
+        timing={"total": total, "per_sample": total / max(len(given), 1)},
         extra={
-            "swivel": psi,
-            "swivel_std": np.sqrt(psi_var),
-            "hand_residual_mm": res_mm,
-            "hand_residual_deg": res_deg,
+            "swivel": own(psi),
+            "swivel_std": own(np.sqrt(psi_var)),
+            "hand_residual_mm": own(res_mm),
+            "hand_residual_deg": own(res_deg),
             "noise_std": np.array([math.sqrt(sigma2) if sigma2 == sigma2 else np.nan, pos_std]),
         },
     )
