@@ -344,7 +344,8 @@ class RobustEstimator:
             hand_pose: Hand pose in the base frame (``pin.SE3`` or ``(position [m], quaternion x, y, z, w)``).
             acc_a: Specific force of sensor A in its frame [m/s²], (3,).
             acc_b: Specific force of sensor B in its frame [m/s²], (3,).
-            dt: Time since the previous sample [s] (default ``1 / rate``); positive and finite.
+            dt: Time since the previous sample [s] (default ``1 / rate``); positive and finite. After
+                samples a stream lost, pass the real step: the derivative fits take the samples' times.
 
         Returns:
             ``(q, status)`` of the sample ``lag`` samples back (this one without a lag): angles
