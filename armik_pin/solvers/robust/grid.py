@@ -54,6 +54,7 @@ TRANSPORT_TOLERANCE = 1e-6
 
 __all__ = [
     "derivative_coefficients",
+    "fit_weights",
     "grid_basis",
     "local_minimum",
     "moving_terms",
@@ -299,6 +300,29 @@ def transport_step(prev, n, lowest):
         return tuple(lowest)
     inv = 1.0 / norm
     return (px * inv, py * inv, pz * inv)
+
+
+def fit_weights(tau: np.ndarray, at, degree: int, deriv: int = 0) -> np.ndarray:
+    """Weights of a least-squares polynomial through samples at uneven times: ``w @ y`` is its ``deriv``-th derivative at ``at``.
+
+    Args:
+        tau: The samples' times, (m,) (any unit, e.g. [s] or sampling steps).
+        at: Where to evaluate, in the unit of ``tau``: a number, or (k,).
+        degree: Polynomial degree (at most ``m - 1``).
+        deriv: Derivative order (0: the value).
+
+    Returns:
+        The weights, (m,) for a number ``at``, else (k, m) [1/unit^deriv]. The times are scaled
+        to their span first, so the normal equations stay well conditioned whatever the unit.
+    """
+    at_v = np.atleast_1d(np.asarray(at, dtype=float))
+    scale = max(float(np.max(np.abs(tau))), float(np.max(np.abs(at_v))), 1e-300)
+    V = np.vander(np.asarray(tau, dtype=float) / scale, degree + 1, increasing=True)
+    p = np.arange(degree + 1)
+    falling = np.array([math.prod(range(k - deriv + 1, k + 1)) if k >= deriv else 0 for k in p], dtype=float)
+    E = falling * (at_v[:, None] / scale) ** np.maximum(p - deriv, 0)
+    W = E @ np.linalg.solve(V.T @ V, V.T) / scale**deriv
+    return W[0] if np.ndim(at) == 0 else W
 
 
 @functools.lru_cache(maxsize=1024)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...io.recording import Recording
+from .grid import fit_weights
 from .options import GAP_FACTOR, HOLE_NEIGHBOURS
 
 __all__ = ["filled_pose", "on_even_steps", "short_holes"]
@@ -44,17 +45,9 @@ def short_holes(missing: np.ndarray, t: np.ndarray, longest: float) -> np.ndarra
     if n < 3:
         return out
     dt = float(np.median(np.diff(t)))
-    i = 0
-    while i < n:
-        if not missing[i]:
-            i += 1
-            continue
-        j = i
-        while j < n and missing[j]:
-            j += 1
+    for i, j in _runs_of(missing):
         if i > 0 and j < n and t[j] - t[i - 1] <= longest and np.all(np.diff(t[i - 1:j + 1]) <= GAP_FACTOR * dt):
             out[i:j] = True
-        i = j
     return out
 
 
@@ -72,32 +65,34 @@ def filled_pose(position: np.ndarray, quaternion: np.ndarray, t: np.ndarray, mis
         Copies of ``position`` (N, 3) and ``quaternion`` (N, 4).
     """
     pos, quat = position.astype(float), quaternion.astype(float)
-    n = missing.shape[0]
-    i = 0
-    while i < n:
-        if not holes[i]:
-            i += 1
-            continue
-        j = i
-        while j < n and holes[j]:
-            j += 1
+    for i, j in _runs_of(holes):
         left = np.flatnonzero(~missing[:i])[-HOLE_NEIGHBOURS:]
         right = i + np.flatnonzero(~missing[i:])[:HOLE_NEIGHBOURS]
         near = np.concatenate([left, right])
         centre = t[i - 1]
-        tau = t[near] - centre
-        deg = min(3, near.size - 1)
-        basis = np.vander(tau, deg + 1, increasing=True)
-        at = np.vander(t[i:j] - centre, deg + 1, increasing=True)
-        fit = at @ np.linalg.pinv(basis)  # (hole, near): the interpolation weights
+        fit = fit_weights(t[near] - centre, t[i:j] - centre, min(3, near.size - 1))  # (hole, near)
         q_near = quat[near] * np.where(quat[near] @ quat[i - 1] < 0.0, -1.0, 1.0)[:, None]
         bad_p = ~np.all(np.isfinite(pos[i:j]), axis=1)
         bad_q = ~np.all(np.isfinite(quat[i:j]), axis=1)
         pos[i:j][bad_p] = (fit @ pos[near])[bad_p]
         q_fill = fit @ q_near
         quat[i:j][bad_q] = (q_fill / np.linalg.norm(q_fill, axis=1, keepdims=True))[bad_q]
-        i = j
     return pos, quat
+
+
+def _runs_of(mask: np.ndarray):
+    """``(start, stop)`` of each run of True in ``mask``, in order."""
+    n = mask.shape[0]
+    i = 0
+    while i < n:
+        if not mask[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and mask[j]:
+            j += 1
+        yield i, j
+        i = j
 
 
 def on_even_steps(recording: Recording, longest: float) -> tuple[Recording, np.ndarray] | None:

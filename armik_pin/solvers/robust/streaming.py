@@ -116,6 +116,7 @@ from ..backends import SCALAR
 from ..closed_form.swivel import circle_kernel, geometry
 from .grid import (
     derivative_coefficients,
+    fit_weights,
     grid_basis,
     local_minimum,
     quadratic_form,
@@ -526,9 +527,7 @@ class RobustEstimator:
             before, after = int(np.sum(use[:k])), int(np.sum(use[k + 1:]))
             if before < 2 or after < 2 or before + after + 1 < FIT_ROWS * w:
                 continue
-            V = np.vander(tau[use], 4, increasing=True)
-            # the least-squares cubic's second derivative at the centre (normal equations: tau within a window)
-            coef = 2.0 * rate**2 * np.linalg.solve(V.T @ V, V.T)[2]
+            coef = rate**2 * fit_weights(tau[use], 0.0, 3, 2)  # the cubic's second derivative at the centre
             out[-1] = (*self._hist[order[k]], (coef @ self._buf[order[use]]).tolist())
         return out if any(x is not None for x in out) else []
 
@@ -714,7 +713,8 @@ class RobustEstimator:
         z, _, _ = local_minimum(SCALAR, wq, best, LOCAL_SPAN, LOCAL_STEP, LOCAL_NEWTON)
         # (the guesses kept from a start without a reading are dropped: the first reading replaces them)
         self._sf.start(float(z), clock, (2.0 * self._bin) ** 2, 4.0, forget=self._blind)
-        self._bandwidth.restart(float(z), clock, (2.0 * self._bin) ** 2, 4.0)
+        x = self._sf.x
+        self._bandwidth.restart(x[0], clock, x[2], x[4])  # at the filter's own start
         self._disagree = 0.0
         self._blind = False
 
