@@ -396,7 +396,7 @@ def print_checks(methods: list[str], results: dict[str, dict[str, list[Result]]]
         if m in methods and "analytic" in methods:
             v, c, lab = _per_session_ratio(every[m], every["analytic"])
             verdict = "pass" if v <= 1.0 else "FAIL"
-            print(f"  {m}/analytic, max over {len(every[m])} sessions: {v:8.2f}  (target <= 1; {c} sessions above 1; "
+            print(f"  {m}/analytic, max over {len(every[m])} sessions: {v:8.4f}  (target <= 1; {c} sessions above 1; "
                   f"worst {lab})  {verdict}")  # fmt: skip
     if "ekf" in methods and "mismatched" in groups and "pose-optical" in groups:
         v, c, lab = _per_session_ratio(results["ekf"]["mismatched"], results["ekf"]["pose-optical"])

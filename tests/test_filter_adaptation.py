@@ -9,7 +9,11 @@ taken at the sample biases the average. Both made ``kalman`` worse than the
 closed form it filters on some sessions of ``benchmarks/bench_robustness.py``
 (up to 6 %). The process noise now adapts to the innovations' whiteness
 (:func:`armik_pin.solvers.filters.joint_kf._adapt_joint`) and the
-closed-form variance is taken at the prediction.
+closed-form variance is taken at the prediction. With sensors 2 cm off the
+axis the closed form's error varies slowly and then fast, and three sessions
+stayed up to 0.39 % above ``analytic``; the lag guard
+(:mod:`armik_pin.solvers.filters.lag_guard`) reports the closed form's
+angle in proportion to the innovations' correlation.
 
 The expected values are the closed form's own errors on the same data (an
 independent computation) and, for the synthetic filter test, the measurement
@@ -40,14 +44,14 @@ def _mean_rms_deg(q, ref) -> float:
     return float(np.mean(np.degrees(np.sqrt(np.mean(angle_wrap(q - ref) ** 2, axis=0)))))
 
 
-def _ratios(arm, task, seed, rate, accel, pose) -> dict[str, float]:
+def _ratios(arm, task, seed, rate, accel, pose, **options) -> dict[str, float]:
     """kalman/analytic and smoother/analytic mean joint RMS on one seeded session (presets told)."""
     rec = simulate_motion(arm, task_motion(arm, task, DURATION, seed), sample_times(DURATION, rate), accel, pose, seed=seed)
     ref = rec.reference_array(arm.joint_names)
     base = _mean_rms_deg(estimate(arm, rec, method="analytic").q, ref)
     out = {}
     for m in ("kalman", "smoother"):
-        out[m] = _mean_rms_deg(estimate(arm, rec, method=m, accel_noise=accel, pose_noise=pose).q, ref) / base
+        out[m] = _mean_rms_deg(estimate(arm, rec, method=m, accel_noise=accel, pose_noise=pose, **options).q, ref) / base
     return out
 
 
@@ -70,6 +74,30 @@ def test_filters_are_not_worse_than_the_closed_form_on_the_shipped_arm(name):
     ratios = _ratios(arm, task, seed, rate, accel, pose)
     assert ratios["kalman"] <= 1.0, ratios
     assert ratios["smoother"] <= 1.0, ratios
+
+
+# (task, seed) with sensors 2 cm off the axis (the benchmark's off-2cm sessions): kalman/analytic
+# without the lag guard -> with it
+OFF_AXIS = {
+    "reaches-2cm": ("random_reaches", 0),  # 1.0039 -> 0.9988
+    "push-2cm-s3": ("wheelchair_push", 3),  # 1.0011 -> 0.9982
+    "push-2cm-s0": ("wheelchair_push", 0),  # 1.0009 -> 0.9985
+}
+
+
+@pytest.mark.parametrize("name", list(OFF_AXIS))
+def test_lag_guard_keeps_kalman_at_or_below_the_closed_form_with_off_axis_sensors(name):
+    """The benchmark's three sessions where the filter alone stayed above ``analytic``: it still
+    does without the guard (the premise), and does not with it; the smoother (which the guard
+    does not touch) is below either way."""
+    task, seed = OFF_AXIS[name]
+    base = ArmModel.default()
+    arm = ArmModel.default(accelerometers=off_axis_placements(base, offset=0.02))
+    plain = _ratios(arm, task, seed, 100.0, ADXL202, ROBOT_ENCODERS, lag_guard=None)
+    guarded = _ratios(arm, task, seed, 100.0, ADXL202, ROBOT_ENCODERS)
+    assert plain["kalman"] > 1.0, plain
+    assert guarded["kalman"] <= 1.0, guarded
+    assert guarded["smoother"] == plain["smoother"] <= 1.0
 
 
 # (seed, side, up, singular) of tests/srs_arms.py, sensor offset [m]: kalman, smoother / analytic before -> now

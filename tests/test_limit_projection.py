@@ -183,10 +183,12 @@ def test_kalman_projection_acts_at_the_stop_and_the_state_stays_near_it(arm, cas
     over = kf.filter.overshoot
     fastest = np.abs(np.diff(ref[:, j])).max()  # [rad] per sample
     assert 0.0 < over[j] < 2.0 * fastest, (over[j], fastest)
-    est = estimate(arm, rec, method="kalman")
+    # the filter's own angles (lag_guard=None): the guard would pull them to the closed form,
+    # which is at the stop here, and hide what the projection does
+    est = estimate(arm, rec, method="kalman", lag_guard=None)
     smo = estimate(arm, rec, method="smoother")
     _without_kalman_limits(monkeypatch)
-    free = estimate(arm, rec, method="kalman")
+    free = estimate(arm, rec, method="kalman", lag_guard=None)
     assert (out * (free.q[:, j] - lim)).max() > 0.0  # past the stop without the projection
     assert not np.array_equal(est.q, free.q)
     # the smoother's clip acts here too

@@ -529,6 +529,18 @@ class JointKalmanFilter:
         """See the class's attributes: distance [rad] beyond the limits before a projection, (7,) (a copy)."""
         return self._current[self._layout.over].copy()
 
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lower, upper, centre)`` [rad] (7,) each: the limits the state is projected onto
+        (±inf: none) and the centres its angles are wrapped about."""
+        meas = self._meas
+        return meas[_M_LO].copy(), meas[_M_HI].copy(), self.center.copy()
+
+    def angle_variances(self) -> list[float]:
+        """Variance of each joint's angle in the current state [rad²] (7 floats; after
+        :meth:`predict`, the prediction's ``P_k|k-1``)."""
+        return self._current[self._layout.cov][:: self._layout.tri].tolist()
+
     def angles_floats(self) -> list[float]:
         """Filtered angles [rad], wrapped to the joints' ranges (plain floats)."""
         return list(self._angles)

@@ -82,6 +82,7 @@ from ..closed_form.analytic import AnalyticEstimator
 from ..backends import SCALAR
 from ..closed_form.swivel import circle_kernel, geometry
 from .joint_kf import ADAPT_TIME, JointKalmanFilter
+from .lag_guard import LAG_GUARD_TIME, LagGuard
 from .mirror import MirrorTest
 from .motion import MOTION_MODELS, MOVEMENT_AMPLITUDE, MOVEMENT_DURATION, check_dt, motion_psd
 from .motion import prior_horizon, white_jerk_matrices
@@ -264,6 +265,11 @@ class KalmanEstimator:
         adapt_time: Time constant [s] of the process-noise adaptation
             (:func:`~armik_pin.solvers.filters.joint_kf._adapt_joint`; it relaxes back to the prior
             over ``movement_duration``); ``None``: the prior's density throughout.
+        lag_guard: Time constant [s] of the lag guard
+            (:mod:`armik_pin.solvers.filters.lag_guard`: the reported angles move
+            towards the closed form while the filter's innovations stay
+            correlated; the filter's state is not changed); ``None``: the
+            filter's angles as they are.
 
     Attributes:
         closed_form: Closed-form angles [rad] of the last sample (7,).
@@ -273,6 +279,9 @@ class KalmanEstimator:
             longer than :attr:`restart_gap`), ``"mirror"`` (switched to the
             mirror elbow and restarted there), or ``None``.
         branch_switches: Number of switches to the mirror elbow since the last reset.
+        lag_weight: The lag guard's blend weight per joint of the last
+            sample (7 floats in [0, 1]; 0 without the guard, and at a sample
+            without an update or where the filter (re)started).
         restarts: Number of restarts after a gap since the last reset.
         restart_gap: Time [s] without an update after which the filter
             restarts (:func:`restart_gap`).
@@ -297,6 +306,7 @@ class KalmanEstimator:
         jit: bool | None = None,
         mirror_test: bool = True,
         adapt_time: float | None = ADAPT_TIME,
+        lag_guard: float | None = LAG_GUARD_TIME,
     ) -> None:
         self.arm = arm
         self.rate = check_rate(rate)
@@ -322,6 +332,7 @@ class KalmanEstimator:
         if not isinstance(mirror_test, bool):
             raise InputError(f"mirror_test must be True or False, got {mirror_test!r}")
         self._mirror = MirrorTest(arm, settings.noise.accel_std) if mirror_test else None
+        self._guard = None if lag_guard is None else LagGuard(lag_guard, *self.filter.limits)
         self.restart_gap = restart_gap(settings)
         self.reset()
 
@@ -340,11 +351,31 @@ class KalmanEstimator:
         if self.settings.per_sample:
             self._cache = VarianceCache(self.settings.covariance_model(self.arm), self._data)
         self.filter.reset()
+        if self._guard is not None:
+            self._guard.reset()
         self._z = (math.nan,) * 7
         self.prediction = None
         self.record = False
         if self._initial_state is not None:
             self.filter.initialise(self._initial_state, self._initial_std**2)
+
+    @property
+    def lag_weight(self) -> list[float]:
+        """See the class's attributes (a copy)."""
+        return [0.0] * 7 if self._guard is None else list(self._guard.weight)
+
+    def _report(self, filtered, z, predicted, predicted_var, variance, dt: float):
+        """The angles reported for an updated sample: the filter's, through the lag guard (if any)."""
+        if self._guard is None:
+            return np.array(filtered)
+        if variance is None:
+            variance = self.settings.variance.tolist()
+        return np.array(self._guard.blend(filtered, z, predicted, predicted_var, variance, dt))
+
+    def _restarted(self) -> None:
+        """The filter (re)started: the lag guard's innovations belong to the state before."""
+        if self._guard is not None:
+            self._guard.reset()
 
     @property
     def closed_form(self) -> np.ndarray:
@@ -397,6 +428,7 @@ class KalmanEstimator:
         if status not in UPDATE_STATUSES:
             return False
         self.filter.initialise(z, self._variance(z, sample))
+        self._restarted()
         return True
 
     def update(self, q_meas: npt.ArrayLike, status: str, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -424,6 +456,8 @@ class KalmanEstimator:
             )
         step = 1.0 / self.rate if dt is None else check_dt(dt, self._count)
         self._count += 1
+        if self._guard is not None:
+            self._guard.skip()
         self._z = tuple(z.tolist())
         f = self.filter
         if not f.started:
@@ -432,7 +466,9 @@ class KalmanEstimator:
         if self.record:
             self.prediction = (f.mean, f.cov)
         if status in UPDATE_STATUSES:
-            f.update(z, self._variance(z, None, predicted))
+            pv = f.angle_variances() if self._guard is not None else None
+            var = self._variance(z, None, predicted)
+            return self._report(f.update(z, var), self._z, predicted, pv, var, step), status
         return f.angles, status
 
     def step(self, hand_pose, acc_a: npt.ArrayLike, acc_b: npt.ArrayLike, dt: float | None = None) -> tuple[np.ndarray, str]:
@@ -459,6 +495,8 @@ class KalmanEstimator:
         step = 1.0 / self.rate if dt is None else check_dt(dt, k)
         self._count = k + 1
         self.event = None
+        if self._guard is not None:
+            self._guard.skip()
         if f.started and self._gap + step > self.restart_gap:
             return self._restart(hand_pose, acc_a, acc_b, step)
         if not f.started:
@@ -468,6 +506,7 @@ class KalmanEstimator:
         predicted = f.predict(step)
         if self.record:
             self.prediction = (f.mean, f.cov)
+        pv = f.angle_variances() if self._guard is not None else None
         # Closed form of this sample with the prediction as its hint (branch,
         # free Euler angle, 2π representative); a held swivel is held from the
         # previous estimate (see _hold_variance).
@@ -484,16 +523,18 @@ class KalmanEstimator:
             z, status = an.mirror_last(hand_pose, predicted)
             self._z = z
             f.initialise(z, self._variance(z, an.last))
+            self._restarted()
             self.branch_switches += 1
             self.event = "mirror"
             return f.angles, status
         cache = self._cache
         if cache is None:
-            return np.array(f.update(z)), status
+            return self._report(f.update(z), z, predicted, pv, None, step), status
         if sample.branch < 0:  # a held swivel: its zero-rate pseudo-measurement too
             var, rate = cache.variance(z, sample, self._hold_variance(step))
-            return np.array(f.update(z, var, rate)), status
-        return np.array(f.update(z, cache.variance(z, sample, None, predicted))), status
+            return self._report(f.update(z, var, rate), z, predicted, pv, var, step), status
+        var = cache.variance(z, sample, None, predicted)
+        return self._report(f.update(z, var), z, predicted, pv, var, step), status
 
     def _restart(self, hand_pose, acc_a, acc_b, step: float) -> tuple[np.ndarray, str]:
         """After a gap (in time, or of samples without an update) over which the motion prior
@@ -508,6 +549,7 @@ class KalmanEstimator:
             return np.array(hint), status
         self._gap = 0.0
         f.initialise(z, self._variance(z, self._analytic.last), keep_scale=True)
+        self._restarted()
         self.restarts += 1
         self.event = "restart"
         return f.angles, status
@@ -563,6 +605,8 @@ class FilterRun:
             elbow (the smoother does not smooth across them); ``None``: only at ``first``.
         mirror: Whether the filter switched to the mirror elbow at each sample, (N,).
         gap_restart: Whether it restarted after a gap at each sample, (N,).
+        lag_weight: The lag guard's blend weight per sample and joint, (N, 7)
+            (:attr:`KalmanEstimator.lag_weight`).
     """
 
     q: np.ndarray
@@ -580,6 +624,7 @@ class FilterRun:
     restart: np.ndarray | None = None
     mirror: np.ndarray | None = None
     gap_restart: np.ndarray | None = None
+    lag_weight: np.ndarray | None = None
 
 
 def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> FilterRun:
@@ -611,6 +656,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
     cf = np.full((n, 7, order, order), np.nan)
     first = n
     events = np.full(n, "", dtype=object)
+    weight = np.zeros((n, 7))
     pos, quat = recording.hand_position, recording.hand_quaternion
     t0 = time.perf_counter()
     kf.record = True
@@ -618,6 +664,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         kf.prediction = None
         q[k], status[k] = kf.step((pos[k], quat[k]), recording.acc_a[k], recording.acc_b[k], dt[k] if k else None)
         closed[k] = kf.closed_form
+        weight[k] = kf.lag_weight
         if kf.event is not None:
             events[k] = kf.event
         f = kf.filter
@@ -633,7 +680,7 @@ def run_filter(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | Non
         std[k] = f.std
     per_sample = (time.perf_counter() - t0) / max(n, 1)
     return FilterRun(q, std, np.asarray(status, dtype=str), closed, mp, cp, mf, cf, dt, first, kf.settings, per_sample,
-                     events != "", events == "mirror", events == "restart")  # fmt: skip
+                     events != "", events == "mirror", events == "restart", weight)  # fmt: skip
 
 
 def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None = None, **options) -> Estimate:
@@ -647,13 +694,16 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         **options: Keyword arguments of :class:`KalmanEstimator`
             (``motion``, ``movement_amplitude``, ``movement_duration``,
             ``noise`` or ``accel_noise``/``pose_noise``, ``measurement_std``,
-            ``process_psd``, ``initial_state``, ``initial_std``, ``jit``).
+            ``process_psd``, ``initial_state``, ``initial_std``, ``jit``,
+            ``mirror_test``, ``adapt_time``, ``lag_guard``).
 
     Returns:
         The estimate with ``std`` [rad] per sample and joint; ``extra``
         holds ``"closed_form"`` (the closed-form angles that were filtered, (N, 7)),
         ``"mirror_switch"`` (bool (N,): the filter switched to the mirror elbow
-        there) and ``"restart"`` (bool (N,): it restarted after a gap there).
+        there), ``"restart"`` (bool (N,): it restarted after a gap there) and
+        ``"lag_weight"`` ((N, 7): the lag guard's blend weight per joint,
+        :mod:`armik_pin.solvers.filters.lag_guard`).
     """
     t0 = time.perf_counter()
     run = run_filter(arm, recording, initial=initial, **options)
@@ -666,5 +716,6 @@ def estimate(arm: ArmModel, recording: Recording, initial: npt.ArrayLike | None 
         method="kalman",
         std=run.std,
         timing={"total": total, "per_sample": run.per_sample},
-        extra={"closed_form": run.closed_form, "mirror_switch": run.mirror, "restart": run.gap_restart},
+        extra={"closed_form": run.closed_form, "mirror_switch": run.mirror, "restart": run.gap_restart,
+               "lag_weight": run.lag_weight},  # fmt: skip
     )
