@@ -108,7 +108,7 @@ def test_the_blend_stays_in_the_limits_and_wraps_on_a_circle():
     assert out[6] == pytest.approx(wrap(-3.1), abs=1e-12)
 
 
-@pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), float("inf"), "0.1"])
+@pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), float("inf"), "0.1", True])
 def test_bad_time_constant_is_refused(bad):
     with pytest.raises(InputError, match="lag_guard"):
         LagGuard(bad, *OPEN)

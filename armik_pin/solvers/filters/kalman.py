@@ -50,6 +50,15 @@ readings favour the mirror persistently the filter restarts there
 (``Estimate.extra["mirror_switch"]``, :attr:`KalmanEstimator.branch_switches`;
 ``mirror_test=False`` gives the filter without it).
 
+**Reported angles.** Where the closed form's error varies slowly and then
+fast (sensors off the upper-arm axis, a height just past the top of the
+swivel circle) the filter follows it a few samples late, and its
+innovations keep their sign. The angles :meth:`KalmanEstimator.step`
+reports then move towards the closed form's, in proportion to the
+innovations' lag-one autocorrelation (:mod:`armik_pin.solvers.filters.lag_guard`;
+``lag_guard=None``: the filter's own angles). The filter's state, its
+``std`` and the smoother's input are the paper's filter's either way.
+
 **Gaps and time steps.** A time step must be positive and finite
 (:meth:`KalmanEstimator.step` raises :class:`~armik_pin.exceptions.InputError`
 naming the sample, and the state is unchanged). After a gap without an

@@ -80,7 +80,7 @@ class LagGuard:
     """
 
     def __init__(self, time_constant: float, lower, upper, centre) -> None:
-        if not (isinstance(time_constant, (int, float)) and 0.0 < time_constant < math.inf):
+        if isinstance(time_constant, bool) or not (isinstance(time_constant, (int, float)) and 0.0 < time_constant < math.inf):
             raise InputError(f"lag_guard must be a positive time [s] or None, got {time_constant!r}")
         self.time_constant = float(time_constant)
         self._lower = [float(x) for x in lower]
