@@ -48,7 +48,8 @@ The same measurement model and global search as :func:`armik_pin.solvers.robust.
   samples missing in runs of 2 to 32: 1.99° mean joint RMS causal against
   3.06°, 1.30° with a 0.25 s lag against 1.52°. With dropouts of 1 to 4 samples
   every 8 to 15 on four simulated recordings, the other samples' error is
-  0.99-1.49 times that without dropouts, against 1.15-7.6 times. Restarting
+  0.99-1.35 times that without dropouts (with the online bandwidth choice;
+  1.49 before it), against 1.15-7.6 times. Restarting
   the windows after each gap instead gave 1.80° on the Vicon trial, but no
   measurement at all where dropouts come more often than a window: 8-127
   times the error on those recordings.)
