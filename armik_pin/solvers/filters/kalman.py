@@ -342,6 +342,7 @@ class KalmanEstimator:
             raise InputError(f"mirror_test must be True or False, got {mirror_test!r}")
         self._mirror = MirrorTest(arm, settings.noise.accel_std) if mirror_test else None
         self._guard = None if lag_guard is None else LagGuard(lag_guard, *self.filter.limits)
+        self._nominal_variance = settings.variance.tolist()  # the guard's R without the per-sample model
         self.restart_gap = restart_gap(settings)
         self.reset()
 
@@ -378,7 +379,7 @@ class KalmanEstimator:
         if self._guard is None:
             return np.array(filtered)
         if variance is None:
-            variance = self.settings.variance.tolist()
+            variance = self._nominal_variance
         return np.array(self._guard.blend(filtered, z, predicted, predicted_var, variance, dt))
 
     def _restarted(self) -> None:

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 
-from ...angles import TWO_PI, wrap
+from ...angles import wrap
 from ...exceptions import InputError
 
 #: Time constant [s] of the innovations' autocorrelation (:class:`LagGuard`):
@@ -115,9 +115,9 @@ class LagGuard:
         b = min(1.0, dt / self.time_constant)
         prev, corr, power = self._prev, self._corr, self._power
         out, weight, nu = list(filtered), [0.0] * 7, [0.0] * 7
-        cap, pi, two_pi, sqrt = LAG_GUARD_INNOVATION, math.pi, TWO_PI, math.sqrt
+        cap, pi, sqrt = LAG_GUARD_INNOVATION, math.pi, math.sqrt
         for j in range(7):
-            v = ((z[j] - predicted[j] + pi) % two_pi - pi) / sqrt(predicted_var[j] + measurement_var[j])  # ν
+            v = wrap(z[j] - predicted[j]) / sqrt(predicted_var[j] + measurement_var[j])  # ν
             nu[j] = v
             if prev is not None:
                 corr[j] += b * (v * prev[j] - corr[j])
@@ -127,7 +127,7 @@ class LagGuard:
                 continue
             w = c / e if c < e else 1.0
             weight[j] = w
-            x = filtered[j] + w * ((z[j] - filtered[j] + pi) % two_pi - pi)
+            x = filtered[j] + w * wrap(z[j] - filtered[j])
             if self._circle[j]:
                 centre = self._centre[j]
                 x = x if centre - pi <= x < centre + pi else wrap(x, centre)
